@@ -1,0 +1,46 @@
+# Tests: cmocka unit tests per room, golden programs, examples checked
+# against independent NumPy computations, malformed input, fuzz replay.
+find_package(PkgConfig QUIET)
+find_path(CMOCKA_INCLUDE_DIR cmocka.h REQUIRED)
+find_library(CMOCKA_LIBRARY cmocka REQUIRED)
+
+# The Python that has NumPy: Debian's, even where another python3 is first on PATH.
+find_program(DPP_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT DPP_PYTHON)
+  find_program(DPP_PYTHON NAMES python3 REQUIRED)
+endif()
+execute_process(COMMAND ${DPP_PYTHON} -c "import numpy" RESULT_VARIABLE numpy_missing
+                OUTPUT_QUIET ERROR_QUIET)
+if(numpy_missing)
+  message(FATAL_ERROR "dpp tests need NumPy for ${DPP_PYTHON} (apt-get install python3-numpy)")
+endif()
+
+function(dpp_unit_test name source)
+  add_executable(${name} ${source})
+  target_include_directories(${name} PRIVATE ${CMOCKA_INCLUDE_DIR})
+  target_link_libraries(${name} PRIVATE dpp_dsl dpp_runtime ${CMOCKA_LIBRARY})
+  target_compile_definitions(${name} PRIVATE DPP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_test(NAME unit/${name} COMMAND ${name})
+endfunction()
+
+dpp_unit_test(test_lexer dsl/test_lexer.c)
+dpp_unit_test(test_parser dsl/test_parser.c)
+dpp_unit_test(test_checker dsl/test_checker.c)
+dpp_unit_test(test_interp dsl/test_interp.c)
+set_tests_properties(unit/test_interp PROPERTIES LABELS accuracy)
+dpp_unit_test(test_npy runtime/test_npy.c)
+
+file(GLOB golden_programs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/golden/*/*.dpp)
+foreach(program ${golden_programs})
+  file(RELATIVE_PATH name ${CMAKE_CURRENT_SOURCE_DIR} ${program})
+  add_test(NAME ${name} COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/golden/run_golden $<TARGET_FILE:dppc> ${program})
+endforeach()
+
+add_test(NAME examples COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/examples/check_examples.py
+         $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/dsl/examples)
+add_test(NAME dsl/malformed COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dsl/malformed.py
+         $<TARGET_FILE:dppc>)
+add_test(NAME runtime/npy_cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime/npy_cli.py
+         $<TARGET_FILE:dppc>)
+
+add_subdirectory(fuzz)
