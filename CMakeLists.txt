@@ -13,7 +13,6 @@ endif()
 option(DPP_WERROR "Treat warnings as errors" OFF)
 option(DPP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(DPP_REQUIRE_CUDA "Fail configuration when the CUDA Toolkit is missing" OFF)
-option(DPP_FUZZ "Build the libFuzzer target (needs clang)" OFF)
 option(DPP_TESTS "Build the tests (needs cmocka)" ON)
 
 add_compile_definitions(_GNU_SOURCE)

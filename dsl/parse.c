@@ -911,6 +911,10 @@ Program *parse_program(Arena *arena, const Source *source, const TokenList *toke
         while (peek_kind(&p) != TOK_EOF && !(p.pos > start && is_decl_start(peek_kind(&p))))
             advance(&p);
     }
+    if (count == 0 && broken_count == 0 && diag->error_count == 0)
+        diag_error(diag, D_SYNTAX, peek(&p)->range,
+                   "expected a declaration ('fn', 'op', 'entry', 'type' or 'const'), found %s",
+                   source->length ? "only comments and white space" : "an empty file");
     program->count = count;
     program->decls = arena_alloc(arena, sizeof(Decl *) * (size_t)(count + 1));
     if (count)

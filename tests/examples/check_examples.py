@@ -1,0 +1,174 @@
+"""Runs every program in dsl/examples in the interpreter and compares its
+results with values computed independently here, with NumPy, from closed
+forms or direct loops (never from dppc's own earlier output).  An example
+without a check below fails the test, so none is left unverified."""
+import glob
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+dppc, examples = sys.argv[1], sys.argv[2]
+work = tempfile.mkdtemp()
+rng = np.random.default_rng(2021)
+failures, passed = [], 0
+
+
+def save(name, array):
+    path = os.path.join(work, name)
+    np.save(path, array)
+    return path
+
+
+def run(program, entry, *args, f64=False):
+    out = os.path.join(work, f"{program}_{entry}.npy")
+    cmd = [dppc, "run", os.path.join(examples, program + ".dpp"), "--entry", entry, *map(str, args), "-o", out]
+    if f64:
+        cmd.append("--f64")
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    if r.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)}: {r.stderr}")
+    return np.load(out)
+
+
+def compare(name, got, want, rtol=0.0, atol=0.0):
+    global passed
+    want = np.asarray(want)
+    if got.shape != want.shape:
+        failures.append(f"{name}: shape {got.shape}, expected {want.shape}")
+    elif not np.allclose(got, want, rtol=rtol, atol=atol):
+        err = np.max(np.abs(got.astype(np.float64) - want))
+        failures.append(f"{name}: max abs error {err:g} beyond rtol={rtol} atol={atol}")
+    else:
+        passed += 1
+
+
+def saxpy():
+    x = rng.standard_normal(1000).astype(np.float32)
+    y = rng.standard_normal(1000).astype(np.float32)
+    a = np.float32(1.75)
+    # a * x + y rounded to float32 after each operation, as the language defines
+    compare("saxpy", run("saxpy", "saxpy", 1.75, save("x.npy", x), save("y.npy", y)), a * x + y)
+
+
+def prefix_sum():
+    x = rng.integers(-1000, 1000, 777).astype(np.int32)
+    path = save("ints.npy", x)
+    compare("inclusive", run("prefix_sum", "inclusive", path), np.cumsum(x, dtype=np.int32))
+    compare("exclusive", run("prefix_sum", "exclusive", path),
+            np.concatenate([[0], np.cumsum(x, dtype=np.int32)[:-1]]).astype(np.int32))
+    empty = save("empty.npy", np.zeros(0, np.int32))
+    compare("inclusive of nothing", run("prefix_sum", "inclusive", empty), np.zeros(0, np.int32))
+
+
+def tuple_scan():
+    a = rng.uniform(0.5, 1.0, 300).astype(np.float32)
+    b = rng.uniform(-1.0, 1.0, 300).astype(np.float32)
+    y, want = 0.0, []
+    for ai, bi in zip(a.astype(np.float64), b.astype(np.float64)):  # the recurrence itself
+        y = ai * y + bi
+        want.append(y)
+    compare("recurrence", run("tuple_scan", "recurrence", save("a.npy", a), save("b.npy", b)), want,
+            rtol=1e-4, atol=1e-5)
+
+
+def segmented_reduce():
+    m = rng.standard_normal((37, 53)).astype(np.float32)
+    path = save("m.npy", m)
+    compare("row sums", run("segmented_reduce", "row_sums", path), m.astype(np.float64).sum(axis=1),
+            rtol=1e-5, atol=1e-5)
+    compare("row max", run("segmented_reduce", "row_max", path), m.max(axis=1))
+
+
+def loop():
+    u = rng.uniform(0, 1, 64).astype(np.float32)
+    r, steps = np.float32(0.25), 40
+    v = u.copy()
+    for _ in range(steps):
+        w = v.copy()
+        w[1:-1] = v[1:-1] + r * (v[:-2] - np.float32(2.0) * v[1:-1] + v[2:])
+        v = w
+    compare("diffusion", run("loop", "diffuse", save("u.npy", u), 0.25, steps), v)
+
+
+def trilinear(vol, x, y, z):
+    """Border semantics of sample(): 0 outside [-0.5, n-0.5], clamped to the outer voxel centres inside."""
+    d, h, w = vol.shape
+    out = np.zeros(np.broadcast(x, y, z).shape)
+    x, y, z = np.broadcast_arrays(x, y, z)
+    inside = (x >= -0.5) & (x <= w - 0.5) & (y >= -0.5) & (y <= h - 0.5) & (z >= -0.5) & (z <= d - 0.5)
+    cx, cy, cz = np.clip(x, 0, w - 1), np.clip(y, 0, h - 1), np.clip(z, 0, d - 1)
+    x0, y0, z0 = np.floor(cx).astype(int), np.floor(cy).astype(int), np.floor(cz).astype(int)
+    x1, y1, z1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1), np.minimum(z0 + 1, d - 1)
+    tx, ty, tz = cx - x0, cy - y0, cz - z0
+    v = lambda zz, yy, xx: vol[zz, yy, xx]
+    c00 = v(z0, y0, x0) * (1 - tx) + v(z0, y0, x1) * tx
+    c01 = v(z0, y1, x0) * (1 - tx) + v(z0, y1, x1) * tx
+    c10 = v(z1, y0, x0) * (1 - tx) + v(z1, y0, x1) * tx
+    c11 = v(z1, y1, x0) * (1 - tx) + v(z1, y1, x1) * tx
+    c = (c00 * (1 - ty) + c01 * ty) * (1 - tz) + (c10 * (1 - ty) + c11 * ty) * tz
+    out[inside] = c[inside]
+    return out
+
+
+def render_sr():
+    w, h, s, n = 16, 12, 48, 32
+    idx = (np.arange(n) + 0.5) / n - 0.5
+    pz, py, px = np.meshgrid(idx, idx, idx, indexing="ij")
+    vol = np.maximum(0.0, 1.0 - 4.0 * (px ** 2 + py ** 2 + pz ** 2))
+    dx = n / s
+    x = ((np.arange(w) + 0.5) * n / w - 0.5)[None, :, None]
+    y = ((np.arange(h) + 0.5) * n / h - 0.5)[:, None, None]
+    z = ((np.arange(s) + 0.5) * dx - 0.5)[None, None, :]
+    kappa = 2.0 * trilinear(vol, x, y, z)
+    alpha = 1.0 - np.exp(-kappa * dx / n)
+    g = (0.2 + 0.8 * kappa / 2.0) * kappa * dx / n
+    trans = np.cumprod(np.concatenate([np.ones((h, w, 1)), 1.0 - alpha[:, :, :-1]], axis=2), axis=2)
+    want = (g * trans).sum(axis=2)
+    compare("render_sr", run("render_sr", "render", w, h, s), want, rtol=1e-4, atol=1e-6)
+    compare("render_sr --f64", run("render_sr", "render", w, h, s, f64=True), want, rtol=1e-9, atol=1e-12)
+
+
+def render_aor():
+    vol = rng.uniform(0, 2, (10, 6, 7)).astype(np.float32)
+    steps = 23
+    d = vol.shape[0]
+    dx = d / steps
+    light = np.zeros(vol.shape[1:])
+    yy, xx = np.meshgrid(np.arange(6.0), np.arange(7.0), indexing="ij")
+    for k in range(steps):  # back to front, equation 1 of the paper
+        z = (steps - 1 - k + 0.5) * dx - 0.5
+        kappa = trilinear(vol.astype(np.float64), xx, yy, np.full_like(xx, z))
+        alpha, g = 1 - np.exp(-kappa * dx), kappa * dx
+        light = light * (1 - alpha) + g
+    compare("render_aor", run("render_aor", "render", save("vol.npy", vol), steps), light, rtol=1e-4, atol=1e-5)
+
+
+def render_over():
+    alpha = rng.uniform(0, 0.3, (9, 40)).astype(np.float32)
+    g = rng.uniform(0, 0.5, (9, 40)).astype(np.float32)
+    a64, g64 = alpha.astype(np.float64), g.astype(np.float64)
+    trans = np.cumprod(np.concatenate([np.ones((9, 1)), 1 - a64[:, :-1]], axis=1), axis=1)
+    want = (g64 * trans).sum(axis=1)  # front-to-back closed form
+    got = run("render_over", "composite", save("alpha.npy", alpha), save("g.npy", g))
+    compare("render_over", got, want, rtol=1e-5, atol=1e-6)
+
+
+checks = {"saxpy": saxpy, "prefix_sum": prefix_sum, "tuple_scan": tuple_scan,
+          "segmented_reduce": segmented_reduce, "loop": loop, "render_sr": render_sr,
+          "render_aor": render_aor, "render_over": render_over}
+for path in sorted(glob.glob(os.path.join(examples, "*.dpp"))):
+    name = os.path.basename(path)[:-4]
+    if name not in checks:
+        failures.append(f"{name}: example without an independent check")
+        continue
+    try:
+        checks[name]()
+    except Exception as e:  # report and go on with the rest
+        failures.append(f"{name}: {e}")
+for f in failures:
+    print("FAIL", f)
+print(f"{passed} passed, {len(failures)} failed")
+sys.exit(1 if failures else 0)

@@ -1,0 +1,77 @@
+/* fuzz_dsl.c: libFuzzer target over the whole front end and interpreter.
+ *
+ * Each input is a dpp source: it is lexed, parsed and checked; when it
+ * checks, every entry point whose parameters are all scalars runs in the
+ * interpreter under a step budget and a memory budget, so that no input
+ * can hang or exhaust the machine.  Diagnostics go to /dev/null.  Any
+ * crash, sanitizer report or leak is a finding.
+ */
+#include "dsl.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
+
+static FILE *sink(void)
+{
+    static FILE *null_file;
+    if (!null_file)
+        null_file = fopen("/dev/null", "w");
+    return null_file;
+}
+
+static void run_entries(const Program *program, const Source *source)
+{
+    InterpOptions options = {.step_budget = 200000, .memory_budget = 64 << 20};
+    for (int i = 0; i < program->count; i++) {
+        const Decl *d = program->decls[i];
+        if (d->kind != DECL_ENTRY || d->param_count > 8)
+            continue;
+        Value args[8];
+        bool scalar_only = true;
+        for (int p = 0; p < d->param_count; p++) {
+            const Type *t = d->param_types[p];
+            memset(&args[p], 0, sizeof args[p]);
+            if (t->kind == T_ARRAY || t->kind == T_TUPLE || t->kind == T_RECORD) {
+                scalar_only = false;
+                break;
+            }
+            args[p].kind = t->kind == T_VEC ? VAL_VEC : VAL_SCALAR;
+            if (type_is_float(t) || t->kind == T_F16)
+                args[p].as.f = 3.0;
+            else if (t->kind == T_VEC)
+                args[p].as.v[0] = args[p].as.v[1] = args[p].as.v[2] = args[p].as.v[3] = 1.0;
+            else
+                args[p].as.i = 3;
+        }
+        if (!scalar_only)
+            continue;
+        for (int mode = 0; mode < 2; mode++) {
+            options.float64 = mode == 1;
+            options.debug = mode == 1;
+            Interp *interp = interp_new(program, source, options);
+            Value result;
+            if (interp_run(interp, d, args, &result))
+                value_release(result);
+            interp_free(interp);
+        }
+    }
+}
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    Source *source = source_from_memory("fuzz.dpp", (const char *)data, size);
+    if (!source)
+        return 0;
+    Arena *arena = arena_new();
+    Diag diag;
+    diag_init(&diag, source, sink());
+    TokenList tokens = lex_source(arena, source, &diag);
+    Program *program = parse_program(arena, source, &tokens, &diag);
+    if (!diag.gave_up && check_program(arena, program, &diag) && diag.error_count == 0)
+        run_entries(program, source);
+    arena_free(arena);
+    source_free(source);
+    return 0;
+}
