@@ -244,7 +244,7 @@ static bool bind_extent(BoundSize *sizes, int *count, const Size *s, int64_t got
     return true;
 }
 
-static bool load_array(Interp *interp, const char *path, const Type *t, bool float64, BoundSize *sizes,
+static bool load_array(Interp *interp, const char *path, const Type *t, BoundSize *sizes,
                        int *size_count, Value *out)
 {
     dpp_npy npy;
@@ -304,7 +304,6 @@ static bool load_array(Interp *interp, const char *path, const Type *t, bool flo
         for (int64_t i = 0; i < npy.count; i++)
             ((double *)a->data)[i] = ((float *)npy.data)[i];
     }
-    (void)float64;
     dpp_npy_free(&npy);
     out->kind = VAL_ARRAY;
     out->as.array = a;
@@ -426,7 +425,7 @@ static int run_entry(Compilation *c, const char *entry_name, char **args, int ar
     }
     for (int i = 0; i < arg_count && !status; i++)
         if (entry->param_types[i]->kind == T_ARRAY &&
-            !load_array(interp, args[i], entry->param_types[i], options.float64, sizes, &size_count, &values[i]))
+            !load_array(interp, args[i], entry->param_types[i], sizes, &size_count, &values[i]))
             status = 1;
     Value result = {0};
     if (!status) {

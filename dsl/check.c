@@ -1671,9 +1671,7 @@ bool check_program(Arena *arena, Program *program, Diag *diag)
         c.current = d;
         c.scope = NULL;
         Type *want = d->result_type_expr ? resolve_type(&c, d->result_type_expr, SIZES_REFERENCE, -1) : NULL;
-        d->checking = true;
         Type *t = check(&c, d->body, want);
-        d->checking = false;
         if (want && t->kind != T_ERROR && !expect_type(&c, d->body, t, want, "the constant"))
             t = TYPE_ERROR;
         if (t->kind == T_FUNC || t->kind == T_INDEX_SPACE) {

@@ -69,7 +69,6 @@ typedef struct {
     int error_count;
     int max_errors; /* after this many, further errors are dropped */
     bool gave_up;   /* max_errors reached */
-    bool color;
 } Diag;
 
 void diag_init(Diag *diag, const Source *source, FILE *out);
@@ -355,7 +354,7 @@ struct Decl {
     Binding **size_bindings; /* implicit sizes introduced by parameters */
     int size_binding_count;
     int slot_count;          /* interpreter frame size */
-    bool checked, checking;  /* recursion detection */
+    bool checked;            /* a constant's type is known */
 };
 
 typedef struct {

@@ -562,11 +562,6 @@ static Value component(const Value v, int k)
     return v.kind == VAL_VEC ? scalar_f(v.as.v[k]) : v;
 }
 
-static Value vec_from_int_or_float(TypeKind base, Value s)
-{
-    return is_float_kind(base) ? s : scalar_i((int64_t)s.as.f);
-}
-
 /* Applies op to a and b of types ta, tb, either of which may be a
  * vector (the other then broadcast). */
 static Value binary_values(Interp *I, TokenKind op, const Type *ta, const Type *tb, const Type *result, Value a,
@@ -588,7 +583,6 @@ static Value binary_values(Interp *I, TokenKind op, const Type *ta, const Type *
         Value z = arith(I, op, base, x, y);
         r.as.v[k] = is_float_kind(base) ? z.as.f : (double)z.as.i;
     }
-    (void)vec_from_int_or_float;
     return r;
 }
 

@@ -25,16 +25,10 @@ typedef struct {
     int32_t count, pos;
     int nesting;
     bool panic;
-    int pending_field; /* a FLOAT token "0.1" after '.' is two positions */
 } Parser;
 
 static const Token *peek(Parser *p) { return &p->tokens[p->pos]; }
 static TokenKind peek_kind(Parser *p) { return p->tokens[p->pos].kind; }
-static TokenKind peek_kind_at(Parser *p, int ahead)
-{
-    int32_t i = p->pos + ahead;
-    return i < p->count ? p->tokens[i].kind : TOK_EOF;
-}
 static const Token *advance(Parser *p)
 {
     const Token *t = &p->tokens[p->pos];
@@ -115,7 +109,6 @@ static Expr *finish_depth(Parser *p, Expr *e, int child_depth)
     return e;
 }
 static int max_depth(int a, int b) { return a > b ? a : b; }
-static int depth_of(const Expr *e) { return e ? e->depth : 0; }
 
 static Expr *parse_expr(Parser *p);
 static TypeExpr *parse_type(Parser *p);
@@ -727,7 +720,7 @@ static Expr *parse_binary(Parser *p, int min_prec)
         int prec = precedence(op);
         if (prec == 0 || prec < min_prec)
             break;
-        const Token *op_token = advance(p);
+        advance(p);
         /* Comparisons do not chain: a < b < c is an error, not (a<b)<c. */
         Expr *right = parse_binary(p, prec + 1);
         if (!right)
@@ -739,7 +732,6 @@ static Expr *parse_binary(Parser *p, int min_prec)
             return NULL;
         }
         Expr *e = new_expr(p, E_BINARY, span(left->range, right->range));
-        (void)op_token;
         e->as.binary.op = op;
         e->as.binary.left = left;
         e->as.binary.right = right;
@@ -872,7 +864,7 @@ static bool is_decl_start(TokenKind k)
 
 Program *parse_program(Arena *arena, const Source *source, const TokenList *tokens, Diag *diag)
 {
-    Parser p = {arena, source, diag, tokens->tokens, tokens->count, 0, 0, false, 0};
+    Parser p = {arena, source, diag, tokens->tokens, tokens->count, 0, 0, false};
     Program *program = arena_alloc(arena, sizeof *program);
     Decl **decls = NULL;
     int count = 0, capacity = 0;
@@ -925,7 +917,5 @@ Program *parse_program(Arena *arena, const Source *source, const TokenList *toke
     if (broken_count)
         memcpy(program->broken, broken, sizeof(char *) * (size_t)broken_count);
     free(broken);
-    (void)peek_kind_at;
-    (void)depth_of;
     return program;
 }
