@@ -44,3 +44,5 @@ add_test(NAME runtime/npy_cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/
          $<TARGET_FILE:dppc>)
 
 add_subdirectory(fuzz)
+add_test(NAME compiler/cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/cli.py
+         $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/compiler/dppc.c ${PROJECT_SOURCE_DIR}/dsl/examples/saxpy.dpp)

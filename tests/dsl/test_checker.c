@@ -76,6 +76,19 @@ static void test_recursion_found_through_map(void **state)
     compiled_free(c);
 }
 
+static void test_internal_errors_name_the_compiler(void **state)
+{
+    (void)state;
+    Compiled *c = compile("entry e() -> i32 = 1");
+    DIAG_ICE(&c->diag, "unexpected node %d", 7);
+    fflush(c->stream);
+    assert_non_null(strstr(c->messages, "dppc: internal compiler error at "));
+    assert_non_null(strstr(c->messages, "test_checker.c:"));
+    assert_non_null(strstr(c->messages, "unexpected node 7"));
+    assert_null(strstr(c->messages, "error[D"));
+    compiled_free(c);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -85,6 +98,7 @@ int main(void)
         cmocka_unit_test(test_operator_with_tuples_and_absorbing),
         cmocka_unit_test(test_error_count_is_exact),
         cmocka_unit_test(test_recursion_found_through_map),
+        cmocka_unit_test(test_internal_errors_name_the_compiler),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -1,0 +1,46 @@
+"""The dppc command line: --help documents every option the parser
+accepts, misuse exits with 2, --explain knows every code, and a missing
+entry point names the ones that exist."""
+import re
+import subprocess
+import sys
+
+dppc = sys.argv[1]
+source = open(sys.argv[2]).read()
+failures = []
+
+
+def run(*args):
+    return subprocess.run([dppc, *args], capture_output=True, text=True, timeout=60)
+
+
+help_text = run("--help").stdout
+# every option string compared in dppc.c must appear in the help text
+options = set(re.findall(r'"(--?[a-z][a-z0-9=-]*)"', source)) - {"-h"}
+for option in sorted(options):
+    if option not in help_text:
+        failures.append(f"--help does not document {option}")
+for args in (["frobnicate"], ["run"], ["run", "x.dpp"], ["check"], ["--emit=bogus", "x.dpp"],
+             ["run", "x.dpp", "--entry"], ["run", "x.dpp", "--entry", "e", "--steps", "0"]):
+    r = run(*args)
+    if r.returncode != 2 or "dppc: error:" not in r.stderr:
+        failures.append(f"{args}: exit {r.returncode}, {r.stderr!r}")
+for code in range(1, 15):
+    r = run("--explain", f"D{code:03d}")
+    if r.returncode != 0 or f"D{code:03d}:" not in r.stdout:
+        failures.append(f"--explain D{code:03d}: exit {r.returncode}")
+if run("--explain", "D999").returncode != 1:
+    failures.append("--explain D999 should fail")
+r = run("run", sys.argv[3], "--entry", "nope")
+if r.returncode != 1 or "no entry point 'nope'" not in r.stderr or "saxpy" not in r.stderr:
+    failures.append(f"missing entry: {r.stderr!r}")
+r = run("run", sys.argv[3], "--entry", "saxpy", "1.0")
+if r.returncode != 1 or "takes 3 arguments" not in r.stderr:
+    failures.append(f"wrong argument count: {r.stderr!r}")
+r = run("run", sys.argv[3], "--entry", "saxpy", "abc", "x.npy", "y.npy")
+if r.returncode != 1 or "must be a number" not in r.stderr:
+    failures.append(f"bad scalar: {r.stderr!r}")
+for f in failures:
+    print("FAIL", f)
+print(f"{len(options) + 7 + 15 + 3 - len(failures)} passed, {len(failures)} failed")
+sys.exit(1 if failures else 0)
