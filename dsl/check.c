@@ -1577,11 +1577,7 @@ static void check_recursion(Checker *c)
                 continue;
             }
             iter[u] = e->next;
-            int v = 0;
-            while (v < n && c->program->decls[v] != e->callee)
-                v++;
-            if (v == n)
-                continue;
+            int v = e->callee->index;
             if (state[v] == 1) {
                 if (v == u)
                     diag_error(c->diag, D_RECURSION, e->range, "'%s' calls itself; dpp functions cannot recurse",

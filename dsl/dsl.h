@@ -336,6 +336,7 @@ typedef enum { DECL_FN, DECL_OP, DECL_ENTRY, DECL_TYPE, DECL_CONST } DeclKind;
 
 struct Decl {
     DeclKind kind;
+    int index;        /* position in Program.decls */
     Range range;      /* the whole declaration */
     const char *name;
     Range name_range;

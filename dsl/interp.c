@@ -369,14 +369,6 @@ static void set_slot(Interp *I, const Binding *b, Value v)
     *slot = v;
 }
 
-static int decl_index(const Interp *I, const Decl *d)
-{
-    for (int i = 0; i < I->program->count; i++)
-        if (I->program->decls[i] == d)
-            return i;
-    return -1;
-}
-
 /* Binds a value (consumed) to a pattern in the current frame. */
 static void bind_pattern(Interp *I, const Pattern *p, Value v)
 {
@@ -436,7 +428,7 @@ static Value call_decl(Interp *I, const Decl *d, Value *args, int count, Range w
 {
     if (!steps_ok(I, where))
         return NONE;
-    int index = decl_index(I, d);
+    int index = d->index;
     Value *saved = I->frame;
     Value *frame = I->frames[index];
     I->frame = frame;
@@ -983,7 +975,7 @@ static Value eval_reduce_scan(Interp *I, const Expr *e, Builtin b)
     if (I->failed)
         return NONE;
     Value *saved = I->frame;
-    I->frame = I->frames[decl_index(I, op)];
+    I->frame = I->frames[op->index];
     Value acc = eval(I, op->neutral);
     I->frame = saved;
     if (I->failed) {
@@ -1179,7 +1171,7 @@ static Value eval_array_literal(Interp *I, const Expr *e)
 
 static Value constant_value(Interp *I, const Decl *d)
 {
-    int index = decl_index(I, d);
+    int index = d->index;
     if (!I->constant_ready[index]) {
         Value *saved = I->frame;
         I->frame = I->frames[index];

@@ -894,6 +894,7 @@ Program *parse_program(Arena *arena, const Source *source, const TokenList *toke
                         abort();
                     decls = bigger;
                 }
+                d->index = count;
                 decls[count++] = d;
                 continue;
             }
