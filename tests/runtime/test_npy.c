@@ -85,20 +85,19 @@ static void test_malformed_files(void **state)
 {
     (void)state;
     float v[4] = {0};
-    write_raw("{'descr': '>f4', 'fortran_order': False, 'shape': (4,), }\n", v, sizeof v, 1);
-    expect_error("big-endian");
-    write_raw("{'descr': '<f4', 'fortran_order': True, 'shape': (2, 2), }\n", v, sizeof v, 1);
-    expect_error("Fortran-order");
-    write_raw("{'descr': '<f4', 'fortran_order': False, 'shape': (8,), }\n", v, sizeof v, 1);
-    expect_error("truncated");
-    write_raw("{'descr': '<c8', 'fortran_order': False, 'shape': (2,), }\n", v, sizeof v, 1);
-    expect_error("dtype '<c8' is not supported");
-    write_raw("{'descr': [('a', '<f4')], 'fortran_order': False, 'shape': (4,), }\n", v, sizeof v, 1);
-    expect_error("structured");
-    write_raw("{'descr': '<f4', 'fortran_order': False, 'shape': (4,), }\n", v, sizeof v, 9);
-    expect_error("version 9.0");
-    write_raw("{'descr': '<f4', 'fortran_order': False, }\n", v, sizeof v, 1);
-    expect_error("no 'shape'");
+    static const struct { const char *header; int major; const char *fragment; } cases[] = {
+        {"{'descr': '>f4', 'fortran_order': False, 'shape': (4,), }\n", 1, "big-endian"},
+        {"{'descr': '<f4', 'fortran_order': True, 'shape': (2, 2), }\n", 1, "Fortran-order"},
+        {"{'descr': '<f4', 'fortran_order': False, 'shape': (8,), }\n", 1, "truncated"},
+        {"{'descr': '<c8', 'fortran_order': False, 'shape': (2,), }\n", 1, "dtype '<c8' is not supported"},
+        {"{'descr': [('a', '<f4')], 'fortran_order': False, 'shape': (4,), }\n", 1, "structured"},
+        {"{'descr': '<f4', 'fortran_order': False, 'shape': (4,), }\n", 9, "version 9.0"},
+        {"{'descr': '<f4', 'fortran_order': False, }\n", 1, "no 'shape'"},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        write_raw(cases[i].header, v, sizeof v, cases[i].major);
+        expect_error(cases[i].fragment);
+    }
     FILE *f = fopen(path, "wb");
     fputs("not numpy at all", f);
     fclose(f);
