@@ -10,6 +10,7 @@
  * Exit status: 0 on success, 1 for an error in the user's program, files
  * or arguments to the program, 2 for a misuse of dppc itself.
  */
+#include "compiler.h"
 #include "dpp.h"
 #include "dsl.h"
 
@@ -25,32 +26,51 @@ static const char usage[] =
     "commands:\n"
     "  check FILE              parse and type-check FILE; print diagnostics\n"
     "  run FILE --entry NAME [ARG...]\n"
-    "                          run the entry point NAME in the reference interpreter\n"
+    "                          run the entry point NAME\n"
     "  --emit=tokens FILE      print the tokens of FILE\n"
     "  --emit=ast FILE         print the typed syntax tree of FILE\n"
+    "  --emit=ir FILE          print the IR of each entry point, before fusion\n"
+    "  --emit=fused-ir FILE    print the kernels fusion made, with their strategies\n"
+    "  --emit=plan FILE --size NAME=VALUE ...\n"
+    "                          list each device array, its bytes and the peak\n"
+    "  --emit=c FILE           print the generated C kernels\n"
+    "  --explain-fusion FILE   name each boundary where fusion did not happen, and why\n"
+    "  --check-ops FILE        test each operator for associativity and its neutral\n"
+    "                          element on sampled values; exit 1 if one fails\n"
     "  --explain CODE          explain a diagnostic code such as D005\n"
     "  --help                  show this text\n"
     "  --version               show the version and the available targets\n"
     "\n"
+    "options of --emit=ir, fused-ir, plan, c and --explain-fusion:\n"
+    "  --entry NAME            only this entry point\n"
+    "  --no-fuse               one kernel per operation, every array in memory\n"
+    "  --size NAME=VALUE       a size or scalar parameter, for the plan\n"
+    "\n"
     "options of run:\n"
     "  --entry NAME            the entry point to run (required)\n"
+    "  --target=cpu|interp     where to run it: the CPU through LLVM (the default\n"
+    "                          when this build has it) or the reference interpreter\n"
+    "  --no-fuse               materialise every operation (the baseline of benchmarks)\n"
+    "  --threads N             CPU threads (default: one per core)\n"
     "  -o FILE.npy             write the next array result to FILE.npy; repeat it\n"
     "                          for each array of a tuple result, in order; results\n"
     "                          without a file are printed to standard output\n"
-    "  --f64                   float64 mode: evaluate every f32 operation, built-in\n"
+    "  --f64                   interpreter: float64 mode, every f32 operation, built-in\n"
     "                          and array element in double (the accuracy oracle);\n"
     "                          f32 array results are then written as float64\n"
     "  --debug                 an out-of-range array index is an error (otherwise\n"
     "                          it is clamped to the nearest element)\n"
-    "  --steps N               stop with an error after N evaluation steps\n"
-    "  --stats                 print evaluation steps to standard error\n"
+    "  --steps N               interpreter: stop with an error after N evaluation steps\n"
+    "  --stats                 print statistics to standard error: evaluation steps\n"
+    "                          (interpreter); kernels, bytes, peak, compile and run\n"
+    "                          times and the kernel cache (cpu)\n"
     "\n"
     "Arguments follow the entry's parameters in order: a number for a scalar\n"
     "(true or false for bool, 1,2,3 for a vector), a .npy file for an array.\n"
     "An array of a vector type such as [n]f32x3 is an (n, 3) float32 .npy.\n"
     "\n"
-    "Targets: the reference interpreter is always available; the CPU (LLVM)\n"
-    "and CUDA targets are not part of this build yet.\n";
+    "Compiled CPU kernels are cached in $DPP_CACHE_DIR, else $XDG_CACHE_HOME/dpp,\n"
+    "else ~/.cache/dpp.  DPP_CLANG names the clang 14 binary to use.\n";
 
 typedef struct {
     int argc;
@@ -170,12 +190,6 @@ static bool dtype_for(TypeKind k, dpp_dtype *out)
     }
 }
 
-static Storage storage_of_dtype(dpp_dtype d)
-{
-    static const Storage map[] = {STORE_BOOL, STORE_U8, STORE_U16, STORE_F16, STORE_I32, STORE_I64, STORE_F32,
-                                  STORE_F64};
-    return map[d];
-}
 
 typedef struct {
     const Binding *binding;
@@ -244,8 +258,7 @@ static bool bind_extent(BoundSize *sizes, int *count, const Size *s, int64_t got
     return true;
 }
 
-static bool load_array(Interp *interp, const char *path, const Type *t, BoundSize *sizes,
-                       int *size_count, Value *out)
+static bool load_array(const char *path, const Type *t, BoundSize *sizes, int *size_count, dpp_value *out)
 {
     dpp_npy npy;
     char err[512];
@@ -292,72 +305,191 @@ static bool load_array(Interp *interp, const char *path, const Type *t, BoundSiz
         dpp_npy_free(&npy);
         return false;
     }
-    Array *a = array_new(interp, (Type *)elem, t->rank, npy.shape);
-    if (!a) {
-        fprintf(stderr, "dppc: error: %s: out of memory\n", path);
-        dpp_npy_free(&npy);
-        return false;
-    }
-    if (a->storage == storage_of_dtype(npy.dtype)) {
-        memcpy(a->data, npy.data, (size_t)npy.count * dpp_dtype_size(npy.dtype));
-    } else { /* f32 data held as double in float64 mode */
-        for (int64_t i = 0; i < npy.count; i++)
-            ((double *)a->data)[i] = ((float *)npy.data)[i];
-    }
-    dpp_npy_free(&npy);
-    out->kind = VAL_ARRAY;
-    out->as.array = a;
+    *out = dpp_array(&npy);
     return true;
 }
 
-static bool save_array(const char *path, const Array *a)
+/* ---- printing results as the interpreter prints values ---- */
+
+static void print_number(TypeKind k, const dpp_value *v, int c, bool float64)
 {
-    dpp_npy npy = {0};
-    static const dpp_dtype map[] = {DPP_BOOL, DPP_U8, DPP_U16, DPP_F16, DPP_I32, DPP_I64, DPP_F32, DPP_F64};
-    if (a->storage == STORE_VALUE) {
-        fprintf(stderr, "dppc: error: %s: arrays of tuples or records cannot be written to .npy; "
-                        "return a tuple of arrays instead\n", path);
-        return false;
+    switch (k) {
+    case T_BOOL: fputs(v->i[c] ? "true" : "false", stdout); break;
+    case T_F16: printf("%.5g", v->f[c]); break;
+    case T_F32: printf(float64 ? "%.17g" : "%.9g", v->f[c]); break;
+    case T_F64: printf("%.17g", v->f[c]); break;
+    default: printf("%lld", (long long)v->i[c]); break;
     }
-    npy.dtype = map[a->storage];
-    npy.ndim = a->rank;
-    for (int d = 0; d < a->rank; d++)
-        npy.shape[d] = a->shape[d];
-    if (a->components > 1)
-        npy.shape[npy.ndim++] = a->components;
-    npy.count = a->count * a->components;
-    npy.data = a->data;
-    char err[512];
-    if (dpp_npy_write(path, &npy, err, sizeof err) != 0) {
-        fprintf(stderr, "dppc: error: %s\n", err);
-        return false;
+}
+
+static double array_float(const dpp_npy *a, int64_t i)
+{
+    switch (a->dtype) {
+    case DPP_F16: return f16_to_double(((const uint16_t *)a->data)[i]);
+    case DPP_F32: return ((const float *)a->data)[i];
+    case DPP_F64: return ((const double *)a->data)[i];
+    default: return 0;
     }
-    return true;
+}
+
+static int64_t array_int(const dpp_npy *a, int64_t i)
+{
+    switch (a->dtype) {
+    case DPP_BOOL: case DPP_U8: return ((const uint8_t *)a->data)[i];
+    case DPP_U16: return ((const uint16_t *)a->data)[i];
+    case DPP_I32: return ((const int32_t *)a->data)[i];
+    case DPP_I64: return ((const int64_t *)a->data)[i];
+    default: return 0;
+    }
+}
+
+/* Element i of an array value (a tuple of arrays for tuple elements). */
+static void print_element(const Type *t, const dpp_value *v, int64_t i, bool float64)
+{
+    if (t->kind == T_TUPLE || t->kind == T_RECORD) {
+        if (t->kind == T_RECORD)
+            fputs(t->name, stdout);
+        putchar('(');
+        for (int k = 0; k < t->count; k++) {
+            if (k)
+                fputs(", ", stdout);
+            print_element(t->fields[k], &v->items[k], i, float64);
+        }
+        putchar(')');
+        return;
+    }
+    int width = t->kind == T_VEC ? t->width : 1;
+    TypeKind k = t->kind == T_VEC ? t->base : t->kind;
+    dpp_value s = {.kind = DPP_VALUE_SCALAR};
+    for (int c = 0; c < width; c++) {
+        bool fl = v->array.dtype == DPP_F16 || v->array.dtype == DPP_F32 || v->array.dtype == DPP_F64;
+        if (fl)
+            s.f[c] = array_float(&v->array, i * width + c);
+        else
+            s.i[c] = array_int(&v->array, i * width + c);
+    }
+    if (width > 1)
+        putchar('(');
+    for (int c = 0; c < width; c++) {
+        if (c)
+            fputs(", ", stdout);
+        print_number(k, &s, c, float64);
+    }
+    if (width > 1)
+        putchar(')');
+}
+
+static const dpp_npy *first_leaf(const dpp_value *v)
+{
+    while (v->kind == DPP_VALUE_TUPLE)
+        v = &v->items[0];
+    return &v->array;
+}
+
+static void print_rows(const Type *t, const dpp_value *v, int dim, int64_t offset, bool float64)
+{
+    const dpp_npy *leaf = first_leaf(v);
+    putchar('[');
+    int64_t per = 1;
+    for (int d = dim + 1; d < t->rank; d++)
+        per *= leaf->shape[d];
+    for (int64_t i = 0; i < leaf->shape[dim]; i++) {
+        if (i)
+            fputs(", ", stdout);
+        if (dim + 1 < t->rank)
+            print_rows(t, v, dim + 1, offset + i * per, float64);
+        else
+            print_element(t->elem, v, offset + i, float64);
+    }
+    putchar(']');
+}
+
+static void print_value(const Type *t, const dpp_value *v, bool float64)
+{
+    if (t->kind == T_ARRAY) {
+        print_rows(t, v, 0, 0, float64);
+        return;
+    }
+    if (t->kind == T_TUPLE || t->kind == T_RECORD) {
+        if (t->kind == T_RECORD)
+            fputs(t->name, stdout);
+        putchar('(');
+        for (int k = 0; k < t->count; k++) {
+            if (k)
+                fputs(", ", stdout);
+            print_value(t->fields[k], &v->items[k], float64);
+        }
+        putchar(')');
+        return;
+    }
+    int width = t->kind == T_VEC ? t->width : 1;
+    if (width > 1)
+        putchar('(');
+    for (int c = 0; c < width; c++) {
+        if (c)
+            fputs(", ", stdout);
+        print_number(t->kind == T_VEC ? t->base : t->kind, v, c, float64);
+    }
+    if (width > 1)
+        putchar(')');
 }
 
 /* Writes array results to the -o files in order and prints the rest. */
-static bool emit_results(const Type *t, Value v, char **outputs, int output_count, int *next, bool float64)
+static bool emit_results(const Type *t, const dpp_value *v, char **outputs, int output_count, int *next,
+                         bool float64)
 {
     if (t->kind == T_TUPLE) {
         bool ok = true;
         for (int i = 0; i < t->count; i++)
-            ok &= emit_results(t->fields[i], v.as.tuple->items[i], outputs, output_count, next, float64);
+            ok &= emit_results(t->fields[i], &v->items[i], outputs, output_count, next, float64);
         return ok;
     }
     if (t->kind == T_ARRAY && *next < output_count) {
         const char *path = outputs[(*next)++];
-        if (!save_array(path, v.as.array))
+        if (v->kind != DPP_VALUE_ARRAY) {
+            fprintf(stderr, "dppc: error: %s: arrays of tuples or records cannot be written to .npy; "
+                            "return a tuple of arrays instead\n", path);
             return false;
+        }
+        char err[512];
+        if (dpp_npy_write(path, &v->array, err, sizeof err) != 0) {
+            fprintf(stderr, "dppc: error: %s\n", err);
+            return false;
+        }
         printf("wrote %s\n", path);
         return true;
     }
-    value_print(stdout, t, v, float64);
+    print_value(t, v, float64);
     putchar('\n');
     return true;
 }
 
+typedef struct {
+    dpp_target target;
+    dpp_options options;
+    bool stats;
+} RunOptions;
+
+static void print_stats(const RunOptions *ro, const dpp_stats *s)
+{
+    if (ro->target == DPP_TARGET_INTERP) {
+        fprintf(stderr, "dppc: %lld evaluation steps\n", (long long)s->interp_steps);
+        return;
+    }
+    fprintf(stderr, "dppc: target %s: %lld kernel launches, %lld bytes allocated, peak %lld bytes\n",
+            dpp_target_name(ro->target), (long long)s->kernels_launched, (long long)s->bytes_allocated,
+            (long long)s->peak_bytes);
+    fprintf(stderr, "dppc: compile %.1f ms (clang %.1f ms in %d runs, optimiser %.1f ms in %d runs), "
+                    "cache %d hit%s, %d miss%s, %d rebuilt; run %.3f ms\n",
+            s->compile_ms, s->clang_ms, s->clang_runs, s->optimise_ms, s->optimiser_runs, s->cache_hits,
+            s->cache_hits == 1 ? "" : "s", s->cache_misses, s->cache_misses == 1 ? "" : "es", s->cache_rebuilt,
+            s->run_ms);
+    fprintf(stderr, "dppc: %lld elements evaluated by reductions that can stop early\n",
+            (long long)s->early_exit_evaluated);
+}
+
 static int run_entry(Compilation *c, const char *entry_name, char **args, int arg_count, char **outputs,
-                     int output_count, InterpOptions options, bool stats)
+                     int output_count, const RunOptions *ro)
 {
     Decl *entry = program_find(c->program, entry_name);
     if (!entry || entry->kind != DECL_ENTRY) {
@@ -381,8 +513,8 @@ static int run_entry(Compilation *c, const char *entry_name, char **args, int ar
         fprintf(stderr, "), but %d %s given\n", arg_count, arg_count == 1 ? "was" : "were");
         return 1;
     }
-    Interp *interp = interp_new(c->program, c->source, options);
-    Value values[64] = {{0}};
+    dpp_value values[64];
+    memset(values, 0, sizeof values);
     BoundSize sizes[64 * 3 + 64];
     int size_count = 0;
     int status = 0;
@@ -392,66 +524,186 @@ static int run_entry(Compilation *c, const char *entry_name, char **args, int ar
         const char *name = entry->params[i].name;
         if (t->kind == T_ARRAY)
             continue;
-        if (t->kind == T_VEC) {
-            values[i].kind = VAL_VEC;
-            const char *p = args[i];
-            for (int k = 0; k < t->width && !status; k++) {
-                char part[64];
-                size_t len = strcspn(p, ",");
-                if (len >= sizeof part || (k + 1 < t->width && p[len] != ',') || (k + 1 == t->width && p[len])) {
-                    fprintf(stderr, "dppc: error: argument '%s' must be %d comma-separated numbers, not '%s'\n",
-                            name, t->width, args[i]);
-                    status = 1;
-                    break;
-                }
-                memcpy(part, p, len);
-                part[len] = 0;
-                Value s;
-                if (!parse_scalar(part, t->base, &s, name))
-                    status = 1;
-                values[i].as.v[k] = t->base == T_I32 ? (double)s.as.i : s.as.f;
-                p += len + 1;
-            }
-        } else if (t->kind == T_TUPLE || t->kind == T_RECORD) {
+        if (t->kind == T_TUPLE || t->kind == T_RECORD) {
             fprintf(stderr, "dppc: error: parameter '%s' is a tuple or record, which dppc run cannot pass\n", name);
             status = 1;
-        } else if (!parse_scalar(args[i], t->kind, &values[i], name)) {
-            status = 1;
-        } else if (t->kind == T_I32) {
+            break;
+        }
+        int width = t->kind == T_VEC ? t->width : 1;
+        TypeKind k = t->kind == T_VEC ? t->base : t->kind;
+        dpp_value *v = &values[i];
+        v->kind = DPP_VALUE_SCALAR;
+        v->width = width;
+        dtype_for(k, &v->dtype);
+        const char *p = args[i];
+        for (int comp = 0; comp < width && !status; comp++) {
+            char part[64];
+            size_t len = strcspn(p, ",");
+            if (len >= sizeof part || (comp + 1 < width && p[len] != ',') || (comp + 1 == width && p[len])) {
+                fprintf(stderr, "dppc: error: argument '%s' must be %d comma-separated numbers, not '%s'\n", name,
+                        width, args[i]);
+                status = 1;
+                break;
+            }
+            memcpy(part, p, len);
+            part[len] = 0;
+            Value s;
+            if (!parse_scalar(width > 1 ? part : args[i], k, &s, name)) {
+                status = 1;
+                break;
+            }
+            bool fl = k == T_F16 || k == T_F32 || k == T_F64;
+            v->f[comp] = fl ? s.as.f : (double)s.as.i;
+            v->i[comp] = fl ? 0 : s.as.i;
+            p += len + 1;
+        }
+        if (!status && t->kind == T_I32) {
             char what[128];
             snprintf(what, sizeof what, "argument '%s'", name);
-            sizes[size_count++] = (BoundSize){entry->params[i].binding, values[i].as.i, strdup(what)};
+            sizes[size_count++] = (BoundSize){entry->params[i].binding, v->i[0], strdup(what)};
         }
     }
     for (int i = 0; i < arg_count && !status; i++)
         if (entry->param_types[i]->kind == T_ARRAY &&
-            !load_array(interp, args[i], entry->param_types[i], sizes, &size_count, &values[i]))
+            !load_array(args[i], entry->param_types[i], sizes, &size_count, &values[i]))
             status = 1;
-    Value result = {0};
+    dpp_context *ctx = NULL;
+    dpp_program *prog = NULL;
+    char err[1024];
+    if (!status && dpp_context_create(ro->target, &ro->options, &ctx, err, sizeof err) != DPP_OK) {
+        fprintf(stderr, "dppc: error: %s\n", err);
+        status = 1;
+    }
+    if (!status && dpp_compile(ctx, c->source->path, c->source->text, (size_t)c->source->length, &prog) != DPP_OK) {
+        fprintf(stderr, "%s\n", dpp_last_error(ctx));
+        status = 1;
+    }
     if (!status) {
-        if (!interp_run(interp, entry, values, &result)) {
-            fprintf(stderr, "%s\n", interp_error(interp));
+        dpp_value result;
+        if (dpp_run(prog, entry->name, values, arg_count, &result) != DPP_OK) {
+            fprintf(stderr, "%s\n", dpp_last_error(ctx));
             status = 1;
         } else {
             int next = 0;
-            if (!emit_results(entry->result_type, result, outputs, output_count, &next, options.float64))
+            bool f64 = ro->options.float64 != 0;
+            if (!emit_results(entry->result_type, &result, outputs, output_count, &next, f64))
                 status = 1;
             else if (next < output_count) {
                 fprintf(stderr, "dppc: error: %d -o file%s given but the result has only %d array%s\n",
                         output_count, output_count == 1 ? "" : "s", next, next == 1 ? "" : "s");
                 status = 1;
             }
-            value_release(result);
+            dpp_value_free(&result);
+        }
+        if (ro->stats) {
+            dpp_stats st;
+            dpp_get_stats(ctx, &st);
+            print_stats(ro, &st);
         }
     }
-    if (stats)
-        fprintf(stderr, "dppc: %lld evaluation steps\n", (long long)interp_steps(interp));
+    dpp_program_free(prog);
+    dpp_context_destroy(ctx);
     for (int i = 0; i < arg_count; i++)
-        value_release(values[i]);
+        if (values[i].kind == DPP_VALUE_ARRAY)
+            dpp_npy_free(&values[i].array);
     for (int i = 0; i < size_count; i++)
         if (sizes[i].from && strncmp(sizes[i].from, "argument '", 10) == 0)
             free((char *)sizes[i].from);
-    interp_free(interp);
+    return status;
+}
+
+/* ---- the compiler's views: IR, fused IR, plan, C ---- */
+
+typedef struct {
+    const char *name;
+    int64_t value;
+} SizeOption;
+
+/* The value of every host slot from --size NAME=VALUE (extents by the size
+ * names of the parameters, scalars by parameter name). */
+static bool plan_hosts(const IrProgram *ir, const SizeOption *opts, int nopts, HostValue *hosts)
+{
+    const Decl *e = ir->entry;
+    bool ok = true;
+    for (int h = 0; h < ir->nhosts; h++) {
+        const IrHost *host = &ir->hosts[h];
+        const char *name = host->name;
+        if (host->kind == HOST_DIM) {
+            const Size *s = &e->param_types[host->param]->dims[host->dim];
+            if (s->kind == SIZE_CONST) {
+                hosts[h].i[0] = s->value;
+                continue;
+            }
+            if (s->kind == SIZE_VAR)
+                name = s->var->name;
+        }
+        if (host->kind == HOST_LOOP)
+            continue;
+        bool found = false;
+        for (int i = 0; i < nopts; i++)
+            if (!strcmp(opts[i].name, name)) {
+                hosts[h].i[0] = opts[i].value;
+                hosts[h].f[0] = (double)opts[i].value;
+                found = true;
+            }
+        if (!found && (host->kind == HOST_DIM || host->type->kind == T_I32)) {
+            fprintf(stderr, "dppc: error: the plan of '%s' needs --size %s=VALUE\n", e->name, name);
+            ok = false;
+        }
+    }
+    return ok;
+}
+
+typedef enum { VIEW_IR, VIEW_FUSED, VIEW_PLAN, VIEW_C, VIEW_EXPLAIN } View;
+
+static int emit_view(Compilation *c, View view, const char *entry_name, bool no_fuse, const SizeOption *sizes,
+                     int nsizes)
+{
+    int status = 0;
+    bool any = false;
+    for (int i = 0; i < c->program->count; i++) {
+        const Decl *d = c->program->decls[i];
+        if (d->kind != DECL_ENTRY || (entry_name && strcmp(d->name, entry_name)))
+            continue;
+        any = true;
+        Diag diag;
+        diag_init(&diag, c->source, stderr);
+        IrProgram *ir = ir_lower(c->arena, c->program, d, &diag);
+        if (!ir) {
+            status = 1;
+            continue;
+        }
+        if (view != VIEW_IR)
+            ir_fuse(ir, (FuseOptions){.no_fuse = no_fuse});
+        switch (view) {
+        case VIEW_IR: case VIEW_FUSED:
+            ir_print(stdout, ir, c->source);
+            break;
+        case VIEW_EXPLAIN:
+            ir_explain_fusion(stdout, ir, c->source);
+            break;
+        case VIEW_C: {
+            char *code = emit_kernels(ir, DIALECT_C, false);
+            fputs(code, stdout);
+            free(code);
+            break;
+        }
+        case VIEW_PLAN: {
+            HostValue *hosts = calloc((size_t)ir->nhosts + 1, sizeof(HostValue));
+            if (plan_hosts(ir, sizes, nsizes, hosts))
+                ir_print_plan(stdout, ir, c->source, hosts);
+            else
+                status = 1;
+            free(hosts);
+            break;
+        }
+        }
+    }
+    if (!any) {
+        fprintf(stderr, "dppc: error: %s has no entry point%s%s\n", c->source->path, entry_name ? " " : "s",
+                entry_name ? entry_name : "");
+        return 1;
+    }
     return status;
 }
 
@@ -475,7 +727,8 @@ static int dppc_main(int argc, char **argv)
         return 0;
     }
     if (!strcmp(cmd, "--version")) {
-        printf("dppc %s\ntargets: interpreter (available); cpu (not in this build); cuda (%s)\n", DPP_VERSION,
+        printf("dppc %s\ntargets: interpreter (available); cpu (%s); cuda (%s)\n", DPP_VERSION,
+               DPP_HAVE_CPU ? "available: Clang, LLVM and ORC JIT" : "not in this build: no LLVM",
                DPP_HAVE_CUDA ? "toolkit found at build time; backend not in this build" : "unavailable: no CUDA Toolkit");
         return 0;
     }
@@ -484,23 +737,89 @@ static int dppc_main(int argc, char **argv)
             return usage_error("%s", "--explain takes one diagnostic code");
         return explain(argv[2]);
     }
-    if (!strncmp(cmd, "--emit=", 7)) {
-        const char *what = cmd + 7;
-        if (argc != 3)
+    if (!strncmp(cmd, "--emit=", 7) || !strcmp(cmd, "--explain-fusion")) {
+        const char *what = cmd[2] == 'e' && cmd[3] == 'm' ? cmd + 7 : "explain-fusion";
+        View view;
+        bool front_only = !strcmp(what, "tokens") || !strcmp(what, "ast");
+        if (!strcmp(what, "ir"))
+            view = VIEW_IR;
+        else if (!strcmp(what, "fused-ir"))
+            view = VIEW_FUSED;
+        else if (!strcmp(what, "plan"))
+            view = VIEW_PLAN;
+        else if (!strcmp(what, "c"))
+            view = VIEW_C;
+        else if (!strcmp(what, "explain-fusion"))
+            view = VIEW_EXPLAIN;
+        else if (!front_only)
+            return usage_error("unknown --emit kind '%s' (tokens, ast, ir, fused-ir, plan or c)", what);
+        const char *file = NULL, *entry = NULL;
+        bool no_fuse = false;
+        SizeOption *sizes = calloc((size_t)argc, sizeof(SizeOption));
+        int nsizes = 0;
+        for (int i = 2; i < argc; i++) {
+            const char *a = argv[i];
+            if (!front_only && (!strcmp(a, "--entry") || !strcmp(a, "--size"))) {
+                if (i + 1 >= argc) {
+                    free(sizes);
+                    return usage_error("%s needs a value", a);
+                }
+                const char *v = argv[++i];
+                if (!strcmp(a, "--entry")) {
+                    entry = v;
+                    continue;
+                }
+                const char *eq = strchr(v, '=');
+                char *end = NULL;
+                long long n = eq ? strtoll(eq + 1, &end, 10) : -1;
+                if (!eq || eq == v || !*(eq + 1) || *end || n < 0) {
+                    free(sizes);
+                    return usage_error("--size needs NAME=VALUE with a non-negative integer, not '%s'", v);
+                }
+                sizes[nsizes].name = strndup(v, (size_t)(eq - v));
+                sizes[nsizes++].value = n;
+            } else if (!front_only && !strcmp(a, "--no-fuse")) {
+                no_fuse = true;
+            } else if (a[0] == '-' && a[1]) {
+                free(sizes);
+                return usage_error("unknown option '%s'", a);
+            } else if (!file) {
+                file = a;
+            } else {
+                free(sizes);
+                return usage_error("%s needs exactly one FILE", cmd);
+            }
+        }
+        if (!file) {
+            free(sizes);
             return usage_error("%s needs exactly one FILE", cmd);
+        }
         bool tokens = !strcmp(what, "tokens");
-        if (!tokens && strcmp(what, "ast"))
-            return usage_error("unknown --emit kind '%s' (tokens or ast)", what);
         Compilation c;
-        bool ok = front_end(&c, argv[2], !tokens);
+        bool ok = front_end(&c, file, !tokens);
+        int status = ok ? 0 : 1;
         if (ok || (tokens && c.source)) {
             if (tokens)
                 emit_tokens(&c);
-            else
+            else if (!strcmp(what, "ast"))
                 ast_print(stdout, c.source, c.program);
+            else if (ok)
+                status = emit_view(&c, view, entry, no_fuse, sizes, nsizes);
         }
         compilation_free(&c);
-        return ok ? 0 : 1;
+        for (int i = 0; i < nsizes; i++)
+            free((char *)sizes[i].name);
+        free(sizes);
+        return status;
+    }
+    if (!strcmp(cmd, "--check-ops")) {
+        if (argc != 3)
+            return usage_error("%s", "--check-ops needs exactly one FILE");
+        Compilation c;
+        bool ok = front_end(&c, argv[2], true);
+        int failed = ok ? check_ops(stdout, c.program, c.source) : 0;
+        compilation_free(&c);
+        return ok ? (failed ? 1 : 0) : 1;
     }
     if (!strcmp(cmd, "check")) {
         if (argc != 3)
@@ -515,8 +834,9 @@ static int dppc_main(int argc, char **argv)
         char **args = calloc((size_t)argc, sizeof(char *));
         char **outputs = calloc((size_t)argc, sizeof(char *));
         int arg_count = 0, output_count = 0;
-        InterpOptions options = {0};
-        bool stats = false, rest = false;
+        RunOptions ro = {.target = DPP_HAVE_CPU ? DPP_TARGET_CPU : DPP_TARGET_INTERP};
+        dpp_options_default(&ro.options);
+        bool rest = false;
         int status = 0;
         for (int i = 2; i < argc && !status; i++) {
             const char *a = argv[i];
@@ -527,7 +847,8 @@ static int dppc_main(int argc, char **argv)
                     args[arg_count++] = argv[i];
             } else if (!strcmp(a, "--")) {
                 rest = true;
-            } else if (!strcmp(a, "--entry") || !strcmp(a, "-o") || !strcmp(a, "--steps")) {
+            } else if (!strcmp(a, "--entry") || !strcmp(a, "-o") || !strcmp(a, "--steps") ||
+                       !strcmp(a, "--threads")) {
                 if (i + 1 >= argc) {
                     status = usage_error("%s needs a value", a);
                     break;
@@ -539,16 +860,33 @@ static int dppc_main(int argc, char **argv)
                     outputs[output_count++] = argv[i];
                 else {
                     char *end;
-                    options.step_budget = strtoll(v, &end, 10);
-                    if (*end || options.step_budget <= 0)
-                        status = usage_error("--steps needs a positive integer, not '%s'", v);
+                    long long n = strtoll(v, &end, 10);
+                    if (*end || n <= 0 || (a[2] == 't' && n > 4096))
+                        status = usage_error(a[2] == 't' ? "--threads needs an integer from 1 to 4096, not '%s'"
+                                                         : "--steps needs a positive integer, not '%s'", v);
+                    else if (a[2] == 't')
+                        ro.options.threads = (int)n;
+                    else
+                        ro.options.step_budget = n;
                 }
+            } else if (!strncmp(a, "--target=", 9)) {
+                const char *t = a + 9;
+                if (!strcmp(t, "interp"))
+                    ro.target = DPP_TARGET_INTERP;
+                else if (!strcmp(t, "cpu"))
+                    ro.target = DPP_TARGET_CPU;
+                else if (!strcmp(t, "cuda"))
+                    ro.target = DPP_TARGET_CUDA;
+                else
+                    status = usage_error("unknown target '%s' (interp, cpu or cuda)", t);
             } else if (!strcmp(a, "--f64")) {
-                options.float64 = true;
+                ro.options.float64 = 1;
             } else if (!strcmp(a, "--debug")) {
-                options.debug = true;
+                ro.options.debug = 1;
+            } else if (!strcmp(a, "--no-fuse")) {
+                ro.options.no_fuse = 1;
             } else if (!strcmp(a, "--stats")) {
-                stats = true;
+                ro.stats = true;
             } else {
                 status = usage_error("unknown option '%s'", a);
             }
@@ -557,10 +895,15 @@ static int dppc_main(int argc, char **argv)
             status = usage_error("%s", "run needs a FILE");
         if (!status && !entry)
             status = usage_error("%s", "run needs --entry NAME");
+        if (!status && ro.target != DPP_TARGET_INTERP && (ro.options.float64 || ro.options.step_budget)) {
+            /* float64 and step budgets are properties of the reference interpreter */
+            status = usage_error("%s", ro.options.float64 ? "--f64 needs --target=interp"
+                                                          : "--steps needs --target=interp");
+        }
         if (!status) {
             Compilation c;
             if (front_end(&c, file, true))
-                status = run_entry(&c, entry, args, arg_count, outputs, output_count, options, stats);
+                status = run_entry(&c, entry, args, arg_count, outputs, output_count, &ro);
             else
                 status = 1;
             compilation_free(&c);

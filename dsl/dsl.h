@@ -444,6 +444,8 @@ int64_t interp_steps(const Interp *interp);
 Array *array_new(Interp *interp, Type *elem, int rank, const int64_t *shape);
 Storage storage_for(const Type *elem, bool float64, int *components);
 size_t storage_size(Storage storage);
+/* Element i of an array (row-major over all dimensions), retained. */
+Value array_get(const Array *array, int64_t i);
 void value_retain(Value value);
 void value_release(Value value);
 void value_print(FILE *out, const Type *type, Value value, bool float64);

@@ -362,6 +362,8 @@ static void copy_elements(Array *dst, int64_t offset, const Array *src)
 
 static Value eval(Interp *I, const Expr *e);
 
+Value array_get(const Array *a, int64_t i) { return element_get(a, i); }
+
 static void set_slot(Interp *I, const Binding *b, Value v)
 {
     Value *slot = &I->frame[b->slot];

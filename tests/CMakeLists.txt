@@ -46,3 +46,9 @@ add_test(NAME runtime/npy_cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/
 add_subdirectory(fuzz)
 add_test(NAME compiler/cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/cli.py
          $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/compiler/dppc.c ${PROJECT_SOURCE_DIR}/dsl/examples/saxpy.dpp)
+
+# Every test compiles kernels into a cache of the build tree's own, so that
+# tests never read or fill the user's cache.
+get_property(dpp_all_tests DIRECTORY PROPERTY TESTS)
+set_tests_properties(${dpp_all_tests} PROPERTIES
+                     ENVIRONMENT "DPP_CACHE_DIR=${CMAKE_BINARY_DIR}/kernel-cache")

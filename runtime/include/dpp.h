@@ -1,8 +1,16 @@
 /* dpp.h: the public C API of the dpp runtime.
  *
- * For now this is the host side that every target shares: NumPy .npy
- * files in and out.  Every function reports failure by its return value
- * and a message in a caller-provided buffer; none exits the process.
+ * A context runs programs on one target: the reference interpreter, the
+ * CPU (C compiled by Clang, optimised by LLVM and run by ORC's JIT over a
+ * thread pool) or, later, CUDA.  Compile a program's text once, then run
+ * its entry points with values: scalars, host arrays in NumPy layout, and
+ * tuples of them.  Every function reports failure by its status and a
+ * message (dpp_last_error); the library never exits the process and never
+ * prints on its own.
+ *
+ * Thread safety: contexts are independent.  Different threads may use
+ * different contexts at the same time; one context (and its programs) is
+ * used by one thread at a time.  The .npy functions are thread-safe.
  */
 #ifndef DPP_H
 #define DPP_H
@@ -21,13 +29,14 @@ typedef enum {
 
 #define DPP_NPY_MAX_DIMS 8
 
-/* A dense, C-ordered, little-endian host array as stored in a .npy file. */
+/* A dense, C-ordered, little-endian host array as stored in a .npy file.
+ * An array of vectors (f32x3) has a last dimension of the vector width. */
 typedef struct {
     dpp_dtype dtype;
     int ndim;
     int64_t shape[DPP_NPY_MAX_DIMS];
     int64_t count; /* product of shape */
-    void *data;    /* count * dpp_dtype_size(dtype) bytes, owned */
+    void *data;    /* count * dpp_dtype_size(dtype) bytes */
 } dpp_npy;
 
 const char *dpp_dtype_name(dpp_dtype dtype); /* "float32", "uint8", ... */
@@ -41,6 +50,93 @@ int dpp_npy_read(const char *path, dpp_npy *out, char *err, size_t err_size);
 /* Writes a version 1.0 file; returns 0 or -1 with a message. */
 int dpp_npy_write(const char *path, const dpp_npy *array, char *err, size_t err_size);
 void dpp_npy_free(dpp_npy *array);
+
+/* ---- contexts, programs, runs ---- */
+
+typedef enum { DPP_TARGET_INTERP, DPP_TARGET_CPU, DPP_TARGET_CUDA } dpp_target;
+
+typedef enum {
+    DPP_OK = 0,
+    DPP_ERROR_PROGRAM,     /* the program has errors (diagnostics in the message) */
+    DPP_ERROR_ARGUMENT,    /* wrong entry name, argument count, type or shape */
+    DPP_ERROR_UNSUPPORTED, /* valid, but not supported by this target yet */
+    DPP_ERROR_TARGET,      /* the target is unavailable or its compiler failed */
+    DPP_ERROR_RUN,         /* a run-time error such as an index out of range in debug mode */
+    DPP_ERROR_MEMORY
+} dpp_status;
+
+typedef struct {
+    int no_fuse;           /* materialise every operation (the benchmark baseline) */
+    int debug;             /* an out-of-range index is an error rather than clamped */
+    int float64;           /* interpreter only: evaluate f32 in double */
+    int threads;           /* CPU worker threads; 0 for one per core */
+    int64_t step_budget;   /* interpreter only: stop after this many evaluation steps; 0: no limit */
+    const char *cache_dir; /* NULL: $DPP_CACHE_DIR, $XDG_CACHE_HOME/dpp or ~/.cache/dpp; "": no cache */
+} dpp_options;
+
+void dpp_options_default(dpp_options *options);
+
+typedef struct dpp_context dpp_context;
+typedef struct dpp_program dpp_program;
+
+/* On failure *out is NULL and the message is in err. */
+dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp_context **out, char *err,
+                              size_t err_size);
+void dpp_context_destroy(dpp_context *context);
+/* The message of the last failed call on this context (or ""). */
+const char *dpp_last_error(const dpp_context *context);
+const char *dpp_target_name(dpp_target target);
+
+/* Compiles program text; path names it in diagnostics. */
+dpp_status dpp_compile(dpp_context *context, const char *path, const char *text, size_t length,
+                       dpp_program **out);
+dpp_status dpp_compile_file(dpp_context *context, const char *path, dpp_program **out);
+void dpp_program_free(dpp_program *program);
+
+typedef enum { DPP_VALUE_SCALAR, DPP_VALUE_ARRAY, DPP_VALUE_TUPLE } dpp_value_kind;
+
+/* A value passed to or returned from an entry point.  A scalar of a vector
+ * type has width 2..4.  Results own their memory (dpp_value_free); an
+ * argument's array is borrowed for the call.  An array of tuples or
+ * records comes back as a tuple of arrays, one per field. */
+typedef struct dpp_value dpp_value;
+struct dpp_value {
+    dpp_value_kind kind;
+    dpp_dtype dtype; /* scalar */
+    int width;       /* scalar: 1, or a vector's width */
+    int64_t i[4];    /* bool and integer scalars */
+    double f[4];     /* float scalars (f16 and f32 hold their exact value) */
+    dpp_npy array;
+    int count;
+    dpp_value *items;
+};
+
+dpp_value dpp_int(dpp_dtype dtype, int64_t v);
+dpp_value dpp_float(dpp_dtype dtype, double v);
+dpp_value dpp_array(const dpp_npy *array); /* borrows */
+void dpp_value_free(dpp_value *value);
+
+/* Runs an entry point; on success *result holds the result. */
+dpp_status dpp_run(dpp_program *program, const char *entry, const dpp_value *args, int nargs,
+                   dpp_value *result);
+
+/* Totals since the context was made (or last reset). */
+typedef struct {
+    int64_t runs;
+    int64_t interp_steps;     /* interpreter: evaluation steps */
+    int64_t kernels_launched;
+    int64_t bytes_allocated;  /* device buffers, in total */
+    int64_t peak_bytes;       /* most device bytes in use at once (inputs included), over runs */
+    int64_t early_exit_evaluated; /* elements evaluated by reductions that may stop early */
+    double compile_ms;        /* front end, fusion, code generation, Clang, LLVM, loading */
+    double clang_ms, optimise_ms;
+    double run_ms;
+    int clang_runs, optimiser_runs;
+    int cache_hits, cache_misses, cache_rebuilt;
+} dpp_stats;
+
+void dpp_get_stats(const dpp_context *context, dpp_stats *stats);
+void dpp_reset_stats(dpp_context *context);
 
 #ifdef __cplusplus
 }

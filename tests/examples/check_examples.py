@@ -1,7 +1,8 @@
-"""Runs every program in dsl/examples in the interpreter and compares its
-results with values computed independently here, with NumPy, from closed
-forms or direct loops (never from dppc's own earlier output).  An example
-without a check below fails the test, so none is left unverified."""
+"""Runs every program in dsl/examples on each target (the interpreter, and
+the CPU fused and with --no-fuse) and compares its results with values
+computed independently here, with NumPy, from closed forms or direct loops
+(never from dppc's own earlier output).  An example without a check below
+fails the test, so none is left unverified."""
 import glob
 import os
 import subprocess
@@ -22,11 +23,14 @@ def save(name, array):
     return path
 
 
+TARGETS = [["--target=interp"], ["--target=cpu"], ["--target=cpu", "--no-fuse"]]
+target = TARGETS[0]
+
+
 def run(program, entry, *args, f64=False):
     out = os.path.join(work, f"{program}_{entry}.npy")
     cmd = [dppc, "run", os.path.join(examples, program + ".dpp"), "--entry", entry, *map(str, args), "-o", out]
-    if f64:
-        cmd.append("--f64")
+    cmd += ["--target=interp", "--f64"] if f64 else target
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     if r.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)}: {r.stderr}")
@@ -35,6 +39,7 @@ def run(program, entry, *args, f64=False):
 
 def compare(name, got, want, rtol=0.0, atol=0.0):
     global passed
+    name = f"{name} [{' '.join(target)}]"
     want = np.asarray(want)
     if got.shape != want.shape:
         failures.append(f"{name}: shape {got.shape}, expected {want.shape}")
@@ -128,7 +133,8 @@ def render_sr():
     trans = np.cumprod(np.concatenate([np.ones((h, w, 1)), 1.0 - alpha[:, :, :-1]], axis=2), axis=2)
     want = (g * trans).sum(axis=2)
     compare("render_sr", run("render_sr", "render", w, h, s), want, rtol=1e-4, atol=1e-6)
-    compare("render_sr --f64", run("render_sr", "render", w, h, s, f64=True), want, rtol=1e-9, atol=1e-12)
+    if target == TARGETS[0]:
+        compare("render_sr --f64", run("render_sr", "render", w, h, s, f64=True), want, rtol=1e-9, atol=1e-12)
 
 
 def render_aor():
@@ -159,15 +165,17 @@ def render_over():
 checks = {"saxpy": saxpy, "prefix_sum": prefix_sum, "tuple_scan": tuple_scan,
           "segmented_reduce": segmented_reduce, "loop": loop, "render_sr": render_sr,
           "render_aor": render_aor, "render_over": render_over}
-for path in sorted(glob.glob(os.path.join(examples, "*.dpp"))):
-    name = os.path.basename(path)[:-4]
-    if name not in checks:
-        failures.append(f"{name}: example without an independent check")
-        continue
-    try:
-        checks[name]()
-    except Exception as e:  # report and go on with the rest
-        failures.append(f"{name}: {e}")
+for target in TARGETS:
+    rng = np.random.default_rng(2021)
+    for path in sorted(glob.glob(os.path.join(examples, "*.dpp"))):
+        name = os.path.basename(path)[:-4]
+        if name not in checks:
+            failures.append(f"{name}: example without an independent check")
+            continue
+        try:
+            checks[name]()
+        except Exception as e:  # report and go on with the rest
+            failures.append(f"{name} [{' '.join(target)}]: {e}")
 for f in failures:
     print("FAIL", f)
 print(f"{passed} passed, {len(failures)} failed")

@@ -1,0 +1,281 @@
+/* compiler.h: the compiler room's one public header.
+ *
+ * The flow is typed AST -> IR (ir_lower) -> fusion into kernels (ir_fuse)
+ * -> buffer plan -> kernel source text (emit_c).  The IR is a dataflow
+ * graph of array operations ("nodes") over iteration axes.  Nesting is
+ * flattened: a map over the rows of an image whose body reduces over
+ * samples makes a reduce node over the axes (row, column) whose combined
+ * axis is the sample axis, so the same graph can be run materialising every
+ * node (--no-fuse, an eager array library) or fused into loop nests.
+ *
+ * Functors are expression trees (IrExpr).  A variable (IrVar) has one
+ * global definition, so any expression can be made self-contained by
+ * wrapping the definitions of its free variables around it; that is how a
+ * value computed outside a nested map reaches the kernel that needs it.
+ */
+#ifndef DPP_COMPILER_H
+#define DPP_COMPILER_H
+
+#include "dsl.h"
+
+#define IR_MAX_AXES 8
+
+typedef struct IrExpr IrExpr;
+typedef struct IrNode IrNode;
+
+typedef enum {
+    X_CONST,   /* scalar literal of type */
+    X_HOST,    /* a host scalar: an entry parameter, an array extent, a loop index */
+    X_AXIS,    /* the index along an iteration axis (i32) */
+    X_VAR,     /* a variable: its definition, a loop state or an operator parameter */
+    X_LET,     /* let var = value in body (made when closing an expression) */
+    X_UNARY, X_BINARY, X_IF,
+    X_MATH,    /* a math built-in over args */
+    X_CONVERT, /* scalar or vector conversion to type */
+    X_MAKE,    /* tuple, record or vector from items */
+    X_GET,     /* field or component of base */
+    X_READ,    /* element of node at idx (a full index) */
+    X_SAMPLE,  /* trilinear sample of the rank-3 rest of node at prefix idx, at arg */
+    X_LOOKUP,  /* table lookup in the rank-1 rest of node at prefix idx, at arg */
+    X_LOOP,    /* sequential loop over scalar state */
+    X_OPCALL   /* a user operator applied to a, b */
+} IrExprKind;
+
+struct IrExpr {
+    IrExprKind kind;
+    Type *type;
+    Range range;
+    union {
+        struct { int64_t i; double f; } c;
+        int host;
+        int axis;
+        int var;
+        struct { int var; IrExpr *value, *body; } let;
+        struct { TokenKind op; IrExpr *a, *b; } op;
+        struct { IrExpr *cond, *then_, *else_; } if_;
+        struct { Builtin fn; int count; IrExpr *args[3]; } math; /* X_MATH, X_CONVERT */
+        struct { int count; IrExpr **items; } make;
+        struct { IrExpr *base; int index; } get;
+        struct { IrNode *node; int count; IrExpr *idx[IR_MAX_AXES]; IrExpr *arg; } read;
+        struct { int state; IrExpr *init; int index; IrExpr *count; IrExpr *body; } loop;
+        struct { const Decl *op; IrExpr *a, *b; } opcall;
+    } as;
+};
+
+typedef struct {
+    const char *name;
+    Type *type;
+    IrExpr *def; /* NULL for loop state, loop index and operator parameters */
+} IrVar;
+
+typedef enum {
+    N_INPUT,  /* an entry array parameter, or a host loop's state */
+    N_MAP,    /* elem over axes */
+    N_REDUCE, /* combines elem over (axes, red_axis) into axes */
+    N_SCAN,   /* inclusive scan of elem along red_axis = the last axis */
+    N_EXSCAN,
+    N_DEAD    /* replaced (loop-map interchange) */
+} IrNodeKind;
+
+struct IrNode {
+    int id;
+    IrNodeKind kind;
+    Type *elem;       /* element type: scalar, vector, tuple or record */
+    int naxes;
+    int axes[IR_MAX_AXES];
+    int red_axis;     /* reduce and scans */
+    IrExpr *value;    /* map: the element; reduce/scan: the input element */
+    const Decl *op;   /* reduce and scans */
+    int npar;         /* the parallel axes of the nest it was made in */
+    int par[IR_MAX_AXES];
+    int param;        /* N_INPUT: entry parameter, or -1 for loop state */
+    int loop;         /* host loop it belongs to, -1 at the top */
+    Range range;      /* the source it comes from */
+    const char *name; /* the let it was bound to, if any */
+    /* fusion */
+    int kernel;
+    bool materialised;
+    bool stops_early; /* a reduce whose loop ends at its absorbing element */
+};
+
+typedef struct {
+    IrExpr *extent; /* i32, computable on the host */
+    int parent;     /* union-find: axes unified by a zip are one */
+} IrAxis;
+
+typedef enum { HOST_PARAM, HOST_DIM, HOST_LOOP } HostKind;
+typedef struct {
+    HostKind kind;
+    const char *name;
+    Type *type;
+    int param, dim; /* HOST_PARAM, HOST_DIM */
+} IrHost;
+
+typedef struct {
+    int id;
+    int parent;       /* enclosing host loop, -1 at the top */
+    IrExpr *count;    /* host expression */
+    int index_host;   /* the loop index */
+    int nstate;
+    IrNode **state;   /* N_INPUT nodes read by the body */
+    IrNode **init;    /* values before the first iteration */
+    IrNode **result;  /* values after each iteration */
+    Range range;
+} IrLoop;
+
+typedef struct IrKernel IrKernel;
+
+/* A user operator as a function of two variables. */
+typedef struct {
+    const Decl *decl;
+    int a, b;          /* parameter variables */
+    IrExpr *body;      /* closed over its own variables */
+    IrExpr *neutral;
+    int nabsorb;       /* components of the absorbing pattern that are not '_' */
+    int absorb_index[4]; /* component, or -1 for a scalar */
+    IrExpr *absorb_value[4];
+    double tolerance;
+} IrOp;
+
+typedef struct {
+    IrNode *producer, *consumer;
+    Range where;        /* the consumer's source */
+    const char *reason;
+} IrBoundary;
+
+typedef enum { PLAN_KERNEL, PLAN_LOOP } PlanStepKind;
+typedef struct PlanStep PlanStep;
+struct PlanStep {
+    PlanStepKind kind;
+    IrKernel *kernel;
+    IrLoop *loop;
+    int nsteps;
+    PlanStep *steps; /* PLAN_LOOP body */
+};
+
+/* How a kernel's index range is split over CPU tasks. */
+typedef enum {
+    STRAT_ELEMENTS,      /* a map: many elements per task */
+    STRAT_SEGMENTS,      /* one segment per element: many per task, or one per task when long */
+    STRAT_REDUCE,        /* one long segment reduced by the whole pool (partials per task) */
+    STRAT_SCAN           /* one long segment scanned by the whole pool (reduce, then scan) */
+} Strategy;
+
+/* A loop of the kernel's nest below the parallel element. */
+typedef struct {
+    int axis;
+    int parent; /* -1: directly in the parallel element */
+    int depth;
+} KernelLoop;
+
+struct IrKernel {
+    int id;
+    int loop;
+    int npar;
+    int par[IR_MAX_AXES];
+    int nnodes;
+    IrNode **nodes;
+    Strategy strategy;
+    int inner_axis;     /* STRAT_SEGMENTS: the segment axis, for the grain */
+    bool early_exit;    /* a reduce in it stops at its absorbing element */
+    IrNode *scan;       /* STRAT_SCAN: the scan over the whole pool */
+    int nloops;
+    KernelLoop *loops;
+    int *place;         /* per node (by position in nodes): the loop it is computed in, -1 the element;
+                           a reduce's accumulation loop */
+};
+
+typedef struct {
+    Arena *arena;
+    const Program *ast;
+    const Decl *entry;
+    IrAxis *axes;
+    int naxes, axes_cap;
+    IrVar *vars;
+    int nvars, vars_cap;
+    IrNode **nodes;
+    int nnodes, nodes_cap;
+    IrLoop **loops;
+    int nloops, loops_cap;
+    IrHost *hosts;
+    int nhosts, hosts_cap;
+    int noutputs;
+    IrNode **outputs;
+    IrNode **inputs; /* per entry parameter: its node, or NULL for a scalar */
+    int *param_host; /* per entry parameter: its host slot, or -1 for an array */
+    int nops;
+    const Decl **ops;
+    IrOp *opinfo; /* parallel to ops, after ir_lower */
+    /* after ir_fuse */
+    bool fused;
+    int nkernels;
+    IrKernel **kernels;
+    int nsteps;
+    PlanStep *steps;
+    int nboundaries, boundaries_cap;
+    IrBoundary *boundaries;
+} IrProgram;
+
+/* Lowers one checked entry point.  Constructs the compiled backends do not
+ * support yet are reported as located errors; returns NULL after any. */
+IrProgram *ir_lower(Arena *arena, const Program *program, const Decl *entry, Diag *diag);
+
+typedef struct {
+    bool no_fuse; /* materialise every operation */
+    /* test hook: fuse a map into a consumer that gathers from it (wrong) */
+    bool wrong_gather_fusion;
+} FuseOptions;
+void ir_fuse(IrProgram *ir, FuseOptions options);
+
+int ir_find(const IrProgram *ir, int axis);
+bool ir_is_identity_read(const IrProgram *ir, const IrExpr *read);
+
+void ir_print(FILE *out, const IrProgram *ir, const Source *source);
+/* Each boundary where fusion did not happen: source line and reason. */
+void ir_explain_fusion(FILE *out, const IrProgram *ir, const Source *source);
+
+/* Host evaluation of extents and loop counts. */
+typedef struct {
+    int64_t i[4]; /* integers and bools; vectors use one entry per component */
+    double f[4];  /* floats */
+} HostValue;
+/* Evaluates a host expression (extents, counts); false if it reads data
+ * computed by kernels. */
+bool ir_host_eval(const IrProgram *ir, const IrExpr *e, const HostValue *hosts, HostValue *out);
+int64_t ir_axis_extent(const IrProgram *ir, int axis, const HostValue *hosts);
+
+/* Element layout as the generated C lays it out. */
+size_t ir_type_size(const Type *type);
+size_t ir_type_align(const Type *type);
+
+/* The buffer plan for given host values: every array in device memory,
+ * its bytes, and the peak.  Printed by --emit=plan. */
+typedef struct {
+    int64_t peak_bytes;
+    int64_t total_bytes;   /* all buffers together */
+    int64_t input_bytes;
+    int64_t output_bytes;
+    int64_t intermediate_bytes;
+} PlanSummary;
+int64_t ir_node_bytes(const IrProgram *ir, const IrNode *node, const HostValue *hosts);
+PlanSummary ir_plan_summary(const IrProgram *ir, const HostValue *hosts);
+void ir_print_plan(FILE *out, const IrProgram *ir, const Source *source, const HostValue *hosts);
+/* Per node id: the position (in plan order of kernels) before which its
+ * buffer is needed and after which it can be freed; nkernels means "until
+ * the end" for inputs and outputs; first > last for no buffer. */
+void ir_buffer_lifetimes(const IrProgram *ir, int *first, int *last);
+/* Kernels in plan (execution) order. */
+int ir_kernel_order(const IrProgram *ir, int *position_of_kernel);
+
+/* Kernel source.  The C dialect is a translation unit whose kernels the
+ * runtime finds by name: k<N>_run (and k<N>_finish, k<N>_scratch for
+ * kernels with a reduction or scan over the whole pool). */
+typedef enum { DIALECT_C, DIALECT_CUDA } Dialect;
+char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug);
+
+/* Checks each user operator for associativity and its neutral element on
+ * sampled values; prints warnings with the operator's source line.
+ * Returns the number of operators that failed. */
+int check_ops(FILE *out, const Program *program, const Source *source);
+
+#endif

@@ -1,0 +1,1294 @@
+/* emit_c.c: kernels as C source.
+ *
+ * One printer for both dialects: the C dialect is compiled by Clang for the
+ * CPU; the CUDA dialect (next) differs in the prelude and in how the
+ * parallel element loop is written, not in how a functor is printed.
+ *
+ * Every kernel is a function over a range [begin, end) of its flattened
+ * parallel index space, run by one task:
+ *   void k<N>_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *S,
+ *                 void *const *B, char *scratch, int64_t *status, int64_t *counts)
+ * S holds host scalars (parameters, extents, loop indices), B one pointer
+ * per IR node (its buffer, or NULL), scratch one record per chunk for
+ * partial reductions and scan carries.  Kernels over one long segment also
+ * have k<N>_up (scan: the chunk's total), k<N>_mid (carries in chunk
+ * order), k<N>_finish (partials combined in chunk order) and k<N>_scratch.
+ */
+#include "compiler.h"
+
+#include <inttypes.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct {
+    char *data;
+    size_t len, cap;
+} Buf;
+
+static void bvprintf(Buf *b, const char *fmt, va_list ap)
+{
+    va_list copy;
+    va_copy(copy, ap);
+    int n = vsnprintf(NULL, 0, fmt, copy);
+    va_end(copy);
+    if (n < 0)
+        return;
+    if (b->len + (size_t)n + 1 > b->cap) {
+        size_t cap = b->cap ? b->cap : 256;
+        while (cap < b->len + (size_t)n + 1)
+            cap *= 2;
+        char *grown = realloc(b->data, cap);
+        if (!grown)
+            abort();
+        b->data = grown;
+        b->cap = cap;
+    }
+    vsnprintf(b->data + b->len, (size_t)n + 1, fmt, ap);
+    b->len += (size_t)n;
+}
+
+static void bprintf(Buf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void bprintf(Buf *b, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    bvprintf(b, fmt, ap);
+    va_end(ap);
+}
+
+static void bappend(Buf *b, const Buf *src)
+{
+    if (src->len)
+        bprintf(b, "%s", src->data);
+}
+
+static void bfree(Buf *b)
+{
+    free(b->data);
+    *b = (Buf){0};
+}
+
+/* A C block being built: a loop of the nest, or an if branch. */
+typedef struct {
+    Buf decls; /* before the loop opens (accumulators) */
+    Buf body;
+    Buf post;  /* after it closes (stores of reductions) */
+    int loop;  /* kernel loop, or -1 */
+    int scope_mark;
+    int early_reduce; /* node id of a reduce that may stop this loop early, or -1 */
+} Block;
+
+typedef struct {
+    const IrProgram *ir;
+    Dialect dialect;
+    bool debug;
+    Buf types;
+    int ntypes;
+    const char **type_keys;
+    const char **type_names;
+    /* the kernel being printed */
+    const IrKernel *k;
+    bool up;           /* printing the scan's up phase */
+    bool *in_up;       /* per kernel node: needed by the up phase */
+    Block blocks[IR_MAX_AXES + 64];
+    int depth;
+    int *scope;        /* defined variables, innermost last */
+    int nscope, scope_cap;
+    bool *emitted;     /* per node id, in this phase */
+    bool *uses_buffer; /* per node id */
+    int tmp;
+    Buf *cur;          /* where statements go */
+    int indent;
+} Emit;
+
+static const char *fmt(Emit *E, const char *f, ...) __attribute__((format(printf, 2, 3)));
+static const char *fmt(Emit *E, const char *f, ...)
+{
+    va_list ap;
+    va_start(ap, f);
+    char small[512];
+    int n = vsnprintf(small, sizeof small, f, ap);
+    va_end(ap);
+    if (n < (int)sizeof small)
+        return arena_strndup(E->ir->arena, small, (size_t)n);
+    char *big = arena_alloc(E->ir->arena, (size_t)n + 1);
+    va_start(ap, f);
+    vsnprintf(big, (size_t)n + 1, f, ap);
+    va_end(ap);
+    return big;
+}
+
+static void line(Emit *E, const char *f, ...) __attribute__((format(printf, 2, 3)));
+static void line(Emit *E, const char *f, ...)
+{
+    for (int i = 0; i < E->indent; i++)
+        bprintf(E->cur, "    ");
+    va_list ap;
+    va_start(ap, f);
+    bvprintf(E->cur, f, ap);
+    va_end(ap);
+    bprintf(E->cur, "\n");
+}
+
+/* ---- types ---- */
+
+static const char *scalar_name(TypeKind k)
+{
+    switch (k) {
+    case T_BOOL: return "dpp_bool";
+    case T_I32: return "int32_t";
+    case T_I64: return "int64_t";
+    case T_U8: return "uint8_t";
+    case T_U16: return "uint16_t";
+    case T_F16: return "dpp_f16";
+    case T_F32: return "float";
+    case T_F64: return "double";
+    default: return "int32_t";
+    }
+}
+
+static const char *short_name(TypeKind k)
+{
+    switch (k) {
+    case T_BOOL: return "bool";
+    case T_I32: return "i32";
+    case T_I64: return "i64";
+    case T_U8: return "u8";
+    case T_U16: return "u16";
+    case T_F16: return "f16";
+    case T_F32: return "f32";
+    case T_F64: return "f64";
+    default: return "i32";
+    }
+}
+
+static const char *tname(Emit *E, const Type *t)
+{
+    if (t->kind == T_VEC)
+        return fmt(E, "dpp_%sx%d", short_name(t->base), t->width);
+    if (t->kind != T_TUPLE && t->kind != T_RECORD)
+        return scalar_name(t->kind);
+    const char *key = type_to_string(E->ir->arena, t);
+    for (int i = 0; i < E->ntypes; i++)
+        if (strcmp(E->type_keys[i], key) == 0)
+            return E->type_names[i];
+    /* fields first, so that definitions come in dependency order */
+    const char *fields[16];
+    for (int i = 0; i < t->count && i < 16; i++)
+        fields[i] = tname(E, t->fields[i]);
+    const char *name = fmt(E, "dpp_t%d", E->ntypes);
+    const char **keys = arena_alloc(E->ir->arena, sizeof(char *) * (size_t)(E->ntypes + 1));
+    const char **names = arena_alloc(E->ir->arena, sizeof(char *) * (size_t)(E->ntypes + 1));
+    if (E->ntypes) {
+        memcpy(keys, E->type_keys, sizeof(char *) * (size_t)E->ntypes);
+        memcpy(names, E->type_names, sizeof(char *) * (size_t)E->ntypes);
+    }
+    keys[E->ntypes] = key;
+    names[E->ntypes] = name;
+    E->type_keys = keys;
+    E->type_names = names;
+    E->ntypes++;
+    bprintf(&E->types, "typedef struct { ");
+    for (int i = 0; i < t->count && i < 16; i++)
+        bprintf(&E->types, "%s f%d; ", fields[i], i);
+    bprintf(&E->types, "} %s; /* %s */\n", name, key);
+    return name;
+}
+
+static bool is_float_kind(TypeKind k) { return k == T_F32 || k == T_F64; }
+
+/* ---- variables in scope ---- */
+
+static bool var_defined(Emit *E, int var)
+{
+    for (int i = 0; i < E->nscope; i++)
+        if (E->scope[i] == var)
+            return true;
+    return false;
+}
+
+static void define_var(Emit *E, int var)
+{
+    if (E->nscope == E->scope_cap) {
+        E->scope_cap = E->scope_cap ? 2 * E->scope_cap : 64;
+        int *grown = realloc(E->scope, sizeof(int) * (size_t)E->scope_cap);
+        if (!grown)
+            abort();
+        E->scope = grown;
+    }
+    E->scope[E->nscope++] = var;
+}
+
+/* ---- expressions ---- */
+
+static const char *expr(Emit *E, const IrExpr *e);
+
+static const char *temp(Emit *E, const Type *t, const char *value)
+{
+    const char *name = fmt(E, "t%d", E->tmp++);
+    line(E, "%s %s = %s;", tname(E, t), name, value);
+    return name;
+}
+
+static const char *float_literal(Emit *E, double v, TypeKind k)
+{
+    if (isnan(v))
+        return k == T_F32 ? "__builtin_nanf(\"\")" : "__builtin_nan(\"\")";
+    if (isinf(v))
+        return v > 0 ? (k == T_F32 ? "__builtin_inff()" : "__builtin_inf()")
+                     : (k == T_F32 ? "(-__builtin_inff())" : "(-__builtin_inf())");
+    return fmt(E, k == T_F32 ? "%af" : "%a", v);
+}
+
+static const char *constant(Emit *E, const IrExpr *e)
+{
+    TypeKind k = e->type->kind;
+    if (is_float_kind(k))
+        return float_literal(E, e->as.c.f, k);
+    if (k == T_F16)
+        return fmt(E, "dpp_f2h(%a)", e->as.c.f);
+    if (k == T_I64)
+        return fmt(E, "INT64_C(%" PRId64 ")", e->as.c.i);
+    if (k == T_I32 && e->as.c.i == INT32_MIN)
+        return "INT32_MIN";
+    return fmt(E, "((%s)%" PRId64 ")", scalar_name(k), e->as.c.i);
+}
+
+static const char *unsigned_of(TypeKind k)
+{
+    switch (k) {
+    case T_I64: return "uint64_t";
+    default: return "uint32_t";
+    }
+}
+
+/* Scalar arithmetic with the language's rules: integers wrap, x / 0 = 0. */
+static const char *arith(Emit *E, TokenKind op, TypeKind k, const char *a, const char *b)
+{
+    const char *T = scalar_name(k);
+    if (k == T_BOOL) {
+        const char *c = op == TOK_AMP ? "&" : op == TOK_PIPE ? "|" : "^";
+        return fmt(E, "((dpp_bool)(%s %s %s))", a, c, b);
+    }
+    if (is_float_kind(k)) {
+        switch (op) {
+        case TOK_PLUS: return fmt(E, "(%s + %s)", a, b);
+        case TOK_MINUS: return fmt(E, "(%s - %s)", a, b);
+        case TOK_STAR: return fmt(E, "(%s * %s)", a, b);
+        case TOK_SLASH: return fmt(E, "(%s / %s)", a, b);
+        default: return fmt(E, "%s(%s, %s)", k == T_F32 ? "fmodf" : "fmod", a, b);
+        }
+    }
+    const char *U = unsigned_of(k);
+    const char *s = short_name(k);
+    switch (op) {
+    case TOK_PLUS: return fmt(E, "((%s)((%s)%s + (%s)%s))", T, U, a, U, b);
+    case TOK_MINUS: return fmt(E, "((%s)((%s)%s - (%s)%s))", T, U, a, U, b);
+    case TOK_STAR: return fmt(E, "((%s)((%s)%s * (%s)%s))", T, U, a, U, b);
+    case TOK_SLASH: return fmt(E, "dpp_div_%s(%s, %s)", s, a, b);
+    case TOK_PERCENT: return fmt(E, "dpp_mod_%s(%s, %s)", s, a, b);
+    case TOK_AMP: return fmt(E, "((%s)(%s & %s))", T, a, b);
+    case TOK_PIPE: return fmt(E, "((%s)(%s | %s))", T, a, b);
+    case TOK_CARET: return fmt(E, "((%s)(%s ^ %s))", T, a, b);
+    case TOK_SHL: return fmt(E, "dpp_shl_%s(%s, %s)", s, a, b);
+    case TOK_SHR: return fmt(E, "dpp_shr_%s(%s, %s)", s, a, b);
+    default: return "0";
+    }
+}
+
+static const char *component(Emit *E, const Type *t, const char *v, int k)
+{
+    return t->kind == T_VEC ? fmt(E, "%s.v[%d]", v, k) : v;
+}
+
+static const char *make_vec(Emit *E, const Type *t, const char **parts)
+{
+    char text[2048];
+    size_t used = (size_t)snprintf(text, sizeof text, "(%s){{", tname(E, t));
+    for (int i = 0; i < t->width && used < sizeof text; i++)
+        used += (size_t)snprintf(text + used, sizeof text - used, "%s%s", i ? ", " : "", parts[i]);
+    if (used < sizeof text)
+        snprintf(text + used, sizeof text - used, "}}");
+    return temp(E, t, text);
+}
+
+static const char *binary(Emit *E, const IrExpr *e)
+{
+    TokenKind op = e->as.op.op;
+    const IrExpr *l = e->as.op.a, *r = e->as.op.b;
+    if (op == TOK_ANDAND || op == TOK_OROR) {
+        /* short circuit: the right operand's statements run only when needed */
+        const char *a = expr(E, l);
+        const char *res = fmt(E, "t%d", E->tmp++);
+        line(E, "dpp_bool %s = %s;", res, a);
+        line(E, "if (%s%s) {", op == TOK_ANDAND ? "" : "!", res);
+        E->indent++;
+        int mark = E->nscope;
+        const char *b = expr(E, r);
+        line(E, "%s = %s;", res, b);
+        E->nscope = mark;
+        E->indent--;
+        line(E, "}");
+        return res;
+    }
+    const char *a = expr(E, l);
+    const char *b = expr(E, r);
+    switch (op) {
+    case TOK_EQ: case TOK_NE: case TOK_LT: case TOK_LE: case TOK_GT: case TOK_GE: {
+        const char *c = op == TOK_EQ ? "==" : op == TOK_NE ? "!=" : op == TOK_LT ? "<" : op == TOK_LE ? "<="
+                        : op == TOK_GT ? ">" : ">=";
+        return fmt(E, "((dpp_bool)(%s %s %s))", a, c, b);
+    }
+    default:
+        break;
+    }
+    if (e->type->kind != T_VEC)
+        return arith(E, op, e->type->kind, a, b);
+    const char *parts[4];
+    for (int k = 0; k < e->type->width; k++)
+        parts[k] = arith(E, op, e->type->base, component(E, l->type, a, k), component(E, r->type, b, k));
+    return make_vec(E, e->type, parts);
+}
+
+static const char *unary(Emit *E, const IrExpr *e)
+{
+    const char *a = expr(E, e->as.op.a);
+    const Type *t = e->type;
+    switch (e->as.op.op) {
+    case TOK_NOT: return fmt(E, "((dpp_bool)!%s)", a);
+    case TOK_TILDE: return fmt(E, "((%s)~%s)", scalar_name(t->kind), a);
+    default: break;
+    }
+    TypeKind k = t->kind == T_VEC ? t->base : t->kind;
+    const char *parts[4];
+    int n = t->kind == T_VEC ? t->width : 1;
+    for (int i = 0; i < n; i++) {
+        const char *x = component(E, t, a, i);
+        parts[i] = is_float_kind(k) ? fmt(E, "(-%s)", x)
+                                    : fmt(E, "((%s)(0 - (%s)%s))", scalar_name(k), unsigned_of(k), x);
+    }
+    return t->kind == T_VEC ? make_vec(E, t, parts) : parts[0];
+}
+
+static const char *math_scalar(Emit *E, Builtin b, TypeKind k, const char **v)
+{
+    bool f = k == T_F32;
+    const char *sfx = f ? "f" : "";
+    if (!is_float_kind(k)) {
+        const char *T = scalar_name(k);
+        switch (b) {
+        case BUILTIN_ABS: return fmt(E, "((%s)(%s < 0 ? (%s)(0 - (%s)%s) : %s))", T, v[0], T, unsigned_of(k), v[0], v[0]);
+        case BUILTIN_MIN: return fmt(E, "(%s < %s ? %s : %s)", v[0], v[1], v[0], v[1]);
+        case BUILTIN_MAX: return fmt(E, "(%s > %s ? %s : %s)", v[0], v[1], v[0], v[1]);
+        case BUILTIN_CLAMP: {
+            const char *lo = fmt(E, "(%s < %s ? %s : %s)", v[0], v[1], v[1], v[0]);
+            return fmt(E, "(%s > %s ? %s : %s)", lo, v[2], v[2], lo);
+        }
+        default: return "0";
+        }
+    }
+    switch (b) {
+    case BUILTIN_ABS: return fmt(E, "fabs%s(%s)", sfx, v[0]);
+    case BUILTIN_MIN: return fmt(E, "fmin%s(%s, %s)", sfx, v[0], v[1]);
+    case BUILTIN_MAX: return fmt(E, "fmax%s(%s, %s)", sfx, v[0], v[1]);
+    case BUILTIN_CLAMP: return fmt(E, "fmin%s(fmax%s(%s, %s), %s)", sfx, sfx, v[0], v[1], v[2]);
+    case BUILTIN_EXP: return fmt(E, "exp%s(%s)", sfx, v[0]);
+    case BUILTIN_EXP2: return fmt(E, "exp2%s(%s)", sfx, v[0]);
+    case BUILTIN_EXPM1: return fmt(E, "expm1%s(%s)", sfx, v[0]);
+    case BUILTIN_LOG: return fmt(E, "log%s(%s)", sfx, v[0]);
+    case BUILTIN_LOG2: return fmt(E, "log2%s(%s)", sfx, v[0]);
+    case BUILTIN_LOG1P: return fmt(E, "log1p%s(%s)", sfx, v[0]);
+    case BUILTIN_SQRT: return fmt(E, "sqrt%s(%s)", sfx, v[0]);
+    case BUILTIN_RSQRT: return fmt(E, "(%s / sqrt%s(%s))", f ? "1.0f" : "1.0", sfx, v[0]);
+    case BUILTIN_POW: return fmt(E, "pow%s(%s, %s)", sfx, v[0], v[1]);
+    case BUILTIN_SIN: return fmt(E, "sin%s(%s)", sfx, v[0]);
+    case BUILTIN_COS: return fmt(E, "cos%s(%s)", sfx, v[0]);
+    case BUILTIN_TAN: return fmt(E, "tan%s(%s)", sfx, v[0]);
+    case BUILTIN_ASIN: return fmt(E, "asin%s(%s)", sfx, v[0]);
+    case BUILTIN_ACOS: return fmt(E, "acos%s(%s)", sfx, v[0]);
+    case BUILTIN_ATAN: return fmt(E, "atan%s(%s)", sfx, v[0]);
+    case BUILTIN_ATAN2: return fmt(E, "atan2%s(%s, %s)", sfx, v[0], v[1]);
+    case BUILTIN_FLOOR: return fmt(E, "floor%s(%s)", sfx, v[0]);
+    case BUILTIN_CEIL: return fmt(E, "ceil%s(%s)", sfx, v[0]);
+    case BUILTIN_ROUND: return fmt(E, "round%s(%s)", sfx, v[0]);
+    case BUILTIN_TRUNC: return fmt(E, "trunc%s(%s)", sfx, v[0]);
+    case BUILTIN_FMA: return fmt(E, "fma%s(%s, %s, %s)", sfx, v[0], v[1], v[2]);
+    case BUILTIN_MIX: return fmt(E, "(%s + %s * (%s - %s))", v[0], v[2], v[1], v[0]);
+    case BUILTIN_ISNAN: return fmt(E, "((dpp_bool)__builtin_isnan(%s))", v[0]);
+    case BUILTIN_ISINF: return fmt(E, "((dpp_bool)__builtin_isinf(%s))", v[0]);
+    case BUILTIN_ISFINITE: return fmt(E, "((dpp_bool)__builtin_isfinite(%s))", v[0]);
+    default: return "0";
+    }
+}
+
+static const char *math(Emit *E, const IrExpr *e)
+{
+    Builtin b = e->as.math.fn;
+    int n = e->as.math.count;
+    const char *v[3];
+    for (int i = 0; i < n; i++)
+        v[i] = temp(E, e->as.math.args[i]->type, expr(E, e->as.math.args[i]));
+    const Type *t0 = e->as.math.args[0]->type;
+    if (b == BUILTIN_DOT || b == BUILTIN_LENGTH || b == BUILTIN_NORMALIZE) {
+        const char *w = b == BUILTIN_DOT ? v[1] : v[0];
+        char sum[1024];
+        size_t used = (size_t)snprintf(sum, sizeof sum, "(%s", b == BUILTIN_DOT || t0->base != T_F32 ? "" : "");
+        for (int i = 0; i < t0->width; i++)
+            used += (size_t)snprintf(sum + used, sizeof sum - used, "%s%s.v[%d] * %s.v[%d]", i ? " + " : "", v[0], i,
+                                     w, i);
+        snprintf(sum + used, sizeof sum - used, ")");
+        if (b == BUILTIN_DOT)
+            return fmt(E, "%s", sum);
+        const char *sfx = t0->base == T_F32 ? "f" : "";
+        const char *len = temp(E, type_scalar(t0->base), fmt(E, "sqrt%s%s", sfx, sum));
+        if (b == BUILTIN_LENGTH)
+            return len;
+        const char *parts[4];
+        for (int i = 0; i < t0->width; i++)
+            parts[i] = fmt(E, "(%s.v[%d] / %s)", v[0], i, len);
+        return make_vec(E, t0, parts);
+    }
+    if (b == BUILTIN_CROSS) {
+        const char *parts[3];
+        for (int i = 0; i < 3; i++) {
+            int j = (i + 1) % 3, l = (i + 2) % 3;
+            parts[i] = fmt(E, "(%s.v[%d] * %s.v[%d] - %s.v[%d] * %s.v[%d])", v[0], j, v[1], l, v[0], l, v[1], j);
+        }
+        return make_vec(E, t0, parts);
+    }
+    if (t0->kind != T_VEC)
+        return math_scalar(E, b, t0->kind, v);
+    const char *parts[4];
+    for (int i = 0; i < t0->width; i++) {
+        const char *c[3];
+        for (int a = 0; a < n; a++)
+            c[a] = component(E, e->as.math.args[a]->type, v[a], i);
+        parts[i] = math_scalar(E, b, t0->base, c);
+    }
+    if (e->type->kind != T_VEC)
+        return parts[0];
+    return make_vec(E, e->type, parts);
+}
+
+static const char *convert_scalar(Emit *E, TypeKind from, TypeKind to, const char *v)
+{
+    if (from == to)
+        return v;
+    if (from == T_F16)
+        return convert_scalar(E, T_F32, to, fmt(E, "dpp_h2f(%s)", v));
+    if (to == T_F16)
+        return fmt(E, "dpp_f2h((double)%s)", v);
+    if (is_float_kind(to))
+        return fmt(E, "((%s)%s)", scalar_name(to), v);
+    if (to == T_BOOL)
+        return fmt(E, "((dpp_bool)(%s != 0))", v);
+    if (is_float_kind(from))
+        return fmt(E, "dpp_f2i_%s((double)%s)", short_name(to), v);
+    return fmt(E, "((%s)%s)", scalar_name(to), v);
+}
+
+static const char *convert(Emit *E, const IrExpr *e)
+{
+    const Type *to = e->type, *from = e->as.math.args[0]->type;
+    const char *v = expr(E, e->as.math.args[0]);
+    if (to->kind != T_VEC)
+        return convert_scalar(E, from->kind == T_VEC ? from->base : from->kind, to->kind, v);
+    v = temp(E, from, v);
+    const char *parts[4];
+    for (int k = 0; k < to->width; k++)
+        parts[k] = convert_scalar(E, from->kind == T_VEC ? from->base : from->kind, to->base,
+                                  component(E, from, v, k));
+    return make_vec(E, to, parts);
+}
+
+/* ---- node values ---- */
+
+static int node_pos(const IrKernel *k, const IrNode *n)
+{
+    for (int i = 0; i < k->nnodes; i++)
+        if (k->nodes[i] == n)
+            return i;
+    return -1;
+}
+
+static bool loop_open(Emit *E, int loop)
+{
+    if (loop < 0)
+        return true;
+    for (int d = 1; d <= E->depth; d++)
+        if (E->blocks[d].loop == loop)
+            return true;
+    return false;
+}
+
+static const char *axis_var(Emit *E, int axis) { return fmt(E, "a%d", ir_find(E->ir, axis)); }
+static const char *extent_var(Emit *E, int axis) { return fmt(E, "n%d", ir_find(E->ir, axis)); }
+
+static const char *linear(Emit *E, const IrNode *n, const char **idx, int count)
+{
+    const char *lin = count ? idx[0] : "0";
+    for (int d = 1; d < count; d++)
+        lin = fmt(E, "(%s * %s + %s)", lin, extent_var(E, n->axes[d]), idx[d]);
+    return lin;
+}
+
+static const char *buffer(Emit *E, const IrNode *n)
+{
+    E->uses_buffer[n->id] = true;
+    return fmt(E, "b%d", n->id);
+}
+
+static const char *index_exprs(Emit *E, const IrExpr *r, const char **idx, bool identity)
+{
+    const IrNode *n = r->as.read.node;
+    for (int d = 0; d < r->as.read.count; d++) {
+        if (identity) {
+            idx[d] = axis_var(E, n->axes[d]);
+            continue;
+        }
+        const char *i = expr(E, r->as.read.idx[d]);
+        const IrExpr *ix = r->as.read.idx[d];
+        Range at = ix->range.begin >= 0 ? ix->range : r->range;
+        int32_t where = at.begin >= 0 ? at.begin + 1 : 1;
+        idx[d] = temp(E, type_scalar(T_I64),
+                      fmt(E, "dpp_index((int64_t)%s, %s, status, %d, %d)", i, extent_var(E, n->axes[d]), where,
+                          E->debug ? 1 : 0));
+    }
+    return NULL;
+}
+
+static const char *node_value(Emit *E, const IrExpr *r);
+
+static const char *recompute(Emit *E, const IrNode *n)
+{
+    const char *v = expr(E, n->value);
+    return temp(E, n->elem, v);
+}
+
+static const char *node_value(Emit *E, const IrExpr *r)
+{
+    const IrNode *n = r->as.read.node;
+    const IrKernel *k = E->k;
+    bool identity = ir_is_identity_read(E->ir, r);
+    if (n->kind != N_INPUT && n->kernel == k->id) {
+        int pos = node_pos(k, n);
+        int place = k->place[pos];
+        if (n->kind == N_REDUCE && E->emitted[n->id])
+            return fmt(E, "r%d", n->id);
+        if ((n->kind == N_MAP || n->kind == N_SCAN || n->kind == N_EXSCAN) && E->emitted[n->id] && loop_open(E, place))
+            return fmt(E, "x%d", n->id);
+        if (n->materialised && identity)
+            goto from_memory;
+        if (n->kind == N_MAP)
+            return recompute(E, n);
+        /* fusion guarantees this is unreachable */
+        line(E, "/* internal: n%d is not available here */", n->id);
+        return "0";
+    }
+from_memory:;
+    const char *idx[IR_MAX_AXES];
+    index_exprs(E, r, idx, identity);
+    return fmt(E, "%s[%s]", buffer(E, n), linear(E, n, idx, r->as.read.count));
+}
+
+static const char *sample(Emit *E, const IrExpr *r)
+{
+    const IrNode *n = r->as.read.node;
+    const char *idx[IR_MAX_AXES];
+    index_exprs(E, r, idx, false);
+    int count = r->as.read.count;
+    int rest = n->naxes - count;
+    /* the base of the addressed sub-array */
+    const char *lin = linear(E, n, idx, count);
+    const char *size = "1";
+    for (int d = count; d < n->naxes; d++)
+        size = fmt(E, "(%s * %s)", size, extent_var(E, n->axes[d]));
+    const char *base = fmt(E, "(%s + (%s) * %s)", buffer(E, n), count ? lin : "0", size);
+    const char *at = expr(E, r->as.read.arg);
+    if (r->kind == X_SAMPLE && rest == 3)
+        return fmt(E, "dpp_sample_%s(%s, %s, %s, %s, %s)", short_name(n->elem->kind), base,
+                   extent_var(E, n->axes[count]), extent_var(E, n->axes[count + 1]),
+                   extent_var(E, n->axes[count + 2]), at);
+    const Type *t = n->elem;
+    const char *which = t->kind == T_VEC ? fmt(E, "f32x%d", t->width) : short_name(t->kind);
+    return fmt(E, "dpp_lookup_%s(%s, %s, %s)", which, base, extent_var(E, n->axes[count]), at);
+}
+
+static const char *op_name(Emit *E, const Decl *op)
+{
+    for (int i = 0; i < E->ir->nops; i++)
+        if (E->ir->ops[i] == op)
+            return fmt(E, "op%d_%s", i, op->name);
+    return "op_unknown";
+}
+
+static const char *expr(Emit *E, const IrExpr *e)
+{
+    switch (e->kind) {
+    case X_CONST: return constant(E, e);
+    case X_HOST: return fmt(E, "h%d", e->as.host);
+    case X_AXIS: return fmt(E, "((int32_t)%s)", axis_var(E, e->as.axis));
+    case X_VAR: return fmt(E, "v%d", e->as.var);
+    case X_LET:
+        if (!var_defined(E, e->as.let.var)) {
+            const char *v = expr(E, e->as.let.value);
+            line(E, "const %s v%d = %s;", tname(E, E->ir->vars[e->as.let.var].type), e->as.let.var, v);
+            define_var(E, e->as.let.var);
+        }
+        return expr(E, e->as.let.body);
+    case X_UNARY: return unary(E, e);
+    case X_BINARY: return binary(E, e);
+    case X_IF: {
+        const char *c = expr(E, e->as.if_.cond);
+        const char *res = fmt(E, "t%d", E->tmp++);
+        line(E, "%s %s;", tname(E, e->type), res);
+        line(E, "if (%s) {", c);
+        E->indent++;
+        int mark = E->nscope;
+        line(E, "%s = %s;", res, expr(E, e->as.if_.then_));
+        E->nscope = mark;
+        E->indent--;
+        line(E, "} else {");
+        E->indent++;
+        line(E, "%s = %s;", res, expr(E, e->as.if_.else_));
+        E->nscope = mark;
+        E->indent--;
+        line(E, "}");
+        return res;
+    }
+    case X_MATH: return math(E, e);
+    case X_CONVERT: return convert(E, e);
+    case X_MAKE: {
+        char text[4096];
+        bool vec = e->type->kind == T_VEC;
+        const char *items[64];
+        int n = e->as.make.count < 64 ? e->as.make.count : 64;
+        for (int i = 0; i < n; i++)
+            items[i] = expr(E, e->as.make.items[i]);
+        size_t used = (size_t)snprintf(text, sizeof text, "(%s){%s", tname(E, e->type), vec ? "{" : "");
+        for (int i = 0; i < n && used < sizeof text; i++)
+            used += (size_t)snprintf(text + used, sizeof text - used, "%s%s", i ? ", " : "", items[i]);
+        if (used < sizeof text)
+            snprintf(text + used, sizeof text - used, "%s}", vec ? "}" : "");
+        return temp(E, e->type, text);
+    }
+    case X_GET: {
+        const char *b = expr(E, e->as.get.base);
+        if (e->as.get.base->type->kind == T_VEC)
+            return fmt(E, "%s.v[%d]", b, e->as.get.index);
+        return fmt(E, "%s.f%d", b, e->as.get.index);
+    }
+    case X_READ: return node_value(E, e);
+    case X_SAMPLE: case X_LOOKUP: return sample(E, e);
+    case X_LOOP: {
+        const char *init = expr(E, e->as.loop.init);
+        const char *count = expr(E, e->as.loop.count);
+        const char *T = tname(E, e->type);
+        int s = e->as.loop.state, i = e->as.loop.index;
+        line(E, "%s v%d = %s;", T, s, init);
+        line(E, "for (int32_t v%d = 0; v%d < %s; v%d++) {", i, i, count, i);
+        E->indent++;
+        int mark = E->nscope;
+        define_var(E, s);
+        define_var(E, i);
+        const char *next = expr(E, e->as.loop.body);
+        line(E, "v%d = %s;", s, next);
+        E->nscope = mark;
+        E->indent--;
+        line(E, "}");
+        define_var(E, s);
+        return temp(E, e->type, fmt(E, "v%d", s));
+    }
+    case X_OPCALL: {
+        const char *a = expr(E, e->as.opcall.a);
+        const char *b = expr(E, e->as.opcall.b);
+        return fmt(E, "%s(%s, %s)", op_name(E, e->as.opcall.op), a, b);
+    }
+    }
+    return "0";
+}
+
+/* ---- operators ---- */
+
+static void emit_ops(Emit *E, Buf *out)
+{
+    const IrProgram *ir = E->ir;
+    for (int i = 0; i < ir->nops; i++) {
+        const IrOp *op = &ir->opinfo[i];
+        const char *T = tname(E, op->decl->result_type);
+        const char *A = tname(E, ir->vars[op->a].type);
+        const char *Bt = tname(E, ir->vars[op->b].type);
+        Buf body = {0};
+        E->cur = &body;
+        E->indent = 1;
+        E->nscope = 0;
+        define_var(E, op->a);
+        define_var(E, op->b);
+        const char *r = expr(E, op->body);
+        line(E, "return %s;", r);
+        bprintf(out, "static inline %s %s(%s v%d, %s v%d)\n{\n", T, op_name(E, op->decl), A, op->a, Bt, op->b);
+        bappend(out, &body);
+        bprintf(out, "}\n\n");
+        bfree(&body);
+        /* the neutral element */
+        Buf nb = {0};
+        E->cur = &nb;
+        E->nscope = 0;
+        r = expr(E, op->neutral);
+        line(E, "return %s;", r);
+        bprintf(out, "static inline %s %s_neutral(void)\n{\n", T, op_name(E, op->decl));
+        bappend(out, &nb);
+        bprintf(out, "}\n\n");
+        bfree(&nb);
+        if (op->nabsorb) {
+            bprintf(out, "static inline int %s_absorbed(%s x)\n{\n    return 1", op_name(E, op->decl), T);
+            for (int c = 0; c < op->nabsorb; c++) {
+                const IrExpr *v = op->absorb_value[c];
+                const char *field = op->absorb_index[c] < 0 ? "x" : fmt(E, "x.f%d", op->absorb_index[c]);
+                double value = v->kind == X_CONST ? (type_is_float(v->type) ? v->as.c.f : (double)v->as.c.i)
+                               : v->kind == X_UNARY && v->as.op.a->kind == X_CONST ? -v->as.op.a->as.c.f : 0.0;
+                bprintf(out, " && fabs((double)%s - %a) <= %a", field, value, op->tolerance);
+            }
+            bprintf(out, ";\n}\n\n");
+        }
+    }
+}
+
+/* ---- kernels ---- */
+
+static Block *top(Emit *E) { return &E->blocks[E->depth]; }
+
+static void open_loop(Emit *E, int loop)
+{
+    E->depth++;
+    Block *b = top(E);
+    *b = (Block){.loop = loop, .scope_mark = E->nscope, .early_reduce = -1};
+    E->cur = &b->body;
+    E->indent = E->depth + 1;
+}
+
+static void close_loop(Emit *E)
+{
+    Block *b = top(E);
+    const IrProgram *ir = E->ir;
+    int axis = E->k->loops[b->loop].axis;
+    if (b->early_reduce >= 0) {
+        E->cur = &b->body;
+        const IrNode *r = ir->nodes[b->early_reduce];
+        line(E, "evaluated++;");
+        line(E, "if (%s_absorbed(r%d))", op_name(E, r->op), r->id);
+        line(E, "    break;");
+    }
+    E->nscope = b->scope_mark;
+    E->depth--;
+    Block *parent = top(E);
+    E->cur = &parent->body;
+    E->indent = E->depth + 1;
+    bappend(E->cur, &b->decls);
+    const char *a = axis_var(E, axis), *n = extent_var(E, axis);
+    line(E, "for (int64_t %s = 0; %s < %s; %s++) {", a, a, n, a);
+    bappend(E->cur, &b->body);
+    line(E, "}");
+    bappend(E->cur, &b->post);
+    bfree(&b->decls);
+    bfree(&b->body);
+    bfree(&b->post);
+}
+
+/* Opens and closes loops so that the innermost open one is `loop`. */
+static void navigate(Emit *E, int loop)
+{
+    const IrKernel *k = E->k;
+    int chain[IR_MAX_AXES + 1], n = 0;
+    for (int l = loop; l >= 0 && n <= IR_MAX_AXES; l = k->loops[l].parent)
+        chain[n++] = l;
+    /* chain is innermost first; the open path must be a prefix of it */
+    int keep = 0;
+    while (keep < E->depth && keep < n && E->blocks[keep + 1].loop == chain[n - 1 - keep])
+        keep++;
+    while (E->depth > keep)
+        close_loop(E);
+    for (int d = keep; d < n; d++)
+        open_loop(E, chain[n - 1 - d]);
+}
+
+static bool parallel_axis(const IrProgram *ir, const IrKernel *k, int axis)
+{
+    for (int i = 0; i < k->npar; i++)
+        if (ir_find(ir, k->par[i]) == ir_find(ir, axis))
+            return true;
+    return false;
+}
+
+static void store(Emit *E, const IrNode *n, const char *value)
+{
+    const char *idx[IR_MAX_AXES];
+    for (int d = 0; d < n->naxes; d++)
+        idx[d] = axis_var(E, n->axes[d]);
+    line(E, "%s[%s] = %s;", buffer(E, n), linear(E, n, idx, n->naxes), value);
+}
+
+static void emit_node(Emit *E, const IrNode *n)
+{
+    const IrKernel *k = E->k;
+    const IrProgram *ir = E->ir;
+    int pos = node_pos(k, n);
+    int place = k->place[pos];
+    navigate(E, place);
+    bool par_reduce = n->kind == N_REDUCE && parallel_axis(ir, k, n->red_axis);
+    bool par_scan = n == k->scan;
+    const char *opn = n->op ? op_name(E, n->op) : NULL;
+    switch (n->kind) {
+    case N_MAP: {
+        const char *v = expr(E, n->value);
+        line(E, "const %s x%d = %s;", tname(E, n->elem), n->id, v);
+        if (n->materialised && !E->up)
+            store(E, n, fmt(E, "x%d", n->id));
+        break;
+    }
+    case N_REDUCE: {
+        if (!par_reduce) {
+            Block *b = top(E);
+            Buf *saved = E->cur;
+            E->cur = &b->decls;
+            E->indent = E->depth;
+            line(E, "%s r%d = %s_neutral();", tname(E, n->elem), n->id, opn);
+            E->cur = &b->post;
+            if (n->materialised)
+                store(E, n, fmt(E, "r%d", n->id));
+            E->cur = saved;
+            E->indent = E->depth + 1;
+            if (n->stops_early && !E->up)
+                b->early_reduce = n->id;
+        }
+        const char *v = expr(E, n->value);
+        line(E, "r%d = %s(r%d, %s);", n->id, opn, n->id, v);
+        break;
+    }
+    case N_SCAN: case N_EXSCAN: {
+        if (!par_scan) {
+            Block *b = top(E);
+            Buf *saved = E->cur;
+            E->cur = &b->decls;
+            E->indent = E->depth;
+            line(E, "%s s%d = %s_neutral();", tname(E, n->elem), n->id, opn);
+            E->cur = saved;
+            E->indent = E->depth + 1;
+        }
+        const char *v = expr(E, n->value);
+        if (E->up) {
+            line(E, "s%d = %s(s%d, %s);", n->id, opn, n->id, v);
+            break;
+        }
+        const char *T = tname(E, n->elem);
+        if (n->kind == N_EXSCAN) {
+            line(E, "const %s x%d = s%d;", T, n->id, n->id);
+            line(E, "s%d = %s(s%d, %s);", n->id, opn, n->id, v);
+        } else {
+            line(E, "s%d = %s(s%d, %s);", n->id, opn, n->id, v);
+            line(E, "const %s x%d = s%d;", T, n->id, n->id);
+        }
+        if (n->materialised)
+            store(E, n, fmt(E, "x%d", n->id));
+        break;
+    }
+    default:
+        break;
+    }
+    E->emitted[n->id] = true;
+}
+
+/* Which kernel nodes the scan's up phase needs: the scan and what it reads. */
+static void mark_up(const IrExpr *e, const IrKernel *k, bool *in_up);
+
+static void mark_up_node(const IrNode *n, const IrKernel *k, bool *in_up)
+{
+    int pos = node_pos(k, n);
+    if (pos < 0 || in_up[pos])
+        return;
+    in_up[pos] = true;
+    mark_up(n->value, k, in_up);
+}
+
+static void mark_up(const IrExpr *e, const IrKernel *k, bool *in_up)
+{
+    if (!e)
+        return;
+    switch (e->kind) {
+    case X_READ: case X_SAMPLE: case X_LOOKUP:
+        mark_up_node(e->as.read.node, k, in_up);
+        for (int i = 0; i < e->as.read.count; i++)
+            mark_up(e->as.read.idx[i], k, in_up);
+        mark_up(e->as.read.arg, k, in_up);
+        break;
+    case X_LET: mark_up(e->as.let.value, k, in_up); mark_up(e->as.let.body, k, in_up); break;
+    case X_UNARY: case X_BINARY: mark_up(e->as.op.a, k, in_up); mark_up(e->as.op.b, k, in_up); break;
+    case X_IF:
+        mark_up(e->as.if_.cond, k, in_up);
+        mark_up(e->as.if_.then_, k, in_up);
+        mark_up(e->as.if_.else_, k, in_up);
+        break;
+    case X_MATH: case X_CONVERT:
+        for (int i = 0; i < e->as.math.count; i++)
+            mark_up(e->as.math.args[i], k, in_up);
+        break;
+    case X_MAKE:
+        for (int i = 0; i < e->as.make.count; i++)
+            mark_up(e->as.make.items[i], k, in_up);
+        break;
+    case X_GET: mark_up(e->as.get.base, k, in_up); break;
+    case X_LOOP: mark_up(e->as.loop.init, k, in_up); mark_up(e->as.loop.body, k, in_up); break;
+    case X_OPCALL: mark_up(e->as.opcall.a, k, in_up); mark_up(e->as.opcall.b, k, in_up); break;
+    default: break;
+    }
+}
+
+static const char *kernel_params =
+    "(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, "
+    "char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)";
+
+/* The prologue: host scalars, extents and buffer pointers the body uses. */
+static void prologue(Emit *E, Buf *out)
+{
+    const IrProgram *ir = E->ir;
+    for (int h = 0; h < ir->nhosts; h++) {
+        const Type *t = ir->hosts[h].type;
+        if (t->kind == T_VEC) {
+            bprintf(out, "    const %s h%d = {{", tname(E, t), h);
+            for (int c = 0; c < t->width; c++)
+                bprintf(out, "%s(%s)S[%d].%s[%d]", c ? ", " : "", scalar_name(t->base), h,
+                        is_float_kind(t->base) ? "f" : "i", c);
+            bprintf(out, "}};\n");
+        } else if (t->kind == T_F16) {
+            bprintf(out, "    const dpp_f16 h%d = (dpp_f16)S[%d].i[0];\n", h, h);
+        } else {
+            bprintf(out, "    const %s h%d = (%s)S[%d].%s[0];\n", scalar_name(t->kind), h, scalar_name(t->kind), h,
+                    is_float_kind(t->kind) ? "f" : "i");
+        }
+        bprintf(out, "    (void)h%d;\n", h);
+    }
+    Emit saved = *E;
+    E->nscope = 0;
+    for (int a = 0; a < ir->naxes; a++) {
+        if (ir_find(ir, a) != a)
+            continue;
+        Buf tmp = {0};
+        E->cur = &tmp;
+        E->indent = 1;
+        const char *v = expr(E, ir->axes[a].extent);
+        bappend(out, &tmp);
+        bfree(&tmp);
+        bprintf(out, "    const int64_t n%d = (int64_t)(%s) < 0 ? 0 : (int64_t)(%s);\n    (void)n%d;\n", a, v, v, a);
+    }
+    E->cur = saved.cur;
+    E->indent = saved.indent;
+    E->nscope = saved.nscope;
+    for (int i = 0; i < ir->nnodes; i++)
+        if (E->uses_buffer[i])
+            bprintf(out, "    %s *restrict b%d = (%s *)B[%d];\n", tname(E, ir->nodes[i]->elem), i,
+                    tname(E, ir->nodes[i]->elem), i);
+}
+
+static void decode_parallel(Emit *E, const IrKernel *k)
+{
+    if (k->npar == 0)
+        return;
+    line(E, "int64_t rest = e;");
+    for (int d = k->npar - 1; d >= 0; d--) {
+        const char *a = axis_var(E, k->par[d]);
+        if (d == 0)
+            line(E, "const int64_t %s = rest;", a);
+        else {
+            line(E, "const int64_t %s = rest %% %s;", a, extent_var(E, k->par[d]));
+            line(E, "rest /= %s;", extent_var(E, k->par[d]));
+        }
+    }
+    line(E, "(void)rest;");
+}
+
+static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char *chunk_type)
+{
+    const IrProgram *ir = E->ir;
+    E->up = up;
+    memset(E->emitted, 0, sizeof(bool) * (size_t)ir->nnodes);
+    memset(E->uses_buffer, 0, sizeof(bool) * (size_t)ir->nnodes);
+    E->depth = 0;
+    E->nscope = 0;
+    E->tmp = 0;
+    Block *root = &E->blocks[0];
+    *root = (Block){.loop = -1, .early_reduce = -1};
+    Buf pre = {0}, post = {0};
+    E->cur = &pre;
+    E->indent = 1;
+    line(E, "%s *chunks = (%s *)scratch;", chunk_type, chunk_type);
+    line(E, "(void)chunks;");
+    line(E, "int64_t evaluated = 0;");
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (up && !E->in_up[i])
+            continue;
+        const char *T = tname(E, n->elem);
+        if (n->kind == N_REDUCE && parallel_axis(ir, k, n->red_axis))
+            line(E, "%s r%d = %s_neutral();", T, n->id, op_name(E, n->op));
+        if (n == k->scan)
+            line(E, "%s s%d = %s;", T, n->id, up ? fmt(E, "%s_neutral()", op_name(E, n->op)) : "chunks[chunk].carry");
+    }
+    E->cur = &root->body;
+    E->indent = 2;
+    decode_parallel(E, k);
+    for (int i = 0; i < k->nnodes; i++)
+        if (!up || E->in_up[i])
+            emit_node(E, k->nodes[i]);
+    while (E->depth > 0)
+        close_loop(E);
+    E->cur = &post;
+    E->indent = 1;
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (up && !E->in_up[i])
+            continue;
+        if (!up && n->kind == N_REDUCE && parallel_axis(ir, k, n->red_axis))
+            line(E, "chunks[chunk].r%d = r%d;", n->id, n->id);
+        if (up && n == k->scan)
+            line(E, "chunks[chunk].total = s%d;", n->id);
+    }
+    line(E, "if (evaluated)");
+    line(E, "    __atomic_fetch_add(counts, evaluated, __ATOMIC_RELAXED);");
+    bprintf(out, "void k%d_%s%s\n{\n", k->id, up ? "up" : "run", kernel_params);
+    prologue(E, out);
+    bappend(out, &pre);
+    bprintf(out, "    for (int64_t e = begin; e < end; e++) {\n");
+    bappend(out, &root->body);
+    bprintf(out, "    }\n");
+    bappend(out, &post);
+    bprintf(out, "}\n\n");
+    bfree(&pre);
+    bfree(&post);
+    bfree(&root->body);
+}
+
+static void emit_kernel(Emit *E, Buf *out, const IrKernel *k)
+{
+    const IrProgram *ir = E->ir;
+    E->k = k;
+    /* per-chunk scratch: partial reductions, the scan's total and carry */
+    const char *chunk_type = fmt(E, "k%d_chunk", k->id);
+    Buf chunk = {0};
+    bprintf(&chunk, "typedef struct {\n    char unused;\n");
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (n->kind == N_REDUCE && parallel_axis(ir, k, n->red_axis))
+            bprintf(&chunk, "    %s r%d;\n", tname(E, n->elem), n->id);
+        if (n == k->scan)
+            bprintf(&chunk, "    %s total, carry;\n", tname(E, n->elem));
+    }
+    bprintf(&chunk, "} %s;\n\n", chunk_type);
+    bappend(out, &chunk);
+    bfree(&chunk);
+    bprintf(out, "int64_t k%d_scratch(void) { return (int64_t)sizeof(%s); }\n\n", k->id, chunk_type);
+    bool in_up[512] = {0};
+    E->in_up = in_up;
+    if (k->scan && k->nnodes <= 512) {
+        mark_up_node(k->scan, k, in_up);
+        emit_phase(E, out, k, true, chunk_type);
+        const char *T = tname(E, k->scan->elem);
+        const char *opn = op_name(E, k->scan->op);
+        bprintf(out, "void k%d_mid(int64_t nchunks, char *scratch)\n{\n", k->id);
+        bprintf(out, "    %s *chunks = (%s *)scratch;\n    %s carry = %s_neutral();\n", chunk_type, chunk_type, T, opn);
+        bprintf(out, "    for (int64_t c = 0; c < nchunks; c++) {\n        chunks[c].carry = carry;\n"
+                     "        carry = %s(carry, chunks[c].total);\n    }\n}\n\n", opn);
+    }
+    emit_phase(E, out, k, false, chunk_type);
+    bprintf(out, "void k%d_finish(int64_t nchunks, void *const *restrict B, char *scratch)\n{\n", k->id);
+    bprintf(out, "    %s *chunks = (%s *)scratch;\n    (void)chunks;\n", chunk_type, chunk_type);
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (!(n->kind == N_REDUCE && parallel_axis(ir, k, n->red_axis)))
+            continue;
+        const char *T = tname(E, n->elem);
+        const char *opn = op_name(E, n->op);
+        bprintf(out, "    {\n        %s acc = %s_neutral();\n", T, opn);
+        bprintf(out, "        for (int64_t c = 0; c < nchunks; c++)\n            acc = %s(acc, chunks[c].r%d);\n", opn,
+                n->id);
+        bprintf(out, "        ((%s *)B[%d])[0] = acc;\n    }\n", T, n->id);
+    }
+    bprintf(out, "}\n\n");
+}
+
+static const char prelude_c[] =
+    "#include <stdint.h>\n"
+    "#include <math.h>\n"
+    "\n"
+    "typedef _Bool dpp_bool;\n"
+    "typedef uint16_t dpp_f16;\n"
+    "typedef struct { int64_t i[4]; double f[4]; } dpp_host;\n"
+    "#define DPP_VEC(T, name) \\\n"
+    "    typedef struct { T v[2]; } name##x2; typedef struct { T v[3]; } name##x3; \\\n"
+    "    typedef struct { T v[4]; } name##x4;\n"
+    "DPP_VEC(float, dpp_f32) DPP_VEC(double, dpp_f64) DPP_VEC(int32_t, dpp_i32) DPP_VEC(int64_t, dpp_i64)\n"
+    "DPP_VEC(uint8_t, dpp_u8) DPP_VEC(uint16_t, dpp_u16) DPP_VEC(dpp_bool, dpp_bool)\n"
+    "\n"
+    "/* integers wrap; x / 0 = 0 and x % 0 = 0; shifts use the low bits of the count */\n"
+    "#define DPP_SIGNED(T, U, name, BITS) \\\n"
+    "    static inline T dpp_div_##name(T a, T b) { return b == 0 ? 0 : b == -1 ? (T)(0 - (U)a) : (T)(a / b); } \\\n"
+    "    static inline T dpp_mod_##name(T a, T b) { return b == 0 || b == -1 ? 0 : (T)(a % b); } \\\n"
+    "    static inline T dpp_shl_##name(T a, T b) { return (T)((U)a << ((U)b & (BITS - 1))); } \\\n"
+    "    static inline T dpp_shr_##name(T a, T b) { return (T)(a >> ((U)b & (BITS - 1))); }\n"
+    "#define DPP_UNSIGNED(T, name, BITS) \\\n"
+    "    static inline T dpp_div_##name(T a, T b) { return b == 0 ? 0 : (T)(a / b); } \\\n"
+    "    static inline T dpp_mod_##name(T a, T b) { return b == 0 ? 0 : (T)(a % b); } \\\n"
+    "    static inline T dpp_shl_##name(T a, T b) { return (T)((uint32_t)a << (b & (BITS - 1))); } \\\n"
+    "    static inline T dpp_shr_##name(T a, T b) { return (T)((uint32_t)a >> (b & (BITS - 1))); }\n"
+    "DPP_SIGNED(int32_t, uint32_t, i32, 32) DPP_SIGNED(int64_t, uint64_t, i64, 64)\n"
+    "DPP_UNSIGNED(uint8_t, u8, 8) DPP_UNSIGNED(uint16_t, u16, 16)\n"
+    "\n"
+    "/* saturating float to integer; NaN is 0 */\n"
+    "static inline int32_t dpp_f2i_i32(double x) { return x != x ? 0 : x <= -2147483648.0 ? INT32_MIN : x >= 2147483647.0 ? INT32_MAX : (int32_t)x; }\n"
+    "static inline uint8_t dpp_f2i_u8(double x) { return x != x ? 0 : x <= 0 ? 0 : x >= 255 ? 255 : (uint8_t)x; }\n"
+    "static inline uint16_t dpp_f2i_u16(double x) { return x != x ? 0 : x <= 0 ? 0 : x >= 65535 ? 65535 : (uint16_t)x; }\n"
+    "static inline int64_t dpp_f2i_i64(double x)\n"
+    "{\n"
+    "    if (x != x) return 0;\n"
+    "    if (x <= -9223372036854775808.0) return INT64_MIN;\n"
+    "    if (x >= 9223372036854774784.0) return x >= 9223372036854775807.0 ? INT64_MAX : INT64_C(9223372036854774784);\n"
+    "    return (int64_t)x;\n"
+    "}\n"
+    "static inline dpp_bool dpp_f2i_bool(double x) { return x != 0; }\n"
+    "\n"
+    "/* IEEE binary16: exact widening; narrowing rounds to nearest even */\n"
+    "static inline float dpp_h2f(dpp_f16 h)\n"
+    "{\n"
+    "    uint32_t s = (uint32_t)(h >> 15) << 31, e = (h >> 10) & 31u, m = h & 1023u;\n"
+    "    if (e == 0) { float v = (float)m * 0x1p-24f; return s ? -v : v; }\n"
+    "    uint32_t bits = e == 31 ? (s | 0x7f800000u | (m << 13)) : (s | ((e + 112u) << 23) | (m << 13));\n"
+    "    float f;\n"
+    "    __builtin_memcpy(&f, &bits, 4);\n"
+    "    return f;\n"
+    "}\n"
+    "static inline dpp_f16 dpp_f2h(double x)\n"
+    "{\n"
+    "    uint64_t bits;\n"
+    "    __builtin_memcpy(&bits, &x, 8);\n"
+    "    uint16_t sign = (uint16_t)((bits >> 48) & 0x8000);\n"
+    "    double a = fabs(x);\n"
+    "    if (x != x) return sign | 0x7e00;\n"
+    "    if (a >= 65520.0) return sign | 0x7c00;\n"
+    "    if (a <= 0x1p-25) return sign;\n"
+    "    int e;\n"
+    "    double m = frexp(a, &e);\n"
+    "    int exponent = e - 1;\n"
+    "    if (exponent < -14) return (uint16_t)(sign | (uint32_t)nearbyint(a * 0x1p24));\n"
+    "    uint32_t mant = (uint32_t)nearbyint((2 * m - 1) * 1024.0);\n"
+    "    uint32_t biased = (uint32_t)(exponent + 15);\n"
+    "    if (mant == 1024) { mant = 0; biased++; }\n"
+    "    if (biased >= 31) return sign | 0x7c00;\n"
+    "    return (uint16_t)(sign | (biased << 10) | mant);\n"
+    "}\n"
+    "\n"
+    "/* gathers clamp to the nearest element; in debug mode, and always for an\n"
+    " * empty array, an index out of range records where it happened */\n"
+    "static inline int64_t dpp_index(int64_t i, int64_t n, int64_t *status, int64_t where, int debug)\n"
+    "{\n"
+    "    if (i >= 0 && i < n) return i;\n"
+    "    if (debug || n == 0) {\n"
+    "        int64_t none = 0;\n"
+    "        if (__atomic_compare_exchange_n(&status[0], &none, where, 0, __ATOMIC_RELAXED, __ATOMIC_RELAXED)) {\n"
+    "            status[1] = i;\n"
+    "            status[2] = n;\n"
+    "        }\n"
+    "        return 0;\n"
+    "    }\n"
+    "    return i < 0 ? 0 : n - 1;\n"
+    "}\n"
+    "\n"
+    "/* trilinear sampling, voxel centres at integer coordinates: inside the box\n"
+    " * [-0.5, n - 0.5] positions clamp to the outer centres; outside it is 0 */\n"
+    "#define DPP_SAMPLE(name, T, LOAD) \\\n"
+    "static inline float dpp_sample_##name(const T *v, int64_t nz, int64_t ny, int64_t nx, dpp_f32x3 p) \\\n"
+    "{ \\\n"
+    "    int64_t n[3] = {nx, ny, nz}, i0[3], i1[3]; \\\n"
+    "    float t[3]; \\\n"
+    "    for (int a = 0; a < 3; a++) { \\\n"
+    "        float x = p.v[a]; \\\n"
+    "        if (n[a] == 0 || !(x >= -0.5f && (double)x <= (double)n[a] - 0.5)) return 0.0f; \\\n"
+    "        float c = fminf(fmaxf(x, 0.0f), (float)(n[a] - 1)); \\\n"
+    "        float f = floorf(c); \\\n"
+    "        i0[a] = (int64_t)f; \\\n"
+    "        i1[a] = i0[a] + 1 < n[a] ? i0[a] + 1 : n[a] - 1; \\\n"
+    "        t[a] = c - f; \\\n"
+    "    } \\\n"
+    "    const T *r00 = v + (i0[2] * ny + i0[1]) * nx, *r01 = v + (i0[2] * ny + i1[1]) * nx; \\\n"
+    "    const T *r10 = v + (i1[2] * ny + i0[1]) * nx, *r11 = v + (i1[2] * ny + i1[1]) * nx; \\\n"
+    "    float c00 = LOAD(r00[i0[0]]) + t[0] * (LOAD(r00[i1[0]]) - LOAD(r00[i0[0]])); \\\n"
+    "    float c01 = LOAD(r01[i0[0]]) + t[0] * (LOAD(r01[i1[0]]) - LOAD(r01[i0[0]])); \\\n"
+    "    float c10 = LOAD(r10[i0[0]]) + t[0] * (LOAD(r10[i1[0]]) - LOAD(r10[i0[0]])); \\\n"
+    "    float c11 = LOAD(r11[i0[0]]) + t[0] * (LOAD(r11[i1[0]]) - LOAD(r11[i0[0]])); \\\n"
+    "    float c0 = c00 + t[1] * (c01 - c00), c1 = c10 + t[1] * (c11 - c10); \\\n"
+    "    return c0 + t[2] * (c1 - c0); \\\n"
+    "}\n"
+    "#define DPP_LOAD_F(x) (x)\n"
+    "#define DPP_LOAD_I(x) ((float)(x))\n"
+    "#define DPP_LOAD_H(x) dpp_h2f(x)\n"
+    "DPP_SAMPLE(f32, float, DPP_LOAD_F) DPP_SAMPLE(u8, uint8_t, DPP_LOAD_I)\n"
+    "DPP_SAMPLE(u16, uint16_t, DPP_LOAD_I) DPP_SAMPLE(f16, dpp_f16, DPP_LOAD_H)\n"
+    "\n"
+    "/* 1-D table over [0, 1] with linear interpolation; x clamps, NaN reads entry 0 */\n"
+    "static inline float dpp_lookup_pos(int64_t n, float x, int64_t *i0, int64_t *i1)\n"
+    "{\n"
+    "    float c = fminf(fmaxf(x, 0.0f), 1.0f);\n"
+    "    float pos = c * (float)(n - 1);\n"
+    "    float f = floorf(pos);\n"
+    "    *i0 = (int64_t)f;\n"
+    "    *i1 = *i0 + 1 < n ? *i0 + 1 : n - 1;\n"
+    "    return pos - f;\n"
+    "}\n"
+    "static inline float dpp_lookup_f32(const float *tab, int64_t n, float x)\n"
+    "{\n"
+    "    if (n <= 1) return n ? tab[0] : 0.0f;\n"
+    "    int64_t i0, i1;\n"
+    "    float w = dpp_lookup_pos(n, x, &i0, &i1);\n"
+    "    return tab[i0] + w * (tab[i1] - tab[i0]);\n"
+    "}\n"
+    "#define DPP_LOOKUP_VEC(W) \\\n"
+    "static inline dpp_f32x##W dpp_lookup_f32x##W(const dpp_f32x##W *tab, int64_t n, float x) \\\n"
+    "{ \\\n"
+    "    dpp_f32x##W r = {{0}}; \\\n"
+    "    if (n <= 1) return n ? tab[0] : r; \\\n"
+    "    int64_t i0, i1; \\\n"
+    "    float w = dpp_lookup_pos(n, x, &i0, &i1); \\\n"
+    "    for (int k = 0; k < W; k++) r.v[k] = tab[i0].v[k] + w * (tab[i1].v[k] - tab[i0].v[k]); \\\n"
+    "    return r; \\\n"
+    "}\n"
+    "DPP_LOOKUP_VEC(2) DPP_LOOKUP_VEC(3) DPP_LOOKUP_VEC(4)\n"
+    "\n";
+
+char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
+{
+    Emit emit_state = {.ir = ir, .dialect = dialect, .debug = debug};
+    Emit *E = &emit_state;
+    E->emitted = calloc((size_t)ir->nnodes + 1, sizeof(bool));
+    E->uses_buffer = calloc((size_t)ir->nnodes + 1, sizeof(bool));
+    if (!E->emitted || !E->uses_buffer)
+        abort();
+    Buf ops = {0}, kernels = {0};
+    emit_ops(E, &ops);
+    for (int i = 0; i < ir->nkernels; i++)
+        emit_kernel(E, &kernels, ir->kernels[i]);
+    Buf out = {0};
+    bprintf(&out, "/* generated by dppc from entry '%s': %d kernel%s */\n", ir->entry->name, ir->nkernels,
+            ir->nkernels == 1 ? "" : "s");
+    bprintf(&out, "%s", prelude_c);
+    bappend(&out, &E->types);
+    bprintf(&out, "\n");
+    bappend(&out, &ops);
+    bappend(&out, &kernels);
+    bfree(&ops);
+    bfree(&kernels);
+    bfree(&E->types);
+    free(E->emitted);
+    free(E->uses_buffer);
+    free(E->scope);
+    return out.data;
+}

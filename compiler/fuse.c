@@ -1,0 +1,611 @@
+/* fuse.c: grouping IR nodes into kernels, and the plan of steps.
+ *
+ * Nodes are visited in order (producers before consumers).  A node joins
+ * the kernel of its latest producer, or else the latest kernel over the
+ * same parallel axes (horizontal fusion), when every value it reads from
+ * that kernel can be had in registers where it is computed:
+ *   - an element read at the consumer's own index (vertical fusion; a
+ *     broadcast of an outer value counts), never a gather from neighbours;
+ *   - not the result of a reduction over the kernel's parallel axes (that
+ *     needs every element first: a barrier);
+ *   - an inner value visible at the consumer's place in the loop nest, or
+ *     a map that can be recomputed there.
+ * Otherwise it starts a new kernel, and what it reads from earlier kernels
+ * is materialised in memory; each such boundary is recorded with the reason.
+ */
+#include "compiler.h"
+
+#include <stdio.h>
+#include <string.h>
+
+typedef struct {
+    IrProgram *ir;
+    FuseOptions options;
+    int cap;          /* kernels allocated */
+    int *open;        /* per kernel: the open loop path */
+    int *nopen;
+    int *node_pos;    /* per node id: position in its kernel */
+    char reason[300];
+} Fuse;
+
+static void grow_kernels(Fuse *F)
+{
+    IrProgram *ir = F->ir;
+    if (ir->nkernels < F->cap)
+        return;
+    int cap = F->cap ? 2 * F->cap : 16;
+    IrKernel **k = arena_alloc(ir->arena, sizeof *k * (size_t)cap);
+    int *open = arena_alloc(ir->arena, sizeof(int) * IR_MAX_AXES * (size_t)cap);
+    int *nopen = arena_alloc(ir->arena, sizeof(int) * (size_t)cap);
+    if (F->cap) {
+        memcpy(k, ir->kernels, sizeof *k * (size_t)F->cap);
+        memcpy(open, F->open, sizeof(int) * IR_MAX_AXES * (size_t)F->cap);
+        memcpy(nopen, F->nopen, sizeof(int) * (size_t)F->cap);
+    }
+    ir->kernels = k;
+    F->open = open;
+    F->nopen = nopen;
+    F->cap = cap;
+}
+
+static int iteration_axes(const IrNode *n, int *out)
+{
+    memcpy(out, n->axes, sizeof(int) * (size_t)n->naxes);
+    int count = n->naxes;
+    if (n->kind == N_REDUCE)
+        out[count++] = n->red_axis;
+    return count;
+}
+
+static bool in_par(const IrProgram *ir, const IrKernel *k, int axis)
+{
+    for (int i = 0; i < k->npar; i++)
+        if (ir_find(ir, k->par[i]) == ir_find(ir, axis))
+            return true;
+    return false;
+}
+
+static bool parallel_reduce(const IrProgram *ir, const IrKernel *k, const IrNode *n)
+{
+    return n->kind == N_REDUCE && in_par(ir, k, n->red_axis);
+}
+
+static bool parallel_scan(const IrProgram *ir, const IrKernel *k, const IrNode *n)
+{
+    return (n->kind == N_SCAN || n->kind == N_EXSCAN) && in_par(ir, k, n->red_axis);
+}
+
+/* ---- reads ---- */
+
+typedef void (*ReadFn)(const IrExpr *read, void *ctx);
+
+static void each_read(const IrExpr *e, ReadFn fn, void *ctx)
+{
+    if (!e)
+        return;
+    switch (e->kind) {
+    case X_LET: each_read(e->as.let.value, fn, ctx); each_read(e->as.let.body, fn, ctx); break;
+    case X_UNARY: case X_BINARY: each_read(e->as.op.a, fn, ctx); each_read(e->as.op.b, fn, ctx); break;
+    case X_IF:
+        each_read(e->as.if_.cond, fn, ctx);
+        each_read(e->as.if_.then_, fn, ctx);
+        each_read(e->as.if_.else_, fn, ctx);
+        break;
+    case X_MATH: case X_CONVERT:
+        for (int i = 0; i < e->as.math.count; i++)
+            each_read(e->as.math.args[i], fn, ctx);
+        break;
+    case X_MAKE:
+        for (int i = 0; i < e->as.make.count; i++)
+            each_read(e->as.make.items[i], fn, ctx);
+        break;
+    case X_GET: each_read(e->as.get.base, fn, ctx); break;
+    case X_READ: case X_SAMPLE: case X_LOOKUP:
+        fn(e, ctx);
+        for (int i = 0; i < e->as.read.count; i++)
+            each_read(e->as.read.idx[i], fn, ctx);
+        each_read(e->as.read.arg, fn, ctx);
+        break;
+    case X_LOOP:
+        each_read(e->as.loop.init, fn, ctx);
+        each_read(e->as.loop.count, fn, ctx);
+        each_read(e->as.loop.body, fn, ctx);
+        break;
+    case X_OPCALL: each_read(e->as.opcall.a, fn, ctx); each_read(e->as.opcall.b, fn, ctx); break;
+    default: break;
+    }
+}
+
+/* ---- placing a node in a kernel's loop nest ---- */
+
+typedef struct {
+    Fuse *F;
+    IrKernel *k;
+    IrNode *n;
+    int path[IR_MAX_AXES]; /* the loops the node is computed in */
+    int npath;
+    int trunc;
+    bool ok;
+    int depth; /* recursion through recomputed maps */
+} Place;
+
+static int loop_depth_on_open(Fuse *F, const IrKernel *k, int loop)
+{
+    const int *open = F->open + IR_MAX_AXES * k->id;
+    for (int d = 0; d < F->nopen[k->id]; d++)
+        if (open[d] == loop)
+            return d;
+    return -1;
+}
+
+static bool on_path(const IrKernel *k, int loop, const int *path, int npath)
+{
+    if (loop < 0)
+        return true;
+    for (int d = 0; d < npath; d++)
+        if (path[d] == loop)
+            return true;
+    (void)k;
+    return false;
+}
+
+static bool in_kernel(const IrNode *x, const IrKernel *k)
+{
+    return x->kind != N_INPUT && x->kernel == k->id;
+}
+
+static void fail(Place *P, const char *fmt, const IrNode *x)
+{
+    if (!P->ok)
+        return;
+    P->ok = false;
+    char name[80];
+    if (x->name)
+        snprintf(name, sizeof name, "'%s'", x->name);
+    else
+        snprintf(name, sizeof name, "node %d", x->id);
+    snprintf(P->F->reason, sizeof P->F->reason, fmt, name);
+}
+
+/* First pass: which open loops must close before the node (it needs a
+ * reduction accumulated in them), and whether its reads are fusable. */
+static void check_read(const IrExpr *r, void *ctx)
+{
+    Place *P = ctx;
+    const IrNode *x = r->as.read.node;
+    Fuse *F = P->F;
+    if (!in_kernel(x, P->k))
+        return;
+    bool identity = r->kind == X_READ && ir_is_identity_read(F->ir, r);
+    if (!identity && !F->options.wrong_gather_fusion) {
+        fail(P, "it gathers elements of %s at other indices than its own, so they must all exist in memory "
+                "first", x);
+        return;
+    }
+    if (parallel_reduce(F->ir, P->k, x)) {
+        fail(P, "it needs the complete result of the reduction %s over every element (a barrier)", x);
+        return;
+    }
+    if (parallel_scan(F->ir, P->k, x) && parallel_scan(F->ir, P->k, P->n)) {
+        fail(P, "it is a second scan over the whole array that depends on the scan %s", x);
+        return;
+    }
+    int pl = P->k->place[P->F->node_pos[x->id]];
+    if (x->kind == N_REDUCE && pl >= 0) {
+        int d = loop_depth_on_open(F, P->k, pl);
+        if (d >= 0 && d < P->trunc)
+            P->trunc = d;
+    }
+    if (x->kind == N_MAP && P->depth < 64) {
+        /* it may be recomputed: its own reads count too */
+        P->depth++;
+        each_read(x->value, check_read, P);
+        P->depth--;
+    }
+}
+
+/* Second pass, once the path is known: every value read is visible there
+ * or recomputable. */
+static void check_visible(const IrExpr *r, void *ctx)
+{
+    Place *P = ctx;
+    const IrNode *x = r->as.read.node;
+    if (!P->ok || !in_kernel(x, P->k))
+        return;
+    IrKernel *k = P->k;
+    int pl = k->place[P->F->node_pos[x->id]];
+    if (x->kind == N_REDUCE) {
+        if (parallel_reduce(P->F->ir, k, x))
+            return;
+        int parent = k->loops[pl].parent;
+        if (!on_path(k, parent, P->path, P->npath) || on_path(k, pl, P->path, P->npath))
+            fail(P, "the reduction %s is not complete where it is needed", x);
+        return;
+    }
+    if (on_path(k, pl, P->path, P->npath))
+        return;
+    if (x->kind == N_MAP && P->depth < 64) {
+        P->depth++;
+        each_read(x->value, check_visible, P);
+        P->depth--;
+        return;
+    }
+    fail(P, "it needs the scan %s again after the loop that computed it ended", x);
+}
+
+static void add_loop(IrProgram *ir, IrKernel *k, int axis, int parent, int depth)
+{
+    KernelLoop *grown = arena_alloc(ir->arena, sizeof *grown * (size_t)(k->nloops + 1));
+    if (k->nloops)
+        memcpy(grown, k->loops, sizeof *grown * (size_t)k->nloops);
+    grown[k->nloops++] = (KernelLoop){axis, parent, depth};
+    k->loops = grown;
+}
+
+/* The parallel axes of the nest a node was made in: a kernel holds only
+ * nodes of one nest. */
+static int effective_par(const IrNode *n, int *par)
+{
+    if (n->npar == 0 && n->kind == N_MAP) {
+        memcpy(par, n->axes, sizeof(int) * (size_t)n->naxes);
+        return n->naxes;
+    }
+    memcpy(par, n->par, sizeof(int) * (size_t)n->npar);
+    return n->npar;
+}
+
+static bool try_place(Fuse *F, IrKernel *k, IrNode *n, bool commit)
+{
+    IrProgram *ir = F->ir;
+    Place P = {.F = F, .k = k, .n = n, .ok = true};
+    int it[IR_MAX_AXES + 1];
+    int nit = iteration_axes(n, it);
+    if (n->loop != k->loop) {
+        snprintf(F->reason, sizeof F->reason, "it runs in a different loop");
+        return false;
+    }
+    int par[IR_MAX_AXES];
+    int npar = effective_par(n, par);
+    bool same = npar == k->npar && nit >= k->npar;
+    for (int i = 0; same && i < npar; i++)
+        same = ir_find(ir, par[i]) == ir_find(ir, k->par[i]);
+    if (!same) {
+        snprintf(F->reason, sizeof F->reason, "it is computed over a different parallel index space");
+        return false;
+    }
+    for (int i = 0; i < k->npar; i++)
+        if (ir_find(ir, it[i]) != ir_find(ir, k->par[i])) {
+            snprintf(F->reason, sizeof F->reason, "it iterates over a different index space");
+            return false;
+        }
+    if (parallel_scan(ir, k, n) && k->scan) {
+        snprintf(F->reason, sizeof F->reason, "the kernel already scans the whole array once");
+        return false;
+    }
+    P.trunc = F->nopen[k->id];
+    each_read(n->value, check_read, &P);
+    if (!P.ok)
+        return false;
+    /* the path: reuse open loops over the same axes, then open new ones */
+    const int *open = F->open + IR_MAX_AXES * k->id;
+    int inner = nit - k->npar;
+    int reuse = 0;
+    while (reuse < inner && reuse < P.trunc && ir_find(ir, k->loops[open[reuse]].axis) == ir_find(ir, it[k->npar + reuse]))
+        reuse++;
+    for (int d = 0; d < reuse; d++)
+        P.path[d] = open[d];
+    int first_new = k->nloops;
+    for (int d = reuse; d < inner; d++)
+        P.path[d] = first_new + (d - reuse);
+    P.npath = inner;
+    /* check visibility against the would-be loops */
+    int saved = k->nloops;
+    KernelLoop *saved_loops = k->loops;
+    for (int d = reuse; d < inner; d++)
+        add_loop(ir, k, it[k->npar + d], d ? P.path[d - 1] : -1, d);
+    k->place[F->node_pos[n->id]] = inner ? P.path[inner - 1] : -1;
+    each_read(n->value, check_visible, &P);
+    if (!P.ok || !commit) {
+        k->nloops = saved;
+        k->loops = saved_loops;
+        return P.ok;
+    }
+    int *o = F->open + IR_MAX_AXES * k->id;
+    for (int d = 0; d < inner; d++)
+        o[d] = P.path[d];
+    F->nopen[k->id] = inner;
+    if (parallel_scan(ir, k, n))
+        k->scan = n;
+    return true;
+}
+
+static void append_node(IrProgram *ir, IrKernel *k, IrNode *n, Fuse *F)
+{
+    IrNode **nodes = arena_alloc(ir->arena, sizeof *nodes * (size_t)(k->nnodes + 1));
+    int *place = arena_alloc(ir->arena, sizeof(int) * (size_t)(k->nnodes + 1));
+    if (k->nnodes) {
+        memcpy(nodes, k->nodes, sizeof *nodes * (size_t)k->nnodes);
+        memcpy(place, k->place, sizeof(int) * (size_t)k->nnodes);
+    }
+    F->node_pos[n->id] = k->nnodes;
+    nodes[k->nnodes] = n;
+    place[k->nnodes] = -1;
+    k->nodes = nodes;
+    k->place = place;
+    k->nnodes++;
+    n->kernel = k->id;
+}
+
+static bool join(Fuse *F, IrKernel *k, IrNode *n)
+{
+    append_node(F->ir, k, n, F);
+    if (try_place(F, k, n, true))
+        return true;
+    k->nnodes--;
+    n->kernel = -1;
+    return false;
+}
+
+static IrKernel *new_kernel(Fuse *F, IrNode *n)
+{
+    IrProgram *ir = F->ir;
+    grow_kernels(F);
+    IrKernel *k = arena_alloc(ir->arena, sizeof *k);
+    k->id = ir->nkernels;
+    k->loop = n->loop;
+    k->npar = effective_par(n, k->par);
+    ir->kernels[ir->nkernels++] = k;
+    F->nopen[k->id] = 0;
+    append_node(ir, k, n, F);
+    if (!try_place(F, k, n, true)) {
+        /* a node always fits a kernel of its own */
+        F->nopen[k->id] = 0;
+    }
+    return k;
+}
+
+/* ---- boundaries and materialisation ---- */
+
+typedef struct {
+    Fuse *F;
+    IrNode *consumer;
+    const char *reason;
+} Mark;
+
+static void add_boundary(IrProgram *ir, IrNode *producer, IrNode *consumer, const char *reason)
+{
+    for (int i = 0; i < ir->nboundaries; i++)
+        if (ir->boundaries[i].producer == producer && ir->boundaries[i].consumer == consumer)
+            return;
+    if (ir->nboundaries == ir->boundaries_cap) {
+        int cap = ir->boundaries_cap ? 2 * ir->boundaries_cap : 16;
+        IrBoundary *b = arena_alloc(ir->arena, sizeof *b * (size_t)cap);
+        if (ir->nboundaries)
+            memcpy(b, ir->boundaries, sizeof *b * (size_t)ir->nboundaries);
+        ir->boundaries = b;
+        ir->boundaries_cap = cap;
+    }
+    ir->boundaries[ir->nboundaries++] = (IrBoundary){producer, consumer, consumer->range,
+                                                     arena_strndup(ir->arena, reason, strlen(reason))};
+}
+
+static void mark_read(const IrExpr *r, void *ctx)
+{
+    Mark *M = ctx;
+    IrNode *x = r->as.read.node;
+    if (x->kind == N_INPUT)
+        return;
+    if (x->kernel != M->consumer->kernel) {
+        x->materialised = true;
+        add_boundary(M->F->ir, x, M->consumer, M->reason);
+    }
+}
+
+static int max_producer_kernel(const IrExpr *e);
+
+typedef struct {
+    int max;
+} MaxK;
+
+static void max_read(const IrExpr *r, void *ctx)
+{
+    MaxK *m = ctx;
+    const IrNode *x = r->as.read.node;
+    if (x->kind != N_INPUT && x->kernel > m->max)
+        m->max = x->kernel;
+}
+
+static int max_producer_kernel(const IrExpr *e)
+{
+    MaxK m = {-1};
+    each_read(e, max_read, &m);
+    return m.max;
+}
+
+static void mark_loop_nodes(IrProgram *ir)
+{
+    for (int i = 0; i < ir->nloops; i++) {
+        IrLoop *l = ir->loops[i];
+        for (int s = 0; s < l->nstate; s++) {
+            if (l->init[s]->kind != N_INPUT)
+                l->init[s]->materialised = true;
+            l->result[s]->materialised = true;
+        }
+    }
+}
+
+/* ---- plan steps ---- */
+
+static void loop_chain(const IrProgram *ir, int loop, int *chain, int *n)
+{
+    int tmp[64], c = 0;
+    for (; loop >= 0 && c < 64; loop = ir->loops[loop]->parent)
+        tmp[c++] = loop;
+    *n = c;
+    for (int i = 0; i < c; i++)
+        chain[i] = tmp[c - 1 - i];
+}
+
+static PlanStep *push_step(Arena *arena, PlanStep **steps, int *count)
+{
+    PlanStep *grown = arena_alloc(arena, sizeof *grown * (size_t)(*count + 1));
+    if (*count)
+        memcpy(grown, *steps, sizeof *grown * (size_t)*count);
+    *steps = grown;
+    return &grown[(*count)++];
+}
+
+static void build_steps(IrProgram *ir)
+{
+    /* Steps are built as a tree by walking kernels in order and keeping the
+     * chain of open loop steps. */
+    for (int i = 0; i < ir->nkernels; i++) {
+        IrKernel *k = ir->kernels[i];
+        int chain[64], n;
+        loop_chain(ir, k->loop, chain, &n);
+        PlanStep **steps = &ir->steps;
+        int *count = &ir->nsteps;
+        for (int d = 0; d < n; d++) {
+            PlanStep *last = *count ? &(*steps)[*count - 1] : NULL;
+            if (!last || last->kind != PLAN_LOOP || last->loop->id != chain[d]) {
+                last = push_step(ir->arena, steps, count);
+                last->kind = PLAN_LOOP;
+                last->loop = ir->loops[chain[d]];
+            }
+            steps = &last->steps;
+            count = &last->nsteps;
+        }
+        PlanStep *s = push_step(ir->arena, steps, count);
+        s->kind = PLAN_KERNEL;
+        s->kernel = k;
+    }
+}
+
+/* May the loop over an inner reduce stop at its operator's absorbing
+ * element?  Only when nothing else in that loop is needed by anything but
+ * this reduction: no other reduce or stored value in it, and no node of the
+ * loop read from outside it. */
+static bool loop_within(const IrKernel *k, int loop, int ancestor)
+{
+    for (int l = loop; l >= 0; l = k->loops[l].parent)
+        if (l == ancestor)
+            return true;
+    return false;
+}
+
+typedef struct {
+    const IrKernel *k;
+    const bool *inside;
+    const IrNode *target;
+    const IrNode *reader;
+    bool ok;
+} Early;
+
+static void early_read(const IrExpr *r, void *ctx)
+{
+    Early *c = ctx;
+    const IrNode *x = r->as.read.node;
+    for (int i = 0; i < c->k->nnodes; i++)
+        if (c->k->nodes[i] == x && c->inside[i] && x != c->target) {
+            for (int j = 0; j < c->k->nnodes; j++)
+                if (c->k->nodes[j] == c->reader && !c->inside[j])
+                    c->ok = false;
+        }
+}
+
+static bool can_stop_early(const IrProgram *ir, const IrKernel *k, int pos)
+{
+    const IrNode *r = k->nodes[pos];
+    if (r->kind != N_REDUCE || parallel_reduce(ir, k, r) || k->place[pos] < 0)
+        return false;
+    int op = -1;
+    for (int i = 0; i < ir->nops; i++)
+        if (ir->ops[i] == r->op)
+            op = i;
+    if (op < 0 || ir->opinfo[op].nabsorb == 0)
+        return false;
+    int loop = k->place[pos];
+    bool *inside = arena_alloc(ir->arena, sizeof(bool) * (size_t)k->nnodes);
+    for (int i = 0; i < k->nnodes; i++) {
+        inside[i] = i != pos && loop_within(k, k->place[i], loop);
+        if (inside[i] && (k->nodes[i]->materialised || k->nodes[i]->kind == N_REDUCE))
+            return false;
+    }
+    Early c = {k, inside, r, NULL, true};
+    for (int i = 0; i < k->nnodes; i++) {
+        c.reader = k->nodes[i];
+        each_read(k->nodes[i]->value, early_read, &c);
+    }
+    return c.ok;
+}
+
+static void choose_strategy(IrProgram *ir, IrKernel *k)
+{
+    k->strategy = STRAT_ELEMENTS;
+    k->inner_axis = -1;
+    if (k->nloops > 0) {
+        k->strategy = STRAT_SEGMENTS;
+        k->inner_axis = k->loops[0].axis;
+    }
+    for (int i = 0; i < k->nnodes; i++)
+        if (parallel_reduce(ir, k, k->nodes[i])) {
+            k->strategy = STRAT_REDUCE;
+            k->nodes[i]->materialised = true;
+        }
+    if (k->scan)
+        k->strategy = STRAT_SCAN;
+    for (int i = 0; i < k->nnodes; i++)
+        if (can_stop_early(ir, k, i)) {
+            k->nodes[i]->stops_early = true;
+            k->early_exit = true;
+        }
+}
+
+void ir_fuse(IrProgram *ir, FuseOptions options)
+{
+    Fuse fuse_state = {.ir = ir, .options = options};
+    Fuse *F = &fuse_state;
+    F->node_pos = arena_alloc(ir->arena, sizeof(int) * (size_t)(ir->nnodes + 1));
+    for (int i = 0; i < ir->nnodes; i++) {
+        IrNode *n = ir->nodes[i];
+        if (n->kind == N_INPUT || n->kind == N_DEAD)
+            continue;
+        IrKernel *joined = NULL;
+        const char *reason = "--no-fuse materialises every operation";
+        char why[300] = "";
+        if (!options.no_fuse) {
+            int maxk = max_producer_kernel(n->value);
+            if (maxk >= 0) {
+                IrKernel *k = ir->kernels[maxk];
+                if (join(F, k, n))
+                    joined = k;
+                else
+                    snprintf(why, sizeof why, "%s", F->reason);
+            }
+            if (!joined) {
+                /* horizontal: the latest later kernel over the same space */
+                for (int j = ir->nkernels - 1; j > maxk && !joined; j--) {
+                    IrKernel *k = ir->kernels[j];
+                    if (k->loop == n->loop && join(F, k, n))
+                        joined = k;
+                }
+            }
+            reason = why[0] ? why : "it is computed by an earlier kernel";
+        }
+        if (!joined)
+            new_kernel(F, n);
+        Mark M = {F, n, reason};
+        each_read(n->value, mark_read, &M);
+    }
+    for (int i = 0; i < ir->noutputs; i++)
+        ir->outputs[i]->materialised = true;
+    mark_loop_nodes(ir);
+    if (options.no_fuse)
+        for (int i = 0; i < ir->nnodes; i++)
+            if (ir->nodes[i]->kind != N_DEAD)
+                ir->nodes[i]->materialised = true;
+    for (int i = 0; i < ir->nkernels; i++)
+        choose_strategy(ir, ir->kernels[i]);
+    build_steps(ir);
+    ir->fused = true;
+}

@@ -1,0 +1,798 @@
+/* api.c: the public C API (dpp.h): contexts, programs, values and runs on
+ * the interpreter and CPU targets. */
+#include "runtime.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+struct dpp_context {
+    dpp_target target;
+    dpp_options options;
+    char cache_dir[4096];
+    Pool *pool;
+    dpp_stats stats;
+    char error[16384];
+};
+
+typedef struct {
+    const Decl *decl;
+    Arena *arena;
+    CpuEntry cpu;
+    bool failed;
+} Entry;
+
+struct dpp_program {
+    dpp_context *ctx;
+    Arena *arena;
+    Source *source;
+    Program *ast;
+    int nentries;
+    Entry *entries;
+};
+
+static double now_ms(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec * 1e3 + (double)t.tv_nsec / 1e6;
+}
+
+static dpp_status fail(dpp_context *c, dpp_status status, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+static dpp_status fail(dpp_context *c, dpp_status status, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(c->error, sizeof c->error, fmt, ap);
+    va_end(ap);
+    return status;
+}
+
+void dpp_options_default(dpp_options *o)
+{
+    memset(o, 0, sizeof *o);
+}
+
+const char *dpp_target_name(dpp_target t)
+{
+    return t == DPP_TARGET_INTERP ? "interp" : t == DPP_TARGET_CPU ? "cpu" : "cuda";
+}
+
+dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp_context **out, char *err,
+                              size_t err_size)
+{
+    *out = NULL;
+    if (target == DPP_TARGET_CUDA) {
+        snprintf(err, err_size, "the CUDA target is not part of this build yet");
+        return DPP_ERROR_TARGET;
+    }
+    if (target != DPP_TARGET_INTERP && target != DPP_TARGET_CPU) {
+        snprintf(err, err_size, "unknown target %d", (int)target);
+        return DPP_ERROR_ARGUMENT;
+    }
+    dpp_context *c = calloc(1, sizeof *c);
+    if (!c) {
+        snprintf(err, err_size, "out of memory");
+        return DPP_ERROR_MEMORY;
+    }
+    c->target = target;
+    if (options)
+        c->options = *options;
+    if (c->options.cache_dir)
+        snprintf(c->cache_dir, sizeof c->cache_dir, "%s", c->options.cache_dir);
+    else
+        jit_default_cache_dir(c->cache_dir, sizeof c->cache_dir);
+    c->options.cache_dir = NULL;
+    if (target == DPP_TARGET_CPU) {
+        int threads = c->options.threads;
+        if (threads <= 0) {
+            long n = sysconf(_SC_NPROCESSORS_ONLN);
+            threads = n > 0 ? (int)n : 1;
+        }
+        c->pool = pool_new(threads - 1);
+        if (!c->pool) {
+            free(c);
+            snprintf(err, err_size, "cannot start %d threads", threads);
+            return DPP_ERROR_TARGET;
+        }
+    }
+    *out = c;
+    return DPP_OK;
+}
+
+void dpp_context_destroy(dpp_context *c)
+{
+    if (!c)
+        return;
+    pool_free(c->pool);
+    free(c);
+}
+
+const char *dpp_last_error(const dpp_context *c) { return c ? c->error : "no context"; }
+
+void dpp_get_stats(const dpp_context *c, dpp_stats *s) { *s = c->stats; }
+void dpp_reset_stats(dpp_context *c) { memset(&c->stats, 0, sizeof c->stats); }
+
+/* ---- compiling ---- */
+
+dpp_status dpp_compile(dpp_context *c, const char *path, const char *text, size_t length, dpp_program **out)
+{
+    *out = NULL;
+    c->error[0] = 0;
+    double t0 = now_ms();
+    Source *source = source_from_memory(path ? path : "<program>", text, length);
+    if (!source)
+        return fail(c, DPP_ERROR_MEMORY, "out of memory reading %s", path);
+    char *diag_text = NULL;
+    size_t diag_len = 0;
+    FILE *diag_out = open_memstream(&diag_text, &diag_len);
+    if (!diag_out) {
+        source_free(source);
+        return fail(c, DPP_ERROR_MEMORY, "out of memory");
+    }
+    Arena *arena = arena_new();
+    Diag diag;
+    diag_init(&diag, source, diag_out);
+    TokenList tokens = lex_source(arena, source, &diag);
+    Program *ast = parse_program(arena, source, &tokens, &diag);
+    bool ok = check_program(arena, ast, &diag) && diag.error_count == 0;
+    fclose(diag_out);
+    if (!ok) {
+        snprintf(c->error, sizeof c->error, "%s", diag_text ? diag_text : "errors in the program");
+        size_t n = strlen(c->error);
+        if (n && c->error[n - 1] == '\n')
+            c->error[n - 1] = 0;
+        free(diag_text);
+        arena_free(arena);
+        source_free(source);
+        return DPP_ERROR_PROGRAM;
+    }
+    free(diag_text);
+    dpp_program *p = calloc(1, sizeof *p);
+    if (!p)
+        abort();
+    p->ctx = c;
+    p->arena = arena;
+    p->source = source;
+    p->ast = ast;
+    p->entries = calloc((size_t)ast->count + 1, sizeof(Entry));
+    if (!p->entries)
+        abort();
+    c->stats.compile_ms += now_ms() - t0;
+    *out = p;
+    return DPP_OK;
+}
+
+dpp_status dpp_compile_file(dpp_context *c, const char *path, dpp_program **out)
+{
+    *out = NULL;
+    char *msg = NULL;
+    size_t len = 0;
+    FILE *err = open_memstream(&msg, &len);
+    if (!err)
+        return fail(c, DPP_ERROR_MEMORY, "out of memory");
+    Source *s = source_load(path, err);
+    fclose(err);
+    if (!s) {
+        fail(c, DPP_ERROR_ARGUMENT, "%s", msg ? msg : "cannot read the program");
+        size_t n = strlen(c->error);
+        if (n && c->error[n - 1] == '\n')
+            c->error[n - 1] = 0;
+        free(msg);
+        return DPP_ERROR_ARGUMENT;
+    }
+    free(msg);
+    dpp_status st = dpp_compile(c, path, s->text, (size_t)s->length, out);
+    source_free(s);
+    return st;
+}
+
+void dpp_program_free(dpp_program *p)
+{
+    if (!p)
+        return;
+    for (int i = 0; i < p->nentries; i++) {
+        jit_free(p->entries[i].cpu.jit);
+        free(p->entries[i].cpu.kernels);
+        if (p->entries[i].arena)
+            arena_free(p->entries[i].arena);
+    }
+    free(p->entries);
+    arena_free(p->arena);
+    source_free(p->source);
+    free(p);
+}
+
+/* ---- values ---- */
+
+dpp_value dpp_int(dpp_dtype dtype, int64_t v)
+{
+    dpp_value x = {.kind = DPP_VALUE_SCALAR, .dtype = dtype, .width = 1};
+    x.i[0] = v;
+    x.f[0] = (double)v;
+    return x;
+}
+
+dpp_value dpp_float(dpp_dtype dtype, double v)
+{
+    dpp_value x = {.kind = DPP_VALUE_SCALAR, .dtype = dtype, .width = 1};
+    x.f[0] = v;
+    x.i[0] = (int64_t)v;
+    return x;
+}
+
+dpp_value dpp_array(const dpp_npy *a)
+{
+    dpp_value x = {.kind = DPP_VALUE_ARRAY};
+    x.array = *a;
+    return x;
+}
+
+void dpp_value_free(dpp_value *v)
+{
+    if (!v)
+        return;
+    if (v->kind == DPP_VALUE_ARRAY)
+        free(v->array.data);
+    if (v->kind == DPP_VALUE_TUPLE) {
+        for (int i = 0; i < v->count; i++)
+            dpp_value_free(&v->items[i]);
+        free(v->items);
+    }
+    memset(v, 0, sizeof *v);
+}
+
+static bool dtype_of(TypeKind k, dpp_dtype *out)
+{
+    static const struct { TypeKind k; dpp_dtype d; } map[] = {
+        {T_BOOL, DPP_BOOL}, {T_U8, DPP_U8}, {T_U16, DPP_U16}, {T_F16, DPP_F16},
+        {T_I32, DPP_I32}, {T_I64, DPP_I64}, {T_F32, DPP_F32}, {T_F64, DPP_F64},
+    };
+    for (size_t i = 0; i < sizeof map / sizeof map[0]; i++)
+        if (map[i].k == k) {
+            *out = map[i].d;
+            return true;
+        }
+    return false;
+}
+
+static bool is_float_kind(TypeKind k) { return k == T_F16 || k == T_F32 || k == T_F64; }
+
+/* ---- checking arguments ---- */
+
+typedef struct {
+    const Binding *binding;
+    int64_t value;
+} SizeBind;
+
+static dpp_status check_args(dpp_context *c, const Decl *e, const dpp_value *args, int nargs)
+{
+    if (nargs != e->param_count)
+        return fail(c, DPP_ERROR_ARGUMENT, "entry '%s' takes %d argument%s, but %d %s given", e->name,
+                    e->param_count, e->param_count == 1 ? "" : "s", nargs, nargs == 1 ? "was" : "were");
+    SizeBind sizes[256];
+    int nsizes = 0;
+    for (int i = 0; i < nargs; i++) {
+        const Type *t = e->param_types[i];
+        const char *name = e->params[i].name;
+        const dpp_value *a = &args[i];
+        if (t->kind == T_ARRAY)
+            continue;
+        const Type *s = t->kind == T_VEC ? type_scalar(t->base) : t;
+        int width = t->kind == T_VEC ? t->width : 1;
+        dpp_dtype want;
+        if (!dtype_of(s->kind, &want))
+            return fail(c, DPP_ERROR_UNSUPPORTED, "parameter '%s' of entry '%s' is a tuple or record, which cannot "
+                                                  "be passed yet", name, e->name);
+        if (a->kind != DPP_VALUE_SCALAR || a->dtype != want || a->width != width)
+            return fail(c, DPP_ERROR_ARGUMENT, "argument %d ('%s') of entry '%s' must be a %s%s scalar", i + 1, name,
+                        e->name, dpp_dtype_name(want), width > 1 ? " vector" : "");
+        if (t->kind == T_I32 && nsizes < 256)
+            sizes[nsizes++] = (SizeBind){e->params[i].binding, a->i[0]};
+    }
+    for (int i = 0; i < nargs; i++) {
+        const Type *t = e->param_types[i];
+        const char *name = e->params[i].name;
+        const dpp_value *a = &args[i];
+        if (t->kind != T_ARRAY)
+            continue;
+        const Type *el = t->elem;
+        int width = el->kind == T_VEC ? el->width : 1;
+        dpp_dtype want;
+        if (!dtype_of(el->kind == T_VEC ? el->base : el->kind, &want))
+            return fail(c, DPP_ERROR_UNSUPPORTED, "parameter '%s' of entry '%s' is an array of tuples or records, "
+                                                  "which cannot be passed yet", name, e->name);
+        if (a->kind != DPP_VALUE_ARRAY)
+            return fail(c, DPP_ERROR_ARGUMENT, "argument %d ('%s') of entry '%s' must be an array", i + 1, name,
+                        e->name);
+        const dpp_npy *x = &a->array;
+        int ndim = t->rank + (width > 1);
+        if (x->dtype != want)
+            return fail(c, DPP_ERROR_ARGUMENT, "argument %d ('%s'): wrong dtype: %s, the parameter needs %s", i + 1,
+                        name, dpp_dtype_name(x->dtype), dpp_dtype_name(want));
+        if (x->ndim != ndim || (width > 1 && x->shape[ndim - 1] != width))
+            return fail(c, DPP_ERROR_ARGUMENT, "argument %d ('%s'): wrong shape: %d dimensions, the parameter needs "
+                                               "%d%s", i + 1, name, x->ndim, ndim,
+                        width > 1 ? " with the vector components last" : "");
+        for (int d = 0; d < t->rank; d++) {
+            const Size *s = &t->dims[d];
+            int64_t got = x->shape[d];
+            if (got > INT32_MAX)
+                return fail(c, DPP_ERROR_ARGUMENT, "argument %d ('%s'): extent %lld exceeds the limit of 2^31-1",
+                            i + 1, name, (long long)got);
+            if (s->kind == SIZE_CONST && s->value != got)
+                return fail(c, DPP_ERROR_ARGUMENT, "argument %d ('%s'): dimension %d has %lld elements, the program "
+                                                   "expects %lld", i + 1, name, d + 1, (long long)got,
+                            (long long)s->value);
+            if (s->kind != SIZE_VAR)
+                continue;
+            bool found = false;
+            for (int k = 0; k < nsizes; k++)
+                if (sizes[k].binding == s->var) {
+                    found = true;
+                    if (sizes[k].value != got)
+                        return fail(c, DPP_ERROR_ARGUMENT, "argument %d ('%s'): dimension %d has %lld elements, "
+                                                           "but %s is %lld", i + 1, name, d + 1, (long long)got,
+                                    s->var->name, (long long)sizes[k].value);
+                }
+            if (!found && nsizes < 256)
+                sizes[nsizes++] = (SizeBind){s->var, got};
+        }
+    }
+    return DPP_OK;
+}
+
+/* ---- results from memory laid out as the generated C lays it out ---- */
+
+static size_t align_up(size_t x, size_t a) { return (x + a - 1) / a * a; }
+
+static void read_scalar(const Type *t, const char *p, dpp_value *v)
+{
+    const Type *s = t->kind == T_VEC ? type_scalar(t->base) : t;
+    int width = t->kind == T_VEC ? t->width : 1;
+    *v = (dpp_value){.kind = DPP_VALUE_SCALAR, .width = width};
+    dtype_of(s->kind, &v->dtype);
+    size_t size = ir_type_size(s);
+    for (int k = 0; k < width; k++, p += size) {
+        switch (s->kind) {
+        case T_BOOL: case T_U8: v->i[k] = *(const uint8_t *)p; break;
+        case T_U16: v->i[k] = *(const uint16_t *)p; break;
+        case T_F16: v->f[k] = f16_to_double(*(const uint16_t *)p); break;
+        case T_I32: v->i[k] = *(const int32_t *)p; break;
+        case T_I64: v->i[k] = *(const int64_t *)p; break;
+        case T_F32: v->f[k] = *(const float *)p; break;
+        case T_F64: v->f[k] = *(const double *)p; break;
+        default: break;
+        }
+        if (is_float_kind(s->kind))
+            v->i[k] = 0;
+        else
+            v->f[k] = (double)v->i[k];
+    }
+}
+
+/* A scalar, vector, tuple or record value at p. */
+static void read_struct(const Type *t, const char *p, dpp_value *v)
+{
+    if (t->kind != T_TUPLE && t->kind != T_RECORD) {
+        read_scalar(t, p, v);
+        return;
+    }
+    *v = (dpp_value){.kind = DPP_VALUE_TUPLE, .count = t->count};
+    v->items = calloc((size_t)t->count, sizeof(dpp_value));
+    size_t off = 0;
+    for (int i = 0; i < t->count; i++) {
+        off = align_up(off, ir_type_align(t->fields[i]));
+        read_struct(t->fields[i], p + off, &v->items[i]);
+        off += ir_type_size(t->fields[i]);
+    }
+}
+
+/* A struct-of-arrays view of an array of elements of type t stored with
+ * stride bytes per element starting at offset. */
+static void read_array(const Type *t, const char *data, int64_t count, size_t stride, size_t offset, int rank,
+                       const int64_t *shape, dpp_value *v)
+{
+    if (t->kind == T_TUPLE || t->kind == T_RECORD) {
+        *v = (dpp_value){.kind = DPP_VALUE_TUPLE, .count = t->count};
+        v->items = calloc((size_t)t->count, sizeof(dpp_value));
+        size_t off = 0;
+        for (int i = 0; i < t->count; i++) {
+            off = align_up(off, ir_type_align(t->fields[i]));
+            read_array(t->fields[i], data, count, stride, offset + off, rank, shape, &v->items[i]);
+            off += ir_type_size(t->fields[i]);
+        }
+        return;
+    }
+    *v = (dpp_value){.kind = DPP_VALUE_ARRAY};
+    const Type *s = t->kind == T_VEC ? type_scalar(t->base) : t;
+    int width = t->kind == T_VEC ? t->width : 1;
+    dtype_of(s->kind, &v->array.dtype);
+    v->array.ndim = rank + (width > 1);
+    for (int d = 0; d < rank; d++)
+        v->array.shape[d] = shape[d];
+    if (width > 1)
+        v->array.shape[rank] = width;
+    v->array.count = count * width;
+    size_t es = ir_type_size(t);
+    v->array.data = malloc(count * es > 0 ? (size_t)count * es : 1);
+    if (!v->array.data)
+        abort();
+    for (int64_t i = 0; i < count; i++)
+        memcpy((char *)v->array.data + (size_t)i * es, data + (size_t)i * stride + offset, es);
+}
+
+static bool build_result(const IrProgram *ir, const Type *t, void **outputs, int *next, const HostValue *hosts,
+                         dpp_value *v)
+{
+    if (*next >= ir->noutputs)
+        return false;
+    const IrNode *n = ir->outputs[*next];
+    bool matches = t->kind == T_ARRAY ? n->naxes == t->rank : n->naxes == 0 && type_equal(t, n->elem);
+    if (!matches && t->kind == T_TUPLE) {
+        *v = (dpp_value){.kind = DPP_VALUE_TUPLE, .count = t->count};
+        v->items = calloc((size_t)t->count, sizeof(dpp_value));
+        for (int i = 0; i < t->count; i++)
+            if (!build_result(ir, t->fields[i], outputs, next, hosts, &v->items[i]))
+                return false;
+        return true;
+    }
+    (*next)++;
+    const char *data = outputs[*next - 1];
+    if (t->kind != T_ARRAY) {
+        read_struct(t, data, v);
+        return true;
+    }
+    int64_t shape[8], count = 1;
+    for (int d = 0; d < n->naxes; d++) {
+        shape[d] = ir_axis_extent(ir, n->axes[d], hosts);
+        count *= shape[d];
+    }
+    read_array(t->elem, data, count, ir_type_size(t->elem), 0, n->naxes, shape, v);
+    return true;
+}
+
+/* ---- the CPU target ---- */
+
+static dpp_status prepare_cpu(dpp_program *p, Entry *en)
+{
+    dpp_context *c = p->ctx;
+    double t0 = now_ms();
+    en->arena = arena_new();
+    char *diag_text = NULL;
+    size_t diag_len = 0;
+    FILE *diag_out = open_memstream(&diag_text, &diag_len);
+    Diag diag;
+    diag_init(&diag, p->source, diag_out);
+    IrProgram *ir = ir_lower(en->arena, p->ast, en->decl, &diag);
+    fclose(diag_out);
+    if (!ir) {
+        snprintf(c->error, sizeof c->error, "%s", diag_text ? diag_text : "cannot compile the entry");
+        size_t n = strlen(c->error);
+        if (n && c->error[n - 1] == '\n')
+            c->error[n - 1] = 0;
+        free(diag_text);
+        return DPP_ERROR_UNSUPPORTED;
+    }
+    free(diag_text);
+    FuseOptions fo = {.no_fuse = c->options.no_fuse != 0};
+    if (getenv("DPP_WRONG_FUSION_FOR_TESTS"))
+        fo.wrong_gather_fusion = true;
+    ir_fuse(ir, fo);
+    char *code = emit_kernels(ir, DIALECT_C, c->options.debug != 0);
+    char options[128];
+    snprintf(options, sizeof options, "c; O3; debug=%d", c->options.debug != 0);
+    JitStats js = {0};
+    char err[8192];
+    const char *cache = c->cache_dir[0] ? c->cache_dir : NULL;
+    en->cpu.jit = jit_load(code, options, cache, &js, err, sizeof err);
+    free(code);
+    c->stats.clang_ms += js.clang_ms;
+    c->stats.optimise_ms += js.opt_ms;
+    c->stats.clang_runs += js.clang_runs;
+    c->stats.optimiser_runs += js.opt_runs;
+    c->stats.cache_hits += js.cache_hits;
+    c->stats.cache_misses += js.cache_misses;
+    c->stats.cache_rebuilt += js.cache_rebuilt;
+    if (!en->cpu.jit)
+        return fail(c, DPP_ERROR_TARGET, "%s", err);
+    en->cpu.ir = ir;
+    en->cpu.kernels = calloc((size_t)ir->nkernels + 1, sizeof(CpuKernel));
+    for (int k = 0; k < ir->nkernels; k++) {
+        char name[64];
+        CpuKernel *ck = &en->cpu.kernels[k];
+        snprintf(name, sizeof name, "k%d_run", k);
+        ck->run = (KernelRun)jit_lookup(en->cpu.jit, name, err, sizeof err);
+        snprintf(name, sizeof name, "k%d_finish", k);
+        ck->finish = (KernelFinish)jit_lookup(en->cpu.jit, name, err, sizeof err);
+        snprintf(name, sizeof name, "k%d_scratch", k);
+        ck->scratch = (KernelScratch)jit_lookup(en->cpu.jit, name, err, sizeof err);
+        if (ir->kernels[k]->scan) {
+            snprintf(name, sizeof name, "k%d_up", k);
+            ck->up = (KernelRun)jit_lookup(en->cpu.jit, name, err, sizeof err);
+            snprintf(name, sizeof name, "k%d_mid", k);
+            ck->mid = (KernelMid)jit_lookup(en->cpu.jit, name, err, sizeof err);
+        }
+        if (!ck->run || !ck->finish || !ck->scratch || (ir->kernels[k]->scan && (!ck->up || !ck->mid)))
+            return fail(c, DPP_ERROR_TARGET, "%s", err);
+    }
+    c->stats.compile_ms += now_ms() - t0;
+    return DPP_OK;
+}
+
+static dpp_status run_cpu(dpp_program *p, Entry *en, const dpp_value *args, int nargs, dpp_value *result)
+{
+    dpp_context *c = p->ctx;
+    if (!en->cpu.jit) {
+        if (en->failed)
+            return DPP_ERROR_UNSUPPORTED;
+        dpp_status st = prepare_cpu(p, en);
+        if (st != DPP_OK) {
+            en->failed = true;
+            return st;
+        }
+    }
+    IrProgram *ir = en->cpu.ir;
+    HostValue *hosts = calloc((size_t)ir->nhosts + 1, sizeof(HostValue));
+    void **inputs = calloc((size_t)nargs + 1, sizeof(void *));
+    void **outputs = calloc((size_t)ir->noutputs + 1, sizeof(void *));
+    if (!hosts || !inputs || !outputs)
+        abort();
+    for (int h = 0; h < ir->nhosts; h++) {
+        const IrHost *host = &ir->hosts[h];
+        if (host->kind == HOST_DIM) {
+            hosts[h].i[0] = args[host->param].array.shape[host->dim];
+            hosts[h].f[0] = (double)hosts[h].i[0];
+        } else if (host->kind == HOST_PARAM) {
+            const dpp_value *a = &args[host->param];
+            for (int k = 0; k < 4; k++) {
+                hosts[h].i[k] = a->i[k];
+                hosts[h].f[k] = a->f[k];
+            }
+            if (a->dtype == DPP_F16)
+                hosts[h].i[0] = f16_from_double(a->f[0]);
+        }
+    }
+    for (int i = 0; i < nargs; i++)
+        if (args[i].kind == DPP_VALUE_ARRAY)
+            inputs[i] = args[i].array.data;
+    ExecStats es = {0};
+    double t0 = now_ms();
+    char err[1024] = "";
+    dpp_status st = cpu_execute(&en->cpu, c->pool, hosts, inputs, outputs, &es, p->source, err, sizeof err);
+    c->stats.run_ms += now_ms() - t0;
+    c->stats.kernels_launched += es.kernels_launched;
+    c->stats.bytes_allocated += es.bytes_allocated;
+    if (es.peak_bytes > c->stats.peak_bytes)
+        c->stats.peak_bytes = es.peak_bytes;
+    c->stats.early_exit_evaluated += es.early_exit_evaluated;
+    c->stats.runs++;
+    if (st == DPP_OK) {
+        int next = 0;
+        if (!build_result(ir, en->decl->result_type, outputs, &next, hosts, result))
+            st = fail(c, DPP_ERROR_UNSUPPORTED, "internal error: the results do not match the entry's type");
+    } else {
+        fail(c, st, "%s", err);
+    }
+    for (int o = 0; o < ir->noutputs; o++)
+        free(outputs[o]);
+    free(hosts);
+    free(inputs);
+    free(outputs);
+    return st;
+}
+
+/* ---- the interpreter target ---- */
+
+static dpp_status to_interp(dpp_context *c, Interp *I, const Type *t, const dpp_value *a, bool float64, Value *out)
+{
+    if (t->kind == T_ARRAY) {
+        Array *arr = array_new(I, t->elem, t->rank, a->array.shape);
+        if (!arr)
+            return fail(c, DPP_ERROR_MEMORY, "out of memory for an argument");
+        size_t es = dpp_dtype_size(a->array.dtype);
+        if (float64 && a->array.dtype == DPP_F32) {
+            for (int64_t i = 0; i < a->array.count; i++)
+                ((double *)arr->data)[i] = ((const float *)a->array.data)[i];
+        } else {
+            memcpy(arr->data, a->array.data, (size_t)a->array.count * es);
+        }
+        out->kind = VAL_ARRAY;
+        out->as.array = arr;
+        return DPP_OK;
+    }
+    if (t->kind == T_VEC) {
+        out->kind = VAL_VEC;
+        for (int k = 0; k < t->width; k++)
+            out->as.v[k] = is_float_kind(t->base) ? a->f[k] : (double)a->i[k];
+        return DPP_OK;
+    }
+    out->kind = VAL_SCALAR;
+    if (is_float_kind(t->kind))
+        out->as.f = a->f[0];
+    else
+        out->as.i = a->i[0];
+    return DPP_OK;
+}
+
+static void from_interp_array(const Type *elem, const Array *a, int field_path_len, const int *field_path,
+                              dpp_value *v);
+
+static void from_interp(const Type *t, Value x, bool float64, dpp_value *v)
+{
+    switch (t->kind) {
+    case T_ARRAY: {
+        int path[1] = {0};
+        from_interp_array(t->elem, x.as.array, 0, path, v);
+        (void)float64;
+        return;
+    }
+    case T_TUPLE: case T_RECORD:
+        *v = (dpp_value){.kind = DPP_VALUE_TUPLE, .count = t->count};
+        v->items = calloc((size_t)t->count, sizeof(dpp_value));
+        for (int i = 0; i < t->count; i++)
+            from_interp(t->fields[i], x.as.tuple->items[i], float64, &v->items[i]);
+        return;
+    case T_VEC:
+        *v = (dpp_value){.kind = DPP_VALUE_SCALAR, .width = t->width};
+        dtype_of(t->base, &v->dtype);
+        for (int k = 0; k < t->width; k++) {
+            v->f[k] = x.as.v[k];
+            v->i[k] = (int64_t)x.as.v[k];
+        }
+        return;
+    default:
+        *v = (dpp_value){.kind = DPP_VALUE_SCALAR, .width = 1};
+        dtype_of(t->kind, &v->dtype);
+        if (is_float_kind(t->kind))
+            v->f[0] = x.as.f;
+        else {
+            v->i[0] = x.as.i;
+            v->f[0] = (double)x.as.i;
+        }
+    }
+}
+
+/* An array of tuples becomes a tuple of arrays, recursively. */
+static Value field_at(Value v, int depth, const int *path)
+{
+    for (int d = 0; d < depth; d++)
+        v = v.as.tuple->items[path[d]];
+    return v;
+}
+
+static void from_interp_array(const Type *elem, const Array *a, int depth, const int *path, dpp_value *v)
+{
+    if (elem->kind == T_TUPLE || elem->kind == T_RECORD) {
+        *v = (dpp_value){.kind = DPP_VALUE_TUPLE, .count = elem->count};
+        v->items = calloc((size_t)elem->count, sizeof(dpp_value));
+        int sub[16];
+        for (int d = 0; d < depth && d < 15; d++)
+            sub[d] = path[d];
+        for (int i = 0; i < elem->count; i++) {
+            sub[depth] = i;
+            from_interp_array(elem->fields[i], a, depth + 1, sub, &v->items[i]);
+        }
+        return;
+    }
+    *v = (dpp_value){.kind = DPP_VALUE_ARRAY};
+    int width = elem->kind == T_VEC ? elem->width : 1;
+    if (depth == 0) {
+        /* packed storage: copy as is (f32 held as double in float64 mode) */
+        Storage st = a->storage;
+        static const dpp_dtype map[] = {DPP_BOOL, DPP_U8, DPP_U16, DPP_F16, DPP_I32, DPP_I64, DPP_F32, DPP_F64};
+        v->array.dtype = map[st];
+        v->array.ndim = a->rank + (width > 1);
+        for (int d = 0; d < a->rank; d++)
+            v->array.shape[d] = a->shape[d];
+        if (width > 1)
+            v->array.shape[a->rank] = width;
+        v->array.count = a->count * width;
+        size_t bytes = (size_t)v->array.count * storage_size(st);
+        v->array.data = malloc(bytes ? bytes : 1);
+        memcpy(v->array.data, a->data, bytes);
+        return;
+    }
+    /* a field of tuple elements: gather it */
+    const Type *s = elem->kind == T_VEC ? type_scalar(elem->base) : elem;
+    dtype_of(s->kind, &v->array.dtype);
+    if (s->kind == T_F32 && a->storage == STORE_VALUE)
+        v->array.dtype = DPP_F32;
+    v->array.ndim = a->rank + (width > 1);
+    for (int d = 0; d < a->rank; d++)
+        v->array.shape[d] = a->shape[d];
+    if (width > 1)
+        v->array.shape[a->rank] = width;
+    v->array.count = a->count * width;
+    size_t es = dpp_dtype_size(v->array.dtype);
+    v->array.data = malloc(v->array.count ? (size_t)v->array.count * es : 1);
+    for (int64_t i = 0; i < a->count; i++) {
+        Value el = array_get(a, i);
+        Value f = field_at(el, depth, path);
+        for (int k = 0; k < width; k++) {
+            double d = f.kind == VAL_VEC ? f.as.v[k] : is_float_kind(s->kind) ? f.as.f : (double)f.as.i;
+            int64_t iv = f.kind == VAL_VEC ? (int64_t)f.as.v[k] : f.as.i;
+            char *p = (char *)v->array.data + (size_t)(i * width + k) * es;
+            switch (v->array.dtype) {
+            case DPP_BOOL: case DPP_U8: *(uint8_t *)p = (uint8_t)iv; break;
+            case DPP_U16: *(uint16_t *)p = (uint16_t)iv; break;
+            case DPP_F16: *(uint16_t *)p = f16_from_double(d); break;
+            case DPP_I32: *(int32_t *)p = (int32_t)iv; break;
+            case DPP_I64: *(int64_t *)p = iv; break;
+            case DPP_F32: *(float *)p = (float)d; break;
+            case DPP_F64: *(double *)p = d; break;
+            default: break;
+            }
+        }
+        value_release(el);
+    }
+}
+
+static dpp_status run_interp(dpp_program *p, Entry *en, const dpp_value *args, int nargs, dpp_value *result)
+{
+    dpp_context *c = p->ctx;
+    InterpOptions o = {.float64 = c->options.float64 != 0, .debug = c->options.debug != 0,
+                       .step_budget = c->options.step_budget};
+    Interp *I = interp_new(p->ast, p->source, o);
+    Value *values = calloc((size_t)nargs + 1, sizeof(Value));
+    dpp_status st = DPP_OK;
+    for (int i = 0; i < nargs && st == DPP_OK; i++)
+        st = to_interp(c, I, en->decl->param_types[i], &args[i], o.float64, &values[i]);
+    double t0 = now_ms();
+    if (st == DPP_OK) {
+        Value r = {0};
+        if (!interp_run(I, en->decl, values, &r)) {
+            st = fail(c, DPP_ERROR_RUN, "%s", interp_error(I));
+        } else {
+            from_interp(en->decl->result_type, r, o.float64, result);
+            value_release(r);
+        }
+    }
+    c->stats.run_ms += now_ms() - t0;
+    c->stats.runs++;
+    c->stats.interp_steps += interp_steps(I);
+    for (int i = 0; i < nargs; i++)
+        value_release(values[i]);
+    free(values);
+    interp_free(I);
+    return st;
+}
+
+dpp_status dpp_run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *result)
+{
+    dpp_context *c = p->ctx;
+    c->error[0] = 0;
+    memset(result, 0, sizeof *result);
+    const Decl *d = program_find(p->ast, entry);
+    if (!d || d->kind != DECL_ENTRY) {
+        size_t used = (size_t)snprintf(c->error, sizeof c->error, "%s has no entry point '%s'", p->source->path,
+                                       entry);
+        const char *sep = "; its entry points are: ";
+        for (int i = 0; i < p->ast->count && used < sizeof c->error; i++)
+            if (p->ast->decls[i]->kind == DECL_ENTRY) {
+                used += (size_t)snprintf(c->error + used, sizeof c->error - used, "%s%s", sep,
+                                         p->ast->decls[i]->name);
+                sep = ", ";
+            }
+        return DPP_ERROR_ARGUMENT;
+    }
+    dpp_status st = check_args(c, d, args, nargs);
+    if (st != DPP_OK)
+        return st;
+    Entry *en = NULL;
+    for (int i = 0; i < p->nentries; i++)
+        if (p->entries[i].decl == d)
+            en = &p->entries[i];
+    if (!en) {
+        en = &p->entries[p->nentries++];
+        en->decl = d;
+    }
+    if (c->target == DPP_TARGET_INTERP)
+        return run_interp(p, en, args, nargs, result);
+    return run_cpu(p, en, args, nargs, result);
+}
+
+/* For dppc: the IR of an entry as the CPU target compiles it. */

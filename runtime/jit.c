@@ -1,0 +1,525 @@
+/* jit.c: C source -> object code -> functions in this process.
+ *
+ * Clang turns the C text into LLVM bitcode through pipes (no temporary
+ * files); LLVM optimises it at O3 for the host CPU and emits an object file
+ * in memory; ORC's LLJIT links it into the process.  The object code is
+ * cached on disk under a key that hashes the source, the options, the
+ * target, Clang's and LLVM's versions and the host CPU's name and
+ * features, so that a later process that hits the cache runs neither Clang
+ * nor the optimiser.  Cache entries are written atomically (a temporary
+ * file renamed into place) and carry a checksum; a damaged one is rebuilt.
+ */
+#include "runtime.h"
+
+#include <llvm-c/BitReader.h>
+#include <llvm-c/Core.h>
+#include <llvm-c/Error.h>
+#include <llvm-c/LLJIT.h>
+#include <llvm-c/Orc.h>
+#include <llvm-c/Support.h>
+#include <llvm-c/Target.h>
+#include <llvm-c/TargetMachine.h>
+#include <llvm-c/Transforms/PassBuilder.h>
+#include <llvm/Config/llvm-config.h>
+
+#include <errno.h>
+#include <fcntl.h>
+#include <poll.h>
+#include <pthread.h>
+#include <signal.h>
+#include <spawn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/types.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+extern char **environ;
+
+struct JitModule {
+    LLVMOrcLLJITRef jit;
+};
+
+static pthread_once_t llvm_once = PTHREAD_ONCE_INIT;
+
+static void llvm_init(void)
+{
+    LLVMInitializeNativeTarget();
+    LLVMInitializeNativeAsmPrinter();
+}
+
+static double now_ms(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec * 1e3 + (double)t.tv_nsec / 1e6;
+}
+
+static void set_error(char *err, size_t size, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+static void set_error(char *err, size_t size, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(err, size, fmt, ap);
+    va_end(ap);
+}
+
+static void llvm_error(LLVMErrorRef e, const char *what, char *err, size_t size)
+{
+    char *msg = LLVMGetErrorMessage(e);
+    set_error(err, size, "%s: %s", what, msg);
+    LLVMDisposeErrorMessage(msg);
+}
+
+/* ---- hashing (FNV-1a, two seeds, for a 128-bit key) ---- */
+
+static uint64_t fnv(uint64_t h, const void *data, size_t n)
+{
+    const unsigned char *p = data;
+    for (size_t i = 0; i < n; i++) {
+        h ^= p[i];
+        h *= 0x100000001b3ULL;
+    }
+    return h;
+}
+
+typedef struct {
+    uint64_t a, b;
+} Key;
+
+static Key key_add(Key k, const char *s)
+{
+    size_t n = strlen(s) + 1; /* the NUL separates fields */
+    k.a = fnv(k.a, s, n);
+    k.b = fnv(k.b, s, n);
+    return k;
+}
+
+/* ---- running clang through pipes ---- */
+
+const char *jit_clang_path(void)
+{
+    const char *env = getenv("DPP_CLANG");
+    return env && *env ? env : DPP_CLANG;
+}
+
+/* Writes input to the child's stdin while reading its stdout and stderr,
+ * so that neither side can block on a full pipe. */
+static int run_piped(char *const argv[], const char *input, size_t input_len, char **out, size_t *out_len,
+                     char **errtext, char *err, size_t err_size)
+{
+    int in_pipe[2], out_pipe[2], err_pipe[2];
+    if (pipe(in_pipe) || pipe(out_pipe) || pipe(err_pipe)) {
+        set_error(err, err_size, "cannot create pipes for %s: %s", argv[0], strerror(errno));
+        return -1;
+    }
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_adddup2(&fa, in_pipe[0], 0);
+    posix_spawn_file_actions_adddup2(&fa, out_pipe[1], 1);
+    posix_spawn_file_actions_adddup2(&fa, err_pipe[1], 2);
+    int fds[6] = {in_pipe[0], in_pipe[1], out_pipe[0], out_pipe[1], err_pipe[0], err_pipe[1]};
+    for (int i = 0; i < 6; i++)
+        posix_spawn_file_actions_addclose(&fa, fds[i]);
+    pid_t pid;
+    int rc = posix_spawn(&pid, argv[0], &fa, NULL, argv, environ);
+    posix_spawn_file_actions_destroy(&fa);
+    close(in_pipe[0]);
+    close(out_pipe[1]);
+    close(err_pipe[1]);
+    if (rc != 0) {
+        close(in_pipe[1]);
+        close(out_pipe[0]);
+        close(err_pipe[0]);
+        set_error(err, err_size, "cannot run the C compiler %s: %s (set DPP_CLANG to clang 14)", argv[0],
+                  strerror(rc));
+        return -1;
+    }
+    /* SIGPIPE would kill us if clang exits early; ignore it for the write */
+    struct sigaction ign = {.sa_handler = SIG_IGN}, old;
+    sigaction(SIGPIPE, &ign, &old);
+    size_t written = 0, cap[2] = {0, 0}, len[2] = {0, 0};
+    char *buf[2] = {NULL, NULL};
+    int rfd[2] = {out_pipe[0], err_pipe[0]};
+    bool open_r[2] = {true, true};
+    int wfd = in_pipe[1];
+    fcntl(wfd, F_SETFL, O_NONBLOCK);
+    while (open_r[0] || open_r[1] || wfd >= 0) {
+        struct pollfd p[3];
+        int np = 0, map[3];
+        for (int i = 0; i < 2; i++)
+            if (open_r[i]) {
+                p[np] = (struct pollfd){rfd[i], POLLIN, 0};
+                map[np++] = i;
+            }
+        if (wfd >= 0) {
+            p[np] = (struct pollfd){wfd, POLLOUT, 0};
+            map[np++] = 2;
+        }
+        if (poll(p, (nfds_t)np, -1) < 0) {
+            if (errno == EINTR)
+                continue;
+            break;
+        }
+        for (int j = 0; j < np; j++) {
+            if (!p[j].revents)
+                continue;
+            int i = map[j];
+            if (i == 2) {
+                ssize_t w = write(wfd, input + written, input_len - written);
+                if (w > 0)
+                    written += (size_t)w;
+                if (w < 0 && errno != EAGAIN) {
+                    close(wfd);
+                    wfd = -1;
+                } else if (written == input_len) {
+                    close(wfd);
+                    wfd = -1;
+                }
+                continue;
+            }
+            if (len[i] + 65536 > cap[i]) {
+                cap[i] = cap[i] ? 2 * cap[i] : 1 << 20;
+                char *g = realloc(buf[i], cap[i]);
+                if (!g)
+                    abort();
+                buf[i] = g;
+            }
+            ssize_t r = read(rfd[i], buf[i] + len[i], cap[i] - len[i] - 1);
+            if (r > 0)
+                len[i] += (size_t)r;
+            else if (r == 0 || errno != EINTR) {
+                close(rfd[i]);
+                open_r[i] = false;
+            }
+        }
+    }
+    sigaction(SIGPIPE, &old, NULL);
+    int status = 0;
+    while (waitpid(pid, &status, 0) < 0 && errno == EINTR)
+        ;
+    if (buf[1])
+        buf[1][len[1]] = 0;
+    *out = buf[0];
+    *out_len = len[0];
+    *errtext = buf[1];
+    if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
+        return 1;
+    return 0;
+}
+
+/* ---- the cache ---- */
+
+#define CACHE_MAGIC "DPPOBJ01"
+
+typedef struct {
+    char magic[8];
+    uint64_t key_a, key_b;
+    uint64_t size;
+    uint64_t checksum;
+} CacheHeader;
+
+static int mkdirs(const char *path)
+{
+    char tmp[4096];
+    snprintf(tmp, sizeof tmp, "%s", path);
+    for (char *p = tmp + 1; *p; p++)
+        if (*p == '/') {
+            *p = 0;
+            if (mkdir(tmp, 0755) && errno != EEXIST)
+                return -1;
+            *p = '/';
+        }
+    if (mkdir(tmp, 0755) && errno != EEXIST)
+        return -1;
+    return 0;
+}
+
+void jit_default_cache_dir(char *out, size_t size)
+{
+    const char *env = getenv("DPP_CACHE_DIR");
+    const char *xdg = getenv("XDG_CACHE_HOME");
+    const char *home = getenv("HOME");
+    if (env && *env)
+        snprintf(out, size, "%s", env);
+    else if (xdg && *xdg)
+        snprintf(out, size, "%s/dpp", xdg);
+    else if (home && *home)
+        snprintf(out, size, "%s/.cache/dpp", home);
+    else
+        snprintf(out, size, "/tmp/dpp-cache");
+}
+
+static char *cache_read(const char *path, Key key, size_t *size, bool *damaged)
+{
+    *damaged = false;
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    CacheHeader h;
+    char *data = NULL;
+    if (fread(&h, sizeof h, 1, f) != 1 || memcmp(h.magic, CACHE_MAGIC, 8) || h.key_a != key.a || h.key_b != key.b ||
+        h.size == 0 || h.size > ((uint64_t)1 << 32)) {
+        *damaged = true;
+        fclose(f);
+        return NULL;
+    }
+    data = malloc(h.size);
+    if (!data || fread(data, 1, h.size, f) != h.size || fnv(0xcbf29ce484222325ULL, data, h.size) != h.checksum ||
+        fgetc(f) != EOF) {
+        *damaged = true;
+        free(data);
+        fclose(f);
+        return NULL;
+    }
+    fclose(f);
+    *size = h.size;
+    return data;
+}
+
+static void cache_write(const char *dir, const char *path, Key key, const char *data, size_t size)
+{
+    if (mkdirs(dir))
+        return; /* an unwritable cache is not an error: the next run compiles again */
+    char tmp[4200];
+    snprintf(tmp, sizeof tmp, "%s.%ld.tmp", path, (long)getpid());
+    FILE *f = fopen(tmp, "wb");
+    if (!f)
+        return;
+    CacheHeader h;
+    memcpy(h.magic, CACHE_MAGIC, 8);
+    h.key_a = key.a;
+    h.key_b = key.b;
+    h.size = size;
+    h.checksum = fnv(0xcbf29ce484222325ULL, data, size);
+    bool ok = fwrite(&h, sizeof h, 1, f) == 1 && fwrite(data, 1, size, f) == size;
+    ok &= fflush(f) == 0 && fsync(fileno(f)) == 0;
+    ok &= fclose(f) == 0;
+    if (!ok || rename(tmp, path) != 0)
+        unlink(tmp);
+}
+
+/* ---- compiling ---- */
+
+static LLVMTargetMachineRef host_machine(char *err, size_t err_size)
+{
+    char *triple = LLVMGetDefaultTargetTriple();
+    LLVMTargetRef target;
+    char *msg = NULL;
+    if (LLVMGetTargetFromTriple(triple, &target, &msg)) {
+        set_error(err, err_size, "LLVM has no target for %s: %s", triple, msg);
+        LLVMDisposeMessage(msg);
+        LLVMDisposeMessage(triple);
+        return NULL;
+    }
+    char *cpu = LLVMGetHostCPUName();
+    char *features = LLVMGetHostCPUFeatures();
+    LLVMTargetMachineRef tm = LLVMCreateTargetMachine(target, triple, cpu, features, LLVMCodeGenLevelAggressive,
+                                                      LLVMRelocPIC, LLVMCodeModelJITDefault);
+    LLVMDisposeMessage(triple);
+    LLVMDisposeMessage(cpu);
+    LLVMDisposeMessage(features);
+    if (!tm)
+        set_error(err, err_size, "LLVM cannot make a target machine for this CPU");
+    return tm;
+}
+
+/* Clang makes unoptimised IR (but without optnone, so that our O3 applies)
+ * for the host CPU; floating-point contraction is off because the language
+ * rounds every operation. */
+static const char *const clang_flags[] = {"-x", "c", "-std=c11", "-O3", "-Xclang", "-disable-llvm-passes",
+                                          "-march=native", "-fno-math-errno", "-ffp-contract=off", "-w",
+                                          "-emit-llvm", "-c", "-o", "-", "-"};
+
+/* C source -> object file bytes. */
+static char *compile_object(const char *source, size_t *size, JitStats *stats, char *err, size_t err_size)
+{
+    const char *clang = jit_clang_path();
+    char *argv[sizeof clang_flags / sizeof clang_flags[0] + 2];
+    argv[0] = (char *)clang;
+    for (size_t i = 0; i < sizeof clang_flags / sizeof clang_flags[0]; i++)
+        argv[i + 1] = (char *)clang_flags[i];
+    argv[sizeof clang_flags / sizeof clang_flags[0] + 1] = NULL;
+    char *bitcode = NULL, *errtext = NULL;
+    size_t bitcode_len = 0;
+    double t0 = now_ms();
+    int rc = run_piped(argv, source, strlen(source), &bitcode, &bitcode_len, &errtext, err, err_size);
+    stats->clang_ms += now_ms() - t0;
+    stats->clang_runs++;
+    if (rc < 0) {
+        free(bitcode);
+        free(errtext);
+        return NULL;
+    }
+    if (rc > 0 || bitcode_len == 0) {
+        set_error(err, err_size, "internal error: %s rejected the generated C:\n%s", clang,
+                  errtext ? errtext : "(no message)");
+        free(bitcode);
+        free(errtext);
+        return NULL;
+    }
+    free(errtext);
+    double t1 = now_ms();
+    LLVMContextRef ctx = LLVMContextCreate();
+    LLVMMemoryBufferRef mb = LLVMCreateMemoryBufferWithMemoryRangeCopy(bitcode, bitcode_len, "dpp");
+    free(bitcode);
+    LLVMModuleRef mod = NULL;
+    if (LLVMParseBitcodeInContext2(ctx, mb, &mod)) {
+        LLVMDisposeMemoryBuffer(mb);
+        LLVMContextDispose(ctx);
+        set_error(err, err_size, "internal error: LLVM cannot read Clang's bitcode");
+        return NULL;
+    }
+    LLVMDisposeMemoryBuffer(mb);
+    LLVMTargetMachineRef tm = host_machine(err, err_size);
+    if (!tm) {
+        LLVMDisposeModule(mod);
+        LLVMContextDispose(ctx);
+        return NULL;
+    }
+    char *triple = LLVMGetDefaultTargetTriple();
+    LLVMSetTarget(mod, triple);
+    LLVMDisposeMessage(triple);
+    LLVMTargetDataRef layout = LLVMCreateTargetDataLayout(tm);
+    LLVMSetModuleDataLayout(mod, layout);
+    LLVMDisposeTargetData(layout);
+    LLVMPassBuilderOptionsRef opts = LLVMCreatePassBuilderOptions();
+    LLVMPassBuilderOptionsSetLoopVectorization(opts, 1);
+    LLVMPassBuilderOptionsSetSLPVectorization(opts, 1);
+    LLVMPassBuilderOptionsSetLoopUnrolling(opts, 1);
+    LLVMPassBuilderOptionsSetLoopInterleaving(opts, 1);
+    LLVMErrorRef e = LLVMRunPasses(mod, "default<O3>", tm, opts);
+    LLVMDisposePassBuilderOptions(opts);
+    stats->opt_runs++;
+    char *result = NULL;
+    if (e) {
+        llvm_error(e, "internal error: the LLVM optimiser failed", err, err_size);
+    } else {
+        char *msg = NULL;
+        LLVMMemoryBufferRef obj = NULL;
+        if (LLVMTargetMachineEmitToMemoryBuffer(tm, mod, LLVMObjectFile, &msg, &obj)) {
+            set_error(err, err_size, "internal error: LLVM code generation failed: %s", msg);
+            LLVMDisposeMessage(msg);
+        } else {
+            *size = LLVMGetBufferSize(obj);
+            result = malloc(*size);
+            if (!result)
+                abort();
+            memcpy(result, LLVMGetBufferStart(obj), *size);
+            LLVMDisposeMemoryBuffer(obj);
+        }
+    }
+    LLVMDisposeTargetMachine(tm);
+    LLVMDisposeModule(mod);
+    LLVMContextDispose(ctx);
+    stats->opt_ms += now_ms() - t1;
+    return result;
+}
+
+static Key cache_key(const char *source, const char *options)
+{
+    Key k = {0xcbf29ce484222325ULL, 0x84222325cbf29ce4ULL};
+    k = key_add(k, source);
+    k = key_add(k, options);
+    for (size_t i = 0; i < sizeof clang_flags / sizeof clang_flags[0]; i++)
+        k = key_add(k, clang_flags[i]);
+    k = key_add(k, "default<O3>");
+    char *triple = LLVMGetDefaultTargetTriple();
+    char *cpu = LLVMGetHostCPUName();
+    char *features = LLVMGetHostCPUFeatures();
+    k = key_add(k, triple);
+    k = key_add(k, cpu);
+    k = key_add(k, features);
+    LLVMDisposeMessage(triple);
+    LLVMDisposeMessage(cpu);
+    LLVMDisposeMessage(features);
+    char v[4200];
+    snprintf(v, sizeof v, "llvm %s; clang %s", LLVM_VERSION_STRING, jit_clang_path());
+    k = key_add(k, v);
+    k = key_add(k, CACHE_MAGIC);
+    return k;
+}
+
+JitModule *jit_load(const char *source, const char *options, const char *cache_dir, JitStats *stats, char *err,
+                    size_t err_size)
+{
+    pthread_once(&llvm_once, llvm_init);
+    double t0 = now_ms();
+    Key key = cache_key(source, options);
+    char path[4200];
+    bool use_cache = cache_dir && *cache_dir;
+    snprintf(path, sizeof path, "%s/%016llx%016llx.o", use_cache ? cache_dir : ".", (unsigned long long)key.a,
+             (unsigned long long)key.b);
+    size_t size = 0;
+    char *object = NULL;
+    if (use_cache) {
+        bool damaged;
+        object = cache_read(path, key, &size, &damaged);
+        if (object)
+            stats->cache_hits++;
+        else if (damaged)
+            stats->cache_rebuilt++;
+    }
+    if (!object) {
+        stats->cache_misses++;
+        object = compile_object(source, &size, stats, err, err_size);
+        if (!object)
+            return NULL;
+        if (use_cache)
+            cache_write(cache_dir, path, key, object, size);
+    }
+    LLVMOrcLLJITRef jit;
+    LLVMErrorRef e = LLVMOrcCreateLLJIT(&jit, NULL);
+    if (e) {
+        free(object);
+        llvm_error(e, "cannot start LLVM's JIT", err, err_size);
+        return NULL;
+    }
+    LLVMOrcDefinitionGeneratorRef gen;
+    e = LLVMOrcCreateDynamicLibrarySearchGeneratorForProcess(&gen, LLVMOrcLLJITGetGlobalPrefix(jit), NULL, NULL);
+    if (e) {
+        free(object);
+        LLVMOrcDisposeLLJIT(jit);
+        llvm_error(e, "cannot give the JIT this process's symbols", err, err_size);
+        return NULL;
+    }
+    LLVMOrcJITDylibAddGenerator(LLVMOrcLLJITGetMainJITDylib(jit), gen);
+    LLVMMemoryBufferRef mb = LLVMCreateMemoryBufferWithMemoryRangeCopy(object, size, "dpp-kernels");
+    free(object);
+    e = LLVMOrcLLJITAddObjectFile(jit, LLVMOrcLLJITGetMainJITDylib(jit), mb);
+    if (e) {
+        LLVMOrcDisposeLLJIT(jit);
+        llvm_error(e, "the JIT cannot load the kernels' object code", err, err_size);
+        return NULL;
+    }
+    JitModule *m = calloc(1, sizeof *m);
+    if (!m)
+        abort();
+    m->jit = jit;
+    stats->load_ms += now_ms() - t0;
+    return m;
+}
+
+void *jit_lookup(JitModule *m, const char *name, char *err, size_t err_size)
+{
+    LLVMOrcJITTargetAddress addr = 0;
+    LLVMErrorRef e = LLVMOrcLLJITLookup(m->jit, &addr, name);
+    if (e) {
+        llvm_error(e, "a kernel is missing from the JIT", err, err_size);
+        return NULL;
+    }
+    return (void *)(uintptr_t)addr;
+}
+
+void jit_free(JitModule *m)
+{
+    if (!m)
+        return;
+    LLVMErrorRef e = LLVMOrcDisposeLLJIT(m->jit);
+    if (e)
+        LLVMConsumeError(e);
+    free(m);
+}

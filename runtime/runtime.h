@@ -1,0 +1,76 @@
+/* runtime.h: what the runtime's files share; not part of the public API. */
+#ifndef DPP_RUNTIME_H
+#define DPP_RUNTIME_H
+
+#include "compiler.h"
+#include "dpp.h"
+#include "dsl.h"
+
+#include <stdarg.h>
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+/* ---- thread pool ---- */
+
+typedef struct Pool Pool;
+/* threads: workers besides the caller, who always takes part. */
+Pool *pool_new(int threads);
+void pool_free(Pool *pool);
+int pool_size(const Pool *pool); /* workers + the caller */
+/* Calls fn(ctx, i) for i in [0, count), spread over the pool; returns when
+ * all are done.  Not reentrant. */
+void pool_for(Pool *pool, int64_t count, void (*fn)(void *ctx, int64_t i), void *ctx);
+
+/* ---- JIT ---- */
+
+typedef struct JitModule JitModule;
+typedef struct {
+    double clang_ms, opt_ms, load_ms;
+    int clang_runs, opt_runs;
+    int cache_hits, cache_misses, cache_rebuilt;
+} JitStats;
+
+const char *jit_clang_path(void);
+void jit_default_cache_dir(char *out, size_t size);
+/* cache_dir NULL or "": no cache. */
+JitModule *jit_load(const char *source, const char *options, const char *cache_dir, JitStats *stats, char *err,
+                    size_t err_size);
+void *jit_lookup(JitModule *module, const char *name, char *err, size_t err_size);
+void jit_free(JitModule *module);
+
+/* ---- CPU execution of a fused program ---- */
+
+typedef void (*KernelRun)(int64_t begin, int64_t end, int64_t chunk, const void *hosts, void *const *buffers,
+                          char *scratch, int64_t *status, int64_t *counts);
+typedef void (*KernelMid)(int64_t nchunks, char *scratch);
+typedef void (*KernelFinish)(int64_t nchunks, void *const *buffers, char *scratch);
+typedef int64_t (*KernelScratch)(void);
+
+typedef struct {
+    KernelRun run, up;
+    KernelMid mid;
+    KernelFinish finish;
+    KernelScratch scratch;
+} CpuKernel;
+
+typedef struct {
+    IrProgram *ir;
+    JitModule *jit;
+    CpuKernel *kernels;
+} CpuEntry;
+
+typedef struct {
+    int64_t kernels_launched;
+    int64_t bytes_allocated;
+    int64_t peak_bytes;
+    int64_t early_exit_evaluated;
+} ExecStats;
+
+/* Runs a compiled entry: hosts hold the host scalars (parameters and
+ * extents) and inputs the entry's array parameters by node; outputs
+ * receive malloc'd buffers for the output nodes. */
+dpp_status cpu_execute(CpuEntry *entry, Pool *pool, HostValue *hosts, void **inputs, void **outputs,
+                       ExecStats *stats, const Source *source, char *err, size_t err_size);
+
+#endif
