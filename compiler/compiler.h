@@ -96,6 +96,7 @@ struct IrNode {
     int kernel;
     bool materialised;
     bool stops_early; /* a reduce whose loop ends at its absorbing element */
+    bool inlined;     /* a cheap map recomputed wherever it is read, in no kernel */
 };
 
 typedef struct {
@@ -121,6 +122,8 @@ typedef struct {
     IrNode **init;    /* values before the first iteration */
     IrNode **result;  /* values after each iteration */
     Range range;
+    const char *host_reason; /* why it was not moved inside a map */
+    Range reason_at;
 } IrLoop;
 
 typedef struct IrKernel IrKernel;
@@ -228,6 +231,8 @@ typedef struct {
 void ir_fuse(IrProgram *ir, FuseOptions options);
 
 int ir_find(const IrProgram *ir, int axis);
+/* A map cheap enough to recompute wherever it is gathered. */
+bool ir_cheap_map(const IrNode *node);
 bool ir_is_identity_read(const IrProgram *ir, const IrExpr *read);
 
 void ir_print(FILE *out, const IrProgram *ir, const Source *source);

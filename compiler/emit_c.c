@@ -101,6 +101,10 @@ typedef struct {
     int tmp;
     Buf *cur;          /* where statements go */
     int indent;
+    /* while recomputing a gathered map: its axes stand for the indices */
+    int noverride;
+    int override_axis[64];
+    const char *override_expr[64];
 } Emit;
 
 static const char *fmt(Emit *E, const char *f, ...) __attribute__((format(printf, 2, 3)));
@@ -523,7 +527,14 @@ static bool loop_open(Emit *E, int loop)
     return false;
 }
 
-static const char *axis_var(Emit *E, int axis) { return fmt(E, "a%d", ir_find(E->ir, axis)); }
+static const char *axis_var(Emit *E, int axis)
+{
+    int rep = ir_find(E->ir, axis);
+    for (int i = E->noverride - 1; i >= 0; i--)
+        if (E->override_axis[i] == rep)
+            return E->override_expr[i];
+    return fmt(E, "a%d", rep);
+}
 static const char *extent_var(Emit *E, int axis) { return fmt(E, "n%d", ir_find(E->ir, axis)); }
 
 static const char *linear(Emit *E, const IrNode *n, const char **idx, int count)
@@ -572,6 +583,20 @@ static const char *node_value(Emit *E, const IrExpr *r)
     const IrNode *n = r->as.read.node;
     const IrKernel *k = E->k;
     bool identity = ir_is_identity_read(E->ir, r);
+    if (n->inlined && !identity && E->noverride + n->naxes <= 64) {
+        const char *idx[IR_MAX_AXES];
+        index_exprs(E, r, idx, false);
+        int saved = E->noverride;
+        for (int d = 0; d < n->naxes; d++) {
+            E->override_axis[E->noverride] = ir_find(E->ir, n->axes[d]);
+            E->override_expr[E->noverride++] = idx[d];
+        }
+        const char *v = recompute(E, n);
+        E->noverride = saved;
+        return v;
+    }
+    if (n->inlined)
+        return recompute(E, n);
     if (n->kind != N_INPUT && n->kernel == k->id) {
         int pos = node_pos(k, n);
         int place = k->place[pos];
@@ -581,6 +606,19 @@ static const char *node_value(Emit *E, const IrExpr *r)
             return fmt(E, "x%d", n->id);
         if (n->materialised && identity)
             goto from_memory;
+        if (n->kind == N_MAP && !identity && ir_cheap_map(n) && E->noverride + n->naxes <= 64) {
+            /* recompute at the gathered (clamped) index */
+            const char *idx[IR_MAX_AXES];
+            index_exprs(E, r, idx, false);
+            int saved = E->noverride;
+            for (int d = 0; d < n->naxes; d++) {
+                E->override_axis[E->noverride] = ir_find(E->ir, n->axes[d]);
+                E->override_expr[E->noverride++] = idx[d];
+            }
+            const char *v = recompute(E, n);
+            E->noverride = saved;
+            return v;
+        }
         if (n->kind == N_MAP)
             return recompute(E, n);
         /* fusion guarantees this is unreachable */

@@ -116,6 +116,50 @@ static void each_read(const IrExpr *e, ReadFn fn, void *ctx)
     }
 }
 
+/* A map whose element is a few operations on its indices and on input
+ * arrays (iota, replicate, a broadcast constant): a gather from it is
+ * cheaper recomputed than read back from memory. */
+static int expr_size(const IrExpr *e, bool *reads)
+{
+    if (!e)
+        return 0;
+    switch (e->kind) {
+    case X_LET: return 1 + expr_size(e->as.let.value, reads) + expr_size(e->as.let.body, reads);
+    case X_UNARY: case X_BINARY: return 1 + expr_size(e->as.op.a, reads) + expr_size(e->as.op.b, reads);
+    case X_IF:
+        return 1 + expr_size(e->as.if_.cond, reads) + expr_size(e->as.if_.then_, reads) +
+               expr_size(e->as.if_.else_, reads);
+    case X_MATH: case X_CONVERT: {
+        int n = 1;
+        for (int i = 0; i < e->as.math.count; i++)
+            n += expr_size(e->as.math.args[i], reads);
+        return n;
+    }
+    case X_MAKE: {
+        int n = 1;
+        for (int i = 0; i < e->as.make.count; i++)
+            n += expr_size(e->as.make.items[i], reads);
+        return n;
+    }
+    case X_GET: return 1 + expr_size(e->as.get.base, reads);
+    case X_READ:
+        if (e->as.read.node->kind != N_INPUT && !e->as.read.node->inlined)
+            *reads = true;
+        return 1;
+    case X_SAMPLE: case X_LOOKUP: case X_LOOP: case X_OPCALL: *reads = true; return 100;
+    default: return 1;
+    }
+}
+
+bool ir_cheap_map(const IrNode *n)
+{
+    if (n->kind != N_MAP)
+        return false;
+    bool reads = false;
+    int size = expr_size(n->value, &reads);
+    return !reads && size <= 12;
+}
+
 /* ---- placing a node in a kernel's loop nest ---- */
 
 typedef struct {
@@ -174,10 +218,17 @@ static void check_read(const IrExpr *r, void *ctx)
     Place *P = ctx;
     const IrNode *x = r->as.read.node;
     Fuse *F = P->F;
-    if (!in_kernel(x, P->k))
+    if (x->inlined || !in_kernel(x, P->k))
         return;
     bool identity = r->kind == X_READ && ir_is_identity_read(F->ir, r);
-    if (!identity && !F->options.wrong_gather_fusion) {
+    if (!identity && r->kind == X_READ && ir_cheap_map(x)) {
+        /* recomputed at the gathered index, like an inlined function */
+        P->depth++;
+        each_read(x->value, check_read, P);
+        P->depth--;
+        return;
+    }
+    if (!identity && (!F->options.wrong_gather_fusion || r->kind != X_READ)) {
         fail(P, "it gathers elements of %s at other indices than its own, so they must all exist in memory "
                 "first", x);
         return;
@@ -210,7 +261,7 @@ static void check_visible(const IrExpr *r, void *ctx)
 {
     Place *P = ctx;
     const IrNode *x = r->as.read.node;
-    if (!P->ok || !in_kernel(x, P->k))
+    if (!P->ok || x->inlined || !in_kernel(x, P->k))
         return;
     IrKernel *k = P->k;
     int pl = k->place[P->F->node_pos[x->id]];
@@ -264,6 +315,10 @@ static bool try_place(Fuse *F, IrKernel *k, IrNode *n, bool commit)
         snprintf(F->reason, sizeof F->reason, "it runs in a different loop");
         return false;
     }
+    P.trunc = F->nopen[k->id];
+    each_read(n->value, check_read, &P); /* a gather is the first reason to give */
+    if (!P.ok)
+        return false;
     int par[IR_MAX_AXES];
     int npar = effective_par(n, par);
     bool same = npar == k->npar && nit >= k->npar;
@@ -282,10 +337,6 @@ static bool try_place(Fuse *F, IrKernel *k, IrNode *n, bool commit)
         snprintf(F->reason, sizeof F->reason, "the kernel already scans the whole array once");
         return false;
     }
-    P.trunc = F->nopen[k->id];
-    each_read(n->value, check_read, &P);
-    if (!P.ok)
-        return false;
     /* the path: reuse open loops over the same axes, then open new ones */
     const int *open = F->open + IR_MAX_AXES * k->id;
     int inner = nit - k->npar;
@@ -393,7 +444,7 @@ static void mark_read(const IrExpr *r, void *ctx)
 {
     Mark *M = ctx;
     IrNode *x = r->as.read.node;
-    if (x->kind == N_INPUT)
+    if (x->kind == N_INPUT || x->inlined)
         return;
     if (x->kernel != M->consumer->kernel) {
         x->materialised = true;
@@ -411,7 +462,7 @@ static void max_read(const IrExpr *r, void *ctx)
 {
     MaxK *m = ctx;
     const IrNode *x = r->as.read.node;
-    if (x->kind != N_INPUT && x->kernel > m->max)
+    if (x->kind != N_INPUT && !x->inlined && x->kernel > m->max)
         m->max = x->kernel;
 }
 
@@ -561,14 +612,39 @@ static void choose_strategy(IrProgram *ir, IrKernel *k)
         }
 }
 
+static void mark_sampled(const IrExpr *r, void *ctx)
+{
+    bool *sampled = ctx;
+    if (r->kind != X_READ)
+        sampled[r->as.read.node->id] = true;
+}
+
 void ir_fuse(IrProgram *ir, FuseOptions options)
 {
     Fuse fuse_state = {.ir = ir, .options = options};
     Fuse *F = &fuse_state;
     F->node_pos = arena_alloc(ir->arena, sizeof(int) * (size_t)(ir->nnodes + 1));
+    if (!options.no_fuse) {
+        /* cheap maps that nothing needs in memory are recomputed where read;
+         * sample and lookup read memory, so what they read stays there */
+        bool *sampled = arena_alloc(ir->arena, sizeof(bool) * (size_t)(ir->nnodes + 1));
+        for (int i = 0; i < ir->nnodes; i++)
+            each_read(ir->nodes[i]->value, mark_sampled, sampled);
+        for (int i = 0; i < ir->nnodes; i++) {
+            IrNode *n = ir->nodes[i];
+            bool keep = false;
+            for (int o = 0; o < ir->noutputs; o++)
+                keep |= ir->outputs[o] == n;
+            for (int l = 0; l < ir->nloops; l++)
+                for (int s = 0; s < ir->loops[l]->nstate; s++)
+                    keep |= ir->loops[l]->init[s] == n || ir->loops[l]->result[s] == n;
+            if (!keep && !sampled[n->id] && ir_cheap_map(n))
+                n->inlined = true;
+        }
+    }
     for (int i = 0; i < ir->nnodes; i++) {
         IrNode *n = ir->nodes[i];
-        if (n->kind == N_INPUT || n->kind == N_DEAD)
+        if (n->kind == N_INPUT || n->kind == N_DEAD || n->inlined)
             continue;
         IrKernel *joined = NULL;
         const char *reason = "--no-fuse materialises every operation";

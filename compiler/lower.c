@@ -10,6 +10,7 @@
 #include "compiler.h"
 
 #include <stdarg.h>
+#include <stdio.h>
 #include <string.h>
 
 typedef struct LVal LVal;
@@ -1058,6 +1059,13 @@ static LVal *lower_loop(Lower *L, const Expr *e, Env *env)
     for (int d = 0; swap && d < r->naxes; d++)
         swap = extents_equal(ir->axes[ir_find(ir, r->axes[d])].extent,
                              ir->axes[ir_find(ir, loop->state[0]->axes[d])].extent);
+    if (!swap) {
+        loop->host_reason = nstate > 1 ? "its state is a tuple of arrays"
+                            : !r || r->kind != N_MAP ? "its body does not end in one map over the state"
+                            : ir->nnodes != body_first + 1 ? "its body makes more than one array per iteration"
+                                                            : "its body's map is not over the state's shape";
+        loop->reason_at = e->as.loop.body->range;
+    }
     if (swap) {
         IrNode *s = loop->state[0];
         for (int d = 0; d < r->naxes; d++)
@@ -1091,6 +1099,8 @@ static LVal *lower_loop(Lower *L, const Expr *e, Env *env)
             m->name = "loop";
             return lv_view(L, m, 0, NULL);
         }
+        loop->host_reason = "its body reads elements of the state other than the one it computes";
+        loop->reason_at = e->as.loop.body->range;
     }
     for (int i = 0; i < nstate; i++) {
         loop->result[i] = as_node(L, results[i], e->range);
@@ -1478,7 +1488,15 @@ IrProgram *ir_lower(Arena *arena, const Program *program, const Decl *entry, Dia
             n->name = p->name;
             n->naxes = t->rank;
             for (int d = 0; d < t->rank; d++) {
-                int h = new_host(L, HOST_DIM, p->name, TYPE_I32, i, d);
+                const Size *sz = &t->dims[d];
+                const char *dim_name = sz->kind == SIZE_VAR ? sz->var->name
+                                                            : arena_strndup(arena, p->name, strlen(p->name));
+                if (sz->kind != SIZE_VAR) {
+                    char text[200];
+                    snprintf(text, sizeof text, "len(%s, %d)", p->name, d);
+                    dim_name = arena_strndup(arena, text, strlen(text));
+                }
+                int h = new_host(L, HOST_DIM, dim_name, TYPE_I32, i, d);
                 n->axes[d] = new_axis(L, mk_host(L, h));
             }
             ir->inputs[i] = n;

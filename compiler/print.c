@@ -344,7 +344,7 @@ static void print_node(FILE *out, const IrProgram *ir, const IrNode *n, const So
         fprintf(out, n->param >= 0 ? " parameter %d" : " loop state", n->param);
     if (n->loop >= 0)
         fprintf(out, " in loop %d", n->loop);
-    if (ir->fused && n->kind != N_INPUT)
+    if (ir->fused && n->kind != N_INPUT && !n->inlined)
         fputs(n->materialised ? " -> memory" : " -> registers", out);
     print_line(out, source, n->range);
     fputc('\n', out);
@@ -398,6 +398,14 @@ void ir_print(FILE *out, const IrProgram *ir, const Source *source)
         for (int i = 0; i < ir->nnodes; i++)
             if (ir->nodes[i]->kind == N_INPUT)
                 print_node(out, ir, ir->nodes[i], source);
+        bool any = false;
+        for (int i = 0; i < ir->nnodes; i++)
+            if (ir->nodes[i]->inlined) {
+                if (!any)
+                    fputs("inlined (recomputed wherever read):\n", out);
+                any = true;
+                print_node(out, ir, ir->nodes[i], source);
+            }
         for (int i = 0; i < ir->nkernels; i++) {
             const IrKernel *k = ir->kernels[i];
             fprintf(out, "kernel k%d: parallel over [", k->id);
@@ -435,6 +443,14 @@ void ir_explain_fusion(FILE *out, const IrProgram *ir, const Source *source)
     int kernels = ir->nkernels;
     fprintf(out, "%s: %d kernel%s, %d boundar%s where a value goes through memory\n", ir->entry->name, kernels,
             kernels == 1 ? "" : "s", ir->nboundaries, ir->nboundaries == 1 ? "y" : "ies");
+    for (int i = 0; i < ir->nloops; i++) {
+        const IrLoop *l = ir->loops[i];
+        int32_t line = 0, col = 0;
+        if (l->range.begin >= 0)
+            source_position(source, l->range.begin, &line, &col);
+        fprintf(out, "%s:%d:%d: not fused: loop %d stays on the host, one launch per iteration: %s\n",
+                source->path, line, col, l->id, l->host_reason ? l->host_reason : "it holds array state");
+    }
     for (int i = 0; i < ir->nboundaries; i++) {
         const IrBoundary *b = &ir->boundaries[i];
         int32_t line = 0, col = 0, pline = 0, pcol = 0;

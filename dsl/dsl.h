@@ -439,11 +439,15 @@ void interp_free(Interp *interp);
  * located message in interp_error(). */
 bool interp_run(Interp *interp, const Decl *entry, const Value *args, Value *result);
 const char *interp_error(const Interp *interp);
+/* The neutral element of an operator. */
+bool interp_neutral(Interp *interp, const Decl *op, Value *result);
 int64_t interp_steps(const Interp *interp);
 
 Array *array_new(Interp *interp, Type *elem, int rank, const int64_t *shape);
 Storage storage_for(const Type *elem, bool float64, int *components);
 size_t storage_size(Storage storage);
+/* A tuple value of count items, each VAL_NONE until set (owned by it). */
+Value value_tuple_new(int count);
 /* Element i of an array (row-major over all dimensions), retained. */
 Value array_get(const Array *array, int64_t i);
 void value_retain(Value value);

@@ -364,6 +364,8 @@ static Value eval(Interp *I, const Expr *e);
 
 Value array_get(const Array *a, int64_t i) { return element_get(a, i); }
 
+Value value_tuple_new(int count) { return tuple_value(tuple_new(count)); }
+
 static void set_slot(Interp *I, const Binding *b, Value v)
 {
     Value *slot = &I->frame[b->slot];
@@ -1359,6 +1361,17 @@ bool interp_run(Interp *I, const Decl *entry, const Value *args, Value *result)
         return false;
     *result = r;
     return true;
+}
+
+bool interp_neutral(Interp *I, const Decl *op, Value *result)
+{
+    I->failed = false;
+    I->error[0] = 0;
+    Value *saved = I->frame;
+    I->frame = I->frames[op->index];
+    *result = eval(I, op->neutral);
+    I->frame = saved;
+    return !I->failed;
 }
 
 const char *interp_error(const Interp *I) { return I->error; }
