@@ -690,10 +690,24 @@ static int emit_view(Compilation *c, View view, const char *entry_name, bool no_
         }
         case VIEW_PLAN: {
             HostValue *hosts = calloc((size_t)ir->nhosts + 1, sizeof(HostValue));
-            if (plan_hosts(ir, sizes, nsizes, hosts))
+            if (plan_hosts(ir, sizes, nsizes, hosts)) {
                 ir_print_plan(stdout, ir, c->source, hosts);
-            else
+                /* the same entry the other way, for what fusion saves */
+                IrProgram *other = ir_lower(c->arena, c->program, d, &diag);
+                ir_fuse(other, (FuseOptions){.no_fuse = !no_fuse});
+                PlanSummary f = ir_plan_summary(no_fuse ? other : ir, hosts);
+                PlanSummary u = ir_plan_summary(no_fuse ? ir : other, hosts);
+                printf("fused: %d kernel%s, peak %lld bytes, intermediates %lld bytes\n",
+                       (no_fuse ? other : ir)->nkernels, (no_fuse ? other : ir)->nkernels == 1 ? "" : "s",
+                       (long long)f.peak_bytes, (long long)f.intermediate_bytes);
+                printf("unfused: %d kernel%s, peak %lld bytes, intermediates %lld bytes\n",
+                       (no_fuse ? ir : other)->nkernels, (no_fuse ? ir : other)->nkernels == 1 ? "" : "s",
+                       (long long)u.peak_bytes, (long long)u.intermediate_bytes);
+                printf("fusion removes %lld bytes of intermediates and %lld bytes of peak\n",
+                       (long long)(u.intermediate_bytes - f.intermediate_bytes), (long long)(u.peak_bytes - f.peak_bytes));
+            } else {
                 status = 1;
+            }
             free(hosts);
             break;
         }

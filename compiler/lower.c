@@ -517,6 +517,18 @@ static LVal *result_view(Lower *L, LVal *body, int outer, Range where, const cha
         body = as_view(L, body, where);
     if (L->failed)
         return NULL;
+    if (body->kind == LV_EXPR && body->expr->kind == X_READ && ir_is_identity_read(L->ir, body->expr) &&
+        body->expr->as.read.node->naxes == L->nctx && body->expr->as.read.node->kind != N_INPUT) {
+        /* the element of a node made here (a reduce's result): that node */
+        IrNode *n = body->expr->as.read.node;
+        bool same = true;
+        for (int i = 0; i < L->nctx; i++)
+            same &= ir_find(L->ir, n->axes[i]) == ir_find(L->ir, L->ctx[i]);
+        if (same) {
+            ctx_index(L, idx);
+            return lv_view(L, n, outer, idx);
+        }
+    }
     if (body->kind == LV_EXPR) {
         IrNode *n = new_node(L, N_MAP, body->expr->type, where);
         n->naxes = L->nctx;
@@ -1013,7 +1025,10 @@ static LVal *lower_loop(Lower *L, const Expr *e, Env *env)
     loop->init = arena_alloc(L->arena, sizeof(IrNode *) * (size_t)nstate);
     loop->result = arena_alloc(L->arena, sizeof(IrNode *) * (size_t)nstate);
     for (int i = 0; i < nstate; i++) {
-        loop->init[i] = as_node(L, inits[i], e->as.loop.init->range);
+        if (inits[i]->kind == LV_VIEW && inits[i]->count == 0)
+            loop->init[i] = inits[i]->node; /* an array as it is, an input included */
+        else
+            loop->init[i] = as_node(L, inits[i], e->as.loop.init->range);
         if (L->failed)
             return NULL;
         if (loop->init[i]->naxes == 0) {
@@ -1433,6 +1448,13 @@ static void add_output(Lower *L, LVal *v, Range where)
         return;
     }
     IrNode *n;
+    if (v->kind == LV_EXPR && v->expr->kind == X_MAKE && v->expr->type->kind == T_TUPLE) {
+        /* a tuple of scalars: each its own output, so that each reduction
+         * can be the output of the kernel that computes it */
+        for (int i = 0; i < v->expr->as.make.count; i++)
+            add_output(L, lv_expr(L, v->expr->as.make.items[i]), where);
+        return;
+    }
     if (v->kind == LV_EXPR) {
         LVal *r = result_view(L, v, 0, where, "result");
         n = r ? r->node : NULL;
