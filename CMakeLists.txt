@@ -20,6 +20,11 @@ add_compile_options(-Wall -Wextra -Wshadow -Wstrict-prototypes -Wno-unused-param
 if(DPP_WERROR)
   add_compile_options(-Werror)
 endif()
+option(DPP_SANITIZE_THREAD "Build with ThreadSanitizer (not with DPP_SANITIZE)" OFF)
+if(DPP_SANITIZE_THREAD)
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
+endif()
 if(DPP_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined
                       -fno-omit-frame-pointer)

@@ -225,8 +225,9 @@ IrProgram *ir_lower(Arena *arena, const Program *program, const Decl *entry, Dia
 
 typedef struct {
     bool no_fuse; /* materialise every operation */
-    /* test hook: fuse a map into a consumer that gathers from it (wrong) */
-    bool wrong_gather_fusion;
+    /* test hook, deliberately wrong: ignore the barrier of a reduction over
+     * the kernel's parallel axes, so that a consumer reads a partial result */
+    bool wrong_barrier_fusion;
 } FuseOptions;
 void ir_fuse(IrProgram *ir, FuseOptions options);
 

@@ -96,6 +96,7 @@ typedef struct {
     int depth;
     int *scope;        /* defined variables, innermost last */
     int nscope, scope_cap;
+    int scope_floor;   /* variables below it are hidden (a recomputation's block) */
     bool *emitted;     /* per node id, in this phase */
     bool *uses_buffer; /* per node id */
     int tmp;
@@ -207,7 +208,7 @@ static bool is_float_kind(TypeKind k) { return k == T_F32 || k == T_F64; }
 
 static bool var_defined(Emit *E, int var)
 {
-    for (int i = 0; i < E->nscope; i++)
+    for (int i = E->scope_floor; i < E->nscope; i++)
         if (E->scope[i] == var)
             return true;
     return false;
@@ -572,10 +573,24 @@ static const char *index_exprs(Emit *E, const IrExpr *r, const char **idx, bool 
 
 static const char *node_value(Emit *E, const IrExpr *r);
 
+/* A map's element computed again here, in a block of its own: its lets
+ * may stand for other values than where the map was first computed (a
+ * gather recomputes it at another index), so none is shared. */
 static const char *recompute(Emit *E, const IrNode *n)
 {
+    const char *res = fmt(E, "t%d", E->tmp++);
+    line(E, "%s %s;", tname(E, n->elem), res);
+    line(E, "{");
+    E->indent++;
+    int mark = E->nscope, floor = E->scope_floor;
+    E->scope_floor = E->nscope;
     const char *v = expr(E, n->value);
-    return temp(E, n->elem, v);
+    line(E, "%s = %s;", res, v);
+    E->nscope = mark;
+    E->scope_floor = floor;
+    E->indent--;
+    line(E, "}");
+    return res;
 }
 
 static const char *node_value(Emit *E, const IrExpr *r)

@@ -228,12 +228,12 @@ static void check_read(const IrExpr *r, void *ctx)
         P->depth--;
         return;
     }
-    if (!identity && (!F->options.wrong_gather_fusion || r->kind != X_READ)) {
+    if (!identity) {
         fail(P, "it gathers elements of %s at other indices than its own, so they must all exist in memory "
                 "first", x);
         return;
     }
-    if (parallel_reduce(F->ir, P->k, x)) {
+    if (parallel_reduce(F->ir, P->k, x) && !F->options.wrong_barrier_fusion) {
         fail(P, "it needs the complete result of the reduction %s over every element (a barrier)", x);
         return;
     }

@@ -517,10 +517,13 @@ static LVal *result_view(Lower *L, LVal *body, int outer, Range where, const cha
         body = as_view(L, body, where);
     if (L->failed)
         return NULL;
-    if (body->kind == LV_EXPR && body->expr->kind == X_READ && ir_is_identity_read(L->ir, body->expr) &&
-        body->expr->as.read.node->naxes == L->nctx && body->expr->as.read.node->kind != N_INPUT) {
+    const IrExpr *ex = body->kind == LV_EXPR ? body->expr : NULL;
+    while (ex && ex->kind == X_VAR && L->ir->vars[ex->as.var].def)
+        ex = L->ir->vars[ex->as.var].def;
+    if (ex && ex->kind == X_READ && ir_is_identity_read(L->ir, ex) && ex->as.read.node->naxes == L->nctx &&
+        ex->as.read.node->kind != N_INPUT) {
         /* the element of a node made here (a reduce's result): that node */
-        IrNode *n = body->expr->as.read.node;
+        IrNode *n = ex->as.read.node;
         bool same = true;
         for (int i = 0; i < L->nctx; i++)
             same &= ir_find(L->ir, n->axes[i]) == ir_find(L->ir, L->ctx[i]);

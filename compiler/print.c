@@ -493,7 +493,17 @@ typedef struct {
     const IrProgram *ir;
     Life *life;
     int at;
+    int reader_loop; /* the host loop of the kernel reading */
+    const int *span; /* per loop: first and last kernel position */
 } LifeCtx;
+
+static bool loop_contains(const IrProgram *ir, int outer, int inner)
+{
+    for (int l = inner; l >= 0; l = ir->loops[l]->parent)
+        if (l == outer)
+            return true;
+    return outer < 0;
+}
 
 static void each_read_life(const IrExpr *e, LifeCtx *c);
 
@@ -527,12 +537,25 @@ static void each_read_life(const IrExpr *e, LifeCtx *c)
             each_read_life(e->as.make.items[i], c);
         break;
     case X_GET: each_read_life(e->as.get.base, c); break;
-    case X_READ: case X_SAMPLE: case X_LOOKUP:
-        extend(c, e->as.read.node);
+    case X_READ: case X_SAMPLE: case X_LOOKUP: {
+        const IrNode *x = e->as.read.node;
+        extend(c, x);
+        /* read on every iteration of loops that do not make it: it lives
+         * to the end of the outermost of them */
+        int outermost = -1;
+        for (int l = c->reader_loop; l >= 0 && !loop_contains(c->ir, l, x->loop); l = c->ir->loops[l]->parent)
+            outermost = l;
+        if (outermost >= 0) {
+            int saved = c->at;
+            c->at = c->span[2 * outermost + 1];
+            extend(c, x);
+            c->at = saved;
+        }
         for (int i = 0; i < e->as.read.count; i++)
             each_read_life(e->as.read.idx[i], c);
         each_read_life(e->as.read.arg, c);
         break;
+    }
     case X_LOOP:
         each_read_life(e->as.loop.init, c);
         each_read_life(e->as.loop.body, c);
@@ -555,12 +578,13 @@ static Life *lifetimes(const IrProgram *ir, int *nkernels_out)
     Life *life = arena_alloc(ir->arena, sizeof(Life) * (size_t)(ir->nnodes + 1));
     for (int i = 0; i < ir->nnodes; i++)
         life[i] = (Life){nk + 1, -1};
-    LifeCtx c = {ir, life, 0};
+    LifeCtx c = {ir, life, 0, -1, span};
     for (int i = 0; i < ir->nnodes; i++) {
         const IrNode *n = ir->nodes[i];
         if (n->kind == N_INPUT || n->kind == N_DEAD || n->kernel < 0)
             continue;
         c.at = pos[n->kernel];
+        c.reader_loop = n->loop;
         extend(&c, n);
         each_read_life(n->value, &c);
     }
@@ -571,6 +595,7 @@ static Life *lifetimes(const IrProgram *ir, int *nkernels_out)
         for (int s = 0; s < loop->nstate; s++) {
             const IrNode *keep[3] = {loop->state[s], loop->init[s], loop->result[s]};
             for (int k = 0; k < 3; k++) {
+                c.reader_loop = -1;
                 c.at = span[2 * l];
                 extend(&c, keep[k]);
                 c.at = span[2 * l + 1];

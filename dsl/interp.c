@@ -903,8 +903,15 @@ static Value eval_map(Interp *I, const Expr *e)
         shape[d] = outer[d];
     Array *result = NULL;
     if (inner_rank == 0 || total == 0) {
-        for (int d = outer_rank; d < rt->rank; d++)
-            shape[d] = rt->dims[d].kind == SIZE_CONST ? rt->dims[d].value : 0;
+        /* with no rows to look at, inner extents come from the type */
+        for (int d = outer_rank; d < rt->rank; d++) {
+            const Size *sz = &rt->dims[d];
+            shape[d] = 0;
+            if (sz->kind == SIZE_CONST)
+                shape[d] = sz->value;
+            else if (sz->kind == SIZE_VAR && I->frame[sz->var->slot].kind == VAL_SCALAR)
+                shape[d] = I->frame[sz->var->slot].as.i < 0 ? 0 : I->frame[sz->var->slot].as.i;
+        }
         result = checked_array_new(I, e->range, rt->elem, rt->rank, shape);
         if (!result) {
             release_all(arrays, n);

@@ -480,7 +480,7 @@ static dpp_status prepare_cpu(dpp_program *p, Entry *en)
     free(diag_text);
     FuseOptions fo = {.no_fuse = c->options.no_fuse != 0};
     if (getenv("DPP_WRONG_FUSION_FOR_TESTS"))
-        fo.wrong_gather_fusion = true;
+        fo.wrong_barrier_fusion = true;
     ir_fuse(ir, fo);
     char *code = emit_kernels(ir, DIALECT_C, c->options.debug != 0);
     char options[128];

@@ -20,6 +20,8 @@ typedef struct {
     int64_t *bytes;    /* per node: bytes in the plan (0: no buffer) */
     int *first, *last; /* lifetimes in kernel positions */
     int *pos;          /* per kernel: its position */
+    int *pinned;       /* per node: held by running loops, never freed inside them */
+    int current_loop;  /* the innermost host loop running, -1 at the top */
     Pool *pool;
     ExecStats *stats;
     int64_t in_use;
@@ -162,8 +164,9 @@ static bool run_kernel_step(Exec *X, const IrKernel *k)
             return false;
     if (!launch(X, k))
         return false;
+    /* a buffer made outside the running loop is read again next iteration */
     for (int i = 0; i < ir->nnodes; i++)
-        if (X->last[i] == p)
+        if (X->last[i] == p && !X->pinned[i] && ir->nodes[i]->loop == X->current_loop)
             release(X, i);
     return true;
 }
@@ -180,9 +183,18 @@ static bool run_loop(Exec *X, const IrLoop *loop, const PlanStep *steps, int nst
     int64_t count = count_v.i[0];
     /* the results' buffers hold two values: the next state is written to
      * one half while the current one is read from the other */
-    for (int s = 0; s < loop->nstate; s++)
+    for (int s = 0; s < loop->nstate; s++) {
         if (!allocate(X, loop->result[s]->id))
             return false;
+        X->pinned[loop->result[s]->id]++;
+        X->pinned[loop->init[s]->id]++;
+    }
+    int end = -1; /* the loop's last kernel position */
+    for (int i = 0; i < nsteps; i++)
+        if (steps[i].kind == PLAN_KERNEL && X->pos[steps[i].kernel->id] > end)
+            end = X->pos[steps[i].kernel->id];
+    int saved_loop = X->current_loop;
+    X->current_loop = loop->id;
     for (int64_t t = 0; t < count; t++) {
         X->hosts[loop->index_host].i[0] = t;
         for (int s = 0; s < loop->nstate; s++) {
@@ -192,8 +204,15 @@ static bool run_loop(Exec *X, const IrLoop *loop, const PlanStep *steps, int nst
             X->B[loop->state[s]->id] = t == 0 ? X->B[loop->init[s]->id] : prev;
             X->B[r] = half;
         }
-        if (!run_steps(X, steps, nsteps))
+        if (!run_steps(X, steps, nsteps)) {
+            X->current_loop = saved_loop;
             return false;
+        }
+    }
+    X->current_loop = saved_loop;
+    for (int s = 0; s < loop->nstate; s++) {
+        X->pinned[loop->result[s]->id]--;
+        X->pinned[loop->init[s]->id]--;
     }
     if (count <= 0)
         for (int s = 0; s < loop->nstate; s++) {
@@ -201,6 +220,11 @@ static bool run_loop(Exec *X, const IrLoop *loop, const PlanStep *steps, int nst
             memcpy(X->base[r], X->B[loop->init[s]->id], (size_t)(X->bytes[r] / 2));
             X->B[r] = X->base[r];
         }
+    /* what the loop read or held that nothing after it reads */
+    for (int i = 0; i < ir->nnodes; i++)
+        if (X->base[i] && !X->pinned[i] && X->last[i] <= end &&
+            (ir->nodes[i]->loop == loop->parent || ir->nodes[i]->loop == loop->id))
+            release(X, i);
     return true;
 }
 
@@ -235,14 +259,15 @@ dpp_status cpu_execute(CpuEntry *entry, Pool *pool, HostValue *hosts, void **inp
     const IrProgram *ir = entry->ir;
     int nn = ir->nnodes;
     Exec X = {.entry = entry, .hosts = hosts, .pool = pool, .stats = stats, .source = source, .err = err,
-              .err_size = err_size, .status = DPP_OK};
+              .err_size = err_size, .status = DPP_OK, .current_loop = -1};
     X.B = calloc((size_t)nn + 1, sizeof(void *));
     X.base = calloc((size_t)nn + 1, sizeof(void *));
     X.bytes = calloc((size_t)nn + 1, sizeof(int64_t));
     X.first = calloc((size_t)nn + 1, sizeof(int));
     X.last = calloc((size_t)nn + 1, sizeof(int));
     X.pos = calloc((size_t)ir->nkernels + 1, sizeof(int));
-    if (!X.B || !X.base || !X.bytes || !X.first || !X.last || !X.pos)
+    X.pinned = calloc((size_t)nn + 1, sizeof(int));
+    if (!X.B || !X.base || !X.bytes || !X.first || !X.last || !X.pos || !X.pinned)
         abort();
     ir_buffer_lifetimes(ir, X.first, X.last);
     ir_kernel_order(ir, X.pos);
@@ -280,5 +305,6 @@ dpp_status cpu_execute(CpuEntry *entry, Pool *pool, HostValue *hosts, void **inp
     free(X.first);
     free(X.last);
     free(X.pos);
+    free(X.pinned);
     return ok ? DPP_OK : X.status;
 }

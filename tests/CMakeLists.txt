@@ -29,6 +29,7 @@ dpp_unit_test(test_checker dsl/test_checker.c)
 dpp_unit_test(test_interp dsl/test_interp.c)
 set_tests_properties(unit/test_interp PROPERTIES LABELS accuracy)
 dpp_unit_test(test_npy runtime/test_npy.c)
+dpp_unit_test(test_api runtime/test_api.c)
 
 file(GLOB golden_programs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/golden/*/*.dpp)
 foreach(program ${golden_programs})
@@ -50,6 +51,12 @@ add_test(NAME compiler/fusion COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/
          $<TARGET_FILE:dppc>)
 add_test(NAME compiler/check_ops COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/check_ops.py
          $<TARGET_FILE:dppc> ${CMAKE_CURRENT_SOURCE_DIR}/compiler ${PROJECT_SOURCE_DIR}/dsl/examples)
+# 1,000 random pipelines: interpreter against the CPU, fused and unfused;
+# then the same generator against a deliberately wrong fusion rule.
+add_test(NAME compiler/random_programs COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py
+         $<TARGET_FILE:dppc> 1000 2026)
+add_test(NAME compiler/random_catches_wrong_fusion COMMAND ${DPP_PYTHON}
+         ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> 200 2027 --expect-mismatch)
 
 # Every test compiles kernels into a cache of the build tree's own, so that
 # tests never read or fill the user's cache.

@@ -1,0 +1,226 @@
+/* test_api.c: the runtime's public C API on the interpreter and the CPU.
+ *
+ * Contexts and programs, values in and out, every kind of failure
+ * reported with a status and a message, statistics, and two contexts
+ * running in two threads at once (built again under ThreadSanitizer by
+ * scripts/test). */
+#include <math.h>
+#include <pthread.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <cmocka.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "dpp.h"
+
+static const char program[] =
+    "op add(a: f32, b: f32) -> f32 neutral 0.0 = a + b\n"
+    "op addi(a: i32, b: i32) -> i32 neutral 0 = a + b\n"
+    "entry saxpy(a: f32, x: [n]f32, y: [n]f32) -> [n]f32 = map(|xi, yi| a * xi + yi, x, y)\n"
+    "entry stats(x: [n]f32) -> (f32, [n]f32) = (reduce(add, x), scan(add, x))\n"
+    "entry count(x: [n]i32) -> i32 = reduce(addi, map(|v| v * v, x))\n"
+    "entry pick(x: [n]f32, i: i32) -> f32 = x[i]\n"
+    "entry pairs(n: i32) -> [n](f32, i32) = map(|i| (f32(i) * 0.5, i * 2), iota(n))\n";
+
+static dpp_npy array_f32(int64_t n, float start)
+{
+    dpp_npy a = {.dtype = DPP_F32, .ndim = 1, .count = n};
+    a.shape[0] = n;
+    a.data = malloc((size_t)(n ? n : 1) * sizeof(float));
+    for (int64_t i = 0; i < n; i++)
+        ((float *)a.data)[i] = start + (float)i;
+    return a;
+}
+
+static dpp_context *context(dpp_target target, int debug)
+{
+    dpp_options o;
+    dpp_options_default(&o);
+    o.debug = debug;
+    o.threads = 2;
+    dpp_context *c = NULL;
+    char err[256];
+    assert_int_equal(dpp_context_create(target, &o, &c, err, sizeof err), DPP_OK);
+    assert_non_null(c);
+    return c;
+}
+
+static dpp_program *compile(dpp_context *c)
+{
+    dpp_program *p = NULL;
+    assert_int_equal(dpp_compile(c, "api.dpp", program, strlen(program), &p), DPP_OK);
+    return p;
+}
+
+static void saxpy_on(dpp_target target)
+{
+    dpp_context *c = context(target, 0);
+    dpp_program *p = compile(c);
+    dpp_npy x = array_f32(1000, 0.0f), y = array_f32(1000, 1.0f);
+    dpp_value args[3] = {dpp_float(DPP_F32, 2.0), dpp_array(&x), dpp_array(&y)};
+    dpp_value r;
+    assert_int_equal(dpp_run(p, "saxpy", args, 3, &r), DPP_OK);
+    assert_int_equal(r.kind, DPP_VALUE_ARRAY);
+    assert_int_equal(r.array.count, 1000);
+    for (int i = 0; i < 1000; i++)
+        assert_true(((float *)r.array.data)[i] == 2.0f * (float)i + (1.0f + (float)i));
+    dpp_value_free(&r);
+    dpp_stats s;
+    dpp_get_stats(c, &s);
+    assert_int_equal(s.runs, 1);
+    if (target == DPP_TARGET_CPU) {
+        assert_int_equal(s.kernels_launched, 1);
+        /* x, y and the result */
+        assert_int_equal(s.peak_bytes, 3 * 1000 * 4);
+    }
+    free(x.data);
+    free(y.data);
+    dpp_program_free(p);
+    dpp_context_destroy(c);
+}
+
+static void test_saxpy_interp(void **state) { (void)state; saxpy_on(DPP_TARGET_INTERP); }
+static void test_saxpy_cpu(void **state) { (void)state; saxpy_on(DPP_TARGET_CPU); }
+
+static void test_tuple_results(void **state)
+{
+    (void)state;
+    dpp_context *c = context(DPP_TARGET_CPU, 0);
+    dpp_program *p = compile(c);
+    dpp_npy x = array_f32(10, 1.0f);
+    dpp_value arg = dpp_array(&x), r;
+    assert_int_equal(dpp_run(p, "stats", &arg, 1, &r), DPP_OK);
+    assert_int_equal(r.kind, DPP_VALUE_TUPLE);
+    assert_int_equal(r.count, 2);
+    assert_true(r.items[0].kind == DPP_VALUE_SCALAR && r.items[0].f[0] == 55.0);
+    assert_true(((float *)r.items[1].array.data)[9] == 55.0f);
+    dpp_value_free(&r);
+    /* an array of tuples comes back as a tuple of arrays */
+    dpp_value n = dpp_int(DPP_I32, 4);
+    assert_int_equal(dpp_run(p, "pairs", &n, 1, &r), DPP_OK);
+    assert_int_equal(r.kind, DPP_VALUE_TUPLE);
+    assert_int_equal(r.items[0].array.dtype, DPP_F32);
+    assert_int_equal(r.items[1].array.dtype, DPP_I32);
+    assert_true(((float *)r.items[0].array.data)[3] == 1.5f);
+    assert_int_equal(((int32_t *)r.items[1].array.data)[3], 6);
+    dpp_value_free(&r);
+    free(x.data);
+    dpp_program_free(p);
+    dpp_context_destroy(c);
+}
+
+static void test_errors(void **state)
+{
+    (void)state;
+    dpp_context *c = context(DPP_TARGET_CPU, 1);
+    dpp_program *p = NULL;
+    /* a program with an error: the diagnostic is the message */
+    const char *bad = "entry f(x: [n]f32) -> f32 = x + 1\n";
+    assert_int_equal(dpp_compile(c, "bad.dpp", bad, strlen(bad), &p), DPP_ERROR_PROGRAM);
+    assert_null(p);
+    assert_non_null(strstr(dpp_last_error(c), "bad.dpp:1:"));
+    assert_int_equal(dpp_compile_file(c, "/nonexistent/x.dpp", &p), DPP_ERROR_ARGUMENT);
+    assert_non_null(strstr(dpp_last_error(c), "/nonexistent/x.dpp"));
+    p = compile(c);
+    dpp_npy x = array_f32(3, 0.0f);
+    dpp_value args[2] = {dpp_array(&x), dpp_int(DPP_I32, 7)}, r;
+    assert_int_equal(dpp_run(p, "nope", args, 1, &r), DPP_ERROR_ARGUMENT);
+    assert_non_null(strstr(dpp_last_error(c), "no entry point 'nope'"));
+    assert_int_equal(dpp_run(p, "pick", args, 1, &r), DPP_ERROR_ARGUMENT);
+    assert_non_null(strstr(dpp_last_error(c), "takes 2 arguments"));
+    dpp_value wrong[2] = {dpp_int(DPP_I32, 1), dpp_int(DPP_I32, 1)};
+    assert_int_equal(dpp_run(p, "pick", wrong, 2, &r), DPP_ERROR_ARGUMENT);
+    assert_non_null(strstr(dpp_last_error(c), "must be an array"));
+    /* debug mode: an index out of range is a located run-time error */
+    assert_int_equal(dpp_run(p, "pick", args, 2, &r), DPP_ERROR_RUN);
+    assert_non_null(strstr(dpp_last_error(c), "api.dpp:6:"));
+    assert_non_null(strstr(dpp_last_error(c), "index 7 is out of range for extent 3"));
+    args[1] = dpp_int(DPP_I32, 2);
+    assert_int_equal(dpp_run(p, "pick", args, 2, &r), DPP_OK);
+    assert_true(r.f[0] == 2.0);
+    free(x.data);
+    dpp_program_free(p);
+    dpp_context_destroy(c);
+    /* CUDA is not in this build yet: a clear status, not a crash */
+    char err[256];
+    dpp_context *none = NULL;
+    assert_int_equal(dpp_context_create(DPP_TARGET_CUDA, NULL, &none, err, sizeof err), DPP_ERROR_TARGET);
+    assert_null(none);
+    assert_true(strlen(err) > 0);
+}
+
+/* Two contexts, each with its own program, in two threads at once. */
+typedef struct {
+    dpp_target target;
+    int64_t result;
+    int ok;
+} Worker;
+
+static void *work(void *arg)
+{
+    Worker *w = arg;
+    dpp_options o;
+    dpp_options_default(&o);
+    o.threads = 2;
+    dpp_context *c = NULL;
+    char err[256];
+    if (dpp_context_create(w->target, &o, &c, err, sizeof err) != DPP_OK)
+        return NULL;
+    dpp_program *p = NULL;
+    if (dpp_compile(c, "api.dpp", program, strlen(program), &p) == DPP_OK) {
+        dpp_npy x = {.dtype = DPP_I32, .ndim = 1, .count = 20000};
+        x.shape[0] = 20000;
+        x.data = malloc(20000 * sizeof(int32_t));
+        for (int i = 0; i < 20000; i++)
+            ((int32_t *)x.data)[i] = i % 100;
+        w->ok = 1;
+        for (int rep = 0; rep < 20; rep++) {
+            dpp_value arg = dpp_array(&x), r;
+            if (dpp_run(p, "count", &arg, 1, &r) != DPP_OK) {
+                w->ok = 0;
+                break;
+            }
+            w->result = r.i[0];
+            dpp_value_free(&r);
+        }
+        free(x.data);
+    }
+    dpp_program_free(p);
+    dpp_context_destroy(c);
+    return NULL;
+}
+
+static void test_two_threads(void **state)
+{
+    (void)state;
+    Worker w[2] = {{DPP_TARGET_CPU, 0, 0}, {DPP_TARGET_CPU, 0, 0}};
+    pthread_t t[2];
+    for (int i = 0; i < 2; i++)
+        assert_int_equal(pthread_create(&t[i], NULL, work, &w[i]), 0);
+    for (int i = 0; i < 2; i++)
+        pthread_join(t[i], NULL);
+    int64_t want = 0;
+    for (int i = 0; i < 20000; i++)
+        want += (int64_t)(i % 100) * (i % 100);
+    for (int i = 0; i < 2; i++) {
+        assert_true(w[i].ok);
+        assert_int_equal(w[i].result, want);
+    }
+}
+
+int main(int argc, char **argv)
+{
+    /* with --threads-only, the test ThreadSanitizer runs */
+    const struct CMUnitTest all[] = {
+        cmocka_unit_test(test_saxpy_interp), cmocka_unit_test(test_saxpy_cpu),
+        cmocka_unit_test(test_tuple_results), cmocka_unit_test(test_errors),
+        cmocka_unit_test(test_two_threads),
+    };
+    const struct CMUnitTest threads[] = {cmocka_unit_test(test_two_threads)};
+    if (argc > 1 && !strcmp(argv[1], "--threads-only"))
+        return cmocka_run_group_tests(threads, NULL, NULL);
+    return cmocka_run_group_tests(all, NULL, NULL);
+}
