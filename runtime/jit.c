@@ -44,6 +44,10 @@ struct JitModule {
 };
 
 static pthread_once_t llvm_once = PTHREAD_ONCE_INIT;
+/* LLVM's lazily made globals are not safe to create from two threads at
+ * once, so calls into LLVM are serialised; Clang runs (the larger part of
+ * a compilation) and kernels run in parallel. */
+static pthread_mutex_t llvm_lock = PTHREAD_MUTEX_INITIALIZER;
 
 static void llvm_init(void)
 {
@@ -112,7 +116,8 @@ static int run_piped(char *const argv[], const char *input, size_t input_len, ch
                      char **errtext, char *err, size_t err_size)
 {
     int in_pipe[2], out_pipe[2], err_pipe[2];
-    if (pipe(in_pipe) || pipe(out_pipe) || pipe(err_pipe)) {
+    /* close-on-exec, so that a compiler another thread starts never holds these */
+    if (pipe2(in_pipe, O_CLOEXEC) || pipe2(out_pipe, O_CLOEXEC) || pipe2(err_pipe, O_CLOEXEC)) {
         set_error(err, err_size, "cannot create pipes for %s: %s", argv[0], strerror(errno));
         return -1;
     }
@@ -138,9 +143,13 @@ static int run_piped(char *const argv[], const char *input, size_t input_len, ch
                   strerror(rc));
         return -1;
     }
-    /* SIGPIPE would kill us if clang exits early; ignore it for the write */
-    struct sigaction ign = {.sa_handler = SIG_IGN}, old;
-    sigaction(SIGPIPE, &ign, &old);
+    /* A write to a compiler that already exited raises SIGPIPE: block it in
+     * this thread for the write and discard it afterwards, without touching
+     * the process's signal handlers. */
+    sigset_t pipe_set, old_mask;
+    sigemptyset(&pipe_set);
+    sigaddset(&pipe_set, SIGPIPE);
+    pthread_sigmask(SIG_BLOCK, &pipe_set, &old_mask);
     size_t written = 0, cap[2] = {0, 0}, len[2] = {0, 0};
     char *buf[2] = {NULL, NULL};
     int rfd[2] = {out_pipe[0], err_pipe[0]};
@@ -197,7 +206,10 @@ static int run_piped(char *const argv[], const char *input, size_t input_len, ch
             }
         }
     }
-    sigaction(SIGPIPE, &old, NULL);
+    struct timespec zero = {0, 0};
+    while (sigtimedwait(&pipe_set, NULL, &zero) > 0)
+        ;
+    pthread_sigmask(SIG_SETMASK, &old_mask, NULL);
     int status = 0;
     while (waitpid(pid, &status, 0) < 0 && errno == EINTR)
         ;
@@ -363,6 +375,8 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
     }
     free(errtext);
     double t1 = now_ms();
+    pthread_mutex_lock(&llvm_lock);
+    char *result = NULL;
     LLVMContextRef ctx = LLVMContextCreate();
     LLVMMemoryBufferRef mb = LLVMCreateMemoryBufferWithMemoryRangeCopy(bitcode, bitcode_len, "dpp");
     free(bitcode);
@@ -370,6 +384,7 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
     if (LLVMParseBitcodeInContext2(ctx, mb, &mod)) {
         LLVMDisposeMemoryBuffer(mb);
         LLVMContextDispose(ctx);
+        pthread_mutex_unlock(&llvm_lock);
         set_error(err, err_size, "internal error: LLVM cannot read Clang's bitcode");
         return NULL;
     }
@@ -378,6 +393,7 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
     if (!tm) {
         LLVMDisposeModule(mod);
         LLVMContextDispose(ctx);
+        pthread_mutex_unlock(&llvm_lock);
         return NULL;
     }
     char *triple = LLVMGetDefaultTargetTriple();
@@ -394,7 +410,6 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
     LLVMErrorRef e = LLVMRunPasses(mod, "default<O3>", tm, opts);
     LLVMDisposePassBuilderOptions(opts);
     stats->opt_runs++;
-    char *result = NULL;
     if (e) {
         llvm_error(e, "internal error: the LLVM optimiser failed", err, err_size);
     } else {
@@ -415,6 +430,7 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
     LLVMDisposeTargetMachine(tm);
     LLVMDisposeModule(mod);
     LLVMContextDispose(ctx);
+    pthread_mutex_unlock(&llvm_lock);
     stats->opt_ms += now_ms() - t1;
     return result;
 }
@@ -443,12 +459,16 @@ static Key cache_key(const char *source, const char *options)
     return k;
 }
 
+static JitModule *jit_link(char *object, size_t size, char *err, size_t err_size);
+
 JitModule *jit_load(const char *source, const char *options, const char *cache_dir, JitStats *stats, char *err,
                     size_t err_size)
 {
     pthread_once(&llvm_once, llvm_init);
     double t0 = now_ms();
+    pthread_mutex_lock(&llvm_lock);
     Key key = cache_key(source, options);
+    pthread_mutex_unlock(&llvm_lock);
     char path[4200];
     bool use_cache = cache_dir && *cache_dir;
     snprintf(path, sizeof path, "%s/%016llx%016llx.o", use_cache ? cache_dir : ".", (unsigned long long)key.a,
@@ -471,6 +491,17 @@ JitModule *jit_load(const char *source, const char *options, const char *cache_d
         if (use_cache)
             cache_write(cache_dir, path, key, object, size);
     }
+    pthread_mutex_lock(&llvm_lock);
+    JitModule *m = jit_link(object, size, err, err_size);
+    pthread_mutex_unlock(&llvm_lock);
+    if (m)
+        stats->load_ms += now_ms() - t0;
+    return m;
+}
+
+/* Links object code into a new LLJIT instance; called with llvm_lock held. */
+static JitModule *jit_link(char *object, size_t size, char *err, size_t err_size)
+{
     LLVMOrcLLJITRef jit;
     LLVMErrorRef e = LLVMOrcCreateLLJIT(&jit, NULL);
     if (e) {
@@ -499,14 +530,15 @@ JitModule *jit_load(const char *source, const char *options, const char *cache_d
     if (!m)
         abort();
     m->jit = jit;
-    stats->load_ms += now_ms() - t0;
     return m;
 }
 
 void *jit_lookup(JitModule *m, const char *name, char *err, size_t err_size)
 {
     LLVMOrcJITTargetAddress addr = 0;
+    pthread_mutex_lock(&llvm_lock);
     LLVMErrorRef e = LLVMOrcLLJITLookup(m->jit, &addr, name);
+    pthread_mutex_unlock(&llvm_lock);
     if (e) {
         llvm_error(e, "a kernel is missing from the JIT", err, err_size);
         return NULL;
@@ -518,8 +550,10 @@ void jit_free(JitModule *m)
 {
     if (!m)
         return;
+    pthread_mutex_lock(&llvm_lock);
     LLVMErrorRef e = LLVMOrcDisposeLLJIT(m->jit);
     if (e)
         LLVMConsumeError(e);
+    pthread_mutex_unlock(&llvm_lock);
     free(m);
 }

@@ -178,8 +178,8 @@ static void *work(void *arg)
             ((int32_t *)x.data)[i] = i % 100;
         w->ok = 1;
         for (int rep = 0; rep < 20; rep++) {
-            dpp_value arg = dpp_array(&x), r;
-            if (dpp_run(p, "count", &arg, 1, &r) != DPP_OK) {
+            dpp_value in = dpp_array(&x), r;
+            if (dpp_run(p, "count", &in, 1, &r) != DPP_OK) {
                 w->ok = 0;
                 break;
             }
