@@ -61,6 +61,7 @@ endif()
 add_subdirectory(dsl)
 add_subdirectory(compiler)
 add_subdirectory(runtime)
+add_subdirectory(bench)
 
 if(DPP_TESTS)
   enable_testing()

@@ -753,7 +753,7 @@ static int dppc_main(int argc, char **argv)
     }
     if (!strncmp(cmd, "--emit=", 7) || !strcmp(cmd, "--explain-fusion")) {
         const char *what = cmd[2] == 'e' && cmd[3] == 'm' ? cmd + 7 : "explain-fusion";
-        View view;
+        View view = VIEW_IR;
         bool front_only = !strcmp(what, "tokens") || !strcmp(what, "ast");
         if (!strcmp(what, "ir"))
             view = VIEW_IR;

@@ -599,7 +599,7 @@ static const char *node_value(Emit *E, const IrExpr *r)
     const IrKernel *k = E->k;
     bool identity = ir_is_identity_read(E->ir, r);
     if (n->inlined && !identity && E->noverride + n->naxes <= 64) {
-        const char *idx[IR_MAX_AXES];
+        const char *idx[IR_MAX_AXES] = {0};
         index_exprs(E, r, idx, false);
         int saved = E->noverride;
         for (int d = 0; d < n->naxes; d++) {
@@ -623,7 +623,7 @@ static const char *node_value(Emit *E, const IrExpr *r)
             goto from_memory;
         if (n->kind == N_MAP && !identity && ir_cheap_map(n) && E->noverride + n->naxes <= 64) {
             /* recompute at the gathered (clamped) index */
-            const char *idx[IR_MAX_AXES];
+            const char *idx[IR_MAX_AXES] = {0};
             index_exprs(E, r, idx, false);
             int saved = E->noverride;
             for (int d = 0; d < n->naxes; d++) {
@@ -641,7 +641,7 @@ static const char *node_value(Emit *E, const IrExpr *r)
         return "0";
     }
 from_memory:;
-    const char *idx[IR_MAX_AXES];
+    const char *idx[IR_MAX_AXES] = {0};
     index_exprs(E, r, idx, identity);
     return fmt(E, "%s[%s]", buffer(E, n), linear(E, n, idx, r->as.read.count));
 }
@@ -649,7 +649,7 @@ from_memory:;
 static const char *sample(Emit *E, const IrExpr *r)
 {
     const IrNode *n = r->as.read.node;
-    const char *idx[IR_MAX_AXES];
+    const char *idx[IR_MAX_AXES] = {0};
     index_exprs(E, r, idx, false);
     int count = r->as.read.count;
     int rest = n->naxes - count;
@@ -877,7 +877,7 @@ static bool parallel_axis(const IrProgram *ir, const IrKernel *k, int axis)
 
 static void store(Emit *E, const IrNode *n, const char *value)
 {
-    const char *idx[IR_MAX_AXES];
+    const char *idx[IR_MAX_AXES] = {0};
     for (int d = 0; d < n->naxes; d++)
         idx[d] = axis_var(E, n->axes[d]);
     line(E, "%s[%s] = %s;", buffer(E, n), linear(E, n, idx, n->naxes), value);
@@ -1078,15 +1078,27 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     line(E, "%s *chunks = (%s *)scratch;", chunk_type, chunk_type);
     line(E, "(void)chunks;");
     line(E, "int64_t evaluated = 0;");
+    /* Accumulating over the whole range (a reduce, a scan's totals), the
+     * chunk is cut into LANES contiguous pieces walked side by side: as
+     * many independent chains of the operator, combined in order at the
+     * end, so the order of a non-commutative operator is kept. */
+    bool lanes = up || k->strategy == STRAT_REDUCE;
     for (int i = 0; i < k->nnodes; i++) {
         const IrNode *n = k->nodes[i];
         if (up && !E->in_up[i])
             continue;
         const char *T = tname(E, n->elem);
-        if (n->kind == N_REDUCE && parallel_axis(ir, k, n->red_axis))
+        bool acc = (n->kind == N_REDUCE && parallel_axis(ir, k, n->red_axis)) || (up && n == k->scan);
+        char c = n->kind == N_REDUCE ? 'r' : 's';
+        if (acc && lanes) {
+            line(E, "%s %c%d_l[DPP_LANES];", T, c, n->id);
+            line(E, "for (int j = 0; j < DPP_LANES; j++)");
+            line(E, "    %c%d_l[j] = %s_neutral();", c, n->id, op_name(E, n->op));
+        } else if (n->kind == N_REDUCE && parallel_axis(ir, k, n->red_axis)) {
             line(E, "%s r%d = %s_neutral();", T, n->id, op_name(E, n->op));
-        if (n == k->scan)
+        } else if (n == k->scan) {
             line(E, "%s s%d = %s;", T, n->id, up ? fmt(E, "%s_neutral()", op_name(E, n->op)) : "chunks[chunk].carry");
+        }
     }
     E->cur = &root->body;
     E->indent = 2;
@@ -1098,6 +1110,22 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         close_loop(E);
     E->cur = &post;
     E->indent = 1;
+    Buf lane_in = {0}, lane_out = {0};
+    for (int i = 0; lanes && i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (up && !E->in_up[i])
+            continue;
+        bool acc = (n->kind == N_REDUCE && parallel_axis(ir, k, n->red_axis)) || (up && n == k->scan);
+        if (!acc)
+            continue;
+        char c = n->kind == N_REDUCE ? 'r' : 's';
+        const char *T = tname(E, n->elem);
+        bprintf(&lane_in, "            %s %c%d = %c%d_l[j];\n", T, c, n->id, c, n->id);
+        bprintf(&lane_out, "            %c%d_l[j] = %c%d;\n", c, n->id, c, n->id);
+        line(E, "%s %c%d = %c%d_l[0];", T, c, n->id, c, n->id);
+        line(E, "for (int j = 1; j < DPP_LANES; j++)");
+        line(E, "    %c%d = %s(%c%d, %c%d_l[j]);", c, n->id, op_name(E, n->op), c, n->id, c, n->id);
+    }
     for (int i = 0; i < k->nnodes; i++) {
         const IrNode *n = k->nodes[i];
         if (up && !E->in_up[i])
@@ -1112,9 +1140,25 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     bprintf(out, "void k%d_%s%s\n{\n", k->id, up ? "up" : "run", kernel_params);
     prologue(E, out);
     bappend(out, &pre);
-    bprintf(out, "    for (int64_t e = begin; e < end; e++) {\n");
-    bappend(out, &root->body);
-    bprintf(out, "    }\n");
+    if (lanes) {
+        bprintf(out, "    const int64_t sub = (end - begin + DPP_LANES - 1) / DPP_LANES;\n");
+        bprintf(out, "    for (int64_t i = 0; i < sub; i++) {\n");
+        bprintf(out, "        for (int j = 0; j < DPP_LANES; j++) {\n");
+        bprintf(out, "            const int64_t e = begin + j * sub + i;\n");
+        bprintf(out, "            if (e >= end)\n                continue;\n");
+        bappend(out, &lane_in);
+        bprintf(out, "            {\n");
+        bappend(out, &root->body);
+        bprintf(out, "            }\n");
+        bappend(out, &lane_out);
+        bprintf(out, "        }\n    }\n");
+    } else {
+        bprintf(out, "    for (int64_t e = begin; e < end; e++) {\n");
+        bappend(out, &root->body);
+        bprintf(out, "    }\n");
+    }
+    bfree(&lane_in);
+    bfree(&lane_out);
     bappend(out, &post);
     bprintf(out, "}\n\n");
     bfree(&pre);
@@ -1148,9 +1192,12 @@ static void emit_kernel(Emit *E, Buf *out, const IrKernel *k)
         emit_phase(E, out, k, true, chunk_type);
         const char *T = tname(E, k->scan->elem);
         const char *opn = op_name(E, k->scan->op);
-        bprintf(out, "void k%d_mid(int64_t nchunks, char *scratch)\n{\n", k->id);
-        bprintf(out, "    %s *chunks = (%s *)scratch;\n    %s carry = %s_neutral();\n", chunk_type, chunk_type, T, opn);
-        bprintf(out, "    for (int64_t c = 0; c < nchunks; c++) {\n        chunks[c].carry = carry;\n"
+        /* carries for chunks [first, first + count), continuing from the chunk before */
+        bprintf(out, "void k%d_mid(int64_t first, int64_t count, char *scratch)\n{\n", k->id);
+        bprintf(out, "    %s *chunks = (%s *)scratch;\n", chunk_type, chunk_type);
+        bprintf(out, "    %s carry = first > 0 ? %s(chunks[first - 1].carry, chunks[first - 1].total) : %s_neutral();\n",
+                T, opn, opn);
+        bprintf(out, "    for (int64_t c = first; c < first + count; c++) {\n        chunks[c].carry = carry;\n"
                      "        carry = %s(carry, chunks[c].total);\n    }\n}\n\n", opn);
     }
     emit_phase(E, out, k, false, chunk_type);
@@ -1174,6 +1221,7 @@ static const char prelude_c[] =
     "#include <stdint.h>\n"
     "#include <math.h>\n"
     "\n"
+    "#define DPP_LANES 8 /* independent accumulators per chunk */\n"
     "typedef _Bool dpp_bool;\n"
     "typedef uint16_t dpp_f16;\n"
     "typedef struct { int64_t i[4]; double f[4]; } dpp_host;\n"

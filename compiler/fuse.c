@@ -656,7 +656,7 @@ void ir_fuse(IrProgram *ir, FuseOptions options)
                 if (join(F, k, n))
                     joined = k;
                 else
-                    snprintf(why, sizeof why, "%s", F->reason);
+                    snprintf(why, sizeof why, "%.250s", F->reason);
             }
             if (!joined) {
                 /* horizontal: the latest later kernel over the same space */

@@ -1399,9 +1399,11 @@ static void print_scalar(FILE *out, TypeKind k, Value v, bool float64)
 
 static void print_array(FILE *out, const Array *a, int dim, int64_t offset, bool float64)
 {
+    if (dim >= 3)
+        return; /* arrays have rank 1 to 3 */
     fputc('[', out);
     int64_t per = 1;
-    for (int d = dim + 1; d < a->rank; d++)
+    for (int d = dim + 1; d < a->rank && d < 3; d++)
         per *= a->shape[d];
     for (int64_t i = 0; i < a->shape[dim]; i++) {
         if (i)

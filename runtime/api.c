@@ -14,6 +14,7 @@ struct dpp_context {
     dpp_options options;
     char cache_dir[4096];
     Pool *pool;
+    BufferCache *buffers;
     dpp_stats stats;
     char error[16384];
 };
@@ -93,6 +94,10 @@ dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp
             threads = n > 0 ? (int)n : 1;
         }
         c->pool = pool_new(threads - 1);
+        /* keep up to a quarter of the machine's memory for reuse */
+        long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
+        int64_t limit = pages > 0 && page > 0 ? (int64_t)pages * page / 4 : (int64_t)1 << 30;
+        c->buffers = buffer_cache_new(limit);
         if (!c->pool) {
             free(c);
             snprintf(err, err_size, "cannot start %d threads", threads);
@@ -108,6 +113,7 @@ void dpp_context_destroy(dpp_context *c)
     if (!c)
         return;
     pool_free(c->pool);
+    buffer_cache_free(c->buffers);
     free(c);
 }
 
@@ -197,6 +203,9 @@ void dpp_program_free(dpp_program *p)
     for (int i = 0; i < p->nentries; i++) {
         jit_free(p->entries[i].cpu.jit);
         free(p->entries[i].cpu.kernels);
+        free(p->entries[i].cpu.first);
+        free(p->entries[i].cpu.last);
+        free(p->entries[i].cpu.pos);
         if (p->entries[i].arena)
             arena_free(p->entries[i].arena);
     }
@@ -426,7 +435,7 @@ static void read_array(const Type *t, const char *data, int64_t count, size_t st
 }
 
 static bool build_result(const IrProgram *ir, const Type *t, void **outputs, int *next, const HostValue *hosts,
-                         dpp_value *v)
+                         dpp_value *v, bool *preset)
 {
     if (*next >= ir->noutputs)
         return false;
@@ -436,7 +445,7 @@ static bool build_result(const IrProgram *ir, const Type *t, void **outputs, int
         *v = (dpp_value){.kind = DPP_VALUE_TUPLE, .count = t->count};
         v->items = calloc((size_t)t->count, sizeof(dpp_value));
         for (int i = 0; i < t->count; i++)
-            if (!build_result(ir, t->fields[i], outputs, next, hosts, &v->items[i]))
+            if (!build_result(ir, t->fields[i], outputs, next, hosts, &v->items[i], preset))
                 return false;
         return true;
     }
@@ -450,6 +459,15 @@ static bool build_result(const IrProgram *ir, const Type *t, void **outputs, int
     for (int d = 0; d < n->naxes; d++) {
         shape[d] = ir_axis_extent(ir, n->axes[d], hosts);
         count *= shape[d];
+    }
+    if (preset && preset[*next - 1]) {
+        /* written into the caller's array: only its shape here */
+        *v = (dpp_value){.kind = DPP_VALUE_ARRAY};
+        v->array.ndim = n->naxes;
+        for (int d = 0; d < n->naxes; d++)
+            v->array.shape[d] = shape[d];
+        v->array.count = count;
+        return true;
     }
     read_array(t->elem, data, count, ir_type_size(t->elem), 0, n->naxes, shape, v);
     return true;
@@ -523,7 +541,8 @@ static dpp_status prepare_cpu(dpp_program *p, Entry *en)
     return DPP_OK;
 }
 
-static dpp_status run_cpu(dpp_program *p, Entry *en, const dpp_value *args, int nargs, dpp_value *result)
+static dpp_status run_cpu(dpp_program *p, Entry *en, const dpp_value *args, int nargs, dpp_value *given,
+                          int ngiven, dpp_value *result)
 {
     dpp_context *c = p->ctx;
     if (!en->cpu.jit) {
@@ -559,26 +578,65 @@ static dpp_status run_cpu(dpp_program *p, Entry *en, const dpp_value *args, int 
     for (int i = 0; i < nargs; i++)
         if (args[i].kind == DPP_VALUE_ARRAY)
             inputs[i] = args[i].array.data;
+    bool *preset = calloc((size_t)ir->noutputs + 1, sizeof(bool));
+    if (given) {
+        int k = 0;
+        dpp_status bad = DPP_OK;
+        for (int o = 0; o < ir->noutputs && bad == DPP_OK; o++) {
+            const IrNode *n = ir->outputs[o];
+            if (n->naxes == 0)
+                continue;
+            dpp_dtype want;
+            const Type *el = n->elem->kind == T_VEC ? type_scalar(n->elem->base) : n->elem;
+            int64_t count = n->elem->kind == T_VEC ? n->elem->width : 1;
+            for (int d = 0; d < n->naxes; d++)
+                count *= ir_axis_extent(ir, n->axes[d], hosts);
+            if (k >= ngiven)
+                bad = fail(c, DPP_ERROR_ARGUMENT, "dpp_run_into: the result has more arrays than the %d given", ngiven);
+            else if (!dtype_of(el->kind, &want) || given[k].kind != DPP_VALUE_ARRAY || given[k].array.dtype != want ||
+                     given[k].array.count != count || !given[k].array.data)
+                bad = fail(c, DPP_ERROR_ARGUMENT, "dpp_run_into: output %d must be an array of %lld %s elements", k,
+                           (long long)count, dtype_of(el->kind, &want) ? dpp_dtype_name(want) : "tuple");
+            else {
+                outputs[o] = given[k].array.data;
+                preset[o] = true;
+                k++;
+            }
+        }
+        if (bad == DPP_OK && k != ngiven)
+            bad = fail(c, DPP_ERROR_ARGUMENT, "dpp_run_into: %d arrays given, the result has %d", ngiven, k);
+        if (bad != DPP_OK) {
+            free(preset);
+            free(hosts);
+            free(inputs);
+            free(outputs);
+            return bad;
+        }
+    }
     ExecStats es = {0};
     double t0 = now_ms();
     char err[1024] = "";
-    dpp_status st = cpu_execute(&en->cpu, c->pool, hosts, inputs, outputs, &es, p->source, err, sizeof err);
+    dpp_status st = cpu_execute(&en->cpu, c->pool, c->buffers, hosts, inputs, outputs, &es, p->source, err,
+                                sizeof err);
     c->stats.run_ms += now_ms() - t0;
     c->stats.kernels_launched += es.kernels_launched;
     c->stats.bytes_allocated += es.bytes_allocated;
     if (es.peak_bytes > c->stats.peak_bytes)
         c->stats.peak_bytes = es.peak_bytes;
     c->stats.early_exit_evaluated += es.early_exit_evaluated;
+    c->stats.kernel_ms += es.kernel_ms;
     c->stats.runs++;
     if (st == DPP_OK) {
         int next = 0;
-        if (!build_result(ir, en->decl->result_type, outputs, &next, hosts, result))
+        if (!build_result(ir, en->decl->result_type, outputs, &next, hosts, result, preset))
             st = fail(c, DPP_ERROR_UNSUPPORTED, "internal error: the results do not match the entry's type");
     } else {
         fail(c, st, "%s", err);
     }
     for (int o = 0; o < ir->noutputs; o++)
-        free(outputs[o]);
+        if (!preset[o])
+            free(outputs[o]);
+    free(preset);
     free(hosts);
     free(inputs);
     free(outputs);
@@ -761,7 +819,24 @@ static dpp_status run_interp(dpp_program *p, Entry *en, const dpp_value *args, i
     return st;
 }
 
+static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
+                      int ngiven, dpp_value *result);
+
 dpp_status dpp_run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *result)
+{
+    return run(p, entry, args, nargs, NULL, 0, result);
+}
+
+dpp_status dpp_run_into(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *outputs,
+                        int noutputs, dpp_value *result)
+{
+    if (p->ctx->target != DPP_TARGET_CPU)
+        return fail(p->ctx, DPP_ERROR_UNSUPPORTED, "dpp_run_into is available on the CPU target");
+    return run(p, entry, args, nargs, outputs, noutputs, result);
+}
+
+static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
+                      int ngiven, dpp_value *result)
 {
     dpp_context *c = p->ctx;
     c->error[0] = 0;
@@ -792,7 +867,7 @@ dpp_status dpp_run(dpp_program *p, const char *entry, const dpp_value *args, int
     }
     if (c->target == DPP_TARGET_INTERP)
         return run_interp(p, en, args, nargs, result);
-    return run_cpu(p, en, args, nargs, result);
+    return run_cpu(p, en, args, nargs, given, ngiven, result);
 }
 
 /* For dppc: the IR of an entry as the CPU target compiles it. */

@@ -11,6 +11,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 typedef struct {
     CpuEntry *entry;
@@ -22,6 +23,8 @@ typedef struct {
     int *pos;          /* per kernel: its position */
     int *pinned;       /* per node: held by running loops, never freed inside them */
     int current_loop;  /* the innermost host loop running, -1 at the top */
+    void **preset;     /* per node: a caller's buffer for an output, or NULL */
+    BufferCache *cache;
     Pool *pool;
     ExecStats *stats;
     int64_t in_use;
@@ -34,6 +37,7 @@ typedef struct {
 typedef struct {
     KernelRun fn;
     int64_t n, grain;
+    int64_t base; /* the first chunk of this launch */
     const HostValue *hosts;
     void *const *B;
     char *scratch;
@@ -44,17 +48,33 @@ typedef struct {
 static void run_chunk(void *ctx, int64_t c)
 {
     Launch *l = ctx;
+    c += l->base;
     int64_t begin = c * l->grain;
     int64_t end = begin + l->grain < l->n ? begin + l->grain : l->n;
     l->fn(begin, end, c, l->hosts, l->B, l->scratch, l->status, l->counts);
 }
 
+/* never empty: a clamped read of an empty array reads valid memory */
+static size_t alloc_size(int64_t bytes) { return bytes < 64 ? 64 : (size_t)bytes; }
+
 static bool allocate(Exec *X, int node)
 {
     if (X->base[node] || X->bytes[node] == 0)
         return true;
-    size_t size = (size_t)X->bytes[node];
-    void *p = calloc(1, size < 64 ? 64 : size); /* never empty: a clamped read of an empty array is safe */
+    if (X->preset[node]) {
+        /* the caller's memory: counted, never freed here */
+        if (!X->B[node]) {
+            X->B[node] = X->preset[node];
+            X->in_use += X->bytes[node];
+            if (X->in_use > X->stats->peak_bytes)
+                X->stats->peak_bytes = X->in_use;
+        }
+        return true;
+    }
+    size_t size = alloc_size(X->bytes[node]);
+    void *p = buffer_cache_get(X->cache, size);
+    if (!p)
+        p = malloc(size);
     if (!p) {
         snprintf(X->err, X->err_size, "out of memory: %lld bytes for node %d", (long long)size, node);
         X->status = DPP_ERROR_MEMORY;
@@ -73,7 +93,7 @@ static void release(Exec *X, int node)
 {
     if (!X->base[node])
         return;
-    free(X->base[node]);
+    buffer_cache_put(X->cache, X->base[node], alloc_size(X->bytes[node]));
     X->base[node] = NULL;
     X->B[node] = NULL;
     X->in_use -= X->bytes[node];
@@ -92,9 +112,14 @@ static int64_t grain_for(const IrProgram *ir, const IrKernel *k, int64_t n, cons
 {
     int64_t g;
     switch (k->strategy) {
-    case STRAT_REDUCE: case STRAT_SCAN:
+    case STRAT_REDUCE:
         g = (n + 255) / 256;
         return g < 8192 ? 8192 : g;
+    case STRAT_SCAN:
+        /* a chunk is read twice (its total, then its scan): small enough
+         * that the second read finds it in the core's cache */
+        g = (n + 255) / 256;
+        return g < 8192 ? 8192 : g > 65536 ? 65536 : g;
     case STRAT_SEGMENTS: {
         int64_t inner = ir_axis_extent(ir, k->inner_axis, hosts);
         int64_t per = inner > 0 ? 65536 / inner : 65536; /* about 64K inner iterations per task */
@@ -128,16 +153,29 @@ static bool launch(Exec *X, const IrKernel *k)
     }
     int64_t status[3] = {0, 0, 0};
     int64_t counts = 0;
-    Launch l = {ck->run, n, grain, X->hosts, X->B, scratch, status, &counts};
+    struct timespec t0, t1;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    Launch l = {ck->run, n, grain, 0, X->hosts, X->B, scratch, status, &counts};
     if (k->strategy == STRAT_SCAN) {
+        /* in tiles of one chunk per thread: totals, carries, then the scan
+         * of the same chunks while they are still in cache */
         Launch up = l;
         up.fn = ck->up;
-        pool_for(X->pool, nchunks, run_chunk, &up);
-        ck->mid(nchunks, scratch);
+        int64_t tile = pool_size(X->pool);
+        for (int64_t first = 0; first < nchunks; first += tile) {
+            int64_t count = nchunks - first < tile ? nchunks - first : tile;
+            up.base = l.base = first;
+            pool_for(X->pool, count, run_chunk, &up);
+            ck->mid(first, count, scratch);
+            pool_for(X->pool, count, run_chunk, &l);
+        }
+    } else {
+        pool_for(X->pool, nchunks, run_chunk, &l);
     }
-    pool_for(X->pool, nchunks, run_chunk, &l);
     if (whole)
         ck->finish(nchunks, X->B, scratch); /* with no chunks it stores the neutral element */
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    X->stats->kernel_ms += (double)(t1.tv_sec - t0.tv_sec) * 1e3 + (double)(t1.tv_nsec - t0.tv_nsec) / 1e6;
     free(scratch);
     X->stats->kernels_launched++;
     X->stats->early_exit_evaluated += counts;
@@ -253,24 +291,44 @@ static int64_t plan_bytes(const IrProgram *ir, const IrNode *n, const HostValue 
     return b;
 }
 
-dpp_status cpu_execute(CpuEntry *entry, Pool *pool, HostValue *hosts, void **inputs, void **outputs,
-                       ExecStats *stats, const Source *source, char *err, size_t err_size)
+dpp_status cpu_execute(CpuEntry *entry, Pool *pool, BufferCache *cache, HostValue *hosts, void **inputs,
+                       void **outputs, ExecStats *stats, const Source *source, char *err, size_t err_size)
 {
     const IrProgram *ir = entry->ir;
     int nn = ir->nnodes;
     Exec X = {.entry = entry, .hosts = hosts, .pool = pool, .stats = stats, .source = source, .err = err,
               .err_size = err_size, .status = DPP_OK, .current_loop = -1};
+    X.cache = cache;
     X.B = calloc((size_t)nn + 1, sizeof(void *));
     X.base = calloc((size_t)nn + 1, sizeof(void *));
     X.bytes = calloc((size_t)nn + 1, sizeof(int64_t));
-    X.first = calloc((size_t)nn + 1, sizeof(int));
-    X.last = calloc((size_t)nn + 1, sizeof(int));
-    X.pos = calloc((size_t)ir->nkernels + 1, sizeof(int));
+    if (!entry->first) {
+        entry->first = calloc((size_t)nn + 1, sizeof(int));
+        entry->last = calloc((size_t)nn + 1, sizeof(int));
+        entry->pos = calloc((size_t)ir->nkernels + 1, sizeof(int));
+        if (!entry->first || !entry->last || !entry->pos)
+            abort();
+        ir_buffer_lifetimes(ir, entry->first, entry->last);
+        ir_kernel_order(ir, entry->pos);
+    }
+    X.first = entry->first;
+    X.last = entry->last;
+    X.pos = entry->pos;
     X.pinned = calloc((size_t)nn + 1, sizeof(int));
-    if (!X.B || !X.base || !X.bytes || !X.first || !X.last || !X.pos || !X.pinned)
+    X.preset = calloc((size_t)nn + 1, sizeof(void *));
+    /* outputs the caller gave memory for (loop results excepted: they are
+     * double buffered) */
+    for (int o = 0; o < ir->noutputs; o++) {
+        const IrNode *n = ir->outputs[o];
+        bool loop_result = false;
+        for (int l = 0; l < ir->nloops; l++)
+            for (int s2 = 0; s2 < ir->loops[l]->nstate; s2++)
+                loop_result |= ir->loops[l]->result[s2] == n;
+        if (outputs[o] && !loop_result)
+            X.preset[n->id] = outputs[o];
+    }
+    if (!X.B || !X.base || !X.bytes || !X.pinned || !X.preset)
         abort();
-    ir_buffer_lifetimes(ir, X.first, X.last);
-    ir_kernel_order(ir, X.pos);
     for (int i = 0; i < nn; i++)
         X.bytes[i] = plan_bytes(ir, ir->nodes[i], hosts);
     for (int i = 0; i < nn; i++) {
@@ -286,7 +344,12 @@ dpp_status cpu_execute(CpuEntry *entry, Pool *pool, HostValue *hosts, void **inp
     for (int o = 0; o < ir->noutputs && ok; o++) {
         int id = ir->outputs[o]->id;
         int64_t size = ir_node_bytes(ir, ir->outputs[o], hosts);
-        if (X.B[id] && X.B[id] == X.base[id] && X.bytes[id] == size) {
+        if (X.preset[id])
+            continue; /* written in place */
+        if (outputs[o]) {
+            if (size > 0 && X.B[id])
+                memcpy(outputs[o], X.B[id], (size_t)size);
+        } else if (X.B[id] && X.B[id] == X.base[id] && X.bytes[id] == size) {
             outputs[o] = X.base[id]; /* hand the buffer over */
             X.base[id] = NULL;
         } else {
@@ -298,13 +361,83 @@ dpp_status cpu_execute(CpuEntry *entry, Pool *pool, HostValue *hosts, void **inp
         }
     }
     for (int i = 0; i < nn; i++)
-        free(X.base[i]);
+        if (X.base[i])
+            buffer_cache_put(cache, X.base[i], alloc_size(X.bytes[i]));
     free(X.B);
     free(X.base);
     free(X.bytes);
-    free(X.first);
-    free(X.last);
-    free(X.pos);
     free(X.pinned);
+    free(X.preset);
     return ok ? DPP_OK : X.status;
+}
+
+/* ---- the buffer cache ---- */
+
+typedef struct {
+    void *p;
+    size_t size;
+} Cached;
+
+struct BufferCache {
+    Cached *items;
+    int count, cap;
+    int64_t bytes, limit;
+};
+
+BufferCache *buffer_cache_new(int64_t limit)
+{
+    BufferCache *c = calloc(1, sizeof *c);
+    if (c)
+        c->limit = limit;
+    return c;
+}
+
+void buffer_cache_free(BufferCache *c)
+{
+    if (!c)
+        return;
+    for (int i = 0; i < c->count; i++)
+        free(c->items[i].p);
+    free(c->items);
+    free(c);
+}
+
+void *buffer_cache_get(BufferCache *c, size_t size)
+{
+    if (!c)
+        return NULL;
+    for (int i = c->count - 1; i >= 0; i--)
+        if (c->items[i].size == size) {
+            void *p = c->items[i].p;
+            c->items[i] = c->items[--c->count];
+            c->bytes -= (int64_t)size;
+            return p;
+        }
+    return NULL;
+}
+
+void buffer_cache_put(BufferCache *c, void *p, size_t size)
+{
+    if (!c || (int64_t)size > c->limit) {
+        free(p);
+        return;
+    }
+    /* make room by dropping the oldest */
+    while (c->count && c->bytes + (int64_t)size > c->limit) {
+        free(c->items[0].p);
+        c->bytes -= (int64_t)c->items[0].size;
+        c->items[0] = c->items[--c->count];
+    }
+    if (c->count == c->cap) {
+        int cap = c->cap ? 2 * c->cap : 16;
+        Cached *g = realloc(c->items, sizeof *g * (size_t)cap);
+        if (!g) {
+            free(p);
+            return;
+        }
+        c->items = g;
+        c->cap = cap;
+    }
+    c->items[c->count++] = (Cached){p, size};
+    c->bytes += (int64_t)size;
 }

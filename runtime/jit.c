@@ -296,7 +296,7 @@ static void cache_write(const char *dir, const char *path, Key key, const char *
 {
     if (mkdirs(dir))
         return; /* an unwritable cache is not an error: the next run compiles again */
-    char tmp[4200];
+    char tmp[4300];
     snprintf(tmp, sizeof tmp, "%s.%ld.tmp", path, (long)getpid());
     FILE *f = fopen(tmp, "wb");
     if (!f)
@@ -452,8 +452,16 @@ static Key cache_key(const char *source, const char *options)
     LLVMDisposeMessage(triple);
     LLVMDisposeMessage(cpu);
     LLVMDisposeMessage(features);
-    char v[4200];
-    snprintf(v, sizeof v, "llvm %s; clang %s", LLVM_VERSION_STRING, jit_clang_path());
+    /* the compiler: its path and, without running it, the identity of its
+     * file (an upgrade changes its size or time) */
+    char v[4400];
+    struct stat st;
+    const char *clang = jit_clang_path();
+    if (stat(clang, &st) == 0)
+        snprintf(v, sizeof v, "llvm %s; clang %s %lld %lld", LLVM_VERSION_STRING, clang, (long long)st.st_size,
+                 (long long)st.st_mtime);
+    else
+        snprintf(v, sizeof v, "llvm %s; clang %s missing", LLVM_VERSION_STRING, clang);
     k = key_add(k, v);
     k = key_add(k, CACHE_MAGIC);
     return k;

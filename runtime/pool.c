@@ -35,12 +35,24 @@ static void drain(Pool *p, void (*fn)(void *, int64_t), void *ctx, int64_t count
     }
 }
 
+/* Spins for about SPIN iterations watching *word change from seen before
+ * the caller falls back to sleeping: a loop of short kernels then costs
+ * no futex wake-ups. */
+#define SPIN 4000
+
 static void *worker(void *arg)
 {
     Pool *p = arg;
     uint64_t seen = 0;
     pthread_mutex_lock(&p->lock);
     for (;;) {
+        if (!p->quit && p->generation == seen) {
+            pthread_mutex_unlock(&p->lock);
+            for (int i = 0; i < SPIN && __atomic_load_n(&p->generation, __ATOMIC_ACQUIRE) == seen &&
+                            !__atomic_load_n(&p->quit, __ATOMIC_ACQUIRE); i++)
+                __builtin_ia32_pause();
+            pthread_mutex_lock(&p->lock);
+        }
         while (!p->quit && p->generation == seen)
             pthread_cond_wait(&p->work, &p->lock);
         if (p->quit)
@@ -52,7 +64,7 @@ static void *worker(void *arg)
         pthread_mutex_unlock(&p->lock);
         drain(p, fn, ctx, count);
         pthread_mutex_lock(&p->lock);
-        if (--p->busy == 0)
+        if (__atomic_sub_fetch(&p->busy, 1, __ATOMIC_RELEASE) == 0)
             pthread_cond_signal(&p->done);
     }
     pthread_mutex_unlock(&p->lock);
@@ -92,7 +104,7 @@ void pool_free(Pool *p)
     if (!p)
         return;
     pthread_mutex_lock(&p->lock);
-    p->quit = true;
+    __atomic_store_n(&p->quit, true, __ATOMIC_RELEASE);
     pthread_cond_broadcast(&p->work);
     pthread_mutex_unlock(&p->lock);
     for (int i = 0; i < p->nthreads; i++)
@@ -121,10 +133,12 @@ void pool_for(Pool *p, int64_t count, void (*fn)(void *, int64_t), void *ctx)
     p->count = count;
     __atomic_store_n(&p->next, 0, __ATOMIC_RELAXED);
     p->busy = p->nthreads;
-    p->generation++;
+    __atomic_store_n(&p->generation, p->generation + 1, __ATOMIC_RELEASE);
     pthread_cond_broadcast(&p->work);
     pthread_mutex_unlock(&p->lock);
     drain(p, fn, ctx, count);
+    for (int i = 0; i < SPIN && __atomic_load_n(&p->busy, __ATOMIC_ACQUIRE) > 0; i++)
+        __builtin_ia32_pause();
     pthread_mutex_lock(&p->lock);
     while (p->busy > 0)
         pthread_cond_wait(&p->done, &p->lock);

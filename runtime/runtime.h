@@ -43,7 +43,7 @@ void jit_free(JitModule *module);
 
 typedef void (*KernelRun)(int64_t begin, int64_t end, int64_t chunk, const void *hosts, void *const *buffers,
                           char *scratch, int64_t *status, int64_t *counts);
-typedef void (*KernelMid)(int64_t nchunks, char *scratch);
+typedef void (*KernelMid)(int64_t first, int64_t count, char *scratch);
 typedef void (*KernelFinish)(int64_t nchunks, void *const *buffers, char *scratch);
 typedef int64_t (*KernelScratch)(void);
 
@@ -58,19 +58,31 @@ typedef struct {
     IrProgram *ir;
     JitModule *jit;
     CpuKernel *kernels;
+    /* the plan's order and buffer lifetimes, which no size changes */
+    int *first, *last, *pos;
 } CpuEntry;
+
+/* Buffers kept for reuse between runs, as an array library's caching
+ * allocator keeps them: a run's temporaries come back without new pages. */
+typedef struct BufferCache BufferCache;
+BufferCache *buffer_cache_new(int64_t limit_bytes);
+void buffer_cache_free(BufferCache *cache);
+void *buffer_cache_get(BufferCache *cache, size_t size);  /* NULL: none of that size */
+void buffer_cache_put(BufferCache *cache, void *p, size_t size); /* frees when over the limit */
 
 typedef struct {
     int64_t kernels_launched;
     int64_t bytes_allocated;
     int64_t peak_bytes;
     int64_t early_exit_evaluated;
+    double kernel_ms;
 } ExecStats;
 
 /* Runs a compiled entry: hosts hold the host scalars (parameters and
- * extents) and inputs the entry's array parameters by node; outputs
- * receive malloc'd buffers for the output nodes. */
-dpp_status cpu_execute(CpuEntry *entry, Pool *pool, HostValue *hosts, void **inputs, void **outputs,
-                       ExecStats *stats, const Source *source, char *err, size_t err_size);
+ * extents) and inputs the entry's array parameters by node.  An output
+ * given memory in outputs[o] is written there; the others receive
+ * malloc'd buffers. */
+dpp_status cpu_execute(CpuEntry *entry, Pool *pool, BufferCache *cache, HostValue *hosts, void **inputs,
+                       void **outputs, ExecStats *stats, const Source *source, char *err, size_t err_size);
 
 #endif

@@ -51,6 +51,9 @@ add_test(NAME compiler/fusion COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/
          $<TARGET_FILE:dppc>)
 add_test(NAME compiler/check_ops COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/check_ops.py
          $<TARGET_FILE:dppc> ${CMAKE_CURRENT_SOURCE_DIR}/compiler ${PROJECT_SOURCE_DIR}/dsl/examples)
+add_test(NAME runtime/cache_and_plan COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime/cache_and_plan.py
+         $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/dsl/examples ${DPP_CLANG_EXECUTABLE})
+
 # 1,000 random pipelines: interpreter against the CPU, fused and unfused;
 # then the same generator against a deliberately wrong fusion rule.
 add_test(NAME compiler/random_programs COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py

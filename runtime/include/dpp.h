@@ -120,6 +120,15 @@ void dpp_value_free(dpp_value *value);
 dpp_status dpp_run(dpp_program *program, const char *entry, const dpp_value *args, int nargs,
                    dpp_value *result);
 
+/* Like dpp_run, writing array results into memory the caller provides:
+ * outputs[0..noutputs) are arrays of the result's dtype and shape, in the
+ * order the result lists them (a tuple's arrays from left to right), whose
+ * data is written in place; scalar parts of the result go to *result as
+ * dpp_run gives them.  For repeated runs over large arrays (no allocation,
+ * no page faults on fresh memory). */
+dpp_status dpp_run_into(dpp_program *program, const char *entry, const dpp_value *args, int nargs,
+                        dpp_value *outputs, int noutputs, dpp_value *result);
+
 /* Totals since the context was made (or last reset). */
 typedef struct {
     int64_t runs;
@@ -130,7 +139,8 @@ typedef struct {
     int64_t early_exit_evaluated; /* elements evaluated by reductions that may stop early */
     double compile_ms;        /* front end, fusion, code generation, Clang, LLVM, loading */
     double clang_ms, optimise_ms;
-    double run_ms;
+    double run_ms;            /* dpp_run calls, allocation and copies included */
+    double kernel_ms;         /* inside kernel launches only */
     int clang_runs, optimiser_runs;
     int cache_hits, cache_misses, cache_rebuilt;
 } dpp_stats;

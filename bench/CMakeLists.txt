@@ -1,0 +1,9 @@
+# Benchmarks (not tests): built with the project, run by hand or by the
+# scripts beside them; results are committed to bench/results/.
+find_package(OpenMP COMPONENTS C)
+if(DPP_HAVE_CPU AND OpenMP_C_FOUND)
+  add_executable(bench_cpu cpu/bench_cpu.c cpu/handwritten.c)
+  target_link_libraries(bench_cpu PRIVATE dpp_runtime OpenMP::OpenMP_C m)
+  # the hand-written baseline gets the best flags a user would give it
+  set_source_files_properties(cpu/handwritten.c PROPERTIES COMPILE_OPTIONS "-O3;-march=native")
+endif()
