@@ -182,6 +182,8 @@ struct IrKernel {
     int inner_axis;     /* STRAT_SEGMENTS: the segment axis, for the grain */
     bool early_exit;    /* a reduce in it stops at its absorbing element */
     IrNode *scan;       /* STRAT_SCAN: the scan over the whole pool */
+    IrNode *split;      /* STRAT_SEGMENTS: a segmented reduce that the whole pool can share
+                           per segment when segments are few and long (k<N>_part, k<N>_join) */
     int nloops;
     KernelLoop *loops;
     int *place;         /* per node (by position in nodes): the loop it is computed in, -1 the element;

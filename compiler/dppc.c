@@ -486,6 +486,7 @@ static void print_stats(const RunOptions *ro, const dpp_stats *s)
             s->run_ms);
     fprintf(stderr, "dppc: %lld elements evaluated by reductions that can stop early\n",
             (long long)s->early_exit_evaluated);
+    fprintf(stderr, "dppc: %lld segments reduced by the whole pool\n", (long long)s->segments_split);
 }
 
 static int run_entry(Compilation *c, const char *entry_name, char **args, int arg_count, char **outputs,

@@ -102,6 +102,9 @@ typedef struct {
     int tmp;
     Buf *cur;          /* where statements go */
     int indent;
+    /* 0: a kernel phase; 1: k<N>_part, one piece of one segment; 2: k<N>_join */
+    int mode;
+    bool split_done;
     /* while recomputing a gathered map: its axes stand for the indices */
     int noverride;
     int override_axis[64];
@@ -841,7 +844,10 @@ static void close_loop(Emit *E)
     E->indent = E->depth + 1;
     bappend(E->cur, &b->decls);
     const char *a = axis_var(E, axis), *n = extent_var(E, axis);
-    line(E, "for (int64_t %s = 0; %s < %s; %s++) {", a, a, n, a);
+    if (E->mode == 1)
+        line(E, "for (int64_t %s = begin; %s < end; %s++) {", a, a, a);
+    else
+        line(E, "for (int64_t %s = 0; %s < %s; %s++) {", a, a, n, a);
     bappend(E->cur, &b->body);
     line(E, "}");
     bappend(E->cur, &b->post);
@@ -889,6 +895,13 @@ static void emit_node(Emit *E, const IrNode *n)
     const IrProgram *ir = E->ir;
     int pos = node_pos(k, n);
     int place = k->place[pos];
+    if (E->mode == 1 && place < 0 && E->split_done)
+        return; /* after the segment's reduce: the join's work */
+    if (E->mode == 2 && place >= 0) {
+        if (n == k->split && n->materialised)
+            store(E, n, fmt(E, "r%d", n->id));
+        return; /* the parts' work */
+    }
     navigate(E, place);
     bool par_reduce = n->kind == N_REDUCE && parallel_axis(ir, k, n->red_axis);
     bool par_scan = n == k->scan;
@@ -897,7 +910,7 @@ static void emit_node(Emit *E, const IrNode *n)
     case N_MAP: {
         const char *v = expr(E, n->value);
         line(E, "const %s x%d = %s;", tname(E, n->elem), n->id, v);
-        if (n->materialised && !E->up)
+        if (n->materialised && !E->up && !(E->mode == 1 && place < 0))
             store(E, n, fmt(E, "x%d", n->id));
         break;
     }
@@ -909,8 +922,12 @@ static void emit_node(Emit *E, const IrNode *n)
             E->indent = E->depth;
             line(E, "%s r%d = %s_neutral();", tname(E, n->elem), n->id, opn);
             E->cur = &b->post;
-            if (n->materialised)
+            if (E->mode == 1 && n == k->split) {
+                line(E, "chunks[chunk].p%d = r%d;", n->id, n->id);
+                E->split_done = true;
+            } else if (n->materialised) {
                 store(E, n, fmt(E, "r%d", n->id));
+            }
             E->cur = saved;
             E->indent = E->depth + 1;
             if (n->stops_early && !E->up)
@@ -1166,6 +1183,59 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     bfree(&root->body);
 }
 
+/* A segment split over the pool: k<N>_part folds [begin, end) of the
+ * segment axis for one row into its chunk's partial; k<N>_join combines the
+ * partials in chunk order and finishes the row. */
+static void emit_split(Emit *E, Buf *out, const IrKernel *k, int mode, const char *chunk_type)
+{
+    const IrProgram *ir = E->ir;
+    const IrNode *r = k->split;
+    E->up = false;
+    E->mode = mode;
+    E->split_done = false;
+    memset(E->emitted, 0, sizeof(bool) * (size_t)ir->nnodes);
+    memset(E->uses_buffer, 0, sizeof(bool) * (size_t)ir->nnodes);
+    E->depth = 0;
+    E->nscope = 0;
+    E->tmp = 0;
+    Block *root = &E->blocks[0];
+    *root = (Block){.loop = -1, .early_reduce = -1};
+    E->cur = &root->body;
+    E->indent = 1;
+    line(E, "%s *chunks = (%s *)scratch;", chunk_type, chunk_type);
+    line(E, "(void)chunks;");
+    line(E, "int64_t evaluated = 0;");
+    line(E, "const int64_t e = row;");
+    decode_parallel(E, k);
+    if (mode == 2) {
+        const char *T = tname(E, r->elem), *opn = op_name(E, r->op);
+        line(E, "%s r%d = %s_neutral();", T, r->id, opn);
+        line(E, "for (int64_t c = 0; c < nchunks; c++)");
+        line(E, "    r%d = %s(r%d, chunks[c].p%d);", r->id, opn, r->id, r->id);
+        E->emitted[r->id] = true;
+    }
+    for (int i = 0; i < k->nnodes; i++)
+        emit_node(E, k->nodes[i]);
+    while (E->depth > 0)
+        close_loop(E);
+    E->cur = &root->body;
+    E->indent = 1;
+    line(E, "if (evaluated)");
+    line(E, "    __atomic_fetch_add(counts, evaluated, __ATOMIC_RELAXED);");
+    if (mode == 1)
+        bprintf(out, "void k%d_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, "
+                     "void *const *restrict B, char *restrict scratch, int64_t *restrict status, "
+                     "int64_t *restrict counts)\n{\n", k->id);
+    else
+        bprintf(out, "void k%d_join(int64_t row, int64_t nchunks, const dpp_host *restrict S, void *const *restrict B, "
+                     "char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)\n{\n", k->id);
+    prologue(E, out);
+    bappend(out, &root->body);
+    bprintf(out, "}\n\n");
+    bfree(&root->body);
+    E->mode = 0;
+}
+
 static void emit_kernel(Emit *E, Buf *out, const IrKernel *k)
 {
     const IrProgram *ir = E->ir;
@@ -1180,6 +1250,8 @@ static void emit_kernel(Emit *E, Buf *out, const IrKernel *k)
             bprintf(&chunk, "    %s r%d;\n", tname(E, n->elem), n->id);
         if (n == k->scan)
             bprintf(&chunk, "    %s total, carry;\n", tname(E, n->elem));
+        if (n == k->split)
+            bprintf(&chunk, "    %s p%d;\n", tname(E, n->elem), n->id);
     }
     bprintf(&chunk, "} %s;\n\n", chunk_type);
     bappend(out, &chunk);
@@ -1201,6 +1273,10 @@ static void emit_kernel(Emit *E, Buf *out, const IrKernel *k)
                      "        carry = %s(carry, chunks[c].total);\n    }\n}\n\n", opn);
     }
     emit_phase(E, out, k, false, chunk_type);
+    if (k->split) {
+        emit_split(E, out, k, 1, chunk_type);
+        emit_split(E, out, k, 2, chunk_type);
+    }
     bprintf(out, "void k%d_finish(int64_t nchunks, void *const *restrict B, char *scratch)\n{\n", k->id);
     bprintf(out, "    %s *chunks = (%s *)scratch;\n    (void)chunks;\n", chunk_type, chunk_type);
     for (int i = 0; i < k->nnodes; i++) {

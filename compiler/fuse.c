@@ -610,6 +610,23 @@ static void choose_strategy(IrProgram *ir, IrKernel *k)
             k->nodes[i]->stops_early = true;
             k->early_exit = true;
         }
+    /* One loop holding one reduce and maps that only it reads: each
+     * segment can be split over the pool like a reduce of its own. */
+    if (k->strategy == STRAT_SEGMENTS && k->nloops == 1) {
+        IrNode *r = NULL;
+        bool ok = true;
+        for (int i = 0; i < k->nnodes && ok; i++) {
+            const IrNode *n = k->nodes[i];
+            if (k->place[i] < 0)
+                continue;
+            if (n->kind == N_REDUCE && !r && !n->stops_early)
+                r = k->nodes[i];
+            else if (n->kind != N_MAP || n->materialised)
+                ok = false;
+        }
+        if (ok && r)
+            k->split = r;
+    }
 }
 
 static void mark_sampled(const IrExpr *r, void *ctx)

@@ -427,6 +427,8 @@ void ir_print(FILE *out, const IrProgram *ir, const Source *source)
             }
             if (k->early_exit)
                 fputs("; stops early at an absorbing element", out);
+            if (k->split)
+                fprintf(out, "; the whole pool per segment when segments are few and long (n%d)", k->split->id);
             fputc('\n', out);
             for (int j = 0; j < k->nnodes; j++)
                 print_node(out, ir, k->nodes[j], source);

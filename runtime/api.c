@@ -534,7 +534,14 @@ static dpp_status prepare_cpu(dpp_program *p, Entry *en)
             snprintf(name, sizeof name, "k%d_mid", k);
             ck->mid = (KernelMid)jit_lookup(en->cpu.jit, name, err, sizeof err);
         }
-        if (!ck->run || !ck->finish || !ck->scratch || (ir->kernels[k]->scan && (!ck->up || !ck->mid)))
+        if (ir->kernels[k]->split) {
+            snprintf(name, sizeof name, "k%d_part", k);
+            ck->part = (KernelPart)jit_lookup(en->cpu.jit, name, err, sizeof err);
+            snprintf(name, sizeof name, "k%d_join", k);
+            ck->join = (KernelJoin)jit_lookup(en->cpu.jit, name, err, sizeof err);
+        }
+        if (!ck->run || !ck->finish || !ck->scratch || (ir->kernels[k]->scan && (!ck->up || !ck->mid)) ||
+            (ir->kernels[k]->split && (!ck->part || !ck->join)))
             return fail(c, DPP_ERROR_TARGET, "%s", err);
     }
     c->stats.compile_ms += now_ms() - t0;
@@ -625,6 +632,7 @@ static dpp_status run_cpu(dpp_program *p, Entry *en, const dpp_value *args, int 
         c->stats.peak_bytes = es.peak_bytes;
     c->stats.early_exit_evaluated += es.early_exit_evaluated;
     c->stats.kernel_ms += es.kernel_ms;
+    c->stats.segments_split += es.segments_split;
     c->stats.runs++;
     if (st == DPP_OK) {
         int next = 0;

@@ -134,6 +134,54 @@ static int64_t grain_for(const IrProgram *ir, const IrKernel *k, int64_t n, cons
     }
 }
 
+/* Few long segments: each is reduced by the whole pool in chunks, then
+ * joined.  Decided by the sizes alone (never the thread count), so that the
+ * order of the fold, and its rounding, is the same on every machine. */
+#define SPLIT_MAX_SEGMENTS 16
+#define SPLIT_MIN_LENGTH 65536
+
+typedef struct {
+    KernelPart fn;
+    int64_t row, inner, grain;
+    const HostValue *hosts;
+    void *const *B;
+    char *scratch;
+    int64_t *status, *counts;
+} PartLaunch;
+
+static void run_part(void *ctx, int64_t c)
+{
+    PartLaunch *l = ctx;
+    int64_t begin = c * l->grain;
+    int64_t end = begin + l->grain < l->inner ? begin + l->grain : l->inner;
+    l->fn(l->row, begin, end, c, l->hosts, l->B, l->scratch, l->status, l->counts);
+}
+
+static bool launch_split(Exec *X, const IrKernel *k, CpuKernel *ck, int64_t rows, int64_t inner, int64_t *status,
+                         int64_t *counts)
+{
+    int64_t grain = (inner + 255) / 256;
+    if (grain < 16384)
+        grain = 16384;
+    int64_t nchunks = (inner + grain - 1) / grain;
+    char *scratch = calloc((size_t)nchunks, (size_t)ck->scratch());
+    if (!scratch) {
+        snprintf(X->err, X->err_size, "out of memory for a kernel's partial results");
+        X->status = DPP_ERROR_MEMORY;
+        return false;
+    }
+    PartLaunch l = {ck->part, 0, inner, grain, X->hosts, X->B, scratch, status, counts};
+    for (int64_t row = 0; row < rows && !status[0]; row++) {
+        l.row = row;
+        pool_for(X->pool, nchunks, run_part, &l);
+        ck->join(row, nchunks, X->hosts, X->B, scratch, status, counts);
+    }
+    free(scratch);
+    X->stats->segments_split += rows;
+    (void)k;
+    return true;
+}
+
 static bool launch(Exec *X, const IrKernel *k)
 {
     CpuEntry *E = X->entry;
@@ -156,7 +204,13 @@ static bool launch(Exec *X, const IrKernel *k)
     struct timespec t0, t1;
     clock_gettime(CLOCK_MONOTONIC, &t0);
     Launch l = {ck->run, n, grain, 0, X->hosts, X->B, scratch, status, &counts};
-    if (k->strategy == STRAT_SCAN) {
+    int64_t inner = k->strategy == STRAT_SEGMENTS ? ir_axis_extent(ir, k->inner_axis, X->hosts) : 0;
+    if (ck->part && n > 0 && n <= SPLIT_MAX_SEGMENTS && inner >= SPLIT_MIN_LENGTH) {
+        if (!launch_split(X, k, ck, n, inner, status, &counts)) {
+            free(scratch);
+            return false;
+        }
+    } else if (k->strategy == STRAT_SCAN) {
         /* in tiles of one chunk per thread: totals, carries, then the scan
          * of the same chunks while they are still in cache */
         Launch up = l;

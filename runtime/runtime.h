@@ -47,11 +47,18 @@ typedef void (*KernelMid)(int64_t first, int64_t count, char *scratch);
 typedef void (*KernelFinish)(int64_t nchunks, void *const *buffers, char *scratch);
 typedef int64_t (*KernelScratch)(void);
 
+typedef void (*KernelPart)(int64_t row, int64_t begin, int64_t end, int64_t chunk, const void *hosts,
+                           void *const *buffers, char *scratch, int64_t *status, int64_t *counts);
+typedef void (*KernelJoin)(int64_t row, int64_t nchunks, const void *hosts, void *const *buffers, char *scratch,
+                           int64_t *status, int64_t *counts);
+
 typedef struct {
     KernelRun run, up;
     KernelMid mid;
     KernelFinish finish;
     KernelScratch scratch;
+    KernelPart part; /* segments split over the pool */
+    KernelJoin join;
 } CpuKernel;
 
 typedef struct {
@@ -76,6 +83,7 @@ typedef struct {
     int64_t peak_bytes;
     int64_t early_exit_evaluated;
     double kernel_ms;
+    int64_t segments_split; /* segments reduced by the whole pool */
 } ExecStats;
 
 /* Runs a compiled entry: hosts hold the host scalars (parameters and

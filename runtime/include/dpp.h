@@ -137,6 +137,7 @@ typedef struct {
     int64_t bytes_allocated;  /* device buffers, in total */
     int64_t peak_bytes;       /* most device bytes in use at once (inputs included), over runs */
     int64_t early_exit_evaluated; /* elements evaluated by reductions that may stop early */
+    int64_t segments_split;   /* segments of a nested reduce shared by the whole pool */
     double compile_ms;        /* front end, fusion, code generation, Clang, LLVM, loading */
     double clang_ms, optimise_ms;
     double run_ms;            /* dpp_run calls, allocation and copies included */

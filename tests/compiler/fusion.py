@@ -50,7 +50,7 @@ def save(name, a):
 
 
 def case(name, program, entry, args, kernels, temporaries=0, strategy=None, explain=(), tol=None,
-         plan_sizes=(), early=None):
+         plan_sizes=(), early=None, split=None):
     global passed
     path = os.path.join(work, name + ".dpp")
     with open(path, "w") as f:
@@ -97,6 +97,9 @@ def case(name, program, entry, args, kernels, temporaries=0, strategy=None, expl
                     ev = int(re.search(r"(\d+) elements evaluated", r.stderr).group(1))
                     if ev != early:
                         raise AssertionError(f"{ev} elements evaluated by early-exit reductions, expected {early}")
+                sp = int(re.search(r"(\d+) segments reduced by the whole pool", r.stderr).group(1))
+                if sp != (split or 0):
+                    raise AssertionError(f"{sp} segments reduced by the whole pool, expected {split or 0}")
         ref = outs["interp"]
         for label in ("cpu", "cpu --no-fuse"):
             for a, b in zip(ref, outs[label]):
@@ -128,7 +131,7 @@ opaque = save("opaque.npy", np.ones((5, 50), np.float32))
 g = save("g.npy", rng.uniform(0, 1, (5, 50)).astype(np.float32))
 
 case("vertical", "entry f(x: [n]f32) -> [n]f32 = map(|b| b * b - 1.0, map(|a| 2.0 * a + 1.0, x))",
-     "f", [x], kernels=1, plan_sizes=["n=5000"])
+     "f", [x], kernels=1, strategy="strategy elements", plan_sizes=["n=5000"])
 case("horizontal", "entry f(x: [n]f32) -> (f32, f32) = (reduce(add, x), reduce(mx, x))",
      "f", [x], kernels=1, strategy="strategy reduce", tol=SUM_TOL)
 case("horizontal_maps", "entry f(x: [n]f32) -> ([n]f32, [n]f32) = (map(|a| a + 1.0, x), map(|a| a * 3.0, x))",
@@ -151,6 +154,12 @@ entry f(m: [r][c]f32) -> [r]f32 =
         reduce(add, map(|a, b| a * b, sq, t))
     }, m)""", "f", [m], kernels=1, strategy="strategy segments", tol=dict(rtol=1e-3, atol=1e-2),
      plan_sizes=["r=37", "c=301"])
+# few long rows: each reduced by the whole pool (its own strategy), the
+# same kernel as for many short rows
+long_rows = save("long.npy", rng.standard_normal((2, 70001)).astype(np.float32))
+case("segments_whole_pool", """
+entry f(m: [r][c]f32) -> [r]f32 = map(|row| reduce(add, map(|v| v * v, row)), m)""", "f", [long_rows], kernels=1,
+     strategy="the whole pool per segment when segments are few and long", split=2, tol=SUM_TOL)
 case("loop_map_interchange", """
 entry f(x: [n]f32, steps: i32) -> [n]f32 =
     loop (s = x) for i < steps do map(|v| v * 0.5 + f32(i), s)""", "f", [x, 7], kernels=1,

@@ -77,6 +77,15 @@ if entries:
         check(r.returncode == 0 and r.stdout == first.stdout, f"{label} entry: run failed or differs: {r.stderr}")
         check(stat(r, r"(\d+) rebuilt") == 1, f"{label} entry was not detected: {r.stderr}")
         check(open(entries[0], "rb").read() == data, f"{label} entry was not rebuilt to the same object")
+# sizes and scalars are kernel parameters: another size and another value
+# of a reuse the same object code
+x2 = os.path.join(work, "x2.npy")
+np.save(x2, np.arange(777, dtype=np.float32))
+other = run(["run", os.path.join(examples, "saxpy.dpp"), "--entry", "saxpy", "-3.5", x2, x2, "--target=cpu",
+             "--stats"], cache, clang=wrapper)
+check(other.returncode == 0 and stat(other, r"(\d+) hit") == 1 and stat(other, r"clang [\d.]+ ms in (\d+) runs") == 0,
+      f"a new size or scalar recompiled: {other.stderr}")
+check(open(log).read().count("run") == 3, "clang ran for a new size or scalar")
 nocache = run(saxpy, os.path.join(work, "empty"), clang="/nonexistent/clang")
 check(nocache.returncode == 1 and "/nonexistent/clang" in nocache.stderr,
       f"no compiler and no cache must fail naming the compiler: {nocache.returncode} {nocache.stderr}")
