@@ -175,6 +175,15 @@ entry render(vol: [d][h][w]f32, steps: i32) -> [h][w]f32 {
         }, iota(w)), iota(h))
     }
 }""", "render", [vol, 13], kernels=1, tol=dict(rtol=1e-5, atol=1e-6))
+case("sr_one_kernel", """
+entry render(vol: [d][h][w]f32, s: i32) -> [h][w]f32 {
+    let dx = f32(d) / f32(s);
+    map(|py, px| {
+        let kappa = map(|k| sample(vol, f32x3(f32(px), f32(py), (f32(k) + 0.5) * dx - 0.5)), iota(s));
+        let trans = exscan(mul, map(|kp| exp(-kp * dx), kappa));
+        reduce(add, map(|kp, t| kp * dx * t, kappa, trans))
+    }, iota(h, w))
+}""", "render", [vol, 40], kernels=1, strategy="strategy segments", tol=dict(rtol=1e-5, atol=1e-6))
 case("ordered_early_exit", """
 entry f(alpha: [r][s]f32, g: [r][s]f32) -> [r]f32 =
     map(|a, e| reduce(over, map(|ai, gi| (gi * ai, 1.0 - ai), a, e)).0, alpha, g)""",

@@ -5,6 +5,7 @@ computed independently here, with NumPy, from closed forms or direct loops
 fails the test, so none is left unverified."""
 import glob
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -31,9 +32,13 @@ def run(program, entry, *args, f64=False):
     out = os.path.join(work, f"{program}_{entry}.npy")
     cmd = [dppc, "run", os.path.join(examples, program + ".dpp"), "--entry", entry, *map(str, args), "-o", out]
     cmd += ["--target=interp", "--f64"] if f64 else target
+    if "--target=cpu" in cmd:
+        cmd.append("--stats")
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     if r.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)}: {r.stderr}")
+    if "--target=cpu" in cmd and not re.search(r"[1-9]\d* kernel launches", r.stderr):
+        raise RuntimeError(f"{' '.join(cmd)}: no kernel was launched: {r.stderr}")
     return np.load(out)
 
 
