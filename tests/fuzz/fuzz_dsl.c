@@ -6,6 +6,7 @@
  * can hang or exhaust the machine.  Diagnostics go to /dev/null.  Any
  * crash, sanitizer report or leak is a finding.
  */
+#include "compiler.h"
 #include "dsl.h"
 
 #include <stdlib.h>
@@ -19,6 +20,29 @@ static FILE *sink(void)
     if (!null_file)
         null_file = fopen("/dev/null", "w");
     return null_file;
+}
+
+/* Every entry through lowering, fusion (both ways) and the kernel printer:
+ * none may crash on any checked program; unsupported constructs are
+ * diagnostics. */
+static void compile_entries(const Program *program, const Source *source)
+{
+    for (int i = 0; i < program->count; i++) {
+        const Decl *d = program->decls[i];
+        if (d->kind != DECL_ENTRY)
+            continue;
+        for (int no_fuse = 0; no_fuse < 2; no_fuse++) {
+            Arena *arena = arena_new();
+            Diag diag;
+            diag_init(&diag, source, sink());
+            IrProgram *ir = ir_lower(arena, program, d, &diag);
+            if (ir) {
+                ir_fuse(ir, (FuseOptions){.no_fuse = no_fuse != 0});
+                free(emit_kernels(ir, DIALECT_C, no_fuse != 0));
+            }
+            arena_free(arena);
+        }
+    }
 }
 
 static void run_entries(const Program *program, const Source *source)
@@ -69,8 +93,10 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     diag_init(&diag, source, sink());
     TokenList tokens = lex_source(arena, source, &diag);
     Program *program = parse_program(arena, source, &tokens, &diag);
-    if (!diag.gave_up && check_program(arena, program, &diag) && diag.error_count == 0)
+    if (!diag.gave_up && check_program(arena, program, &diag) && diag.error_count == 0) {
+        compile_entries(program, source);
         run_entries(program, source);
+    }
     arena_free(arena);
     source_free(source);
     return 0;
