@@ -264,6 +264,8 @@ def same(p, a, b):
         return np.array_equal(x, y) and s == t
     scale = max(1.0, float(np.max(np.abs(x))) if x.size else 1.0)
     ok = np.allclose(x, y, rtol=0, atol=1e-3 * scale, equal_nan=True)
+    if s is not None and t is not None and np.isnan(s) and np.isnan(t):
+        return ok  # NaN from both (an infinite neutral element meets its negation)
     sc = max(1.0, abs(s)) if s is not None and np.isfinite(s) else 1.0
     return ok and (s == t or (s is not None and t is not None and abs(s - t) <= 1e-3 * sc))
 
