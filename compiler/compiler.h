@@ -86,7 +86,8 @@ struct IrNode {
     int red_axis;     /* reduce and scans */
     IrExpr *value;    /* map: the element; reduce/scan: the input element */
     const Decl *op;   /* reduce and scans */
-    int npar;         /* the parallel axes of the nest it was made in */
+    int npar;         /* the parallel axes of the nest it was made in; 0 for a map made
+                         at the top, whose own axes are its parallel ones */
     int par[IR_MAX_AXES];
     int param;        /* N_INPUT: entry parameter, or -1 for loop state */
     int loop;         /* host loop it belongs to, -1 at the top */
@@ -234,6 +235,12 @@ typedef struct {
 void ir_fuse(IrProgram *ir, FuseOptions options);
 
 int ir_find(const IrProgram *ir, int axis);
+/* Calls fn on each direct operand of e (a read's indices and argument
+ * included), in evaluation order. */
+typedef void (*IrVisit)(const IrExpr *e, void *ctx);
+void ir_each_child(const IrExpr *e, IrVisit fn, void *ctx);
+/* Calls fn on every X_READ, X_SAMPLE and X_LOOKUP inside e, outermost first. */
+void ir_each_read(const IrExpr *e, IrVisit fn, void *ctx);
 /* A map cheap enough to recompute wherever it is gathered. */
 bool ir_cheap_map(const IrNode *node);
 bool ir_is_identity_read(const IrProgram *ir, const IrExpr *read);

@@ -596,23 +596,30 @@ static const char *recompute(Emit *E, const IrNode *n)
     return res;
 }
 
+/* A map recomputed at a gathered (clamped) index: while its element is
+ * printed, its axes stand for the index. */
+static const char *recompute_at(Emit *E, const IrExpr *r)
+{
+    const IrNode *n = r->as.read.node;
+    const char *idx[IR_MAX_AXES] = {0};
+    index_exprs(E, r, idx, false);
+    int saved = E->noverride;
+    for (int d = 0; d < n->naxes; d++) {
+        E->override_axis[E->noverride] = ir_find(E->ir, n->axes[d]);
+        E->override_expr[E->noverride++] = idx[d];
+    }
+    const char *v = recompute(E, n);
+    E->noverride = saved;
+    return v;
+}
+
 static const char *node_value(Emit *E, const IrExpr *r)
 {
     const IrNode *n = r->as.read.node;
     const IrKernel *k = E->k;
     bool identity = ir_is_identity_read(E->ir, r);
-    if (n->inlined && !identity && E->noverride + n->naxes <= 64) {
-        const char *idx[IR_MAX_AXES] = {0};
-        index_exprs(E, r, idx, false);
-        int saved = E->noverride;
-        for (int d = 0; d < n->naxes; d++) {
-            E->override_axis[E->noverride] = ir_find(E->ir, n->axes[d]);
-            E->override_expr[E->noverride++] = idx[d];
-        }
-        const char *v = recompute(E, n);
-        E->noverride = saved;
-        return v;
-    }
+    if (n->inlined && !identity && E->noverride + n->naxes <= 64)
+        return recompute_at(E, r);
     if (n->inlined)
         return recompute(E, n);
     if (n->kind != N_INPUT && n->kernel == k->id) {
@@ -624,19 +631,8 @@ static const char *node_value(Emit *E, const IrExpr *r)
             return fmt(E, "x%d", n->id);
         if (n->materialised && identity)
             goto from_memory;
-        if (n->kind == N_MAP && !identity && ir_cheap_map(n) && E->noverride + n->naxes <= 64) {
-            /* recompute at the gathered (clamped) index */
-            const char *idx[IR_MAX_AXES] = {0};
-            index_exprs(E, r, idx, false);
-            int saved = E->noverride;
-            for (int d = 0; d < n->naxes; d++) {
-                E->override_axis[E->noverride] = ir_find(E->ir, n->axes[d]);
-                E->override_expr[E->noverride++] = idx[d];
-            }
-            const char *v = recompute(E, n);
-            E->noverride = saved;
-            return v;
-        }
+        if (n->kind == N_MAP && !identity && ir_cheap_map(n) && E->noverride + n->naxes <= 64)
+            return recompute_at(E, r);
         if (n->kind == N_MAP)
             return recompute(E, n);
         /* fusion guarantees this is unreachable */
@@ -971,49 +967,23 @@ static void emit_node(Emit *E, const IrNode *n)
 }
 
 /* Which kernel nodes the scan's up phase needs: the scan and what it reads. */
-static void mark_up(const IrExpr *e, const IrKernel *k, bool *in_up);
+typedef struct {
+    const IrKernel *k;
+    bool *in_up;
+} UpCtx;
 
-static void mark_up_node(const IrNode *n, const IrKernel *k, bool *in_up)
+static void mark_up_read(const IrExpr *r, void *ctx);
+
+static void mark_up_node(const IrNode *n, UpCtx *c)
 {
-    int pos = node_pos(k, n);
-    if (pos < 0 || in_up[pos])
+    int pos = node_pos(c->k, n);
+    if (pos < 0 || c->in_up[pos])
         return;
-    in_up[pos] = true;
-    mark_up(n->value, k, in_up);
+    c->in_up[pos] = true;
+    ir_each_read(n->value, mark_up_read, c);
 }
 
-static void mark_up(const IrExpr *e, const IrKernel *k, bool *in_up)
-{
-    if (!e)
-        return;
-    switch (e->kind) {
-    case X_READ: case X_SAMPLE: case X_LOOKUP:
-        mark_up_node(e->as.read.node, k, in_up);
-        for (int i = 0; i < e->as.read.count; i++)
-            mark_up(e->as.read.idx[i], k, in_up);
-        mark_up(e->as.read.arg, k, in_up);
-        break;
-    case X_LET: mark_up(e->as.let.value, k, in_up); mark_up(e->as.let.body, k, in_up); break;
-    case X_UNARY: case X_BINARY: mark_up(e->as.op.a, k, in_up); mark_up(e->as.op.b, k, in_up); break;
-    case X_IF:
-        mark_up(e->as.if_.cond, k, in_up);
-        mark_up(e->as.if_.then_, k, in_up);
-        mark_up(e->as.if_.else_, k, in_up);
-        break;
-    case X_MATH: case X_CONVERT:
-        for (int i = 0; i < e->as.math.count; i++)
-            mark_up(e->as.math.args[i], k, in_up);
-        break;
-    case X_MAKE:
-        for (int i = 0; i < e->as.make.count; i++)
-            mark_up(e->as.make.items[i], k, in_up);
-        break;
-    case X_GET: mark_up(e->as.get.base, k, in_up); break;
-    case X_LOOP: mark_up(e->as.loop.init, k, in_up); mark_up(e->as.loop.body, k, in_up); break;
-    case X_OPCALL: mark_up(e->as.opcall.a, k, in_up); mark_up(e->as.opcall.b, k, in_up); break;
-    default: break;
-    }
-}
+static void mark_up_read(const IrExpr *r, void *ctx) { mark_up_node(r->as.read.node, ctx); }
 
 static const char *kernel_params =
     "(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, "
@@ -1260,7 +1230,8 @@ static void emit_kernel(Emit *E, Buf *out, const IrKernel *k)
     bool in_up[512] = {0};
     E->in_up = in_up;
     if (k->scan && k->nnodes <= 512) {
-        mark_up_node(k->scan, k, in_up);
+        UpCtx up = {k, in_up};
+        mark_up_node(k->scan, &up);
         emit_phase(E, out, k, true, chunk_type);
         const char *T = tname(E, k->scan->elem);
         const char *opn = op_name(E, k->scan->op);

@@ -77,77 +77,31 @@ static bool parallel_scan(const IrProgram *ir, const IrKernel *k, const IrNode *
 
 /* ---- reads ---- */
 
-typedef void (*ReadFn)(const IrExpr *read, void *ctx);
-
-static void each_read(const IrExpr *e, ReadFn fn, void *ctx)
-{
-    if (!e)
-        return;
-    switch (e->kind) {
-    case X_LET: each_read(e->as.let.value, fn, ctx); each_read(e->as.let.body, fn, ctx); break;
-    case X_UNARY: case X_BINARY: each_read(e->as.op.a, fn, ctx); each_read(e->as.op.b, fn, ctx); break;
-    case X_IF:
-        each_read(e->as.if_.cond, fn, ctx);
-        each_read(e->as.if_.then_, fn, ctx);
-        each_read(e->as.if_.else_, fn, ctx);
-        break;
-    case X_MATH: case X_CONVERT:
-        for (int i = 0; i < e->as.math.count; i++)
-            each_read(e->as.math.args[i], fn, ctx);
-        break;
-    case X_MAKE:
-        for (int i = 0; i < e->as.make.count; i++)
-            each_read(e->as.make.items[i], fn, ctx);
-        break;
-    case X_GET: each_read(e->as.get.base, fn, ctx); break;
-    case X_READ: case X_SAMPLE: case X_LOOKUP:
-        fn(e, ctx);
-        for (int i = 0; i < e->as.read.count; i++)
-            each_read(e->as.read.idx[i], fn, ctx);
-        each_read(e->as.read.arg, fn, ctx);
-        break;
-    case X_LOOP:
-        each_read(e->as.loop.init, fn, ctx);
-        each_read(e->as.loop.count, fn, ctx);
-        each_read(e->as.loop.body, fn, ctx);
-        break;
-    case X_OPCALL: each_read(e->as.opcall.a, fn, ctx); each_read(e->as.opcall.b, fn, ctx); break;
-    default: break;
-    }
-}
 
 /* A map whose element is a few operations on its indices and on input
  * arrays (iota, replicate, a broadcast constant): a gather from it is
  * cheaper recomputed than read back from memory. */
-static int expr_size(const IrExpr *e, bool *reads)
+typedef struct {
+    int size;
+    bool reads;
+} Measure;
+
+static void measure(const IrExpr *e, void *ctx)
 {
-    if (!e)
-        return 0;
+    Measure *m = ctx;
     switch (e->kind) {
-    case X_LET: return 1 + expr_size(e->as.let.value, reads) + expr_size(e->as.let.body, reads);
-    case X_UNARY: case X_BINARY: return 1 + expr_size(e->as.op.a, reads) + expr_size(e->as.op.b, reads);
-    case X_IF:
-        return 1 + expr_size(e->as.if_.cond, reads) + expr_size(e->as.if_.then_, reads) +
-               expr_size(e->as.if_.else_, reads);
-    case X_MATH: case X_CONVERT: {
-        int n = 1;
-        for (int i = 0; i < e->as.math.count; i++)
-            n += expr_size(e->as.math.args[i], reads);
-        return n;
-    }
-    case X_MAKE: {
-        int n = 1;
-        for (int i = 0; i < e->as.make.count; i++)
-            n += expr_size(e->as.make.items[i], reads);
-        return n;
-    }
-    case X_GET: return 1 + expr_size(e->as.get.base, reads);
-    case X_READ:
+    case X_READ: /* its indices are not counted */
+        m->size++;
         if (e->as.read.node->kind != N_INPUT && !e->as.read.node->inlined)
-            *reads = true;
-        return 1;
-    case X_SAMPLE: case X_LOOKUP: case X_LOOP: case X_OPCALL: *reads = true; return 100;
-    default: return 1;
+            m->reads = true;
+        return;
+    case X_SAMPLE: case X_LOOKUP: case X_LOOP: case X_OPCALL:
+        m->size += 100;
+        m->reads = true;
+        return;
+    default:
+        m->size++;
+        ir_each_child(e, measure, ctx);
     }
 }
 
@@ -155,9 +109,10 @@ bool ir_cheap_map(const IrNode *n)
 {
     if (n->kind != N_MAP)
         return false;
-    bool reads = false;
-    int size = expr_size(n->value, &reads);
-    return !reads && size <= 12;
+    Measure m = {0, false};
+    if (n->value)
+        measure(n->value, &m);
+    return !m.reads && m.size <= 12;
 }
 
 /* ---- placing a node in a kernel's loop nest ---- */
@@ -224,7 +179,7 @@ static void check_read(const IrExpr *r, void *ctx)
     if (!identity && r->kind == X_READ && ir_cheap_map(x)) {
         /* recomputed at the gathered index, like an inlined function */
         P->depth++;
-        each_read(x->value, check_read, P);
+        ir_each_read(x->value, check_read, P);
         P->depth--;
         return;
     }
@@ -250,7 +205,7 @@ static void check_read(const IrExpr *r, void *ctx)
     if (x->kind == N_MAP && P->depth < 64) {
         /* it may be recomputed: its own reads count too */
         P->depth++;
-        each_read(x->value, check_read, P);
+        ir_each_read(x->value, check_read, P);
         P->depth--;
     }
 }
@@ -277,7 +232,7 @@ static void check_visible(const IrExpr *r, void *ctx)
         return;
     if (x->kind == N_MAP && P->depth < 64) {
         P->depth++;
-        each_read(x->value, check_visible, P);
+        ir_each_read(x->value, check_visible, P);
         P->depth--;
         return;
     }
@@ -316,7 +271,7 @@ static bool try_place(Fuse *F, IrKernel *k, IrNode *n, bool commit)
         return false;
     }
     P.trunc = F->nopen[k->id];
-    each_read(n->value, check_read, &P); /* a gather is the first reason to give */
+    ir_each_read(n->value, check_read, &P); /* a gather is the first reason to give */
     if (!P.ok)
         return false;
     int par[IR_MAX_AXES];
@@ -355,7 +310,7 @@ static bool try_place(Fuse *F, IrKernel *k, IrNode *n, bool commit)
     for (int d = reuse; d < inner; d++)
         add_loop(ir, k, it[k->npar + d], d ? P.path[d - 1] : -1, d);
     k->place[F->node_pos[n->id]] = inner ? P.path[inner - 1] : -1;
-    each_read(n->value, check_visible, &P);
+    ir_each_read(n->value, check_visible, &P);
     if (!P.ok || !commit) {
         k->nloops = saved;
         k->loops = saved_loops;
@@ -469,7 +424,7 @@ static void max_read(const IrExpr *r, void *ctx)
 static int max_producer_kernel(const IrExpr *e)
 {
     MaxK m = {-1};
-    each_read(e, max_read, &m);
+    ir_each_read(e, max_read, &m);
     return m.max;
 }
 
@@ -585,7 +540,7 @@ static bool can_stop_early(const IrProgram *ir, const IrKernel *k, int pos)
     Early c = {k, inside, r, NULL, true};
     for (int i = 0; i < k->nnodes; i++) {
         c.reader = k->nodes[i];
-        each_read(k->nodes[i]->value, early_read, &c);
+        ir_each_read(k->nodes[i]->value, early_read, &c);
     }
     return c.ok;
 }
@@ -646,7 +601,7 @@ void ir_fuse(IrProgram *ir, FuseOptions options)
          * sample and lookup read memory, so what they read stays there */
         bool *sampled = arena_alloc(ir->arena, sizeof(bool) * (size_t)(ir->nnodes + 1));
         for (int i = 0; i < ir->nnodes; i++)
-            each_read(ir->nodes[i]->value, mark_sampled, sampled);
+            ir_each_read(ir->nodes[i]->value, mark_sampled, sampled);
         for (int i = 0; i < ir->nnodes; i++) {
             IrNode *n = ir->nodes[i];
             bool keep = false;
@@ -688,7 +643,7 @@ void ir_fuse(IrProgram *ir, FuseOptions options)
         if (!joined)
             new_kernel(F, n);
         Mark M = {F, n, reason};
-        each_read(n->value, mark_read, &M);
+        ir_each_read(n->value, mark_read, &M);
     }
     for (int i = 0; i < ir->noutputs; i++)
         ir->outputs[i]->materialised = true;

@@ -146,6 +146,55 @@ int ir_find(const IrProgram *ir, int axis)
     return axis;
 }
 
+void ir_each_child(const IrExpr *e, IrVisit fn, void *ctx)
+{
+    switch (e->kind) {
+    case X_LET: fn(e->as.let.value, ctx); fn(e->as.let.body, ctx); break;
+    case X_UNARY: fn(e->as.op.a, ctx); break;
+    case X_BINARY: fn(e->as.op.a, ctx); fn(e->as.op.b, ctx); break;
+    case X_IF: fn(e->as.if_.cond, ctx); fn(e->as.if_.then_, ctx); fn(e->as.if_.else_, ctx); break;
+    case X_MATH: case X_CONVERT:
+        for (int i = 0; i < e->as.math.count; i++)
+            fn(e->as.math.args[i], ctx);
+        break;
+    case X_MAKE:
+        for (int i = 0; i < e->as.make.count; i++)
+            fn(e->as.make.items[i], ctx);
+        break;
+    case X_GET: fn(e->as.get.base, ctx); break;
+    case X_READ: case X_SAMPLE: case X_LOOKUP:
+        for (int i = 0; i < e->as.read.count; i++)
+            fn(e->as.read.idx[i], ctx);
+        if (e->as.read.arg)
+            fn(e->as.read.arg, ctx);
+        break;
+    case X_LOOP: fn(e->as.loop.init, ctx); fn(e->as.loop.count, ctx); fn(e->as.loop.body, ctx); break;
+    case X_OPCALL: fn(e->as.opcall.a, ctx); fn(e->as.opcall.b, ctx); break;
+    default: break;
+    }
+}
+
+typedef struct {
+    IrVisit fn;
+    void *ctx;
+} ReadVisit;
+
+static void visit_reads(const IrExpr *e, void *ctx)
+{
+    ReadVisit *v = ctx;
+    if (e->kind == X_READ || e->kind == X_SAMPLE || e->kind == X_LOOKUP)
+        v->fn(e, v->ctx);
+    ir_each_child(e, visit_reads, v);
+}
+
+void ir_each_read(const IrExpr *e, IrVisit fn, void *ctx)
+{
+    if (!e)
+        return;
+    ReadVisit v = {fn, ctx};
+    visit_reads(e, &v);
+}
+
 static void unify(Lower *L, int a, int b)
 {
     a = ir_find(L->ir, a);
@@ -258,31 +307,21 @@ static IrExpr *view_extent(Lower *L, const LVal *v, int d)
 
 /* ---- closing expressions over their free variables ---- */
 
+static void any_index(const IrExpr *e, void *ctx)
+{
+    bool *found = ctx;
+    switch (e->kind) {
+    case X_AXIS: case X_READ: case X_SAMPLE: case X_LOOKUP: case X_LOOP: case X_OPCALL: *found = true; return;
+    default: ir_each_child(e, any_index, ctx); /* a variable is closed: its definition is wrapped around */
+    }
+}
+
 static bool depends_on_index(const IrExpr *e)
 {
-    if (!e)
-        return false;
-    switch (e->kind) {
-    case X_AXIS: case X_READ: case X_SAMPLE: case X_LOOKUP: case X_LOOP: case X_OPCALL: return true;
-    case X_VAR: return false; /* closed: definitions are wrapped around */
-    case X_LET: return depends_on_index(e->as.let.value) || depends_on_index(e->as.let.body);
-    case X_UNARY: case X_BINARY: return depends_on_index(e->as.op.a) || depends_on_index(e->as.op.b);
-    case X_IF:
-        return depends_on_index(e->as.if_.cond) || depends_on_index(e->as.if_.then_) ||
-               depends_on_index(e->as.if_.else_);
-    case X_MATH: case X_CONVERT:
-        for (int i = 0; i < e->as.math.count; i++)
-            if (depends_on_index(e->as.math.args[i]))
-                return true;
-        return false;
-    case X_MAKE:
-        for (int i = 0; i < e->as.make.count; i++)
-            if (depends_on_index(e->as.make.items[i]))
-                return true;
-        return false;
-    case X_GET: return depends_on_index(e->as.get.base);
-    default: return false;
-    }
+    bool found = false;
+    if (e)
+        any_index(e, &found);
+    return found;
 }
 
 typedef struct {
@@ -292,97 +331,47 @@ typedef struct {
     unsigned char *bound; /* defined by a let inside the expression being closed */
 } VarSet;
 
-static void mark_bound(const IrExpr *e, unsigned char *bound)
+static void mark_bound(const IrExpr *e, void *ctx)
 {
-    if (!e)
-        return;
-    switch (e->kind) {
-    case X_LET: bound[e->as.let.var] = 1; mark_bound(e->as.let.value, bound); mark_bound(e->as.let.body, bound); break;
-    case X_UNARY: case X_BINARY: mark_bound(e->as.op.a, bound); mark_bound(e->as.op.b, bound); break;
-    case X_IF:
-        mark_bound(e->as.if_.cond, bound);
-        mark_bound(e->as.if_.then_, bound);
-        mark_bound(e->as.if_.else_, bound);
-        break;
-    case X_MATH: case X_CONVERT:
-        for (int i = 0; i < e->as.math.count; i++)
-            mark_bound(e->as.math.args[i], bound);
-        break;
-    case X_MAKE:
-        for (int i = 0; i < e->as.make.count; i++)
-            mark_bound(e->as.make.items[i], bound);
-        break;
-    case X_GET: mark_bound(e->as.get.base, bound); break;
-    case X_READ: case X_SAMPLE: case X_LOOKUP:
-        for (int i = 0; i < e->as.read.count; i++)
-            mark_bound(e->as.read.idx[i], bound);
-        mark_bound(e->as.read.arg, bound);
-        break;
-    case X_LOOP:
+    unsigned char *bound = ctx;
+    if (e->kind == X_LET)
+        bound[e->as.let.var] = 1;
+    if (e->kind == X_LOOP) {
         bound[e->as.loop.state] = 1;
         bound[e->as.loop.index] = 1;
-        mark_bound(e->as.loop.init, bound);
-        mark_bound(e->as.loop.count, bound);
-        mark_bound(e->as.loop.body, bound);
-        break;
-    case X_OPCALL: mark_bound(e->as.opcall.a, bound); mark_bound(e->as.opcall.b, bound); break;
-    default: break;
     }
+    ir_each_child(e, mark_bound, ctx);
 }
 
-static void collect_free(Lower *L, const IrExpr *e, VarSet *s, int min_var);
+typedef struct {
+    Lower *L;
+    VarSet *set;
+    int min_var;
+} FreeCtx;
 
-static void add_free(Lower *L, int var, VarSet *s, int min_var)
+static void collect_free(const IrExpr *e, void *ctx);
+
+static void add_free(FreeCtx *c, int var)
 {
-    if (var < min_var || s->seen[var])
+    VarSet *s = c->set;
+    if (var < c->min_var || s->seen[var])
         return;
     s->seen[var] = 1;
-    IrVar *v = &L->ir->vars[var];
+    IrVar *v = &c->L->ir->vars[var];
     if (!v->def)
         return;
-    collect_free(L, v->def, s, min_var); /* its own free variables come first */
+    collect_free(v->def, c); /* its own free variables come first */
+    Lower *L = c->L;
     GROW(s->list, s->count, s->cap);
     s->list[s->count++] = var;
 }
 
-static void collect_free(Lower *L, const IrExpr *e, VarSet *s, int min_var)
+static void collect_free(const IrExpr *e, void *ctx)
 {
-    if (!e)
-        return;
-    switch (e->kind) {
-    case X_VAR:
-        if (!s->bound[e->as.var])
-            add_free(L, e->as.var, s, min_var);
-        break;
-    case X_LET: collect_free(L, e->as.let.value, s, min_var); collect_free(L, e->as.let.body, s, min_var); break;
-    case X_UNARY: case X_BINARY: collect_free(L, e->as.op.a, s, min_var); collect_free(L, e->as.op.b, s, min_var); break;
-    case X_IF:
-        collect_free(L, e->as.if_.cond, s, min_var);
-        collect_free(L, e->as.if_.then_, s, min_var);
-        collect_free(L, e->as.if_.else_, s, min_var);
-        break;
-    case X_MATH: case X_CONVERT:
-        for (int i = 0; i < e->as.math.count; i++)
-            collect_free(L, e->as.math.args[i], s, min_var);
-        break;
-    case X_MAKE:
-        for (int i = 0; i < e->as.make.count; i++)
-            collect_free(L, e->as.make.items[i], s, min_var);
-        break;
-    case X_GET: collect_free(L, e->as.get.base, s, min_var); break;
-    case X_READ: case X_SAMPLE: case X_LOOKUP:
-        for (int i = 0; i < e->as.read.count; i++)
-            collect_free(L, e->as.read.idx[i], s, min_var);
-        collect_free(L, e->as.read.arg, s, min_var);
-        break;
-    case X_LOOP:
-        collect_free(L, e->as.loop.init, s, min_var);
-        collect_free(L, e->as.loop.count, s, min_var);
-        collect_free(L, e->as.loop.body, s, min_var);
-        break;
-    case X_OPCALL: collect_free(L, e->as.opcall.a, s, min_var); collect_free(L, e->as.opcall.b, s, min_var); break;
-    default: break;
-    }
+    FreeCtx *c = ctx;
+    if (e->kind == X_VAR && !c->set->bound[e->as.var])
+        add_free(c, e->as.var);
+    ir_each_child(e, collect_free, ctx);
 }
 
 /* Wraps e in the definitions of its free variables numbered min_var or
@@ -393,7 +382,8 @@ static IrExpr *close_over(Lower *L, IrExpr *e, int min_var)
     s.seen = arena_alloc(L->arena, (size_t)L->ir->nvars + 1);
     s.bound = arena_alloc(L->arena, (size_t)L->ir->nvars + 1);
     mark_bound(e, s.bound);
-    collect_free(L, e, &s, min_var);
+    FreeCtx c = {L, &s, min_var};
+    collect_free(e, &c);
     for (int i = s.count - 1; i >= 0; i--) {
         IrExpr *let = mk(L, X_LET, e->type, e->range);
         let->as.let.var = s.list[i];
@@ -718,10 +708,6 @@ static LVal *lower_replicate(Lower *L, const Expr *e, Env *env)
             idx[v->count + d] = mk_axis(L, a);
         }
         n->value = close_over(L, read_node(L, v->node, v->count + rest, idx, e->range), 0);
-    }
-    if (L->npar == 0) {
-        n->npar = n->naxes;
-        memcpy(n->par, n->axes, sizeof(int) * (size_t)n->naxes);
     }
     IrExpr *idx[IR_MAX_AXES];
     ctx_index(L, idx);
@@ -1111,8 +1097,6 @@ static LVal *lower_loop(Lower *L, const Expr *e, Env *env)
             IrNode *m = new_node(L, N_MAP, r->elem, e->range);
             m->naxes = r->naxes;
             memcpy(m->axes, r->axes, sizeof m->axes);
-            m->npar = r->naxes;
-            memcpy(m->par, r->axes, sizeof m->par);
             m->value = x;
             m->name = "loop";
             return lv_view(L, m, 0, NULL);
@@ -1134,8 +1118,6 @@ static LVal *lower_loop(Lower *L, const Expr *e, Env *env)
                 c->axes[d] = new_axis(L, ir->axes[src->axes[d]].extent);
                 idx[d] = mk_axis(L, c->axes[d]);
             }
-            c->npar = c->naxes;
-            memcpy(c->par, c->axes, sizeof c->par);
             c->value = read_node(L, src, src->naxes, idx, e->range);
             loop->result[i] = c;
         }
@@ -1242,10 +1224,6 @@ static LVal *lower_array_literal(Lower *L, const Expr *e, Env *env)
         v = sel;
     }
     node->value = close_over(L, v, 0);
-    if (L->npar == 0) {
-        node->npar = node->naxes;
-        memcpy(node->par, node->axes, sizeof(int) * (size_t)node->naxes);
-    }
     IrExpr *idx[IR_MAX_AXES];
     ctx_index(L, idx);
     return lv_view(L, node, L->nctx, idx);
@@ -1478,8 +1456,6 @@ static void add_output(Lower *L, LVal *v, Range where)
             c->axes[d] = new_axis(L, ir->axes[n->axes[d]].extent);
             idx[d] = mk_axis(L, c->axes[d]);
         }
-        c->npar = c->naxes;
-        memcpy(c->par, c->axes, sizeof c->par);
         c->value = read_node(L, n, n->naxes, idx, where);
         c->name = "result";
         n = c;

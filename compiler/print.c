@@ -507,8 +507,6 @@ static bool loop_contains(const IrProgram *ir, int outer, int inner)
     return outer < 0;
 }
 
-static void each_read_life(const IrExpr *e, LifeCtx *c);
-
 static void extend(LifeCtx *c, const IrNode *n)
 {
     Life *l = &c->life[n->id];
@@ -518,52 +516,22 @@ static void extend(LifeCtx *c, const IrNode *n)
         l->last = c->at;
 }
 
-static void each_read_life(const IrExpr *e, LifeCtx *c)
+/* A read extends the lifetime of what it reads to the reader's kernel;
+ * read on every iteration of loops that do not make it, to the end of the
+ * outermost of them. */
+static void read_life(const IrExpr *r, void *ctx)
 {
-    if (!e)
-        return;
-    switch (e->kind) {
-    case X_LET: each_read_life(e->as.let.value, c); each_read_life(e->as.let.body, c); break;
-    case X_UNARY: case X_BINARY: each_read_life(e->as.op.a, c); each_read_life(e->as.op.b, c); break;
-    case X_IF:
-        each_read_life(e->as.if_.cond, c);
-        each_read_life(e->as.if_.then_, c);
-        each_read_life(e->as.if_.else_, c);
-        break;
-    case X_MATH: case X_CONVERT:
-        for (int i = 0; i < e->as.math.count; i++)
-            each_read_life(e->as.math.args[i], c);
-        break;
-    case X_MAKE:
-        for (int i = 0; i < e->as.make.count; i++)
-            each_read_life(e->as.make.items[i], c);
-        break;
-    case X_GET: each_read_life(e->as.get.base, c); break;
-    case X_READ: case X_SAMPLE: case X_LOOKUP: {
-        const IrNode *x = e->as.read.node;
+    LifeCtx *c = ctx;
+    const IrNode *x = r->as.read.node;
+    extend(c, x);
+    int outermost = -1;
+    for (int l = c->reader_loop; l >= 0 && !loop_contains(c->ir, l, x->loop); l = c->ir->loops[l]->parent)
+        outermost = l;
+    if (outermost >= 0) {
+        int saved = c->at;
+        c->at = c->span[2 * outermost + 1];
         extend(c, x);
-        /* read on every iteration of loops that do not make it: it lives
-         * to the end of the outermost of them */
-        int outermost = -1;
-        for (int l = c->reader_loop; l >= 0 && !loop_contains(c->ir, l, x->loop); l = c->ir->loops[l]->parent)
-            outermost = l;
-        if (outermost >= 0) {
-            int saved = c->at;
-            c->at = c->span[2 * outermost + 1];
-            extend(c, x);
-            c->at = saved;
-        }
-        for (int i = 0; i < e->as.read.count; i++)
-            each_read_life(e->as.read.idx[i], c);
-        each_read_life(e->as.read.arg, c);
-        break;
-    }
-    case X_LOOP:
-        each_read_life(e->as.loop.init, c);
-        each_read_life(e->as.loop.body, c);
-        break;
-    case X_OPCALL: each_read_life(e->as.opcall.a, c); each_read_life(e->as.opcall.b, c); break;
-    default: break;
+        c->at = saved;
     }
 }
 
@@ -588,7 +556,7 @@ static Life *lifetimes(const IrProgram *ir, int *nkernels_out)
         c.at = pos[n->kernel];
         c.reader_loop = n->loop;
         extend(&c, n);
-        each_read_life(n->value, &c);
+        ir_each_read(n->value, read_life, &c);
     }
     for (int l = 0; l < ir->nloops; l++) {
         const IrLoop *loop = ir->loops[l];

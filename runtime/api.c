@@ -35,13 +35,6 @@ struct dpp_program {
     Entry *entries;
 };
 
-static double now_ms(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec * 1e3 + (double)t.tv_nsec / 1e6;
-}
-
 static dpp_status fail(dpp_context *c, dpp_status status, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 static dpp_status fail(dpp_context *c, dpp_status status, const char *fmt, ...)
 {
@@ -50,6 +43,16 @@ static dpp_status fail(dpp_context *c, dpp_status status, const char *fmt, ...)
     vsnprintf(c->error, sizeof c->error, fmt, ap);
     va_end(ap);
     return status;
+}
+
+/* A message from a diagnostics stream (or the fallback), without its last
+ * newline. */
+static void set_message(dpp_context *c, const char *text, const char *fallback)
+{
+    snprintf(c->error, sizeof c->error, "%s", text ? text : fallback);
+    size_t n = strlen(c->error);
+    if (n && c->error[n - 1] == '\n')
+        c->error[n - 1] = 0;
 }
 
 void dpp_options_default(dpp_options *o)
@@ -128,7 +131,7 @@ dpp_status dpp_compile(dpp_context *c, const char *path, const char *text, size_
 {
     *out = NULL;
     c->error[0] = 0;
-    double t0 = now_ms();
+    double t0 = runtime_now_ms();
     Source *source = source_from_memory(path ? path : "<program>", text, length);
     if (!source)
         return fail(c, DPP_ERROR_MEMORY, "out of memory reading %s", path);
@@ -147,10 +150,7 @@ dpp_status dpp_compile(dpp_context *c, const char *path, const char *text, size_
     bool ok = check_program(arena, ast, &diag) && diag.error_count == 0;
     fclose(diag_out);
     if (!ok) {
-        snprintf(c->error, sizeof c->error, "%s", diag_text ? diag_text : "errors in the program");
-        size_t n = strlen(c->error);
-        if (n && c->error[n - 1] == '\n')
-            c->error[n - 1] = 0;
+        set_message(c, diag_text, "errors in the program");
         free(diag_text);
         arena_free(arena);
         source_free(source);
@@ -167,7 +167,7 @@ dpp_status dpp_compile(dpp_context *c, const char *path, const char *text, size_
     p->entries = calloc((size_t)ast->count + 1, sizeof(Entry));
     if (!p->entries)
         abort();
-    c->stats.compile_ms += now_ms() - t0;
+    c->stats.compile_ms += runtime_now_ms() - t0;
     *out = p;
     return DPP_OK;
 }
@@ -183,10 +183,7 @@ dpp_status dpp_compile_file(dpp_context *c, const char *path, dpp_program **out)
     Source *s = source_load(path, err);
     fclose(err);
     if (!s) {
-        fail(c, DPP_ERROR_ARGUMENT, "%s", msg ? msg : "cannot read the program");
-        size_t n = strlen(c->error);
-        if (n && c->error[n - 1] == '\n')
-            c->error[n - 1] = 0;
+        set_message(c, msg, "cannot read the program");
         free(msg);
         return DPP_ERROR_ARGUMENT;
     }
@@ -478,7 +475,7 @@ static bool build_result(const IrProgram *ir, const Type *t, void **outputs, int
 static dpp_status prepare_cpu(dpp_program *p, Entry *en)
 {
     dpp_context *c = p->ctx;
-    double t0 = now_ms();
+    double t0 = runtime_now_ms();
     en->arena = arena_new();
     char *diag_text = NULL;
     size_t diag_len = 0;
@@ -488,10 +485,7 @@ static dpp_status prepare_cpu(dpp_program *p, Entry *en)
     IrProgram *ir = ir_lower(en->arena, p->ast, en->decl, &diag);
     fclose(diag_out);
     if (!ir) {
-        snprintf(c->error, sizeof c->error, "%s", diag_text ? diag_text : "cannot compile the entry");
-        size_t n = strlen(c->error);
-        if (n && c->error[n - 1] == '\n')
-            c->error[n - 1] = 0;
+        set_message(c, diag_text, "cannot compile the entry");
         free(diag_text);
         return DPP_ERROR_UNSUPPORTED;
     }
@@ -544,7 +538,7 @@ static dpp_status prepare_cpu(dpp_program *p, Entry *en)
             (ir->kernels[k]->split && (!ck->part || !ck->join)))
             return fail(c, DPP_ERROR_TARGET, "%s", err);
     }
-    c->stats.compile_ms += now_ms() - t0;
+    c->stats.compile_ms += runtime_now_ms() - t0;
     return DPP_OK;
 }
 
@@ -621,11 +615,11 @@ static dpp_status run_cpu(dpp_program *p, Entry *en, const dpp_value *args, int 
         }
     }
     ExecStats es = {0};
-    double t0 = now_ms();
+    double t0 = runtime_now_ms();
     char err[1024] = "";
     dpp_status st = cpu_execute(&en->cpu, c->pool, c->buffers, hosts, inputs, outputs, &es, p->source, err,
                                 sizeof err);
-    c->stats.run_ms += now_ms() - t0;
+    c->stats.run_ms += runtime_now_ms() - t0;
     c->stats.kernels_launched += es.kernels_launched;
     c->stats.bytes_allocated += es.bytes_allocated;
     if (es.peak_bytes > c->stats.peak_bytes)
@@ -807,7 +801,7 @@ static dpp_status run_interp(dpp_program *p, Entry *en, const dpp_value *args, i
     dpp_status st = DPP_OK;
     for (int i = 0; i < nargs && st == DPP_OK; i++)
         st = to_interp(c, I, en->decl->param_types[i], &args[i], o.float64, &values[i]);
-    double t0 = now_ms();
+    double t0 = runtime_now_ms();
     if (st == DPP_OK) {
         Value r = {0};
         if (!interp_run(I, en->decl, values, &r)) {
@@ -817,7 +811,7 @@ static dpp_status run_interp(dpp_program *p, Entry *en, const dpp_value *args, i
             value_release(r);
         }
     }
-    c->stats.run_ms += now_ms() - t0;
+    c->stats.run_ms += runtime_now_ms() - t0;
     c->stats.runs++;
     c->stats.interp_steps += interp_steps(I);
     for (int i = 0; i < nargs; i++)

@@ -201,8 +201,7 @@ static bool launch(Exec *X, const IrKernel *k)
     }
     int64_t status[3] = {0, 0, 0};
     int64_t counts = 0;
-    struct timespec t0, t1;
-    clock_gettime(CLOCK_MONOTONIC, &t0);
+    double t0 = runtime_now_ms();
     Launch l = {ck->run, n, grain, 0, X->hosts, X->B, scratch, status, &counts};
     int64_t inner = k->strategy == STRAT_SEGMENTS ? ir_axis_extent(ir, k->inner_axis, X->hosts) : 0;
     if (ck->part && n > 0 && n <= SPLIT_MAX_SEGMENTS && inner >= SPLIT_MIN_LENGTH) {
@@ -228,8 +227,7 @@ static bool launch(Exec *X, const IrKernel *k)
     }
     if (whole)
         ck->finish(nchunks, X->B, scratch); /* with no chunks it stores the neutral element */
-    clock_gettime(CLOCK_MONOTONIC, &t1);
-    X->stats->kernel_ms += (double)(t1.tv_sec - t0.tv_sec) * 1e3 + (double)(t1.tv_nsec - t0.tv_nsec) / 1e6;
+    X->stats->kernel_ms += runtime_now_ms() - t0;
     free(scratch);
     X->stats->kernels_launched++;
     X->stats->early_exit_evaluated += counts;

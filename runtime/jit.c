@@ -55,13 +55,6 @@ static void llvm_init(void)
     LLVMInitializeNativeAsmPrinter();
 }
 
-static double now_ms(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec * 1e3 + (double)t.tv_nsec / 1e6;
-}
-
 static void set_error(char *err, size_t size, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 static void set_error(char *err, size_t size, const char *fmt, ...)
 {
@@ -357,9 +350,9 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
     argv[sizeof clang_flags / sizeof clang_flags[0] + 1] = NULL;
     char *bitcode = NULL, *errtext = NULL;
     size_t bitcode_len = 0;
-    double t0 = now_ms();
+    double t0 = runtime_now_ms();
     int rc = run_piped(argv, source, strlen(source), &bitcode, &bitcode_len, &errtext, err, err_size);
-    stats->clang_ms += now_ms() - t0;
+    stats->clang_ms += runtime_now_ms() - t0;
     stats->clang_runs++;
     if (rc < 0) {
         free(bitcode);
@@ -374,7 +367,7 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
         return NULL;
     }
     free(errtext);
-    double t1 = now_ms();
+    double t1 = runtime_now_ms();
     pthread_mutex_lock(&llvm_lock);
     char *result = NULL;
     LLVMContextRef ctx = LLVMContextCreate();
@@ -431,7 +424,7 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
     LLVMDisposeModule(mod);
     LLVMContextDispose(ctx);
     pthread_mutex_unlock(&llvm_lock);
-    stats->opt_ms += now_ms() - t1;
+    stats->opt_ms += runtime_now_ms() - t1;
     return result;
 }
 
@@ -473,7 +466,7 @@ JitModule *jit_load(const char *source, const char *options, const char *cache_d
                     size_t err_size)
 {
     pthread_once(&llvm_once, llvm_init);
-    double t0 = now_ms();
+    double t0 = runtime_now_ms();
     pthread_mutex_lock(&llvm_lock);
     Key key = cache_key(source, options);
     pthread_mutex_unlock(&llvm_lock);
@@ -503,7 +496,7 @@ JitModule *jit_load(const char *source, const char *options, const char *cache_d
     JitModule *m = jit_link(object, size, err, err_size);
     pthread_mutex_unlock(&llvm_lock);
     if (m)
-        stats->load_ms += now_ms() - t0;
+        stats->load_ms += runtime_now_ms() - t0;
     return m;
 }
 
