@@ -288,6 +288,38 @@ int ir_kernel_order(const IrProgram *ir, int *position_of_kernel);
 typedef enum { DIALECT_C, DIALECT_CUDA } Dialect;
 char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug);
 
+/* The CUDA dialect has one kernel per IR kernel, extern "C" k<N>, of the
+ * signature
+ *   (const dpp_args A, long long total, long long per_block, long long *status,
+ *    long long *counts, char *scratch, unsigned *flags)
+ * where A holds the host scalars and buffer pointers by value.  Its shape
+ * says how the runtime launches it:
+ *   elements: threads over [0, total) with a grid-stride loop;
+ *   reduce:   blocks over contiguous ranges of per_block elements, each
+ *             folding its range in tiles of threads * items; the last block
+ *             to finish combines the blocks' partials in order (single pass);
+ *   scan:     one block per tile, tiles taken in order from a counter, the
+ *             carry between tiles by decoupled look-back (single pass).
+ * flags: [0] the tile counter, [1] the finished-block counter, then one
+ * status word per tile, zeroed before each launch; scratch: slot_bytes per
+ * block (reduce) or per tile (scan). */
+typedef enum { CUDA_ELEMENTS, CUDA_REDUCE, CUDA_SCAN } CudaShape;
+typedef struct {
+    CudaShape shape;
+    int threads;        /* per block */
+    int items;          /* per thread in a tile */
+    int64_t slot_bytes; /* scratch per block or tile */
+    /* a segmented reduce that threads can share: k<N>_rows_warp (a warp per
+     * row) and k<N>_rows (blocks of per_block elements per row; scratch of
+     * chunk_bytes per block, flags[2 + row] counting a row's finished
+     * blocks) besides k<N> (a thread per row) */
+    bool split;
+    int64_t chunk_bytes;
+} CudaKernelInfo;
+void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *info);
+/* Bytes of the dpp_args record: 64 per host scalar, 8 per node. */
+size_t cuda_args_size(const IrProgram *ir);
+
 /* Checks each user operator for associativity and its neutral element on
  * sampled values; prints warnings with the operator's source line.
  * Returns the number of operators that failed. */

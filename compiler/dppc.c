@@ -34,6 +34,10 @@ static const char usage[] =
     "  --emit=plan FILE --size NAME=VALUE ...\n"
     "                          list each device array, its bytes and the peak\n"
     "  --emit=c FILE           print the generated C kernels\n"
+    "  --emit=cuda FILE        print the generated CUDA C kernels\n"
+    "  --emit=ptx FILE [--arch=sm_90]\n"
+    "                          compile the CUDA kernels with NVRTC and print the PTX\n"
+    "                          (no GPU needed; --arch=compute_90 style names work too)\n"
     "  --explain-fusion FILE   name each boundary where fusion did not happen, and why\n"
     "  --check-ops FILE        test each operator for associativity and its neutral\n"
     "                          element on sampled values; exit 1 if one fails\n"
@@ -41,15 +45,17 @@ static const char usage[] =
     "  --help                  show this text\n"
     "  --version               show the version and the available targets\n"
     "\n"
-    "options of --emit=ir, fused-ir, plan, c and --explain-fusion:\n"
+    "options of --emit=ir, fused-ir, plan, c, cuda, ptx and --explain-fusion:\n"
     "  --entry NAME            only this entry point\n"
     "  --no-fuse               one kernel per operation, every array in memory\n"
     "  --size NAME=VALUE       a size or scalar parameter, for the plan\n"
     "\n"
     "options of run:\n"
     "  --entry NAME            the entry point to run (required)\n"
-    "  --target=cpu|interp     where to run it: the CPU through LLVM (the default\n"
-    "                          when this build has it) or the reference interpreter\n"
+    "  --target=cpu|cuda|interp\n"
+    "                          where to run it: the CPU through LLVM (the default\n"
+    "                          when this build has it), an NVIDIA GPU through NVRTC\n"
+    "                          and the CUDA driver, or the reference interpreter\n"
     "  --no-fuse               materialise every operation (the baseline of benchmarks)\n"
     "  --threads N             CPU threads (default: one per core)\n"
     "  -o FILE.npy             write the next array result to FILE.npy; repeat it\n"
@@ -470,20 +476,26 @@ typedef struct {
     bool stats;
 } RunOptions;
 
-static void print_stats(const RunOptions *ro, const dpp_stats *s)
+static void print_stats(const RunOptions *ro, const dpp_context *ctx, const dpp_stats *s)
 {
     if (ro->target == DPP_TARGET_INTERP) {
         fprintf(stderr, "dppc: %lld evaluation steps\n", (long long)s->interp_steps);
         return;
     }
-    fprintf(stderr, "dppc: target %s: %lld kernel launches, %lld bytes allocated, peak %lld bytes\n",
-            dpp_target_name(ro->target), (long long)s->kernels_launched, (long long)s->bytes_allocated,
-            (long long)s->peak_bytes);
-    fprintf(stderr, "dppc: compile %.1f ms (clang %.1f ms in %d runs, optimiser %.1f ms in %d runs), "
-                    "cache %d hit%s, %d miss%s, %d rebuilt; run %.3f ms\n",
-            s->compile_ms, s->clang_ms, s->clang_runs, s->optimise_ms, s->optimiser_runs, s->cache_hits,
+    fprintf(stderr, "dppc: target %s on %s: %lld kernel launches, %lld bytes allocated, peak %lld bytes\n",
+            dpp_target_name(ro->target), dpp_context_device(ctx), (long long)s->kernels_launched,
+            (long long)s->bytes_allocated, (long long)s->peak_bytes);
+    if (ro->target == DPP_TARGET_CUDA)
+        fprintf(stderr, "dppc: the GPU's free memory fell by at most %lld bytes during the run\n",
+                (long long)s->device_drop_bytes);
+    if (ro->target == DPP_TARGET_CUDA)
+        fprintf(stderr, "dppc: compile %.1f ms (NVRTC %.1f ms in %d runs), ", s->compile_ms, s->nvrtc_ms, s->nvrtc_runs);
+    else
+        fprintf(stderr, "dppc: compile %.1f ms (clang %.1f ms in %d runs, optimiser %.1f ms in %d runs), ",
+                s->compile_ms, s->clang_ms, s->clang_runs, s->optimise_ms, s->optimiser_runs);
+    fprintf(stderr, "cache %d hit%s, %d miss%s, %d rebuilt; run %.3f ms (kernels %.3f ms)\n", s->cache_hits,
             s->cache_hits == 1 ? "" : "s", s->cache_misses, s->cache_misses == 1 ? "" : "es", s->cache_rebuilt,
-            s->run_ms);
+            s->run_ms, s->kernel_ms);
     fprintf(stderr, "dppc: %lld elements evaluated by reductions that can stop early\n",
             (long long)s->early_exit_evaluated);
     fprintf(stderr, "dppc: %lld segments reduced by the whole pool\n", (long long)s->segments_split);
@@ -599,7 +611,7 @@ static int run_entry(Compilation *c, const char *entry_name, char **args, int ar
         if (ro->stats) {
             dpp_stats st;
             dpp_get_stats(ctx, &st);
-            print_stats(ro, &st);
+            print_stats(ro, ctx, &st);
         }
     }
     dpp_program_free(prog);
@@ -655,10 +667,10 @@ static bool plan_hosts(const IrProgram *ir, const SizeOption *opts, int nopts, H
     return ok;
 }
 
-typedef enum { VIEW_IR, VIEW_FUSED, VIEW_PLAN, VIEW_C, VIEW_EXPLAIN } View;
+typedef enum { VIEW_IR, VIEW_FUSED, VIEW_PLAN, VIEW_C, VIEW_CUDA, VIEW_PTX, VIEW_EXPLAIN } View;
 
 static int emit_view(Compilation *c, View view, const char *entry_name, bool no_fuse, const SizeOption *sizes,
-                     int nsizes)
+                     int nsizes, const char *arch)
 {
     int status = 0;
     bool any = false;
@@ -683,9 +695,24 @@ static int emit_view(Compilation *c, View view, const char *entry_name, bool no_
         case VIEW_EXPLAIN:
             ir_explain_fusion(stdout, ir, c->source);
             break;
-        case VIEW_C: {
-            char *code = emit_kernels(ir, DIALECT_C, false);
+        case VIEW_C: case VIEW_CUDA: {
+            char *code = emit_kernels(ir, view == VIEW_C ? DIALECT_C : DIALECT_CUDA, false);
             fputs(code, stdout);
+            free(code);
+            break;
+        }
+        case VIEW_PTX: {
+            char *code = emit_kernels(ir, DIALECT_CUDA, false);
+            char *ptx = NULL, log[16384] = "";
+            size_t size = 0;
+            dpp_status st = dpp_cuda_compile(code, d->name, arch, 0, &ptx, &size, log, sizeof log);
+            if (st == DPP_OK) {
+                fwrite(ptx, 1, size && ptx[size - 1] == 0 ? size - 1 : size, stdout);
+            } else {
+                fprintf(stderr, "%s: error: entry '%s': %s\n", c->source->path, d->name, log);
+                status = 1;
+            }
+            free(ptx);
             free(code);
             break;
         }
@@ -742,9 +769,16 @@ static int dppc_main(int argc, char **argv)
         return 0;
     }
     if (!strcmp(cmd, "--version")) {
-        printf("dppc %s\ntargets: interpreter (available); cpu (%s); cuda (%s)\n", DPP_VERSION,
-               DPP_HAVE_CPU ? "available: Clang, LLVM and ORC JIT" : "not in this build: no LLVM",
-               DPP_HAVE_CUDA ? "toolkit found at build time; backend not in this build" : "unavailable: no CUDA Toolkit");
+        printf("dppc %s\ntargets: interpreter (available); cpu (%s); ", DPP_VERSION,
+               DPP_HAVE_CPU ? "available: Clang, LLVM and ORC JIT" : "not in this build: no LLVM");
+        dpp_context *ctx = NULL;
+        char why[1024];
+        if (dpp_context_create(DPP_TARGET_CUDA, NULL, &ctx, why, sizeof why) == DPP_OK) {
+            printf("cuda (available: %s)\n", dpp_context_device(ctx));
+            dpp_context_destroy(ctx);
+        } else {
+            printf("cuda (%s)\n", why);
+        }
         return 0;
     }
     if (!strcmp(cmd, "--explain")) {
@@ -764,11 +798,15 @@ static int dppc_main(int argc, char **argv)
             view = VIEW_PLAN;
         else if (!strcmp(what, "c"))
             view = VIEW_C;
+        else if (!strcmp(what, "cuda"))
+            view = VIEW_CUDA;
+        else if (!strcmp(what, "ptx"))
+            view = VIEW_PTX;
         else if (!strcmp(what, "explain-fusion"))
             view = VIEW_EXPLAIN;
         else if (!front_only)
-            return usage_error("unknown --emit kind '%s' (tokens, ast, ir, fused-ir, plan or c)", what);
-        const char *file = NULL, *entry = NULL;
+            return usage_error("unknown --emit kind '%s' (tokens, ast, ir, fused-ir, plan, c, cuda or ptx)", what);
+        const char *file = NULL, *entry = NULL, *arch = "sm_90";
         bool no_fuse = false;
         SizeOption *sizes = calloc((size_t)argc, sizeof(SizeOption));
         int nsizes = 0;
@@ -795,6 +833,8 @@ static int dppc_main(int argc, char **argv)
                 sizes[nsizes++].value = n;
             } else if (!front_only && !strcmp(a, "--no-fuse")) {
                 no_fuse = true;
+            } else if (view == VIEW_PTX && !strncmp(a, "--arch=", 7) && a[7]) {
+                arch = a + 7;
             } else if (a[0] == '-' && a[1]) {
                 free(sizes);
                 return usage_error("unknown option '%s'", a);
@@ -819,7 +859,7 @@ static int dppc_main(int argc, char **argv)
             else if (!strcmp(what, "ast"))
                 ast_print(stdout, c.source, c.program);
             else if (ok)
-                status = emit_view(&c, view, entry, no_fuse, sizes, nsizes);
+                status = emit_view(&c, view, entry, no_fuse, sizes, nsizes, arch);
         }
         compilation_free(&c);
         for (int i = 0; i < nsizes; i++)

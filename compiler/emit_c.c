@@ -243,10 +243,9 @@ static const char *temp(Emit *E, const Type *t, const char *value)
 static const char *float_literal(Emit *E, double v, TypeKind k)
 {
     if (isnan(v))
-        return k == T_F32 ? "__builtin_nanf(\"\")" : "__builtin_nan(\"\")";
+        return k == T_F32 ? "DPP_NANF" : "DPP_NAN";
     if (isinf(v))
-        return v > 0 ? (k == T_F32 ? "__builtin_inff()" : "__builtin_inf()")
-                     : (k == T_F32 ? "(-__builtin_inff())" : "(-__builtin_inf())");
+        return v > 0 ? (k == T_F32 ? "DPP_INFF" : "DPP_INF") : (k == T_F32 ? "(-DPP_INFF)" : "(-DPP_INF)");
     return fmt(E, k == T_F32 ? "%af" : "%a", v);
 }
 
@@ -314,7 +313,7 @@ static const char *component(Emit *E, const Type *t, const char *v, int k)
 static const char *make_vec(Emit *E, const Type *t, const char **parts)
 {
     char text[2048];
-    size_t used = (size_t)snprintf(text, sizeof text, "(%s){{", tname(E, t));
+    size_t used = (size_t)snprintf(text, sizeof text, "DPP_LIT(%s){{", tname(E, t));
     for (int i = 0; i < t->width && used < sizeof text; i++)
         used += (size_t)snprintf(text + used, sizeof text - used, "%s%s", i ? ", " : "", parts[i]);
     if (used < sizeof text)
@@ -424,9 +423,9 @@ static const char *math_scalar(Emit *E, Builtin b, TypeKind k, const char **v)
     case BUILTIN_TRUNC: return fmt(E, "trunc%s(%s)", sfx, v[0]);
     case BUILTIN_FMA: return fmt(E, "fma%s(%s, %s, %s)", sfx, v[0], v[1], v[2]);
     case BUILTIN_MIX: return fmt(E, "(%s + %s * (%s - %s))", v[0], v[2], v[1], v[0]);
-    case BUILTIN_ISNAN: return fmt(E, "((dpp_bool)__builtin_isnan(%s))", v[0]);
-    case BUILTIN_ISINF: return fmt(E, "((dpp_bool)__builtin_isinf(%s))", v[0]);
-    case BUILTIN_ISFINITE: return fmt(E, "((dpp_bool)__builtin_isfinite(%s))", v[0]);
+    case BUILTIN_ISNAN: return fmt(E, "((dpp_bool)DPP_ISNAN(%s))", v[0]);
+    case BUILTIN_ISINF: return fmt(E, "((dpp_bool)DPP_ISINF(%s))", v[0]);
+    case BUILTIN_ISFINITE: return fmt(E, "((dpp_bool)DPP_ISFINITE(%s))", v[0]);
     default: return "0";
     }
 }
@@ -719,7 +718,7 @@ static const char *expr(Emit *E, const IrExpr *e)
         int n = e->as.make.count < 64 ? e->as.make.count : 64;
         for (int i = 0; i < n; i++)
             items[i] = expr(E, e->as.make.items[i]);
-        size_t used = (size_t)snprintf(text, sizeof text, "(%s){%s", tname(E, e->type), vec ? "{" : "");
+        size_t used = (size_t)snprintf(text, sizeof text, "DPP_LIT(%s){%s", tname(E, e->type), vec ? "{" : "");
         for (int i = 0; i < n && used < sizeof text; i++)
             used += (size_t)snprintf(text + used, sizeof text - used, "%s%s", i ? ", " : "", items[i]);
         if (used < sizeof text)
@@ -780,7 +779,7 @@ static void emit_ops(Emit *E, Buf *out)
         define_var(E, op->b);
         const char *r = expr(E, op->body);
         line(E, "return %s;", r);
-        bprintf(out, "static inline %s %s(%s v%d, %s v%d)\n{\n", T, op_name(E, op->decl), A, op->a, Bt, op->b);
+        bprintf(out, "DPP_FN %s %s(%s v%d, %s v%d)\n{\n", T, op_name(E, op->decl), A, op->a, Bt, op->b);
         bappend(out, &body);
         bprintf(out, "}\n\n");
         bfree(&body);
@@ -790,12 +789,12 @@ static void emit_ops(Emit *E, Buf *out)
         E->nscope = 0;
         r = expr(E, op->neutral);
         line(E, "return %s;", r);
-        bprintf(out, "static inline %s %s_neutral(void)\n{\n", T, op_name(E, op->decl));
+        bprintf(out, "DPP_FN %s %s_neutral(void)\n{\n", T, op_name(E, op->decl));
         bappend(out, &nb);
         bprintf(out, "}\n\n");
         bfree(&nb);
         if (op->nabsorb) {
-            bprintf(out, "static inline int %s_absorbed(%s x)\n{\n    return 1", op_name(E, op->decl), T);
+            bprintf(out, "DPP_FN int %s_absorbed(%s x)\n{\n    return 1", op_name(E, op->decl), T);
             for (int c = 0; c < op->nabsorb; c++) {
                 const IrExpr *v = op->absorb_value[c];
                 const char *field = op->absorb_index[c] < 0 ? "x" : fmt(E, "x.f%d", op->absorb_index[c]);
@@ -911,6 +910,12 @@ static void emit_node(Emit *E, const IrNode *n)
         break;
     }
     case N_REDUCE: {
+        if (par_reduce && E->dialect == DIALECT_CUDA) {
+            /* staged in shared memory, folded in order by the block */
+            const char *v = expr(E, n->value);
+            line(E, "stage_r%d[DPP_PAD(slot)] = %s;", n->id, v);
+            break;
+        }
         if (!par_reduce) {
             Block *b = top(E);
             Buf *saved = E->cur;
@@ -934,6 +939,23 @@ static void emit_node(Emit *E, const IrNode *n)
         break;
     }
     case N_SCAN: case N_EXSCAN: {
+        if (par_scan && E->dialect == DIALECT_CUDA) {
+            /* the tile's values are staged in shared memory by the up phase
+             * and scanned in place there; the run phase reads them back */
+            const char *T = tname(E, n->elem);
+            if (E->up) {
+                const char *v = expr(E, n->value);
+                line(E, "stage_s%d[DPP_PAD(slot)] = %s;", n->id, v);
+                break;
+            }
+            if (n->kind == N_EXSCAN)
+                line(E, "const %s x%d = slot == 0 ? prefix_s%d : stage_s%d[DPP_PAD(slot - 1)];", T, n->id, n->id, n->id);
+            else
+                line(E, "const %s x%d = stage_s%d[DPP_PAD(slot)];", T, n->id, n->id);
+            if (n->materialised)
+                store(E, n, fmt(E, "x%d", n->id));
+            break;
+        }
         if (!par_scan) {
             Block *b = top(E);
             Buf *saved = E->cur;
@@ -993,18 +1015,22 @@ static const char *kernel_params =
 static void prologue(Emit *E, Buf *out)
 {
     const IrProgram *ir = E->ir;
+    /* CUDA: hosts and buffers are fields of the kernel's by-value argument
+     * record, read from parameter space */
+    const char *S = E->dialect == DIALECT_CUDA ? "A.s" : "S";
+    const char *B = E->dialect == DIALECT_CUDA ? "A.b" : "B";
     for (int h = 0; h < ir->nhosts; h++) {
         const Type *t = ir->hosts[h].type;
         if (t->kind == T_VEC) {
             bprintf(out, "    const %s h%d = {{", tname(E, t), h);
             for (int c = 0; c < t->width; c++)
-                bprintf(out, "%s(%s)S[%d].%s[%d]", c ? ", " : "", scalar_name(t->base), h,
+                bprintf(out, "%s(%s)%s[%d].%s[%d]", c ? ", " : "", scalar_name(t->base), S, h,
                         is_float_kind(t->base) ? "f" : "i", c);
             bprintf(out, "}};\n");
         } else if (t->kind == T_F16) {
-            bprintf(out, "    const dpp_f16 h%d = (dpp_f16)S[%d].i[0];\n", h, h);
+            bprintf(out, "    const dpp_f16 h%d = (dpp_f16)%s[%d].i[0];\n", h, S, h);
         } else {
-            bprintf(out, "    const %s h%d = (%s)S[%d].%s[0];\n", scalar_name(t->kind), h, scalar_name(t->kind), h,
+            bprintf(out, "    const %s h%d = (%s)%s[%d].%s[0];\n", scalar_name(t->kind), h, scalar_name(t->kind), S, h,
                     is_float_kind(t->kind) ? "f" : "i");
         }
         bprintf(out, "    (void)h%d;\n", h);
@@ -1027,8 +1053,8 @@ static void prologue(Emit *E, Buf *out)
     E->nscope = saved.nscope;
     for (int i = 0; i < ir->nnodes; i++)
         if (E->uses_buffer[i])
-            bprintf(out, "    %s *restrict b%d = (%s *)B[%d];\n", tname(E, ir->nodes[i]->elem), i,
-                    tname(E, ir->nodes[i]->elem), i);
+            bprintf(out, "    %s *restrict b%d = (%s *)%s[%d];\n", tname(E, ir->nodes[i]->elem), i,
+                    tname(E, ir->nodes[i]->elem), B, i);
 }
 
 static void decode_parallel(Emit *E, const IrKernel *k)
@@ -1123,7 +1149,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
             line(E, "chunks[chunk].total = s%d;", n->id);
     }
     line(E, "if (evaluated)");
-    line(E, "    __atomic_fetch_add(counts, evaluated, __ATOMIC_RELAXED);");
+    line(E, "    DPP_COUNT(counts, evaluated);");
     bprintf(out, "void k%d_%s%s\n{\n", k->id, up ? "up" : "run", kernel_params);
     prologue(E, out);
     bappend(out, &pre);
@@ -1191,8 +1217,14 @@ static void emit_split(Emit *E, Buf *out, const IrKernel *k, int mode, const cha
     E->cur = &root->body;
     E->indent = 1;
     line(E, "if (evaluated)");
-    line(E, "    __atomic_fetch_add(counts, evaluated, __ATOMIC_RELAXED);");
-    if (mode == 1)
+    line(E, "    DPP_COUNT(counts, evaluated);");
+    if (E->dialect == DIALECT_CUDA && mode == 1)
+        bprintf(out, "DPP_FN void k%d_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_args &A, "
+                     "char *scratch, long long *status, long long *counts)\n{\n", k->id);
+    else if (E->dialect == DIALECT_CUDA)
+        bprintf(out, "DPP_FN void k%d_join(int64_t row, int64_t nchunks, const dpp_args &A, char *scratch, "
+                     "long long *status, long long *counts)\n{\n", k->id);
+    else if (mode == 1)
         bprintf(out, "void k%d_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, "
                      "void *const *restrict B, char *restrict scratch, int64_t *restrict status, "
                      "int64_t *restrict counts)\n{\n", k->id);
@@ -1264,12 +1296,563 @@ static void emit_kernel(Emit *E, Buf *out, const IrKernel *k)
     bprintf(out, "}\n\n");
 }
 
-static const char prelude_c[] =
+/* ---- the CUDA dialect's kernels ---- */
+
+#define CUDA_THREADS 256
+#define CUDA_STAGE_BYTES 36864 /* shared memory for the staged tiles of one block */
+
+static size_t slot_size(const Type *t) { return (ir_type_size(t) + 7) / 8 * 8; }
+
+static bool staged_reduce(const IrProgram *ir, const IrKernel *k, const IrNode *n)
+{
+    return n->kind == N_REDUCE && parallel_axis(ir, k, n->red_axis);
+}
+
+void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *info)
+{
+    *info = (CudaKernelInfo){.shape = CUDA_ELEMENTS, .threads = CUDA_THREADS, .items = 1};
+    if (k->split) {
+        /* segments shared by a warp or by blocks: items as for a staged reduce */
+        size_t per_item = ir_type_size(k->split->elem) * CUDA_THREADS * 33 / 32 + 1;
+        int items = (int)(CUDA_STAGE_BYTES / per_item);
+        info->split = true;
+        info->items = items < 1 ? 1 : items > 16 ? 16 : items;
+        info->chunk_bytes = (int64_t)ir_type_size(k->split->elem) + 16;
+    }
+    if (k->strategy != STRAT_REDUCE && k->strategy != STRAT_SCAN)
+        return;
+    info->shape = k->scan ? CUDA_SCAN : CUDA_REDUCE;
+    size_t staged = 0;
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (staged_reduce(ir, k, n)) {
+            staged += ir_type_size(n->elem);
+            info->slot_bytes += (int64_t)slot_size(n->elem);
+        }
+        if (n == k->scan) {
+            staged += ir_type_size(n->elem);
+            info->slot_bytes += 2 * (int64_t)slot_size(n->elem); /* aggregate, inclusive prefix */
+        }
+    }
+    /* items per thread: as many as the shared memory allows, at most 16 */
+    size_t per_item = staged * CUDA_THREADS * 33 / 32 + 1;
+    int items = (int)(CUDA_STAGE_BYTES / per_item);
+    info->items = items < 1 ? 1 : items > 16 ? 16 : items;
+}
+
+size_t cuda_args_size(const IrProgram *ir)
+{
+    return 64 * (size_t)(ir->nhosts > 0 ? ir->nhosts : 1) + 8 * (size_t)(ir->nnodes > 0 ? ir->nnodes : 1);
+}
+
+/* A is __grid_constant__: read in place in parameter space, also through
+ * the references k<N>_part and k<N>_join take */
+static const char *cuda_params =
+    "(const __grid_constant__ dpp_args A, long long total, long long per_block, long long *restrict status, "
+    "long long *restrict counts, char *restrict scratch, unsigned *restrict flags)";
+
+/* The body of one element (the parallel index e) for the up or run phase. */
+static void cuda_body(Emit *E, const IrKernel *k, bool up, Buf *body, int indent)
+{
+    E->up = up;
+    memset(E->emitted, 0, sizeof(bool) * (size_t)E->ir->nnodes);
+    E->depth = 0;
+    E->nscope = 0;
+    E->tmp = 0;
+    Block *root = &E->blocks[0];
+    *root = (Block){.loop = -1, .early_reduce = -1};
+    E->cur = &root->body;
+    E->indent = indent;
+    decode_parallel(E, k);
+    for (int i = 0; i < k->nnodes; i++)
+        if (!up || E->in_up[i])
+            emit_node(E, k->nodes[i]);
+    while (E->depth > 0)
+        close_loop(E);
+    *body = root->body;
+    root->body = (Buf){0};
+}
+
+/* The tile loop of a staged kernel: items rows of threads elements, each
+ * element's body run by the thread of its column. */
+static void cuda_tile_loop(Buf *out, const Buf *body)
+{
+    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n"
+                 "            const int slot = i * DPP_THREADS + (int)threadIdx.x;\n"
+                 "            const int64_t e = tile + slot;\n"
+                 "            if (e < hi) {\n");
+    bappend(out, body);
+    bprintf(out, "            }\n        }\n");
+}
+
+/* Folds each staged reduce of a tile in order: each thread its own items,
+ * then the block, into the block's accumulator (thread 0). */
+static void cuda_fold_tile(Emit *E, Buf *out, const IrKernel *k)
+{
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (!staged_reduce(E->ir, k, n))
+            continue;
+        const char *T = tname(E, n->elem), *op = op_name(E, n->op);
+        bprintf(out, "        {\n            %s x = %s_neutral();\n", T, op);
+        bprintf(out, "            for (int j = 0; j < DPP_ITEMS; j++) {\n"
+                     "                const int idx = (int)threadIdx.x * DPP_ITEMS + j;\n"
+                     "                if (tile + idx < hi)\n"
+                     "                    x = %s(x, stage_r%d[DPP_PAD(idx)]);\n            }\n", op, n->id);
+        bprintf(out, "            x = dpp_block_reduce<%s, %s>(x, warp_r%d, %s_neutral());\n", T, op, n->id, op);
+        bprintf(out, "            if (threadIdx.x == 0)\n                acc_r%d = %s(acc_r%d, x);\n        }\n", n->id,
+                op, n->id);
+    }
+}
+
+/* Publishes each block's (or tile's) partial; the last to finish combines
+ * them in order and stores the result. */
+static void cuda_complete(Emit *E, Buf *out, const IrKernel *k, const char *slot, int64_t offset0)
+{
+    int64_t offset = offset0;
+    bool any = false;
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (!staged_reduce(E->ir, k, n))
+            continue;
+        const char *T = tname(E, n->elem);
+        bprintf(out, "    dpp_slot<%s> *part_r%d = (dpp_slot<%s> *)(scratch + (size_t)%lld * gridDim.x);\n", T, n->id, T,
+                (long long)offset);
+        offset += (int64_t)slot_size(n->elem);
+        any = true;
+    }
+    if (!any)
+        return;
+    bprintf(out, "    __shared__ bool last;\n    if (threadIdx.x == 0) {\n");
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (staged_reduce(E->ir, k, n))
+            bprintf(out, "        dpp_store_cg(&part_r%d[%s], acc_r%d);\n", n->id, slot, n->id);
+    }
+    bprintf(out, "        __threadfence();\n"
+                 "        last = atomicAdd(&flags[1], 1u) == gridDim.x - 1;\n    }\n"
+                 "    __syncthreads();\n    if (last) {\n        __threadfence();\n");
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (!staged_reduce(E->ir, k, n))
+            continue;
+        const char *T = tname(E, n->elem), *op = op_name(E, n->op);
+        const char *b = buffer(E, n);
+        bprintf(out, "        {\n            %s x = dpp_combine<%s, %s>(part_r%d, gridDim.x, %s_neutral(), warp_r%d);\n", T, T,
+                op, n->id, op, n->id);
+        bprintf(out, "            if (threadIdx.x == 0)\n                %s[0] = x;\n        }\n", b);
+    }
+    bprintf(out, "    }\n");
+}
+
+static void cuda_stage_decls(Emit *E, Buf *out, const IrKernel *k)
+{
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        const char *T = tname(E, n->elem);
+        if (staged_reduce(E->ir, k, n)) {
+            bprintf(out, "    __shared__ %s stage_r%d[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T, n->id);
+            bprintf(out, "    __shared__ %s warp_r%d[DPP_WARPS + 1];\n", T, n->id);
+            bprintf(out, "    %s acc_r%d = %s_neutral();\n", T, n->id, op_name(E, n->op));
+        }
+        if (n == k->scan) {
+            bprintf(out, "    __shared__ %s stage_s%d[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T, n->id);
+            bprintf(out, "    __shared__ %s warp_s%d[DPP_WARPS + 1];\n", T, n->id);
+            bprintf(out, "    __shared__ %s prefix_s%d;\n", T, n->id);
+        }
+    }
+}
+
+/* Segments shared by threads, for a kernel whose segmented reduce can be
+ * split (k->split): k<N>_part gives one element's value, k<N>_join finishes
+ * a row from its partials in order.  k<N>_rows_warp gives each row a warp;
+ * k<N>_rows gives each row one or more blocks, each a contiguous range of
+ * per_block elements, the last block of a row to finish joining it.  Both
+ * stage the values in shared memory and fold them in order. */
+static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
+{
+    const IrNode *r = k->split;
+    const char *T = tname(E, r->elem), *op = op_name(E, r->op);
+    const char *chunk = fmt(E, "k%d_chunk", k->id);
+    bprintf(out, "typedef struct { char unused; %s p%d; } %s;\n\n", T, r->id, chunk);
+    int saved_dialect_mode = E->mode;
+    emit_split(E, out, k, 1, chunk);
+    emit_split(E, out, k, 2, chunk);
+    E->mode = saved_dialect_mode;
+    /* the inner extent, from the host scalars */
+    Buf ext = {0};
+    Emit saved = *E;
+    E->nscope = 0;
+    E->cur = &ext;
+    E->indent = 1;
+    const char *inner = expr(E, E->ir->axes[ir_find(E->ir, k->inner_axis)].extent);
+    E->cur = saved.cur;
+    E->indent = saved.indent;
+    E->nscope = saved.nscope;
+    const char *value = fmt(E, "{ %s c; k%d_part(row, a, a + 1, 0, A, (char *)&c, status, counts); v = c.p%d; }", chunk,
+                            k->id, r->id);
+    /* a warp per row */
+    bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) k%d_rows_warp%s\n{\n", k->id,
+            cuda_params);
+    bprintf(out, "    (void)per_block; (void)scratch; (void)flags;\n");
+    prologue(E, out);
+    bappend(out, &ext);
+    bprintf(out, "    const int64_t inner = (int64_t)(%s) < 0 ? 0 : (int64_t)(%s);\n", inner, inner);
+    bprintf(out, "    __shared__ %s stage[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T);
+    bprintf(out, "    const int warp = threadIdx.x >> 5, lane = threadIdx.x & 31;\n"
+                 "    const int base = warp * 32 * DPP_ITEMS;\n"
+                 "    const int64_t row = (int64_t)blockIdx.x * DPP_WARPS + warp;\n"
+                 "    if (row >= total)\n        return;\n");
+    bprintf(out, "    %s acc = %s_neutral();\n", T, op);
+    bprintf(out, "    for (int64_t tile = 0; tile < inner; tile += 32 * DPP_ITEMS) {\n"
+                 "        for (int i = 0; i < DPP_ITEMS; i++) {\n"
+                 "            const int slot = i * 32 + lane;\n"
+                 "            const int64_t a = tile + slot;\n"
+                 "            if (a < inner) {\n                %s v;\n                %s\n"
+                 "                stage[DPP_PAD(base + slot)] = v;\n            }\n        }\n"
+                 "        __syncwarp();\n", T, value);
+    bprintf(out, "        %s x = %s_neutral();\n"
+                 "        for (int j = 0; j < DPP_ITEMS; j++) {\n"
+                 "            const int idx = lane * DPP_ITEMS + j;\n"
+                 "            if (tile + idx < inner)\n                x = %s(x, stage[DPP_PAD(base + idx)]);\n        }\n"
+                 "        x = dpp_warp_reduce<%s, %s>(x);\n"
+                 "        if (lane == 0)\n            acc = %s(acc, x);\n"
+                 "        __syncwarp();\n    }\n",
+            T, op, op, T, op, op);
+    bprintf(out, "    if (lane == 0) {\n        %s c;\n        c.p%d = acc;\n"
+                 "        k%d_join(row, 1, A, (char *)&c, status, counts);\n    }\n}\n\n", chunk, r->id, k->id);
+    /* blocks per row */
+    bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) k%d_rows%s\n{\n", k->id, cuda_params);
+    prologue(E, out);
+    bappend(out, &ext);
+    bprintf(out, "    const int64_t inner = (int64_t)(%s) < 0 ? 0 : (int64_t)(%s);\n", inner, inner);
+    bprintf(out, "    const int64_t parts = inner > 0 ? (inner + per_block - 1) / per_block : 1;\n"
+                 "    const int64_t row = (int64_t)blockIdx.x / parts, part = (int64_t)blockIdx.x %% parts;\n"
+                 "    const int64_t lo = part * per_block;\n"
+                 "    const int64_t hi = lo + per_block < inner ? lo + per_block : inner;\n"
+                 "    (void)total;\n");
+    bprintf(out, "    __shared__ %s stage_r%d[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T, r->id);
+    bprintf(out, "    __shared__ %s warp_r%d[DPP_WARPS + 1];\n", T, r->id);
+    bprintf(out, "    %s acc_r%d = %s_neutral();\n", T, r->id, op);
+    bprintf(out, "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n"
+                 "        for (int i = 0; i < DPP_ITEMS; i++) {\n"
+                 "            const int slot = i * DPP_THREADS + (int)threadIdx.x;\n"
+                 "            const int64_t a = tile + slot;\n"
+                 "            if (a < hi) {\n                %s v;\n                %s\n"
+                 "                stage_r%d[DPP_PAD(slot)] = v;\n            }\n        }\n"
+                 "        __syncthreads();\n", T, value, r->id);
+    bprintf(out, "        {\n            %s x = %s_neutral();\n", T, op);
+    bprintf(out, "            for (int j = 0; j < DPP_ITEMS; j++) {\n"
+                 "                const int idx = (int)threadIdx.x * DPP_ITEMS + j;\n"
+                 "                if (tile + idx < hi)\n"
+                 "                    x = %s(x, stage_r%d[DPP_PAD(idx)]);\n            }\n", op, r->id);
+    bprintf(out, "            x = dpp_block_reduce<%s, %s>(x, warp_r%d, %s_neutral());\n", T, op, r->id, op);
+    bprintf(out, "            if (threadIdx.x == 0)\n                acc_r%d = %s(acc_r%d, x);\n        }\n    }\n", r->id,
+            op, r->id);
+    bprintf(out, "    if (threadIdx.x != 0)\n        return;\n"
+                 "    if (parts == 1) {\n        %s c;\n        c.p%d = acc_r%d;\n"
+                 "        k%d_join(row, 1, A, (char *)&c, status, counts);\n        return;\n    }\n",
+            chunk, r->id, r->id, k->id);
+    bprintf(out, "    %s *chunks = (%s *)scratch + row * parts;\n"
+                 "    chunks[part].p%d = acc_r%d;\n"
+                 "    __threadfence();\n"
+                 "    if (atomicAdd(&flags[2 + row], 1u) == parts - 1) {\n"
+                 "        __threadfence();\n"
+                 "        k%d_join(row, parts, A, (char *)chunks, status, counts);\n    }\n}\n\n",
+            chunk, chunk, r->id, r->id, k->id);
+    bfree(&ext);
+}
+
+static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
+{
+    E->k = k;
+    CudaKernelInfo info;
+    cuda_kernel_info(E->ir, k, &info);
+    memset(E->uses_buffer, 0, sizeof(bool) * (size_t)E->ir->nnodes);
+    bool in_up[512] = {0};
+    E->in_up = in_up;
+    Buf code = {0};
+    if (info.shape == CUDA_ELEMENTS) {
+        Buf body = {0};
+        cuda_body(E, k, false, &body, 2);
+        bprintf(&code, "    int64_t evaluated = 0;\n"
+                       "    const int64_t stride = (int64_t)gridDim.x * blockDim.x;\n"
+                       "    for (int64_t e = (int64_t)blockIdx.x * blockDim.x + threadIdx.x; e < total; e += stride) {\n");
+        bappend(&code, &body);
+        bprintf(&code, "    }\n");
+        bfree(&body);
+    } else if (info.shape == CUDA_REDUCE) {
+        Buf body = {0};
+        cuda_body(E, k, false, &body, 4);
+        bprintf(&code, "    int64_t evaluated = 0;\n");
+        cuda_stage_decls(E, &code, k);
+        bprintf(&code, "    const int64_t lo = (int64_t)blockIdx.x * per_block;\n"
+                       "    const int64_t hi = lo + per_block < total ? lo + per_block : total;\n"
+                       "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n");
+        cuda_tile_loop(&code, &body);
+        bprintf(&code, "        __syncthreads();\n");
+        cuda_fold_tile(E, &code, k);
+        bprintf(&code, "    }\n");
+        cuda_complete(E, &code, k, "blockIdx.x", 0);
+        bfree(&body);
+    } else {
+        const IrNode *s = k->scan;
+        const char *T = tname(E, s->elem), *op = op_name(E, s->op);
+        if (k->nnodes <= 512) {
+            UpCtx up = {k, in_up};
+            mark_up_node(s, &up);
+        }
+        Buf upb = {0}, runb = {0};
+        cuda_body(E, k, true, &upb, 4);
+        cuda_body(E, k, false, &runb, 4);
+        bprintf(&code, "    int64_t evaluated = 0;\n");
+        cuda_stage_decls(E, &code, k);
+        bprintf(&code, "    __shared__ long long tile_id;\n"
+                       "    if (threadIdx.x == 0)\n        tile_id = atomicAdd(&flags[0], 1u);\n"
+                       "    __syncthreads();\n"
+                       "    const int64_t tile = (int64_t)tile_id * (DPP_THREADS * DPP_ITEMS);\n"
+                       "    const int64_t hi = tile + DPP_THREADS * DPP_ITEMS < total ? tile + DPP_THREADS * DPP_ITEMS : total;\n"
+                       "    /* up: the scan's inputs, staged */\n    {\n");
+        cuda_tile_loop(&code, &upb);
+        bprintf(&code, "    }\n    __syncthreads();\n");
+        bprintf(&code, "    {\n        /* each thread scans its own items, the block its threads' totals */\n"
+                       "        %s x = %s_neutral();\n"
+                       "        for (int j = 0; j < DPP_ITEMS; j++) {\n"
+                       "            const int idx = (int)threadIdx.x * DPP_ITEMS + j;\n"
+                       "            if (tile + idx < hi) {\n"
+                       "                x = %s(x, stage_s%d[DPP_PAD(idx)]);\n"
+                       "                stage_s%d[DPP_PAD(idx)] = x;\n            }\n        }\n",
+                T, op, op, s->id, s->id);
+        bprintf(&code, "        %s aggregate;\n"
+                       "        const %s before = dpp_block_exclusive_scan<%s, %s>(x, %s_neutral(), warp_s%d, &aggregate);\n",
+                T, T, T, op, op, s->id);
+        bprintf(&code, "        dpp_slot<%s> *agg = (dpp_slot<%s> *)scratch, *inc = agg + gridDim.x;\n", T, T);
+        bprintf(&code, "        if (threadIdx.x == 0)\n"
+                       "            prefix_s%d = dpp_look_back<%s, %s>(agg, inc, flags + 2, tile_id, aggregate, %s_neutral());\n"
+                       "        __syncthreads();\n"
+                       "        const %s carry = %s(prefix_s%d, before);\n"
+                       "        for (int j = 0; j < DPP_ITEMS; j++) {\n"
+                       "            const int idx = (int)threadIdx.x * DPP_ITEMS + j;\n"
+                       "            if (tile + idx < hi)\n"
+                       "                stage_s%d[DPP_PAD(idx)] = %s(carry, stage_s%d[DPP_PAD(idx)]);\n        }\n"
+                       "        __syncthreads();\n    }\n",
+                s->id, T, op, op, T, op, s->id, s->id, op, s->id);
+        bprintf(&code, "    /* run: the scan's values and what reads them */\n    {\n");
+        cuda_tile_loop(&code, &runb);
+        bprintf(&code, "        __syncthreads();\n");
+        cuda_fold_tile(E, &code, k);
+        bprintf(&code, "    }\n");
+        cuda_complete(E, &code, k, "tile_id", 2 * (int64_t)slot_size(s->elem));
+        bfree(&upb);
+        bfree(&runb);
+    }
+    bprintf(&code, "    if (evaluated)\n        DPP_COUNT(counts, evaluated);\n");
+    bprintf(out, "#undef DPP_ITEMS\n#define DPP_ITEMS %d\n", info.items);
+    bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) k%d%s\n{\n", k->id, cuda_params);
+    prologue(E, out);
+    bappend(out, &code);
+    bprintf(out, "}\n\n");
+    bfree(&code);
+    if (k->split)
+        emit_rows_cuda(E, out, k);
+}
+
+/* Block-wide primitives for user operators of any element type: values
+ * move between lanes word by word; every combination keeps the operands'
+ * order, so non-commutative operators are right. */
+static const char prims_cuda[] =
+    "#define DPP_THREADS 256\n"
+    "#define DPP_WARPS (DPP_THREADS / 32)\n"
+    "#define DPP_PAD(i) ((i) + ((i) >> 5)) /* one word of padding per 32: no bank conflicts */\n"
+    "template <typename T> union dpp_slot { T v; unsigned w[(sizeof(T) + 7) / 8 * 2]; };\n"
+    "template <typename T> __device__ __forceinline__ T dpp_shfl_down(T v, int d)\n"
+    "{\n"
+    "    dpp_slot<T> u;\n"
+    "    u.v = v;\n"
+    "#pragma unroll\n"
+    "    for (int i = 0; i < (int)(sizeof(u.w) / 4); i++) u.w[i] = __shfl_down_sync(0xffffffffu, u.w[i], d);\n"
+    "    return u.v;\n"
+    "}\n"
+    "template <typename T> __device__ __forceinline__ T dpp_shfl_up(T v, int d)\n"
+    "{\n"
+    "    dpp_slot<T> u;\n"
+    "    u.v = v;\n"
+    "#pragma unroll\n"
+    "    for (int i = 0; i < (int)(sizeof(u.w) / 4); i++) u.w[i] = __shfl_up_sync(0xffffffffu, u.w[i], d);\n"
+    "    return u.v;\n"
+    "}\n"
+    "/* stores and loads that bypass L1, for values other blocks publish */\n"
+    "template <typename T> __device__ __forceinline__ void dpp_store_cg(dpp_slot<T> *p, T v)\n"
+    "{\n"
+    "    dpp_slot<T> u;\n"
+    "    u.v = v;\n"
+    "#pragma unroll\n"
+    "    for (int i = 0; i < (int)(sizeof(u.w) / 4); i++) __stcg(&p->w[i], u.w[i]);\n"
+    "}\n"
+    "template <typename T> __device__ __forceinline__ T dpp_load_cg(const dpp_slot<T> *p)\n"
+    "{\n"
+    "    dpp_slot<T> u;\n"
+    "#pragma unroll\n"
+    "    for (int i = 0; i < (int)(sizeof(u.w) / 4); i++) u.w[i] = __ldcg(&p->w[i]);\n"
+    "    return u.v;\n"
+    "}\n"
+    "/* lane 0 gets x[0] op x[1] op ... op x[31] */\n"
+    "template <typename T, T (*OP)(T, T)> __device__ __forceinline__ T dpp_warp_reduce(T x)\n"
+    "{\n"
+    "    const int lane = threadIdx.x & 31;\n"
+    "#pragma unroll\n"
+    "    for (int d = 1; d < 32; d *= 2) {\n"
+    "        T y = dpp_shfl_down(x, d);\n"
+    "        if (lane + d < 32) x = OP(x, y);\n"
+    "    }\n"
+    "    return x;\n"
+    "}\n"
+    "/* thread 0 gets the block's values combined in thread order */\n"
+    "template <typename T, T (*OP)(T, T)> __device__ T dpp_block_reduce(T x, T *warp_sh, T neutral)\n"
+    "{\n"
+    "    const int lane = threadIdx.x & 31, warp = threadIdx.x >> 5;\n"
+    "    x = dpp_warp_reduce<T, OP>(x);\n"
+    "    if (lane == 0) warp_sh[warp] = x;\n"
+    "    __syncthreads();\n"
+    "    if (warp == 0) x = dpp_warp_reduce<T, OP>(lane < DPP_WARPS ? warp_sh[lane] : neutral);\n"
+    "    __syncthreads();\n"
+    "    return x;\n"
+    "}\n"
+    "template <typename T, T (*OP)(T, T)> __device__ __forceinline__ T dpp_warp_scan(T x)\n"
+    "{\n"
+    "    const int lane = threadIdx.x & 31;\n"
+    "#pragma unroll\n"
+    "    for (int d = 1; d < 32; d *= 2) {\n"
+    "        T y = dpp_shfl_up(x, d);\n"
+    "        if (lane >= d) x = OP(y, x);\n"
+    "    }\n"
+    "    return x;\n"
+    "}\n"
+    "/* each thread gets the combination of the threads before it; *total the block's */\n"
+    "template <typename T, T (*OP)(T, T)> __device__ T dpp_block_exclusive_scan(T x, T neutral, T *warp_sh, T *total)\n"
+    "{\n"
+    "    const int lane = threadIdx.x & 31, warp = threadIdx.x >> 5;\n"
+    "    T inc = dpp_warp_scan<T, OP>(x);\n"
+    "    T exc = dpp_shfl_up(inc, 1);\n"
+    "    if (lane == 0) exc = neutral;\n"
+    "    if (lane == 31) warp_sh[warp] = inc;\n"
+    "    __syncthreads();\n"
+    "    if (warp == 0) {\n"
+    "        T w = dpp_warp_scan<T, OP>(lane < DPP_WARPS ? warp_sh[lane] : neutral);\n"
+    "        T before = dpp_shfl_up(w, 1);\n"
+    "        if (lane == 0) before = neutral;\n"
+    "        if (lane < DPP_WARPS) warp_sh[lane] = before;\n"
+    "        if (lane == DPP_WARPS - 1) warp_sh[DPP_WARPS] = w;\n"
+    "    }\n"
+    "    __syncthreads();\n"
+    "    T r = OP(warp_sh[warp], exc);\n"
+    "    *total = warp_sh[DPP_WARPS];\n"
+    "    __syncthreads();\n"
+    "    return r;\n"
+    "}\n"
+    "/* the block combines n published partials in order */\n"
+    "template <typename T, T (*OP)(T, T)> __device__ T dpp_combine(const dpp_slot<T> *part, unsigned n, T neutral, T *warp_sh)\n"
+    "{\n"
+    "    const unsigned per = (n + DPP_THREADS - 1) / DPP_THREADS;\n"
+    "    const unsigned lo = threadIdx.x * per, hi = lo + per < n ? lo + per : n;\n"
+    "    T x = neutral;\n"
+    "    for (unsigned i = lo; i < hi; i++) x = OP(x, dpp_load_cg(&part[i]));\n"
+    "    return dpp_block_reduce<T, OP>(x, warp_sh, neutral);\n"
+    "}\n"
+    "/* decoupled look-back (thread 0 of a tile): publishes the tile's aggregate,\n"
+    " * combines its predecessors' aggregates until one has its inclusive prefix,\n"
+    " * publishes its own inclusive prefix and returns the exclusive one.\n"
+    " * flags: 0 nothing yet, 1 aggregate, 2 inclusive prefix. */\n"
+    "template <typename T, T (*OP)(T, T)>\n"
+    "__device__ T dpp_look_back(dpp_slot<T> *agg, dpp_slot<T> *inc, unsigned *flags, long long tile, T aggregate, T neutral)\n"
+    "{\n"
+    "    if (tile == 0) {\n"
+    "        dpp_store_cg(&inc[0], aggregate);\n"
+    "        __threadfence();\n"
+    "        atomicExch(&flags[0], 2u);\n"
+    "        return neutral;\n"
+    "    }\n"
+    "    dpp_store_cg(&agg[tile], aggregate);\n"
+    "    __threadfence();\n"
+    "    atomicExch(&flags[tile], 1u);\n"
+    "    T prefix = neutral;\n"
+    "    for (long long p = tile - 1;; p--) {\n"
+    "        unsigned f;\n"
+    "        while ((f = *(volatile unsigned *)&flags[p]) == 0)\n"
+    "            ;\n"
+    "        __threadfence();\n"
+    "        if (f == 2) {\n"
+    "            prefix = OP(dpp_load_cg(&inc[p]), prefix);\n"
+    "            break;\n"
+    "        }\n"
+    "        prefix = OP(dpp_load_cg(&agg[p]), prefix);\n"
+    "    }\n"
+    "    dpp_store_cg(&inc[tile], OP(prefix, aggregate));\n"
+    "    __threadfence();\n"
+    "    atomicExch(&flags[tile], 2u);\n"
+    "    return prefix;\n"
+    "}\n"
+    "\n";
+
+/* What differs between the dialects: headers, qualifiers, bit casts and atomics. */
+static const char header_c[] =
     "#include <stdint.h>\n"
     "#include <math.h>\n"
     "\n"
     "#define DPP_LANES 8 /* independent accumulators per chunk */\n"
+    "#define DPP_FN static inline\n"
+    "#define DPP_LIT(T) (T)\n"
+    "#define DPP_NANF __builtin_nanf(\"\")\n"
+    "#define DPP_NAN __builtin_nan(\"\")\n"
+    "#define DPP_INFF __builtin_inff()\n"
+    "#define DPP_INF __builtin_inf()\n"
+    "#define DPP_ISNAN(x) __builtin_isnan(x)\n"
+    "#define DPP_ISINF(x) __builtin_isinf(x)\n"
+    "#define DPP_ISFINITE(x) __builtin_isfinite(x)\n"
+    "#define DPP_COUNT(p, n) __atomic_fetch_add(p, n, __ATOMIC_RELAXED)\n"
+    "/* true for the first caller only: records where an error happened */\n"
+    "#define DPP_CLAIM(p, v) __extension__({ int64_t none_ = 0; \\\n"
+    "    __atomic_compare_exchange_n(p, &none_, v, 0, __ATOMIC_RELAXED, __ATOMIC_RELAXED); })\n"
     "typedef _Bool dpp_bool;\n"
+    "static inline float dpp_u32_as_f32(uint32_t u) { float f; __builtin_memcpy(&f, &u, 4); return f; }\n"
+    "static inline uint64_t dpp_f64_as_u64(double x) { uint64_t u; __builtin_memcpy(&u, &x, 8); return u; }\n"
+    "\n";
+
+/* NVRTC compiles C++ without the C library's headers: the fixed-width types
+ * and limits are defined here, math functions are the device's own. */
+static const char header_cuda[] =
+    "typedef signed char int8_t;\n"
+    "typedef short int16_t;\n"
+    "typedef int int32_t;\n"
+    "typedef long long int64_t;\n"
+    "typedef unsigned char uint8_t;\n"
+    "typedef unsigned short uint16_t;\n"
+    "typedef unsigned int uint32_t;\n"
+    "typedef unsigned long long uint64_t;\n"
+    "#define INT32_MIN (-2147483647 - 1)\n"
+    "#define INT32_MAX 2147483647\n"
+    "#define INT64_MIN (-9223372036854775807LL - 1)\n"
+    "#define INT64_MAX 9223372036854775807LL\n"
+    "#define INT64_C(x) x##LL\n"
+    "#define restrict __restrict__\n"
+    "#define DPP_FN static __device__ __forceinline__\n"
+    "#define DPP_LIT(T) T\n"
+    "#define DPP_NANF __int_as_float(0x7fc00000)\n"
+    "#define DPP_NAN __longlong_as_double(0x7ff8000000000000LL)\n"
+    "#define DPP_INFF __int_as_float(0x7f800000)\n"
+    "#define DPP_INF __longlong_as_double(0x7ff0000000000000LL)\n"
+    "#define DPP_ISNAN(x) isnan(x)\n"
+    "#define DPP_ISINF(x) isinf(x)\n"
+    "#define DPP_ISFINITE(x) isfinite(x)\n"
+    "#define DPP_COUNT(p, n) atomicAdd((unsigned long long *)(p), (unsigned long long)(n))\n"
+    "#define DPP_CLAIM(p, v) (atomicCAS((unsigned long long *)(p), 0ull, (unsigned long long)(v)) == 0ull)\n"
+    "typedef bool dpp_bool;\n"
+    "DPP_FN float dpp_u32_as_f32(uint32_t u) { return __uint_as_float(u); }\n"
+    "DPP_FN uint64_t dpp_f64_as_u64(double x) { return (uint64_t)__double_as_longlong(x); }\n"
+    "\n";
+
+/* The same in both dialects. */
+static const char prelude_common[] =
     "typedef uint16_t dpp_f16;\n"
     "typedef struct { int64_t i[4]; double f[4]; } dpp_host;\n"
     "#define DPP_VEC(T, name) \\\n"
@@ -1280,45 +1863,42 @@ static const char prelude_c[] =
     "\n"
     "/* integers wrap; x / 0 = 0 and x % 0 = 0; shifts use the low bits of the count */\n"
     "#define DPP_SIGNED(T, U, name, BITS) \\\n"
-    "    static inline T dpp_div_##name(T a, T b) { return b == 0 ? 0 : b == -1 ? (T)(0 - (U)a) : (T)(a / b); } \\\n"
-    "    static inline T dpp_mod_##name(T a, T b) { return b == 0 || b == -1 ? 0 : (T)(a % b); } \\\n"
-    "    static inline T dpp_shl_##name(T a, T b) { return (T)((U)a << ((U)b & (BITS - 1))); } \\\n"
-    "    static inline T dpp_shr_##name(T a, T b) { return (T)(a >> ((U)b & (BITS - 1))); }\n"
+    "    DPP_FN T dpp_div_##name(T a, T b) { return b == 0 ? 0 : b == -1 ? (T)(0 - (U)a) : (T)(a / b); } \\\n"
+    "    DPP_FN T dpp_mod_##name(T a, T b) { return b == 0 || b == -1 ? 0 : (T)(a % b); } \\\n"
+    "    DPP_FN T dpp_shl_##name(T a, T b) { return (T)((U)a << ((U)b & (BITS - 1))); } \\\n"
+    "    DPP_FN T dpp_shr_##name(T a, T b) { return (T)(a >> ((U)b & (BITS - 1))); }\n"
     "#define DPP_UNSIGNED(T, name, BITS) \\\n"
-    "    static inline T dpp_div_##name(T a, T b) { return b == 0 ? 0 : (T)(a / b); } \\\n"
-    "    static inline T dpp_mod_##name(T a, T b) { return b == 0 ? 0 : (T)(a % b); } \\\n"
-    "    static inline T dpp_shl_##name(T a, T b) { return (T)((uint32_t)a << (b & (BITS - 1))); } \\\n"
-    "    static inline T dpp_shr_##name(T a, T b) { return (T)((uint32_t)a >> (b & (BITS - 1))); }\n"
+    "    DPP_FN T dpp_div_##name(T a, T b) { return b == 0 ? 0 : (T)(a / b); } \\\n"
+    "    DPP_FN T dpp_mod_##name(T a, T b) { return b == 0 ? 0 : (T)(a % b); } \\\n"
+    "    DPP_FN T dpp_shl_##name(T a, T b) { return (T)((uint32_t)a << (b & (BITS - 1))); } \\\n"
+    "    DPP_FN T dpp_shr_##name(T a, T b) { return (T)((uint32_t)a >> (b & (BITS - 1))); }\n"
     "DPP_SIGNED(int32_t, uint32_t, i32, 32) DPP_SIGNED(int64_t, uint64_t, i64, 64)\n"
     "DPP_UNSIGNED(uint8_t, u8, 8) DPP_UNSIGNED(uint16_t, u16, 16)\n"
     "\n"
     "/* saturating float to integer; NaN is 0 */\n"
-    "static inline int32_t dpp_f2i_i32(double x) { return x != x ? 0 : x <= -2147483648.0 ? INT32_MIN : x >= 2147483647.0 ? INT32_MAX : (int32_t)x; }\n"
-    "static inline uint8_t dpp_f2i_u8(double x) { return x != x ? 0 : x <= 0 ? 0 : x >= 255 ? 255 : (uint8_t)x; }\n"
-    "static inline uint16_t dpp_f2i_u16(double x) { return x != x ? 0 : x <= 0 ? 0 : x >= 65535 ? 65535 : (uint16_t)x; }\n"
-    "static inline int64_t dpp_f2i_i64(double x)\n"
+    "DPP_FN int32_t dpp_f2i_i32(double x) { return x != x ? 0 : x <= -2147483648.0 ? INT32_MIN : x >= 2147483647.0 ? INT32_MAX : (int32_t)x; }\n"
+    "DPP_FN uint8_t dpp_f2i_u8(double x) { return x != x ? 0 : x <= 0 ? 0 : x >= 255 ? 255 : (uint8_t)x; }\n"
+    "DPP_FN uint16_t dpp_f2i_u16(double x) { return x != x ? 0 : x <= 0 ? 0 : x >= 65535 ? 65535 : (uint16_t)x; }\n"
+    "DPP_FN int64_t dpp_f2i_i64(double x)\n"
     "{\n"
     "    if (x != x) return 0;\n"
     "    if (x <= -9223372036854775808.0) return INT64_MIN;\n"
     "    if (x >= 9223372036854774784.0) return x >= 9223372036854775807.0 ? INT64_MAX : INT64_C(9223372036854774784);\n"
     "    return (int64_t)x;\n"
     "}\n"
-    "static inline dpp_bool dpp_f2i_bool(double x) { return x != 0; }\n"
+    "DPP_FN dpp_bool dpp_f2i_bool(double x) { return x != 0; }\n"
     "\n"
     "/* IEEE binary16: exact widening; narrowing rounds to nearest even */\n"
-    "static inline float dpp_h2f(dpp_f16 h)\n"
+    "DPP_FN float dpp_h2f(dpp_f16 h)\n"
     "{\n"
     "    uint32_t s = (uint32_t)(h >> 15) << 31, e = (h >> 10) & 31u, m = h & 1023u;\n"
     "    if (e == 0) { float v = (float)m * 0x1p-24f; return s ? -v : v; }\n"
     "    uint32_t bits = e == 31 ? (s | 0x7f800000u | (m << 13)) : (s | ((e + 112u) << 23) | (m << 13));\n"
-    "    float f;\n"
-    "    __builtin_memcpy(&f, &bits, 4);\n"
-    "    return f;\n"
+    "    return dpp_u32_as_f32(bits);\n"
     "}\n"
-    "static inline dpp_f16 dpp_f2h(double x)\n"
+    "DPP_FN dpp_f16 dpp_f2h(double x)\n"
     "{\n"
-    "    uint64_t bits;\n"
-    "    __builtin_memcpy(&bits, &x, 8);\n"
+    "    uint64_t bits = dpp_f64_as_u64(x);\n"
     "    uint16_t sign = (uint16_t)((bits >> 48) & 0x8000);\n"
     "    double a = fabs(x);\n"
     "    if (x != x) return sign | 0x7e00;\n"
@@ -1337,12 +1917,11 @@ static const char prelude_c[] =
     "\n"
     "/* gathers clamp to the nearest element; in debug mode, and always for an\n"
     " * empty array, an index out of range records where it happened */\n"
-    "static inline int64_t dpp_index(int64_t i, int64_t n, int64_t *status, int64_t where, int debug)\n"
+    "DPP_FN int64_t dpp_index(int64_t i, int64_t n, int64_t *status, int64_t where, int debug)\n"
     "{\n"
     "    if (i >= 0 && i < n) return i;\n"
     "    if (debug || n == 0) {\n"
-    "        int64_t none = 0;\n"
-    "        if (__atomic_compare_exchange_n(&status[0], &none, where, 0, __ATOMIC_RELAXED, __ATOMIC_RELAXED)) {\n"
+    "        if (DPP_CLAIM(&status[0], where)) {\n"
     "            status[1] = i;\n"
     "            status[2] = n;\n"
     "        }\n"
@@ -1354,7 +1933,7 @@ static const char prelude_c[] =
     "/* trilinear sampling, voxel centres at integer coordinates: inside the box\n"
     " * [-0.5, n - 0.5] positions clamp to the outer centres; outside it is 0 */\n"
     "#define DPP_SAMPLE(name, T, LOAD) \\\n"
-    "static inline float dpp_sample_##name(const T *v, int64_t nz, int64_t ny, int64_t nx, dpp_f32x3 p) \\\n"
+    "DPP_FN float dpp_sample_##name(const T *v, int64_t nz, int64_t ny, int64_t nx, dpp_f32x3 p) \\\n"
     "{ \\\n"
     "    int64_t n[3] = {nx, ny, nz}, i0[3], i1[3]; \\\n"
     "    float t[3]; \\\n"
@@ -1383,7 +1962,7 @@ static const char prelude_c[] =
     "DPP_SAMPLE(u16, uint16_t, DPP_LOAD_I) DPP_SAMPLE(f16, dpp_f16, DPP_LOAD_H)\n"
     "\n"
     "/* 1-D table over [0, 1] with linear interpolation; x clamps, NaN reads entry 0 */\n"
-    "static inline float dpp_lookup_pos(int64_t n, float x, int64_t *i0, int64_t *i1)\n"
+    "DPP_FN float dpp_lookup_pos(int64_t n, float x, int64_t *i0, int64_t *i1)\n"
     "{\n"
     "    float c = fminf(fmaxf(x, 0.0f), 1.0f);\n"
     "    float pos = c * (float)(n - 1);\n"
@@ -1392,7 +1971,7 @@ static const char prelude_c[] =
     "    *i1 = *i0 + 1 < n ? *i0 + 1 : n - 1;\n"
     "    return pos - f;\n"
     "}\n"
-    "static inline float dpp_lookup_f32(const float *tab, int64_t n, float x)\n"
+    "DPP_FN float dpp_lookup_f32(const float *tab, int64_t n, float x)\n"
     "{\n"
     "    if (n <= 1) return n ? tab[0] : 0.0f;\n"
     "    int64_t i0, i1;\n"
@@ -1400,7 +1979,7 @@ static const char prelude_c[] =
     "    return tab[i0] + w * (tab[i1] - tab[i0]);\n"
     "}\n"
     "#define DPP_LOOKUP_VEC(W) \\\n"
-    "static inline dpp_f32x##W dpp_lookup_f32x##W(const dpp_f32x##W *tab, int64_t n, float x) \\\n"
+    "DPP_FN dpp_f32x##W dpp_lookup_f32x##W(const dpp_f32x##W *tab, int64_t n, float x) \\\n"
     "{ \\\n"
     "    dpp_f32x##W r = {{0}}; \\\n"
     "    if (n <= 1) return n ? tab[0] : r; \\\n"
@@ -1422,13 +2001,20 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
         abort();
     Buf ops = {0}, kernels = {0};
     emit_ops(E, &ops);
-    for (int i = 0; i < ir->nkernels; i++)
-        emit_kernel(E, &kernels, ir->kernels[i]);
+    for (int i = 0; i < ir->nkernels; i++) {
+        if (dialect == DIALECT_CUDA)
+            emit_kernel_cuda(E, &kernels, ir->kernels[i]);
+        else
+            emit_kernel(E, &kernels, ir->kernels[i]);
+    }
     Buf out = {0};
     bprintf(&out, "/* generated by dppc from entry '%s': %d kernel%s */\n", ir->entry->name, ir->nkernels,
             ir->nkernels == 1 ? "" : "s");
-    bprintf(&out, "%s", prelude_c);
+    bprintf(&out, "%s%s", dialect == DIALECT_CUDA ? header_cuda : header_c, prelude_common);
     bappend(&out, &E->types);
+    if (dialect == DIALECT_CUDA)
+        bprintf(&out, "typedef struct { dpp_host s[%d]; void *b[%d]; } dpp_args;\n%s", ir->nhosts > 0 ? ir->nhosts : 1,
+                ir->nnodes > 0 ? ir->nnodes : 1, prims_cuda);
     bprintf(&out, "\n");
     bappend(&out, &ops);
     bappend(&out, &kernels);

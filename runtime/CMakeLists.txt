@@ -1,6 +1,6 @@
 # The runtime room: the public C API, host arrays and .npy files, the
 # thread pool, the CPU target (Clang + LLVM + ORC JIT) and, later, CUDA.
-set(DPP_RUNTIME_SOURCES npy.c api.c pool.c cpu.c)
+set(DPP_RUNTIME_SOURCES npy.c api.c pool.c cpu.c cache.c cuda_lib.c cuda.c)
 if(DPP_HAVE_CPU)
   list(APPEND DPP_RUNTIME_SOURCES jit.c)
 else()
@@ -10,7 +10,7 @@ add_library(dpp_runtime STATIC ${DPP_RUNTIME_SOURCES})
 target_include_directories(dpp_runtime PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                            PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 find_package(Threads REQUIRED)
-target_link_libraries(dpp_runtime PUBLIC dpp_compiler dpp_dsl Threads::Threads m)
+target_link_libraries(dpp_runtime PUBLIC dpp_compiler dpp_dsl Threads::Threads m ${CMAKE_DL_LIBS})
 if(DPP_HAVE_CPU)
   target_include_directories(dpp_runtime SYSTEM PRIVATE ${LLVM_INCLUDE_DIRS})
   target_link_libraries(dpp_runtime PRIVATE LLVM)

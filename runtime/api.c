@@ -1,5 +1,5 @@
 /* api.c: the public C API (dpp.h): contexts, programs, values and runs on
- * the interpreter and CPU targets. */
+ * the interpreter, CPU and CUDA targets. */
 #include "runtime.h"
 
 #include <math.h>
@@ -15,6 +15,8 @@ struct dpp_context {
     char cache_dir[4096];
     Pool *pool;
     BufferCache *buffers;
+    CudaTarget *cuda;
+    char device[512];
     dpp_stats stats;
     char error[16384];
 };
@@ -23,6 +25,7 @@ typedef struct {
     const Decl *decl;
     Arena *arena;
     CpuEntry cpu;
+    CudaEntry *cuda;
     bool failed;
 } Entry;
 
@@ -69,11 +72,7 @@ dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp
                               size_t err_size)
 {
     *out = NULL;
-    if (target == DPP_TARGET_CUDA) {
-        snprintf(err, err_size, "the CUDA target is not part of this build yet");
-        return DPP_ERROR_TARGET;
-    }
-    if (target != DPP_TARGET_INTERP && target != DPP_TARGET_CPU) {
+    if (target != DPP_TARGET_INTERP && target != DPP_TARGET_CPU && target != DPP_TARGET_CUDA) {
         snprintf(err, err_size, "unknown target %d", (int)target);
         return DPP_ERROR_ARGUMENT;
     }
@@ -88,8 +87,19 @@ dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp
     if (c->options.cache_dir)
         snprintf(c->cache_dir, sizeof c->cache_dir, "%s", c->options.cache_dir);
     else
-        jit_default_cache_dir(c->cache_dir, sizeof c->cache_dir);
+        cache_default_dir(c->cache_dir, sizeof c->cache_dir);
     c->options.cache_dir = NULL;
+    snprintf(c->device, sizeof c->device, "%s", target == DPP_TARGET_INTERP ? "the reference interpreter" : "the CPU");
+    if (target == DPP_TARGET_CUDA) {
+        char why[1024];
+        c->cuda = cuda_target_new(why, sizeof why);
+        if (!c->cuda) {
+            snprintf(err, err_size, "the CUDA target is unavailable: %s", why);
+            free(c);
+            return DPP_ERROR_TARGET;
+        }
+        cuda_target_describe(c->cuda, c->device, sizeof c->device);
+    }
     if (target == DPP_TARGET_CPU) {
         int threads = c->options.threads;
         if (threads <= 0) {
@@ -100,7 +110,7 @@ dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp
         /* keep up to a quarter of the machine's memory for reuse */
         long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
         int64_t limit = pages > 0 && page > 0 ? (int64_t)pages * page / 4 : (int64_t)1 << 30;
-        c->buffers = buffer_cache_new(limit);
+        c->buffers = buffer_cache_new(limit, NULL, NULL);
         if (!c->pool) {
             free(c);
             snprintf(err, err_size, "cannot start %d threads", threads);
@@ -117,10 +127,20 @@ void dpp_context_destroy(dpp_context *c)
         return;
     pool_free(c->pool);
     buffer_cache_free(c->buffers);
+    cuda_target_free(c->cuda);
     free(c);
 }
 
 const char *dpp_last_error(const dpp_context *c) { return c ? c->error : "no context"; }
+
+const char *dpp_context_device(const dpp_context *c) { return c->device; }
+
+void dpp_context_trim(dpp_context *c)
+{
+    if (c->cuda)
+        cuda_target_trim(c->cuda);
+    buffer_cache_trim(c->buffers);
+}
 
 void dpp_get_stats(const dpp_context *c, dpp_stats *s) { *s = c->stats; }
 void dpp_reset_stats(dpp_context *c) { memset(&c->stats, 0, sizeof c->stats); }
@@ -199,10 +219,9 @@ void dpp_program_free(dpp_program *p)
         return;
     for (int i = 0; i < p->nentries; i++) {
         jit_free(p->entries[i].cpu.jit);
+        cuda_entry_free(p->entries[i].cuda);
         free(p->entries[i].cpu.kernels);
-        free(p->entries[i].cpu.first);
-        free(p->entries[i].cpu.last);
-        free(p->entries[i].cpu.pos);
+        plan_order_free(&p->entries[i].cpu.order);
         if (p->entries[i].arena)
             arena_free(p->entries[i].arena);
     }
@@ -494,6 +513,22 @@ static dpp_status prepare_cpu(dpp_program *p, Entry *en)
     if (getenv("DPP_WRONG_FUSION_FOR_TESTS"))
         fo.wrong_barrier_fusion = true;
     ir_fuse(ir, fo);
+    if (c->target == DPP_TARGET_CUDA) {
+        CudaCompileStats cs = {0};
+        char err[16384];
+        en->cuda = cuda_entry_new(c->cuda, ir, c->options.debug != 0, c->cache_dir[0] ? c->cache_dir : NULL, &cs, err,
+                                  sizeof err);
+        c->stats.nvrtc_ms += cs.nvrtc_ms;
+        c->stats.nvrtc_runs += cs.nvrtc_runs;
+        c->stats.cache_hits += cs.cache_hits;
+        c->stats.cache_misses += cs.cache_misses;
+        c->stats.cache_rebuilt += cs.cache_rebuilt;
+        if (!en->cuda)
+            return fail(c, DPP_ERROR_TARGET, "%s", err);
+        en->cpu.ir = ir;
+        c->stats.compile_ms += runtime_now_ms() - t0;
+        return DPP_OK;
+    }
     char *code = emit_kernels(ir, DIALECT_C, c->options.debug != 0);
     char options[128];
     snprintf(options, sizeof options, "c; O3; debug=%d", c->options.debug != 0);
@@ -543,10 +578,10 @@ static dpp_status prepare_cpu(dpp_program *p, Entry *en)
 }
 
 static dpp_status run_cpu(dpp_program *p, Entry *en, const dpp_value *args, int nargs, dpp_value *given,
-                          int ngiven, dpp_value *result)
+                          int ngiven, bool device, dpp_value *result)
 {
     dpp_context *c = p->ctx;
-    if (!en->cpu.jit) {
+    if (!en->cpu.jit && !en->cuda) {
         if (en->failed)
             return DPP_ERROR_UNSUPPORTED;
         dpp_status st = prepare_cpu(p, en);
@@ -617,8 +652,22 @@ static dpp_status run_cpu(dpp_program *p, Entry *en, const dpp_value *args, int 
     ExecStats es = {0};
     double t0 = runtime_now_ms();
     char err[1024] = "";
-    dpp_status st = cpu_execute(&en->cpu, c->pool, c->buffers, hosts, inputs, outputs, &es, p->source, err,
-                                sizeof err);
+    dpp_status st;
+    if (en->cuda) {
+        int64_t *input_bytes = calloc((size_t)nargs + 1, sizeof(int64_t));
+        if (!input_bytes)
+            abort();
+        for (int i = 0; i < nargs; i++)
+            if (args[i].kind == DPP_VALUE_ARRAY)
+                input_bytes[i] = args[i].array.count * (int64_t)dpp_dtype_size(args[i].array.dtype);
+        st = cuda_execute(c->cuda, en->cuda, hosts, inputs, input_bytes, nargs, outputs, device, &es, p->source, err,
+                          sizeof err);
+        free(input_bytes);
+        if (es.device_drop_bytes > c->stats.device_drop_bytes)
+            c->stats.device_drop_bytes = es.device_drop_bytes;
+    } else {
+        st = cpu_execute(&en->cpu, c->pool, c->buffers, hosts, inputs, outputs, &es, p->source, err, sizeof err);
+    }
     c->stats.run_ms += runtime_now_ms() - t0;
     c->stats.kernels_launched += es.kernels_launched;
     c->stats.bytes_allocated += es.bytes_allocated;
@@ -822,23 +871,31 @@ static dpp_status run_interp(dpp_program *p, Entry *en, const dpp_value *args, i
 }
 
 static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
-                      int ngiven, dpp_value *result);
+                      int ngiven, bool device, dpp_value *result);
 
 dpp_status dpp_run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *result)
 {
-    return run(p, entry, args, nargs, NULL, 0, result);
+    return run(p, entry, args, nargs, NULL, 0, false, result);
+}
+
+dpp_status dpp_run_device(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *outputs,
+                          int noutputs, dpp_value *result)
+{
+    if (p->ctx->target != DPP_TARGET_CUDA)
+        return fail(p->ctx, DPP_ERROR_UNSUPPORTED, "dpp_run_device is available on the CUDA target");
+    return run(p, entry, args, nargs, outputs, noutputs, true, result);
 }
 
 dpp_status dpp_run_into(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *outputs,
                         int noutputs, dpp_value *result)
 {
     if (p->ctx->target != DPP_TARGET_CPU)
-        return fail(p->ctx, DPP_ERROR_UNSUPPORTED, "dpp_run_into is available on the CPU target");
-    return run(p, entry, args, nargs, outputs, noutputs, result);
+        return fail(p->ctx, DPP_ERROR_UNSUPPORTED, "dpp_run_into is available on the CPU target (its arrays are host memory)");
+    return run(p, entry, args, nargs, outputs, noutputs, false, result);
 }
 
 static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
-                      int ngiven, dpp_value *result)
+                      int ngiven, bool device, dpp_value *result)
 {
     dpp_context *c = p->ctx;
     c->error[0] = 0;
@@ -869,7 +926,7 @@ static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, 
     }
     if (c->target == DPP_TARGET_INTERP)
         return run_interp(p, en, args, nargs, result);
-    return run_cpu(p, en, args, nargs, given, ngiven, result);
+    return run_cpu(p, en, args, nargs, given, ngiven, device, result);
 }
 
 /* For dppc: the IR of an entry as the CPU target compiles it. */

@@ -14,7 +14,9 @@
 #include <time.h>
 
 typedef struct {
-    CpuEntry *entry;
+    const IrProgram *ir;
+    const ExecBackend *be;
+    void *be_ctx;
     HostValue *hosts;
     void **B;          /* per node: the pointer kernels see */
     void **base;       /* per node: the allocation, if the runtime owns one */
@@ -24,8 +26,6 @@ typedef struct {
     int *pinned;       /* per node: held by running loops, never freed inside them */
     int current_loop;  /* the innermost host loop running, -1 at the top */
     void **preset;     /* per node: a caller's buffer for an output, or NULL */
-    BufferCache *cache;
-    Pool *pool;
     ExecStats *stats;
     int64_t in_use;
     const Source *source;
@@ -72,11 +72,18 @@ static bool allocate(Exec *X, int node)
         return true;
     }
     size_t size = alloc_size(X->bytes[node]);
-    void *p = buffer_cache_get(X->cache, size);
-    if (!p)
-        p = malloc(size);
+    void *p = X->be->alloc(X->be_ctx, size);
     if (!p) {
-        snprintf(X->err, X->err_size, "out of memory: %lld bytes for node %d", (long long)size, node);
+        const IrNode *n = X->ir->nodes[node];
+        int32_t line = 0, col = 0;
+        if (X->source && n->range.begin >= 0 && n->range.begin < X->source->length)
+            source_position(X->source, n->range.begin, &line, &col);
+        size_t used = (size_t)snprintf(X->err, X->err_size,
+                                       "out of memory: %lld bytes for array '%s' (%s:%d:%d), with %lld bytes in use",
+                                       (long long)size, n->name ? n->name : "(temporary)",
+                                       X->source ? X->source->path : "program", line, col, (long long)X->in_use);
+        if (X->be->describe_memory && used < X->err_size)
+            X->be->describe_memory(X->be_ctx, X->err + used, X->err_size - used);
         X->status = DPP_ERROR_MEMORY;
         return false;
     }
@@ -93,7 +100,7 @@ static void release(Exec *X, int node)
 {
     if (!X->base[node])
         return;
-    buffer_cache_put(X->cache, X->base[node], alloc_size(X->bytes[node]));
+    X->be->release(X->be_ctx, X->base[node], alloc_size(X->bytes[node]));
     X->base[node] = NULL;
     X->B[node] = NULL;
     X->in_use -= X->bytes[node];
@@ -157,8 +164,8 @@ static void run_part(void *ctx, int64_t c)
     l->fn(l->row, begin, end, c, l->hosts, l->B, l->scratch, l->status, l->counts);
 }
 
-static bool launch_split(Exec *X, const IrKernel *k, CpuKernel *ck, int64_t rows, int64_t inner, int64_t *status,
-                         int64_t *counts)
+static bool launch_split(Pool *pool, CpuKernel *ck, const LaunchArgs *a, int64_t rows, int64_t inner, char *err,
+                         size_t err_size)
 {
     int64_t grain = (inner + 255) / 256;
     if (grain < 16384)
@@ -166,46 +173,83 @@ static bool launch_split(Exec *X, const IrKernel *k, CpuKernel *ck, int64_t rows
     int64_t nchunks = (inner + grain - 1) / grain;
     char *scratch = calloc((size_t)nchunks, (size_t)ck->scratch());
     if (!scratch) {
-        snprintf(X->err, X->err_size, "out of memory for a kernel's partial results");
-        X->status = DPP_ERROR_MEMORY;
+        snprintf(err, err_size, "out of memory for a kernel's partial results");
         return false;
     }
-    PartLaunch l = {ck->part, 0, inner, grain, X->hosts, X->B, scratch, status, counts};
-    for (int64_t row = 0; row < rows && !status[0]; row++) {
+    PartLaunch l = {ck->part, 0, inner, grain, a->hosts, a->B, scratch, a->status, a->counts};
+    for (int64_t row = 0; row < rows && !a->status[0]; row++) {
         l.row = row;
-        pool_for(X->pool, nchunks, run_part, &l);
-        ck->join(row, nchunks, X->hosts, X->B, scratch, status, counts);
+        pool_for(pool, nchunks, run_part, &l);
+        ck->join(row, nchunks, a->hosts, a->B, scratch, a->status, a->counts);
     }
     free(scratch);
-    X->stats->segments_split += rows;
-    (void)k;
+    a->stats->segments_split += rows;
     return true;
+}
+
+typedef struct {
+    CpuEntry *entry;
+    Pool *pool;
+    BufferCache *cache;
+} CpuBackend;
+
+static bool cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size);
+
+/* An index out of range (status[0] is where, plus one) becomes a located error. */
+static bool check_status(Exec *X, const int64_t *status)
+{
+    if (!status[0])
+        return true;
+    int32_t line = 0, col = 0;
+    if (X->source && status[0] - 1 < X->source->length)
+        source_position(X->source, (int32_t)(status[0] - 1), &line, &col);
+    snprintf(X->err, X->err_size, "%s:%d:%d: runtime error: index %lld is out of range for extent %lld",
+             X->source ? X->source->path : "program", line, col, (long long)status[1], (long long)status[2]);
+    X->status = DPP_ERROR_RUN;
+    return false;
 }
 
 static bool launch(Exec *X, const IrKernel *k)
 {
-    CpuEntry *E = X->entry;
+    int64_t status[3] = {0, 0, 0};
+    int64_t counts = 0;
+    LaunchArgs a = {X->hosts, X->B, X->in_use, status, &counts, X->stats};
+    double t0 = runtime_now_ms();
+    if (!X->be->launch(X->be_ctx, k, &a, X->err, X->err_size)) {
+        if (X->status == DPP_OK)
+            X->status = strncmp(X->err, "out of memory", 13) ? DPP_ERROR_TARGET : DPP_ERROR_MEMORY;
+        return false;
+    }
+    if (!X->be->finish)
+        X->stats->kernel_ms += runtime_now_ms() - t0;
+    X->stats->kernels_launched++;
+    X->stats->early_exit_evaluated += counts;
+    return check_status(X, status);
+}
+
+static bool cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size)
+{
+    CpuBackend *cb = ctx;
+    CpuEntry *E = cb->entry;
     const IrProgram *ir = E->ir;
     CpuKernel *ck = &E->kernels[k->id];
-    int64_t n = kernel_extent(ir, k, X->hosts);
-    int64_t grain = grain_for(ir, k, n, X->hosts);
+    const HostValue *hosts = a->hosts;
+    int64_t *status = a->status, *counts = a->counts;
+    int64_t n = kernel_extent(ir, k, hosts);
+    int64_t grain = grain_for(ir, k, n, hosts);
     int64_t nchunks = n > 0 ? (n + grain - 1) / grain : 0;
     int64_t scratch_size = ck->scratch();
     bool whole = k->strategy == STRAT_REDUCE || k->strategy == STRAT_SCAN;
     int64_t scratch_chunks = nchunks > 0 ? nchunks : 1;
     char *scratch = calloc((size_t)scratch_chunks, (size_t)scratch_size);
     if (!scratch) {
-        snprintf(X->err, X->err_size, "out of memory for a kernel's partial results");
-        X->status = DPP_ERROR_MEMORY;
+        snprintf(err, err_size, "out of memory for a kernel's partial results");
         return false;
     }
-    int64_t status[3] = {0, 0, 0};
-    int64_t counts = 0;
-    double t0 = runtime_now_ms();
-    Launch l = {ck->run, n, grain, 0, X->hosts, X->B, scratch, status, &counts};
-    int64_t inner = k->strategy == STRAT_SEGMENTS ? ir_axis_extent(ir, k->inner_axis, X->hosts) : 0;
+    Launch l = {ck->run, n, grain, 0, hosts, a->B, scratch, status, counts};
+    int64_t inner = k->strategy == STRAT_SEGMENTS ? ir_axis_extent(ir, k->inner_axis, hosts) : 0;
     if (ck->part && n > 0 && n <= SPLIT_MAX_SEGMENTS && inner >= SPLIT_MIN_LENGTH) {
-        if (!launch_split(X, k, ck, n, inner, status, &counts)) {
+        if (!launch_split(cb->pool, ck, a, n, inner, err, err_size)) {
             free(scratch);
             return false;
         }
@@ -214,32 +258,20 @@ static bool launch(Exec *X, const IrKernel *k)
          * of the same chunks while they are still in cache */
         Launch up = l;
         up.fn = ck->up;
-        int64_t tile = pool_size(X->pool);
+        int64_t tile = pool_size(cb->pool);
         for (int64_t first = 0; first < nchunks; first += tile) {
             int64_t count = nchunks - first < tile ? nchunks - first : tile;
             up.base = l.base = first;
-            pool_for(X->pool, count, run_chunk, &up);
+            pool_for(cb->pool, count, run_chunk, &up);
             ck->mid(first, count, scratch);
-            pool_for(X->pool, count, run_chunk, &l);
+            pool_for(cb->pool, count, run_chunk, &l);
         }
     } else {
-        pool_for(X->pool, nchunks, run_chunk, &l);
+        pool_for(cb->pool, nchunks, run_chunk, &l);
     }
     if (whole)
-        ck->finish(nchunks, X->B, scratch); /* with no chunks it stores the neutral element */
-    X->stats->kernel_ms += runtime_now_ms() - t0;
+        ck->finish(nchunks, a->B, scratch); /* with no chunks it stores the neutral element */
     free(scratch);
-    X->stats->kernels_launched++;
-    X->stats->early_exit_evaluated += counts;
-    if (status[0]) {
-        int32_t line = 0, col = 0;
-        if (X->source && status[0] - 1 < X->source->length)
-            source_position(X->source, (int32_t)(status[0] - 1), &line, &col);
-        snprintf(X->err, X->err_size, "%s:%d:%d: runtime error: index %lld is out of range for extent %lld",
-                 X->source ? X->source->path : "program", line, col, (long long)status[1], (long long)status[2]);
-        X->status = DPP_ERROR_RUN;
-        return false;
-    }
     return true;
 }
 
@@ -247,7 +279,7 @@ static bool run_steps(Exec *X, const PlanStep *steps, int nsteps);
 
 static bool run_kernel_step(Exec *X, const IrKernel *k)
 {
-    const IrProgram *ir = X->entry->ir;
+    const IrProgram *ir = X->ir;
     int p = X->pos[k->id];
     for (int i = 0; i < ir->nnodes; i++)
         if (X->first[i] <= p && p <= X->last[i] && !X->B[i] && !allocate(X, i))
@@ -263,7 +295,7 @@ static bool run_kernel_step(Exec *X, const IrKernel *k)
 
 static bool run_loop(Exec *X, const IrLoop *loop, const PlanStep *steps, int nsteps)
 {
-    const IrProgram *ir = X->entry->ir;
+    const IrProgram *ir = X->ir;
     HostValue count_v;
     if (!ir_host_eval(ir, loop->count, X->hosts, &count_v)) {
         snprintf(X->err, X->err_size, "internal error: a loop count is not computable on the host");
@@ -307,7 +339,7 @@ static bool run_loop(Exec *X, const IrLoop *loop, const PlanStep *steps, int nst
     if (count <= 0)
         for (int s = 0; s < loop->nstate; s++) {
             int r = loop->result[s]->id;
-            memcpy(X->base[r], X->B[loop->init[s]->id], (size_t)(X->bytes[r] / 2));
+            X->be->copy(X->be_ctx, X->base[r], X->B[loop->init[s]->id], (size_t)(X->bytes[r] / 2));
             X->B[r] = X->base[r];
         }
     /* what the loop read or held that nothing after it reads */
@@ -343,29 +375,41 @@ static int64_t plan_bytes(const IrProgram *ir, const IrNode *n, const HostValue 
     return b;
 }
 
-dpp_status cpu_execute(CpuEntry *entry, Pool *pool, BufferCache *cache, HostValue *hosts, void **inputs,
-                       void **outputs, ExecStats *stats, const Source *source, char *err, size_t err_size)
+void plan_order_init(const IrProgram *ir, PlanOrder *order)
 {
-    const IrProgram *ir = entry->ir;
+    if (order->first)
+        return;
+    order->first = calloc((size_t)ir->nnodes + 1, sizeof(int));
+    order->last = calloc((size_t)ir->nnodes + 1, sizeof(int));
+    order->pos = calloc((size_t)ir->nkernels + 1, sizeof(int));
+    if (!order->first || !order->last || !order->pos)
+        abort();
+    ir_buffer_lifetimes(ir, order->first, order->last);
+    ir_kernel_order(ir, order->pos);
+}
+
+void plan_order_free(PlanOrder *order)
+{
+    free(order->first);
+    free(order->last);
+    free(order->pos);
+    *order = (PlanOrder){0};
+}
+
+dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend *be, void *be_ctx,
+                        HostValue *hosts, void **inputs, void **outputs, ExecStats *stats, const Source *source,
+                        char *err, size_t err_size)
+{
     int nn = ir->nnodes;
-    Exec X = {.entry = entry, .hosts = hosts, .pool = pool, .stats = stats, .source = source, .err = err,
+    Exec X = {.ir = ir, .be = be, .be_ctx = be_ctx, .hosts = hosts, .stats = stats, .source = source, .err = err,
               .err_size = err_size, .status = DPP_OK, .current_loop = -1};
-    X.cache = cache;
     X.B = calloc((size_t)nn + 1, sizeof(void *));
     X.base = calloc((size_t)nn + 1, sizeof(void *));
     X.bytes = calloc((size_t)nn + 1, sizeof(int64_t));
-    if (!entry->first) {
-        entry->first = calloc((size_t)nn + 1, sizeof(int));
-        entry->last = calloc((size_t)nn + 1, sizeof(int));
-        entry->pos = calloc((size_t)ir->nkernels + 1, sizeof(int));
-        if (!entry->first || !entry->last || !entry->pos)
-            abort();
-        ir_buffer_lifetimes(ir, entry->first, entry->last);
-        ir_kernel_order(ir, entry->pos);
-    }
-    X.first = entry->first;
-    X.last = entry->last;
-    X.pos = entry->pos;
+    plan_order_init(ir, order);
+    X.first = order->first;
+    X.last = order->last;
+    X.pos = order->pos;
     X.pinned = calloc((size_t)nn + 1, sizeof(int));
     X.preset = calloc((size_t)nn + 1, sizeof(void *));
     /* outputs the caller gave memory for (loop results excepted: they are
@@ -393,6 +437,18 @@ dpp_status cpu_execute(CpuEntry *entry, Pool *pool, BufferCache *cache, HostValu
     if (X.in_use > stats->peak_bytes)
         stats->peak_bytes = X.in_use;
     bool ok = run_steps(&X, ir->steps, ir->nsteps);
+    if (be->finish) {
+        /* a target that runs asynchronously reports its status words at the end */
+        int64_t status[3] = {0, 0, 0}, counts = 0;
+        if (!be->finish(be_ctx, status, &counts, stats, ok ? err : NULL, err_size)) {
+            if (ok)
+                X.status = DPP_ERROR_TARGET;
+            ok = false;
+        }
+        stats->early_exit_evaluated += counts;
+        if (ok)
+            ok = check_status(&X, status);
+    }
     for (int o = 0; o < ir->noutputs && ok; o++) {
         int id = ir->outputs[o]->id;
         int64_t size = ir_node_bytes(ir, ir->outputs[o], hosts);
@@ -400,27 +456,60 @@ dpp_status cpu_execute(CpuEntry *entry, Pool *pool, BufferCache *cache, HostValu
             continue; /* written in place */
         if (outputs[o]) {
             if (size > 0 && X.B[id])
-                memcpy(outputs[o], X.B[id], (size_t)size);
+                be->copy(be_ctx, outputs[o], X.B[id], (size_t)size);
         } else if (X.B[id] && X.B[id] == X.base[id] && X.bytes[id] == size) {
             outputs[o] = X.base[id]; /* hand the buffer over */
             X.base[id] = NULL;
         } else {
-            outputs[o] = malloc(size > 0 ? (size_t)size : 1);
-            if (!outputs[o])
-                abort();
+            outputs[o] = be->alloc(be_ctx, alloc_size(size));
+            if (!outputs[o]) {
+                snprintf(err, err_size, "out of memory: %lld bytes for a result", (long long)size);
+                X.status = DPP_ERROR_MEMORY;
+                ok = false;
+                break;
+            }
             if (size > 0 && X.B[id])
-                memcpy(outputs[o], X.B[id], (size_t)size);
+                be->copy(be_ctx, outputs[o], X.B[id], (size_t)size);
         }
     }
     for (int i = 0; i < nn; i++)
         if (X.base[i])
-            buffer_cache_put(cache, X.base[i], alloc_size(X.bytes[i]));
+            be->release(be_ctx, X.base[i], alloc_size(X.bytes[i]));
     free(X.B);
     free(X.base);
     free(X.bytes);
     free(X.pinned);
     free(X.preset);
     return ok ? DPP_OK : X.status;
+}
+
+/* ---- the CPU backend ---- */
+
+static void *cpu_alloc(void *ctx, size_t size)
+{
+    CpuBackend *cb = ctx;
+    void *p = buffer_cache_get(cb->cache, size);
+    return p ? p : malloc(size);
+}
+
+static void cpu_release(void *ctx, void *p, size_t size)
+{
+    CpuBackend *cb = ctx;
+    buffer_cache_put(cb->cache, p, size);
+}
+
+static void cpu_copy(void *ctx, void *dst, const void *src, size_t size)
+{
+    (void)ctx;
+    memcpy(dst, src, size);
+}
+
+dpp_status cpu_execute(CpuEntry *entry, Pool *pool, BufferCache *cache, HostValue *hosts, void **inputs,
+                       void **outputs, ExecStats *stats, const Source *source, char *err, size_t err_size)
+{
+    static const ExecBackend be = {cpu_alloc, cpu_release, cpu_copy, cpu_launch, NULL, NULL};
+    CpuBackend cb = {entry, pool, cache};
+    return plan_execute(entry->ir, &entry->order, &be, &cb, hosts, inputs, outputs, stats, source, err, err_size);
 }
 
 /* ---- the buffer cache ---- */
@@ -434,22 +523,44 @@ struct BufferCache {
     Cached *items;
     int count, cap;
     int64_t bytes, limit;
+    void (*dispose)(void *p, size_t size, void *ctx);
+    void *ctx;
 };
 
-BufferCache *buffer_cache_new(int64_t limit)
+static void dispose(BufferCache *c, void *p, size_t size)
+{
+    if (c && c->dispose)
+        c->dispose(p, size, c->ctx);
+    else
+        free(p);
+}
+
+BufferCache *buffer_cache_new(int64_t limit, void (*dispose_fn)(void *p, size_t size, void *ctx), void *ctx)
 {
     BufferCache *c = calloc(1, sizeof *c);
-    if (c)
+    if (c) {
         c->limit = limit;
+        c->dispose = dispose_fn;
+        c->ctx = ctx;
+    }
     return c;
+}
+
+void buffer_cache_trim(BufferCache *c)
+{
+    if (!c)
+        return;
+    for (int i = 0; i < c->count; i++)
+        dispose(c, c->items[i].p, c->items[i].size);
+    c->count = 0;
+    c->bytes = 0;
 }
 
 void buffer_cache_free(BufferCache *c)
 {
     if (!c)
         return;
-    for (int i = 0; i < c->count; i++)
-        free(c->items[i].p);
+    buffer_cache_trim(c);
     free(c->items);
     free(c);
 }
@@ -471,12 +582,12 @@ void *buffer_cache_get(BufferCache *c, size_t size)
 void buffer_cache_put(BufferCache *c, void *p, size_t size)
 {
     if (!c || (int64_t)size > c->limit) {
-        free(p);
+        dispose(c, p, size);
         return;
     }
     /* make room by dropping the oldest */
     while (c->count && c->bytes + (int64_t)size > c->limit) {
-        free(c->items[0].p);
+        dispose(c, c->items[0].p, c->items[0].size);
         c->bytes -= (int64_t)c->items[0].size;
         c->items[0] = c->items[--c->count];
     }
@@ -484,7 +595,7 @@ void buffer_cache_put(BufferCache *c, void *p, size_t size)
         int cap = c->cap ? 2 * c->cap : 16;
         Cached *g = realloc(c->items, sizeof *g * (size_t)cap);
         if (!g) {
-            free(p);
+            dispose(c, p, size);
             return;
         }
         c->items = g;

@@ -71,30 +71,6 @@ static void llvm_error(LLVMErrorRef e, const char *what, char *err, size_t size)
     LLVMDisposeErrorMessage(msg);
 }
 
-/* ---- hashing (FNV-1a, two seeds, for a 128-bit key) ---- */
-
-static uint64_t fnv(uint64_t h, const void *data, size_t n)
-{
-    const unsigned char *p = data;
-    for (size_t i = 0; i < n; i++) {
-        h ^= p[i];
-        h *= 0x100000001b3ULL;
-    }
-    return h;
-}
-
-typedef struct {
-    uint64_t a, b;
-} Key;
-
-static Key key_add(Key k, const char *s)
-{
-    size_t n = strlen(s) + 1; /* the NUL separates fields */
-    k.a = fnv(k.a, s, n);
-    k.b = fnv(k.b, s, n);
-    return k;
-}
-
 /* ---- running clang through pipes ---- */
 
 const char *jit_clang_path(void)
@@ -214,97 +190,6 @@ static int run_piped(char *const argv[], const char *input, size_t input_len, ch
     if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
         return 1;
     return 0;
-}
-
-/* ---- the cache ---- */
-
-#define CACHE_MAGIC "DPPOBJ01"
-
-typedef struct {
-    char magic[8];
-    uint64_t key_a, key_b;
-    uint64_t size;
-    uint64_t checksum;
-} CacheHeader;
-
-static int mkdirs(const char *path)
-{
-    char tmp[4096];
-    snprintf(tmp, sizeof tmp, "%s", path);
-    for (char *p = tmp + 1; *p; p++)
-        if (*p == '/') {
-            *p = 0;
-            if (mkdir(tmp, 0755) && errno != EEXIST)
-                return -1;
-            *p = '/';
-        }
-    if (mkdir(tmp, 0755) && errno != EEXIST)
-        return -1;
-    return 0;
-}
-
-void jit_default_cache_dir(char *out, size_t size)
-{
-    const char *env = getenv("DPP_CACHE_DIR");
-    const char *xdg = getenv("XDG_CACHE_HOME");
-    const char *home = getenv("HOME");
-    if (env && *env)
-        snprintf(out, size, "%s", env);
-    else if (xdg && *xdg)
-        snprintf(out, size, "%s/dpp", xdg);
-    else if (home && *home)
-        snprintf(out, size, "%s/.cache/dpp", home);
-    else
-        snprintf(out, size, "/tmp/dpp-cache");
-}
-
-static char *cache_read(const char *path, Key key, size_t *size, bool *damaged)
-{
-    *damaged = false;
-    FILE *f = fopen(path, "rb");
-    if (!f)
-        return NULL;
-    CacheHeader h;
-    char *data = NULL;
-    if (fread(&h, sizeof h, 1, f) != 1 || memcmp(h.magic, CACHE_MAGIC, 8) || h.key_a != key.a || h.key_b != key.b ||
-        h.size == 0 || h.size > ((uint64_t)1 << 32)) {
-        *damaged = true;
-        fclose(f);
-        return NULL;
-    }
-    data = malloc(h.size);
-    if (!data || fread(data, 1, h.size, f) != h.size || fnv(0xcbf29ce484222325ULL, data, h.size) != h.checksum ||
-        fgetc(f) != EOF) {
-        *damaged = true;
-        free(data);
-        fclose(f);
-        return NULL;
-    }
-    fclose(f);
-    *size = h.size;
-    return data;
-}
-
-static void cache_write(const char *dir, const char *path, Key key, const char *data, size_t size)
-{
-    if (mkdirs(dir))
-        return; /* an unwritable cache is not an error: the next run compiles again */
-    char tmp[4300];
-    snprintf(tmp, sizeof tmp, "%s.%ld.tmp", path, (long)getpid());
-    FILE *f = fopen(tmp, "wb");
-    if (!f)
-        return;
-    CacheHeader h;
-    memcpy(h.magic, CACHE_MAGIC, 8);
-    h.key_a = key.a;
-    h.key_b = key.b;
-    h.size = size;
-    h.checksum = fnv(0xcbf29ce484222325ULL, data, size);
-    bool ok = fwrite(&h, sizeof h, 1, f) == 1 && fwrite(data, 1, size, f) == size;
-    ok &= fflush(f) == 0 && fsync(fileno(f)) == 0;
-    ok &= fclose(f) == 0;
-    if (!ok || rename(tmp, path) != 0)
-        unlink(tmp);
 }
 
 /* ---- compiling ---- */
@@ -428,20 +313,20 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
     return result;
 }
 
-static Key cache_key(const char *source, const char *options)
+static CacheKey cache_key(const char *source, const char *options)
 {
-    Key k = {0xcbf29ce484222325ULL, 0x84222325cbf29ce4ULL};
-    k = key_add(k, source);
-    k = key_add(k, options);
+    CacheKey k = cache_key_start();
+    k = cache_key_add(k, source);
+    k = cache_key_add(k, options);
     for (size_t i = 0; i < sizeof clang_flags / sizeof clang_flags[0]; i++)
-        k = key_add(k, clang_flags[i]);
-    k = key_add(k, "default<O3>");
+        k = cache_key_add(k, clang_flags[i]);
+    k = cache_key_add(k, "default<O3>");
     char *triple = LLVMGetDefaultTargetTriple();
     char *cpu = LLVMGetHostCPUName();
     char *features = LLVMGetHostCPUFeatures();
-    k = key_add(k, triple);
-    k = key_add(k, cpu);
-    k = key_add(k, features);
+    k = cache_key_add(k, triple);
+    k = cache_key_add(k, cpu);
+    k = cache_key_add(k, features);
     LLVMDisposeMessage(triple);
     LLVMDisposeMessage(cpu);
     LLVMDisposeMessage(features);
@@ -455,8 +340,8 @@ static Key cache_key(const char *source, const char *options)
                  (long long)st.st_mtime);
     else
         snprintf(v, sizeof v, "llvm %s; clang %s missing", LLVM_VERSION_STRING, clang);
-    k = key_add(k, v);
-    k = key_add(k, CACHE_MAGIC);
+    k = cache_key_add(k, v);
+    k = cache_key_add(k, "DPPOBJ01");
     return k;
 }
 
@@ -468,7 +353,7 @@ JitModule *jit_load(const char *source, const char *options, const char *cache_d
     pthread_once(&llvm_once, llvm_init);
     double t0 = runtime_now_ms();
     pthread_mutex_lock(&llvm_lock);
-    Key key = cache_key(source, options);
+    CacheKey key = cache_key(source, options);
     pthread_mutex_unlock(&llvm_lock);
     char path[4200];
     bool use_cache = cache_dir && *cache_dir;

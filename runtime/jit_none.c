@@ -7,7 +7,6 @@
 
 const char *jit_clang_path(void) { return "clang"; }
 
-void jit_default_cache_dir(char *out, size_t size) { snprintf(out, size, "%s", ""); }
 
 JitModule *jit_load(const char *source, const char *options, const char *cache_dir, JitStats *stats, char *err,
                     size_t err_size)

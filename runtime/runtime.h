@@ -41,7 +41,22 @@ typedef struct {
 } JitStats;
 
 const char *jit_clang_path(void);
-void jit_default_cache_dir(char *out, size_t size);
+
+/* ---- the kernel cache on disk (cache.c) ---- */
+
+typedef struct {
+    uint64_t a, b;
+} CacheKey;
+uint64_t fnv_hash(uint64_t h, const void *data, size_t n);
+CacheKey cache_key_start(void);
+CacheKey cache_key_add(CacheKey k, const char *field); /* fields are NUL-separated */
+/* $DPP_CACHE_DIR, else $XDG_CACHE_HOME/dpp, else ~/.cache/dpp */
+void cache_default_dir(char *out, size_t size);
+/* NULL when missing; *damaged when present but unreadable or not this key's */
+char *cache_read(const char *path, CacheKey key, size_t *size, bool *damaged);
+/* best effort: an unwritable cache is not an error */
+void cache_write(const char *dir, const char *path, CacheKey key, const char *data, size_t size);
+
 /* cache_dir NULL or "": no cache. */
 JitModule *jit_load(const char *source, const char *options, const char *cache_dir, JitStats *stats, char *err,
                     size_t err_size);
@@ -70,18 +85,27 @@ typedef struct {
     KernelJoin join;
 } CpuKernel;
 
+/* The plan's kernel order and buffer lifetimes, which no size changes. */
+typedef struct {
+    int *first, *last; /* per node */
+    int *pos;          /* per kernel */
+} PlanOrder;
+void plan_order_init(const IrProgram *ir, PlanOrder *order);
+void plan_order_free(PlanOrder *order);
+
 typedef struct {
     IrProgram *ir;
     JitModule *jit;
     CpuKernel *kernels;
-    /* the plan's order and buffer lifetimes, which no size changes */
-    int *first, *last, *pos;
+    PlanOrder order;
 } CpuEntry;
 
 /* Buffers kept for reuse between runs, as an array library's caching
  * allocator keeps them: a run's temporaries come back without new pages. */
 typedef struct BufferCache BufferCache;
-BufferCache *buffer_cache_new(int64_t limit_bytes);
+/* dispose frees a buffer (NULL: free()). */
+BufferCache *buffer_cache_new(int64_t limit_bytes, void (*dispose)(void *p, size_t size, void *ctx), void *ctx);
+void buffer_cache_trim(BufferCache *cache); /* gives every cached buffer back */
 void buffer_cache_free(BufferCache *cache);
 void *buffer_cache_get(BufferCache *cache, size_t size);  /* NULL: none of that size */
 void buffer_cache_put(BufferCache *cache, void *p, size_t size); /* frees when over the limit */
@@ -93,7 +117,42 @@ typedef struct {
     int64_t early_exit_evaluated;
     double kernel_ms;
     int64_t segments_split; /* segments reduced by the whole pool */
+    int64_t device_drop_bytes; /* CUDA: the most the GPU's free memory fell during the run */
 } ExecStats;
+
+/* What one kernel launch is given. */
+typedef struct {
+    const HostValue *hosts;
+    void *const *B;     /* per node: its buffer (device memory on a GPU) */
+    int64_t in_use;     /* bytes of buffers held now, for the peak */
+    int64_t *status;    /* [3]: where an index was out of range, the index, the extent */
+    int64_t *counts;    /* elements evaluated by reductions that may stop early */
+    ExecStats *stats;
+} LaunchArgs;
+
+/* A target's memory and launches, for the plan executor. */
+typedef struct {
+    void *(*alloc)(void *ctx, size_t size); /* NULL when it does not fit */
+    void (*release)(void *ctx, void *p, size_t size);
+    void (*copy)(void *ctx, void *dst, const void *src, size_t size); /* within the target's memory */
+    bool (*launch)(void *ctx, const IrKernel *k, const LaunchArgs *args, char *err, size_t err_size);
+    /* appends what memory the target has free, for out-of-memory errors; may be NULL */
+    void (*describe_memory)(void *ctx, char *out, size_t size);
+    /* NULL for a target whose launches finish before they return; else called
+     * once after the last launch: waits for the target, gives the status words
+     * and early-exit count the launches accumulated, and adds the kernels' time
+     * to stats->kernel_ms; false (with err, if not NULL) on a failure */
+    bool (*finish)(void *ctx, int64_t *status, int64_t *counts, ExecStats *stats, char *err, size_t err_size);
+} ExecBackend;
+
+/* Runs a fused program's plan on a backend: buffers are allocated before
+ * the first kernel that needs them and released after the last, so the
+ * peak is the plan's.  inputs are the entry's arrays (in the target's
+ * memory) by parameter; outputs[o] given is written in place, else it
+ * receives a buffer of the backend's. */
+dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend *be, void *be_ctx,
+                        HostValue *hosts, void **inputs, void **outputs, ExecStats *stats, const Source *source,
+                        char *err, size_t err_size);
 
 /* Runs a compiled entry: hosts hold the host scalars (parameters and
  * extents) and inputs the entry's array parameters by node.  An output
@@ -101,5 +160,35 @@ typedef struct {
  * malloc'd buffers. */
 dpp_status cpu_execute(CpuEntry *entry, Pool *pool, BufferCache *cache, HostValue *hosts, void **inputs,
                        void **outputs, ExecStats *stats, const Source *source, char *err, size_t err_size);
+
+/* ---- the CUDA target (cuda.c) ---- */
+
+typedef struct CudaTarget CudaTarget;
+typedef struct CudaEntry CudaEntry;
+typedef struct {
+    double nvrtc_ms, load_ms;
+    int nvrtc_runs;
+    int cache_hits, cache_misses, cache_rebuilt;
+} CudaCompileStats;
+
+/* The first GPU (or $DPP_CUDA_DEVICE); NULL with the reason when there is
+ * no driver, no GPU or no NVRTC. */
+CudaTarget *cuda_target_new(char *err, size_t err_size);
+void cuda_target_free(CudaTarget *target);
+/* "NVIDIA H100 80GB HBM3 (sm_90, 132 SMs), driver 13.0, NVRTC 13.0" */
+void cuda_target_describe(const CudaTarget *target, char *out, size_t size);
+/* Frees the device buffers kept for reuse. */
+void cuda_target_trim(CudaTarget *target);
+CudaEntry *cuda_entry_new(CudaTarget *target, IrProgram *ir, bool debug, const char *cache_dir,
+                          CudaCompileStats *stats, char *err, size_t err_size);
+void cuda_entry_free(CudaEntry *entry);
+const char *cuda_entry_arch(const CudaEntry *entry);
+/* Uploads the inputs (host memory, input_bytes each, by parameter), runs
+ * the plan and downloads each output into a malloc'd buffer.  With device
+ * set, inputs are device pointers used in place, and an output given a
+ * device pointer is written there (the others are downloaded). */
+dpp_status cuda_execute(CudaTarget *target, CudaEntry *entry, HostValue *hosts, void **inputs,
+                        const int64_t *input_bytes, int ninputs, void **outputs, bool device, ExecStats *stats,
+                        const Source *source, char *err, size_t err_size);
 
 #endif

@@ -54,6 +54,13 @@ add_test(NAME compiler/check_ops COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DI
 add_test(NAME runtime/cache_and_plan COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime/cache_and_plan.py
          $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/dsl/examples ${DPP_CLANG_EXECUTABLE})
 
+# The CUDA target without a GPU: kernels through NVRTC, clear errors from a
+# missing driver and from a stub driver with no device.
+add_library(cuda_stub SHARED runtime/cuda_stub.c)
+set_target_properties(cuda_stub PROPERTIES OUTPUT_NAME cuda_stub)
+add_test(NAME runtime/cuda_nogpu COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime/cuda_nogpu.py
+         $<TARGET_FILE:dppc> $<TARGET_FILE:cuda_stub> ${PROJECT_SOURCE_DIR})
+
 # 1,000 random pipelines: interpreter against the CPU, fused and unfused;
 # then the same generator against a deliberately wrong fusion rule.
 add_test(NAME compiler/random_programs COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py

@@ -86,6 +86,11 @@ void dpp_context_destroy(dpp_context *context);
 /* The message of the last failed call on this context (or ""). */
 const char *dpp_last_error(const dpp_context *context);
 const char *dpp_target_name(dpp_target target);
+/* What the context runs on, such as "NVIDIA H100 80GB HBM3 (sm_90, 132 SMs),
+ * driver 13.0, NVRTC 13.0" or "the CPU". */
+const char *dpp_context_device(const dpp_context *context);
+/* Gives back the buffers kept for reuse between runs (host or device). */
+void dpp_context_trim(dpp_context *context);
 
 /* Compiles program text; path names it in diagnostics. */
 dpp_status dpp_compile(dpp_context *context, const char *path, const char *text, size_t length,
@@ -129,6 +134,14 @@ dpp_status dpp_run(dpp_program *program, const char *entry, const dpp_value *arg
 dpp_status dpp_run_into(dpp_program *program, const char *entry, const dpp_value *args, int nargs,
                         dpp_value *outputs, int noutputs, dpp_value *result);
 
+/* CUDA: like dpp_run_into with device memory: every array argument's data
+ * and every output's data is a device pointer (CUdeviceptr, as from
+ * cudaMalloc in this process's primary context), used in place; nothing is
+ * copied between host and device but scalar results.  For benchmarks and
+ * for pipelines whose data stays on the GPU. */
+dpp_status dpp_run_device(dpp_program *program, const char *entry, const dpp_value *args, int nargs,
+                          dpp_value *outputs, int noutputs, dpp_value *result);
+
 /* Totals since the context was made (or last reset). */
 typedef struct {
     int64_t runs;
@@ -143,8 +156,19 @@ typedef struct {
     double run_ms;            /* dpp_run calls, allocation and copies included */
     double kernel_ms;         /* inside kernel launches only */
     int clang_runs, optimiser_runs;
+    double nvrtc_ms;          /* CUDA: NVRTC's compile time */
+    int nvrtc_runs;
     int cache_hits, cache_misses, cache_rebuilt;
+    int64_t device_drop_bytes; /* CUDA: the most the GPU's free memory (cuMemGetInfo) fell in a run */
 } dpp_stats;
+
+/* Compiles CUDA C (dppc --emit=cuda) with NVRTC, loaded at run time, for
+ * arch ("sm_90": a cubin; "compute_90": PTX).  want_cubin 0 asks for PTX.
+ * Needs the NVRTC library but no GPU.  *out is malloc'd; on failure log
+ * holds NVRTC's log or why NVRTC could not be loaded.  name names the
+ * program in the log. */
+dpp_status dpp_cuda_compile(const char *source, const char *name, const char *arch, int want_cubin, char **out,
+                            size_t *size, char *log, size_t log_size);
 
 void dpp_get_stats(const dpp_context *context, dpp_stats *stats);
 void dpp_reset_stats(dpp_context *context);

@@ -19,6 +19,8 @@ rule is off by O(1).  A mismatch is shrunk (lets dropped or replaced by
 their operands, sizes reduced) to a minimal failing program, printed.
 
 usage: random_programs.py DPPC COUNT SEED [--expect-mismatch]
+DPP_TEST_TARGET=cuda compares the CUDA target with the interpreter instead
+of the CPU (the GPU check script does this).
 """
 import collections
 import concurrent.futures
@@ -325,9 +327,10 @@ def shrink(p, tag, target):
 def one(i):
     p = generate(i)
     tag = f"p{i}"
-    targets = ["--target=cpu"] + (["--target=cpu --no-fuse"] if i % 4 == 0 else [])
+    compiled = "--target=" + os.environ.get("DPP_TEST_TARGET", "cpu")
+    targets = [compiled] + ([compiled + " --no-fuse"] if i % 4 == 0 else [])
     if expect_mismatch:
-        targets = ["--target=cpu wrong"]
+        targets = [compiled + " wrong"]
     ref = run(p, tag, "--target=interp")
     if isinstance(ref[0], str):
         return i, p, ("interpreter", ref, None)

@@ -24,7 +24,9 @@ def save(name, array):
     return path
 
 
-TARGETS = [["--target=interp"], ["--target=cpu"], ["--target=cpu", "--no-fuse"]]
+# DPP_TEST_TARGET=cuda checks the CUDA target instead of the CPU
+COMPILED = "--target=" + os.environ.get("DPP_TEST_TARGET", "cpu")
+TARGETS = [["--target=interp"], [COMPILED], [COMPILED, "--no-fuse"]]
 target = TARGETS[0]
 
 
@@ -32,12 +34,12 @@ def run(program, entry, *args, f64=False):
     out = os.path.join(work, f"{program}_{entry}.npy")
     cmd = [dppc, "run", os.path.join(examples, program + ".dpp"), "--entry", entry, *map(str, args), "-o", out]
     cmd += ["--target=interp", "--f64"] if f64 else target
-    if "--target=cpu" in cmd:
+    if COMPILED in cmd:
         cmd.append("--stats")
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     if r.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)}: {r.stderr}")
-    if "--target=cpu" in cmd and not re.search(r"[1-9]\d* kernel launches", r.stderr):
+    if COMPILED in cmd and not re.search(r"[1-9]\d* kernel launches", r.stderr):
         raise RuntimeError(f"{' '.join(cmd)}: no kernel was launched: {r.stderr}")
     return np.load(out)
 

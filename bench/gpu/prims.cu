@@ -1,0 +1,508 @@
+// prims.cu: dpp's generated GPU primitives against CUB and Thrust from the
+// CUDA Toolkit, built and run in the same process, timed the same way.
+//
+// Every figure is the median of RUNS timed runs after 3 warm-up runs, each
+// bracketed by CUDA events on the default stream; temporary storage for CUB
+// and the intermediates of the multi-kernel baselines are allocated before
+// the timed loop.  dpp runs through dpp_run_device on arrays already on the
+// GPU, so its figure includes its host-side work per call (plan, launches,
+// the final status read) and nothing is copied but scalar results.
+// Results are checked equal between dpp and CUB (integers bit for bit) and
+// each float figure carries its error against a float64 reference computed
+// on the host: max |got - ref| / max |ref|.
+//
+// It prints CSV: bench,impl,dtype,n,median_ms,gbps,error,note
+// and, with --check, the correctness sweep at sizes 0, 1, 1023, 2^20+17,
+// 2^28 and the repeated 2^30 matrix-product scan checked bit for bit
+// against a sequential host loop.
+//
+// usage: prims PRIMS.dpp [--sizes LOG2,...] [--runs R] [--check] [--repeat N]
+#include "dpp.h"
+
+#include <cub/cub.cuh>
+#include <thrust/device_ptr.h>
+#include <thrust/execution_policy.h>
+#include <thrust/iterator/transform_iterator.h>
+#include <thrust/iterator/transform_output_iterator.h>
+#include <thrust/iterator/zip_iterator.h>
+#include <thrust/transform.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#define CK(call) check_cuda((call), #call, __LINE__)
+static void check_cuda(cudaError_t e, const char *what, int line)
+{
+    if (e != cudaSuccess) {
+        fprintf(stderr, "prims.cu:%d: %s: %s\n", line, what, cudaGetErrorString(e));
+        exit(2);
+    }
+}
+
+static int RUNS = 20;
+static dpp_context *ctx;
+static dpp_program *prog;
+
+template <class F> static double median_ms(F f)
+{
+    cudaEvent_t a, b;
+    CK(cudaEventCreate(&a));
+    CK(cudaEventCreate(&b));
+    for (int i = 0; i < 3; i++)
+        f();
+    CK(cudaDeviceSynchronize());
+    std::vector<double> t;
+    for (int i = 0; i < RUNS; i++) {
+        CK(cudaEventRecord(a, 0));
+        f();
+        CK(cudaEventRecord(b, 0));
+        CK(cudaEventSynchronize(b));
+        float ms = 0;
+        CK(cudaEventElapsedTime(&ms, a, b));
+        t.push_back(ms);
+    }
+    CK(cudaEventDestroy(a));
+    CK(cudaEventDestroy(b));
+    std::sort(t.begin(), t.end());
+    return t.size() % 2 ? t[t.size() / 2] : 0.5 * (t[t.size() / 2 - 1] + t[t.size() / 2]);
+}
+
+static void *dalloc(size_t bytes)
+{
+    void *p = nullptr;
+    CK(cudaMalloc(&p, bytes < 256 ? 256 : bytes));
+    return p;
+}
+
+static dpp_value darray(dpp_dtype t, void *p, int64_t n0, int64_t n1 = -1)
+{
+    dpp_npy a;
+    memset(&a, 0, sizeof a);
+    a.dtype = t;
+    a.ndim = n1 < 0 ? 1 : 2;
+    a.shape[0] = n0;
+    if (n1 >= 0)
+        a.shape[1] = n1;
+    a.count = n1 < 0 ? n0 : n0 * n1;
+    a.data = p;
+    return dpp_array(&a);
+}
+
+// Runs an entry on device arrays; outputs written in place; returns the
+// scalar result (if any) in *result.
+static void run_dpp(const char *entry, std::vector<dpp_value> args, std::vector<dpp_value> outs, dpp_value *result)
+{
+    dpp_value r;
+    if (dpp_run_device(prog, entry, args.data(), (int)args.size(), outs.data(), (int)outs.size(), &r) != DPP_OK) {
+        fprintf(stderr, "dpp %s: %s\n", entry, dpp_last_error(ctx));
+        exit(3);
+    }
+    if (result)
+        *result = r;
+    else
+        dpp_value_free(&r);
+}
+
+static void emit(const char *bench, const char *impl, const char *dtype, int64_t n, double ms, double bytes,
+                 double err, const std::string &note = "")
+{
+    printf("%s,%s,%s,%lld,%.4f,%.1f,%.3g,%s\n", bench, impl, dtype, (long long)n, ms, bytes / ms / 1e6, err,
+           note.c_str());
+    fflush(stdout);
+}
+
+template <class T> static std::vector<T> download(const void *p, int64_t n)
+{
+    std::vector<T> v((size_t)n);
+    if (n)
+        CK(cudaMemcpy(v.data(), p, sizeof(T) * (size_t)n, cudaMemcpyDeviceToHost));
+    return v;
+}
+
+static double rel_error(const std::vector<float> &got, const std::vector<double> &ref)
+{
+    double scale = 0, err = 0;
+    for (size_t i = 0; i < ref.size(); i++) {
+        scale = std::max(scale, std::fabs(ref[i]));
+        err = std::max(err, std::fabs((double)got[i] - ref[i]));
+    }
+    return scale > 0 ? err / scale : err;
+}
+
+static std::vector<float> random_floats(int64_t n, unsigned seed, float lo, float hi)
+{
+    std::vector<float> v((size_t)n);
+    unsigned s = seed;
+    for (auto &x : v) {
+        s = s * 1664525u + 1013904223u;
+        x = lo + (hi - lo) * (float)(s >> 8) / 16777216.0f;
+    }
+    return v;
+}
+
+static std::vector<int> random_ints(int64_t n, unsigned seed)
+{
+    std::vector<int> v((size_t)n);
+    unsigned s = seed;
+    for (auto &x : v) {
+        s = s * 1664525u + 1013904223u;
+        x = (int)(s >> 16) - 32768;
+    }
+    return v;
+}
+
+template <class T> static void *upload(const std::vector<T> &v)
+{
+    void *p = dalloc(sizeof(T) * v.size());
+    if (!v.empty())
+        CK(cudaMemcpy(p, v.data(), sizeof(T) * v.size(), cudaMemcpyHostToDevice));
+    return p;
+}
+
+struct Compose {
+    __host__ __device__ float2 operator()(float2 p, float2 q) const
+    {
+        return make_float2(q.x * p.x, q.x * p.y + q.y);
+    }
+};
+struct MakePair {
+    __host__ __device__ float2 operator()(thrust::tuple<float, float> t) const
+    {
+        return make_float2(thrust::get<0>(t), thrust::get<1>(t));
+    }
+};
+struct Second {
+    __host__ __device__ float operator()(float2 p) const { return p.y; }
+};
+struct Square {
+    __host__ __device__ float operator()(float v) const { return v * v; }
+};
+struct Half {
+    __host__ __device__ float operator()(float v) const { return 0.5f * v; }
+};
+struct Madd50 {
+    __device__ float operator()(float v) const
+    {
+        for (int t = 0; t < 50; t++)
+            v = __fadd_rn(__fmul_rn(0.999f, v), 0.001f); // no contraction, as dpp
+        return v;
+    }
+};
+
+// ---- benchmarks at one size ----
+
+static void bench_size(int64_t n)
+{
+    const size_t fb = sizeof(float) * (size_t)n;
+    // copy: the bandwidth ceiling
+    {
+        void *a = dalloc(fb), *b = dalloc(fb);
+        CK(cudaMemset(a, 1, fb));
+        double ms = median_ms([&] { CK(cudaMemcpyAsync(b, a, fb, cudaMemcpyDeviceToDevice, 0)); });
+        emit("copy", "cudaMemcpy", "f32", n, ms, 2.0 * fb, 0);
+        CK(cudaFree(a));
+        CK(cudaFree(b));
+    }
+    // inclusive scans and reductions of i32 and f32
+    {
+        std::vector<int> xi = random_ints(n, 1);
+        std::vector<float> xf = random_floats(n, 2, 0.0f, 1.0f);
+        void *di = upload(xi), *df = upload(xf);
+        void *oi = dalloc(fb), *of = dalloc(fb), *ci = dalloc(fb), *cf = dalloc(fb);
+        void *r1 = dalloc(8);
+        size_t tmp_bytes = 0, t2 = 0;
+        cub::DeviceScan::InclusiveSum(nullptr, tmp_bytes, (int *)di, (int *)ci, n);
+        cub::DeviceScan::InclusiveSum(nullptr, t2, (float *)df, (float *)cf, n);
+        tmp_bytes = std::max(tmp_bytes, t2);
+        cub::DeviceReduce::Sum(nullptr, t2, (int *)di, (int *)r1, n);
+        tmp_bytes = std::max(tmp_bytes, t2);
+        cub::DeviceReduce::Sum(nullptr, t2, (float *)df, (float *)r1, n);
+        tmp_bytes = std::max(tmp_bytes, t2);
+        void *tmp = dalloc(tmp_bytes);
+        // float64 references
+        std::vector<double> ref((size_t)n);
+        double acc = 0;
+        for (int64_t i = 0; i < n; i++)
+            ref[(size_t)i] = acc += xf[(size_t)i];
+        double sum_ref = acc;
+        long long isum = 0;
+        for (int64_t i = 0; i < n; i++)
+            isum += xi[(size_t)i];
+
+        double ms = median_ms([&] { run_dpp("scan_i32", {darray(DPP_I32, di, n)}, {darray(DPP_I32, oi, n)}, nullptr); });
+        double ms_cub = median_ms([&] { cub::DeviceScan::InclusiveSum(tmp, tmp_bytes, (int *)di, (int *)ci, n); });
+        bool same = download<int>(oi, n) == download<int>(ci, n);
+        emit("scan", "dpp", "i32", n, ms, 2.0 * fb, same ? 0 : 1, same ? "equal to CUB" : "DIFFERS FROM CUB");
+        emit("scan", "cub", "i32", n, ms_cub, 2.0 * fb, 0);
+
+        ms = median_ms([&] { run_dpp("scan_f32", {darray(DPP_F32, df, n)}, {darray(DPP_F32, of, n)}, nullptr); });
+        ms_cub = median_ms([&] { cub::DeviceScan::InclusiveSum(tmp, tmp_bytes, (float *)df, (float *)cf, n); });
+        emit("scan", "dpp", "f32", n, ms, 2.0 * fb, rel_error(download<float>(of, n), ref));
+        emit("scan", "cub", "f32", n, ms_cub, 2.0 * fb, rel_error(download<float>(cf, n), ref));
+
+        dpp_value res;
+        ms = median_ms([&] { run_dpp("reduce_i32", {darray(DPP_I32, di, n)}, {}, nullptr); });
+        run_dpp("reduce_i32", {darray(DPP_I32, di, n)}, {}, &res);
+        int got = (int)res.i[0];
+        ms_cub = median_ms([&] { cub::DeviceReduce::Sum(tmp, tmp_bytes, (int *)di, (int *)r1, n); });
+        int cub_sum = download<int>(r1, 1)[0];
+        bool ok = got == cub_sum && got == (int)(unsigned)(unsigned long long)isum;
+        emit("reduce", "dpp", "i32", n, ms, 1.0 * fb, ok ? 0 : 1, ok ? "equal to CUB and the host" : "DIFFERS");
+        emit("reduce", "cub", "i32", n, ms_cub, 1.0 * fb, 0);
+
+        ms = median_ms([&] { run_dpp("reduce_f32", {darray(DPP_F32, df, n)}, {}, nullptr); });
+        run_dpp("reduce_f32", {darray(DPP_F32, df, n)}, {}, &res);
+        double gotf = res.f[0];
+        ms_cub = median_ms([&] { cub::DeviceReduce::Sum(tmp, tmp_bytes, (float *)df, (float *)r1, n); });
+        double cubf = download<float>(r1, 1)[0];
+        double scale = std::fabs(sum_ref) > 0 ? std::fabs(sum_ref) : 1;
+        emit("reduce", "dpp", "f32", n, ms, 1.0 * fb, std::fabs(gotf - sum_ref) / scale);
+        emit("reduce", "cub", "f32", n, ms_cub, 1.0 * fb, std::fabs(cubf - sum_ref) / scale);
+
+        // map-scan-map: fused by dpp; CUB's scan between two Thrust transforms
+        void *m1 = dalloc(fb), *m2 = dalloc(fb);
+        for (int64_t i = 0; i < n; i++)
+            ref[(size_t)i] = 0;
+        acc = 0;
+        for (int64_t i = 0; i < n; i++) {
+            acc += (double)xf[(size_t)i] * xf[(size_t)i];
+            ref[(size_t)i] = 0.5 * acc;
+        }
+        dpp_reset_stats(ctx);
+        ms = median_ms([&] { run_dpp("map_scan_map", {darray(DPP_F32, df, n)}, {darray(DPP_F32, of, n)}, nullptr); });
+        dpp_stats st;
+        dpp_get_stats(ctx, &st);
+        thrust::device_ptr<float> in((float *)df), t1((float *)m1), t2p((float *)m2), out((float *)cf);
+        ms_cub = median_ms([&] {
+            thrust::transform(thrust::cuda::par, in, in + n, t1, Square());
+            cub::DeviceScan::InclusiveSum(tmp, tmp_bytes, (float *)m1, (float *)m2, n);
+            thrust::transform(thrust::cuda::par, t2p, t2p + n, out, Half());
+        });
+        char note[160];
+        snprintf(note, sizeof note, "peak %lld bytes (input + output %lld); %.2fx the three-kernel time",
+                 (long long)st.peak_bytes, (long long)(2 * fb), ms_cub / ms);
+        emit("map_scan_map", "dpp", "f32", n, ms, 2.0 * fb, rel_error(download<float>(of, n), ref), note);
+        emit("map_scan_map", "thrust+cub+thrust", "f32", n, ms_cub, 6.0 * fb, rel_error(download<float>(cf, n), ref),
+             "two intermediates of n floats");
+        for (void *p : {di, df, oi, of, ci, cf, r1, tmp, m1, m2})
+            CK(cudaFree(p));
+    }
+    // a tuple user operator: the affine-map composition
+    {
+        std::vector<float> a = random_floats(n, 3, 0.5f, 1.0f), b = random_floats(n, 4, -1.0f, 1.0f);
+        void *da = upload(a), *db = upload(b), *o = dalloc(fb), *c = dalloc(fb), *r2 = dalloc(8);
+        std::vector<double> ref((size_t)n);
+        double A = 1, B = 0;
+        for (int64_t i = 0; i < n; i++) {
+            A = a[(size_t)i] * A;
+            B = a[(size_t)i] * B + b[(size_t)i];
+            ref[(size_t)i] = B;
+        }
+        auto pairs = thrust::make_transform_iterator(
+            thrust::make_zip_iterator(thrust::make_tuple((float *)da, (float *)db)), MakePair());
+        auto seconds = thrust::make_transform_output_iterator((float *)c, Second());
+        size_t tmp_bytes = 0, t2 = 0;
+        cub::DeviceScan::InclusiveScan(nullptr, tmp_bytes, pairs, seconds, Compose(), n);
+        cub::DeviceReduce::Reduce(nullptr, t2, pairs, (float2 *)r2, n, Compose(), make_float2(1, 0));
+        tmp_bytes = std::max(tmp_bytes, t2);
+        void *tmp = dalloc(tmp_bytes);
+        double ms = median_ms([&] {
+            run_dpp("scan_compose", {darray(DPP_F32, da, n), darray(DPP_F32, db, n)}, {darray(DPP_F32, o, n)}, nullptr);
+        });
+        double ms_cub = median_ms([&] { cub::DeviceScan::InclusiveScan(tmp, tmp_bytes, pairs, seconds, Compose(), n); });
+        emit("scan", "dpp", "compose(f32,f32)", n, ms, 3.0 * fb, rel_error(download<float>(o, n), ref));
+        emit("scan", "cub", "compose(f32,f32)", n, ms_cub, 3.0 * fb, rel_error(download<float>(c, n), ref));
+        dpp_value res;
+        ms = median_ms([&] { run_dpp("reduce_compose", {darray(DPP_F32, da, n), darray(DPP_F32, db, n)}, {}, nullptr); });
+        run_dpp("reduce_compose", {darray(DPP_F32, da, n), darray(DPP_F32, db, n)}, {}, &res);
+        double got = res.count == 2 ? res.items[1].f[0] : NAN;
+        dpp_value_free(&res);
+        ms_cub = median_ms([&] { cub::DeviceReduce::Reduce(tmp, tmp_bytes, pairs, (float2 *)r2, n, Compose(), make_float2(1, 0)); });
+        float2 cr = download<float2>(r2, 1)[0];
+        double scale = std::max(1e-30, std::fabs(B));
+        emit("reduce", "dpp", "compose(f32,f32)", n, ms, 2.0 * fb, std::fabs(got - B) / scale);
+        emit("reduce", "cub", "compose(f32,f32)", n, ms_cub, 2.0 * fb, std::fabs(cr.y - B) / scale);
+        for (void *p : {da, db, o, c, r2, tmp})
+            CK(cudaFree(p));
+    }
+    // segmented reduce: 8 segments, and segments of 512
+    for (int64_t cols : {n / 8, (int64_t)512}) {
+        int64_t rows = cols > 0 ? n / cols : 0;
+        if (rows == 0 || cols == 0)
+            continue;
+        std::vector<float> m = random_floats(rows * cols, 5, 0.0f, 1.0f);
+        std::vector<int> offsets((size_t)rows + 1);
+        for (int64_t r = 0; r <= rows; r++)
+            offsets[(size_t)r] = (int)(r * cols);
+        void *dm = upload(m), *doff = upload(offsets), *o = dalloc(4 * (size_t)rows), *c = dalloc(4 * (size_t)rows);
+        std::vector<double> ref((size_t)rows);
+        for (int64_t r = 0; r < rows; r++) {
+            double s = 0;
+            for (int64_t j = 0; j < cols; j++)
+                s += m[(size_t)(r * cols + j)];
+            ref[(size_t)r] = s;
+        }
+        size_t tmp_bytes = 0;
+        cub::DeviceSegmentedReduce::Sum(nullptr, tmp_bytes, (float *)dm, (float *)c, (int)rows, (int *)doff,
+                                        (int *)doff + 1);
+        void *tmp = dalloc(tmp_bytes);
+        double ms = median_ms([&] {
+            run_dpp("segreduce_f32", {darray(DPP_F32, dm, rows, cols)}, {darray(DPP_F32, o, rows)}, nullptr);
+        });
+        double ms_cub = median_ms([&] {
+            cub::DeviceSegmentedReduce::Sum(tmp, tmp_bytes, (float *)dm, (float *)c, (int)rows, (int *)doff,
+                                            (int *)doff + 1);
+        });
+        char what[64];
+        snprintf(what, sizeof what, "%lld segments of %lld", (long long)rows, (long long)cols);
+        emit("segmented_reduce", "dpp", "f32", n, ms, 1.0 * fb, rel_error(download<float>(o, rows), ref), what);
+        emit("segmented_reduce", "cub", "f32", n, ms_cub, 1.0 * fb, rel_error(download<float>(c, rows), ref), what);
+        for (void *p : {dm, doff, o, c, tmp})
+            CK(cudaFree(p));
+    }
+    // 50 multiply-adds per element
+    {
+        std::vector<float> x = random_floats(n, 6, -1.0f, 1.0f);
+        void *dx = upload(x), *o = dalloc(fb), *c = dalloc(fb);
+        std::vector<double> ref((size_t)n);
+        for (int64_t i = 0; i < n; i++) {
+            double v = x[(size_t)i];
+            for (int t = 0; t < 50; t++)
+                v = 0.999 * v + 0.001;
+            ref[(size_t)i] = v;
+        }
+        double ms = median_ms([&] { run_dpp("madd50", {darray(DPP_F32, dx, n)}, {darray(DPP_F32, o, n)}, nullptr); });
+        thrust::device_ptr<float> in((float *)dx), out((float *)c);
+        double ms_t = median_ms([&] { thrust::transform(thrust::cuda::par, in, in + n, out, Madd50()); });
+        emit("madd50", "dpp", "f32", n, ms, 2.0 * fb, rel_error(download<float>(o, n), ref));
+        emit("madd50", "thrust", "f32", n, ms_t, 2.0 * fb, rel_error(download<float>(c, n), ref));
+        for (void *p : {dx, o, c})
+            CK(cudaFree(p));
+    }
+}
+
+// ---- correctness at awkward sizes, and the repeated long scan ----
+
+static int check_sizes(void)
+{
+    int failures = 0;
+    for (int64_t n : {(int64_t)0, (int64_t)1, (int64_t)1023, ((int64_t)1 << 20) + 17, (int64_t)1 << 28}) {
+        std::vector<int> xi = random_ints(n, 7);
+        std::vector<float> xf = random_floats(n, 8, 0.0f, 1.0f);
+        void *di = upload(xi), *df = upload(xf), *o = dalloc(4 * (size_t)n);
+        run_dpp("scan_i32", {darray(DPP_I32, di, n)}, {darray(DPP_I32, o, n)}, nullptr);
+        std::vector<int> got = download<int>(o, n);
+        unsigned acc = 0;
+        bool ok = true;
+        for (int64_t i = 0; i < n; i++) {
+            acc += (unsigned)xi[(size_t)i];
+            ok &= got[(size_t)i] == (int)acc;
+        }
+        printf("check,scan_i32,n=%lld,%s\n", (long long)n, ok ? "exact" : "WRONG");
+        failures += !ok;
+        dpp_value res;
+        run_dpp("reduce_i32", {darray(DPP_I32, di, n)}, {}, &res);
+        ok = res.i[0] == (int)acc;
+        printf("check,reduce_i32,n=%lld,%s\n", (long long)n, ok ? "exact" : "WRONG");
+        failures += !ok;
+        run_dpp("scan_f32", {darray(DPP_F32, df, n)}, {darray(DPP_F32, o, n)}, nullptr);
+        std::vector<double> ref((size_t)n);
+        double s = 0;
+        for (int64_t i = 0; i < n; i++)
+            ref[(size_t)i] = s += xf[(size_t)i];
+        double err = n ? rel_error(download<float>(o, n), ref) : 0;
+        // float32 running sums: the error of a blocked scan grows like log2(n) eps
+        ok = err < 1e-5;
+        printf("check,scan_f32,n=%lld,error %.3g (bound 1e-5),%s\n", (long long)n, err, ok ? "ok" : "WRONG");
+        failures += !ok;
+        for (void *p : {di, df, o})
+            CK(cudaFree(p));
+    }
+    return failures;
+}
+
+static int check_matscan(int64_t n, int repeat)
+{
+    std::vector<int> x = random_ints(n, 9);
+    std::vector<int> ref((size_t)n);
+    unsigned m0 = 1, m1 = 0, m2 = 0, m3 = 1; // running product of 2x2 matrices, wrapping
+    for (int64_t i = 0; i < n; i++) {
+        unsigned v = (unsigned)x[(size_t)i];
+        unsigned q0 = 1, q1 = v & 3, q2 = (unsigned)(((int)v >> 2) & 1), q3 = 1;
+        unsigned r0 = m0 * q0 + m1 * q2, r1 = m0 * q1 + m1 * q3, r2 = m2 * q0 + m3 * q2, r3 = m2 * q1 + m3 * q3;
+        m0 = r0, m1 = r1, m2 = r2, m3 = r3;
+        ref[(size_t)i] = (int)(m0 ^ m1 ^ m2 ^ m3);
+    }
+    void *dx = upload(x), *o = dalloc(4 * (size_t)n);
+    int bad = 0;
+    std::vector<int> got((size_t)n);
+    for (int r = 0; r < repeat; r++) {
+        CK(cudaMemset(o, 0, 4 * (size_t)n));
+        run_dpp("matscan", {darray(DPP_I32, dx, n)}, {darray(DPP_I32, o, n)}, nullptr);
+        CK(cudaMemcpy(got.data(), o, 4 * (size_t)n, cudaMemcpyDeviceToHost));
+        bad += memcmp(got.data(), ref.data(), 4 * (size_t)n) != 0;
+    }
+    printf("check,matscan,n=%lld,%d of %d runs bit-exact against the sequential host loop\n", (long long)n,
+           repeat - bad, repeat);
+    CK(cudaFree(dx));
+    CK(cudaFree(o));
+    return bad;
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 2) {
+        fprintf(stderr, "usage: prims PRIMS.dpp [--sizes LOG2,...] [--runs R] [--check] [--repeat N]\n");
+        return 1;
+    }
+    std::vector<int> sizes = {20, 22, 24, 26, 28, 30};
+    bool check = false;
+    int repeat = 50;
+    for (int i = 2; i < argc; i++) {
+        if (!strcmp(argv[i], "--sizes") && i + 1 < argc) {
+            sizes.clear();
+            for (char *p = strtok(argv[++i], ","); p; p = strtok(nullptr, ","))
+                sizes.push_back(atoi(p));
+        } else if (!strcmp(argv[i], "--runs") && i + 1 < argc) {
+            RUNS = atoi(argv[++i]);
+        } else if (!strcmp(argv[i], "--check")) {
+            check = true;
+        } else if (!strcmp(argv[i], "--repeat") && i + 1 < argc) {
+            repeat = atoi(argv[++i]);
+        } else {
+            fprintf(stderr, "prims: unknown option %s\n", argv[i]);
+            return 1;
+        }
+    }
+    CK(cudaFree(0)); // the runtime's primary context, shared with dpp's
+    char err[1024];
+    if (dpp_context_create(DPP_TARGET_CUDA, nullptr, &ctx, err, sizeof err) != DPP_OK) {
+        fprintf(stderr, "prims: %s\n", err);
+        return 1;
+    }
+    if (dpp_compile_file(ctx, argv[1], &prog) != DPP_OK) {
+        fprintf(stderr, "%s\n", dpp_last_error(ctx));
+        return 1;
+    }
+    int version = 0;
+    cudaRuntimeGetVersion(&version);
+    printf("# device: %s; CUDA runtime %d; CUB %d.%d.%d; %d timed runs after 3 warm-up runs\n",
+           dpp_context_device(ctx), version, CUB_MAJOR_VERSION, CUB_MINOR_VERSION, CUB_SUBMINOR_VERSION, RUNS);
+    int failures = 0;
+    if (check) {
+        failures += check_sizes();
+        failures += check_matscan((int64_t)1 << 30, repeat);
+    } else {
+        printf("bench,impl,dtype,n,median_ms,gbps,error,note\n");
+        for (int lg : sizes)
+            bench_size((int64_t)1 << lg);
+    }
+    dpp_program_free(prog);
+    dpp_context_destroy(ctx);
+    return failures ? 1 : 0;
+}

@@ -1,0 +1,580 @@
+/* cuda.c: the CUDA target.
+ *
+ * An entry's kernels (the CUDA dialect of emit_c.c) are compiled by NVRTC
+ * to a cubin for the device's architecture, or to PTX for the newest
+ * architecture NVRTC knows when it does not know the device's, and cached
+ * on disk like the CPU's object code.  Runs follow the same plan executor
+ * as the CPU (plan_execute): every device allocation goes through it or
+ * through a launch's scratch here, both counted, so the peak it reports
+ * counts everything the run holds.
+ */
+#include "cuda_lib.h"
+#include "runtime.h"
+
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+struct CudaTarget {
+    CUdevice device;
+    CUcontext context;
+    int sm_count, cc_major, cc_minor;
+    char name[256];
+    int nvrtc_major, nvrtc_minor;
+    BufferCache *cache;   /* device buffers kept for reuse between runs */
+    CUdeviceptr status;   /* [4] long long: the index status words and the early-exit count */
+    size_t free_at_start; /* of the run in progress */
+    size_t lowest_free;
+};
+
+struct CudaEntry {
+    IrProgram *ir;
+    CUmodule module;
+    CUfunction *fn;
+    CUfunction *fn_warp, *fn_rows; /* segments shared by a warp, by blocks */
+    CudaKernelInfo *info;
+    PlanOrder order;
+    char arch[32]; /* what the module was built for: sm_NN, or compute_NN for PTX */
+};
+
+#define CHECK(call, what)                                                                                        \
+    do {                                                                                                         \
+        CUresult r_ = (call);                                                                                    \
+        if (r_ != CUDA_SUCCESS) {                                                                                \
+            snprintf(err, err_size, "%s failed: %s", what, cuda_error_text(r_));                                 \
+            return false;                                                                                        \
+        }                                                                                                        \
+    } while (0)
+
+static void device_dispose(void *p, size_t size, void *ctx)
+{
+    (void)size, (void)ctx;
+    cu.MemFree((CUdeviceptr)p);
+}
+
+CudaTarget *cuda_target_new(char *err, size_t err_size)
+{
+    if (!cuda_driver_load(err, err_size))
+        return NULL;
+    int count = 0;
+    CUresult r = cu.DeviceGetCount(&count);
+    if (r != CUDA_SUCCESS || count == 0) {
+        snprintf(err, err_size, "the CUDA driver reports no GPU%s%s", r ? ": " : "", r ? cuda_error_text(r) : "");
+        return NULL;
+    }
+    const char *want = getenv("DPP_CUDA_DEVICE");
+    int ordinal = want && *want ? atoi(want) : 0;
+    if (ordinal < 0 || ordinal >= count) {
+        snprintf(err, err_size, "DPP_CUDA_DEVICE=%s: there %s %d GPU%s (0 to %d)", want, count == 1 ? "is" : "are",
+                 count, count == 1 ? "" : "s", count - 1);
+        return NULL;
+    }
+    CudaTarget *t = calloc(1, sizeof *t);
+    if (!t) {
+        snprintf(err, err_size, "out of memory");
+        return NULL;
+    }
+    bool ok = true;
+#define TRY(call, what)                                                                                          \
+    if (ok && (r = (call)) != CUDA_SUCCESS) {                                                                    \
+        snprintf(err, err_size, "%s failed: %s", what, cuda_error_text(r));                                      \
+        ok = false;                                                                                              \
+    }
+    TRY(cu.DeviceGet(&t->device, ordinal), "cuDeviceGet");
+    TRY(cu.DeviceGetName(t->name, (int)sizeof t->name, t->device), "cuDeviceGetName");
+    TRY(cu.DeviceGetAttribute(&t->sm_count, CU_ATTR_MULTIPROCESSOR_COUNT, t->device), "cuDeviceGetAttribute");
+    TRY(cu.DeviceGetAttribute(&t->cc_major, CU_ATTR_CC_MAJOR, t->device), "cuDeviceGetAttribute");
+    TRY(cu.DeviceGetAttribute(&t->cc_minor, CU_ATTR_CC_MINOR, t->device), "cuDeviceGetAttribute");
+    TRY(cu.DevicePrimaryCtxRetain(&t->context, t->device), "cuDevicePrimaryCtxRetain");
+    TRY(cu.CtxSetCurrent(t->context), "cuCtxSetCurrent");
+    TRY(cu.MemAlloc(&t->status, 4 * sizeof(long long)), "cuMemAlloc of the status words");
+#undef TRY
+    if (ok && !nvrtc_available(err, err_size, &t->nvrtc_major, &t->nvrtc_minor))
+        ok = false;
+    if (!ok) {
+        if (t->context)
+            cu.DevicePrimaryCtxRelease(t->device);
+        free(t);
+        return NULL;
+    }
+    size_t free_b = 0, total_b = 0;
+    cu.MemGetInfo(&free_b, &total_b);
+    /* keep up to a quarter of the device for reuse between runs */
+    t->cache = buffer_cache_new((int64_t)(total_b / 4), device_dispose, t);
+    return t;
+}
+
+void cuda_target_free(CudaTarget *t)
+{
+    if (!t)
+        return;
+    cu.CtxSetCurrent(t->context);
+    buffer_cache_free(t->cache);
+    if (t->status)
+        cu.MemFree(t->status);
+    cu.DevicePrimaryCtxRelease(t->device);
+    free(t);
+}
+
+void cuda_target_describe(const CudaTarget *t, char *out, size_t size)
+{
+    snprintf(out, size, "%s (sm_%d%d, %d SMs), driver %d.%d, NVRTC %d.%d", t->name, t->cc_major, t->cc_minor,
+             t->sm_count, cu.version / 1000, cu.version % 1000 / 10, t->nvrtc_major, t->nvrtc_minor);
+}
+
+void cuda_target_trim(CudaTarget *t)
+{
+    cu.CtxSetCurrent(t->context);
+    buffer_cache_trim(t->cache);
+}
+
+/* ---- compiling ---- */
+
+CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *cache_dir, CudaCompileStats *st,
+                          char *err, size_t err_size)
+{
+    double t0 = runtime_now_ms();
+    CudaEntry *e = calloc(1, sizeof *e);
+    if (!e) {
+        snprintf(err, err_size, "out of memory");
+        return NULL;
+    }
+    e->ir = ir;
+    int sm = t->cc_major * 10 + t->cc_minor;
+    if (nvrtc_supports(sm)) {
+        snprintf(e->arch, sizeof e->arch, "sm_%d", sm);
+    } else {
+        int newest = nvrtc_newest_arch();
+        if (newest == 0 || newest > sm) {
+            snprintf(err, err_size, "NVRTC %d.%d cannot compile for %s (sm_%d)", t->nvrtc_major, t->nvrtc_minor,
+                     t->name, sm);
+            free(e);
+            return NULL;
+        }
+        /* a device newer than NVRTC: PTX, which the driver compiles */
+        snprintf(e->arch, sizeof e->arch, "compute_%d", newest);
+    }
+    char *code = emit_kernels(ir, DIALECT_CUDA, debug);
+    char nvrtc_version[64];
+    snprintf(nvrtc_version, sizeof nvrtc_version, "nvrtc %d.%d", t->nvrtc_major, t->nvrtc_minor);
+    CacheKey key = cache_key_start();
+    key = cache_key_add(key, code);
+    key = cache_key_add(key, e->arch);
+    key = cache_key_add(key, nvrtc_version);
+    key = cache_key_add(key, "cuda: -std=c++17 --fmad=false");
+    char path[4200];
+    bool use_cache = cache_dir && *cache_dir;
+    snprintf(path, sizeof path, "%s/%016llx%016llx.%s", use_cache ? cache_dir : ".", (unsigned long long)key.a,
+             (unsigned long long)key.b, e->arch[0] == 's' ? "cubin" : "ptx");
+    char *image = NULL;
+    size_t size = 0;
+    if (use_cache) {
+        bool damaged;
+        image = cache_read(path, key, &size, &damaged);
+        if (image)
+            st->cache_hits++;
+        else if (damaged)
+            st->cache_rebuilt++;
+    }
+    if (!image) {
+        st->cache_misses++;
+        double t1 = runtime_now_ms();
+        char log[16384];
+        dpp_status s = dpp_cuda_compile(code, ir->entry->name, e->arch, e->arch[0] == 's', &image, &size, log,
+                                        sizeof log);
+        st->nvrtc_ms += runtime_now_ms() - t1;
+        st->nvrtc_runs++;
+        if (s != DPP_OK) {
+            snprintf(err, err_size, "%s", log);
+            free(code);
+            free(e);
+            return NULL;
+        }
+        if (use_cache)
+            cache_write(cache_dir, path, key, image, size);
+    }
+    free(code);
+    cu.CtxSetCurrent(t->context);
+    CUresult r = cu.ModuleLoadData(&e->module, image);
+    free(image);
+    if (r != CUDA_SUCCESS) {
+        snprintf(err, err_size, "cuModuleLoadData (%s) failed: %s", e->arch, cuda_error_text(r));
+        free(e);
+        return NULL;
+    }
+    e->fn = calloc((size_t)ir->nkernels + 1, sizeof(CUfunction));
+    e->fn_warp = calloc((size_t)ir->nkernels + 1, sizeof(CUfunction));
+    e->fn_rows = calloc((size_t)ir->nkernels + 1, sizeof(CUfunction));
+    e->info = calloc((size_t)ir->nkernels + 1, sizeof(CudaKernelInfo));
+    if (!e->fn || !e->fn_warp || !e->fn_rows || !e->info)
+        abort();
+    for (int k = 0; k < ir->nkernels; k++) {
+        char name[32];
+        snprintf(name, sizeof name, "k%d", k);
+        r = cu.ModuleGetFunction(&e->fn[k], e->module, name);
+        if (r != CUDA_SUCCESS) {
+            snprintf(err, err_size, "kernel %s is missing from the module: %s", name, cuda_error_text(r));
+            cuda_entry_free(e);
+            return NULL;
+        }
+        cuda_kernel_info(ir, ir->kernels[k], &e->info[k]);
+        if (e->info[k].split) {
+            snprintf(name, sizeof name, "k%d_rows_warp", k);
+            r = cu.ModuleGetFunction(&e->fn_warp[k], e->module, name);
+            if (r == CUDA_SUCCESS) {
+                snprintf(name, sizeof name, "k%d_rows", k);
+                r = cu.ModuleGetFunction(&e->fn_rows[k], e->module, name);
+            }
+            if (r != CUDA_SUCCESS) {
+                snprintf(err, err_size, "kernel %s is missing from the module: %s", name, cuda_error_text(r));
+                cuda_entry_free(e);
+                return NULL;
+            }
+        }
+    }
+    if (cuda_args_size(ir) > 32000) {
+        snprintf(err, err_size, "entry '%s' has too many arrays and scalars for one kernel's parameters (%zu bytes)",
+                 ir->entry->name, cuda_args_size(ir));
+        cuda_entry_free(e);
+        return NULL;
+    }
+    st->load_ms += runtime_now_ms() - t0;
+    return e;
+}
+
+void cuda_entry_free(CudaEntry *e)
+{
+    if (!e)
+        return;
+    if (e->module)
+        cu.ModuleUnload(e->module);
+    free(e->fn);
+    free(e->fn_warp);
+    free(e->fn_rows);
+    free(e->info);
+    plan_order_free(&e->order);
+    free(e);
+}
+
+const char *cuda_entry_arch(const CudaEntry *e) { return e->arch; }
+
+/* ---- running ---- */
+
+typedef struct {
+    CudaTarget *t;
+    CudaEntry *e;
+    CUevent start, stop; /* around the run's launches */
+} CudaRun;
+
+static void note_free_memory(CudaTarget *t)
+{
+    size_t free_b = 0, total_b = 0;
+    if (cu.MemGetInfo(&free_b, &total_b) == CUDA_SUCCESS && free_b < t->lowest_free)
+        t->lowest_free = free_b;
+}
+
+static void *cuda_alloc(void *ctx, size_t size)
+{
+    CudaRun *R = ctx;
+    void *p = buffer_cache_get(R->t->cache, size);
+    if (p)
+        return p;
+    CUdeviceptr d = 0;
+    CUresult r = cu.MemAlloc(&d, size);
+    if (r == CUDA_ERROR_OUT_OF_MEMORY) {
+        /* what the cache holds may be what is missing */
+        buffer_cache_trim(R->t->cache);
+        r = cu.MemAlloc(&d, size);
+    }
+    if (r != CUDA_SUCCESS)
+        return NULL;
+    note_free_memory(R->t);
+    return (void *)d;
+}
+
+static void cuda_release(void *ctx, void *p, size_t size)
+{
+    CudaRun *R = ctx;
+    buffer_cache_put(R->t->cache, p, size);
+}
+
+static void cuda_copy(void *ctx, void *dst, const void *src, size_t size)
+{
+    (void)ctx;
+    if (size)
+        cu.MemcpyDtoD((CUdeviceptr)dst, (CUdeviceptr)src, size);
+}
+
+static void cuda_describe_memory(void *ctx, char *out, size_t size)
+{
+    CudaRun *R = ctx;
+    buffer_cache_trim(R->t->cache);
+    size_t free_b = 0, total_b = 0;
+    cu.MemGetInfo(&free_b, &total_b);
+    snprintf(out, size, "; the GPU (%s) has %zu of %zu bytes free", R->t->name, free_b, total_b);
+}
+
+static int64_t kernel_extent(const IrProgram *ir, const IrKernel *k, const HostValue *hosts)
+{
+    int64_t n = 1;
+    for (int d = 0; d < k->npar; d++)
+        n *= ir_axis_extent(ir, k->par[d], hosts);
+    return n;
+}
+
+static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size)
+{
+    CudaRun *R = ctx;
+    CudaTarget *t = R->t;
+    const IrProgram *ir = R->e->ir;
+    const CudaKernelInfo *info = &R->e->info[k->id];
+    long long total = (long long)kernel_extent(ir, k, a->hosts);
+    long long per_block = 0;
+    long long tile = (long long)info->threads * info->items;
+    unsigned blocks = 0;
+    size_t nflags = 2;
+    CUfunction fn = R->e->fn[k->id];
+    size_t scratch_size = 0;
+    bool staged = info->shape != CUDA_ELEMENTS;
+    switch (info->shape) {
+    case CUDA_ELEMENTS: {
+        if (total == 0)
+            return true;
+        long long want = (total + info->threads - 1) / info->threads, most = (long long)t->sm_count * 32;
+        blocks = (unsigned)(want < most ? want : most);
+        if (!info->split)
+            break;
+        /* a segmented reduce: a thread per row when rows are many and short,
+         * a warp per row when there are enough rows to fill the GPU with
+         * warps, else blocks per row, as many as fill it */
+        long long inner = (long long)ir_axis_extent(ir, k->inner_axis, a->hosts);
+        long long warps = (long long)t->sm_count * 64;
+        if (inner < 32 || (total >= warps * 32 && inner < 256))
+            break;
+        if (total >= warps && total <= 0x7fffffffLL * 8) {
+            fn = R->e->fn_warp[k->id];
+            blocks = (unsigned)((total + 7) / 8);
+        } else {
+            long long tiles = (inner + tile - 1) / tile, target = (long long)t->sm_count * 8;
+            long long parts = (target + total - 1) / total;
+            if (parts > tiles)
+                parts = tiles;
+            if (parts < 1)
+                parts = 1;
+            per_block = (tiles + parts - 1) / parts * tile;
+            parts = (inner + per_block - 1) / per_block;
+            if (total * parts > 0x7fffffffLL) {
+                snprintf(err, err_size, "%lld segments are too many for one launch", total);
+                return false;
+            }
+            fn = R->e->fn_rows[k->id];
+            blocks = (unsigned)(total * parts);
+            if (parts > 1) {
+                staged = true;
+                nflags += (size_t)total;
+                scratch_size = (size_t)info->chunk_bytes * blocks;
+            }
+        }
+        a->stats->segments_split += total;
+        break;
+    }
+    case CUDA_REDUCE: {
+        /* contiguous ranges of whole tiles, a few blocks per SM; with no
+         * elements one block stores the neutral element */
+        long long tiles = (total + tile - 1) / tile, most = (long long)t->sm_count * 8;
+        long long nb = tiles < most ? tiles : most;
+        if (nb < 1)
+            nb = 1;
+        per_block = (tiles + nb - 1) / nb * tile;
+        nb = per_block > 0 ? (total + per_block - 1) / per_block : 1;
+        blocks = (unsigned)(nb < 1 ? 1 : nb);
+        break;
+    }
+    case CUDA_SCAN: {
+        long long tiles = (total + tile - 1) / tile;
+        if (tiles > 0x7fffffffLL) {
+            snprintf(err, err_size, "a scan of %lld elements is too long for one launch", total);
+            return false;
+        }
+        blocks = (unsigned)(tiles < 1 ? 1 : tiles);
+        nflags += blocks;
+        break;
+    }
+    }
+    /* the kernel's record of host scalars and buffers, passed by value */
+    size_t args_size = cuda_args_size(ir);
+    char *args = calloc(1, args_size);
+    if (!args) {
+        snprintf(err, err_size, "out of memory");
+        return false;
+    }
+    for (int h = 0; h < ir->nhosts; h++)
+        memcpy(args + 64 * (size_t)h, &a->hosts[h], 64);
+    size_t hosts_size = 64 * (size_t)(ir->nhosts > 0 ? ir->nhosts : 1);
+    for (int i = 0; i < ir->nnodes; i++)
+        memcpy(args + hosts_size + 8 * (size_t)i, &a->B[i], 8);
+    /* scratch: partials or tile state, and the flags, counted in the peak */
+    if (info->shape != CUDA_ELEMENTS)
+        scratch_size = (size_t)info->slot_bytes * blocks;
+    size_t flags_size = staged ? 4 * nflags : 0;
+    CUdeviceptr scratch = 0, flags = 0;
+    bool ok = true;
+    if (scratch_size && !(scratch = (CUdeviceptr)cuda_alloc(R, scratch_size)))
+        ok = false;
+    if (ok && flags_size && !(flags = (CUdeviceptr)cuda_alloc(R, flags_size)))
+        ok = false;
+    if (!ok) {
+        free(args);
+        if (scratch)
+            cuda_release(R, (void *)scratch, scratch_size);
+        snprintf(err, err_size, "out of memory: %zu bytes of a kernel's %s, with %lld bytes in use",
+                 scratch_size + flags_size, info->shape == CUDA_SCAN ? "tile state" : "partial results",
+                 (long long)a->in_use);
+        size_t used = strlen(err);
+        cuda_describe_memory(R, err + used, err_size - used);
+        return false;
+    }
+    int64_t held = a->in_use + (int64_t)scratch_size + (int64_t)flags_size;
+    if (held > a->stats->peak_bytes)
+        a->stats->peak_bytes = held;
+    /* the status words are shared by the run's launches (the first error
+     * wins) and read once at the end; launches are stream-ordered, so the
+     * scratch can go back to the cache as soon as this one is queued */
+    CUdeviceptr status = t->status, counts = t->status + 3 * sizeof(long long);
+    CUresult r = CUDA_SUCCESS;
+    if (flags_size)
+        r = cu.MemsetD32Async(flags, 0, nflags, NULL);
+    void *params[] = {args, &total, &per_block, &status, &counts, &scratch, &flags};
+    if (r == CUDA_SUCCESS)
+        r = cu.LaunchKernel(fn, blocks, 1, 1, (unsigned)info->threads, 1, 1, 0, NULL, params, NULL);
+    free(args);
+    if (scratch)
+        cuda_release(R, (void *)scratch, scratch_size);
+    if (flags)
+        cuda_release(R, (void *)flags, flags_size);
+    if (r != CUDA_SUCCESS) {
+        snprintf(err, err_size, "launching kernel k%d of entry '%s' failed: %s", k->id, ir->entry->name,
+                 cuda_error_text(r));
+        return false;
+    }
+    return true;
+}
+
+static bool cuda_finish(void *ctx, int64_t *status, int64_t *counts, ExecStats *stats, char *err, size_t err_size)
+{
+    CudaRun *R = ctx;
+    long long words[4] = {0, 0, 0, 0};
+    CUresult r = cu.EventRecord(R->stop, NULL);
+    if (r == CUDA_SUCCESS)
+        r = cu.MemcpyDtoH(words, R->t->status, sizeof words); /* waits for every launch */
+    if (r != CUDA_SUCCESS) {
+        if (err)
+            snprintf(err, err_size, "a kernel of entry '%s' failed: %s", R->e->ir->entry->name, cuda_error_text(r));
+        return false;
+    }
+    float ms = 0;
+    if (cu.EventElapsedTime(&ms, R->start, R->stop) == CUDA_SUCCESS)
+        stats->kernel_ms += ms;
+    for (int i = 0; i < 3; i++)
+        status[i] = words[i];
+    *counts = words[3];
+    return true;
+}
+
+dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **inputs, const int64_t *input_bytes,
+                        int ninputs, void **outputs, bool device, ExecStats *stats, const Source *source, char *err,
+                        size_t err_size)
+{
+    const IrProgram *ir = e->ir;
+    if (cu.CtxSetCurrent(t->context) != CUDA_SUCCESS) {
+        snprintf(err, err_size, "cannot make the GPU's context current");
+        return DPP_ERROR_TARGET;
+    }
+    size_t total_b = 0;
+    cu.MemGetInfo(&t->free_at_start, &total_b);
+    t->lowest_free = t->free_at_start;
+    CudaRun R = {t, e, NULL, NULL};
+    static const ExecBackend be = {cuda_alloc, cuda_release, cuda_copy, cuda_launch, cuda_describe_memory,
+                                   cuda_finish};
+    void **dev_in = calloc((size_t)ninputs + 1, sizeof(void *));
+    void **dev_out = calloc((size_t)ir->noutputs + 1, sizeof(void *));
+    bool *given = calloc((size_t)ir->noutputs + 1, sizeof(bool));
+    if (!dev_in || !dev_out || !given)
+        abort();
+    for (int o = 0; o < ir->noutputs; o++)
+        if (device && outputs[o]) {
+            dev_out[o] = outputs[o]; /* the caller's device memory, written in place */
+            given[o] = true;
+        }
+    dpp_status st = DPP_OK;
+    CUresult r0 = cu.EventCreate(&R.start, 0);
+    if (r0 == CUDA_SUCCESS)
+        r0 = cu.EventCreate(&R.stop, 0);
+    if (r0 == CUDA_SUCCESS)
+        r0 = cu.MemsetD32Async(t->status, 0, 8, NULL);
+    if (r0 != CUDA_SUCCESS) {
+        snprintf(err, err_size, "preparing a run on the GPU failed: %s", cuda_error_text(r0));
+        st = DPP_ERROR_TARGET;
+    }
+    for (int i = 0; i < ninputs && st == DPP_OK; i++) {
+        if (!inputs[i])
+            continue;
+        if (device) {
+            dev_in[i] = inputs[i];
+            continue;
+        }
+        size_t size = input_bytes[i] < 64 ? 64 : (size_t)input_bytes[i];
+        dev_in[i] = cuda_alloc(&R, size);
+        if (!dev_in[i]) {
+            snprintf(err, err_size, "out of memory: %zu bytes for argument %d", size, i + 1);
+            size_t used = strlen(err);
+            cuda_describe_memory(&R, err + used, err_size - used);
+            st = DPP_ERROR_MEMORY;
+        } else if (input_bytes[i] > 0) {
+            CUresult r = cu.MemcpyHtoD((CUdeviceptr)dev_in[i], inputs[i], (size_t)input_bytes[i]);
+            if (r != CUDA_SUCCESS) {
+                snprintf(err, err_size, "copying argument %d to the GPU failed: %s", i + 1, cuda_error_text(r));
+                st = DPP_ERROR_TARGET;
+            }
+        }
+    }
+    if (st == DPP_OK && cu.EventRecord(R.start, NULL) != CUDA_SUCCESS) {
+        snprintf(err, err_size, "cuEventRecord failed");
+        st = DPP_ERROR_TARGET;
+    }
+    if (st == DPP_OK)
+        st = plan_execute(ir, &e->order, &be, &R, hosts, dev_in, dev_out, stats, source, err, err_size);
+    for (int o = 0; o < ir->noutputs && st == DPP_OK; o++) {
+        if (given[o])
+            continue;
+        int64_t size = ir_node_bytes(ir, ir->outputs[o], hosts);
+        outputs[o] = malloc(size > 0 ? (size_t)size : 1);
+        if (!outputs[o])
+            abort();
+        if (size > 0 && dev_out[o]) {
+            CUresult r = cu.MemcpyDtoH(outputs[o], (CUdeviceptr)dev_out[o], (size_t)size);
+            if (r != CUDA_SUCCESS) {
+                snprintf(err, err_size, "copying result %d from the GPU failed: %s", o + 1, cuda_error_text(r));
+                st = DPP_ERROR_TARGET;
+            }
+        }
+    }
+    for (int o = 0; o < ir->noutputs; o++)
+        if (dev_out[o] && !given[o]) {
+            int64_t size = ir_node_bytes(ir, ir->outputs[o], hosts);
+            cuda_release(&R, dev_out[o], size < 64 ? 64 : (size_t)size);
+        }
+    for (int i = 0; i < ninputs; i++)
+        if (dev_in[i] && !device)
+            cuda_release(&R, dev_in[i], input_bytes[i] < 64 ? 64 : (size_t)input_bytes[i]);
+    stats->device_drop_bytes = (int64_t)(t->free_at_start - t->lowest_free);
+    if (R.start)
+        cu.EventDestroy(R.start);
+    if (R.stop)
+        cu.EventDestroy(R.stop);
+    free(dev_in);
+    free(dev_out);
+    free(given);
+    return st;
+}

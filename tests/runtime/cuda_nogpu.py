@@ -1,0 +1,92 @@
+"""The CUDA target on a machine without a GPU.
+
+1. Every entry of every example and golden program, fused and --no-fuse,
+   compiles through NVRTC (dppc --emit=ptx, for sm_90 and compute_90), and
+   the PTX has one .entry per kernel --emit=fused-ir lists.
+2. --target=cuda fails with a clear message and exit status 1, never a
+   crash: with no libcuda at all (DPP_LIBCUDA naming a missing file), and
+   with a stub libcuda whose cuInit reports no device, reports success and
+   then zero devices, or fails outright.
+3. --emit=ptx without NVRTC, and for an unknown architecture, is a clear error.
+
+usage: cuda_nogpu.py DPPC STUB_LIBCUDA SOURCE_DIR
+"""
+import glob
+import os
+import re
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+dppc, stub, root = sys.argv[1:4]
+failures, passed = [], 0
+
+
+def check(name, ok, detail=""):
+    global passed
+    if ok:
+        passed += 1
+    else:
+        failures.append(f"{name}: {detail}")
+
+
+def dppc_run(*args, env=None):
+    e = dict(os.environ)
+    e.update(env or {})
+    return subprocess.run([dppc, *args], capture_output=True, text=True, timeout=300, env=e)
+
+
+programs = sorted(glob.glob(os.path.join(root, "dsl/examples/*.dpp")) +
+                  glob.glob(os.path.join(root, "tests/golden/run/*.dpp")) +
+                  glob.glob(os.path.join(root, "bench/cpu/*.dpp")))
+entries = 0
+for path in programs:
+    text = open(path).read()
+    for entry in re.findall(r"^entry\s+(\w+)", text, re.M):
+        for extra in ([], ["--no-fuse"]):
+            fused = dppc_run("--emit=fused-ir", path, "--entry", entry, *extra)
+            if fused.returncode != 0:
+                continue  # not compiled on the GPU either (a located D003 error)
+            kernels = len(re.findall(r"^kernel k\d+", fused.stdout, re.M))
+            for arch in ("sm_90", "compute_90"):
+                r = dppc_run("--emit=ptx", path, "--entry", entry, f"--arch={arch}", *extra)
+                name = f"{os.path.relpath(path, root)}:{entry} {' '.join(extra)} {arch}"
+                ok = r.returncode == 0 and ".target sm_90" in r.stdout
+                found = len(re.findall(r"^\.visible \.entry k\d+\(", r.stdout, re.M))
+                check(name, ok and found == kernels and kernels > 0,
+                      r.stderr[-3000:] if not ok else f"{found} .entry in the PTX, {kernels} kernels in the IR")
+            entries += 1
+print(f"NVRTC compiled {entries} entry variants of {len(programs)} programs")
+
+# running without a GPU
+work = tempfile.mkdtemp()
+x = os.path.join(work, "x.npy")
+np.save(x, np.arange(5, dtype=np.float32))
+saxpy = os.path.join(root, "dsl/examples/saxpy.dpp")
+cases = [
+    ("no libcuda", {"DPP_LIBCUDA": os.path.join(work, "missing/libcuda.so.1")}, "no CUDA driver on this machine"),
+    ("stub: no device", {"DPP_LIBCUDA": stub, "DPP_STUB_MODE": "no-device"},
+     "found no usable GPU (cuInit: CUDA_ERROR_NO_DEVICE)"),
+    ("stub: zero devices", {"DPP_LIBCUDA": stub, "DPP_STUB_MODE": "zero"}, "reports no GPU"),
+    ("stub: broken", {"DPP_LIBCUDA": stub, "DPP_STUB_MODE": "broken"}, "found no usable GPU (cuInit: CUDA_ERROR_UNKNOWN)"),
+]
+for name, env, message in cases:
+    r = dppc_run("run", saxpy, "--entry", "saxpy", "--target=cuda", "2", x, x, env=env)
+    check(name, r.returncode == 1 and message in r.stderr and "the CUDA target is unavailable" in r.stderr,
+          f"exit {r.returncode}: {r.stderr.strip()}")
+    v = dppc_run("--version", env=env)
+    check(name + " (--version)", v.returncode == 0 and message in v.stdout, v.stdout + v.stderr)
+
+r = dppc_run("--emit=ptx", saxpy, env={"DPP_NVRTC": os.path.join(work, "missing/libnvrtc.so")})
+check("no NVRTC", r.returncode == 1 and "NVRTC could not be loaded" in r.stderr, r.stderr)
+r = dppc_run("--emit=ptx", saxpy, "--arch=sm_7")
+check("unsupported arch", r.returncode == 1 and "does not support sm_7" in r.stderr, r.stderr)
+r = dppc_run("--emit=ptx", saxpy, "--arch=gfx90a")
+check("unknown arch", r.returncode == 1 and "unknown architecture 'gfx90a'" in r.stderr, r.stderr)
+
+for f in failures:
+    print("FAIL", f)
+print(f"{passed} passed, {len(failures)} failed")
+sys.exit(1 if failures else 0)
