@@ -31,16 +31,17 @@ if(DPP_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-# The CUDA target is optional at build time; dppc reports it unavailable
-# when the toolkit was not found.
+# The CUDA target is always built: NVRTC and the driver are opened at run
+# time.  The toolkit is looked for to know whether NVRTC is here for the
+# tests that compile every kernel through it.
 find_package(CUDAToolkit QUIET)
 if(CUDAToolkit_FOUND)
-  message(STATUS "dpp: CUDA target available (CUDA Toolkit ${CUDAToolkit_VERSION})")
+  message(STATUS "dpp: CUDA Toolkit ${CUDAToolkit_VERSION} found: the NVRTC tests run")
   set(DPP_HAVE_CUDA 1)
 elseif(DPP_REQUIRE_CUDA)
   message(FATAL_ERROR "dpp: DPP_REQUIRE_CUDA is on but no CUDA Toolkit was found")
 else()
-  message(STATUS "dpp: CUDA target unavailable (no CUDA Toolkit found)")
+  message(STATUS "dpp: no CUDA Toolkit found: the CUDA target needs NVRTC at run time; its tests are left out")
   set(DPP_HAVE_CUDA 0)
 endif()
 

@@ -212,6 +212,9 @@ typedef struct {
     int nops;
     const Decl **ops;
     IrOp *opinfo; /* parallel to ops, after ir_lower */
+    /* CUDA: whole rank-3 volumes are sampled by the texture unit's trilinear
+     * filter (weights with 8 fraction bits) instead of exactly in software */
+    bool texture;
     /* after ir_fuse */
     bool fused;
     int nkernels;
@@ -317,8 +320,13 @@ typedef struct {
     int64_t chunk_bytes;
 } CudaKernelInfo;
 void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *info);
-/* Bytes of the dpp_args record: 64 per host scalar, 8 per node. */
+/* Bytes of the dpp_args record: 64 per host scalar, 8 per node, 8 per
+ * texture (when ir->texture). */
 size_t cuda_args_size(const IrProgram *ir);
+/* The volumes sampled whole (rank 3, f32, f16, u8 or u16), which the CUDA
+ * dialect reads through textures when ir->texture is set: slot_of_node[id]
+ * is the texture's slot in dpp_args.t, or -1; returns the count. */
+int cuda_texture_slots(const IrProgram *ir, int *slot_of_node);
 
 /* Checks each user operator for associativity and its neutral element on
  * sampled values; prints warnings with the operator's source line.

@@ -57,6 +57,9 @@ static const char usage[] =
     "                          when this build has it), an NVIDIA GPU through NVRTC\n"
     "                          and the CUDA driver, or the reference interpreter\n"
     "  --no-fuse               materialise every operation (the baseline of benchmarks)\n"
+    "  --texture               cuda: sample volumes with the texture unit's trilinear\n"
+    "                          filter (8-bit weights: faster, less exact; also for\n"
+    "                          --emit=cuda and --emit=ptx)\n"
     "  --threads N             CPU threads (default: one per core)\n"
     "  -o FILE.npy             write the next array result to FILE.npy; repeat it\n"
     "                          for each array of a tuple result, in order; results\n"
@@ -670,7 +673,7 @@ static bool plan_hosts(const IrProgram *ir, const SizeOption *opts, int nopts, H
 typedef enum { VIEW_IR, VIEW_FUSED, VIEW_PLAN, VIEW_C, VIEW_CUDA, VIEW_PTX, VIEW_EXPLAIN } View;
 
 static int emit_view(Compilation *c, View view, const char *entry_name, bool no_fuse, const SizeOption *sizes,
-                     int nsizes, const char *arch)
+                     int nsizes, const char *arch, bool texture)
 {
     int status = 0;
     bool any = false;
@@ -688,6 +691,7 @@ static int emit_view(Compilation *c, View view, const char *entry_name, bool no_
         }
         if (view != VIEW_IR)
             ir_fuse(ir, (FuseOptions){.no_fuse = no_fuse});
+        ir->texture = texture && (view == VIEW_CUDA || view == VIEW_PTX);
         switch (view) {
         case VIEW_IR: case VIEW_FUSED:
             ir_print(stdout, ir, c->source);
@@ -807,7 +811,7 @@ static int dppc_main(int argc, char **argv)
         else if (!front_only)
             return usage_error("unknown --emit kind '%s' (tokens, ast, ir, fused-ir, plan, c, cuda or ptx)", what);
         const char *file = NULL, *entry = NULL, *arch = "sm_90";
-        bool no_fuse = false;
+        bool no_fuse = false, texture = false;
         SizeOption *sizes = calloc((size_t)argc, sizeof(SizeOption));
         int nsizes = 0;
         for (int i = 2; i < argc; i++) {
@@ -835,6 +839,8 @@ static int dppc_main(int argc, char **argv)
                 no_fuse = true;
             } else if (view == VIEW_PTX && !strncmp(a, "--arch=", 7) && a[7]) {
                 arch = a + 7;
+            } else if ((view == VIEW_PTX || view == VIEW_CUDA) && !strcmp(a, "--texture")) {
+                texture = true;
             } else if (a[0] == '-' && a[1]) {
                 free(sizes);
                 return usage_error("unknown option '%s'", a);
@@ -859,7 +865,7 @@ static int dppc_main(int argc, char **argv)
             else if (!strcmp(what, "ast"))
                 ast_print(stdout, c.source, c.program);
             else if (ok)
-                status = emit_view(&c, view, entry, no_fuse, sizes, nsizes, arch);
+                status = emit_view(&c, view, entry, no_fuse, sizes, nsizes, arch, texture);
         }
         compilation_free(&c);
         for (int i = 0; i < nsizes; i++)
@@ -940,6 +946,8 @@ static int dppc_main(int argc, char **argv)
                 ro.options.debug = 1;
             } else if (!strcmp(a, "--no-fuse")) {
                 ro.options.no_fuse = 1;
+            } else if (!strcmp(a, "--texture")) {
+                ro.options.texture = 1;
             } else if (!strcmp(a, "--stats")) {
                 ro.stats = true;
             } else {

@@ -105,6 +105,7 @@ typedef struct {
     /* 0: a kernel phase; 1: k<N>_part, one piece of one segment; 2: k<N>_join */
     int mode;
     bool split_done;
+    int *tex_slot;     /* CUDA with textures: per node id, its texture slot or -1 */
     /* while recomputing a gathered map: its axes stand for the indices */
     int noverride;
     int override_axis[64];
@@ -658,6 +659,14 @@ static const char *sample(Emit *E, const IrExpr *r)
         size = fmt(E, "(%s * %s)", size, extent_var(E, n->axes[d]));
     const char *base = fmt(E, "(%s + (%s) * %s)", buffer(E, n), count ? lin : "0", size);
     const char *at = expr(E, r->as.read.arg);
+    if (r->kind == X_SAMPLE && rest == 3 && count == 0 && E->dialect == DIALECT_CUDA && E->ir->texture &&
+        E->tex_slot && E->tex_slot[n->id] >= 0) {
+        TypeKind k = n->elem->kind;
+        /* integer texels are read normalised to [0, 1]: scaled back */
+        const char *scale = k == T_U8 ? "255.0f" : k == T_U16 ? "65535.0f" : "1.0f";
+        return fmt(E, "dpp_tex_sample(A.t[%d], %s, %s, %s, %s, %s)", E->tex_slot[n->id], extent_var(E, n->axes[0]),
+                   extent_var(E, n->axes[1]), extent_var(E, n->axes[2]), at, scale);
+    }
     if (r->kind == X_SAMPLE && rest == 3)
         return fmt(E, "dpp_sample_%s(%s, %s, %s, %s, %s)", short_name(n->elem->kind), base,
                    extent_var(E, n->axes[count]), extent_var(E, n->axes[count + 1]),
@@ -1340,9 +1349,46 @@ void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *in
     info->items = items < 1 ? 1 : items > 16 ? 16 : items;
 }
 
+typedef struct {
+    int *slot;
+    int count;
+} TexCtx;
+
+static void mark_texture(const IrExpr *r, void *ctx)
+{
+    TexCtx *c = ctx;
+    const IrNode *n = r->as.read.node;
+    TypeKind k = n->elem->kind;
+    if (r->kind == X_SAMPLE && r->as.read.count == 0 && n->naxes == 3 &&
+        (k == T_F32 || k == T_F16 || k == T_U8 || k == T_U16) && c->slot[n->id] < 0)
+        c->slot[n->id] = 0; /* numbered below, in node order */
+}
+
+int cuda_texture_slots(const IrProgram *ir, int *slot_of_node)
+{
+    TexCtx c = {slot_of_node, 0};
+    for (int i = 0; i < ir->nnodes; i++)
+        slot_of_node[i] = -1;
+    for (int i = 0; i < ir->nnodes; i++)
+        if (ir->nodes[i]->value && ir->nodes[i]->kind != N_DEAD)
+            ir_each_read(ir->nodes[i]->value, mark_texture, &c);
+    for (int i = 0; i < ir->nnodes; i++)
+        if (slot_of_node[i] >= 0)
+            slot_of_node[i] = c.count++;
+    return c.count;
+}
+
 size_t cuda_args_size(const IrProgram *ir)
 {
-    return 64 * (size_t)(ir->nhosts > 0 ? ir->nhosts : 1) + 8 * (size_t)(ir->nnodes > 0 ? ir->nnodes : 1);
+    size_t size = 64 * (size_t)(ir->nhosts > 0 ? ir->nhosts : 1) + 8 * (size_t)(ir->nnodes > 0 ? ir->nnodes : 1);
+    if (ir->texture) {
+        int *slot = calloc((size_t)ir->nnodes + 1, sizeof(int));
+        if (!slot)
+            abort();
+        size += 8 * (size_t)cuda_texture_slots(ir, slot);
+        free(slot);
+    }
+    return size;
 }
 
 /* A is __grid_constant__: read in place in parameter space, also through
@@ -1759,6 +1805,18 @@ static const char prims_cuda[] =
     "    for (unsigned i = lo; i < hi; i++) x = OP(x, dpp_load_cg(&part[i]));\n"
     "    return dpp_block_reduce<T, OP>(x, warp_sh, neutral);\n"
     "}\n"
+    "/* hardware trilinear filtering, texel centres at integer coordinates and\n"
+    " * the same border rule as dpp_sample: outside [-0.5, n - 0.5] it is 0,\n"
+    " * inside the clamp address mode repeats the outer texels */\n"
+    "__device__ __forceinline__ float dpp_tex_sample(unsigned long long tex, int64_t nz, int64_t ny, int64_t nx,\n"
+    "                                                dpp_f32x3 p, float scale)\n"
+    "{\n"
+    "    const int64_t n[3] = {nx, ny, nz};\n"
+    "#pragma unroll\n"
+    "    for (int a = 0; a < 3; a++)\n"
+    "        if (n[a] == 0 || !(p.v[a] >= -0.5f && (double)p.v[a] <= (double)n[a] - 0.5)) return 0.0f;\n"
+    "    return scale * tex3D<float>(tex, p.v[0] + 0.5f, p.v[1] + 0.5f, p.v[2] + 0.5f);\n"
+    "}\n"
     "/* decoupled look-back (thread 0 of a tile): publishes the tile's aggregate,\n"
     " * combines its predecessors' aggregates until one has its inclusive prefix,\n"
     " * publishes its own inclusive prefix and returns the exclusive one.\n"
@@ -1999,6 +2057,13 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
     E->uses_buffer = calloc((size_t)ir->nnodes + 1, sizeof(bool));
     if (!E->emitted || !E->uses_buffer)
         abort();
+    int ntex = 0;
+    if (dialect == DIALECT_CUDA && ir->texture) {
+        E->tex_slot = calloc((size_t)ir->nnodes + 1, sizeof(int));
+        if (!E->tex_slot)
+            abort();
+        ntex = cuda_texture_slots(ir, E->tex_slot);
+    }
     Buf ops = {0}, kernels = {0};
     emit_ops(E, &ops);
     for (int i = 0; i < ir->nkernels; i++) {
@@ -2012,9 +2077,13 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
             ir->nkernels == 1 ? "" : "s");
     bprintf(&out, "%s%s", dialect == DIALECT_CUDA ? header_cuda : header_c, prelude_common);
     bappend(&out, &E->types);
-    if (dialect == DIALECT_CUDA)
-        bprintf(&out, "typedef struct { dpp_host s[%d]; void *b[%d]; } dpp_args;\n%s", ir->nhosts > 0 ? ir->nhosts : 1,
-                ir->nnodes > 0 ? ir->nnodes : 1, prims_cuda);
+    if (dialect == DIALECT_CUDA) {
+        bprintf(&out, "typedef struct { dpp_host s[%d]; void *b[%d];", ir->nhosts > 0 ? ir->nhosts : 1,
+                ir->nnodes > 0 ? ir->nnodes : 1);
+        if (ntex)
+            bprintf(&out, " unsigned long long t[%d];", ntex);
+        bprintf(&out, " } dpp_args;\n%s", prims_cuda);
+    }
     bprintf(&out, "\n");
     bappend(&out, &ops);
     bappend(&out, &kernels);
@@ -2024,5 +2093,6 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
     free(E->emitted);
     free(E->uses_buffer);
     free(E->scope);
+    free(E->tex_slot);
     return out.data;
 }

@@ -514,6 +514,7 @@ static dpp_status prepare_cpu(dpp_program *p, Entry *en)
         fo.wrong_barrier_fusion = true;
     ir_fuse(ir, fo);
     if (c->target == DPP_TARGET_CUDA) {
+        ir->texture = c->options.texture != 0;
         CudaCompileStats cs = {0};
         char err[16384];
         en->cuda = cuda_entry_new(c->cuda, ir, c->options.debug != 0, c->cache_dir[0] ? c->cache_dir : NULL, &cs, err,
@@ -658,8 +659,9 @@ static dpp_status run_cpu(dpp_program *p, Entry *en, const dpp_value *args, int 
         if (!input_bytes)
             abort();
         for (int i = 0; i < nargs; i++)
-            if (args[i].kind == DPP_VALUE_ARRAY)
-                input_bytes[i] = args[i].array.count * (int64_t)dpp_dtype_size(args[i].array.dtype);
+            input_bytes[i] = args[i].kind == DPP_VALUE_ARRAY
+                                 ? args[i].array.count * (int64_t)dpp_dtype_size(args[i].array.dtype)
+                                 : -1;
         st = cuda_execute(c->cuda, en->cuda, hosts, inputs, input_bytes, nargs, outputs, device, &es, p->source, err,
                           sizeof err);
         free(input_bytes);

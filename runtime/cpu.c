@@ -78,10 +78,16 @@ static bool allocate(Exec *X, int node)
         int32_t line = 0, col = 0;
         if (X->source && n->range.begin >= 0 && n->range.begin < X->source->length)
             source_position(X->source, n->range.begin, &line, &col);
+        static const char *const kinds[] = {"input", "map", "reduce", "scan", "exclusive scan", "array"};
+        char what[160];
+        if (n->name)
+            snprintf(what, sizeof what, "array '%s'", n->name);
+        else
+            snprintf(what, sizeof what, "the %s", kinds[n->kind <= N_EXSCAN ? n->kind : 5]);
         size_t used = (size_t)snprintf(X->err, X->err_size,
-                                       "out of memory: %lld bytes for array '%s' (%s:%d:%d), with %lld bytes in use",
-                                       (long long)size, n->name ? n->name : "(temporary)",
-                                       X->source ? X->source->path : "program", line, col, (long long)X->in_use);
+                                       "out of memory: %lld bytes for %s at %s:%d:%d, with %lld bytes in use",
+                                       (long long)size, what, X->source ? X->source->path : "program", line, col,
+                                       (long long)X->in_use);
         if (X->be->describe_memory && used < X->err_size)
             X->be->describe_memory(X->be_ctx, X->err + used, X->err_size - used);
         X->status = DPP_ERROR_MEMORY;

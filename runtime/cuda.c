@@ -36,7 +36,19 @@ struct CudaEntry {
     CudaKernelInfo *info;
     PlanOrder order;
     char arch[32]; /* what the module was built for: sm_NN, or compute_NN for PTX */
+    int ntex;      /* volumes sampled through textures (ir->texture) */
+    int *tex_slot; /* per node: its texture slot, or -1 */
 };
+
+/* A volume's texture during a run: made from the node's buffer before the
+ * first launch after the buffer was written, destroyed at the end. */
+typedef struct {
+    CUarray array;
+    CUtexObject tex;
+    void *made_from;
+    int64_t bytes;
+    bool valid;
+} Texture;
 
 #define CHECK(call, what)                                                                                        \
     do {                                                                                                         \
@@ -239,6 +251,12 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *
         cuda_entry_free(e);
         return NULL;
     }
+    if (ir->texture) {
+        e->tex_slot = calloc((size_t)ir->nnodes + 1, sizeof(int));
+        if (!e->tex_slot)
+            abort();
+        e->ntex = cuda_texture_slots(ir, e->tex_slot);
+    }
     st->load_ms += runtime_now_ms() - t0;
     return e;
 }
@@ -253,6 +271,7 @@ void cuda_entry_free(CudaEntry *e)
     free(e->fn_warp);
     free(e->fn_rows);
     free(e->info);
+    free(e->tex_slot);
     plan_order_free(&e->order);
     free(e);
 }
@@ -265,6 +284,9 @@ typedef struct {
     CudaTarget *t;
     CudaEntry *e;
     CUevent start, stop; /* around the run's launches */
+    Texture *tex;        /* per slot */
+    bool *produced;      /* per node: written by a launch of this run */
+    int64_t tex_bytes;   /* held by textures' arrays now */
 } CudaRun;
 
 static void note_free_memory(CudaTarget *t)
@@ -321,6 +343,85 @@ static int64_t kernel_extent(const IrProgram *ir, const IrKernel *k, const HostV
     for (int d = 0; d < k->npar; d++)
         n *= ir_axis_extent(ir, k->par[d], hosts);
     return n;
+}
+
+static void texture_free(Texture *x)
+{
+    if (x->tex)
+        cu.TexObjectDestroy(x->tex);
+    if (x->array)
+        cu.ArrayDestroy(x->array);
+    *x = (Texture){0};
+}
+
+/* Makes (or remakes) the textures whose volumes are ready and whose
+ * texture is missing or stale. */
+static bool update_textures(CudaRun *R, const LaunchArgs *a, char *err, size_t err_size)
+{
+    const IrProgram *ir = R->e->ir;
+    for (int i = 0; i < ir->nnodes; i++) {
+        int slot = R->e->tex_slot ? R->e->tex_slot[i] : -1;
+        if (slot < 0 || !a->B[i])
+            continue;
+        const IrNode *n = ir->nodes[i];
+        Texture *x = &R->tex[slot];
+        if (x->valid && x->made_from == a->B[i])
+            continue;
+        if (n->kind != N_INPUT && !R->produced[i])
+            continue; /* not written yet */
+        R->tex_bytes -= x->bytes;
+        if (x->array)
+            cu.CtxSynchronize(); /* launches queued before may still read it */
+        texture_free(x);
+        size_t nz = (size_t)ir_axis_extent(ir, n->axes[0], a->hosts);
+        size_t ny = (size_t)ir_axis_extent(ir, n->axes[1], a->hosts);
+        size_t nx = (size_t)ir_axis_extent(ir, n->axes[2], a->hosts);
+        if (!nx || !ny || !nz)
+            continue; /* an empty volume samples 0 without reading */
+        int format = n->elem->kind == T_U8 ? CU_AD_FORMAT_UNSIGNED_INT8 : n->elem->kind == T_U16 ? CU_AD_FORMAT_UNSIGNED_INT16
+                     : n->elem->kind == T_F16 ? CU_AD_FORMAT_HALF : CU_AD_FORMAT_FLOAT;
+        size_t elem = ir_type_size(n->elem);
+        CudaArray3DDesc ad = {nx, ny, nz, format, 1, 0};
+        CUresult r = cu.Array3DCreate(&x->array, &ad);
+        if (r == CUDA_ERROR_OUT_OF_MEMORY) {
+            snprintf(err, err_size, "out of memory: %zu bytes for the texture of '%s'", nx * ny * nz * elem,
+                     n->name ? n->name : "a volume");
+            size_t used = strlen(err);
+            cuda_describe_memory(R, err + used, err_size - used);
+            return false;
+        }
+        CudaMemcpy3D cp = {0};
+        cp.srcMemoryType = CU_MEMORYTYPE_DEVICE;
+        cp.srcDevice = (CUdeviceptr)a->B[i];
+        cp.srcPitch = nx * elem;
+        cp.srcHeight = ny;
+        cp.dstMemoryType = CU_MEMORYTYPE_ARRAY;
+        cp.dstArray = x->array;
+        cp.WidthInBytes = nx * elem;
+        cp.Height = ny;
+        cp.Depth = nz;
+        if (r == CUDA_SUCCESS)
+            r = cu.Memcpy3DAsync(&cp, NULL);
+        CudaResourceDesc rd = {0};
+        rd.resType = CU_RESOURCE_TYPE_ARRAY;
+        rd.res.array.hArray = x->array;
+        CudaTextureDesc td = {0};
+        td.addressMode[0] = td.addressMode[1] = td.addressMode[2] = CU_TR_ADDRESS_MODE_CLAMP;
+        td.filterMode = CU_TR_FILTER_MODE_LINEAR; /* integers are read normalised to [0, 1] */
+        if (r == CUDA_SUCCESS)
+            r = cu.TexObjectCreate(&x->tex, &rd, &td, NULL);
+        if (r != CUDA_SUCCESS) {
+            snprintf(err, err_size, "making the texture of a volume failed: %s", cuda_error_text(r));
+            texture_free(x);
+            return false;
+        }
+        x->made_from = a->B[i];
+        x->bytes = (int64_t)(nx * ny * nz * elem);
+        x->valid = true;
+        R->tex_bytes += x->bytes;
+        note_free_memory(R->t);
+    }
+    return true;
 }
 
 static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size)
@@ -414,6 +515,15 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
     size_t hosts_size = 64 * (size_t)(ir->nhosts > 0 ? ir->nhosts : 1);
     for (int i = 0; i < ir->nnodes; i++)
         memcpy(args + hosts_size + 8 * (size_t)i, &a->B[i], 8);
+    if (R->e->ntex) {
+        if (!update_textures(R, a, err, err_size)) {
+            free(args);
+            return false;
+        }
+        size_t tex_at = hosts_size + 8 * (size_t)(ir->nnodes > 0 ? ir->nnodes : 1);
+        for (int s = 0; s < R->e->ntex; s++)
+            memcpy(args + tex_at + 8 * (size_t)s, &R->tex[s].tex, 8);
+    }
     /* scratch: partials or tile state, and the flags, counted in the peak */
     if (info->shape != CUDA_ELEMENTS)
         scratch_size = (size_t)info->slot_bytes * blocks;
@@ -435,7 +545,7 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
         cuda_describe_memory(R, err + used, err_size - used);
         return false;
     }
-    int64_t held = a->in_use + (int64_t)scratch_size + (int64_t)flags_size;
+    int64_t held = a->in_use + R->tex_bytes + (int64_t)scratch_size + (int64_t)flags_size;
     if (held > a->stats->peak_bytes)
         a->stats->peak_bytes = held;
     /* the status words are shared by the run's launches (the first error
@@ -457,6 +567,13 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
         snprintf(err, err_size, "launching kernel k%d of entry '%s' failed: %s", k->id, ir->entry->name,
                  cuda_error_text(r));
         return false;
+    }
+    /* what this kernel wrote: textures made from it are stale */
+    for (int i = 0; i < k->nnodes && R->e->ntex; i++) {
+        int id = k->nodes[i]->id;
+        R->produced[id] = true;
+        if (R->e->tex_slot[id] >= 0)
+            R->tex[R->e->tex_slot[id]].valid = false;
     }
     return true;
 }
@@ -494,7 +611,11 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
     size_t total_b = 0;
     cu.MemGetInfo(&t->free_at_start, &total_b);
     t->lowest_free = t->free_at_start;
-    CudaRun R = {t, e, NULL, NULL};
+    CudaRun R = {t, e, NULL, NULL, NULL, NULL, 0};
+    R.tex = calloc((size_t)e->ntex + 1, sizeof(Texture));
+    R.produced = calloc((size_t)ir->nnodes + 1, sizeof(bool));
+    if (!R.tex || !R.produced)
+        abort();
     static const ExecBackend be = {cuda_alloc, cuda_release, cuda_copy, cuda_launch, cuda_describe_memory,
                                    cuda_finish};
     void **dev_in = calloc((size_t)ninputs + 1, sizeof(void *));
@@ -518,8 +639,8 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
         st = DPP_ERROR_TARGET;
     }
     for (int i = 0; i < ninputs && st == DPP_OK; i++) {
-        if (!inputs[i])
-            continue;
+        if (input_bytes[i] < 0)
+            continue; /* a scalar */
         if (device) {
             dev_in[i] = inputs[i];
             continue;
@@ -527,11 +648,12 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
         size_t size = input_bytes[i] < 64 ? 64 : (size_t)input_bytes[i];
         dev_in[i] = cuda_alloc(&R, size);
         if (!dev_in[i]) {
-            snprintf(err, err_size, "out of memory: %zu bytes for argument %d", size, i + 1);
+            snprintf(err, err_size, "out of memory: %zu bytes for argument %d ('%s')", size, i + 1,
+                     ir->entry->params[i].name);
             size_t used = strlen(err);
             cuda_describe_memory(&R, err + used, err_size - used);
             st = DPP_ERROR_MEMORY;
-        } else if (input_bytes[i] > 0) {
+        } else if (input_bytes[i] > 0 && inputs[i]) {
             CUresult r = cu.MemcpyHtoD((CUdeviceptr)dev_in[i], inputs[i], (size_t)input_bytes[i]);
             if (r != CUDA_SUCCESS) {
                 snprintf(err, err_size, "copying argument %d to the GPU failed: %s", i + 1, cuda_error_text(r));
@@ -568,7 +690,12 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
     for (int i = 0; i < ninputs; i++)
         if (dev_in[i] && !device)
             cuda_release(&R, dev_in[i], input_bytes[i] < 64 ? 64 : (size_t)input_bytes[i]);
+
     stats->device_drop_bytes = (int64_t)(t->free_at_start - t->lowest_free);
+    for (int i = 0; i < e->ntex; i++)
+        texture_free(&R.tex[i]);
+    free(R.tex);
+    free(R.produced);
     if (R.start)
         cu.EventDestroy(R.start);
     if (R.stop)

@@ -269,6 +269,11 @@ static void cu_load(void)
     LOOKUP(cu, lib, EventSynchronize, "cuEventSynchronize");
     LOOKUP(cu, lib, EventElapsedTime, "cuEventElapsedTime");
     LOOKUP(cu, lib, EventDestroy, "cuEventDestroy_v2");
+    LOOKUP(cu, lib, Array3DCreate, "cuArray3DCreate_v2");
+    LOOKUP(cu, lib, ArrayDestroy, "cuArrayDestroy");
+    LOOKUP(cu, lib, Memcpy3DAsync, "cuMemcpy3DAsync_v2");
+    LOOKUP(cu, lib, TexObjectCreate, "cuTexObjectCreate");
+    LOOKUP(cu, lib, TexObjectDestroy, "cuTexObjectDestroy");
     if (!ok) {
         dlclose(lib);
         return;

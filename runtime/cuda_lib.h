@@ -15,6 +15,51 @@ typedef struct CUfunc_st *CUfunction;
 typedef struct CUstream_st *CUstream;
 typedef struct CUevent_st *CUevent;
 typedef unsigned long long CUdeviceptr;
+typedef struct CUarray_st *CUarray;
+typedef unsigned long long CUtexObject;
+
+/* the layouts of cuda.h's structures (stable ABI) */
+typedef struct {
+    size_t Width, Height, Depth;
+    int Format;
+    unsigned NumChannels, Flags;
+} CudaArray3DDesc;
+typedef struct {
+    size_t srcXInBytes, srcY, srcZ, srcLOD;
+    int srcMemoryType;
+    const void *srcHost;
+    CUdeviceptr srcDevice;
+    CUarray srcArray;
+    void *reserved0;
+    size_t srcPitch, srcHeight;
+    size_t dstXInBytes, dstY, dstZ, dstLOD;
+    int dstMemoryType;
+    void *dstHost;
+    CUdeviceptr dstDevice;
+    CUarray dstArray;
+    void *reserved1;
+    size_t dstPitch, dstHeight;
+    size_t WidthInBytes, Height, Depth;
+} CudaMemcpy3D;
+typedef struct {
+    int resType;
+    union {
+        struct {
+            CUarray hArray;
+        } array;
+        int reserved[32];
+    } res;
+    unsigned flags;
+} CudaResourceDesc;
+typedef struct {
+    int addressMode[3];
+    int filterMode;
+    unsigned flags, maxAnisotropy;
+    int mipmapFilterMode;
+    float mipmapLevelBias, minMipmapLevelClamp, maxMipmapLevelClamp;
+    float borderColor[4];
+    int reserved[12];
+} CudaTextureDesc;
 
 enum {
     CUDA_SUCCESS = 0,
@@ -22,6 +67,15 @@ enum {
     CU_ATTR_MULTIPROCESSOR_COUNT = 16,
     CU_ATTR_CC_MAJOR = 75,
     CU_ATTR_CC_MINOR = 76,
+    CU_AD_FORMAT_UNSIGNED_INT8 = 0x01,
+    CU_AD_FORMAT_UNSIGNED_INT16 = 0x02,
+    CU_AD_FORMAT_HALF = 0x10,
+    CU_AD_FORMAT_FLOAT = 0x20,
+    CU_MEMORYTYPE_DEVICE = 0x02,
+    CU_MEMORYTYPE_ARRAY = 0x03,
+    CU_RESOURCE_TYPE_ARRAY = 0x00,
+    CU_TR_ADDRESS_MODE_CLAMP = 1,
+    CU_TR_FILTER_MODE_LINEAR = 1,
 };
 
 typedef struct {
@@ -57,6 +111,11 @@ typedef struct {
     CUresult (*EventSynchronize)(CUevent);
     CUresult (*EventElapsedTime)(float *, CUevent, CUevent);
     CUresult (*EventDestroy)(CUevent);
+    CUresult (*Array3DCreate)(CUarray *, const CudaArray3DDesc *);
+    CUresult (*ArrayDestroy)(CUarray);
+    CUresult (*Memcpy3DAsync)(const CudaMemcpy3D *, CUstream);
+    CUresult (*TexObjectCreate)(CUtexObject *, const CudaResourceDesc *, const CudaTextureDesc *, const void *);
+    CUresult (*TexObjectDestroy)(CUtexObject);
 } CudaDriver;
 
 /* Valid after cuda_driver_load returned true. */

@@ -183,7 +183,8 @@ CudaEntry *cuda_entry_new(CudaTarget *target, IrProgram *ir, bool debug, const c
                           CudaCompileStats *stats, char *err, size_t err_size);
 void cuda_entry_free(CudaEntry *entry);
 const char *cuda_entry_arch(const CudaEntry *entry);
-/* Uploads the inputs (host memory, input_bytes each, by parameter), runs
+/* Uploads the inputs (host memory, input_bytes each, by parameter; -1 for
+ * a scalar parameter), runs
  * the plan and downloads each output into a malloc'd buffer.  With device
  * set, inputs are device pointers used in place, and an output given a
  * device pointer is written there (the others are downloaded). */

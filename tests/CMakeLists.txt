@@ -56,10 +56,12 @@ add_test(NAME runtime/cache_and_plan COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURC
 
 # The CUDA target without a GPU: kernels through NVRTC, clear errors from a
 # missing driver and from a stub driver with no device.
-add_library(cuda_stub SHARED runtime/cuda_stub.c)
-set_target_properties(cuda_stub PROPERTIES OUTPUT_NAME cuda_stub)
-add_test(NAME runtime/cuda_nogpu COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime/cuda_nogpu.py
-         $<TARGET_FILE:dppc> $<TARGET_FILE:cuda_stub> ${PROJECT_SOURCE_DIR})
+if(DPP_HAVE_CUDA)
+  add_library(cuda_stub SHARED runtime/cuda_stub.c)
+  set_target_properties(cuda_stub PROPERTIES OUTPUT_NAME cuda_stub)
+  add_test(NAME runtime/cuda_nogpu COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime/cuda_nogpu.py
+           $<TARGET_FILE:dppc> $<TARGET_FILE:cuda_stub> ${PROJECT_SOURCE_DIR})
+endif()
 
 # 1,000 random pipelines: interpreter against the CPU, fused and unfused;
 # then the same generator against a deliberately wrong fusion rule.

@@ -454,6 +454,89 @@ static int check_matscan(int64_t n, int repeat)
     return bad;
 }
 
+// The runtime's peak against the fall in the GPU's free memory, for host
+// arrays through dpp_run on a fresh context (its buffer cache empty), fused
+// and --no-fuse; allocations are rounded up to the driver's granularity, so
+// the two agree within 2 MiB per buffer.
+static int check_memory(const char *path)
+{
+    int failures = 0;
+    const int64_t n = (int64_t)1 << 26;
+    std::vector<float> x = random_floats(n, 10, 0.0f, 1.0f);
+    std::vector<float> y((size_t)n);
+    for (int no_fuse = 0; no_fuse < 2; no_fuse++) {
+        dpp_options o;
+        dpp_options_default(&o);
+        o.no_fuse = no_fuse;
+        dpp_context *c;
+        dpp_program *p;
+        char err[1024];
+        if (dpp_context_create(DPP_TARGET_CUDA, &o, &c, err, sizeof err) != DPP_OK ||
+            dpp_compile_file(c, path, &p) != DPP_OK) {
+            printf("check,memory,WRONG: %s\n", err);
+            return 1;
+        }
+        dpp_npy a;
+        memset(&a, 0, sizeof a);
+        a.dtype = DPP_F32, a.ndim = 1, a.shape[0] = n, a.count = n, a.data = x.data();
+        dpp_value arg = dpp_array(&a), r;
+        if (dpp_run(p, "map_scan_map", &arg, 1, &r) != DPP_OK) {
+            printf("check,memory,WRONG: %s\n", dpp_last_error(c));
+            return 1;
+        }
+        dpp_value_free(&r);
+        dpp_stats st;
+        dpp_get_stats(c, &st);
+        long long plan = st.peak_bytes, drop = st.device_drop_bytes;
+        bool ok = drop >= plan && drop <= plan + 8LL * (2 << 20);
+        printf("check,memory,map_scan_map n=2^26%s: runtime peak %lld bytes, free memory fell %lld bytes,%s\n",
+               no_fuse ? " --no-fuse" : "", plan, drop, ok ? "ok" : "WRONG");
+        failures += !ok;
+        dpp_program_free(p);
+        dpp_context_destroy(c);
+    }
+    return failures;
+}
+
+// Out of memory: with all but 1.5 GiB of the GPU taken, a run that needs 2
+// is a clear error naming the array, its size and the free memory; the same
+// context then runs correctly once the memory is back.
+static int check_out_of_memory(void)
+{
+    size_t free_b = 0, total_b = 0;
+    dpp_context_trim(ctx);
+    CK(cudaMemGetInfo(&free_b, &total_b));
+    void *hog = nullptr;
+    size_t hog_bytes = free_b - ((size_t)3 << 29); // leaves 1.5 GiB
+    CK(cudaMalloc(&hog, hog_bytes));
+    const int64_t n = (int64_t)1 << 28; // 1 GiB in, 1 GiB out
+    // the input (copied to the GPU) fits, the result does not
+    dpp_value r;
+    std::vector<float> x((size_t)n, 0.5f);
+    dpp_npy a;
+    memset(&a, 0, sizeof a);
+    a.dtype = DPP_F32, a.ndim = 1, a.shape[0] = n, a.count = n, a.data = x.data();
+    dpp_value harg = dpp_array(&a);
+    dpp_status st = dpp_run(prog, "madd50", &harg, 1, &r);
+    std::string msg = dpp_last_error(ctx);
+    bool ok = st == DPP_ERROR_MEMORY && msg.find("out of memory") != std::string::npos &&
+              msg.find("bytes free") != std::string::npos;
+    printf("check,out_of_memory,status %d: %s,%s\n", (int)st, msg.c_str(), ok ? "ok" : "WRONG");
+    CK(cudaFree(hog));
+    st = dpp_run(prog, "madd50", &harg, 1, &r);
+    bool again = st == DPP_OK && r.kind == DPP_VALUE_ARRAY && r.array.count == n;
+    if (again) {
+        float v = 0.5f;
+        for (int t = 0; t < 50; t++)
+            v = 0.999f * v + 0.001f;
+        again = ((float *)r.array.data)[n - 1] == v;
+        dpp_value_free(&r);
+    }
+    printf("check,out_of_memory,the same context then runs madd50 on 2^28 elements: %s,%s\n",
+           again ? "correct" : dpp_last_error(ctx), again ? "ok" : "WRONG");
+    return !ok + !again;
+}
+
 int main(int argc, char **argv)
 {
     if (argc < 2) {
@@ -496,6 +579,8 @@ int main(int argc, char **argv)
     int failures = 0;
     if (check) {
         failures += check_sizes();
+        failures += check_memory(argv[1]);
+        failures += check_out_of_memory();
         failures += check_matscan((int64_t)1 << 30, repeat);
     } else {
         printf("bench,impl,dtype,n,median_ms,gbps,error,note\n");

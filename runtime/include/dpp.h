@@ -71,6 +71,8 @@ typedef struct {
     int float64;           /* interpreter only: evaluate f32 in double */
     int threads;           /* CPU worker threads; 0 for one per core */
     int64_t step_budget;   /* interpreter only: stop after this many evaluation steps; 0: no limit */
+    int texture;           /* CUDA only: sample whole volumes with the texture unit's trilinear filter
+                              (weights with 8 fraction bits: faster, less exact than the default) */
     const char *cache_dir; /* NULL: $DPP_CACHE_DIR, $XDG_CACHE_HOME/dpp or ~/.cache/dpp; "": no cache */
 } dpp_options;
 
