@@ -517,8 +517,8 @@ static dpp_status prepare_cpu(dpp_program *p, Entry *en)
         ir->texture = c->options.texture != 0;
         CudaCompileStats cs = {0};
         char err[16384];
-        en->cuda = cuda_entry_new(c->cuda, ir, c->options.debug != 0, c->cache_dir[0] ? c->cache_dir : NULL, &cs, err,
-                                  sizeof err);
+        en->cuda = cuda_entry_new(c->cuda, ir, c->options.debug != 0, c->cache_dir[0] ? c->cache_dir : NULL,
+                                  p->source, &cs, err, sizeof err);
         c->stats.nvrtc_ms += cs.nvrtc_ms;
         c->stats.nvrtc_runs += cs.nvrtc_runs;
         c->stats.cache_hits += cs.cache_hits;

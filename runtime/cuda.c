@@ -143,8 +143,47 @@ void cuda_target_trim(CudaTarget *t)
 
 /* ---- compiling ---- */
 
-CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *cache_dir, CudaCompileStats *st,
-                          char *err, size_t err_size)
+/* NVRTC's messages name lines of the generated code; each node's code
+ * begins with a marker of its offset in the program, so a message can say
+ * which line of the program the failing code came from. */
+static void map_log(const char *code, const char *log, const Source *source, char *out, size_t size)
+{
+    size_t used = (size_t)snprintf(out, size, "%s", log);
+    if (!source || used >= size)
+        return;
+    const char *p = log;
+    int mapped = 0;
+    while ((p = strstr(p, ".cu(")) && mapped < 8) {
+        char *end;
+        long at = strtol(p + 4, &end, 10);
+        p = end;
+        if (strncmp(end, "): error", 8) || at <= 0)
+            continue;
+        /* the marker nearest before line `at` of the code */
+        const char *c = code, *mark = NULL;
+        for (long l = 1; l < at && c; l++) {
+            const char *nl = strchr(c, '\n');
+            const char *m = strstr(c, "/* dpp@");
+            if (m && nl && m < nl)
+                mark = m;
+            c = nl ? nl + 1 : NULL;
+        }
+        if (!mark)
+            continue;
+        int offset = atoi(mark + 7), line = 0, col = 0;
+        if (offset < 0 || offset >= source->length)
+            continue;
+        source_position(source, offset, &line, &col);
+        used += (size_t)snprintf(out + used, size - used, "%sgenerated line %ld comes from %s:%d:%d",
+                                 mapped ? "; " : "\nwhere: ", at, source->path, line, col);
+        mapped++;
+        if (used >= size)
+            return;
+    }
+}
+
+CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *cache_dir, const Source *source,
+                          CudaCompileStats *st, char *err, size_t err_size)
 {
     double t0 = runtime_now_ms();
     CudaEntry *e = calloc(1, sizeof *e);
@@ -198,7 +237,7 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *
         st->nvrtc_ms += runtime_now_ms() - t1;
         st->nvrtc_runs++;
         if (s != DPP_OK) {
-            snprintf(err, err_size, "%s", log);
+            map_log(code, log, source, err, err_size);
             free(code);
             free(e);
             return NULL;
