@@ -489,8 +489,9 @@ static void print_stats(const RunOptions *ro, const dpp_context *ctx, const dpp_
             dpp_target_name(ro->target), dpp_context_device(ctx), (long long)s->kernels_launched,
             (long long)s->bytes_allocated, (long long)s->peak_bytes);
     if (ro->target == DPP_TARGET_CUDA)
-        fprintf(stderr, "dppc: the GPU's free memory fell by at most %lld bytes during the run\n",
-                (long long)s->device_drop_bytes);
+        fprintf(stderr, "dppc: %lld launches and %lld tile-state resets on the GPU; its free memory fell by at "
+                        "most %lld bytes during the run\n",
+                (long long)s->device_launches, (long long)s->device_memsets, (long long)s->device_drop_bytes);
     if (ro->target == DPP_TARGET_CUDA)
         fprintf(stderr, "dppc: compile %.1f ms (NVRTC %.1f ms in %d runs), ", s->compile_ms, s->nvrtc_ms, s->nvrtc_runs);
     else

@@ -667,6 +667,8 @@ static dpp_status run_cpu(dpp_program *p, Entry *en, const dpp_value *args, int 
         free(input_bytes);
         if (es.device_drop_bytes > c->stats.device_drop_bytes)
             c->stats.device_drop_bytes = es.device_drop_bytes;
+        c->stats.device_launches += es.device_launches;
+        c->stats.device_memsets += es.device_memsets;
     } else {
         st = cpu_execute(&en->cpu, c->pool, c->buffers, hosts, inputs, outputs, &es, p->source, err, sizeof err);
     }

@@ -592,11 +592,15 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
      * scratch can go back to the cache as soon as this one is queued */
     CUdeviceptr status = t->status, counts = t->status + 3 * sizeof(long long);
     CUresult r = CUDA_SUCCESS;
-    if (flags_size)
+    if (flags_size) {
         r = cu.MemsetD32Async(flags, 0, nflags, NULL);
+        a->stats->device_memsets++;
+    }
     void *params[] = {args, &total, &per_block, &status, &counts, &scratch, &flags};
     if (r == CUDA_SUCCESS)
         r = cu.LaunchKernel(fn, blocks, 1, 1, (unsigned)info->threads, 1, 1, 0, NULL, params, NULL);
+    if (r == CUDA_SUCCESS)
+        a->stats->device_launches++;
     free(args);
     if (scratch)
         cuda_release(R, (void *)scratch, scratch_size);

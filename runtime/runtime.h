@@ -118,6 +118,8 @@ typedef struct {
     double kernel_ms;
     int64_t segments_split; /* segments reduced by the whole pool */
     int64_t device_drop_bytes; /* CUDA: the most the GPU's free memory fell during the run */
+    int64_t device_launches;   /* CUDA: kernels launched on the GPU */
+    int64_t device_memsets;    /* CUDA: tile-state and counter resets before launches */
 } ExecStats;
 
 /* What one kernel launch is given. */

@@ -61,6 +61,10 @@ if(DPP_HAVE_CUDA)
   set_target_properties(cuda_stub PROPERTIES OUTPUT_NAME cuda_stub)
   add_test(NAME runtime/cuda_nogpu COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime/cuda_nogpu.py
            $<TARGET_FILE:dppc> $<TARGET_FILE:cuda_stub> ${PROJECT_SOURCE_DIR})
+  # the random generator's programs (the GPU check runs 1,000 of them): their
+  # CUDA kernels compile through NVRTC
+  add_test(NAME compiler/random_programs_ptx COMMAND ${DPP_PYTHON}
+           ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> 300 2026 --ptx)
 endif()
 
 # 1,000 random pipelines: interpreter against the CPU, fused and unfused;

@@ -395,7 +395,14 @@ static int check_sizes(void)
         std::vector<int> xi = random_ints(n, 7);
         std::vector<float> xf = random_floats(n, 8, 0.0f, 1.0f);
         void *di = upload(xi), *df = upload(xf), *o = dalloc(4 * (size_t)n);
+        dpp_reset_stats(ctx);
         run_dpp("scan_i32", {darray(DPP_I32, di, n)}, {darray(DPP_I32, o, n)}, nullptr);
+        dpp_stats launched;
+        dpp_get_stats(ctx, &launched);
+        bool one = launched.device_launches == 1 && launched.device_memsets <= 1;
+        printf("check,scan_i32 launches,n=%lld,%lld kernel launch and %lld memset,%s\n", (long long)n,
+               (long long)launched.device_launches, (long long)launched.device_memsets, one ? "ok" : "WRONG");
+        failures += !one;
         std::vector<int> got = download<int>(o, n);
         unsigned acc = 0;
         bool ok = true;

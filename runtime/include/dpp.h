@@ -162,6 +162,8 @@ typedef struct {
     int nvrtc_runs;
     int cache_hits, cache_misses, cache_rebuilt;
     int64_t device_drop_bytes; /* CUDA: the most the GPU's free memory (cuMemGetInfo) fell in a run */
+    int64_t device_launches;   /* CUDA: kernels launched on the GPU (none for an empty index space) */
+    int64_t device_memsets;    /* CUDA: resets of tile state and counters before launches */
 } dpp_stats;
 
 /* Compiles CUDA C (dppc --emit=cuda) with NVRTC, loaded at run time, for

@@ -18,7 +18,11 @@ differ by far less (n * 2^-24 relative at worst), and a wrong fusion
 rule is off by O(1).  A mismatch is shrunk (lets dropped or replaced by
 their operands, sizes reduced) to a minimal failing program, printed.
 
-usage: random_programs.py DPPC COUNT SEED [--expect-mismatch]
+With --ptx the programs are not run: each one's CUDA kernels, fused and
+--no-fuse, must compile through NVRTC (dppc --emit=ptx), which CI checks
+without a GPU.
+
+usage: random_programs.py DPPC COUNT SEED [--expect-mismatch | --ptx]
 DPP_TEST_TARGET=cuda compares the CUDA target with the interpreter instead
 of the CPU (the GPU check script does this).
 """
@@ -35,6 +39,7 @@ import numpy as np
 
 dppc, count, seed = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 expect_mismatch = "--expect-mismatch" in sys.argv
+ptx_only = "--ptx" in sys.argv
 work = tempfile.mkdtemp()
 
 OPS = """
@@ -324,9 +329,23 @@ def shrink(p, tag, target):
     return p
 
 
+def compile_ptx(p, tag):
+    src = os.path.join(work, f"{tag}.dpp")
+    with open(src, "w") as f:
+        f.write(p.text())
+    for extra in ([], ["--no-fuse"]):
+        r = subprocess.run([dppc, "--emit=ptx", src, "--entry", "main", *extra], capture_output=True, text=True,
+                           timeout=600)
+        if r.returncode != 0 or ".entry k0" not in r.stdout:
+            return ("--emit=ptx " + " ".join(extra), ("error", r.stderr.strip()[-4000:]), None)
+    return None
+
+
 def one(i):
     p = generate(i)
     tag = f"p{i}"
+    if ptx_only:
+        return i, p, compile_ptx(p, tag)
     compiled = "--target=" + os.environ.get("DPP_TEST_TARGET", "cpu")
     targets = [compiled] + ([compiled + " --no-fuse"] if i % 4 == 0 else [])
     if expect_mismatch:
@@ -365,6 +384,13 @@ if expect_mismatch:
     print(f"the wrong rule was caught in {len(bad)} of {count} programs; a minimal one:")
     print(small.text())
     sys.exit(0)
+if ptx_only:
+    for i, p, (what, err, _) in bad[:3]:
+        print(f"NVRTC FAILED on program {i} ({what}):")
+        print(p.text())
+        print(err[1])
+    print(f"{count - len(bad)} passed, {len(bad)} failed")
+    sys.exit(1 if bad else 0)
 for i, p, (target, ref, got) in bad[:3]:
     small = shrink(p, f"p{i}", target) if target != "interpreter" else p
     print(f"MISMATCH in program {i} on {target}; minimal program (n={small.n}, r,c={small.rc}):")
