@@ -60,6 +60,13 @@ for path in programs:
             entries += 1
 print(f"NVRTC compiled {entries} entry variants of {len(programs)} programs")
 
+# volumes sampled through the texture unit
+render = os.path.join(root, "dsl/examples/render_sr.dpp")
+r = dppc_run("--emit=ptx", render, "--texture")
+check("render_sr --texture", r.returncode == 0 and "tex.3d" in r.stdout, r.stderr[-3000:])
+r = dppc_run("--emit=ptx", render)
+check("render_sr without --texture", r.returncode == 0 and "tex.3d" not in r.stdout, r.stderr[-3000:])
+
 # running without a GPU
 work = tempfile.mkdtemp()
 x = os.path.join(work, "x.npy")

@@ -1,4 +1,5 @@
-/* test_api.c: the runtime's public C API on the interpreter and the CPU.
+/* test_api.c: the runtime's public C API on the interpreter and the CPU
+ * (and the CUDA target's failure without a GPU).
  *
  * Contexts and programs, values in and out, every kind of failure
  * reported with a status and a message, statistics, and two contexts
@@ -141,15 +142,28 @@ static void test_errors(void **state)
     args[1] = dpp_int(DPP_I32, 2);
     assert_int_equal(dpp_run(p, "pick", args, 2, &r), DPP_OK);
     assert_true(r.f[0] == 2.0);
+    /* device arrays are for the CUDA target only */
+    dpp_value out = dpp_array(&x);
+    assert_int_equal(dpp_run_device(p, "pick", args, 2, &out, 1, &r), DPP_ERROR_UNSUPPORTED);
+    assert_non_null(strstr(dpp_last_error(c), "CUDA target"));
+    assert_string_equal(dpp_context_device(c), "the CPU");
+    dpp_context_trim(c);
     free(x.data);
     dpp_program_free(p);
     dpp_context_destroy(c);
-    /* CUDA is not in this build yet: a clear status, not a crash */
-    char err[256];
-    dpp_context *none = NULL;
-    assert_int_equal(dpp_context_create(DPP_TARGET_CUDA, NULL, &none, err, sizeof err), DPP_ERROR_TARGET);
-    assert_null(none);
-    assert_true(strlen(err) > 0);
+    /* without a GPU the CUDA target is a clear status, not a crash (with
+     * one, the context works) */
+    char err[1024];
+    dpp_context *gpu = NULL;
+    dpp_status st = dpp_context_create(DPP_TARGET_CUDA, NULL, &gpu, err, sizeof err);
+    if (st == DPP_OK) {
+        assert_non_null(strstr(dpp_context_device(gpu), "sm_"));
+        dpp_context_destroy(gpu);
+    } else {
+        assert_int_equal(st, DPP_ERROR_TARGET);
+        assert_null(gpu);
+        assert_non_null(strstr(err, "the CUDA target is unavailable: "));
+    }
 }
 
 /* Two contexts, each with its own program, in two threads at once. */
