@@ -67,6 +67,11 @@ if(DPP_HAVE_CUDA)
            ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> 300 2026 --ptx)
 endif()
 
+# The renderers on the CPU against each other, the interpreter in float64,
+# an independent NumPy marcher and a slab's closed form.
+add_test(NAME renderers/check_renderers COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/check_renderers.py
+         $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/renderers/render.dpp)
+
 # 1,000 random pipelines: interpreter against the CPU, fused and unfused;
 # then the same generator against a deliberately wrong fusion rule.
 add_test(NAME compiler/random_programs COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py

@@ -1,0 +1,147 @@
+"""The four renderers of renderers/render.dpp (sr, tsr, aor, over) at small
+sizes on the CPU: against each other, against the interpreter's float64
+render of the same program, and against the independent NumPy marcher
+(tests/renderers/marcher.py, float64).  Then a constant-density slab with a
+non-zero background against its closed form.
+
+Tolerances (relative L2 over the image):
+  interpreter --f64 vs NumPy: 1e-9 (the same arithmetic in double; only
+    rounding in a different order differs);
+  float32 renders (interpreter, CPU fused, CPU --no-fuse) vs NumPy: 2e-6
+    (about 40 samples a ray, each a few dozen f32 operations: some 1e-7
+    each, 2e-7 measured);
+  "over" stops once transmittance is below 1e-4, which changes a pixel by at
+    most 1e-4 of the radiance behind: 1e-4 for it;
+  the methods against SR on the CPU: 2e-6, and 1e-4 for "over".
+Slab: kappa D = 1.2 over D = 10 voxels at step 0.5 (20 samples, the step
+divides D): the discrete transmittance is exactly exp(-kappa D) and
+g = c kappa dx is first order, so the radiance differs from
+c (1 - exp(-kappa D)) + L0 exp(-kappa D) by the scheme's error, which for
+this slab is sum_k c kappa dx e^{-kappa k dx} - c(1 - e^{-kappa D}), about
+3% here: the test checks it within 1e-5 of that discrete sum, and within 4%
+of the continuous closed form, and that halving the step halves the
+difference (first order).
+
+usage: check_renderers.py DPPC RENDER_DPP
+"""
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import marcher  # noqa: E402
+
+dppc, program = sys.argv[1], sys.argv[2]
+work = tempfile.mkdtemp()
+failures, passed = [], 0
+
+
+def check(name, ok, detail=""):
+    global passed
+    if ok:
+        passed += 1
+    else:
+        failures.append(f"{name}: {detail}")
+
+
+def rel_l2(a, b):
+    return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-300))
+
+
+def vec(v):
+    return ",".join(repr(float(x)) for x in v)
+
+
+def run(entry, vol, tf, params, target, tiles=None):
+    np.save(os.path.join(work, "vol.npy"), vol)
+    np.save(os.path.join(work, "tf.npy"), tf)
+    out = os.path.join(work, f"{entry}.npy")
+    (vscale, voff, spacing, eye, right, up, fwd, w, h, step, ns, bg) = params
+    args = [os.path.join(work, "vol.npy"), os.path.join(work, "tf.npy"), repr(vscale), repr(voff), vec(spacing),
+            vec(eye), vec(right), vec(up), vec(fwd), str(w), str(h), repr(step), str(ns), vec(bg)]
+    if entry == "tsr":
+        args.append(str(tiles))
+    cmd = [dppc, "run", program, "--entry", entry, *args, "-o", out, *target]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    if r.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)}: {r.stderr}")
+    return np.load(out).astype(np.float64)
+
+
+# a smooth blob with a hole, 12 x 10 x 14 voxels, anisotropic spacing
+nz, ny, nx = 12, 10, 14
+z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+r2 = ((x - 6.5) / 6) ** 2 + ((y - 4.5) / 5) ** 2 + ((z - 5.5) / 6) ** 2
+vol = (np.clip(1 - r2, 0, 1) * (1 + 0.3 * np.sin(x + 2 * y))).astype(np.float32)
+tf = np.array([[0, 0, 0, 0], [0.9, 0.3, 0.1, 0.05], [0.2, 0.8, 0.3, 0.4], [1.0, 1.0, 0.9, 1.2]], np.float32)
+spacing = np.array([1.0, 1.2, 0.9])
+w, h = 9, 7
+center = np.array([nx - 1, ny - 1, nz - 1]) * spacing / 2
+eye, right, up, fwd = marcher.camera(w, h, center + np.array([5.0, 8.0, -22.0]), center, 40.0)
+step = 0.45
+diag = float(np.linalg.norm(np.array([nx, ny, nz]) * spacing))
+ns = int(np.ceil(diag / step))
+bg = np.array([0.05, 0.1, 0.2])
+# the parameters are f32: the reference takes them as the program sees them
+f32 = lambda v: np.asarray(v, np.float32).astype(np.float64)  # noqa: E731
+spacing, eye, right, up, fwd, bg, step = (f32(v) for v in (spacing, eye, right, up, fwd, bg, step))
+step = float(step)
+params = (1.0, 0.0, spacing, eye, right, up, fwd, w, h, step, ns, bg)
+ref = marcher.render(vol, tf, 1.0, 0.0, spacing, eye, right, up, fwd, w, h, step, ns, bg)
+check("the NumPy image is not blank", np.ptp(ref) > 0.1, f"range {np.ptp(ref)}")
+
+images = {}
+for entry in ("sr", "tsr", "aor", "over"):
+    tol = 1e-4 if entry == "over" else 2e-6
+    for target in (["--target=interp", "--f64"], ["--target=interp"], ["--target=cpu"],
+                   ["--target=cpu", "--no-fuse"]):
+        name = f"{entry} [{' '.join(target)}]"
+        try:
+            img = run(entry, vol, tf, params, target, tiles=3)
+        except RuntimeError as e:
+            check(name, False, str(e)[-2000:])
+            continue
+        err = rel_l2(img, ref)
+        bound = 1e-9 if "--f64" in target else tol  # the interpreter never stops early
+        check(name + " vs NumPy", img.shape == ref.shape and err <= bound, f"relative L2 {err:.3g} > {bound}")
+        print(f"{name}: relative L2 against NumPy {err:.3g} (bound {bound})")
+        if target == ["--target=cpu"]:
+            images[entry] = img
+for entry in ("tsr", "aor", "over"):
+    if entry in images and "sr" in images:
+        err = rel_l2(images[entry], images["sr"])
+        bound = 1e-4 if entry == "over" else 2e-6
+        check(f"{entry} vs sr on the CPU", err <= bound, f"relative L2 {err:.3g}")
+        print(f"{entry} vs sr on the CPU: relative L2 {err:.3g} (bound {bound})")
+
+# the slab: every voxel the same value, straight through the box along z
+slab = np.full((10, 4, 4), 0.5, np.float32)
+kappa, c, bg_slab = 0.12, np.array([0.8, 0.5, 0.2]), np.array([0.3, 0.3, 0.3])
+tf_slab = np.array([[c[0], c[1], c[2], kappa]] * 2, np.float32)
+D = 10.0
+eye_s, right_s, up_s, fwd_s = marcher.camera(1, 1, [1.5, 1.5, -30.0], [1.5, 1.5, 4.5], 1.0)
+closed = c * (1 - np.exp(-kappa * D)) + bg_slab * np.exp(-kappa * D)
+errors = []
+for step_s in (0.5, 0.25):
+    n_s = int(round(D / step_s))
+    discrete = sum(c * kappa * step_s * np.exp(-kappa * step_s * k) for k in range(n_s)) + bg_slab * np.exp(-kappa * D)
+    pars = (1.0, 0.0, np.ones(3), eye_s, right_s, up_s, fwd_s, 1, 1, step_s, n_s + 2, bg_slab)
+    for entry in ("sr", "tsr", "aor", "over"):
+        got = run(entry, slab, tf_slab, pars, ["--target=cpu"], tiles=1)[0, 0]
+        e_disc = float(np.max(np.abs(got - discrete)) / np.max(discrete))
+        e_closed = float(np.max(np.abs(got - closed)) / np.max(closed))
+        check(f"slab {entry} step {step_s}: the discrete sum", e_disc <= 1e-5, f"{e_disc:.3g}")
+        check(f"slab {entry} step {step_s}: the closed form", e_closed <= 0.04, f"{e_closed:.3g}")
+        if entry == "sr":
+            errors.append(float(np.max(np.abs(got - closed))))
+order = np.log2(errors[0] / errors[1]) if len(errors) == 2 and errors[1] > 0 else 0
+check("slab: first order in the step", 0.9 <= order <= 1.1, f"fitted order {order:.3f}")
+print(f"slab: error against the closed form {errors}, fitted order {order:.3f}")
+
+for f in failures:
+    print("FAIL", f)
+print(f"{passed} passed, {len(failures)} failed")
+sys.exit(1 if failures else 0)
