@@ -3,6 +3,7 @@
 # CUDA configuration (bench/gpu/build.sh), then runs, each on --target=cuda:
 #   - the examples against their independent NumPy checks (fused and --no-fuse),
 #   - the golden programs against their .out files (made on a CPU machine),
+#   - the renderers against the NumPy marcher and a slab's closed form,
 #   - COUNT random programs against the interpreter rebuilt here,
 #   - the primitive checks: sizes 0, 1, 1023, 2^20+17, 2^28, and a 2^30
 #     matrix-product scan repeated 50 times, bit-exact against the host.
@@ -28,6 +29,9 @@ for f in tests/golden/run/*.dpp tests/golden/exact/*.dpp; do
   else failed=$((failed + 1)); echo "FAILED: $f" >>"$out/golden.log"; status=1; fi
 done
 summary "golden programs: $passed passed, $failed failed"
+
+python3 tests/renderers/check_renderers.py "$dppc" renderers/render.dpp >"$out/renderers.log" 2>&1 || status=1
+summary "renderers: $(tail -1 "$out/renderers.log")"
 
 python3 tests/compiler/random_programs.py "$dppc" "$count" 2026 >"$out/random.log" 2>&1 || status=1
 summary "random programs ($count, seed 2026, interpreter vs cuda fused, one in four also --no-fuse): $(tail -1 "$out/random.log")"

@@ -22,6 +22,8 @@ this slab is sum_k c kappa dx e^{-kappa k dx} - c(1 - e^{-kappa D}), about
 of the continuous closed form, and that halving the step halves the
 difference (first order).
 
+DPP_TEST_TARGET=cuda checks the CUDA target in place of the CPU.
+
 usage: check_renderers.py DPPC RENDER_DPP
 """
 import os
@@ -35,6 +37,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import marcher  # noqa: E402
 
 dppc, program = sys.argv[1], sys.argv[2]
+COMPILED = "--target=" + os.environ.get("DPP_TEST_TARGET", "cpu")
 work = tempfile.mkdtemp()
 failures, passed = [], 0
 
@@ -96,8 +99,7 @@ check("the NumPy image is not blank", np.ptp(ref) > 0.1, f"range {np.ptp(ref)}")
 images = {}
 for entry in ("sr", "tsr", "aor", "over"):
     tol = 1e-4 if entry == "over" else 2e-6
-    for target in (["--target=interp", "--f64"], ["--target=interp"], ["--target=cpu"],
-                   ["--target=cpu", "--no-fuse"]):
+    for target in (["--target=interp", "--f64"], ["--target=interp"], [COMPILED], [COMPILED, "--no-fuse"]):
         name = f"{entry} [{' '.join(target)}]"
         try:
             img = run(entry, vol, tf, params, target, tiles=3)
@@ -108,14 +110,14 @@ for entry in ("sr", "tsr", "aor", "over"):
         bound = 1e-9 if "--f64" in target else tol  # the interpreter never stops early
         check(name + " vs NumPy", img.shape == ref.shape and err <= bound, f"relative L2 {err:.3g} > {bound}")
         print(f"{name}: relative L2 against NumPy {err:.3g} (bound {bound})")
-        if target == ["--target=cpu"]:
+        if target == [COMPILED]:
             images[entry] = img
 for entry in ("tsr", "aor", "over"):
     if entry in images and "sr" in images:
         err = rel_l2(images[entry], images["sr"])
         bound = 1e-4 if entry == "over" else 2e-6
-        check(f"{entry} vs sr on the CPU", err <= bound, f"relative L2 {err:.3g}")
-        print(f"{entry} vs sr on the CPU: relative L2 {err:.3g} (bound {bound})")
+        check(f"{entry} vs sr [{COMPILED}]", err <= bound, f"relative L2 {err:.3g}")
+        print(f"{entry} vs sr [{COMPILED}]: relative L2 {err:.3g} (bound {bound})")
 
 # the slab: every voxel the same value, straight through the box along z
 slab = np.full((10, 4, 4), 0.5, np.float32)
@@ -130,7 +132,7 @@ for step_s in (0.5, 0.25):
     discrete = sum(c * kappa * step_s * np.exp(-kappa * step_s * k) for k in range(n_s)) + bg_slab * np.exp(-kappa * D)
     pars = (1.0, 0.0, np.ones(3), eye_s, right_s, up_s, fwd_s, 1, 1, step_s, n_s + 2, bg_slab)
     for entry in ("sr", "tsr", "aor", "over"):
-        got = run(entry, slab, tf_slab, pars, ["--target=cpu"], tiles=1)[0, 0]
+        got = run(entry, slab, tf_slab, pars, [COMPILED], tiles=1)[0, 0]
         e_disc = float(np.max(np.abs(got - discrete)) / np.max(discrete))
         e_closed = float(np.max(np.abs(got - closed)) / np.max(closed))
         check(f"slab {entry} step {step_s}: the discrete sum", e_disc <= 1e-5, f"{e_disc:.3g}")
