@@ -63,6 +63,7 @@ add_subdirectory(dsl)
 add_subdirectory(compiler)
 add_subdirectory(runtime)
 add_subdirectory(bench)
+add_subdirectory(renderers)
 
 if(DPP_TESTS)
   enable_testing()

@@ -1,0 +1,582 @@
+/* dpprender: renders a volume with one of the dpp renderers of
+ * renderers/render.dpp on the CPU or a GPU, and writes a PNG (and the
+ * linear image as float32 .npy).
+ *
+ * The volume is a NIfTI-1 file, a raw file, or the built-in procedural
+ * mixing layer (renderers/procedural.dpp, made by dpp on the target).  The
+ * camera orbits the volume's centre.  Every bad input is an error naming the
+ * option or file and the problem.
+ */
+#include "dpp.h"
+#include "volume.h"
+
+#include <errno.h>
+#include <math.h>
+#include <png.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#ifndef DPP_RENDERERS_DIR
+#define DPP_RENDERERS_DIR "renderers"
+#endif
+
+static const char usage[] =
+    "usage: dpprender [VOLUME] [OPTIONS]\n"
+    "volume (one of):\n"
+    "  --volume FILE           a NIfTI-1 volume (.nii or .nii.gz); voxel spacing and\n"
+    "                          scl_slope/scl_inter are honoured\n"
+    "  --raw FILE --dims X,Y,Z --type u8|u16|f16|f32 [--big-endian]\n"
+    "  --procedural N          the built-in mixing layer, N^3 voxels (default 128)\n"
+    "camera and image:\n"
+    "  --size WxH              image size (default 512x512)\n"
+    "  --azimuth DEG --elevation DEG  orbit angles (default 30, 20)\n"
+    "  --distance D            eye distance in volume diagonals (default 1.6)\n"
+    "  --fov DEG               vertical field of view (default 30)\n"
+    "rendering:\n"
+    "  --method sr|tsr|aor|over  the renderer (default sr)\n"
+    "  --tiles N               tsr: image tiles rendered in turn (default 4)\n"
+    "  --step S                sample spacing in voxels (default 0.5)\n"
+    "  --tf PRESET|FILE.csv    transfer function: gray, fire, mixing, mri, or a CSV of\n"
+    "                          value,r,g,b,kappa rows (value in [0, 1], kappa per voxel)\n"
+    "  --range LO,HI           the values the transfer function's [0, 1] spans\n"
+    "                          (default: the volume's range)\n"
+    "  --density K             scales every kappa (default 1)\n"
+    "  --background R,G,B      (default 0,0,0)\n"
+    "  --target cpu|cuda|interp  (default cuda when a GPU is usable, else cpu)\n"
+    "  --no-fuse               one kernel per operation, every array in memory\n"
+    "  --texture               cuda: sample with the texture unit's filter\n"
+    "output:\n"
+    "  -o FILE.png             the image (default out/render.png)\n"
+    "  --npy FILE.npy          the linear image, float32 [h][w][3]\n"
+    "  --frames N              an orbit of N frames, FILE_0000.png ...\n";
+
+static int die(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+static int die(const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "dpprender: error: ");
+    vfprintf(stderr, fmt, ap);
+    fprintf(stderr, "\n");
+    va_end(ap);
+    return 1;
+}
+
+static bool parse_doubles(const char *s, double *out, int n)
+{
+    char *end;
+    for (int i = 0; i < n; i++) {
+        out[i] = strtod(s, &end);
+        if (end == s || !isfinite(out[i]))
+            return false;
+        s = end;
+        if (i + 1 < n) {
+            if (*s != ',')
+                return false;
+            s++;
+        }
+    }
+    return *s == 0;
+}
+
+/* ---- transfer functions: 256 entries of (r, g, b, kappa per voxel) ---- */
+
+#define TF_SIZE 256
+
+typedef struct {
+    double at, r, g, b, k;
+} TfPoint;
+
+static void tf_from_points(const TfPoint *p, int n, float *tf)
+{
+    for (int i = 0; i < TF_SIZE; i++) {
+        double s = (double)i / (TF_SIZE - 1);
+        int j = 0;
+        while (j + 1 < n && p[j + 1].at < s)
+            j++;
+        const TfPoint *a = &p[j], *b = &p[j + 1 < n ? j + 1 : j];
+        double t = b->at > a->at ? (s - a->at) / (b->at - a->at) : 0;
+        t = t < 0 ? 0 : t > 1 ? 1 : t;
+        tf[4 * i + 0] = (float)(a->r + t * (b->r - a->r));
+        tf[4 * i + 1] = (float)(a->g + t * (b->g - a->g));
+        tf[4 * i + 2] = (float)(a->b + t * (b->b - a->b));
+        tf[4 * i + 3] = (float)(a->k + t * (b->k - a->k));
+    }
+}
+
+static int tf_load(const char *name, float *tf)
+{
+    static const TfPoint gray[] = {{0, 0, 0, 0, 0}, {1, 1, 1, 1, 0.2}};
+    static const TfPoint fire[] = {{0, 0, 0, 0, 0}, {0.3, 0.6, 0.1, 0, 0.01}, {0.6, 1, 0.5, 0.1, 0.06},
+                                   {1, 1, 1, 0.8, 0.3}};
+    /* the mixing layer: light fluid clear, the mixed band bright, heavy fluid dim blue */
+    static const TfPoint mixing[] = {{0, 0, 0, 0, 0},           {0.08, 0, 0, 0, 0},        {0.3, 1, 0.6, 0.2, 0.08},
+                                     {0.5, 1, 0.9, 0.6, 0.15},  {0.7, 0.3, 0.5, 1, 0.08},  {1, 0.1, 0.2, 0.5, 0.02}};
+    /* a T1 brain: background and CSF clear, grey matter faint, white matter bright */
+    static const TfPoint mri[] = {{0, 0, 0, 0, 0},           {0.18, 0, 0, 0, 0},         {0.3, 0.8, 0.45, 0.35, 0.01},
+                                  {0.5, 0.95, 0.75, 0.6, 0.03}, {0.75, 1, 0.95, 0.85, 0.15}, {1, 1, 1, 1, 0.3}};
+    const TfPoint *p = NULL;
+    int n = 0;
+    if (!strcmp(name, "gray"))
+        p = gray, n = 2;
+    else if (!strcmp(name, "fire"))
+        p = fire, n = 4;
+    else if (!strcmp(name, "mixing"))
+        p = mixing, n = 6;
+    else if (!strcmp(name, "mri"))
+        p = mri, n = 6;
+    if (p) {
+        tf_from_points(p, n, tf);
+        return 0;
+    }
+    FILE *f = fopen(name, "r");
+    if (!f)
+        return die("--tf %s: not a preset (gray, fire, mixing, mri) and cannot open it as a file: %s", name,
+                   strerror(errno));
+    TfPoint pts[1024];
+    char line[512];
+    int lineno = 0;
+    while (fgets(line, sizeof line, f)) {
+        lineno++;
+        char *s = line;
+        while (*s == ' ' || *s == '\t')
+            s++;
+        if (*s == '#' || *s == '\n' || *s == 0 || !strncmp(s, "value", 5))
+            continue;
+        double v[5];
+        s[strcspn(s, "\r\n")] = 0;
+        if (!parse_doubles(s, v, 5) || v[0] < 0 || v[0] > 1 || v[4] < 0) {
+            fclose(f);
+            return die("%s:%d: expected value,r,g,b,kappa with value in [0, 1] and kappa >= 0", name, lineno);
+        }
+        if (n && v[0] < pts[n - 1].at) {
+            fclose(f);
+            return die("%s:%d: values must not decrease", name, lineno);
+        }
+        if (n == 1024) {
+            fclose(f);
+            return die("%s: more than 1024 control points", name);
+        }
+        pts[n++] = (TfPoint){v[0], v[1], v[2], v[3], v[4]};
+    }
+    fclose(f);
+    if (n == 0)
+        return die("%s: no control points", name);
+    tf_from_points(pts, n, tf);
+    return 0;
+}
+
+/* ---- output ---- */
+
+/* the folder an output goes to, made if missing (one level) */
+static void make_parent(const char *path)
+{
+    const char *slash = strrchr(path, '/');
+    if (!slash || slash == path)
+        return;
+    char dir[4096];
+    snprintf(dir, sizeof dir, "%.*s", (int)(slash - path), path);
+    mkdir(dir, 0755);
+}
+
+static int write_png(const char *path, const float *img, int w, int h)
+{
+    make_parent(path);
+    unsigned char *rgb = malloc((size_t)w * (size_t)h * 3);
+    if (!rgb)
+        return die("out of memory for the PNG");
+    for (size_t i = 0; i < (size_t)w * (size_t)h * 3; i++) {
+        double v = img[i];
+        v = !(v > 0) ? 0 : v > 1 ? 1 : v;
+        rgb[i] = (unsigned char)lrint(255 * pow(v, 1 / 2.2)); /* linear to display gamma */
+    }
+    png_image image;
+    memset(&image, 0, sizeof image);
+    image.version = PNG_IMAGE_VERSION;
+    image.width = (png_uint_32)w;
+    image.height = (png_uint_32)h;
+    image.format = PNG_FORMAT_RGB;
+    int ok = png_image_write_to_file(&image, path, 0, rgb, 0, NULL);
+    free(rgb);
+    if (!ok)
+        return die("%s: cannot write the PNG: %s", path, image.message);
+    return 0;
+}
+
+/* ---- programs ---- */
+
+static char *read_text(const char *path, size_t *len)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *s = n >= 0 ? malloc((size_t)n + 1) : NULL;
+    if (s && fread(s, 1, (size_t)n, f) != (size_t)n) {
+        free(s);
+        s = NULL;
+    }
+    fclose(f);
+    if (s) {
+        s[n] = 0;
+        *len = (size_t)n;
+    }
+    return s;
+}
+
+static const char *renderers_dir(void)
+{
+    const char *env = getenv("DPP_RENDERERS");
+    return env && *env ? env : DPP_RENDERERS_DIR;
+}
+
+static const char *dtype_voxel(dpp_dtype t)
+{
+    return t == DPP_U8 ? "u8" : t == DPP_U16 ? "u16" : t == DPP_F16 ? "f16" : "f32";
+}
+
+/* render.dpp with its Voxel alias set to the volume's type */
+static dpp_program *compile_renderer(dpp_context *ctx, dpp_dtype voxel)
+{
+    char path[4096];
+    snprintf(path, sizeof path, "%s/render.dpp", renderers_dir());
+    size_t len;
+    char *text = read_text(path, &len);
+    if (!text) {
+        die("cannot read %s (set DPP_RENDERERS to the renderers folder)", path);
+        return NULL;
+    }
+    const char *alias = "type Voxel = f32";
+    char *at = strstr(text, alias);
+    if (!at) {
+        free(text);
+        die("%s has no line '%s'", path, alias);
+        return NULL;
+    }
+    char *out = malloc(len + 16);
+    size_t head = (size_t)(at - text);
+    memcpy(out, text, head);
+    int n = sprintf(out + head, "type Voxel = %s", dtype_voxel(voxel));
+    strcpy(out + head + (size_t)n, at + strlen(alias));
+    free(text);
+    dpp_program *prog = NULL;
+    if (dpp_compile(ctx, path, out, strlen(out), &prog) != DPP_OK)
+        die("%s", dpp_last_error(ctx));
+    free(out);
+    return prog;
+}
+
+static int procedural(dpp_context *ctx, int n, Volume *v)
+{
+    char path[4096];
+    snprintf(path, sizeof path, "%s/procedural.dpp", renderers_dir());
+    dpp_program *prog = NULL;
+    if (dpp_compile_file(ctx, path, &prog) != DPP_OK)
+        return die("%s", dpp_last_error(ctx));
+    dpp_value arg = dpp_int(DPP_I32, n), r;
+    if (dpp_run(prog, "mixing", &arg, 1, &r) != DPP_OK) {
+        int status = die("the procedural volume: %s", dpp_last_error(ctx));
+        dpp_program_free(prog);
+        return status;
+    }
+    dpp_program_free(prog);
+    memset(v, 0, sizeof *v);
+    v->data = r.array; /* the result owns its data; the volume takes it */
+    v->spacing[0] = v->spacing[1] = v->spacing[2] = 1;
+    v->slope = 1;
+    v->lo = 0;
+    v->hi = 255;
+    return 0;
+}
+
+typedef struct {
+    const char *method;
+    int w, h, tiles;
+    double azimuth, elevation, distance, fov, step, density;
+    double background[3];
+    double range[2];
+    bool have_range;
+} Scene;
+
+static void cross3(const double *a, const double *b, double *c)
+{
+    c[0] = a[1] * b[2] - a[2] * b[1];
+    c[1] = a[2] * b[0] - a[0] * b[2];
+    c[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static void normalize3(double *a)
+{
+    double n = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    for (int i = 0; i < 3; i++)
+        a[i] /= n;
+}
+
+static dpp_value vec3(const double *v)
+{
+    dpp_value x = dpp_float(DPP_F32, v[0]);
+    x.width = 3;
+    for (int i = 0; i < 3; i++)
+        x.f[i] = (float)v[i];
+    return x;
+}
+
+static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, const float *tf, const Scene *sc,
+                        double azimuth, const char *png, const char *npy, bool quiet)
+{
+    const dpp_npy *a = &vol->data;
+    double n[3] = {(double)a->shape[2], (double)a->shape[1], (double)a->shape[0]};
+    double centre[3], size[3];
+    for (int i = 0; i < 3; i++) {
+        centre[i] = (n[i] - 1) / 2 * vol->spacing[i];
+        size[i] = n[i] * vol->spacing[i];
+    }
+    double diag = sqrt(size[0] * size[0] + size[1] * size[1] + size[2] * size[2]);
+    double az = azimuth * M_PI / 180, el = sc->elevation * M_PI / 180;
+    double eye[3] = {centre[0] + sc->distance * diag * cos(el) * sin(az),
+                     centre[1] + sc->distance * diag * sin(el),
+                     centre[2] - sc->distance * diag * cos(el) * cos(az)};
+    double fwd[3] = {centre[0] - eye[0], centre[1] - eye[1], centre[2] - eye[2]};
+    normalize3(fwd);
+    double world_up[3] = {0, 1, 0}, right[3], up[3];
+    cross3(fwd, world_up, right);
+    normalize3(right);
+    cross3(right, fwd, up);
+    double t = tan(sc->fov * M_PI / 360);
+    for (int i = 0; i < 3; i++) {
+        right[i] *= t * sc->w / sc->h;
+        up[i] *= t;
+    }
+    double vox = fmin(vol->spacing[0], fmin(vol->spacing[1], vol->spacing[2]));
+    double step = sc->step * vox;
+    int nsamples = (int)ceil(diag / step);
+    /* the transfer function's [0, 1] spans the range; kappa is per voxel of the smallest spacing */
+    double lo = sc->have_range ? sc->range[0] : vol->lo, hi = sc->have_range ? sc->range[1] : vol->hi;
+    double span = hi > lo ? hi - lo : 1;
+    double vscale = vol->slope / span, voff = (vol->inter - lo) / span;
+    float *tfk = malloc(sizeof(float) * 4 * TF_SIZE);
+    memcpy(tfk, tf, sizeof(float) * 4 * TF_SIZE);
+    for (int i = 0; i < TF_SIZE; i++)
+        tfk[4 * i + 3] = (float)(tfk[4 * i + 3] * sc->density / vox);
+    dpp_npy tfa = {.dtype = DPP_F32, .ndim = 2, .count = TF_SIZE * 4, .data = tfk};
+    tfa.shape[0] = TF_SIZE;
+    tfa.shape[1] = 4;
+    double sp[3] = {vol->spacing[0], vol->spacing[1], vol->spacing[2]};
+    dpp_value args[15] = {dpp_array(a), dpp_array(&tfa), dpp_float(DPP_F32, vscale), dpp_float(DPP_F32, voff),
+                          vec3(sp), vec3(eye), vec3(right), vec3(up), vec3(fwd), dpp_int(DPP_I32, sc->w),
+                          dpp_int(DPP_I32, sc->h), dpp_float(DPP_F32, step), dpp_int(DPP_I32, nsamples),
+                          vec3(sc->background), dpp_int(DPP_I32, sc->tiles)};
+    int nargs = !strcmp(sc->method, "tsr") ? 15 : 14;
+    dpp_reset_stats(ctx);
+    dpp_value r;
+    dpp_status st = dpp_run(prog, sc->method, args, nargs, &r);
+    free(tfk);
+    if (st != DPP_OK)
+        return die("%s", dpp_last_error(ctx));
+    dpp_stats s;
+    dpp_get_stats(ctx, &s);
+    if (!quiet)
+        printf("dpprender: %s on %s: %dx%d, %d samples a ray, %.2f ms (kernels %.2f ms), %lld kernel launches, "
+               "peak %lld bytes\n",
+               sc->method, dpp_context_device(ctx), sc->w, sc->h, nsamples, s.run_ms, s.kernel_ms,
+               (long long)s.kernels_launched, (long long)s.peak_bytes);
+    int status = 0;
+    if (png)
+        status = write_png(png, r.array.data, sc->w, sc->h);
+    if (!status && npy) {
+        char err[512];
+        make_parent(npy);
+        if (dpp_npy_write(npy, &r.array, err, sizeof err))
+            status = die("%s", err);
+    }
+    dpp_value_free(&r);
+    return status;
+}
+
+int main(int argc, char **argv)
+{
+    const char *volume = NULL, *raw = NULL, *type = NULL, *tfname = NULL, *target = NULL;
+    const char *png = "out/render.png", *npy = NULL;
+    int dims[3] = {0, 0, 0}, proc = 0, frames = 0;
+    bool big_endian = false, no_fuse = false, texture = false, have_dims = false;
+    Scene sc = {.method = "sr", .w = 512, .h = 512, .tiles = 4, .azimuth = 30, .elevation = 20, .distance = 1.6,
+                .fov = 30, .step = 0.5, .density = 1};
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
+        double d[3];
+#define NEED()                                                                                                    \
+    do {                                                                                                          \
+        if (!v)                                                                                                   \
+            return die("%s needs a value", a);                                                                    \
+        i++;                                                                                                      \
+    } while (0)
+        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+            fputs(usage, stdout);
+            return 0;
+        } else if (!strcmp(a, "--volume")) {
+            NEED();
+            volume = v;
+        } else if (!strcmp(a, "--raw")) {
+            NEED();
+            raw = v;
+        } else if (!strcmp(a, "--dims")) {
+            NEED();
+            if (sscanf(v, "%d,%d,%d", &dims[0], &dims[1], &dims[2]) != 3 || dims[0] <= 0 || dims[1] <= 0 ||
+                dims[2] <= 0)
+                return die("--dims needs X,Y,Z with positive integers, not '%s'", v);
+            have_dims = true;
+        } else if (!strcmp(a, "--type")) {
+            NEED();
+            type = v;
+        } else if (!strcmp(a, "--big-endian")) {
+            big_endian = true;
+        } else if (!strcmp(a, "--procedural")) {
+            NEED();
+            proc = atoi(v);
+            if (proc < 2 || proc > 4096)
+                return die("--procedural needs a size from 2 to 4096, not '%s'", v);
+        } else if (!strcmp(a, "--size")) {
+            NEED();
+            if (sscanf(v, "%dx%d", &sc.w, &sc.h) != 2 || sc.w <= 0 || sc.h <= 0 || sc.w > 16384 || sc.h > 16384)
+                return die("--size needs WxH from 1x1 to 16384x16384, not '%s'", v);
+        } else if (!strcmp(a, "--azimuth") || !strcmp(a, "--elevation") || !strcmp(a, "--distance") ||
+                   !strcmp(a, "--fov") || !strcmp(a, "--step") || !strcmp(a, "--density")) {
+            NEED();
+            if (!parse_doubles(v, d, 1))
+                return die("%s needs a number, not '%s'", a, v);
+            double *field = a[2] == 'a' ? &sc.azimuth : a[2] == 'e' ? &sc.elevation : a[3] == 'i' ? &sc.distance
+                            : a[2] == 'f' ? &sc.fov : a[3] == 't' ? &sc.step : &sc.density;
+            *field = d[0];
+        } else if (!strcmp(a, "--background")) {
+            NEED();
+            if (!parse_doubles(v, sc.background, 3))
+                return die("--background needs R,G,B, not '%s'", v);
+        } else if (!strcmp(a, "--range")) {
+            NEED();
+            if (!parse_doubles(v, sc.range, 2) || !(sc.range[1] > sc.range[0]))
+                return die("--range needs LO,HI with LO < HI, not '%s'", v);
+            sc.have_range = true;
+        } else if (!strcmp(a, "--tf")) {
+            NEED();
+            tfname = v;
+        } else if (!strcmp(a, "--method")) {
+            NEED();
+            if (strcmp(v, "sr") && strcmp(v, "tsr") && strcmp(v, "aor") && strcmp(v, "over"))
+                return die("--method is sr, tsr, aor or over, not '%s'", v);
+            sc.method = v;
+        } else if (!strcmp(a, "--tiles")) {
+            NEED();
+            sc.tiles = atoi(v);
+            if (sc.tiles < 1)
+                return die("--tiles needs a positive count, not '%s'", v);
+        } else if (!strcmp(a, "--target")) {
+            NEED();
+            if (strcmp(v, "cpu") && strcmp(v, "cuda") && strcmp(v, "interp"))
+                return die("--target is cpu, cuda or interp, not '%s'", v);
+            target = v;
+        } else if (!strcmp(a, "--no-fuse")) {
+            no_fuse = true;
+        } else if (!strcmp(a, "--texture")) {
+            texture = true;
+        } else if (!strcmp(a, "-o")) {
+            NEED();
+            png = v;
+        } else if (!strcmp(a, "--npy")) {
+            NEED();
+            npy = v;
+        } else if (!strcmp(a, "--frames")) {
+            NEED();
+            frames = atoi(v);
+            if (frames < 1 || frames > 100000)
+                return die("--frames needs a count from 1 to 100000, not '%s'", v);
+        } else {
+            return die("unknown option '%s' (dpprender --help lists them)", a);
+        }
+    }
+    if (!!volume + !!raw + !!proc > 1)
+        return die("give one volume: --volume, --raw or --procedural");
+    if (raw && (!have_dims || !type))
+        return die("--raw needs --dims X,Y,Z and --type u8|u16|f16|f32");
+    if (!(sc.step > 0) || sc.step > 1e4)
+        return die("--step needs a positive number of voxels");
+    if (!(sc.fov > 0 && sc.fov < 180))
+        return die("--fov needs an angle between 0 and 180 degrees");
+    if (!(sc.distance > 0.5))
+        return die("--distance must be more than 0.5 diagonals (outside the volume)");
+    if (!(sc.density >= 0))
+        return die("--density must not be negative");
+    if (!volume && !raw && !proc)
+        proc = 128;
+    /* the target: a GPU when one is usable */
+    dpp_options o;
+    dpp_options_default(&o);
+    o.no_fuse = no_fuse;
+    o.texture = texture;
+    dpp_context *ctx = NULL;
+    char err[1024];
+    dpp_target t = !target ? DPP_TARGET_CUDA : !strcmp(target, "cuda") ? DPP_TARGET_CUDA
+                   : !strcmp(target, "cpu") ? DPP_TARGET_CPU : DPP_TARGET_INTERP;
+    if (dpp_context_create(t, &o, &ctx, err, sizeof err) != DPP_OK) {
+        if (target)
+            return die("%s", err);
+        if (dpp_context_create(DPP_TARGET_CPU, &o, &ctx, err, sizeof err) != DPP_OK)
+            return die("%s", err);
+    }
+    Volume vol;
+    int status = 0;
+    if (proc)
+        status = procedural(ctx, proc, &vol);
+    else if (volume)
+        status = volume_read_nifti(volume, &vol, err, sizeof err) ? die("%s", err) : 0;
+    else
+        status = volume_read_raw(raw, dims, type, big_endian, &vol, err, sizeof err) ? die("%s", err) : 0;
+    if (status) {
+        dpp_context_destroy(ctx);
+        return status;
+    }
+    float tf[4 * TF_SIZE];
+    if (tf_load(tfname ? tfname : proc ? "mixing" : "gray", tf)) {
+        volume_free(&vol);
+        dpp_context_destroy(ctx);
+        return 1;
+    }
+    dpp_program *prog = compile_renderer(ctx, vol.data.dtype);
+    if (!prog) {
+        volume_free(&vol);
+        dpp_context_destroy(ctx);
+        return 1;
+    }
+    printf("dpprender: volume %lld x %lld x %lld %s, spacing %g x %g x %g, values %g to %g\n",
+           (long long)vol.data.shape[2], (long long)vol.data.shape[1], (long long)vol.data.shape[0],
+           dtype_voxel(vol.data.dtype), vol.spacing[0], vol.spacing[1], vol.spacing[2], vol.lo, vol.hi);
+    if (frames) {
+        /* an orbit: FILE_0000.png ... with a progress bar */
+        const char *dot = strrchr(png, '.');
+        size_t stem = dot ? (size_t)(dot - png) : strlen(png);
+        for (int f = 0; f < frames && !status; f++) {
+            char name[4096];
+            snprintf(name, sizeof name, "%.*s_%04d.png", (int)stem, png, f);
+            status = render_frame(ctx, prog, &vol, tf, &sc, sc.azimuth + 360.0 * f / frames, name, NULL, true);
+            int done = 40 * (f + 1) / frames;
+            fprintf(stderr, "\r[%.*s%*s] %d/%d", done, "########################################", 40 - done, "", f + 1,
+                    frames);
+        }
+        fprintf(stderr, "\n");
+        if (!status)
+            printf("dpprender: wrote %d frames, %.*s_0000.png ...\n", frames, (int)stem, png);
+    } else {
+        status = render_frame(ctx, prog, &vol, tf, &sc, sc.azimuth, png, npy, false);
+        if (!status)
+            printf("dpprender: wrote %s%s%s\n", png, npy ? " and " : "", npy ? npy : "");
+    }
+    dpp_program_free(prog);
+    volume_free(&vol);
+    dpp_context_destroy(ctx);
+    return status;
+}

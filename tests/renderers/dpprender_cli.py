@@ -1,0 +1,133 @@
+"""dpprender on the CPU: the procedural volume, NIfTI (.nii and .nii.gz,
+little- and big-endian, scl_slope/scl_inter) and raw volumes, and a clear
+error (exit 1, the file or option named) for every bad input.
+
+usage: dpprender_cli.py DPPRENDER
+"""
+import gzip
+import os
+import struct
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+dpprender = sys.argv[1]
+work = tempfile.mkdtemp()
+failures, passed = [], 0
+
+
+def check(name, ok, detail=""):
+    global passed
+    if ok:
+        passed += 1
+    else:
+        failures.append(f"{name}: {detail}")
+
+
+def run(*args):
+    return subprocess.run([dpprender, "--target", "cpu", "--size", "24x18", *args], capture_output=True, text=True,
+                          timeout=300)
+
+
+def nifti(path, data, datatype, spacing=(1, 1, 1), slope=1.0, inter=0.0, big=False, gz=False, truncate=0):
+    e = ">" if big else "<"
+    nz, ny, nx = data.shape
+    hdr = bytearray(348)
+    struct.pack_into(e + "i", hdr, 0, 348)
+    struct.pack_into(e + "8h", hdr, 40, 3, nx, ny, nz, 1, 1, 1, 1)
+    bitpix = data.dtype.itemsize * 8
+    struct.pack_into(e + "hh", hdr, 70, datatype, bitpix)
+    struct.pack_into(e + "8f", hdr, 76, 1, *spacing, 1, 1, 1, 1)
+    struct.pack_into(e + "fff", hdr, 108, 352.0, slope, inter)
+    hdr[344:348] = b"n+1\0"
+    body = bytes(hdr) + b"\0" * 4 + data.astype(data.dtype.newbyteorder(e)).tobytes()
+    if truncate:
+        body = body[:-truncate]
+    (gzip.open if gz else open)(path, "wb").write(body)
+
+
+def image(args, name):
+    out = os.path.join(work, name + ".npy")
+    r = run(*args, "-o", os.path.join(work, name + ".png"), "--npy", out)
+    if r.returncode != 0:
+        check(name, False, r.stderr)
+        return None
+    check(name + " wrote a PNG", os.path.getsize(os.path.join(work, name + ".png")) > 100)
+    return np.load(out)
+
+
+img = image(["--procedural", "24"], "procedural")
+check("procedural: an image", img is not None and img.shape == (18, 24, 3) and np.isfinite(img).all() and np.ptp(img) > 0.01,
+      "blank or wrong shape")
+
+z, y, x = np.meshgrid(np.arange(10), np.arange(9), np.arange(12), indexing="ij")
+u8 = (255 * np.clip(1 - ((x - 5.5) ** 2 + (y - 4) ** 2 + (z - 4.5) ** 2) / 30, 0, 1)).astype(np.uint8)
+nifti(os.path.join(work, "a.nii"), u8, 2)
+nifti(os.path.join(work, "a.nii.gz"), u8, 2, gz=True)
+nifti(os.path.join(work, "big.nii"), u8.astype(np.uint16) * 3, 512, big=True)
+u8.tofile(os.path.join(work, "a.raw"))
+(u8.astype(np.uint16) * 3).astype(">u2").tofile(os.path.join(work, "big.raw"))
+a = image(["--volume", os.path.join(work, "a.nii")], "nii")
+b = image(["--volume", os.path.join(work, "a.nii.gz")], "niigz")
+c = image(["--raw", os.path.join(work, "a.raw"), "--dims", "12,9,10", "--type", "u8"], "raw")
+d = image(["--volume", os.path.join(work, "big.nii")], "big-endian nii")
+e = image(["--raw", os.path.join(work, "big.raw"), "--dims", "12,9,10", "--type", "u16", "--big-endian"], "big raw")
+check("a volume renders", a is not None and np.ptp(a) > 0.01, "blank")
+check(".nii.gz equals .nii", a is not None and b is not None and np.array_equal(a, b))
+check("raw equals .nii", a is not None and c is not None and np.array_equal(a, c))
+check("big-endian u16 NIfTI equals big-endian raw", d is not None and e is not None and np.array_equal(d, e))
+# scl_slope and scl_inter: the same physical values, stored differently
+f32 = (u8.astype(np.float32) * 2 + 10)
+nifti(os.path.join(work, "f.nii"), f32, 16)
+nifti(os.path.join(work, "s.nii"), u8, 2, slope=2.0, inter=10.0)
+f = image(["--volume", os.path.join(work, "f.nii")], "f32 nii")
+s = image(["--volume", os.path.join(work, "s.nii")], "scaled u8 nii")
+check("scl_slope/scl_inter honoured", f is not None and s is not None and np.abs(f - s).max() < 1e-5 * max(1, np.abs(f).max()),
+      "the scaled u8 volume renders unlike its f32 values")
+# anisotropic spacing changes the box
+g = image(["--volume", os.path.join(work, "a.nii"), "--distance", "2"], "iso")
+nifti(os.path.join(work, "aniso.nii"), u8, 2, spacing=(1, 1, 3))
+h = image(["--volume", os.path.join(work, "aniso.nii"), "--distance", "2"], "aniso")
+check("voxel spacing changes the image", g is not None and h is not None and np.abs(g - h).max() > 0.01)
+
+# the four methods render the same image (over stops at transmittance 1e-4)
+for m in ("tsr", "aor", "over"):
+    other = image(["--volume", os.path.join(work, "a.nii"), "--method", m], m)
+    err = np.linalg.norm(other - a) / np.linalg.norm(a) if other is not None and a is not None else 1
+    check(f"--method {m} renders sr's image", err <= (1e-4 if m == "over" else 2e-6), f"relative L2 {err:.3g}")
+
+# bad inputs
+open(os.path.join(work, "text.nii"), "w").write("not a volume at all, but longer than nothing\n" * 10)
+nifti(os.path.join(work, "short.nii"), u8, 2, truncate=100)
+nan = np.ones((4, 4, 4), np.float32)
+nan[2, 1, 3] = np.nan
+nifti(os.path.join(work, "nan.nii"), nan, 16)
+open(os.path.join(work, "bad.csv"), "w").write("0,0,0,0,0\n0.5,1,1\n")
+cases = [
+    (["--volume", os.path.join(work, "missing.nii")], "missing.nii: cannot open"),
+    (["--volume", os.path.join(work, "text.nii")], "text.nii: not a NIfTI-1 file"),
+    (["--volume", os.path.join(work, "short.nii")], "short.nii: truncated"),
+    (["--volume", os.path.join(work, "nan.nii")], "voxel (x 3, y 1, z 2) is NaN"),
+    (["--raw", os.path.join(work, "a.raw"), "--dims", "12,9,11", "--type", "u8"], "a.raw: 1080 bytes, but 12 x 9 x 11"),
+    (["--raw", os.path.join(work, "a.raw"), "--dims", "12,9,10", "--type", "i7"], "unknown voxel type 'i7'"),
+    (["--raw", os.path.join(work, "a.raw")], "--raw needs --dims"),
+    (["--procedural", "16", "--distance", "0.1"], "--distance must be more than 0.5"),
+    (["--procedural", "16", "--fov", "200"], "--fov needs an angle"),
+    (["--procedural", "16", "--tf", os.path.join(work, "bad.csv")], "bad.csv:2: expected value,r,g,b,kappa"),
+    (["--procedural", "16", "--tf", "nosuch"], "--tf nosuch: not a preset"),
+    (["--procedural", "16", "--method", "xyz"], "--method is sr, tsr, aor or over"),
+    (["--procedural", "16", "--size", "0x4"], "--size needs WxH"),
+    (["--procedural", "1"], "--procedural needs a size"),
+    (["--frobnicate"], "unknown option '--frobnicate'"),
+]
+for args, message in cases:
+    r = run(*args)
+    check(f"error {' '.join(args)[-60:]}", r.returncode == 1 and message in r.stderr and "dpprender: error:" in r.stderr,
+          f"exit {r.returncode}: {r.stderr.strip()[:300]}")
+
+for f in failures:
+    print("FAIL", f)
+print(f"{passed} passed, {len(failures)} failed")
+sys.exit(1 if failures else 0)
