@@ -36,6 +36,14 @@ summary "renderers: $(tail -1 "$out/renderers.log")"
 python3 tests/compiler/random_programs.py "$dppc" "$count" 2026 >"$out/random.log" 2>&1 || status=1
 summary "random programs ($count, seed 2026, interpreter vs cuda fused, one in four also --no-fuse): $(tail -1 "$out/random.log")"
 
+if [ -x build-gpu/renderers/dpprender ]; then
+  for m in sr over; do
+    build-gpu/renderers/dpprender --procedural 256 --size 512x512 --target cuda --method $m \
+      -o "$out/procedural_$m.png" >>"$out/dpprender.log" 2>&1 || status=1
+  done
+  summary "dpprender: $(grep -c wrote "$out/dpprender.log") renders written; $(grep ' on ' "$out/dpprender.log" | head -2 | tr '\n' ' ')"
+fi
+
 build-gpu/prims bench/gpu/prims.dpp --check >"$out/prims_check.log" 2>&1 || status=1
 summary "primitive checks: $(grep -c ',exact\|,ok' "$out/prims_check.log") passed; $(grep -c 'WRONG' "$out/prims_check.log") wrong; $(grep matscan "$out/prims_check.log" | cut -d, -f4)"
 exit $status
