@@ -35,6 +35,8 @@ static const char usage[] =
     "  --azimuth DEG --elevation DEG  orbit angles (default 30, 20)\n"
     "  --distance D            eye distance in volume diagonals (default 1.6)\n"
     "  --fov DEG               vertical field of view (default 30)\n"
+    "  --up x|y|z              the volume axis that is up on screen (default: z for\n"
+    "                          NIfTI volumes, superior in RAS; y otherwise)\n"
     "rendering:\n"
     "  --method sr|tsr|aor|over  the renderer (default sr)\n"
     "  --tiles N               tsr: image tiles rendered in turn (default 4)\n"
@@ -116,8 +118,8 @@ static int tf_load(const char *name, float *tf)
     static const TfPoint mixing[] = {{0, 0, 0, 0, 0},           {0.08, 0, 0, 0, 0},        {0.3, 1, 0.6, 0.2, 0.08},
                                      {0.5, 1, 0.9, 0.6, 0.15},  {0.7, 0.3, 0.5, 1, 0.08},  {1, 0.1, 0.2, 0.5, 0.02}};
     /* a T1 brain: background and CSF clear, grey matter faint, white matter bright */
-    static const TfPoint mri[] = {{0, 0, 0, 0, 0},           {0.18, 0, 0, 0, 0},         {0.3, 0.8, 0.45, 0.35, 0.01},
-                                  {0.5, 0.95, 0.75, 0.6, 0.03}, {0.75, 1, 0.95, 0.85, 0.15}, {1, 1, 1, 1, 0.3}};
+    static const TfPoint mri[] = {{0, 0, 0, 0, 0},           {0.3, 0, 0, 0, 0},            {0.45, 0.5, 0.18, 0.12, 0.015},
+                                  {0.62, 0.75, 0.42, 0.3, 0.03}, {0.8, 0.95, 0.85, 0.7, 0.125}, {1, 1, 1, 0.95, 0.2}};
     const TfPoint *p = NULL;
     int n = 0;
     if (!strcmp(name, "gray"))
@@ -297,6 +299,7 @@ static int procedural(dpp_context *ctx, int n, Volume *v)
 typedef struct {
     const char *method;
     int w, h, tiles;
+    int up_axis; /* 0, 1, 2: x, y, z is up on screen */
     double azimuth, elevation, distance, fov, step, density;
     double background[3];
     double range[2];
@@ -338,12 +341,23 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     }
     double diag = sqrt(size[0] * size[0] + size[1] * size[1] + size[2] * size[2]);
     double az = azimuth * M_PI / 180, el = sc->elevation * M_PI / 180;
-    double eye[3] = {centre[0] + sc->distance * diag * cos(el) * sin(az),
-                     centre[1] + sc->distance * diag * sin(el),
-                     centre[2] - sc->distance * diag * cos(el) * cos(az)};
+    /* the orbit in a frame whose third axis is up: (a, b) the ground plane */
+    int c = sc->up_axis, a0 = (c + 1) % 3, b0 = (c + 2) % 3;
+    double offset[3];
+    offset[a0] = cos(el) * sin(az);
+    offset[b0] = -cos(el) * cos(az);
+    offset[c] = sin(el);
+    if (c == 1) { /* y up: keep x to the right of an eye looking along +z */
+        offset[0] = cos(el) * sin(az);
+        offset[2] = -cos(el) * cos(az);
+    }
+    double eye[3];
+    for (int i = 0; i < 3; i++)
+        eye[i] = centre[i] + sc->distance * diag * offset[i];
     double fwd[3] = {centre[0] - eye[0], centre[1] - eye[1], centre[2] - eye[2]};
     normalize3(fwd);
-    double world_up[3] = {0, 1, 0}, right[3], up[3];
+    double world_up[3] = {0, 0, 0}, right[3], up[3];
+    world_up[c] = 1;
     cross3(fwd, world_up, right);
     normalize3(right);
     cross3(right, fwd, up);
@@ -404,6 +418,7 @@ int main(int argc, char **argv)
     const char *png = "out/render.png", *npy = NULL;
     int dims[3] = {0, 0, 0}, proc = 0, frames = 0;
     bool big_endian = false, no_fuse = false, texture = false, have_dims = false;
+    int up_axis = -1;
     Scene sc = {.method = "sr", .w = 512, .h = 512, .tiles = 4, .azimuth = 30, .elevation = 20, .distance = 1.6,
                 .fov = 30, .step = 0.5, .density = 1};
     for (int i = 1; i < argc; i++) {
@@ -453,6 +468,11 @@ int main(int argc, char **argv)
             double *field = a[2] == 'a' ? &sc.azimuth : a[2] == 'e' ? &sc.elevation : a[3] == 'i' ? &sc.distance
                             : a[2] == 'f' ? &sc.fov : a[3] == 't' ? &sc.step : &sc.density;
             *field = d[0];
+        } else if (!strcmp(a, "--up")) {
+            NEED();
+            if (strlen(v) != 1 || !strchr("xyz", v[0]))
+                return die("--up is x, y or z, not '%s'", v);
+            up_axis = v[0] - 'x';
         } else if (!strcmp(a, "--background")) {
             NEED();
             if (!parse_doubles(v, sc.background, 3))
@@ -513,6 +533,7 @@ int main(int argc, char **argv)
         return die("--density must not be negative");
     if (!volume && !raw && !proc)
         proc = 128;
+    sc.up_axis = up_axis >= 0 ? up_axis : volume ? 2 : 1;
     /* the target: a GPU when one is usable */
     dpp_options o;
     dpp_options_default(&o);
