@@ -513,8 +513,10 @@ static void early_read(const IrExpr *r, void *ctx)
     const IrNode *x = r->as.read.node;
     for (int i = 0; i < c->k->nnodes; i++)
         if (c->k->nodes[i] == x && c->inside[i] && x != c->target) {
+            /* read outside the loop (but by the reduce itself, whose
+             * input it is): it would miss the iterations not run */
             for (int j = 0; j < c->k->nnodes; j++)
-                if (c->k->nodes[j] == c->reader && !c->inside[j])
+                if (c->k->nodes[j] == c->reader && !c->inside[j] && c->reader != c->target)
                     c->ok = false;
         }
 }

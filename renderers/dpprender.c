@@ -399,6 +399,9 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
                "peak %lld bytes\n",
                sc->method, dpp_context_device(ctx), sc->w, sc->h, nsamples, s.run_ms, s.kernel_ms,
                (long long)s.kernels_launched, (long long)s.peak_bytes);
+    if (!quiet && !strcmp(sc->method, "over"))
+        printf("dpprender: early termination: %lld of %lld samples evaluated\n", (long long)s.early_exit_evaluated,
+               (long long)nsamples * sc->w * sc->h);
     int status = 0;
     if (png)
         status = write_png(png, r.array.data, sc->w, sc->h);
