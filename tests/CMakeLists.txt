@@ -75,6 +75,8 @@ add_test(NAME renderers/check_renderers COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SO
 if(TARGET dpprender)
   add_test(NAME renderers/dpprender_cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/dpprender_cli.py
            $<TARGET_FILE:dpprender>)
+  add_test(NAME renderers/golden_image COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/golden_image.py
+           $<TARGET_FILE:dpprender> ${CMAKE_CURRENT_SOURCE_DIR}/renderers/golden/ch2better_96.npy)
 endif()
 
 # 1,000 random pipelines: interpreter against the CPU, fused and unfused;

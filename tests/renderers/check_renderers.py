@@ -143,6 +143,25 @@ order = np.log2(errors[0] / errors[1]) if len(errors) == 2 and errors[1] > 0 els
 check("slab: first order in the step", 0.9 <= order <= 1.1, f"fitted order {order:.3f}")
 print(f"slab: error against the closed form {errors}, fitted order {order:.3f}")
 
+# the plans: SR's unfused peak grows with samples x h x w, TSR's with a
+# tile's share of it, the fused peak with neither
+def plan(entry, no_fuse):
+    sizes = ["nx=64", "ny=64", "nz=64", "ntf=256", "w=256", "h=256", "nsamples=200", "tiles=4"]
+    cmd = [dppc, "--emit=plan", program, "--entry", entry] + sum((["--size", x] for x in sizes), [])
+    r = subprocess.run(cmd + (["--no-fuse"] if no_fuse else []), capture_output=True, text=True, timeout=60)
+    line = [l for l in r.stdout.splitlines() if l.startswith("unfused:" if no_fuse else "fused:")]
+    return int(line[0].split("peak ")[1].split()[0]) if line else -1
+
+
+sr_unfused, tsr_unfused, sr_fused = plan("sr", True), plan("tsr", True), plan("sr", False)
+per_sample = 200 * 256 * 256
+check("sr unfused peak near samples x h x w x bytes", sr_unfused >= 16 * per_sample, f"{sr_unfused}")
+check("tsr unfused peak about a quarter of sr's (4 tiles)", 0.2 <= tsr_unfused / sr_unfused <= 0.3,
+      f"{tsr_unfused} / {sr_unfused}")
+check("sr fused peak: volume, table and image", 0 < sr_fused < 0.01 * sr_unfused, f"{sr_fused}")
+print(f"plans at 64^3, 256x256, 200 samples: sr unfused {sr_unfused} bytes ({sr_unfused / per_sample:.1f} a sample), "
+      f"tsr unfused {tsr_unfused}, sr fused {sr_fused}")
+
 for f in failures:
     print("FAIL", f)
 print(f"{passed} passed, {len(failures)} failed")
