@@ -34,6 +34,7 @@ import re
 import subprocess
 import sys
 import tempfile
+import zlib
 
 import numpy as np
 
@@ -226,7 +227,8 @@ def generate(i):
 
 
 def inputs(p, tag):
-    r = np.random.default_rng(abs(hash((seed, tag))) % (2 ** 32))
+    # a stable seed: Python's hash() of a string changes from process to process
+    r = np.random.default_rng(zlib.crc32(f"{seed}/{tag}".encode()))
     rows, cols = p.rc
     if p.ty == "i32":
         x, y = (r.integers(-50, 50, p.n).astype(np.int32) for _ in range(2))
@@ -277,13 +279,37 @@ def same(p, a, b):
     return ok and (s == t or (s is not None and t is not None and abs(s - t) <= 1e-3 * sc))
 
 
+def agree(p, tag, ref, got):
+    """The same within tolerance; for floats, or closer to the float64
+    oracle than twice the interpreter's own float32 error: a sum that
+    cancels (values of +-1 adding to 1e-3) is ill-conditioned in any order,
+    and a compiled target that reassociates it is not wrong for differing
+    from the interpreter's left fold there, while a wrong fusion rule is off
+    by O(1) from both."""
+    if same(p, ref, got):
+        return True
+    if p.ty != "f32" or isinstance(got[0], str) or isinstance(ref[0], str) or got[0].shape != ref[0].shape:
+        return False
+    exact = run(p, tag, "--target=interp --f64")
+    if isinstance(exact[0], str):
+        return False
+    def err(a):
+        d = np.abs(a[0].astype(np.float64) - exact[0])
+        e = float(np.max(d)) if d.size else 0.0
+        if a[1] is not None and exact[1] is not None:
+            e = max(e, abs(a[1] - exact[1]))
+        return e
+    scale = max(1.0, float(np.max(np.abs(exact[0]))) if exact[0].size else 1.0)
+    return err(got) <= max(1e-3 * scale, 2 * err(ref))
+
+
 def mismatch(p, tag, fused_target):
     ref = run(p, tag, "--target=interp")
     if isinstance(ref[0], str):
         return None  # the interpreter itself rejects it (not expected): reported by the caller
     for target in fused_target:
         got = run(p, tag, target)
-        if not same(p, ref, got):
+        if not agree(p, tag, ref, got):
             return target, ref, got
     return None
 
@@ -355,7 +381,7 @@ def one(i):
         return i, p, ("interpreter", ref, None)
     for target in targets:
         got = run(p, tag, target)
-        if not same(p, ref, got):
+        if not agree(p, tag, ref, got):
             return i, p, (target, ref, got)
     return i, p, None
 
