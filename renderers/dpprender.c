@@ -50,6 +50,8 @@ static const char usage[] =
     "  --target cpu|cuda|interp  (default cuda when a GPU is usable, else cpu)\n"
     "  --no-fuse               one kernel per operation, every array in memory\n"
     "  --texture               cuda: sample with the texture unit's filter\n"
+    "  --preclassify           sr on an RGBA volume classified first (four f32 a voxel),\n"
+    "                          as the paper's PyTorch renderers did, to measure its cost\n"
     "output:\n"
     "  -o FILE.png             the image (default out/render.png)\n"
     "  --npy FILE.npy          the linear image, float32 [h][w][3]\n"
@@ -304,6 +306,7 @@ typedef struct {
     double background[3];
     double range[2];
     bool have_range;
+    bool preclassify;
 } Scene;
 
 static void cross3(const double *a, const double *b, double *c)
@@ -388,16 +391,43 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     int nargs = !strcmp(sc->method, "tsr") ? 15 : 14;
     dpp_reset_stats(ctx);
     dpp_value r;
-    dpp_status st = dpp_run(prog, sc->method, args, nargs, &r);
+    dpp_status st;
+    double classify_ms = 0;
+    int64_t rgba_bytes = 0;
+    if (sc->preclassify) {
+        /* the RGBA volume first, then SR over it */
+        dpp_value rgba;
+        st = dpp_run(prog, "preclassify", args, 4, &rgba);
+        if (st == DPP_OK) {
+            dpp_stats cs;
+            dpp_get_stats(ctx, &cs);
+            classify_ms = cs.run_ms;
+            dpp_value pre[14];
+            for (int i = 0; i < 4; i++) {
+                pre[i] = dpp_array(&rgba.items[i].array);
+                rgba_bytes += rgba.items[i].array.count * 4;
+            }
+            for (int i = 4; i < 14; i++)
+                pre[i] = args[i];
+            dpp_reset_stats(ctx);
+            st = dpp_run(prog, "sr_rgba", pre, 14, &r);
+            dpp_value_free(&rgba);
+        }
+    } else {
+        st = dpp_run(prog, sc->method, args, nargs, &r);
+    }
     free(tfk);
     if (st != DPP_OK)
         return die("%s", dpp_last_error(ctx));
     dpp_stats s;
     dpp_get_stats(ctx, &s);
+    if (!quiet && sc->preclassify)
+        printf("dpprender: preclassified: an RGBA volume of %lld bytes (the volume: %lld), classified in %.2f ms\n",
+               (long long)rgba_bytes, (long long)(a->count * (int64_t)dpp_dtype_size(a->dtype)), classify_ms);
     if (!quiet)
         printf("dpprender: %s on %s: %dx%d, %d samples a ray, %.2f ms (kernels %.2f ms), %lld kernel launches, "
                "peak %lld bytes\n",
-               sc->method, dpp_context_device(ctx), sc->w, sc->h, nsamples, s.run_ms, s.kernel_ms,
+               sc->preclassify ? "sr (preclassified)" : sc->method, dpp_context_device(ctx), sc->w, sc->h, nsamples, s.run_ms, s.kernel_ms,
                (long long)s.kernels_launched, (long long)s.peak_bytes);
     if (!quiet && !strcmp(sc->method, "over"))
         printf("dpprender: early termination: %lld of %lld samples evaluated\n", (long long)s.early_exit_evaluated,
@@ -507,6 +537,8 @@ int main(int argc, char **argv)
             no_fuse = true;
         } else if (!strcmp(a, "--texture")) {
             texture = true;
+        } else if (!strcmp(a, "--preclassify")) {
+            sc.preclassify = true;
         } else if (!strcmp(a, "-o")) {
             NEED();
             png = v;

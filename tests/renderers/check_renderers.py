@@ -143,6 +143,32 @@ order = np.log2(errors[0] / errors[1]) if len(errors) == 2 and errors[1] > 0 els
 check("slab: first order in the step", 0.9 <= order <= 1.1, f"fitted order {order:.3f}")
 print(f"slab: error against the closed form {errors}, fitted order {order:.3f}")
 
+# preclassification: where it commutes with interpolation (a constant
+# colour, kappa linear in the value and never clamped: vscale 0.5 keeps the
+# value in [0, 0.65]) the RGBA volume renders SR's image; with a varying
+# colour it cannot (interpolated c times interpolated kappa is not the
+# interpolated product)
+tf_lin = np.array([[0.6, 0.5, 0.4, 0.0], [0.6, 0.5, 0.4, 0.9]], np.float32)
+np.save(os.path.join(work, "vol.npy"), vol)
+np.save(os.path.join(work, "tf.npy"), tf_lin)
+outs = [os.path.join(work, f"rgba{i}.npy") for i in range(4)]
+r = subprocess.run([dppc, "run", program, "--entry", "preclassify", os.path.join(work, "vol.npy"),
+                    os.path.join(work, "tf.npy"), "0.5", "0.0", COMPILED] + sum((["-o", o] for o in outs), []),
+                   capture_output=True, text=True, timeout=300)
+if r.returncode == 0:
+    out = os.path.join(work, "pre.npy")
+    r = subprocess.run([dppc, "run", program, "--entry", "sr_rgba", *outs, vec(spacing), vec(eye), vec(right), vec(up),
+                        vec(fwd), str(w), str(h), repr(step), str(ns), vec(bg), "-o", out, COMPILED],
+                       capture_output=True, text=True, timeout=300)
+if r.returncode == 0:
+    pre = np.load(out).astype(np.float64)
+    post = run("sr", vol, tf_lin, (0.5,) + params[1:], [COMPILED])
+    err = rel_l2(pre, post)
+    check("preclassified with a linear transfer function", err <= 2e-6, f"relative L2 {err:.3g}")
+    print(f"preclassified vs sr, linear transfer function: relative L2 {err:.3g} (bound 2e-6)")
+else:
+    check("preclassify and sr_rgba run", False, r.stderr[-2000:])
+
 # the plans: SR's unfused peak grows with samples x h x w, TSR's with a
 # tile's share of it, the fused peak with neither
 def plan(entry, no_fuse):

@@ -99,6 +99,12 @@ for m in ("tsr", "aor", "over"):
     err = np.linalg.norm(other - a) / np.linalg.norm(a) if other is not None and a is not None else 1
     check(f"--method {m} renders sr's image", err <= (1e-4 if m == "over" else 2e-6), f"relative L2 {err:.3g}")
 
+# preclassification runs (its image differs: classifying interpolated values
+# is not interpolating classified ones unless the transfer function is linear)
+r = run("--volume", os.path.join(work, "a.nii"), "--preclassify", "-o", os.path.join(work, "pre.png"))
+check("--preclassify", r.returncode == 0 and "an RGBA volume of 17280 bytes (the volume: 1080)" in r.stdout,
+      r.stdout + r.stderr)
+
 # bad inputs
 open(os.path.join(work, "text.nii"), "w").write("not a volume at all, but longer than nothing\n" * 10)
 nifti(os.path.join(work, "short.nii"), u8, 2, truncate=100)

@@ -1,6 +1,7 @@
 """The CUDA target on a machine without a GPU.
 
-1. Every entry of every example and golden program, fused and --no-fuse,
+1. Every entry of every example, golden, benchmark and renderer program,
+   fused and --no-fuse,
    compiles through NVRTC (dppc --emit=ptx, for sm_90 and compute_90), and
    the PTX has one .entry per kernel --emit=fused-ir lists.
 2. --target=cuda fails with a clear message and exit status 1, never a
@@ -40,7 +41,9 @@ def dppc_run(*args, env=None):
 
 programs = sorted(glob.glob(os.path.join(root, "dsl/examples/*.dpp")) +
                   glob.glob(os.path.join(root, "tests/golden/run/*.dpp")) +
-                  glob.glob(os.path.join(root, "bench/cpu/*.dpp")))
+                  glob.glob(os.path.join(root, "bench/cpu/*.dpp")) +
+                  glob.glob(os.path.join(root, "bench/gpu/*.dpp")) +
+                  glob.glob(os.path.join(root, "renderers/*.dpp")))
 entries = 0
 for path in programs:
     text = open(path).read()
