@@ -1433,24 +1433,35 @@ static void cuda_tile_loop(Buf *out, const Buf *body)
     bprintf(out, "            }\n        }\n");
 }
 
-/* Folds each staged reduce of a tile in order: each thread its own items,
- * then the block, into the block's accumulator (thread 0). */
+/* The shared memory and the block's accumulator of one staged reduce. */
+static void cuda_staged_decl(Emit *E, Buf *out, const IrNode *n)
+{
+    const char *T = tname(E, n->elem);
+    bprintf(out, "    __shared__ %s stage_r%d[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T, n->id);
+    bprintf(out, "    __shared__ %s warp_r%d[DPP_WARPS + 1];\n", T, n->id);
+    bprintf(out, "    %s acc_r%d = %s_neutral();\n", T, n->id, op_name(E, n->op));
+}
+
+/* Folds one staged reduce's tile in order: each thread its own items, then
+ * the block, into the block's accumulator (thread 0). */
+static void cuda_fold_staged(Emit *E, Buf *out, const IrNode *n)
+{
+    const char *T = tname(E, n->elem), *op = op_name(E, n->op);
+    bprintf(out, "        {\n            %s x = %s_neutral();\n", T, op);
+    bprintf(out, "            for (int j = 0; j < DPP_ITEMS; j++) {\n"
+                 "                const int idx = (int)threadIdx.x * DPP_ITEMS + j;\n"
+                 "                if (tile + idx < hi)\n"
+                 "                    x = %s(x, stage_r%d[DPP_PAD(idx)]);\n            }\n", op, n->id);
+    bprintf(out, "            x = dpp_block_reduce<%s, %s>(x, warp_r%d, %s_neutral());\n", T, op, n->id, op);
+    bprintf(out, "            if (threadIdx.x == 0)\n                acc_r%d = %s(acc_r%d, x);\n        }\n", n->id, op,
+            n->id);
+}
+
 static void cuda_fold_tile(Emit *E, Buf *out, const IrKernel *k)
 {
-    for (int i = 0; i < k->nnodes; i++) {
-        const IrNode *n = k->nodes[i];
-        if (!staged_reduce(E->ir, k, n))
-            continue;
-        const char *T = tname(E, n->elem), *op = op_name(E, n->op);
-        bprintf(out, "        {\n            %s x = %s_neutral();\n", T, op);
-        bprintf(out, "            for (int j = 0; j < DPP_ITEMS; j++) {\n"
-                     "                const int idx = (int)threadIdx.x * DPP_ITEMS + j;\n"
-                     "                if (tile + idx < hi)\n"
-                     "                    x = %s(x, stage_r%d[DPP_PAD(idx)]);\n            }\n", op, n->id);
-        bprintf(out, "            x = dpp_block_reduce<%s, %s>(x, warp_r%d, %s_neutral());\n", T, op, n->id, op);
-        bprintf(out, "            if (threadIdx.x == 0)\n                acc_r%d = %s(acc_r%d, x);\n        }\n", n->id,
-                op, n->id);
-    }
+    for (int i = 0; i < k->nnodes; i++)
+        if (staged_reduce(E->ir, k, k->nodes[i]))
+            cuda_fold_staged(E, out, k->nodes[i]);
 }
 
 /* Publishes each block's (or tile's) partial; the last to finish combines
@@ -1498,11 +1509,8 @@ static void cuda_stage_decls(Emit *E, Buf *out, const IrKernel *k)
     for (int i = 0; i < k->nnodes; i++) {
         const IrNode *n = k->nodes[i];
         const char *T = tname(E, n->elem);
-        if (staged_reduce(E->ir, k, n)) {
-            bprintf(out, "    __shared__ %s stage_r%d[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T, n->id);
-            bprintf(out, "    __shared__ %s warp_r%d[DPP_WARPS + 1];\n", T, n->id);
-            bprintf(out, "    %s acc_r%d = %s_neutral();\n", T, n->id, op_name(E, n->op));
-        }
+        if (staged_reduce(E->ir, k, n))
+            cuda_staged_decl(E, out, n);
         if (n == k->scan) {
             bprintf(out, "    __shared__ %s stage_s%d[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T, n->id);
             bprintf(out, "    __shared__ %s warp_s%d[DPP_WARPS + 1];\n", T, n->id);
@@ -1523,10 +1531,8 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
     const char *T = tname(E, r->elem), *op = op_name(E, r->op);
     const char *chunk = fmt(E, "k%d_chunk", k->id);
     bprintf(out, "typedef struct { char unused; %s p%d; } %s;\n\n", T, r->id, chunk);
-    int saved_dialect_mode = E->mode;
     emit_split(E, out, k, 1, chunk);
     emit_split(E, out, k, 2, chunk);
-    E->mode = saved_dialect_mode;
     /* the inner extent, from the host scalars */
     Buf ext = {0};
     Emit saved = *E;
@@ -1579,9 +1585,7 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
                  "    const int64_t lo = part * per_block;\n"
                  "    const int64_t hi = lo + per_block < inner ? lo + per_block : inner;\n"
                  "    (void)total;\n");
-    bprintf(out, "    __shared__ %s stage_r%d[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T, r->id);
-    bprintf(out, "    __shared__ %s warp_r%d[DPP_WARPS + 1];\n", T, r->id);
-    bprintf(out, "    %s acc_r%d = %s_neutral();\n", T, r->id, op);
+    cuda_staged_decl(E, out, r);
     bprintf(out, "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n"
                  "        for (int i = 0; i < DPP_ITEMS; i++) {\n"
                  "            const int slot = i * DPP_THREADS + (int)threadIdx.x;\n"
@@ -1589,14 +1593,8 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
                  "            if (a < hi) {\n                %s v;\n                %s\n"
                  "                stage_r%d[DPP_PAD(slot)] = v;\n            }\n        }\n"
                  "        __syncthreads();\n", T, value, r->id);
-    bprintf(out, "        {\n            %s x = %s_neutral();\n", T, op);
-    bprintf(out, "            for (int j = 0; j < DPP_ITEMS; j++) {\n"
-                 "                const int idx = (int)threadIdx.x * DPP_ITEMS + j;\n"
-                 "                if (tile + idx < hi)\n"
-                 "                    x = %s(x, stage_r%d[DPP_PAD(idx)]);\n            }\n", op, r->id);
-    bprintf(out, "            x = dpp_block_reduce<%s, %s>(x, warp_r%d, %s_neutral());\n", T, op, r->id, op);
-    bprintf(out, "            if (threadIdx.x == 0)\n                acc_r%d = %s(acc_r%d, x);\n        }\n    }\n", r->id,
-            op, r->id);
+    cuda_fold_staged(E, out, r);
+    bprintf(out, "    }\n");
     bprintf(out, "    if (threadIdx.x != 0)\n        return;\n"
                  "    if (parts == 1) {\n        %s c;\n        c.p%d = acc_r%d;\n"
                  "        k%d_join(row, 1, A, (char *)&c, status, counts);\n        return;\n    }\n",
