@@ -521,9 +521,9 @@ static dpp_status prepare_cpu(dpp_program *p, Entry *en)
                                   p->source, &cs, err, sizeof err);
         c->stats.nvrtc_ms += cs.nvrtc_ms;
         c->stats.nvrtc_runs += cs.nvrtc_runs;
-        c->stats.cache_hits += cs.cache_hits;
-        c->stats.cache_misses += cs.cache_misses;
-        c->stats.cache_rebuilt += cs.cache_rebuilt;
+        c->stats.cache_hits += cs.cache.hits;
+        c->stats.cache_misses += cs.cache.misses;
+        c->stats.cache_rebuilt += cs.cache.rebuilt;
         if (!en->cuda)
             return fail(c, DPP_ERROR_TARGET, "%s", err);
         en->cpu.ir = ir;
@@ -542,9 +542,9 @@ static dpp_status prepare_cpu(dpp_program *p, Entry *en)
     c->stats.optimise_ms += js.opt_ms;
     c->stats.clang_runs += js.clang_runs;
     c->stats.optimiser_runs += js.opt_runs;
-    c->stats.cache_hits += js.cache_hits;
-    c->stats.cache_misses += js.cache_misses;
-    c->stats.cache_rebuilt += js.cache_rebuilt;
+    c->stats.cache_hits += js.cache.hits;
+    c->stats.cache_misses += js.cache.misses;
+    c->stats.cache_rebuilt += js.cache.rebuilt;
     if (!en->cpu.jit)
         return fail(c, DPP_ERROR_TARGET, "%s", err);
     en->cpu.ir = ir;

@@ -76,7 +76,7 @@ void cache_default_dir(char *out, size_t size)
         snprintf(out, size, "/tmp/dpp-cache");
 }
 
-char *cache_read(const char *path, CacheKey key, size_t *size, bool *damaged)
+static char *cache_read(const char *path, CacheKey key, size_t *size, bool *damaged)
 {
     *damaged = false;
     FILE *f = fopen(path, "rb");
@@ -103,7 +103,7 @@ char *cache_read(const char *path, CacheKey key, size_t *size, bool *damaged)
     return data;
 }
 
-void cache_write(const char *dir, const char *path, CacheKey key, const char *data, size_t size)
+static void cache_write(const char *dir, const char *path, CacheKey key, const char *data, size_t size)
 {
     if (mkdirs(dir))
         return; /* an unwritable cache is not an error: the next run compiles again */
@@ -125,3 +125,35 @@ void cache_write(const char *dir, const char *path, CacheKey key, const char *da
         unlink(tmp);
 }
 
+static void entry_path(char *out, size_t size, const char *dir, CacheKey key, const char *ext)
+{
+    snprintf(out, size, "%s/%016llx%016llx.%s", dir, (unsigned long long)key.a, (unsigned long long)key.b, ext);
+}
+
+char *cache_fetch(const char *dir, CacheKey key, const char *ext, size_t *size, CacheCounts *counts)
+{
+    char *data = NULL;
+    if (dir && *dir) {
+        char path[4200];
+        entry_path(path, sizeof path, dir, key, ext);
+        bool damaged;
+        data = cache_read(path, key, size, &damaged);
+        if (data) {
+            counts->hits++;
+            return data;
+        }
+        if (damaged)
+            counts->rebuilt++;
+    }
+    counts->misses++;
+    return NULL;
+}
+
+void cache_store(const char *dir, CacheKey key, const char *ext, const char *data, size_t size)
+{
+    if (!dir || !*dir)
+        return;
+    char path[4200];
+    entry_path(path, sizeof path, dir, key, ext);
+    cache_write(dir, path, key, data, size);
+}

@@ -214,22 +214,10 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *
     key = cache_key_add(key, e->arch);
     key = cache_key_add(key, nvrtc_version);
     key = cache_key_add(key, "cuda: -std=c++17 --fmad=false");
-    char path[4200];
-    bool use_cache = cache_dir && *cache_dir;
-    snprintf(path, sizeof path, "%s/%016llx%016llx.%s", use_cache ? cache_dir : ".", (unsigned long long)key.a,
-             (unsigned long long)key.b, e->arch[0] == 's' ? "cubin" : "ptx");
-    char *image = NULL;
+    const char *ext = e->arch[0] == 's' ? "cubin" : "ptx";
     size_t size = 0;
-    if (use_cache) {
-        bool damaged;
-        image = cache_read(path, key, &size, &damaged);
-        if (image)
-            st->cache_hits++;
-        else if (damaged)
-            st->cache_rebuilt++;
-    }
+    char *image = cache_fetch(cache_dir, key, ext, &size, &st->cache);
     if (!image) {
-        st->cache_misses++;
         double t1 = runtime_now_ms();
         char log[16384];
         dpp_status s = dpp_cuda_compile(code, ir->entry->name, e->arch, e->arch[0] == 's', &image, &size, log,
@@ -242,8 +230,7 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *
             free(e);
             return NULL;
         }
-        if (use_cache)
-            cache_write(cache_dir, path, key, image, size);
+        cache_store(cache_dir, key, ext, image, size);
     }
     free(code);
     cu.CtxSetCurrent(t->context);

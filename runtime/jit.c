@@ -355,27 +355,13 @@ JitModule *jit_load(const char *source, const char *options, const char *cache_d
     pthread_mutex_lock(&llvm_lock);
     CacheKey key = cache_key(source, options);
     pthread_mutex_unlock(&llvm_lock);
-    char path[4200];
-    bool use_cache = cache_dir && *cache_dir;
-    snprintf(path, sizeof path, "%s/%016llx%016llx.o", use_cache ? cache_dir : ".", (unsigned long long)key.a,
-             (unsigned long long)key.b);
     size_t size = 0;
-    char *object = NULL;
-    if (use_cache) {
-        bool damaged;
-        object = cache_read(path, key, &size, &damaged);
-        if (object)
-            stats->cache_hits++;
-        else if (damaged)
-            stats->cache_rebuilt++;
-    }
+    char *object = cache_fetch(cache_dir, key, "o", &size, &stats->cache);
     if (!object) {
-        stats->cache_misses++;
         object = compile_object(source, &size, stats, err, err_size);
         if (!object)
             return NULL;
-        if (use_cache)
-            cache_write(cache_dir, path, key, object, size);
+        cache_store(cache_dir, key, "o", object, size);
     }
     pthread_mutex_lock(&llvm_lock);
     JitModule *m = jit_link(object, size, err, err_size);

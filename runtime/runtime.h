@@ -31,17 +31,6 @@ int pool_size(const Pool *pool); /* workers + the caller */
  * all are done.  Not reentrant. */
 void pool_for(Pool *pool, int64_t count, void (*fn)(void *ctx, int64_t i), void *ctx);
 
-/* ---- JIT ---- */
-
-typedef struct JitModule JitModule;
-typedef struct {
-    double clang_ms, opt_ms, load_ms;
-    int clang_runs, opt_runs;
-    int cache_hits, cache_misses, cache_rebuilt;
-} JitStats;
-
-const char *jit_clang_path(void);
-
 /* ---- the kernel cache on disk (cache.c) ---- */
 
 typedef struct {
@@ -52,10 +41,28 @@ CacheKey cache_key_start(void);
 CacheKey cache_key_add(CacheKey k, const char *field); /* fields are NUL-separated */
 /* $DPP_CACHE_DIR, else $XDG_CACHE_HOME/dpp, else ~/.cache/dpp */
 void cache_default_dir(char *out, size_t size);
-/* NULL when missing; *damaged when present but unreadable or not this key's */
-char *cache_read(const char *path, CacheKey key, size_t *size, bool *damaged);
+typedef struct {
+    int hits, misses, rebuilt;
+} CacheCounts;
+/* The bytes of the entry for key in dir (the file <key>.<ext>), counted as a
+ * hit; or NULL, counted as a miss (and as rebuilt when an entry was there
+ * but damaged or another key's), after which the caller compiles and stores.
+ * dir NULL or "": no cache, always a miss. */
+char *cache_fetch(const char *dir, CacheKey key, const char *ext, size_t *size, CacheCounts *counts);
 /* best effort: an unwritable cache is not an error */
-void cache_write(const char *dir, const char *path, CacheKey key, const char *data, size_t size);
+void cache_store(const char *dir, CacheKey key, const char *ext, const char *data, size_t size);
+
+/* ---- JIT ---- */
+
+typedef struct JitModule JitModule;
+typedef struct {
+    double clang_ms, opt_ms, load_ms;
+    int clang_runs, opt_runs;
+    CacheCounts cache;
+} JitStats;
+
+const char *jit_clang_path(void);
+
 
 /* cache_dir NULL or "": no cache. */
 JitModule *jit_load(const char *source, const char *options, const char *cache_dir, JitStats *stats, char *err,
@@ -170,7 +177,7 @@ typedef struct CudaEntry CudaEntry;
 typedef struct {
     double nvrtc_ms, load_ms;
     int nvrtc_runs;
-    int cache_hits, cache_misses, cache_rebuilt;
+    CacheCounts cache;
 } CudaCompileStats;
 
 /* The first GPU (or $DPP_CUDA_DEVICE); NULL with the reason when there is
