@@ -261,6 +261,8 @@ typedef struct {
  * computed by kernels. */
 bool ir_host_eval(const IrProgram *ir, const IrExpr *e, const HostValue *hosts, HostValue *out);
 int64_t ir_axis_extent(const IrProgram *ir, int axis, const HostValue *hosts);
+/* The number of elements of a kernel's parallel index space. */
+int64_t ir_kernel_extent(const IrProgram *ir, const IrKernel *k, const HostValue *hosts);
 
 /* Element layout as the generated C lays it out. */
 size_t ir_type_size(const Type *type);

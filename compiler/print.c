@@ -125,6 +125,14 @@ int64_t ir_axis_extent(const IrProgram *ir, int axis, const HostValue *hosts)
     return v.i[0] < 0 ? 0 : v.i[0];
 }
 
+int64_t ir_kernel_extent(const IrProgram *ir, const IrKernel *k, const HostValue *hosts)
+{
+    int64_t n = 1;
+    for (int d = 0; d < k->npar; d++)
+        n *= ir_axis_extent(ir, k->par[d], hosts);
+    return n;
+}
+
 /* ---- layout ---- */
 
 size_t ir_type_size(const Type *t)

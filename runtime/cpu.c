@@ -112,14 +112,6 @@ static void release(Exec *X, int node)
     X->in_use -= X->bytes[node];
 }
 
-static int64_t kernel_extent(const IrProgram *ir, const IrKernel *k, const HostValue *hosts)
-{
-    int64_t n = 1;
-    for (int d = 0; d < k->npar; d++)
-        n *= ir_axis_extent(ir, k->par[d], hosts);
-    return n;
-}
-
 /* Chunk size from the sizes alone. */
 static int64_t grain_for(const IrProgram *ir, const IrKernel *k, int64_t n, const HostValue *hosts)
 {
@@ -241,7 +233,7 @@ static bool cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *
     CpuKernel *ck = &E->kernels[k->id];
     const HostValue *hosts = a->hosts;
     int64_t *status = a->status, *counts = a->counts;
-    int64_t n = kernel_extent(ir, k, hosts);
+    int64_t n = ir_kernel_extent(ir, k, hosts);
     int64_t grain = grain_for(ir, k, n, hosts);
     int64_t nchunks = n > 0 ? (n + grain - 1) / grain : 0;
     int64_t scratch_size = ck->scratch();

@@ -37,6 +37,7 @@ struct CudaEntry {
     PlanOrder order;
     char arch[32]; /* what the module was built for: sm_NN, or compute_NN for PTX */
     int ntex;      /* volumes sampled through textures (ir->texture) */
+    size_t args_size; /* the kernels' dpp_args record */
     int *tex_slot; /* per node: its texture slot, or -1 */
 };
 
@@ -271,9 +272,10 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *
             }
         }
     }
-    if (cuda_args_size(ir) > 32000) {
+    e->args_size = cuda_args_size(ir);
+    if (e->args_size > 32000) {
         snprintf(err, err_size, "entry '%s' has too many arrays and scalars for one kernel's parameters (%zu bytes)",
-                 ir->entry->name, cuda_args_size(ir));
+                 ir->entry->name, e->args_size);
         cuda_entry_free(e);
         return NULL;
     }
@@ -363,14 +365,6 @@ static void cuda_describe_memory(void *ctx, char *out, size_t size)
     snprintf(out, size, "; the GPU (%s) has %zu of %zu bytes free", R->t->name, free_b, total_b);
 }
 
-static int64_t kernel_extent(const IrProgram *ir, const IrKernel *k, const HostValue *hosts)
-{
-    int64_t n = 1;
-    for (int d = 0; d < k->npar; d++)
-        n *= ir_axis_extent(ir, k->par[d], hosts);
-    return n;
-}
-
 static void texture_free(Texture *x)
 {
     if (x->tex)
@@ -456,7 +450,7 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
     CudaTarget *t = R->t;
     const IrProgram *ir = R->e->ir;
     const CudaKernelInfo *info = &R->e->info[k->id];
-    long long total = (long long)kernel_extent(ir, k, a->hosts);
+    long long total = (long long)ir_kernel_extent(ir, k, a->hosts);
     long long per_block = 0;
     long long tile = (long long)info->threads * info->items;
     unsigned blocks = 0;
@@ -530,8 +524,7 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
     }
     }
     /* the kernel's record of host scalars and buffers, passed by value */
-    size_t args_size = cuda_args_size(ir);
-    char *args = calloc(1, args_size);
+    char *args = calloc(1, R->e->args_size);
     if (!args) {
         snprintf(err, err_size, "out of memory");
         return false;

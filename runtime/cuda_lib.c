@@ -124,14 +124,19 @@ bool nvrtc_available(char *err, size_t err_size, int *major, int *minor)
     return true;
 }
 
-bool nvrtc_supports(int sm)
+/* The architectures NVRTC compiles for; 0 when it cannot say. */
+static int supported_archs(int archs[256])
 {
     int n = 0;
-    if (!nvrtc_available(NULL, 0, NULL, NULL) || nv.GetNumSupportedArchs(&n) != 0 || n <= 0 || n > 256)
-        return false;
-    int archs[256];
-    if (nv.GetSupportedArchs(archs) != 0)
-        return false;
+    if (!nvrtc_available(NULL, 0, NULL, NULL) || nv.GetNumSupportedArchs(&n) != 0 || n <= 0 || n > 256 ||
+        nv.GetSupportedArchs(archs) != 0)
+        return 0;
+    return n;
+}
+
+bool nvrtc_supports(int sm)
+{
+    int archs[256], n = supported_archs(archs);
     for (int i = 0; i < n; i++)
         if (archs[i] == sm)
             return true;
@@ -140,12 +145,7 @@ bool nvrtc_supports(int sm)
 
 int nvrtc_newest_arch(void)
 {
-    int n = 0, best = 0;
-    if (!nvrtc_available(NULL, 0, NULL, NULL) || nv.GetNumSupportedArchs(&n) != 0 || n <= 0 || n > 256)
-        return 0;
-    int archs[256];
-    if (nv.GetSupportedArchs(archs) != 0)
-        return 0;
+    int archs[256], n = supported_archs(archs), best = 0;
     for (int i = 0; i < n; i++)
         if (archs[i] > best)
             best = archs[i];
