@@ -359,7 +359,6 @@ static void cuda_copy(void *ctx, void *dst, const void *src, size_t size)
 static void cuda_describe_memory(void *ctx, char *out, size_t size)
 {
     CudaRun *R = ctx;
-    buffer_cache_trim(R->t->cache);
     size_t free_b = 0, total_b = 0;
     cu.MemGetInfo(&free_b, &total_b);
     snprintf(out, size, "; the GPU (%s) has %zu of %zu bytes free", R->t->name, free_b, total_b);
@@ -403,6 +402,11 @@ static bool update_textures(CudaRun *R, const LaunchArgs *a, char *err, size_t e
         size_t elem = ir_type_size(n->elem);
         CudaArray3DDesc ad = {nx, ny, nz, format, 1, 0};
         CUresult r = cu.Array3DCreate(&x->array, &ad);
+        if (r == CUDA_ERROR_OUT_OF_MEMORY) {
+            /* what the cache holds may be what is missing, as for buffers */
+            buffer_cache_trim(R->t->cache);
+            r = cu.Array3DCreate(&x->array, &ad);
+        }
         if (r == CUDA_ERROR_OUT_OF_MEMORY) {
             snprintf(err, err_size, "out of memory: %zu bytes for the texture of '%s'", nx * ny * nz * elem,
                      n->name ? n->name : "a volume");
