@@ -39,15 +39,8 @@ import marcher  # noqa: E402
 dppc, program = sys.argv[1], sys.argv[2]
 COMPILED = "--target=" + os.environ.get("DPP_TEST_TARGET", "cpu")
 work = tempfile.mkdtemp()
-failures, passed = [], 0
-
-
-def check(name, ok, detail=""):
-    global passed
-    if ok:
-        passed += 1
-    else:
-        failures.append(f"{name}: {detail}")
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from tally import check, finish  # noqa: E402
 
 
 def rel_l2(a, b):
@@ -188,7 +181,4 @@ check("sr fused peak: volume, table and image", 0 < sr_fused < 0.01 * sr_unfused
 print(f"plans at 64^3, 256x256, 200 samples: sr unfused {sr_unfused} bytes ({sr_unfused / per_sample:.1f} a sample), "
       f"tsr unfused {tsr_unfused}, sr fused {sr_fused}")
 
-for f in failures:
-    print("FAIL", f)
-print(f"{passed} passed, {len(failures)} failed")
-sys.exit(1 if failures else 0)
+finish()

@@ -15,15 +15,8 @@ import numpy as np
 
 dpprender = sys.argv[1]
 work = tempfile.mkdtemp()
-failures, passed = [], 0
-
-
-def check(name, ok, detail=""):
-    global passed
-    if ok:
-        passed += 1
-    else:
-        failures.append(f"{name}: {detail}")
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from tally import check, finish  # noqa: E402
 
 
 def run(*args):
@@ -134,7 +127,4 @@ for args, message in cases:
     check(f"error {' '.join(args)[-60:]}", r.returncode == 1 and message in r.stderr and "dpprender: error:" in r.stderr,
           f"exit {r.returncode}: {r.stderr.strip()[:300]}")
 
-for f in failures:
-    print("FAIL", f)
-print(f"{passed} passed, {len(failures)} failed")
-sys.exit(1 if failures else 0)
+finish()

@@ -22,15 +22,8 @@ import tempfile
 import numpy as np
 
 dppc, stub, root = sys.argv[1:4]
-failures, passed = [], 0
-
-
-def check(name, ok, detail=""):
-    global passed
-    if ok:
-        passed += 1
-    else:
-        failures.append(f"{name}: {detail}")
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from tally import check, finish  # noqa: E402
 
 
 def dppc_run(*args, env=None):
@@ -96,7 +89,4 @@ check("unsupported arch", r.returncode == 1 and "does not support sm_7" in r.std
 r = dppc_run("--emit=ptx", saxpy, "--arch=gfx90a")
 check("unknown arch", r.returncode == 1 and "unknown architecture 'gfx90a'" in r.stderr, r.stderr)
 
-for f in failures:
-    print("FAIL", f)
-print(f"{passed} passed, {len(failures)} failed")
-sys.exit(1 if failures else 0)
+finish()
