@@ -489,9 +489,9 @@ static bool build_result(const IrProgram *ir, const Type *t, void **outputs, int
     return true;
 }
 
-/* ---- the CPU target ---- */
+/* ---- the compiled targets: CPU and CUDA ---- */
 
-static dpp_status prepare_cpu(dpp_program *p, Entry *en)
+static dpp_status prepare_compiled(dpp_program *p, Entry *en)
 {
     dpp_context *c = p->ctx;
     double t0 = runtime_now_ms();
@@ -578,14 +578,14 @@ static dpp_status prepare_cpu(dpp_program *p, Entry *en)
     return DPP_OK;
 }
 
-static dpp_status run_cpu(dpp_program *p, Entry *en, const dpp_value *args, int nargs, dpp_value *given,
+static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args, int nargs, dpp_value *given,
                           int ngiven, bool device, dpp_value *result)
 {
     dpp_context *c = p->ctx;
     if (!en->cpu.jit && !en->cuda) {
         if (en->failed)
             return DPP_ERROR_UNSUPPORTED;
-        dpp_status st = prepare_cpu(p, en);
+        dpp_status st = prepare_compiled(p, en);
         if (st != DPP_OK) {
             en->failed = true;
             return st;
@@ -930,7 +930,7 @@ static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, 
     }
     if (c->target == DPP_TARGET_INTERP)
         return run_interp(p, en, args, nargs, result);
-    return run_cpu(p, en, args, nargs, given, ngiven, device, result);
+    return run_compiled(p, en, args, nargs, given, ngiven, device, result);
 }
 
 /* For dppc: the IR of an entry as the CPU target compiles it. */

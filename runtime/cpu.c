@@ -191,7 +191,7 @@ typedef struct {
     BufferCache *cache;
 } CpuBackend;
 
-static bool cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size);
+static dpp_status cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size);
 
 /* An index out of range (status[0] is where, plus one) becomes a located error. */
 static bool check_status(Exec *X, const int64_t *status)
@@ -213,9 +213,9 @@ static bool launch(Exec *X, const IrKernel *k)
     int64_t counts = 0;
     LaunchArgs a = {X->hosts, X->B, X->in_use, status, &counts, X->stats};
     double t0 = runtime_now_ms();
-    if (!X->be->launch(X->be_ctx, k, &a, X->err, X->err_size)) {
-        if (X->status == DPP_OK)
-            X->status = strncmp(X->err, "out of memory", 13) ? DPP_ERROR_TARGET : DPP_ERROR_MEMORY;
+    dpp_status st = X->be->launch(X->be_ctx, k, &a, X->err, X->err_size);
+    if (st != DPP_OK) {
+        X->status = st;
         return false;
     }
     if (!X->be->finish)
@@ -225,7 +225,7 @@ static bool launch(Exec *X, const IrKernel *k)
     return check_status(X, status);
 }
 
-static bool cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size)
+static dpp_status cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size)
 {
     CpuBackend *cb = ctx;
     CpuEntry *E = cb->entry;
@@ -242,14 +242,14 @@ static bool cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *
     char *scratch = calloc((size_t)scratch_chunks, (size_t)scratch_size);
     if (!scratch) {
         snprintf(err, err_size, "out of memory for a kernel's partial results");
-        return false;
+        return DPP_ERROR_MEMORY;
     }
     Launch l = {ck->run, n, grain, 0, hosts, a->B, scratch, status, counts};
     int64_t inner = k->strategy == STRAT_SEGMENTS ? ir_axis_extent(ir, k->inner_axis, hosts) : 0;
     if (ck->part && n > 0 && n <= SPLIT_MAX_SEGMENTS && inner >= SPLIT_MIN_LENGTH) {
         if (!launch_split(cb->pool, ck, a, n, inner, err, err_size)) {
             free(scratch);
-            return false;
+            return DPP_ERROR_MEMORY; /* its partial results did not fit */
         }
     } else if (k->strategy == STRAT_SCAN) {
         /* in tiles of one chunk per thread: totals, carries, then the scan
@@ -270,7 +270,7 @@ static bool cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *
     if (whole)
         ck->finish(nchunks, a->B, scratch); /* with no chunks it stores the neutral element */
     free(scratch);
-    return true;
+    return DPP_OK;
 }
 
 static bool run_steps(Exec *X, const PlanStep *steps, int nsteps);

@@ -374,8 +374,8 @@ static void texture_free(Texture *x)
 }
 
 /* Makes (or remakes) the textures whose volumes are ready and whose
- * texture is missing or stale. */
-static bool update_textures(CudaRun *R, const LaunchArgs *a, char *err, size_t err_size)
+ * texture is missing or stale; DPP_ERROR_MEMORY when one does not fit. */
+static dpp_status update_textures(CudaRun *R, const LaunchArgs *a, char *err, size_t err_size)
 {
     const IrProgram *ir = R->e->ir;
     for (int i = 0; i < ir->nnodes; i++) {
@@ -412,7 +412,7 @@ static bool update_textures(CudaRun *R, const LaunchArgs *a, char *err, size_t e
                      n->name ? n->name : "a volume");
             size_t used = strlen(err);
             cuda_describe_memory(R, err + used, err_size - used);
-            return false;
+            return DPP_ERROR_MEMORY;
         }
         CudaMemcpy3D cp = {0};
         cp.srcMemoryType = CU_MEMORYTYPE_DEVICE;
@@ -437,7 +437,7 @@ static bool update_textures(CudaRun *R, const LaunchArgs *a, char *err, size_t e
         if (r != CUDA_SUCCESS) {
             snprintf(err, err_size, "making the texture of a volume failed: %s", cuda_error_text(r));
             texture_free(x);
-            return false;
+            return DPP_ERROR_TARGET;
         }
         x->made_from = a->B[i];
         x->bytes = (int64_t)(nx * ny * nz * elem);
@@ -445,10 +445,10 @@ static bool update_textures(CudaRun *R, const LaunchArgs *a, char *err, size_t e
         R->tex_bytes += x->bytes;
         note_free_memory(R->t);
     }
-    return true;
+    return DPP_OK;
 }
 
-static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size)
+static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size)
 {
     CudaRun *R = ctx;
     CudaTarget *t = R->t;
@@ -465,7 +465,7 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
     switch (info->shape) {
     case CUDA_ELEMENTS: {
         if (total == 0)
-            return true;
+            return DPP_OK;
         long long want = (total + info->threads - 1) / info->threads, most = (long long)t->sm_count * 32;
         blocks = (unsigned)(want < most ? want : most);
         if (!info->split)
@@ -491,7 +491,7 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
             parts = (inner + per_block - 1) / per_block;
             if (total * parts > 0x7fffffffLL) {
                 snprintf(err, err_size, "%lld segments are too many for one launch", total);
-                return false;
+                return DPP_ERROR_TARGET;
             }
             fn = R->e->fn_rows[k->id];
             blocks = (unsigned)(total * parts);
@@ -520,7 +520,7 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
         long long tiles = (total + tile - 1) / tile;
         if (tiles > 0x7fffffffLL) {
             snprintf(err, err_size, "a scan of %lld elements is too long for one launch", total);
-            return false;
+            return DPP_ERROR_TARGET;
         }
         blocks = (unsigned)(tiles < 1 ? 1 : tiles);
         nflags += blocks;
@@ -531,7 +531,7 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
     char *args = calloc(1, R->e->args_size);
     if (!args) {
         snprintf(err, err_size, "out of memory");
-        return false;
+        return DPP_ERROR_MEMORY;
     }
     for (int h = 0; h < ir->nhosts; h++)
         memcpy(args + 64 * (size_t)h, &a->hosts[h], 64);
@@ -539,9 +539,10 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
     for (int i = 0; i < ir->nnodes; i++)
         memcpy(args + hosts_size + 8 * (size_t)i, &a->B[i], 8);
     if (R->e->ntex) {
-        if (!update_textures(R, a, err, err_size)) {
+        dpp_status st = update_textures(R, a, err, err_size);
+        if (st != DPP_OK) {
             free(args);
-            return false;
+            return st;
         }
         size_t tex_at = hosts_size + 8 * (size_t)(ir->nnodes > 0 ? ir->nnodes : 1);
         for (int s = 0; s < R->e->ntex; s++)
@@ -566,7 +567,7 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
                  (long long)a->in_use);
         size_t used = strlen(err);
         cuda_describe_memory(R, err + used, err_size - used);
-        return false;
+        return DPP_ERROR_MEMORY;
     }
     int64_t held = a->in_use + R->tex_bytes + (int64_t)scratch_size + (int64_t)flags_size;
     if (held > a->stats->peak_bytes)
@@ -593,7 +594,7 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
     if (r != CUDA_SUCCESS) {
         snprintf(err, err_size, "launching kernel k%d of entry '%s' failed: %s", k->id, ir->entry->name,
                  cuda_error_text(r));
-        return false;
+        return DPP_ERROR_TARGET;
     }
     /* what this kernel wrote: textures made from it are stale */
     for (int i = 0; i < k->nnodes && R->e->ntex; i++) {
@@ -602,7 +603,7 @@ static bool cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char 
         if (R->e->tex_slot[id] >= 0)
             R->tex[R->e->tex_slot[id]].valid = false;
     }
-    return true;
+    return DPP_OK;
 }
 
 static bool cuda_finish(void *ctx, int64_t *status, int64_t *counts, ExecStats *stats, char *err, size_t err_size)

@@ -144,7 +144,9 @@ typedef struct {
     void *(*alloc)(void *ctx, size_t size); /* NULL when it does not fit */
     void (*release)(void *ctx, void *p, size_t size);
     void (*copy)(void *ctx, void *dst, const void *src, size_t size); /* within the target's memory */
-    bool (*launch)(void *ctx, const IrKernel *k, const LaunchArgs *args, char *err, size_t err_size);
+    /* DPP_OK, or the failure's status (DPP_ERROR_MEMORY when something does
+     * not fit) with the message in err */
+    dpp_status (*launch)(void *ctx, const IrKernel *k, const LaunchArgs *args, char *err, size_t err_size);
     /* appends what memory the target has free, for out-of-memory errors; may be NULL */
     void (*describe_memory)(void *ctx, char *out, size_t size);
     /* NULL for a target whose launches finish before they return; else called
