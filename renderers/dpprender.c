@@ -445,6 +445,20 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     return status;
 }
 
+/* The scene's field an option of one number sets, or NULL. */
+static double *number_option(const char *name, Scene *sc)
+{
+    const struct {
+        const char *name;
+        double *field;
+    } options[] = {{"--azimuth", &sc->azimuth}, {"--elevation", &sc->elevation}, {"--distance", &sc->distance},
+                   {"--fov", &sc->fov},         {"--step", &sc->step},           {"--density", &sc->density}};
+    for (size_t i = 0; i < sizeof options / sizeof options[0]; i++)
+        if (!strcmp(name, options[i].name))
+            return options[i].field;
+    return NULL;
+}
+
 int main(int argc, char **argv)
 {
     const char *volume = NULL, *raw = NULL, *type = NULL, *tfname = NULL, *target = NULL;
@@ -493,14 +507,11 @@ int main(int argc, char **argv)
             NEED();
             if (sscanf(v, "%dx%d", &sc.w, &sc.h) != 2 || sc.w <= 0 || sc.h <= 0 || sc.w > 16384 || sc.h > 16384)
                 return die("--size needs WxH from 1x1 to 16384x16384, not '%s'", v);
-        } else if (!strcmp(a, "--azimuth") || !strcmp(a, "--elevation") || !strcmp(a, "--distance") ||
-                   !strcmp(a, "--fov") || !strcmp(a, "--step") || !strcmp(a, "--density")) {
+        } else if (number_option(a, &sc)) {
             NEED();
             if (!parse_doubles(v, d, 1))
                 return die("%s needs a number, not '%s'", a, v);
-            double *field = a[2] == 'a' ? &sc.azimuth : a[2] == 'e' ? &sc.elevation : a[3] == 'i' ? &sc.distance
-                            : a[2] == 'f' ? &sc.fov : a[3] == 't' ? &sc.step : &sc.density;
-            *field = d[0];
+            *number_option(a, &sc) = d[0];
         } else if (!strcmp(a, "--up")) {
             NEED();
             if (strlen(v) != 1 || !strchr("xyz", v[0]))
