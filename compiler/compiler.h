@@ -215,6 +215,8 @@ typedef struct {
     /* CUDA: whole rank-3 volumes are sampled by the texture unit's trilinear
      * filter (weights with 8 fraction bits) instead of exactly in software */
     bool texture;
+    /* every volume sample taken is counted (the run's samples_evaluated) */
+    bool count_samples;
     /* after ir_fuse */
     bool fused;
     int nkernels;

@@ -60,6 +60,8 @@ static const char usage[] =
     "  --texture               cuda: sample volumes with the texture unit's trilinear\n"
     "                          filter (8-bit weights: faster, less exact; also for\n"
     "                          --emit=cuda and --emit=ptx)\n"
+    "  --count-samples         cpu, cuda: count the volume samples taken (shown by\n"
+    "                          --stats; the counting kernels are a little slower)\n"
     "  --threads N             CPU threads (default: one per core)\n"
     "  -o FILE.npy             write the next array result to FILE.npy; repeat it\n"
     "                          for each array of a tuple result, in order; results\n"
@@ -482,7 +484,8 @@ typedef struct {
 static void print_stats(const RunOptions *ro, const dpp_context *ctx, const dpp_stats *s)
 {
     if (ro->target == DPP_TARGET_INTERP) {
-        fprintf(stderr, "dppc: %lld evaluation steps\n", (long long)s->interp_steps);
+        fprintf(stderr, "dppc: %lld evaluation steps, %lld volume samples taken\n", (long long)s->interp_steps,
+                (long long)s->samples_evaluated);
         return;
     }
     fprintf(stderr, "dppc: target %s on %s: %lld kernel launches, %lld bytes allocated, peak %lld bytes\n",
@@ -503,6 +506,8 @@ static void print_stats(const RunOptions *ro, const dpp_context *ctx, const dpp_
     fprintf(stderr, "dppc: %lld elements evaluated by reductions that can stop early\n",
             (long long)s->early_exit_evaluated);
     fprintf(stderr, "dppc: %lld segments reduced by the whole pool\n", (long long)s->segments_split);
+    if (ro->options.count_samples)
+        fprintf(stderr, "dppc: %lld volume samples taken\n", (long long)s->samples_evaluated);
 }
 
 static int run_entry(Compilation *c, const char *entry_name, char **args, int arg_count, char **outputs,
@@ -949,6 +954,8 @@ static int dppc_main(int argc, char **argv)
                 ro.options.no_fuse = 1;
             } else if (!strcmp(a, "--texture")) {
                 ro.options.texture = 1;
+            } else if (!strcmp(a, "--count-samples")) {
+                ro.options.count_samples = 1;
             } else if (!strcmp(a, "--stats")) {
                 ro.stats = true;
             } else {

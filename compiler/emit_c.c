@@ -95,6 +95,10 @@ typedef struct {
     Block blocks[IR_MAX_AXES + 64];
     int depth;
     int *scope;        /* defined variables, innermost last */
+    /* per variable: the value of the let whose body is being emitted; the
+     * variable is defined where it is first used, so a let that only one
+     * branch of an if reads is computed in that branch alone */
+    const IrExpr **let_value;
     int nscope, scope_cap;
     int scope_floor;   /* variables below it are hidden (a recomputation's block) */
     bool *emitted;     /* per node id, in this phase */
@@ -645,6 +649,10 @@ from_memory:;
     return fmt(E, "%s[%s]", buffer(E, n), linear(E, n, idx, r->as.read.count));
 }
 
+static const char *sample_call(Emit *E, const IrExpr *r, const IrNode *n, const char *base, const char *at, int count,
+                               int rest);
+
+/* a sample or lookup; volume samples are counted when ir->count_samples */
 static const char *sample(Emit *E, const IrExpr *r)
 {
     const IrNode *n = r->as.read.node;
@@ -659,6 +667,14 @@ static const char *sample(Emit *E, const IrExpr *r)
         size = fmt(E, "(%s * %s)", size, extent_var(E, n->axes[d]));
     const char *base = fmt(E, "(%s + (%s) * %s)", buffer(E, n), count ? lin : "0", size);
     const char *at = expr(E, r->as.read.arg);
+    if (r->kind == X_SAMPLE && E->ir->count_samples)
+        return fmt(E, "(sampled++, %s)", sample_call(E, r, n, base, at, count, rest));
+    return sample_call(E, r, n, base, at, count, rest);
+}
+
+static const char *sample_call(Emit *E, const IrExpr *r, const IrNode *n, const char *base, const char *at, int count,
+                               int rest)
+{
     if (r->kind == X_SAMPLE && rest == 3 && count == 0 && E->dialect == DIALECT_CUDA && E->ir->texture &&
         E->tex_slot && E->tex_slot[n->id] >= 0) {
         TypeKind k = n->elem->kind;
@@ -690,14 +706,24 @@ static const char *expr(Emit *E, const IrExpr *e)
     case X_CONST: return constant(E, e);
     case X_HOST: return fmt(E, "h%d", e->as.host);
     case X_AXIS: return fmt(E, "((int32_t)%s)", axis_var(E, e->as.axis));
-    case X_VAR: return fmt(E, "v%d", e->as.var);
-    case X_LET:
-        if (!var_defined(E, e->as.let.var)) {
-            const char *v = expr(E, e->as.let.value);
-            line(E, "const %s v%d = %s;", tname(E, E->ir->vars[e->as.let.var].type), e->as.let.var, v);
-            define_var(E, e->as.let.var);
+    case X_VAR: {
+        int var = e->as.var;
+        const IrExpr *value = E->let_value[var];
+        if (value && !var_defined(E, var)) {
+            const char *v = expr(E, value);
+            line(E, "const %s v%d = %s;", tname(E, E->ir->vars[var].type), var, v);
+            define_var(E, var);
         }
-        return expr(E, e->as.let.body);
+        return fmt(E, "v%d", var);
+    }
+    case X_LET: {
+        int var = e->as.let.var;
+        const IrExpr *outer = E->let_value[var];
+        E->let_value[var] = e->as.let.value;
+        const char *body = expr(E, e->as.let.body);
+        E->let_value[var] = outer;
+        return body;
+    }
     case X_UNARY: return unary(E, e);
     case X_BINARY: return binary(E, e);
     case X_IF: {
@@ -1101,7 +1127,8 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     E->indent = 1;
     line(E, "%s *chunks = (%s *)scratch;", chunk_type, chunk_type);
     line(E, "(void)chunks;");
-    line(E, "int64_t evaluated = 0;");
+    line(E, "int64_t evaluated = 0, sampled = 0;");
+    line(E, "(void)sampled;");
     /* Accumulating over the whole range (a reduce, a scan's totals), the
      * chunk is cut into LANES contiguous pieces walked side by side: as
      * many independent chains of the operator, combined in order at the
@@ -1159,8 +1186,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         if (up && n == k->scan)
             line(E, "chunks[chunk].total = s%d;", n->id);
     }
-    line(E, "if (evaluated)");
-    line(E, "    DPP_COUNT(counts, evaluated);");
+    line(E, "DPP_FLUSH_COUNTS();");
     bprintf(out, "void k%d_%s%s\n{\n", k->id, up ? "up" : "run", kernel_params);
     prologue(E, out);
     bappend(out, &pre);
@@ -1211,7 +1237,8 @@ static void emit_split(Emit *E, Buf *out, const IrKernel *k, int mode, const cha
     E->indent = 1;
     line(E, "%s *chunks = (%s *)scratch;", chunk_type, chunk_type);
     line(E, "(void)chunks;");
-    line(E, "int64_t evaluated = 0;");
+    line(E, "int64_t evaluated = 0, sampled = 0;");
+    line(E, "(void)sampled;");
     line(E, "const int64_t e = row;");
     decode_parallel(E, k);
     if (mode == 2) {
@@ -1227,8 +1254,7 @@ static void emit_split(Emit *E, Buf *out, const IrKernel *k, int mode, const cha
         close_loop(E);
     E->cur = &root->body;
     E->indent = 1;
-    line(E, "if (evaluated)");
-    line(E, "    DPP_COUNT(counts, evaluated);");
+    line(E, "DPP_FLUSH_COUNTS();");
     if (E->dialect == DIALECT_CUDA && mode == 1)
         bprintf(out, "DPP_FN void k%d_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_args &A, "
                      "char *scratch, long long *status, long long *counts)\n{\n", k->id);
@@ -1525,6 +1551,15 @@ static void cuda_stage_decls(Emit *E, Buf *out, const IrKernel *k)
  * k<N>_rows gives each row one or more blocks, each a contiguous range of
  * per_block elements, the last block of a row to finish joining it.  Both
  * stage the values in shared memory and fold them in order. */
+/* The segment length, in a block of its own: what it defines (its lets)
+ * may also be defined by the prologue. */
+static void cuda_inner_extent(Buf *out, Buf *ext, const char *inner)
+{
+    bprintf(out, "    int64_t inner;\n    {\n");
+    bappend(out, ext);
+    bprintf(out, "        inner = (int64_t)(%s) < 0 ? 0 : (int64_t)(%s);\n    }\n", inner, inner);
+}
+
 static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
 {
     const IrNode *r = k->split;
@@ -1538,7 +1573,7 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
     Emit saved = *E;
     E->nscope = 0;
     E->cur = &ext;
-    E->indent = 1;
+    E->indent = 2;
     const char *inner = expr(E, E->ir->axes[ir_find(E->ir, k->inner_axis)].extent);
     E->cur = saved.cur;
     E->indent = saved.indent;
@@ -1550,8 +1585,7 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
             cuda_params);
     bprintf(out, "    (void)per_block; (void)scratch; (void)flags;\n");
     prologue(E, out);
-    bappend(out, &ext);
-    bprintf(out, "    const int64_t inner = (int64_t)(%s) < 0 ? 0 : (int64_t)(%s);\n", inner, inner);
+    cuda_inner_extent(out, &ext, inner);
     bprintf(out, "    __shared__ %s stage[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T);
     bprintf(out, "    const int warp = threadIdx.x >> 5, lane = threadIdx.x & 31;\n"
                  "    const int base = warp * 32 * DPP_ITEMS;\n"
@@ -1578,8 +1612,7 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
     /* blocks per row */
     bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) k%d_rows%s\n{\n", k->id, cuda_params);
     prologue(E, out);
-    bappend(out, &ext);
-    bprintf(out, "    const int64_t inner = (int64_t)(%s) < 0 ? 0 : (int64_t)(%s);\n", inner, inner);
+    cuda_inner_extent(out, &ext, inner);
     bprintf(out, "    const int64_t parts = inner > 0 ? (inner + per_block - 1) / per_block : 1;\n"
                  "    const int64_t row = (int64_t)blockIdx.x / parts, part = (int64_t)blockIdx.x %% parts;\n"
                  "    const int64_t lo = part * per_block;\n"
@@ -1621,7 +1654,7 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
     if (info.shape == CUDA_ELEMENTS) {
         Buf body = {0};
         cuda_body(E, k, false, &body, 2);
-        bprintf(&code, "    int64_t evaluated = 0;\n"
+        bprintf(&code, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n"
                        "    const int64_t stride = (int64_t)gridDim.x * blockDim.x;\n"
                        "    for (int64_t e = (int64_t)blockIdx.x * blockDim.x + threadIdx.x; e < total; e += stride) {\n");
         bappend(&code, &body);
@@ -1630,7 +1663,7 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
     } else if (info.shape == CUDA_REDUCE) {
         Buf body = {0};
         cuda_body(E, k, false, &body, 4);
-        bprintf(&code, "    int64_t evaluated = 0;\n");
+        bprintf(&code, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n");
         cuda_stage_decls(E, &code, k);
         bprintf(&code, "    const int64_t lo = (int64_t)blockIdx.x * per_block;\n"
                        "    const int64_t hi = lo + per_block < total ? lo + per_block : total;\n"
@@ -1651,7 +1684,7 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
         Buf upb = {0}, runb = {0};
         cuda_body(E, k, true, &upb, 4);
         cuda_body(E, k, false, &runb, 4);
-        bprintf(&code, "    int64_t evaluated = 0;\n");
+        bprintf(&code, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n");
         cuda_stage_decls(E, &code, k);
         bprintf(&code, "    __shared__ long long tile_id;\n"
                        "    if (threadIdx.x == 0)\n        tile_id = atomicAdd(&flags[0], 1u);\n"
@@ -1693,7 +1726,7 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
         bfree(&upb);
         bfree(&runb);
     }
-    bprintf(&code, "    if (evaluated)\n        DPP_COUNT(counts, evaluated);\n");
+    bprintf(&code, "    DPP_FLUSH_COUNTS();\n");
     bprintf(out, "#undef DPP_ITEMS\n#define DPP_ITEMS %d\n", info.items);
     bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) k%d%s\n{\n", k->id, cuda_params);
     prologue(E, out);
@@ -1896,6 +1929,11 @@ static const char header_c[] =
     "#define DPP_ISINF(x) __builtin_isinf(x)\n"
     "#define DPP_ISFINITE(x) __builtin_isfinite(x)\n"
     "#define DPP_COUNT(p, n) __atomic_fetch_add(p, n, __ATOMIC_RELAXED)\n"
+    "/* a kernel's counters, added to the run's: elements evaluated by reductions\n"
+    " * that may stop early, and volume samples taken (when counted) */\n"
+    "#define DPP_FLUSH_COUNTS() do { \\\n"
+    "    if (evaluated) DPP_COUNT(counts, evaluated); \\\n"
+    "    if (sampled) DPP_COUNT(counts + 1, sampled); } while (0)\n"
     "/* true for the first caller only: records where an error happened */\n"
     "#define DPP_CLAIM(p, v) __extension__({ int64_t none_ = 0; \\\n"
     "    __atomic_compare_exchange_n(p, &none_, v, 0, __ATOMIC_RELAXED, __ATOMIC_RELAXED); })\n"
@@ -1931,6 +1969,19 @@ static const char header_cuda[] =
     "#define DPP_ISINF(x) isinf(x)\n"
     "#define DPP_ISFINITE(x) isfinite(x)\n"
     "#define DPP_COUNT(p, n) atomicAdd((unsigned long long *)(p), (unsigned long long)(n))\n"
+    "/* the samples taken are summed over the warp's active threads first: one\n"
+    " * atomic a warp, not one a thread */\n"
+    "static __device__ __forceinline__ void dpp_count_warp(long long *p, long long n)\n"
+    "{\n"
+    "    const unsigned m = __activemask();\n"
+    "    const unsigned long long lo = __reduce_add_sync(m, (unsigned)(n & 0xffffffff));\n"
+    "    const unsigned long long hi = __reduce_add_sync(m, (unsigned)(n >> 32));\n"
+    "    if ((int)(threadIdx.x & 31) == __ffs(m) - 1 && (lo | hi))\n"
+    "        atomicAdd((unsigned long long *)p, lo + (hi << 32));\n"
+    "}\n"
+    "#define DPP_FLUSH_COUNTS() do { \\\n"
+    "    if (evaluated) DPP_COUNT(counts, evaluated); \\\n"
+    "    if (DPP_COUNT_SAMPLES) dpp_count_warp(counts + 1, sampled); } while (0)\n"
     "#define DPP_CLAIM(p, v) (atomicCAS((unsigned long long *)(p), 0ull, (unsigned long long)(v)) == 0ull)\n"
     "typedef bool dpp_bool;\n"
     "DPP_FN float dpp_u32_as_f32(uint32_t u) { return __uint_as_float(u); }\n"
@@ -2083,7 +2134,8 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
     Emit *E = &emit_state;
     E->emitted = calloc((size_t)ir->nnodes + 1, sizeof(bool));
     E->uses_buffer = calloc((size_t)ir->nnodes + 1, sizeof(bool));
-    if (!E->emitted || !E->uses_buffer)
+    E->let_value = calloc((size_t)ir->nvars + 1, sizeof(IrExpr *));
+    if (!E->emitted || !E->uses_buffer || !E->let_value)
         abort();
     int ntex = 0;
     if (dialect == DIALECT_CUDA && ir->texture) {
@@ -2104,6 +2156,7 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
     bprintf(&out, "/* generated by dppc from entry '%s': %d kernel%s */\n", ir->entry->name, ir->nkernels,
             ir->nkernels == 1 ? "" : "s");
     bprintf(&out, "%s%s", dialect == DIALECT_CUDA ? header_cuda : header_c, prelude_common);
+    bprintf(&out, "#define DPP_COUNT_SAMPLES %d\n", ir->count_samples ? 1 : 0);
     bappend(&out, &E->types);
     if (dialect == DIALECT_CUDA) {
         bprintf(&out, "typedef struct { dpp_host s[%d]; void *b[%d];", ir->nhosts > 0 ? ir->nhosts : 1,
@@ -2121,6 +2174,7 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
     free(E->emitted);
     free(E->uses_buffer);
     free(E->scope);
+    free(E->let_value);
     free(E->tex_slot);
     return out.data;
 }

@@ -442,6 +442,8 @@ const char *interp_error(const Interp *interp);
 /* The neutral element of an operator. */
 bool interp_neutral(Interp *interp, const Decl *op, Value *result);
 int64_t interp_steps(const Interp *interp);
+/* Volume samples taken (every sample is evaluated: no reduction stops early here). */
+int64_t interp_samples(const Interp *interp);
 
 Array *array_new(Interp *interp, Type *elem, int rank, const int64_t *shape);
 Storage storage_for(const Type *elem, bool float64, int *components);

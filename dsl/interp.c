@@ -36,6 +36,7 @@ struct Interp {
     bool failed;
     char error[1024];
     int64_t steps;
+    int64_t samples; /* volume samples taken */
     int64_t bytes_live;
 };
 
@@ -1097,6 +1098,7 @@ static Value eval_call(Interp *I, const Expr *e)
         r = scalar_i(v[0].as.array->shape[0]);
         break;
     case BUILTIN_SAMPLE:
+        I->samples++;
         r = scalar_f(sample_volume(I, v[0].as.array, v[1].as.v));
         break;
     case BUILTIN_LOOKUP:
@@ -1383,6 +1385,7 @@ bool interp_neutral(Interp *I, const Decl *op, Value *result)
 
 const char *interp_error(const Interp *I) { return I->error; }
 int64_t interp_steps(const Interp *I) { return I->steps; }
+int64_t interp_samples(const Interp *I) { return I->samples; }
 
 /* ---- printing ---- */
 

@@ -513,6 +513,7 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
     if (getenv("DPP_WRONG_FUSION_FOR_TESTS"))
         fo.wrong_barrier_fusion = true;
     ir_fuse(ir, fo);
+    ir->count_samples = c->options.count_samples != 0;
     if (c->target == DPP_TARGET_CUDA) {
         ir->texture = c->options.texture != 0;
         CudaCompileStats cs = {0};
@@ -678,6 +679,7 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
     if (es.peak_bytes > c->stats.peak_bytes)
         c->stats.peak_bytes = es.peak_bytes;
     c->stats.early_exit_evaluated += es.early_exit_evaluated;
+    c->stats.samples_evaluated += es.samples_evaluated;
     c->stats.kernel_ms += es.kernel_ms;
     c->stats.segments_split += es.segments_split;
     c->stats.runs++;
@@ -867,6 +869,7 @@ static dpp_status run_interp(dpp_program *p, Entry *en, const dpp_value *args, i
     c->stats.run_ms += runtime_now_ms() - t0;
     c->stats.runs++;
     c->stats.interp_steps += interp_steps(I);
+    c->stats.samples_evaluated += interp_samples(I);
     for (int i = 0; i < nargs; i++)
         value_release(values[i]);
     free(values);

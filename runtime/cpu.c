@@ -210,8 +210,8 @@ static bool check_status(Exec *X, const int64_t *status)
 static bool launch(Exec *X, const IrKernel *k)
 {
     int64_t status[3] = {0, 0, 0};
-    int64_t counts = 0;
-    LaunchArgs a = {X->hosts, X->B, X->in_use, status, &counts, X->stats};
+    int64_t counts[2] = {0, 0};
+    LaunchArgs a = {X->hosts, X->B, X->in_use, status, counts, X->stats};
     double t0 = runtime_now_ms();
     dpp_status st = X->be->launch(X->be_ctx, k, &a, X->err, X->err_size);
     if (st != DPP_OK) {
@@ -221,7 +221,8 @@ static bool launch(Exec *X, const IrKernel *k)
     if (!X->be->finish)
         X->stats->kernel_ms += runtime_now_ms() - t0;
     X->stats->kernels_launched++;
-    X->stats->early_exit_evaluated += counts;
+    X->stats->early_exit_evaluated += counts[0];
+    X->stats->samples_evaluated += counts[1];
     return check_status(X, status);
 }
 
@@ -437,13 +438,14 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
     bool ok = run_steps(&X, ir->steps, ir->nsteps);
     if (be->finish) {
         /* a target that runs asynchronously reports its status words at the end */
-        int64_t status[3] = {0, 0, 0}, counts = 0;
-        if (!be->finish(be_ctx, status, &counts, stats, ok ? err : NULL, err_size)) {
+        int64_t status[3] = {0, 0, 0}, counts[2] = {0, 0};
+        if (!be->finish(be_ctx, status, counts, stats, ok ? err : NULL, err_size)) {
             if (ok)
                 X.status = DPP_ERROR_TARGET;
             ok = false;
         }
-        stats->early_exit_evaluated += counts;
+        stats->early_exit_evaluated += counts[0];
+        stats->samples_evaluated += counts[1];
         if (ok)
             ok = check_status(&X, status);
     }

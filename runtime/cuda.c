@@ -23,7 +23,7 @@ struct CudaTarget {
     char name[256];
     int nvrtc_major, nvrtc_minor;
     BufferCache *cache;   /* device buffers kept for reuse between runs */
-    CUdeviceptr status;   /* [4] long long: the index status words and the early-exit count */
+    CUdeviceptr status;   /* [5] long long: the index status words, the early-exit and sample counts */
     size_t free_at_start; /* of the run in progress */
     size_t lowest_free;
 };
@@ -101,7 +101,7 @@ CudaTarget *cuda_target_new(char *err, size_t err_size)
     TRY(cu.DeviceGetAttribute(&t->cc_minor, CU_ATTR_CC_MINOR, t->device), "cuDeviceGetAttribute");
     TRY(cu.DevicePrimaryCtxRetain(&t->context, t->device), "cuDevicePrimaryCtxRetain");
     TRY(cu.CtxSetCurrent(t->context), "cuCtxSetCurrent");
-    TRY(cu.MemAlloc(&t->status, 4 * sizeof(long long)), "cuMemAlloc of the status words");
+    TRY(cu.MemAlloc(&t->status, 5 * sizeof(long long)), "cuMemAlloc of the status words");
 #undef TRY
     if (ok && !nvrtc_available(err, err_size, &t->nvrtc_major, &t->nvrtc_minor))
         ok = false;
@@ -609,7 +609,7 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
 static bool cuda_finish(void *ctx, int64_t *status, int64_t *counts, ExecStats *stats, char *err, size_t err_size)
 {
     CudaRun *R = ctx;
-    long long words[4] = {0, 0, 0, 0};
+    long long words[5] = {0, 0, 0, 0, 0};
     CUresult r = cu.EventRecord(R->stop, NULL);
     if (r == CUDA_SUCCESS)
         r = cu.MemcpyDtoH(words, R->t->status, sizeof words); /* waits for every launch */
@@ -623,7 +623,8 @@ static bool cuda_finish(void *ctx, int64_t *status, int64_t *counts, ExecStats *
         stats->kernel_ms += ms;
     for (int i = 0; i < 3; i++)
         status[i] = words[i];
-    *counts = words[3];
+    counts[0] = words[3];
+    counts[1] = words[4];
     return true;
 }
 
@@ -661,7 +662,7 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
     if (r0 == CUDA_SUCCESS)
         r0 = cu.EventCreate(&R.stop, 0);
     if (r0 == CUDA_SUCCESS)
-        r0 = cu.MemsetD32Async(t->status, 0, 8, NULL);
+        r0 = cu.MemsetD32Async(t->status, 0, 10, NULL);
     if (r0 != CUDA_SUCCESS) {
         snprintf(err, err_size, "preparing a run on the GPU failed: %s", cuda_error_text(r0));
         st = DPP_ERROR_TARGET;

@@ -122,6 +122,7 @@ typedef struct {
     int64_t bytes_allocated;
     int64_t peak_bytes;
     int64_t early_exit_evaluated;
+    int64_t samples_evaluated;
     double kernel_ms;
     int64_t segments_split; /* segments reduced by the whole pool */
     int64_t device_drop_bytes; /* CUDA: the most the GPU's free memory fell during the run */
@@ -135,7 +136,7 @@ typedef struct {
     void *const *B;     /* per node: its buffer (device memory on a GPU) */
     int64_t in_use;     /* bytes of buffers held now, for the peak */
     int64_t *status;    /* [3]: where an index was out of range, the index, the extent */
-    int64_t *counts;    /* elements evaluated by reductions that may stop early */
+    int64_t *counts;    /* [2]: elements evaluated by reductions that may stop early, volume samples taken */
     ExecStats *stats;
 } LaunchArgs;
 

@@ -73,6 +73,8 @@ typedef struct {
     int64_t step_budget;   /* interpreter only: stop after this many evaluation steps; 0: no limit */
     int texture;           /* CUDA only: sample whole volumes with the texture unit's trilinear filter
                               (weights with 8 fraction bits: faster, less exact than the default) */
+    int count_samples;     /* compiled targets: count every volume sample taken (dpp_stats.samples_evaluated);
+                              the kernels then do a little more work than the uncounted ones */
     const char *cache_dir; /* NULL: $DPP_CACHE_DIR, $XDG_CACHE_HOME/dpp or ~/.cache/dpp; "": no cache */
 } dpp_options;
 
@@ -152,6 +154,8 @@ typedef struct {
     int64_t bytes_allocated;  /* device buffers, in total */
     int64_t peak_bytes;       /* most device bytes in use at once (inputs included), over runs */
     int64_t early_exit_evaluated; /* elements evaluated by reductions that may stop early */
+    int64_t samples_evaluated;    /* volume samples taken: always by the interpreter, with
+                                     dpp_options.count_samples by the compiled targets */
     int64_t segments_split;   /* segments of a nested reduce shared by the whole pool */
     double compile_ms;        /* front end, fusion, code generation, Clang, LLVM, loading */
     double clang_ms, optimise_ms;
