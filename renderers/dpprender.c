@@ -50,6 +50,10 @@ static const char usage[] =
     "  --target cpu|cuda|interp  (default cuda when a GPU is usable, else cpu)\n"
     "  --no-fuse               one kernel per operation, every array in memory\n"
     "  --texture               cuda: sample with the texture unit's filter\n"
+    "  --brick N               empty-space skipping over bricks of N^3 voxels (default 8)\n"
+    "  --no-skip               take every sample inside the volume's box\n"
+    "  --count-samples         count the volume samples taken (the counting kernels\n"
+    "                          are a little slower: time without it)\n"
     "  --preclassify           sr on an RGBA volume classified first (four f32 a voxel),\n"
     "                          as the paper's PyTorch renderers did, to measure its cost\n"
     "output:\n"
@@ -307,7 +311,41 @@ typedef struct {
     double range[2];
     bool have_range;
     bool preclassify;
+    int brick; /* empty-space skipping over bricks of brick^3 voxels; 0: none */
+    bool count_samples;
 } Scene;
+
+/* The occupancy grid of a volume and transfer function (render.dpp's
+ * occupancy entry), made once for all frames. */
+typedef struct {
+    bool made;
+    dpp_value grid;
+    double ms;
+    int64_t bricks, occupied;
+} Occupancy;
+
+static int make_occupancy(dpp_context *ctx, dpp_program *prog, const dpp_value *args, int brick, Occupancy *oc)
+{
+    const dpp_npy *a = &args[0].array;
+    int nb[3];
+    for (int i = 0; i < 3; i++)
+        nb[i] = (int)((a->shape[i] + brick - 1) / brick);
+    dpp_value in[8] = {args[0], args[1], args[2], args[3], dpp_int(DPP_I32, brick), dpp_int(DPP_I32, nb[0]),
+                       dpp_int(DPP_I32, nb[1]), dpp_int(DPP_I32, nb[2])};
+    dpp_reset_stats(ctx);
+    if (dpp_run(prog, "occupancy", in, 8, &oc->grid) != DPP_OK)
+        return die("the occupancy grid: %s", dpp_last_error(ctx));
+    dpp_stats s;
+    dpp_get_stats(ctx, &s);
+    oc->ms = s.run_ms;
+    oc->bricks = oc->grid.array.count;
+    const float *g = oc->grid.array.data;
+    oc->occupied = 0;
+    for (int64_t i = 0; i < oc->bricks; i++)
+        oc->occupied += g[i] != 0;
+    oc->made = true;
+    return 0;
+}
 
 static void cross3(const double *a, const double *b, double *c)
 {
@@ -333,7 +371,7 @@ static dpp_value vec3(const double *v)
 }
 
 static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, const float *tf, const Scene *sc,
-                        double azimuth, const char *png, const char *npy, bool quiet)
+                        Occupancy *oc, double azimuth, const char *png, const char *npy, bool quiet)
 {
     const dpp_npy *a = &vol->data;
     double n[3] = {(double)a->shape[2], (double)a->shape[1], (double)a->shape[0]};
@@ -384,11 +422,26 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     tfa.shape[0] = TF_SIZE;
     tfa.shape[1] = 4;
     double sp[3] = {vol->spacing[0], vol->spacing[1], vol->spacing[2]};
-    dpp_value args[15] = {dpp_array(a), dpp_array(&tfa), dpp_float(DPP_F32, vscale), dpp_float(DPP_F32, voff),
-                          vec3(sp), vec3(eye), vec3(right), vec3(up), vec3(fwd), dpp_int(DPP_I32, sc->w),
-                          dpp_int(DPP_I32, sc->h), dpp_float(DPP_F32, step), dpp_int(DPP_I32, nsamples),
-                          vec3(sc->background), dpp_int(DPP_I32, sc->tiles)};
-    int nargs = !strcmp(sc->method, "tsr") ? 15 : 14;
+    /* without skipping: one brick, occupied */
+    float one = 1;
+    dpp_npy whole = {.dtype = DPP_F32, .ndim = 3, .count = 1, .data = &one};
+    whole.shape[0] = whole.shape[1] = whole.shape[2] = 1;
+    dpp_value args[17] = {dpp_array(a), dpp_array(&tfa), dpp_float(DPP_F32, vscale), dpp_float(DPP_F32, voff),
+                          vec3(sp), dpp_array(&whole), dpp_int(DPP_I32, 1 << 30), vec3(eye), vec3(right), vec3(up),
+                          vec3(fwd), dpp_int(DPP_I32, sc->w), dpp_int(DPP_I32, sc->h), dpp_float(DPP_F32, step),
+                          dpp_int(DPP_I32, nsamples), vec3(sc->background), dpp_int(DPP_I32, sc->tiles)};
+    int nargs = !strcmp(sc->method, "tsr") ? 17 : 16;
+    if (sc->brick && !sc->preclassify) {
+        if (!oc->made && make_occupancy(ctx, prog, args, sc->brick, oc)) {
+            free(tfk);
+            return 1;
+        }
+        if (!quiet)
+            printf("dpprender: occupancy grid: %lld of %lld bricks of %d^3 voxels occupied, made in %.2f ms\n",
+                   (long long)oc->occupied, (long long)oc->bricks, sc->brick, oc->ms);
+        args[5] = dpp_array(&oc->grid.array);
+        args[6] = dpp_int(DPP_I32, sc->brick);
+    }
     dpp_reset_stats(ctx);
     dpp_value r;
     dpp_status st;
@@ -407,8 +460,9 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
                 pre[i] = dpp_array(&rgba.items[i].array);
                 rgba_bytes += rgba.items[i].array.count * 4;
             }
-            for (int i = 4; i < 14; i++)
-                pre[i] = args[i];
+            pre[4] = args[4]; /* spacing, then the camera and the rest, without the occupancy grid */
+            for (int i = 5; i < 14; i++)
+                pre[i] = args[i + 2];
             dpp_reset_stats(ctx);
             st = dpp_run(prog, "sr_rgba", pre, 14, &r);
             dpp_value_free(&rgba);
@@ -429,9 +483,12 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
                "peak %lld bytes\n",
                sc->preclassify ? "sr (preclassified)" : sc->method, dpp_context_device(ctx), sc->w, sc->h, nsamples, s.run_ms, s.kernel_ms,
                (long long)s.kernels_launched, (long long)s.peak_bytes);
-    if (!quiet && !strcmp(sc->method, "over"))
+    if (!quiet && !strcmp(sc->method, "over") && !sc->preclassify)
         printf("dpprender: early termination: %lld of %lld samples evaluated\n", (long long)s.early_exit_evaluated,
                (long long)nsamples * sc->w * sc->h);
+    if (!quiet && sc->count_samples)
+        printf("dpprender: samples taken: %lld of %lld (%d a ray)\n", (long long)s.samples_evaluated,
+               (long long)nsamples * sc->w * sc->h, nsamples);
     int status = 0;
     if (png)
         status = write_png(png, r.array.data, sc->w, sc->h);
@@ -467,7 +524,7 @@ int main(int argc, char **argv)
     bool big_endian = false, no_fuse = false, texture = false, have_dims = false;
     int up_axis = -1;
     Scene sc = {.method = "sr", .w = 512, .h = 512, .tiles = 4, .azimuth = 30, .elevation = 20, .distance = 1.6,
-                .fov = 30, .step = 0.5, .density = 1};
+                .fov = 30, .step = 0.5, .density = 1, .brick = 8};
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -546,6 +603,15 @@ int main(int argc, char **argv)
             target = v;
         } else if (!strcmp(a, "--no-fuse")) {
             no_fuse = true;
+        } else if (!strcmp(a, "--brick")) {
+            NEED();
+            sc.brick = atoi(v);
+            if (sc.brick < 1 || sc.brick > 1024)
+                return die("--brick needs a size from 1 to 1024 voxels, not '%s'", v);
+        } else if (!strcmp(a, "--no-skip")) {
+            sc.brick = 0;
+        } else if (!strcmp(a, "--count-samples")) {
+            sc.count_samples = true;
         } else if (!strcmp(a, "--texture")) {
             texture = true;
         } else if (!strcmp(a, "--preclassify")) {
@@ -585,6 +651,7 @@ int main(int argc, char **argv)
     dpp_options_default(&o);
     o.no_fuse = no_fuse;
     o.texture = texture;
+    o.count_samples = sc.count_samples;
     dpp_context *ctx = NULL;
     char err[1024];
     dpp_target t = !target ? DPP_TARGET_CUDA : !strcmp(target, "cuda") ? DPP_TARGET_CUDA
@@ -622,6 +689,7 @@ int main(int argc, char **argv)
     printf("dpprender: volume %lld x %lld x %lld %s, spacing %g x %g x %g, values %g to %g\n",
            (long long)vol.data.shape[2], (long long)vol.data.shape[1], (long long)vol.data.shape[0],
            dtype_voxel(vol.data.dtype), vol.spacing[0], vol.spacing[1], vol.spacing[2], vol.lo, vol.hi);
+    Occupancy oc = {0};
     if (frames) {
         /* an orbit: FILE_0000.png ... with a progress bar */
         const char *dot = strrchr(png, '.');
@@ -629,7 +697,7 @@ int main(int argc, char **argv)
         for (int f = 0; f < frames && !status; f++) {
             char name[4096];
             snprintf(name, sizeof name, "%.*s_%04d.png", (int)stem, png, f);
-            status = render_frame(ctx, prog, &vol, tf, &sc, sc.azimuth + 360.0 * f / frames, name, NULL, true);
+            status = render_frame(ctx, prog, &vol, tf, &sc, &oc, sc.azimuth + 360.0 * f / frames, name, NULL, true);
             int done = 40 * (f + 1) / frames;
             fprintf(stderr, "\r[%.*s%*s] %d/%d", done, "########################################", 40 - done, "", f + 1,
                     frames);
@@ -638,10 +706,12 @@ int main(int argc, char **argv)
         if (!status)
             printf("dpprender: wrote %d frames, %.*s_0000.png ...\n", frames, (int)stem, png);
     } else {
-        status = render_frame(ctx, prog, &vol, tf, &sc, sc.azimuth, png, npy, false);
+        status = render_frame(ctx, prog, &vol, tf, &sc, &oc, sc.azimuth, png, npy, false);
         if (!status)
             printf("dpprender: wrote %s%s%s\n", png, npy ? " and " : "", npy ? npy : "");
     }
+    if (oc.made)
+        dpp_value_free(&oc.grid);
     dpp_program_free(prog);
     volume_free(&vol);
     dpp_context_destroy(ctx);

@@ -72,6 +72,11 @@ endif()
 add_test(NAME renderers/check_renderers COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/check_renderers.py
          $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/renderers/render.dpp)
 
+# Empty-space skipping and early termination: the occupancy grid against
+# NumPy, images unchanged, the samples taken counted on a 90%-empty volume.
+add_test(NAME renderers/check_skipping COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/check_skipping.py
+         $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/renderers/render.dpp)
+
 if(TARGET dpprender)
   add_test(NAME renderers/dpprender_cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/dpprender_cli.py
            $<TARGET_FILE:dpprender>)

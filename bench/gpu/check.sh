@@ -33,6 +33,9 @@ summary "golden programs: $passed passed, $failed failed"
 python3 tests/renderers/check_renderers.py "$dppc" renderers/render.dpp >"$out/renderers.log" 2>&1 || status=1
 summary "renderers: $(tail -1 "$out/renderers.log")"
 
+python3 tests/renderers/check_skipping.py "$dppc" renderers/render.dpp >"$out/skipping.log" 2>&1 || status=1
+summary "skipping: $(tail -1 "$out/skipping.log"); $(grep '^ball' "$out/skipping.log")"
+
 python3 tests/compiler/random_programs.py "$dppc" "$count" 2026 >"$out/random.log" 2>&1 || status=1
 summary "random programs ($count, seed 2026, interpreter vs cuda fused, one in four also --no-fuse): $(tail -1 "$out/random.log")"
 

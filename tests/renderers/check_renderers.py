@@ -52,11 +52,14 @@ def vec(v):
 
 
 def run(entry, vol, tf, params, target, tiles=None):
+    """entry's image, without empty-space skipping (one occupied brick)"""
     np.save(os.path.join(work, "vol.npy"), vol)
     np.save(os.path.join(work, "tf.npy"), tf)
+    np.save(os.path.join(work, "whole.npy"), np.ones((1, 1, 1), np.float32))
     out = os.path.join(work, f"{entry}.npy")
     (vscale, voff, spacing, eye, right, up, fwd, w, h, step, ns, bg) = params
     args = [os.path.join(work, "vol.npy"), os.path.join(work, "tf.npy"), repr(vscale), repr(voff), vec(spacing),
+            os.path.join(work, "whole.npy"), str(1 << 30),
             vec(eye), vec(right), vec(up), vec(fwd), str(w), str(h), repr(step), str(ns), vec(bg)]
     if entry == "tsr":
         args.append(str(tiles))
@@ -165,7 +168,8 @@ else:
 # the plans: SR's unfused peak grows with samples x h x w, TSR's with a
 # tile's share of it, the fused peak with neither
 def plan(entry, no_fuse):
-    sizes = ["nx=64", "ny=64", "nz=64", "ntf=256", "w=256", "h=256", "nsamples=200", "tiles=4"]
+    sizes = ["nx=64", "ny=64", "nz=64", "ntf=256", "w=256", "h=256", "nsamples=200", "tiles=4",
+             "obx=1", "oby=1", "obz=1", "brick=1073741824"]
     cmd = [dppc, "--emit=plan", program, "--entry", entry] + sum((["--size", x] for x in sizes), [])
     r = subprocess.run(cmd + (["--no-fuse"] if no_fuse else []), capture_output=True, text=True, timeout=60)
     line = [l for l in r.stdout.splitlines() if l.startswith("unfused:" if no_fuse else "fused:")]

@@ -1,0 +1,161 @@
+"""Empty-space skipping and early termination in renderers/render.dpp,
+counted: the occupancy entry against a NumPy computation of the same grid,
+every formulation's image with skipping equal to the image without it (the
+skipped samples add exactly nothing), a negative control (a grid without the
+one-voxel apron that trilinear sampling reads changes the image), and the
+samples taken (dppc run --count-samples) on a volume that is 90% empty with
+an opaque ball: skipping must cut them at least 3x, and early termination at
+least 3x again of what skipping leaves.
+
+usage: check_skipping.py DPPC RENDER_DPP   (DPP_TEST_TARGET=cuda for a GPU)
+"""
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+dppc, program = sys.argv[1], sys.argv[2]
+TARGET = "--target=" + os.environ.get("DPP_TEST_TARGET", "cpu")
+work = tempfile.mkdtemp()
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from tally import check, finish  # noqa: E402
+
+
+def path(name):
+    return os.path.join(work, name)
+
+
+def vec(v):
+    return ",".join(repr(float(x)) for x in v)
+
+
+def run(entry, args, target, count=True):
+    """entry's array result and the volume samples it took"""
+    out = path(f"{entry}_out.npy")
+    cmd = [dppc, "run", program, "--entry", entry, *args, "-o", out, target, "--stats"]
+    if count and target != "--target=interp":
+        cmd.append("--count-samples")
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    if r.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)}: {r.stderr}")
+    taken = [int(line.split()[-4]) for line in r.stderr.splitlines() if line.endswith("volume samples taken")]
+    return np.load(out), (taken[0] if taken else -1)
+
+
+def occupancy_numpy(vol, tf, vscale, voff, brick, apron=True):
+    """the grid as render.dpp's occupancy entry defines it, in float64"""
+    nz, ny, nx = vol.shape
+    nb = [(n + brick - 1) // brick for n in vol.shape]
+    knots = np.arange(len(tf)) / max(len(tf) - 1, 1)
+    kappa = np.abs(tf[:, 3].astype(np.float64))
+    grid = np.zeros(nb, np.float32)
+    for c in range(nb[0]):
+        for b in range(nb[1]):
+            for a in range(nb[2]):
+                reach = brick + 1 if apron else brick
+                block = vol[c * brick:c * brick + reach, b * brick:b * brick + reach, a * brick:a * brick + reach]
+                lo, hi = float(block.min()), float(block.max())
+                if apron and (0 in (a, b, c) or a == nb[2] - 1 or b == nb[1] - 1 or c == nb[0] - 1):
+                    lo, hi = min(lo, 0.0), max(hi, 0.0)
+                s0, s1 = lo * vscale + voff, hi * vscale + voff
+                lo, hi = min(s0, s1) - 1e-4, max(s0, s1) + 1e-4
+                inside = kappa[(knots >= lo) & (knots <= hi)]
+                ends = np.interp(np.clip([lo, hi], 0, 1), knots, kappa)
+                grid[c, b, a] = max(inside.max() if inside.size else 0.0, ends.max())
+    return grid
+
+
+def render_args(vol_file, tf_file, grid_file, brick, camera):
+    return [vol_file, tf_file, "1", "0", "1,1,1", grid_file, str(brick), *camera]
+
+
+# ---- a small blob: the grid, and every formulation's image with and without skipping
+nz, ny, nx = 20, 18, 22
+z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+r = np.sqrt(((x - 12) / 7.0) ** 2 + ((y - 8) / 6.0) ** 2 + ((z - 9) / 6.5) ** 2)
+blob = np.clip(1.5 * (1 - r), 0, 1).astype(np.float32)
+np.save(path("blob.npy"), blob)
+tf = np.zeros((32, 4), np.float32)
+tf[:, 0], tf[:, 1], tf[:, 2] = 1.0, 0.7, 0.4
+tf[6:, 3] = np.linspace(0.05, 1.5, 26)  # zero extinction below 6/31
+np.save(path("tf.npy"), tf)
+np.save(path("whole.npy"), np.ones((1, 1, 1), np.float32))
+brick = 4
+nb = [(n + brick - 1) // brick for n in blob.shape]
+grid, _ = run("occupancy", [path("blob.npy"), path("tf.npy"), "1", "0", str(brick), *map(str, nb)], TARGET)
+want = occupancy_numpy(blob, tf, 1.0, 0.0, brick)
+check("occupancy grid shape", grid.shape == want.shape, f"{grid.shape} vs {want.shape}")
+check("occupancy grid: empty bricks where NumPy finds them", np.array_equal(grid == 0, want == 0),
+      f"{int((grid == 0).sum())} empty vs {int((want == 0).sum())}")
+check("occupancy grid: largest extinction per brick", np.allclose(grid, want, rtol=1e-6, atol=1e-7),
+      f"max difference {np.abs(grid - want).max():.3g}")
+empty = float((grid == 0).mean())
+check("the blob's grid has empty and occupied bricks", 0.2 < empty < 0.9, f"{empty:.2f} empty")
+np.save(path("grid.npy"), grid)
+np.save(path("no_apron.npy"), occupancy_numpy(blob, tf, 1.0, 0.0, brick, apron=False))
+
+camera = [vec([10.5, 8.5, -30]), vec([0.32, 0, 0]), vec([0, 0.3, 0]), vec([0, 0, 1]), "40", "36", "0.5", "80",
+          vec([0.1, 0.1, 0.2])]
+for target in ["--target=interp", TARGET]:
+    for entry in ["sr", "tsr", "aor", "over"]:
+        extra = ["3"] if entry == "tsr" else []
+        full, _ = run(entry, render_args(path("blob.npy"), path("tf.npy"), path("whole.npy"), 1 << 30, camera) + extra,
+                      target)
+        skip, _ = run(entry, render_args(path("blob.npy"), path("tf.npy"), path("grid.npy"), brick, camera) + extra,
+                      target)
+        check(f"{entry} on {target[9:]}: skipping leaves the image unchanged", np.array_equal(full, skip),
+              f"max difference {np.abs(full - skip).max():.3g}")
+        if entry == "sr":
+            # negative control: a grid without the apron skips samples that read a neighbour brick's voxels
+            bad, _ = run(entry, render_args(path("blob.npy"), path("tf.npy"), path("no_apron.npy"), brick, camera),
+                         target)
+            err = float(np.linalg.norm(bad - full) / np.linalg.norm(full))
+            check(f"sr on {target[9:]}: negative control, a grid without the apron changes the image",
+                  err > 1e-3, f"relative L2 {err:.3g}")
+            print(f"{target[9:]}: a grid without the apron changes sr's image by {err:.3g} relative L2")
+
+# the same samples are taken by the compiled target as by the interpreter
+_, interp_n = run("sr", render_args(path("blob.npy"), path("tf.npy"), path("grid.npy"), brick, camera),
+                  "--target=interp")
+_, compiled_n = run("sr", render_args(path("blob.npy"), path("tf.npy"), path("grid.npy"), brick, camera), TARGET)
+check("sr takes the same samples compiled as interpreted", interp_n == compiled_n > 0, f"{compiled_n} vs {interp_n}")
+
+# ---- 90% empty, an opaque ball: the samples taken, counted
+n = 96
+z, y, x = np.meshgrid(*(np.arange(n),) * 3, indexing="ij")
+c = (n - 1) / 2
+rad = np.sqrt((x - c) ** 2 + (y - c) ** 2 + (z - c) ** 2) / n
+ball = np.clip((0.288 - rad) * n, 0, 1).astype(np.float32)
+occupied_voxels = float((ball > 0).mean())
+check("the ball volume is about 90% empty", 0.85 <= 1 - occupied_voxels <= 0.95, f"{1 - occupied_voxels:.3f} empty")
+np.save(path("ball.npy"), ball)
+tf_ball = np.zeros((64, 4), np.float32)
+tf_ball[:, 0], tf_ball[:, 1], tf_ball[:, 2] = 1.0, 0.6, 0.3
+tf_ball[8:, 3] = np.linspace(4, 16, 56)
+np.save(path("tf_ball.npy"), tf_ball)
+nb = [(n + brick - 1) // brick] * 3
+grid, _ = run("occupancy", [path("ball.npy"), path("tf_ball.npy"), "1", "0", str(brick), *map(str, nb)], TARGET)
+np.save(path("ball_grid.npy"), grid)
+camera = [vec([c, c, -2.0 * n]), vec([0.3, 0, 0]), vec([0, 0.3, 0]), vec([0, 0, 1]), "64", "64", "0.5", str(3 * n),
+          vec([0.1, 0.1, 0.2])]
+whole = render_args(path("ball.npy"), path("tf_ball.npy"), path("whole.npy"), 1 << 30, camera)
+skipping = render_args(path("ball.npy"), path("tf_ball.npy"), path("ball_grid.npy"), brick, camera)
+img_none, none = run("sr", whole, TARGET)
+img_skip, skip = run("sr", skipping, TARGET)
+img_et, et = run("over", whole, TARGET)
+img_both, both = run("over", skipping, TARGET)
+check("ball: sr image unchanged by skipping", np.array_equal(img_none, img_skip))
+check("ball: over image unchanged by skipping", np.array_equal(img_et, img_both))
+err = float(np.linalg.norm(img_both - img_none) / np.linalg.norm(img_none))
+check("ball: over with both cuts matches sr within early termination's 1e-4", err < 1e-3, f"relative L2 {err:.3g}")
+check("ball: skipping cuts the samples taken at least 3x", none >= 3 * skip, f"{none} / {skip} = {none / skip:.2f}")
+check("ball: early termination cuts what skipping leaves at least 3x", skip >= 3 * both,
+      f"{skip} / {both} = {skip / both:.2f}")
+hit = float((np.abs(img_none - np.array([0.1, 0.1, 0.2])).sum(-1) > 1e-3).mean())
+print(f"ball {n}^3 ({1 - occupied_voxels:.1%} empty, {(grid != 0).mean():.1%} of {brick}^3 bricks occupied), "
+      f"64x64, {3 * n} samples a ray: samples taken: neither {none}, skipping {skip} ({none / skip:.2f}x fewer), "
+      f"early termination alone {et} ({none / et:.2f}x: only the {hit:.0%} of rays that reach the ball can stop), "
+      f"both {both} ({skip / both:.2f}x fewer than skipping alone, {none / both:.1f}x fewer than neither)")
+finish()
