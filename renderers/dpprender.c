@@ -31,14 +31,15 @@ static const char usage[] =
     "  --raw FILE --dims X,Y,Z --type u8|u16|f16|f32 [--big-endian]\n"
     "  --procedural N          the built-in mixing layer, N^3 voxels (default 128)\n"
     "camera and image:\n"
-    "  --size WxH              image size (default 512x512)\n"
+    "  --size WxH[,WxH...]     image size (default 512x512); with a list, or a list of\n"
+    "                          methods, every method at every size: FILE_METHOD_WxH.png\n"
     "  --azimuth DEG --elevation DEG  orbit angles (default 30, 20)\n"
     "  --distance D            eye distance in volume diagonals (default 1.6)\n"
     "  --fov DEG               vertical field of view (default 30)\n"
     "  --up x|y|z              the volume axis that is up on screen (default: z for\n"
     "                          NIfTI volumes, superior in RAS; y otherwise)\n"
     "rendering:\n"
-    "  --method sr|tsr|aor|over  the renderer (default sr)\n"
+    "  --method sr|tsr|aor|over[,...]  the renderer (default sr)\n"
     "  --tiles N               tsr: image tiles rendered in turn (default 4)\n"
     "  --step S                sample spacing in voxels (default 0.5)\n"
     "  --tf PRESET|FILE.csv    transfer function: gray, fire, mixing, mri, or a CSV of\n"
@@ -478,11 +479,17 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     if (!quiet && sc->preclassify)
         printf("dpprender: preclassified: an RGBA volume of %lld bytes (the volume: %lld), classified in %.2f ms\n",
                (long long)rgba_bytes, (long long)(a->count * (int64_t)dpp_dtype_size(a->dtype)), classify_ms);
-    if (!quiet)
+    if (!quiet) {
+        int64_t volume_bytes = a->count * (int64_t)dpp_dtype_size(a->dtype), image_bytes = 12 * (int64_t)sc->w * sc->h;
         printf("dpprender: %s on %s: %dx%d, %d samples a ray, %.2f ms (kernels %.2f ms), %lld kernel launches, "
-               "peak %lld bytes\n",
-               sc->preclassify ? "sr (preclassified)" : sc->method, dpp_context_device(ctx), sc->w, sc->h, nsamples, s.run_ms, s.kernel_ms,
-               (long long)s.kernels_launched, (long long)s.peak_bytes);
+               "peak %lld bytes (volume + image: %lld bytes)",
+               sc->preclassify ? "sr (preclassified)" : sc->method, dpp_context_device(ctx), sc->w, sc->h, nsamples,
+               s.run_ms, s.kernel_ms, (long long)s.kernels_launched, (long long)s.peak_bytes,
+               (long long)(volume_bytes + image_bytes));
+        if (s.device_launches)
+            printf(", GPU free memory fell by %lld bytes", (long long)s.device_drop_bytes);
+        printf("\n");
+    }
     if (!quiet && !strcmp(sc->method, "over") && !sc->preclassify)
         printf("dpprender: early termination: %lld of %lld samples evaluated\n", (long long)s.early_exit_evaluated,
                (long long)nsamples * sc->w * sc->h);
@@ -523,6 +530,9 @@ int main(int argc, char **argv)
     int dims[3] = {0, 0, 0}, proc = 0, frames = 0;
     bool big_endian = false, no_fuse = false, texture = false, have_dims = false;
     int up_axis = -1;
+    enum { MAX_LIST = 16 };
+    const char *methods[MAX_LIST] = {"sr"};
+    int nmethods = 1, nsizes = 1, sizes[MAX_LIST][2] = {{512, 512}};
     Scene sc = {.method = "sr", .w = 512, .h = 512, .tiles = 4, .azimuth = 30, .elevation = 20, .distance = 1.6,
                 .fov = 30, .step = 0.5, .density = 1, .brick = 8};
     for (int i = 1; i < argc; i++) {
@@ -562,8 +572,15 @@ int main(int argc, char **argv)
                 return die("--procedural needs a size from 2 to 4096, not '%s'", v);
         } else if (!strcmp(a, "--size")) {
             NEED();
-            if (sscanf(v, "%dx%d", &sc.w, &sc.h) != 2 || sc.w <= 0 || sc.h <= 0 || sc.w > 16384 || sc.h > 16384)
-                return die("--size needs WxH from 1x1 to 16384x16384, not '%s'", v);
+            nsizes = 0;
+            for (const char *p = v; *p && nsizes < MAX_LIST; nsizes++) {
+                int used = 0;
+                int *w = &sizes[nsizes][0], *h = &sizes[nsizes][1];
+                if (sscanf(p, "%dx%d%n", w, h, &used) != 2 || *w <= 0 || *h <= 0 || *w > 16384 || *h > 16384 ||
+                    (p[used] && p[used] != ','))
+                    return die("--size needs WxH from 1x1 to 16384x16384 (or a list WxH,WxH), not '%s'", v);
+                p += used + (p[used] == ',');
+            }
         } else if (number_option(a, &sc)) {
             NEED();
             if (!parse_doubles(v, d, 1))
@@ -588,9 +605,18 @@ int main(int argc, char **argv)
             tfname = v;
         } else if (!strcmp(a, "--method")) {
             NEED();
-            if (strcmp(v, "sr") && strcmp(v, "tsr") && strcmp(v, "aor") && strcmp(v, "over"))
-                return die("--method is sr, tsr, aor or over, not '%s'", v);
-            sc.method = v;
+            nmethods = 0;
+            for (const char *p = v; *p && nmethods < MAX_LIST; nmethods++) {
+                size_t len = strcspn(p, ",");
+                static const char *const known[] = {"sr", "tsr", "aor", "over"};
+                methods[nmethods] = NULL;
+                for (int k = 0; k < 4; k++)
+                    if (strlen(known[k]) == len && !strncmp(p, known[k], len))
+                        methods[nmethods] = known[k];
+                if (!methods[nmethods])
+                    return die("--method is sr, tsr, aor or over (or a list such as sr,over), not '%s'", v);
+                p += len + (p[len] == ',');
+            }
         } else if (!strcmp(a, "--tiles")) {
             NEED();
             sc.tiles = atoi(v);
@@ -645,6 +671,9 @@ int main(int argc, char **argv)
         return die("--density must not be negative");
     if (!volume && !raw && !proc)
         proc = 128;
+    sc.w = sizes[0][0];
+    sc.h = sizes[0][1];
+    sc.method = methods[0];
     sc.up_axis = up_axis >= 0 ? up_axis : volume ? 2 : 1;
     /* the target: a GPU when one is usable */
     dpp_options o;
@@ -705,10 +734,31 @@ int main(int argc, char **argv)
         fprintf(stderr, "\n");
         if (!status)
             printf("dpprender: wrote %d frames, %.*s_0000.png ...\n", frames, (int)stem, png);
-    } else {
+    } else if (nmethods * nsizes == 1) {
         status = render_frame(ctx, prog, &vol, tf, &sc, &oc, sc.azimuth, png, npy, false);
         if (!status)
             printf("dpprender: wrote %s%s%s\n", png, npy ? " and " : "", npy ? npy : "");
+    } else {
+        /* every method at every size, in one context: a render that fails
+         * (out of memory, say) is reported and the next one still runs */
+        const char *dot = strrchr(png, '.');
+        size_t stem = dot ? (size_t)(dot - png) : strlen(png);
+        int failed = 0;
+        for (int i = 0; i < nsizes; i++) {
+            for (int m = 0; m < nmethods; m++) {
+                char name[4096];
+                sc.w = sizes[i][0];
+                sc.h = sizes[i][1];
+                sc.method = methods[m];
+                snprintf(name, sizeof name, "%.*s_%s_%dx%d.png", (int)stem, png, sc.method, sc.w, sc.h);
+                if (render_frame(ctx, prog, &vol, tf, &sc, &oc, sc.azimuth, name, NULL, false))
+                    failed++;
+                else
+                    printf("dpprender: wrote %s\n", name);
+            }
+        }
+        if (failed)
+            status = die("%d of %d renders failed", failed, nmethods * nsizes);
     }
     if (oc.made)
         dpp_value_free(&oc.grid);
