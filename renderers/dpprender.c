@@ -42,8 +42,9 @@ static const char usage[] =
     "  --method sr|tsr|aor|over[,...]  the renderer (default sr)\n"
     "  --tiles N               tsr: image tiles rendered in turn (default 4)\n"
     "  --step S                sample spacing in voxels (default 0.5)\n"
-    "  --tf PRESET|FILE.csv    transfer function: gray, fire, mixing, mri, or a CSV of\n"
-    "                          value,r,g,b,kappa rows (value in [0, 1], kappa per voxel)\n"
+    "  --tf PRESET|FILE.csv|FILE.json  transfer function: gray, fire, mixing, mri, a CSV\n"
+    "                          of value,r,g,b,kappa rows (value in [0, 1], kappa per\n"
+    "                          voxel) or JSON {\"points\": [[value, r, g, b, kappa], ...]}\n"
     "  --range LO,HI           the values the transfer function's [0, 1] spans\n"
     "                          (default: the volume's range)\n"
     "  --density K             scales every kappa (default 1)\n"
@@ -116,6 +117,82 @@ static void tf_from_points(const TfPoint *p, int n, float *tf)
     }
 }
 
+/* Checks and appends one control point; 0, or an error naming where. */
+static int tf_point(const char *name, const char *where, const double *v, TfPoint *pts, int *n)
+{
+    if (v[0] < 0 || v[0] > 1 || v[4] < 0)
+        return die("%s:%s: expected value,r,g,b,kappa with value in [0, 1] and kappa >= 0", name, where);
+    if (*n && v[0] < pts[*n - 1].at)
+        return die("%s:%s: values must not decrease", name, where);
+    if (*n == 1024)
+        return die("%s: more than 1024 control points", name);
+    pts[(*n)++] = (TfPoint){v[0], v[1], v[2], v[3], v[4]};
+    return 0;
+}
+
+#ifdef DPP_HAVE_CJSON
+#include <cjson/cJSON.h>
+
+/* {"points": [[value, r, g, b, kappa], ...]}, the CSV's rows as arrays */
+static int tf_json(const char *name, FILE *f, TfPoint *pts, int *n)
+{
+    char *text = NULL;
+    size_t len = 0, cap = 0;
+    for (;;) {
+        if (len + 4096 > cap) {
+            cap = 2 * cap + 8192;
+            char *grown = realloc(text, cap);
+            if (!grown) {
+                free(text);
+                return die("%s: out of memory", name);
+            }
+            text = grown;
+        }
+        size_t got = fread(text + len, 1, cap - len - 1, f);
+        len += got;
+        if (got == 0)
+            break;
+    }
+    text[len] = 0;
+    cJSON *root = cJSON_ParseWithLength(text, len);
+    int status = 0;
+    if (!root) {
+        const char *at = cJSON_GetErrorPtr();
+        status = die("%s: not valid JSON (near byte %lld)", name, at ? (long long)(at - text) : -1LL);
+    } else {
+        const cJSON *points = cJSON_GetObjectItemCaseSensitive(root, "points");
+        if (!cJSON_IsArray(points)) {
+            status = die("%s: expected an object with \"points\": [[value, r, g, b, kappa], ...]", name);
+        } else {
+            int i = 0;
+            const cJSON *p;
+            cJSON_ArrayForEach(p, points) {
+                char where[64];
+                snprintf(where, sizeof where, "points[%d]", i++);
+                double v[5];
+                int k = 0;
+                const cJSON *x;
+                bool numbers = cJSON_IsArray(p) && cJSON_GetArraySize(p) == 5;
+                cJSON_ArrayForEach(x, p) {
+                    numbers = numbers && cJSON_IsNumber(x) && isfinite(x->valuedouble);
+                    if (k < 5)
+                        v[k++] = x->valuedouble;
+                }
+                if (!numbers) {
+                    status = die("%s:%s: expected [value, r, g, b, kappa], five numbers", name, where);
+                    break;
+                }
+                if ((status = tf_point(name, where, v, pts, n)))
+                    break;
+            }
+        }
+        cJSON_Delete(root);
+    }
+    free(text);
+    return status;
+}
+#endif
+
 static int tf_load(const char *name, float *tf)
 {
     static const TfPoint gray[] = {{0, 0, 0, 0, 0}, {1, 1, 1, 1, 0.2}};
@@ -146,6 +223,21 @@ static int tf_load(const char *name, float *tf)
         return die("--tf %s: not a preset (gray, fire, mixing, mri) and cannot open it as a file: %s", name,
                    strerror(errno));
     TfPoint pts[1024];
+    size_t name_len = strlen(name);
+    if (name_len > 5 && !strcmp(name + name_len - 5, ".json")) {
+#ifdef DPP_HAVE_CJSON
+        int status = tf_json(name, f, pts, &n);
+        fclose(f);
+        if (!status && n == 0)
+            status = die("%s: no control points", name);
+        if (!status)
+            tf_from_points(pts, n, tf);
+        return status;
+#else
+        fclose(f);
+        return die("%s: this dpprender was built without JSON support (cJSON: libcjson-dev); use CSV", name);
+#endif
+    }
     char line[512];
     int lineno = 0;
     while (fgets(line, sizeof line, f)) {
@@ -157,19 +249,14 @@ static int tf_load(const char *name, float *tf)
             continue;
         double v[5];
         s[strcspn(s, "\r\n")] = 0;
-        if (!parse_doubles(s, v, 5) || v[0] < 0 || v[0] > 1 || v[4] < 0) {
+        char where[32];
+        snprintf(where, sizeof where, "%d", lineno);
+        if (!parse_doubles(s, v, 5))
+            v[0] = -1; /* reported as the malformed row it is */
+        if (tf_point(name, where, v, pts, &n)) {
             fclose(f);
-            return die("%s:%d: expected value,r,g,b,kappa with value in [0, 1] and kappa >= 0", name, lineno);
+            return 1;
         }
-        if (n && v[0] < pts[n - 1].at) {
-            fclose(f);
-            return die("%s:%d: values must not decrease", name, lineno);
-        }
-        if (n == 1024) {
-            fclose(f);
-            return die("%s: more than 1024 control points", name);
-        }
-        pts[n++] = (TfPoint){v[0], v[1], v[2], v[3], v[4]};
     }
     fclose(f);
     if (n == 0)

@@ -98,6 +98,19 @@ r = run("--volume", os.path.join(work, "a.nii"), "--preclassify", "-o", os.path.
 check("--preclassify", r.returncode == 0 and "an RGBA volume of 17280 bytes (the volume: 1080)" in r.stdout,
       r.stdout + r.stderr)
 
+# a transfer function as CSV and as JSON: the same image; skipping and
+# counting leave it unchanged
+rows = [[0, 0, 0, 0, 0], [0.3, 0.2, 0.5, 0.9, 0.05], [1, 1, 0.8, 0.2, 0.4]]
+open(os.path.join(work, "tf.csv"), "w").write("value,r,g,b,kappa\n" + "".join(",".join(map(str, r)) + "\n" for r in rows))
+open(os.path.join(work, "tf.json"), "w").write('{"points": %s}' % rows)
+tcsv = image(["--volume", os.path.join(work, "a.nii"), "--tf", os.path.join(work, "tf.csv")], "csv tf")
+tjson = image(["--volume", os.path.join(work, "a.nii"), "--tf", os.path.join(work, "tf.json")], "json tf")
+check("a JSON transfer function renders as its CSV", tcsv is not None and tjson is not None and np.array_equal(tcsv, tjson))
+noskip = image(["--volume", os.path.join(work, "a.nii"), "--no-skip"], "no skip")
+check("--no-skip renders the same image", noskip is not None and a is not None and np.array_equal(noskip, a))
+r = run("--volume", os.path.join(work, "a.nii"), "--count-samples", "--brick", "2", "-o", os.path.join(work, "n.png"))
+check("--count-samples prints the samples taken", r.returncode == 0 and "samples taken:" in r.stdout, r.stdout + r.stderr)
+
 # bad inputs
 open(os.path.join(work, "text.nii"), "w").write("not a volume at all, but longer than nothing\n" * 10)
 nifti(os.path.join(work, "short.nii"), u8, 2, truncate=100)
@@ -105,6 +118,9 @@ nan = np.ones((4, 4, 4), np.float32)
 nan[2, 1, 3] = np.nan
 nifti(os.path.join(work, "nan.nii"), nan, 16)
 open(os.path.join(work, "bad.csv"), "w").write("0,0,0,0,0\n0.5,1,1\n")
+open(os.path.join(work, "bad.json"), "w").write('{"points": [[0, 0, 0, 0, 0], [0.5, 1, 1]]}')
+open(os.path.join(work, "broken.json"), "w").write('{"points": [[0, 0, 0, 0, 0],')
+open(os.path.join(work, "down.json"), "w").write('{"points": [[0.5, 0, 0, 0, 0], [0.2, 1, 1, 1, 1]]}')
 cases = [
     (["--volume", os.path.join(work, "missing.nii")], "missing.nii: cannot open"),
     (["--volume", os.path.join(work, "text.nii")], "text.nii: not a NIfTI-1 file"),
@@ -117,6 +133,12 @@ cases = [
     (["--procedural", "16", "--fov", "200"], "--fov needs an angle"),
     (["--procedural", "16", "--tf", os.path.join(work, "bad.csv")], "bad.csv:2: expected value,r,g,b,kappa"),
     (["--procedural", "16", "--tf", "nosuch"], "--tf nosuch: not a preset"),
+    (["--procedural", "16", "--tf", os.path.join(work, "bad.json")], "bad.json:points[1]: expected [value, r, g, b, kappa]"),
+    (["--procedural", "16", "--tf", os.path.join(work, "broken.json")], "broken.json: not valid JSON"),
+    (["--procedural", "16", "--tf", os.path.join(work, "down.json")], "down.json:points[1]: values must not decrease"),
+    (["--procedural", "16", "--brick", "0"], "--brick needs a size"),
+    (["--procedural", "16", "--method", "sr,xyz"], "--method is sr, tsr, aor or over"),
+    (["--procedural", "16", "--size", "8x8,0x4"], "--size needs WxH"),
     (["--procedural", "16", "--method", "xyz"], "--method is sr, tsr, aor or over"),
     (["--procedural", "16", "--size", "0x4"], "--size needs WxH"),
     (["--procedural", "1"], "--procedural needs a size"),
