@@ -224,15 +224,27 @@ static const char *const clang_flags[] = {"-x", "c", "-std=c11", "-O3", "-Xclang
                                           "-march=native", "-fno-math-errno", "-ffp-contract=off", "-w",
                                           "-emit-llvm", "-c", "-o", "-", "-"};
 
+/* For the accuracy tests' negative controls only: kernels compiled with
+ * -ffast-math, which lets the optimiser reassociate floating-point
+ * arithmetic (and so undo compensated summation). */
+static const char *unsafe_math_flag(void)
+{
+    return getenv("DPP_UNSAFE_MATH_FOR_TESTS") ? "-ffast-math" : NULL;
+}
+
 /* C source -> object file bytes. */
 static char *compile_object(const char *source, size_t *size, JitStats *stats, char *err, size_t err_size)
 {
     const char *clang = jit_clang_path();
-    char *argv[sizeof clang_flags / sizeof clang_flags[0] + 2];
-    argv[0] = (char *)clang;
-    for (size_t i = 0; i < sizeof clang_flags / sizeof clang_flags[0]; i++)
-        argv[i + 1] = (char *)clang_flags[i];
-    argv[sizeof clang_flags / sizeof clang_flags[0] + 1] = NULL;
+    const size_t nflags = sizeof clang_flags / sizeof clang_flags[0];
+    char *argv[sizeof clang_flags / sizeof clang_flags[0] + 3];
+    size_t argc = 0;
+    argv[argc++] = (char *)clang;
+    if (unsafe_math_flag())
+        argv[argc++] = (char *)unsafe_math_flag();
+    for (size_t i = 0; i < nflags; i++)
+        argv[argc++] = (char *)clang_flags[i];
+    argv[argc] = NULL;
     char *bitcode = NULL, *errtext = NULL;
     size_t bitcode_len = 0;
     double t0 = runtime_now_ms();
@@ -321,6 +333,8 @@ static CacheKey cache_key(const char *source, const char *options)
     for (size_t i = 0; i < sizeof clang_flags / sizeof clang_flags[0]; i++)
         k = cache_key_add(k, clang_flags[i]);
     k = cache_key_add(k, "default<O3>");
+    if (unsafe_math_flag())
+        k = cache_key_add(k, unsafe_math_flag());
     char *triple = LLVMGetDefaultTargetTriple();
     char *cpu = LLVMGetHostCPUName();
     char *features = LLVMGetHostCPUFeatures();

@@ -91,6 +91,12 @@ add_test(NAME compiler/random_programs COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOU
 add_test(NAME compiler/random_catches_wrong_fusion COMMAND ${DPP_PYTHON}
          ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> 200 2027 --expect-mismatch)
 
+# Accuracy: hard numerical cases against closed forms and exact counts, each
+# with its stated bound and a negative control (ctest -L accuracy).
+add_test(NAME accuracy/sums COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/accuracy/sums.py
+         $<TARGET_FILE:dppc> ${CMAKE_CURRENT_SOURCE_DIR}/accuracy/sums.dpp)
+set_tests_properties(accuracy/sums PROPERTIES LABELS accuracy)
+
 # Every test compiles kernels into a cache of the build tree's own, so that
 # tests never read or fill the user's cache.
 get_property(dpp_all_tests DIRECTORY PROPERTY TESTS)
