@@ -95,7 +95,9 @@ add_test(NAME compiler/random_catches_wrong_fusion COMMAND ${DPP_PYTHON}
 # with its stated bound and a negative control (ctest -L accuracy).
 add_test(NAME accuracy/sums COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/accuracy/sums.py
          $<TARGET_FILE:dppc> ${CMAKE_CURRENT_SOURCE_DIR}/accuracy/sums.dpp)
-set_tests_properties(accuracy/sums PROPERTIES LABELS accuracy)
+add_test(NAME accuracy/renderers COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/accuracy/renderers.py
+         $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/renderers/render.dpp)
+set_tests_properties(accuracy/sums accuracy/renderers PROPERTIES LABELS accuracy)
 
 # Every test compiles kernels into a cache of the build tree's own, so that
 # tests never read or fill the user's cache.

@@ -1,0 +1,207 @@
+"""The renderers of renderers/render.dpp on hard numerical cases, each
+against a closed form or the same discrete sum in float64, with the bound it
+states and a negative control (the weaker setting, expected to exceed it).
+
+Most cases are one ray along +z through a column of voxels (a volume of
+nz x 1 x 1, one pixel), so the float64 reference is a NumPy sum over the
+same sample positions: sample k at z = -1/2 + (k + 1/2) step while inside
+the box, its value interpolated linearly between voxel centres (constant in
+the outer half voxels), looked up linearly in the transfer function.
+
+Flush to zero: none on either target (the CPU kernels are compiled without
+fast-math, NVRTC without -ftz), so float32 keeps its subnormals; the log-space
+entries never need them.
+
+usage: renderers.py DPPC RENDER_DPP   (DPP_TEST_TARGET=cuda for a GPU)
+"""
+import math
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+dppc, program = sys.argv[1], sys.argv[2]
+TARGET = "--target=" + os.environ.get("DPP_TEST_TARGET", "cpu")
+work = tempfile.mkdtemp()
+here = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(here, ".."))
+sys.path.insert(0, os.path.join(here, "..", "renderers"))
+from tally import check, finish  # noqa: E402
+import marcher  # noqa: E402
+
+EYE_Z = -10.0
+
+
+def vec(v):
+    return ",".join(repr(float(x)) for x in v)
+
+
+def render(entry, vol, tf, step, nsamples, background, eye=(0, 0, EYE_Z), fwd=(0, 0, 1), size=(1, 1), target=None,
+           scale=1e-3):
+    """entry's image (h, w, 3 or 4) for vol[z][y][x] and tf rows (r, g, b, kappa)"""
+    vp, tp, wp = (os.path.join(work, f) for f in ("vol.npy", "tf.npy", "whole.npy"))
+    np.save(vp, np.asarray(vol, np.float32))
+    np.save(tp, np.asarray(tf, np.float32))
+    np.save(wp, np.ones((1, 1, 1), np.float32))
+    fwd = np.asarray(fwd, float) / np.linalg.norm(fwd)
+    side = np.cross(fwd, (0, 1, 0)) if abs(fwd[1]) < 0.9 else np.cross(fwd, (1, 0, 0))
+    right = side / np.linalg.norm(side) * scale
+    up = np.cross(right / scale, fwd) * scale
+    out = os.path.join(work, "img.npy")
+    w, h = size
+    args = [vp, tp, "1", "0", "1,1,1", wp, str(1 << 30), vec(eye), vec(right), vec(up), vec(fwd), str(w), str(h),
+            repr(step), str(nsamples), vec(background)]
+    if entry == "tsr":
+        args.append("1")
+    r = subprocess.run([dppc, "run", program, "--entry", entry, *args, "-o", out, target or TARGET],
+                       capture_output=True, text=True, timeout=900)
+    if r.returncode != 0:
+        raise RuntimeError(f"{entry}: {r.stderr}")
+    return np.load(out).astype(np.float64), (right, up, fwd)
+
+
+def column(values, tf, step):
+    """float64 samples of a ray along +z: per sample (r, g, b, kappa)"""
+    nz = len(values)
+    z = -0.5 + (np.arange(int(math.ceil(nz / step)) + 2) + 0.5) * step
+    z = z[z < nz - 0.5]
+    v = np.interp(np.clip(z, 0, nz - 1), np.arange(nz), np.asarray(values, float))
+    tf = np.asarray(tf, float)
+    knots = np.linspace(0, 1, len(tf))
+    return np.stack([np.interp(np.clip(v, 0, 1), knots, tf[:, i]) for i in range(4)], axis=1)
+
+
+def discrete(samples, step, background):
+    """L = sum_k g_k T_k + L0 T, g = c kappa dx, in float64; and tau"""
+    depth = samples[:, 3] * step
+    tau = np.concatenate([[0.0], np.cumsum(depth)])
+    light = (samples[:, :3] * depth[:, None] * np.exp(-tau[:-1])[:, None]).sum(0)
+    return light + np.asarray(background) * math.exp(-tau[-1]), tau[-1]
+
+
+def nsamples_for(nz, step):
+    return int(math.ceil(nz / step)) + 1
+
+
+def rel(a, b):
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b)) / np.maximum(np.abs(b), 1e-300)))
+
+
+# ---- a constant slab: L = c (1 - e^{-kappa d}) + L0 e^{-kappa d}, the g = c kappa dx scheme first order
+nz, kappa, c, bg = 10, 0.3, 0.8, (0.25, 0.25, 0.25)
+tf = [[c, c, c, kappa]] * 2
+exact = c * (1 - math.exp(-kappa * nz)) + bg[0] * math.exp(-kappa * nz)
+steps = [0.7, 0.37, 0.19, 0.097, 0.049]  # none divides the slab's length
+errors = []
+for step in steps:
+    img, _ = render("sr", np.ones((nz, 1, 1)), tf, step, nsamples_for(nz, step), bg)
+    want, _ = discrete(column(np.ones(nz), tf, step), step, bg)
+    check(f"slab, step {step}: sr equals the float64 discrete sum within 1e-5", rel(img[0, 0], want) <= 1e-5,
+          f"{rel(img[0, 0], want):.3g}")
+    errors.append(abs(img[0, 0, 0] - exact) / exact)
+order = np.polyfit(np.log(steps), np.log(errors), 1)[0]
+check("slab: the g = c kappa dx scheme converges with fitted order >= 0.9", order >= 0.9, f"order {order:.3f}")
+check("slab: finest step within 1% of the closed form", errors[-1] <= 0.01, f"{errors[-1]:.3g}")
+check("negative control: the coarsest step exceeds the finest step's 1%", errors[0] > 0.01, f"{errors[0]:.3g}")
+# the c alpha variant (g = c (1 - e^{-kappa dx})) is exact for a slab whose length the step divides
+alpha_variant = sum(c * (1 - math.exp(-kappa * 0.5)) * math.exp(-kappa * 0.5 * k) for k in range(20)) + \
+    bg[0] * math.exp(-kappa * nz)
+check("the c alpha variant is exact for a slab (step 0.5)", abs(alpha_variant - exact) <= 1e-12 * exact)
+print(f"slab: relative error against the closed form at steps {steps}: "
+      + ", ".join(f"{e:.3g}" for e in errors) + f"; fitted order {order:.3f}")
+
+# ---- a linear ramp of extinction: tau = kappa1 nz / 2 in closed form
+nz, k1 = 21, 0.5
+values = np.arange(nz) / (nz - 1)
+tf = [[1, 1, 1, 0.0], [1, 1, 1, k1]]
+ramp_err = []
+for step in (0.3, 0.15, 0.075):
+    img, _ = render("sr_log", values.reshape(nz, 1, 1), tf, step, nsamples_for(nz, step), (0, 0, 0))
+    want, tau = discrete(column(values, tf, step), step, (0, 0, 0))
+    check(f"ramp, step {step}: tau equals the float64 discrete sum within 1e-5", rel(img[0, 0, 3], tau) <= 1e-5,
+          f"{rel(img[0, 0, 3], tau):.3g}")
+    ramp_err.append(abs(img[0, 0, 3] - k1 * nz / 2) / (k1 * nz / 2))
+    # the midpoint rule is exact on a linear ramp; only the last, partial interval errs, by at most kappa1 step
+    check(f"ramp, step {step}: tau within kappa1 step of the closed form", abs(img[0, 0, 3] - k1 * nz / 2) <= k1 * step,
+          f"{img[0, 0, 3]} vs {k1 * nz / 2}")
+    check(f"ramp, step {step}: radiance equals the float64 discrete sum within 1e-5", rel(img[0, 0, :3], want) <= 1e-5,
+          f"{rel(img[0, 0, :3], want):.3g}")
+print("ramp: tau's relative error against kappa1 nz / 2: " + ", ".join(f"{e:.3g}" for e in ramp_err))
+
+# ---- optical depth up to 200: -log T in log space, where the product underflows
+nz, step = 100, 0.5
+for tau_want in (50, 100, 150, 200):
+    tf = [[0, 0, 0, tau_want / nz]] * 2
+    img, _ = render("sr_log", np.ones((nz, 1, 1)), tf, step, nsamples_for(nz, step), (1, 1, 1))
+    _, tau = discrete(column(np.ones(nz), tf, step), step, (1, 1, 1))
+    check(f"tau {tau_want}: sr_log's -log T within 1e-5 relative", rel(img[0, 0, 3], tau) <= 1e-5,
+          f"{img[0, 0, 3]} vs {tau}")
+    prod, _ = render("sr", np.ones((nz, 1, 1)), tf, step, nsamples_for(nz, step), (1, 1, 1))
+    with np.errstate(divide="ignore"):
+        minus_log = -math.log(prod[0, 0, 0]) if prod[0, 0, 0] > 0 else math.inf
+    if tau_want == 200:
+        check("negative control: tau 200 by the running product: T underflows to 0", minus_log == math.inf,
+              f"-log T = {minus_log}")
+    print(f"tau {tau_want}: sr_log {img[0, 0, 3]:.7g}, product -log T {minus_log:.7g}")
+
+# ---- a bright emitter (L_e = 1e30) behind tau = 150 of absorber
+nz, step = 100, 0.5
+values = np.where(np.arange(nz) < 75, 0.25, 0.75)
+tf = [[0, 0, 0, 0], [0, 0, 0, 2.0], [0, 0, 0, 1.0], [1e30, 1e30, 1e30, 0.05], [1e30, 1e30, 1e30, 0.05]]
+samples = column(values, tf, step)
+want, tau = discrete(samples, step, (0, 0, 0))
+img, _ = render("sr_log", values.reshape(nz, 1, 1), tf, step, nsamples_for(nz, step), (0, 0, 0))
+err = abs(math.log(img[0, 0, 0]) - math.log(want[0])) if img[0, 0, 0] > 0 else math.inf
+check("bright emitter behind tau 150: sr_log within 1e-4 in log space", err <= 1e-4,
+      f"log L {math.log(img[0, 0, 0]) if img[0, 0, 0] > 0 else '-inf'} vs {math.log(want[0])}")
+prod, _ = render("sr", values.reshape(nz, 1, 1), tf, step, nsamples_for(nz, step), (0, 0, 0))
+check("negative control: the running product gives 0 for the bright emitter", prod[0, 0, 0] == 0, f"{prod[0, 0, 0]}")
+print(f"bright emitter: L = {want[0]:.6g} (float64), sr_log {img[0, 0, 0]:.6g} (log error {err:.3g}), "
+      f"sr {prod[0, 0, 0]:.3g}")
+
+# ---- thin media over 10^6 samples: kappa dx = 1e-8, below 2^-25, so 1 - alpha rounds to 1
+nz, step = 100, 1e-4
+kappa = 1e-8 / step
+tf = [[1, 1, 1, kappa]] * 2
+n = nsamples_for(nz, step)
+want, tau = discrete(column(np.ones(nz), tf, step), step, (0.5, 0.5, 0.5))
+results = {}
+for entry in ("sr_log", "sr_log_plain", "sr_compensated", "sr"):
+    img, _ = render(entry, np.ones((nz, 1, 1)), tf, step, n, (0.5, 0.5, 0.5))
+    results[entry] = rel(img[0, 0, :3], want)
+check("thin media: log space with compensated sums within 1e-5", results["sr_log"] <= 1e-5, f"{results['sr_log']:.3g}")
+check("negative control: the running product (1 - alpha rounds to 1) exceeds 1e-3", results["sr"] > 1e-3,
+      f"{results['sr']:.3g}")
+check("negative control: log space with plain sums exceeds 1e-5", results["sr_log_plain"] > 1e-5,
+      f"{results['sr_log_plain']:.3g}")
+check("negative control: compensated sums alone do not fix the product's transmittance",
+      results["sr_compensated"] > 1e-3, f"{results['sr_compensated']:.3g}")
+print(f"thin media, {n} samples of kappa dx = 1e-8: relative error " +
+      ", ".join(f"{k} {v:.3g}" for k, v in results.items()))
+
+# ---- rays that miss or graze the box, a camera inside, an empty volume
+rng = np.random.default_rng(7)
+blob = rng.random((6, 5, 7)).astype(np.float32)
+tf = [[0, 0, 0, 0], [1, 0.5, 0.2, 0.8], [0.2, 0.9, 1, 1.5]]
+bg = (0.1, 0.2, 0.3)
+for entry in ("sr", "tsr", "aor", "over", "sr_log", "sr_compensated"):
+    img, _ = render(entry, blob, tf, 0.5, 40, bg, eye=(30, 2, -10), fwd=(0, 0, 1), size=(4, 4))
+    check(f"{entry}: rays that miss the box give the background exactly", np.array_equal(img[..., :3],
+          np.broadcast_to(np.float32(bg), img[..., :3].shape).astype(np.float64)))
+    empty, _ = render(entry, np.zeros((6, 5, 7)), [[1, 1, 1, 0], [1, 1, 1, 0]], 0.5, 40, bg, eye=(3, 2, -10),
+                      size=(5, 4), scale=0.4)
+    check(f"{entry}: an empty volume gives the background exactly", np.array_equal(empty[..., :3],
+          np.broadcast_to(np.float32(bg), empty[..., :3].shape).astype(np.float64)))
+# grazing: rays along the box's faces and edges, and a camera inside
+cases = [("graze a face", (3, -0.5, -10), (0, 0, 1)), ("graze an edge", (-0.5, -0.5, -10), (0, 0, 1)),
+         ("camera inside", (3.1, 2.2, 2.7), (0.3, 0.2, 1))]
+for name, eye, fwd in cases:
+    img, (right, up, f) = render("sr", blob, tf, 0.25, 80, bg, eye=eye, fwd=fwd, size=(3, 3), scale=0.3)
+    want = marcher.render(blob, np.asarray(tf, float), 1.0, 0.0, (1, 1, 1), np.asarray(eye, float), right, up, f, 3, 3,
+                          0.25, 80, np.asarray(bg))
+    err = float(np.abs(img - want).max())
+    check(f"{name}: finite and within 1e-5 of the float64 marcher", np.isfinite(img).all() and err <= 1e-5,
+          f"max difference {err:.3g}")
+finish()
