@@ -36,6 +36,9 @@ summary "renderers: $(tail -1 "$out/renderers.log")"
 python3 tests/renderers/check_skipping.py "$dppc" renderers/render.dpp >"$out/skipping.log" 2>&1 || status=1
 summary "skipping: $(tail -1 "$out/skipping.log"); $(grep '^ball' "$out/skipping.log")"
 
+python3 tests/accuracy/renderers.py "$dppc" renderers/render.dpp >"$out/accuracy.log" 2>&1 || status=1
+summary "accuracy (renderers' hard cases): $(tail -1 "$out/accuracy.log")"
+
 python3 tests/compiler/random_programs.py "$dppc" "$count" 2026 >"$out/random.log" 2>&1 || status=1
 summary "random programs ($count, seed 2026, interpreter vs cuda fused, one in four also --no-fuse): $(tail -1 "$out/random.log")"
 
