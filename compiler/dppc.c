@@ -62,6 +62,8 @@ static const char usage[] =
     "                          --emit=cuda and --emit=ptx)\n"
     "  --count-samples         cpu, cuda: count the volume samples taken (shown by\n"
     "                          --stats; the counting kernels are a little slower)\n"
+    "  --repeat N              run the entry N more times and print their median\n"
+    "                          run and kernel times (for benchmarks)\n"
     "  --threads N             CPU threads (default: one per core)\n"
     "  -o FILE.npy             write the next array result to FILE.npy; repeat it\n"
     "                          for each array of a tuple result, in order; results\n"
@@ -479,7 +481,46 @@ typedef struct {
     dpp_target target;
     dpp_options options;
     bool stats;
+    int repeat; /* runs after the first, for a median time */
 } RunOptions;
+
+static int compare_doubles(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+/* Runs the entry `repeat` more times (the first run made the result) and
+ * prints the median of their run and kernel times. */
+static bool repeat_runs(const RunOptions *ro, dpp_context *ctx, dpp_program *prog, const char *entry,
+                        const dpp_value *values, int nargs)
+{
+    double *run = calloc((size_t)ro->repeat, sizeof(double)), *kernel = calloc((size_t)ro->repeat, sizeof(double));
+    bool ok = run && kernel;
+    for (int i = 0; i < ro->repeat && ok; i++) {
+        dpp_stats before, after;
+        dpp_get_stats(ctx, &before);
+        dpp_value r;
+        if (dpp_run(prog, entry, values, nargs, &r) != DPP_OK) {
+            fprintf(stderr, "%s\n", dpp_last_error(ctx));
+            ok = false;
+            break;
+        }
+        dpp_value_free(&r);
+        dpp_get_stats(ctx, &after);
+        run[i] = after.run_ms - before.run_ms;
+        kernel[i] = after.kernel_ms - before.kernel_ms;
+    }
+    if (ok) {
+        qsort(run, (size_t)ro->repeat, sizeof(double), compare_doubles);
+        qsort(kernel, (size_t)ro->repeat, sizeof(double), compare_doubles);
+        fprintf(stderr, "dppc: %d more runs: median run %.3f ms (kernels %.3f ms), fastest %.3f ms\n", ro->repeat,
+                run[ro->repeat / 2], kernel[ro->repeat / 2], run[0]);
+    }
+    free(run);
+    free(kernel);
+    return ok;
+}
 
 static void print_stats(const RunOptions *ro, const dpp_context *ctx, const dpp_stats *s)
 {
@@ -617,6 +658,8 @@ static int run_entry(Compilation *c, const char *entry_name, char **args, int ar
             }
             dpp_value_free(&result);
         }
+        if (!status && ro->repeat > 0 && !repeat_runs(ro, ctx, prog, entry->name, values, arg_count))
+            status = 1;
         if (ro->stats) {
             dpp_stats st;
             dpp_get_stats(ctx, &st);
@@ -956,6 +999,12 @@ static int dppc_main(int argc, char **argv)
                 ro.options.texture = 1;
             } else if (!strcmp(a, "--count-samples")) {
                 ro.options.count_samples = 1;
+            } else if (!strcmp(a, "--repeat") && i + 1 < argc) {
+                char *end;
+                long n = strtol(argv[++i], &end, 10);
+                if (*end || n < 0 || n > 100000)
+                    status = usage_error("--repeat needs a count from 0 to 100000, not '%s'", argv[i]);
+                ro.repeat = (int)n;
             } else if (!strcmp(a, "--stats")) {
                 ro.stats = true;
             } else {
