@@ -117,6 +117,9 @@ nifti(os.path.join(work, "short.nii"), u8, 2, truncate=100)
 nan = np.ones((4, 4, 4), np.float32)
 nan[2, 1, 3] = np.nan
 nifti(os.path.join(work, "nan.nii"), nan, 16)
+inf = np.ones((4, 4, 4), np.float32)
+inf[1, 2, 0] = -np.inf
+nifti(os.path.join(work, "inf.nii"), inf, 16)
 open(os.path.join(work, "bad.csv"), "w").write("0,0,0,0,0\n0.5,1,1\n")
 open(os.path.join(work, "bad.json"), "w").write('{"points": [[0, 0, 0, 0, 0], [0.5, 1, 1]]}')
 open(os.path.join(work, "broken.json"), "w").write('{"points": [[0, 0, 0, 0, 0],')
@@ -126,6 +129,7 @@ cases = [
     (["--volume", os.path.join(work, "text.nii")], "text.nii: not a NIfTI-1 file"),
     (["--volume", os.path.join(work, "short.nii")], "short.nii: truncated"),
     (["--volume", os.path.join(work, "nan.nii")], "voxel (x 3, y 1, z 2) is NaN"),
+    (["--volume", os.path.join(work, "inf.nii")], "voxel (x 0, y 2, z 1) is infinite"),
     (["--raw", os.path.join(work, "a.raw"), "--dims", "12,9,11", "--type", "u8"], "a.raw: 1080 bytes, but 12 x 9 x 11"),
     (["--raw", os.path.join(work, "a.raw"), "--dims", "12,9,10", "--type", "i7"], "unknown voxel type 'i7'"),
     (["--raw", os.path.join(work, "a.raw")], "--raw needs --dims"),
