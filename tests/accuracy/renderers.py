@@ -181,6 +181,33 @@ check("negative control: compensated sums alone do not fix the product's transmi
 print(f"thin media, {n} samples of kappa dx = 1e-8: relative error " +
       ", ".join(f"{k} {v:.3g}" for k, v in results.items()))
 
+# ---- a sharp transfer-function peak: kappa 4 per voxel over 0.5 voxel of a ramp; the
+# error against samples per voxel, and the coarsest sampling within 5% (the
+# g = c kappa dx scheme is first order: the error halves with the step, and
+# below 4 samples per voxel the peak is aliased, hit or missed by luck)
+nz = 50
+values = np.arange(nz) / (nz - 1)
+s_tab = np.linspace(0, 1, 1024)
+peak = np.exp(-0.5 * ((s_tab - 0.5) / (0.25 / (nz - 1))) ** 2)  # a Gaussian 0.25 voxel wide (sd)
+tf = np.stack([np.full_like(s_tab, 1.0), 0.5 + 0.5 * s_tab, 1 - s_tab, 4 * peak], axis=1)
+ref_step = 1 / 256
+reference, _ = discrete(column(values, tf, ref_step), ref_step, (0, 0, 0))
+finer, _ = discrete(column(values, tf, ref_step / 2), ref_step / 2, (0, 0, 0))
+reference = 2 * finer - reference  # Richardson: the scheme is first order
+peak_err = {}
+for spv in (0.5, 1, 2, 4, 8, 16, 32):
+    img, _ = render("sr", values.reshape(nz, 1, 1), tf, 1 / spv, nsamples_for(nz, 1 / spv), (0, 0, 0))
+    peak_err[spv] = rel(img[0, 0], reference)
+enough = min((spv for spv, e in peak_err.items() if all(peak_err[f] <= 0.05 for f in peak_err if f >= spv)),
+             default=None)
+check("sharp peak: 32 samples per voxel within 5% of the converged reference", peak_err[32] <= 0.05,
+      f"{peak_err[32]:.3g}")
+check("negative control: half a sample per voxel misses the peak by more than 5%", peak_err[0.5] > 0.05,
+      f"{peak_err[0.5]:.3g}")
+check("sharp peak: the error falls as sampling refines", peak_err[32] < peak_err[4] < peak_err[0.5])
+print("sharp peak (kappa 4 per voxel, 0.25 voxel wide): relative error at samples per voxel " +
+      ", ".join(f"{k:g}: {v:.3g}" for k, v in peak_err.items()) + f"; within 5% from {enough} samples per voxel on")
+
 # ---- rays that miss or graze the box, a camera inside, an empty volume
 rng = np.random.default_rng(7)
 blob = rng.random((6, 5, 7)).astype(np.float32)
