@@ -126,7 +126,7 @@ for tol in ("1e-2", "1e-3", "1e-4", "1e-6"):
 
 choices = {  # entry: (transmittance, summation)
     "sr": ("product", "plain"), "sr_compensated": ("product", "compensated"), "sr_log": ("log", "compensated"),
-    "sr_log_plain": ("log", "plain"), "tsr": ("product", "plain"), "aor": ("product", "plain"),
+    "sr_log_plain": ("log", "plain"), "sr_alpha": ("product", "plain"), "tsr": ("product", "plain"), "aor": ("product", "plain"),
     "over": ("product", "plain"),
 }
 with open(a.out, "w") as out:
@@ -146,7 +146,7 @@ with open(a.out, "w") as out:
               f"{st['ms']:.2f} ms, rel L2 {row['rel_l2']:.3g}", file=sys.stderr)
 
     for spv in (0.25, 0.5, 1, 2, 4):
-        for entry in ("sr", "sr_compensated", "sr_log", "sr_log_plain", "tsr", "aor"):
+        for entry in ("sr", "sr_alpha", "sr_compensated", "sr_log", "sr_log_plain", "tsr", "aor"):
             for no_fuse in (False, True):
                 if no_fuse and entry not in ("sr", "tsr", "aor"):
                     continue

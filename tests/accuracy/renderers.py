@@ -105,10 +105,13 @@ order = np.polyfit(np.log(steps), np.log(errors), 1)[0]
 check("slab: the g = c kappa dx scheme converges with fitted order >= 0.9", order >= 0.9, f"order {order:.3f}")
 check("slab: finest step within 1% of the closed form", errors[-1] <= 0.01, f"{errors[-1]:.3g}")
 check("negative control: the coarsest step exceeds the finest step's 1%", errors[0] > 0.01, f"{errors[0]:.3g}")
-# the c alpha variant (g = c (1 - e^{-kappa dx})) is exact for a slab whose length the step divides
-alpha_variant = sum(c * (1 - math.exp(-kappa * 0.5)) * math.exp(-kappa * 0.5 * k) for k in range(20)) + \
-    bg[0] * math.exp(-kappa * nz)
-check("the c alpha variant is exact for a slab (step 0.5)", abs(alpha_variant - exact) <= 1e-12 * exact)
+# the c alpha variant (sr_alpha: g = c (1 - e^{-kappa dx})) is exact for a slab whose length the step divides
+img, _ = render("sr_alpha", np.ones((nz, 1, 1)), tf, 0.5, nsamples_for(nz, 0.5), bg)
+check("sr_alpha is exact for a slab (step 0.5) within float32 rounding", rel(img[0, 0, 0], exact) <= 1e-6,
+      f"{rel(img[0, 0, 0], exact):.3g}")
+img, _ = render("sr", np.ones((nz, 1, 1)), tf, 0.5, nsamples_for(nz, 0.5), bg)
+check("negative control: sr (g = c kappa dx) is not, at the same step", rel(img[0, 0, 0], exact) > 1e-3,
+      f"{rel(img[0, 0, 0], exact):.3g}")
 print(f"slab: relative error against the closed form at steps {steps}: "
       + ", ".join(f"{e:.3g}" for e in errors) + f"; fitted order {order:.3f}")
 
