@@ -99,6 +99,10 @@ add_test(NAME accuracy/renderers COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DI
          $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/renderers/render.dpp)
 set_tests_properties(accuracy/sums accuracy/renderers PROPERTIES LABELS accuracy)
 
+# The committed speed-against-error results still make their plot.
+add_test(NAME bench/accuracy_plot COMMAND ${DPP_PYTHON} ${PROJECT_SOURCE_DIR}/bench/accuracy/plot.py
+         ${PROJECT_SOURCE_DIR}/bench/results/accuracy_cpu.jsonl ${CMAKE_CURRENT_BINARY_DIR}/accuracy_cpu.png)
+
 # Every test compiles kernels into a cache of the build tree's own, so that
 # tests never read or fill the user's cache.
 get_property(dpp_all_tests DIRECTORY PROPERTY TESTS)

@@ -33,6 +33,7 @@ for r in timed:
     curves[label].append(r)
 
 fig, ax = plt.subplots(figsize=(9, 6))
+ax.set_prop_cycle(color=[plt.get_cmap("tab20")(i % 20) for i in range(len(curves))])
 for label, pts in sorted(curves.items()):
     pts.sort(key=lambda r: -r["step"])  # coarse to fine
     style = "--" if "--no-fuse" in label else "-"
