@@ -495,7 +495,10 @@ static int check_memory(const char *path)
         dpp_stats st;
         dpp_get_stats(c, &st);
         long long plan = st.peak_bytes, drop = st.device_drop_bytes;
-        bool ok = drop >= plan && drop <= plan + 8LL * (2 << 20);
+        /* agreement within 8 of the driver's 2 MiB pages: small allocations
+         * (status words, tile flags) may come from pages the driver already
+         * holds, so the drop can be a little below the runtime's count */
+        bool ok = llabs(drop - plan) <= 8LL * (2 << 20);
         printf("check,memory,map_scan_map n=2^26%s: runtime peak %lld bytes, free memory fell %lld bytes,%s\n",
                no_fuse ? " --no-fuse" : "", plan, drop, ok ? "ok" : "WRONG");
         failures += !ok;

@@ -271,7 +271,8 @@ def same(p, a, b):
         return False
     if p.ty == "i32":
         return np.array_equal(x, y) and s == t
-    scale = max(1.0, float(np.max(np.abs(x))) if x.size else 1.0)
+    finite = np.abs(x[np.isfinite(x)])  # infinities must match exactly, not widen the tolerance
+    scale = max(1.0, float(np.max(finite)) if finite.size else 1.0)
     ok = np.allclose(x, y, rtol=0, atol=1e-3 * scale, equal_nan=True)
     if s is not None and t is not None and np.isnan(s) and np.isnan(t):
         return ok  # NaN from both (an infinite neutral element meets its negation)
