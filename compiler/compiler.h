@@ -139,6 +139,10 @@ typedef struct {
     int absorb_index[4]; /* component, or -1 for a scalar */
     IrExpr *absorb_value[4];
     double tolerance;
+    /* op(a, b) is op(b, a) exactly, seen from its body (operands of + and *,
+     * and of integer & | ^, taken in either order): its partial results
+     * may then be combined in any order, not only left to right */
+    bool commutative;
 } IrOp;
 
 typedef struct {

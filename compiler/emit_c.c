@@ -91,6 +91,7 @@ typedef struct {
     /* the kernel being printed */
     const IrKernel *k;
     bool up;           /* printing the scan's up phase */
+    bool reduce_shape; /* printing a CUDA reduce kernel (CUDA_REDUCE) */
     bool *in_up;       /* per kernel node: needed by the up phase */
     Block blocks[IR_MAX_AXES + 64];
     int depth;
@@ -919,6 +920,8 @@ static void store(Emit *E, const IrNode *n, const char *value)
     line(E, "%s[%s] = %s;", buffer(E, n), linear(E, n, idx, n->naxes), value);
 }
 
+static bool register_reduce(const IrProgram *ir, const IrKernel *k, const IrNode *n, bool reduce_shape);
+
 static void emit_node(Emit *E, const IrNode *n)
 {
     const IrKernel *k = E->k;
@@ -947,6 +950,12 @@ static void emit_node(Emit *E, const IrNode *n)
         break;
     }
     case N_REDUCE: {
+        if (par_reduce && E->dialect == DIALECT_CUDA && register_reduce(ir, E->k, n, E->reduce_shape)) {
+            /* folded in registers: the operator commutes */
+            const char *v = expr(E, n->value);
+            line(E, "acc_r%d = %s(acc_r%d, %s);", n->id, opn, n->id, v);
+            break;
+        }
         if (par_reduce && E->dialect == DIALECT_CUDA) {
             /* staged in shared memory, folded in order by the block */
             const char *v = expr(E, n->value);
@@ -985,10 +994,14 @@ static void emit_node(Emit *E, const IrNode *n)
                 line(E, "stage_s%d[DPP_PAD(slot)] = %s;", n->id, v);
                 break;
             }
+            /* the thread-local scan in stage, after what comes before that thread */
+            const char *opn_s = op_name(E, n->op);
             if (n->kind == N_EXSCAN)
-                line(E, "const %s x%d = slot == 0 ? prefix_s%d : stage_s%d[DPP_PAD(slot - 1)];", T, n->id, n->id, n->id);
+                line(E, "const %s x%d = slot == 0 ? prefix_s%d : %s(carry_s%d[(slot - 1) / DPP_ITEMS], "
+                        "stage_s%d[DPP_PAD(slot - 1)]);", T, n->id, n->id, opn_s, n->id, n->id);
             else
-                line(E, "const %s x%d = stage_s%d[DPP_PAD(slot)];", T, n->id, n->id);
+                line(E, "const %s x%d = %s(carry_s%d[slot / DPP_ITEMS], stage_s%d[DPP_PAD(slot)]);", T, n->id, opn_s,
+                     n->id, n->id);
             if (n->materialised)
                 store(E, n, fmt(E, "x%d", n->id));
             break;
@@ -1345,6 +1358,24 @@ static bool staged_reduce(const IrProgram *ir, const IrKernel *k, const IrNode *
     return n->kind == N_REDUCE && parallel_axis(ir, k, n->red_axis);
 }
 
+static bool commutative_op(const IrProgram *ir, const Decl *op)
+{
+    for (int i = 0; i < ir->nops; i++)
+        if (ir->ops[i] == op)
+            return ir->opinfo[i].commutative;
+    return false;
+}
+
+/* A reduce over a CUDA reduce kernel's whole range whose operator commutes:
+ * each thread folds its own elements (one in every DPP_THREADS of each
+ * tile) in registers across all of its block's tiles, and the block's
+ * threads are combined once at the end.  Any other parallel reduce keeps
+ * the order of its elements: it is staged in shared memory tile by tile. */
+static bool register_reduce(const IrProgram *ir, const IrKernel *k, const IrNode *n, bool reduce_shape)
+{
+    return reduce_shape && staged_reduce(ir, k, n) && commutative_op(ir, n->op);
+}
+
 void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *info)
 {
     *info = (CudaKernelInfo){.shape = CUDA_ELEMENTS, .threads = CUDA_THREADS, .items = 1};
@@ -1463,7 +1494,8 @@ static void cuda_tile_loop(Buf *out, const Buf *body)
 static void cuda_staged_decl(Emit *E, Buf *out, const IrNode *n)
 {
     const char *T = tname(E, n->elem);
-    bprintf(out, "    __shared__ %s stage_r%d[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T, n->id);
+    if (!E->k || !register_reduce(E->ir, E->k, n, E->reduce_shape))
+        bprintf(out, "    __shared__ %s stage_r%d[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T, n->id);
     bprintf(out, "    __shared__ %s warp_r%d[DPP_WARPS + 1];\n", T, n->id);
     bprintf(out, "    %s acc_r%d = %s_neutral();\n", T, n->id, op_name(E, n->op));
 }
@@ -1486,7 +1518,7 @@ static void cuda_fold_staged(Emit *E, Buf *out, const IrNode *n)
 static void cuda_fold_tile(Emit *E, Buf *out, const IrKernel *k)
 {
     for (int i = 0; i < k->nnodes; i++)
-        if (staged_reduce(E->ir, k, k->nodes[i]))
+        if (staged_reduce(E->ir, k, k->nodes[i]) && !register_reduce(E->ir, k, k->nodes[i], E->reduce_shape))
             cuda_fold_staged(E, out, k->nodes[i]);
 }
 
@@ -1541,16 +1573,11 @@ static void cuda_stage_decls(Emit *E, Buf *out, const IrKernel *k)
             bprintf(out, "    __shared__ %s stage_s%d[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T, n->id);
             bprintf(out, "    __shared__ %s warp_s%d[DPP_WARPS + 1];\n", T, n->id);
             bprintf(out, "    __shared__ %s prefix_s%d;\n", T, n->id);
+            bprintf(out, "    __shared__ %s carry_s%d[DPP_THREADS];\n", T, n->id);
         }
     }
 }
 
-/* Segments shared by threads, for a kernel whose segmented reduce can be
- * split (k->split): k<N>_part gives one element's value, k<N>_join finishes
- * a row from its partials in order.  k<N>_rows_warp gives each row a warp;
- * k<N>_rows gives each row one or more blocks, each a contiguous range of
- * per_block elements, the last block of a row to finish joining it.  Both
- * stage the values in shared memory and fold them in order. */
 /* The segment length, in a block of its own: what it defines (its lets)
  * may also be defined by the prologue. */
 static void cuda_inner_extent(Buf *out, Buf *ext, const char *inner)
@@ -1560,6 +1587,12 @@ static void cuda_inner_extent(Buf *out, Buf *ext, const char *inner)
     bprintf(out, "        inner = (int64_t)(%s) < 0 ? 0 : (int64_t)(%s);\n    }\n", inner, inner);
 }
 
+/* Segments shared by threads, for a kernel whose segmented reduce can be
+ * split (k->split): k<N>_part gives one element's value, k<N>_join finishes
+ * a row from its partials in order.  k<N>_rows_warp gives each row a warp;
+ * k<N>_rows gives each row one or more blocks, each a contiguous range of
+ * per_block elements, the last block of a row to finish joining it.  Both
+ * stage the values in shared memory and fold them in order. */
 static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
 {
     const IrNode *r = k->split;
@@ -1662,16 +1695,30 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
         bfree(&body);
     } else if (info.shape == CUDA_REDUCE) {
         Buf body = {0};
+        E->reduce_shape = true;
         cuda_body(E, k, false, &body, 4);
         bprintf(&code, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n");
         cuda_stage_decls(E, &code, k);
+        bool staged = false;
+        for (int i = 0; i < k->nnodes; i++)
+            staged |= staged_reduce(E->ir, k, k->nodes[i]) && !register_reduce(E->ir, k, k->nodes[i], true);
         bprintf(&code, "    const int64_t lo = (int64_t)blockIdx.x * per_block;\n"
                        "    const int64_t hi = lo + per_block < total ? lo + per_block : total;\n"
                        "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n");
         cuda_tile_loop(&code, &body);
-        bprintf(&code, "        __syncthreads();\n");
+        if (staged)
+            bprintf(&code, "        __syncthreads();\n");
         cuda_fold_tile(E, &code, k);
         bprintf(&code, "    }\n");
+        for (int i = 0; i < k->nnodes; i++) {
+            const IrNode *n = k->nodes[i];
+            if (!register_reduce(E->ir, k, n, true))
+                continue;
+            const char *T = tname(E, n->elem), *op = op_name(E, n->op);
+            bprintf(&code, "    acc_r%d = dpp_block_reduce<%s, %s>(acc_r%d, warp_r%d, %s_neutral());\n", n->id, T, op,
+                    n->id, n->id, op);
+        }
+        E->reduce_shape = false;
         cuda_complete(E, &code, k, "blockIdx.x", 0);
         bfree(&body);
     } else {
@@ -1710,13 +1757,10 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
                        "            const %s p = dpp_look_back<%s, %s>(agg, inc, flags + 2, tile_id, aggregate, %s_neutral());\n"
                        "            if (threadIdx.x == 0)\n                prefix_s%d = p;\n        }\n"
                        "        __syncthreads();\n"
-                       "        const %s carry = %s(prefix_s%d, before);\n"
-                       "        for (int j = 0; j < DPP_ITEMS; j++) {\n"
-                       "            const int idx = (int)threadIdx.x * DPP_ITEMS + j;\n"
-                       "            if (tile + idx < hi)\n"
-                       "                stage_s%d[DPP_PAD(idx)] = %s(carry, stage_s%d[DPP_PAD(idx)]);\n        }\n"
+                       "        /* what comes before each thread's items; the run phase adds it */\n"
+                       "        carry_s%d[threadIdx.x] = %s(prefix_s%d, before);\n"
                        "        __syncthreads();\n    }\n",
-                T, T, op, op, s->id, T, op, s->id, s->id, op, s->id);
+                T, T, op, op, s->id, s->id, op, s->id);
         bprintf(&code, "    /* run: the scan's values and what reads them */\n    {\n");
         cuda_tile_loop(&code, &runb);
         bprintf(&code, "        __syncthreads();\n");

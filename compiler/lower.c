@@ -1382,6 +1382,60 @@ static double const_value(const IrExpr *e)
     return 0;
 }
 
+/* Whether x is y with the variables a and b exchanged, taking the operands
+ * of commutative arithmetic in either order.  Conservative: reads, samples,
+ * loops and operator calls never match. */
+static bool swapped_equal(const IrExpr *x, const IrExpr *y, int a, int b)
+{
+    if (x->kind != y->kind || !type_equal(x->type, y->type))
+        return false;
+    switch (x->kind) {
+    case X_CONST: return x->as.c.i == y->as.c.i && memcmp(&x->as.c.f, &y->as.c.f, sizeof(double)) == 0;
+    case X_HOST: return x->as.host == y->as.host;
+    case X_AXIS: return x->as.axis == y->as.axis;
+    case X_VAR: {
+        int v = y->as.var == a ? b : y->as.var == b ? a : y->as.var;
+        return x->as.var == v;
+    }
+    case X_LET:
+        return x->as.let.var == y->as.let.var && swapped_equal(x->as.let.value, y->as.let.value, a, b) &&
+               swapped_equal(x->as.let.body, y->as.let.body, a, b);
+    case X_UNARY: return x->as.op.op == y->as.op.op && swapped_equal(x->as.op.a, y->as.op.a, a, b);
+    case X_BINARY: {
+        if (x->as.op.op != y->as.op.op)
+            return false;
+        if (swapped_equal(x->as.op.a, y->as.op.a, a, b) && swapped_equal(x->as.op.b, y->as.op.b, a, b))
+            return true;
+        TokenKind t = x->as.op.op;
+        const Type *ty = x->as.op.a->type;
+        TypeKind k = ty->kind == T_VEC ? ty->base : ty->kind;
+        bool integer = k == T_I32 || k == T_I64 || k == T_U8 || k == T_U16;
+        bool commutes = t == TOK_PLUS || t == TOK_STAR || (integer && (t == TOK_AMP || t == TOK_PIPE || t == TOK_CARET));
+        return commutes && swapped_equal(x->as.op.a, y->as.op.b, a, b) && swapped_equal(x->as.op.b, y->as.op.a, a, b);
+    }
+    case X_IF:
+        return swapped_equal(x->as.if_.cond, y->as.if_.cond, a, b) &&
+               swapped_equal(x->as.if_.then_, y->as.if_.then_, a, b) &&
+               swapped_equal(x->as.if_.else_, y->as.if_.else_, a, b);
+    case X_MATH: case X_CONVERT:
+        if (x->as.math.fn != y->as.math.fn || x->as.math.count != y->as.math.count)
+            return false;
+        for (int i = 0; i < x->as.math.count; i++)
+            if (!swapped_equal(x->as.math.args[i], y->as.math.args[i], a, b))
+                return false;
+        return true;
+    case X_MAKE:
+        if (x->as.make.count != y->as.make.count)
+            return false;
+        for (int i = 0; i < x->as.make.count; i++)
+            if (!swapped_equal(x->as.make.items[i], y->as.make.items[i], a, b))
+                return false;
+        return true;
+    case X_GET: return x->as.get.index == y->as.get.index && swapped_equal(x->as.get.base, y->as.get.base, a, b);
+    default: return false;
+    }
+}
+
 /* Operators become functions of two variables; the absorbing pattern
  * becomes per-component values compared within the tolerance. */
 static void lower_ops(Lower *L)
@@ -1399,6 +1453,7 @@ static void lower_ops(Lower *L)
         env = bind(L, env, d->params[1].binding, lv_expr(L, mk_var(L, op->b)));
         op->body = close_over(L, scalar(L, d->body, env), first);
         op->neutral = close_over(L, constant(L, d->neutral), 0);
+        op->commutative = swapped_equal(op->body, op->body, op->a, op->b);
         const Expr *ab = d->absorbing;
         if (ab) {
             op->tolerance = d->tolerance ? const_value(constant(L, d->tolerance)) : 0.0;

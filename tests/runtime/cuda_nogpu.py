@@ -89,4 +89,13 @@ check("unsupported arch", r.returncode == 1 and "does not support sm_7" in r.std
 r = dppc_run("--emit=ptx", saxpy, "--arch=gfx90a")
 check("unknown arch", r.returncode == 1 and "unknown architecture 'gfx90a'" in r.stderr, r.stderr)
 
+# a reduce whose operator commutes folds in registers across tiles; one
+# whose operator does not (an affine composition) keeps its order through
+# shared memory
+prims = os.path.join(root, "bench", "gpu", "prims.dpp")
+for entry, staged in (("reduce_i32", False), ("reduce_f32", False), ("reduce_compose", True)):
+    r = subprocess.run([dppc, "--emit=cuda", prims, "--entry", entry], capture_output=True, text=True, timeout=60)
+    code = r.stdout
+    check(f"{entry}: {'staged in order' if staged else 'folded in registers'}",
+          r.returncode == 0 and ("stage_r" in code) == staged and ("acc_r" in code), r.stderr[-500:])
 finish()
