@@ -126,7 +126,7 @@ for tol in ("1e-2", "1e-3", "1e-4", "1e-6"):
 
 choices = {  # entry: (transmittance, summation)
     "sr": ("product", "plain"), "sr_compensated": ("product", "compensated"), "sr_log": ("log", "compensated"),
-    "sr_log_plain": ("log", "plain"), "sr_alpha": ("product", "plain"), "tsr": ("product", "plain"), "aor": ("product", "plain"),
+    "sr_log_plain": ("log", "plain"), "sr_alpha": ("product", "plain"), "sr_f64": ("product", "plain"), "tsr": ("product", "plain"), "aor": ("product", "plain"),
     "over": ("product", "plain"),
 }
 with open(a.out, "w") as out:
@@ -134,7 +134,9 @@ with open(a.out, "w") as out:
         img, st = render(entry, spv, no_fuse=no_fuse, program=program, repeat=a.repeat)
         tr, summ = choices[entry]
         row = {"bench": "render_accuracy", "method": method, "fused": not no_fuse, "target": "cpu", "device": device,
-               "n": n, "img": w, "step": 1.0 / spv, "precision": "f32", "transmittance": tr, "summation": summ,
+               "n": n, "img": w, "step": 1.0 / spv,
+               # sr_f64 samples and classifies in float32 and accumulates in float64
+               "precision": "f64" if entry == "sr_f64" else "f32", "transmittance": tr, "summation": summ,
                "et_tol": et_tol, "ms": st["ms"], "compile_ms": st["compile_ms"], "peak_bytes": st["peak_bytes"],
                "rel_l2": rel_l2(img, reference), "max_abs": float(np.abs(img - reference).max()),
                "reference": {"precision": "f64", "samples_per_voxel": [8, 16], "extrapolation": "richardson",
@@ -146,7 +148,7 @@ with open(a.out, "w") as out:
               f"{st['ms']:.2f} ms, rel L2 {row['rel_l2']:.3g}", file=sys.stderr)
 
     for spv in (0.25, 0.5, 1, 2, 4):
-        for entry in ("sr", "sr_alpha", "sr_compensated", "sr_log", "sr_log_plain", "tsr", "aor"):
+        for entry in ("sr", "sr_alpha", "sr_f64", "sr_compensated", "sr_log", "sr_log_plain", "tsr", "aor"):
             for no_fuse in (False, True):
                 if no_fuse and entry not in ("sr", "tsr", "aor"):
                     continue

@@ -159,6 +159,10 @@ img, _ = render("sr_log", values.reshape(nz, 1, 1), tf, step, nsamples_for(nz, s
 err = abs(math.log(img[0, 0, 0]) - math.log(want[0])) if img[0, 0, 0] > 0 else math.inf
 check("bright emitter behind tau 150: sr_log within 1e-4 in log space", err <= 1e-4,
       f"log L {math.log(img[0, 0, 0]) if img[0, 0, 0] > 0 else '-inf'} vs {math.log(want[0])}")
+f64acc, _ = render("sr_f64", values.reshape(nz, 1, 1), tf, step, nsamples_for(nz, step), (0, 0, 0))
+err64 = abs(math.log(f64acc[0, 0, 0]) - math.log(want[0])) if f64acc[0, 0, 0] > 0 else math.inf
+check("bright emitter behind tau 150: float64 accumulation (sr_f64) within 1e-4 in log space", err64 <= 1e-4,
+      f"{f64acc[0, 0, 0]:.6g}")
 prod, _ = render("sr", values.reshape(nz, 1, 1), tf, step, nsamples_for(nz, step), (0, 0, 0))
 check("negative control: the running product gives 0 for the bright emitter", prod[0, 0, 0] == 0, f"{prod[0, 0, 0]}")
 print(f"bright emitter: L = {want[0]:.6g} (float64), sr_log {img[0, 0, 0]:.6g} (log error {err:.3g}), "
@@ -171,10 +175,11 @@ tf = [[1, 1, 1, kappa]] * 2
 n = nsamples_for(nz, step)
 want, tau = discrete(column(np.ones(nz), tf, step), step, (0.5, 0.5, 0.5))
 results = {}
-for entry in ("sr_log", "sr_log_plain", "sr_compensated", "sr"):
+for entry in ("sr_log", "sr_f64", "sr_log_plain", "sr_compensated", "sr"):
     img, _ = render(entry, np.ones((nz, 1, 1)), tf, step, n, (0.5, 0.5, 0.5))
     results[entry] = rel(img[0, 0, :3], want)
 check("thin media: log space with compensated sums within 1e-5", results["sr_log"] <= 1e-5, f"{results['sr_log']:.3g}")
+check("thin media: float64 accumulation (sr_f64) within 1e-5", results["sr_f64"] <= 1e-5, f"{results['sr_f64']:.3g}")
 check("negative control: the running product (1 - alpha rounds to 1) exceeds 1e-3", results["sr"] > 1e-3,
       f"{results['sr']:.3g}")
 check("negative control: log space with plain sums exceeds 1e-5", results["sr_log_plain"] > 1e-5,
@@ -216,7 +221,7 @@ rng = np.random.default_rng(7)
 blob = rng.random((6, 5, 7)).astype(np.float32)
 tf = [[0, 0, 0, 0], [1, 0.5, 0.2, 0.8], [0.2, 0.9, 1, 1.5]]
 bg = (0.1, 0.2, 0.3)
-for entry in ("sr", "tsr", "aor", "over", "sr_log", "sr_compensated"):
+for entry in ("sr", "tsr", "aor", "over", "sr_log", "sr_compensated", "sr_f64", "sr_alpha"):
     img, _ = render(entry, blob, tf, 0.5, 40, bg, eye=(30, 2, -10), fwd=(0, 0, 1), size=(4, 4))
     check(f"{entry}: rays that miss the box give the background exactly", np.array_equal(img[..., :3],
           np.broadcast_to(np.float32(bg), img[..., :3].shape).astype(np.float64)))
