@@ -239,4 +239,25 @@ for name, eye, fwd in cases:
     err = float(np.abs(img - want).max())
     check(f"{name}: finite and within 1e-5 of the float64 marcher", np.isfinite(img).all() and err <= 1e-5,
           f"max difference {err:.3g}")
+# ---- NaN and Inf voxels.  The policy: a sample that is NaN looks up the
+# transfer function's entry 0 (the language's lookup rule), an infinite one its
+# last entry (lookup clamps), so a render stays finite and the rays that
+# never read a bad voxel are unchanged; dpprender refuses such volumes with
+# an error naming the first bad voxel (tests/renderers/dpprender_cli.py).
+bad = blob.copy()
+bad[2, 2, 3] = np.nan
+bad[4, 1, 5] = np.inf
+clean_img, _ = render("sr", blob, tf, 0.25, 80, bg, eye=(3, 2, -10), size=(7, 6), scale=0.3)
+bad_img, _ = render("sr", bad, tf, 0.25, 80, bg, eye=(3, 2, -10), size=(7, 6), scale=0.3)
+changed = np.any(bad_img != clean_img, axis=-1)
+check("NaN and Inf voxels: every pixel finite", np.isfinite(bad_img).all(), f"{int((~np.isfinite(bad_img)).sum())} not")
+check("NaN and Inf voxels: only some rays change", 0 < changed.sum() < changed.size,
+      f"{int(changed.sum())} of {changed.size}")
+raw = subprocess.run([dppc, "run", os.path.join(here, "raw_samples.dpp"), "--entry", "raw_sum",
+                      os.path.join(work, "vol.npy"), "2", "3", "64", TARGET], capture_output=True, text=True,
+                     timeout=120)
+check("negative control: raw samples through the NaN voxel sum to NaN", raw.returncode == 0 and
+      raw.stdout.split()[-1].lower() == "nan", raw.stdout + raw.stderr)
+print(f"NaN and Inf voxels: {int(changed.sum())} of {changed.size} pixels change, all finite; "
+      f"raw samples through the NaN voxel sum to {raw.stdout.split()[-1] if raw.stdout else '?'}")
 finish()
