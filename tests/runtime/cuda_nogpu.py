@@ -98,4 +98,27 @@ for entry, staged in (("reduce_i32", False), ("reduce_f32", False), ("reduce_com
     code = r.stdout
     check(f"{entry}: {'staged in order' if staged else 'folded in registers'}",
           r.returncode == 0 and ("stage_r" in code) == staged and ("acc_r" in code), r.stderr[-500:])
+# the commutativity the register fold relies on, read from operators' bodies
+ops = {
+    "a + b": True, "b + a": True, "a * b": True, "a - b": False, "a": False, "b": False,
+    "max(a, b)": False,  # commutes, but not seen as such: kept in order (conservative)
+}
+tuple_ops = {"(a.0 + b.0, a.1 * b.1)": True, "(a.0 + b.0, a.1)": False, "(b.0 + a.0, a.1 + b.1)": True,
+             "(a.0 + b.1, a.1 + b.0)": False, "(a.0 + b.0, a.0 * b.1 + a.1)": False}
+src = ""
+cases = []
+for i, (body, want) in enumerate(ops.items()):
+    src += f"op o{i}(a: f32, b: f32) -> f32 neutral 0.0 = {body}\nentry e{i}(x: [n]f32) -> f32 = reduce(o{i}, x)\n"
+    cases.append((f"e{i}", body, want))
+for j, (body, want) in enumerate(tuple_ops.items()):
+    src += (f"op t{j}(a: (f32, f32), b: (f32, f32)) -> (f32, f32) neutral (0.0, 0.0) = {body}\n"
+            f"entry u{j}(x: [n]f32) -> (f32, f32) = reduce(t{j}, map(|v| (v, v), x))\n")
+    cases.append((f"u{j}", body, want))
+path = os.path.join(tempfile.mkdtemp(), "commute.dpp")
+open(path, "w").write(src)
+for entry, body, want in cases:
+    r = subprocess.run([dppc, "--emit=cuda", path, "--entry", entry], capture_output=True, text=True, timeout=60)
+    registers = r.returncode == 0 and "stage_r" not in r.stdout
+    check(f"operator {body}: {'folded in registers' if want else 'kept in order'}", r.returncode == 0 and
+          registers == want, r.stderr[-300:])
 finish()
