@@ -131,6 +131,15 @@ for step in (0.3, 0.15, 0.075):
           f"{img[0, 0, 3]} vs {k1 * nz / 2}")
     check(f"ramp, step {step}: radiance equals the float64 discrete sum within 1e-5", rel(img[0, 0, :3], want) <= 1e-5,
           f"{rel(img[0, 0, :3], want):.3g}")
+    # white emission: L = 1 - e^{-tau}; g = L_e alpha gives it exactly here, the paper's g = L_e kappa dx
+    # to first order in the step (the negative control)
+    alpha_img, _ = render("sr_alpha", values.reshape(nz, 1, 1), tf, step, nsamples_for(nz, step), (0, 0, 0))
+    closed = 1 - math.exp(-k1 * nz / 2)
+    check(f"ramp, step {step}: sr_alpha's radiance within 1e-5 of 1 - e^(-tau)", rel(alpha_img[0, 0, 0], closed) <= 1e-5,
+          f"{rel(alpha_img[0, 0, 0], closed):.3g}")
+    if step == 0.3:
+        check("negative control: sr's radiance (g = c kappa dx) is 1e-3 or more off at step 0.3",
+              rel(img[0, 0, 0], closed) > 1e-3, f"{rel(img[0, 0, 0], closed):.3g}")
 print("ramp: tau's relative error against kappa1 nz / 2: " + ", ".join(f"{e:.3g}" for e in ramp_err))
 
 # ---- optical depth up to 200: -log T in log space, where the product underflows
@@ -229,6 +238,10 @@ for entry in ("sr", "tsr", "aor", "over", "sr_log", "sr_compensated", "sr_f64", 
                       size=(5, 4), scale=0.4)
     check(f"{entry}: an empty volume gives the background exactly", np.array_equal(empty[..., :3],
           np.broadcast_to(np.float32(bg), empty[..., :3].shape).astype(np.float64)))
+# the negative control of the two checks above: rays that cross the blob differ from the background
+img, _ = render("sr", blob, tf, 0.5, 40, bg, eye=(3, 2, -10), size=(5, 4), scale=0.4)
+check("negative control: rays that cross the blob are not the background",
+      not np.array_equal(img, np.broadcast_to(np.float32(bg), img.shape).astype(np.float64)))
 # grazing: rays along the box's faces and edges, and a camera inside
 cases = [("graze a face", (3, -0.5, -10), (0, 0, 1)), ("graze an edge", (-0.5, -0.5, -10), (0, 0, 1)),
          ("camera inside", (3.1, 2.2, 2.7), (0.3, 0.2, 1))]
@@ -239,6 +252,20 @@ for name, eye, fwd in cases:
     err = float(np.abs(img - want).max())
     check(f"{name}: finite and within 1e-5 of the float64 marcher", np.isfinite(img).all() and err <= 1e-5,
           f"max difference {err:.3g}")
+# the clip follows the sampler's border: clipping at the outer voxel centres instead (the negative
+# control) drops the half-voxel shell the sampler blends, and changes a whole view of the blob
+eye, fwd = (3, 2, -10), (0, 0, 1)
+img, (right, up, f) = render("sr", blob, tf, 0.25, 80, bg, eye=eye, fwd=fwd, size=(9, 8), scale=0.35)
+args = (blob, np.asarray(tf, float), 1.0, 0.0, (1, 1, 1), np.asarray(eye, float), right, up, f, 9, 8, 0.25, 80,
+        np.asarray(bg))
+at_border, at_centres = marcher.render(*args), marcher.render(*args, border=0.0)
+err_border = float(np.linalg.norm(img - at_border) / np.linalg.norm(at_border))
+err_centres = float(np.linalg.norm(img - at_centres) / np.linalg.norm(at_centres))
+check("clipped at the sampler's border: within 1e-5 of the marcher", err_border <= 1e-5, f"{err_border:.3g}")
+check("negative control: clipping at the outer voxel centres changes the image by more than 1e-3",
+      err_centres > 1e-3, f"{err_centres:.3g}")
+print(f"clipping: at the sampler's border {err_border:.3g} relative L2 from the marcher; "
+      f"at the outer voxel centres {err_centres:.3g}")
 # ---- NaN and Inf voxels.  The policy: a sample that is NaN looks up the
 # transfer function's entry 0 (the language's lookup rule), an infinite one its
 # last entry (lookup clamps), so a render stays finite and the rays that

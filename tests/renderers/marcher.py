@@ -55,12 +55,15 @@ def lookup(tf, s):
     return tf[i0] + (pos - i0) * (tf[i1] - tf[i0])
 
 
-def render(vol, tf, vscale, voff, spacing, eye, right, up, fwd, w, h, step, nsamples, background):
+def render(vol, tf, vscale, voff, spacing, eye, right, up, fwd, w, h, step, nsamples, background, border=0.5):
+    """border: the box reaches this far past the outer voxel centres, in
+    voxels: 0.5 is the sampler's own border; 0 clips at the centres (which
+    drops the half-voxel shell the sampler blends, for negative controls)."""
     vol = np.asarray(vol, float)
     tf = np.asarray(tf, float)
     spacing = np.asarray(spacing, float)
     n = np.array([vol.shape[2], vol.shape[1], vol.shape[0]], float)
-    lo, hi = -0.5 * spacing, (n - 0.5) * spacing
+    lo, hi = -border * spacing, (n - 1 + border) * spacing
     img = np.zeros((h, w, 3))
     with np.errstate(divide="ignore", invalid="ignore"):
         for py in range(h):
