@@ -122,6 +122,14 @@ typedef struct {
     IrNode **state;   /* N_INPUT nodes read by the body */
     IrNode **init;    /* values before the first iteration */
     IrNode **result;  /* values after each iteration */
+    /* after ir_fuse, per state: the next value is written over the current
+     * one in a single buffer, since only the kernel that computes it reads
+     * the current one, and only at each element's own index, before writing
+     * it; otherwise the result buffer holds two values (double buffering) */
+    bool *in_place;
+    /* per in-place state: its initial value, a map that nothing else reads,
+     * is computed straight into the result's buffer (and has none of its own) */
+    bool *init_shared;
     Range range;
     const char *host_reason; /* why it was not moved inside a map */
     Range reason_at;
@@ -263,6 +271,10 @@ typedef struct {
     int64_t i[4]; /* integers and bools; vectors use one entry per component */
     double f[4];  /* floats */
 } HostValue;
+
+/* Bytes of a node's buffer in a run: 0 where it has none; a double-buffered
+ * loop result holds two values. */
+int64_t ir_buffer_bytes(const IrProgram *ir, const IrNode *n, const HostValue *hosts);
 /* Evaluates a host expression (extents, counts); false if it reads data
  * computed by kernels. */
 bool ir_host_eval(const IrProgram *ir, const IrExpr *e, const HostValue *hosts, HostValue *out);

@@ -1062,6 +1062,18 @@ static const char *kernel_params =
     "char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)";
 
 /* The prologue: host scalars, extents and buffer pointers the body uses. */
+/* A loop state updated in place and its next value share one buffer: their
+ * pointers may not be restrict. */
+static bool updated_in_place(const IrProgram *ir, const IrNode *n)
+{
+    for (int l = 0; l < ir->nloops; l++)
+        for (int s = 0; s < ir->loops[l]->nstate; s++)
+            if (ir->loops[l]->in_place && ir->loops[l]->in_place[s] &&
+                (ir->loops[l]->state[s] == n || ir->loops[l]->result[s] == n))
+                return true;
+    return false;
+}
+
 static void prologue(Emit *E, Buf *out)
 {
     const IrProgram *ir = E->ir;
@@ -1103,8 +1115,8 @@ static void prologue(Emit *E, Buf *out)
     E->nscope = saved.nscope;
     for (int i = 0; i < ir->nnodes; i++)
         if (E->uses_buffer[i])
-            bprintf(out, "    %s *restrict b%d = (%s *)%s[%d];\n", tname(E, ir->nodes[i]->elem), i,
-                    tname(E, ir->nodes[i]->elem), B, i);
+            bprintf(out, "    %s *%sb%d = (%s *)%s[%d];\n", tname(E, ir->nodes[i]->elem),
+                    updated_in_place(ir, ir->nodes[i]) ? "" : "restrict ", i, tname(E, ir->nodes[i]->elem), B, i);
 }
 
 static void decode_parallel(Emit *E, const IrKernel *k)

@@ -593,6 +593,112 @@ static void mark_sampled(const IrExpr *r, void *ctx)
         sampled[r->as.read.node->id] = true;
 }
 
+/* In-place loop state: every read of the state is an X_READ at the result's
+ * own index (its axes, in order), made by the result or by a node of the
+ * result's kernel that comes before it, none of them inlined elsewhere. */
+typedef struct {
+    const IrProgram *ir;
+    const IrNode *state, *result, *reader;
+    bool found, ok;
+} InPlace;
+
+static void in_place_read(const IrExpr *e, void *ctx)
+{
+    InPlace *c = ctx;
+    if (e->as.read.node != c->state)
+        return;
+    c->found = true;
+    const IrNode *r = c->result, *m = c->reader;
+    if (e->kind != X_READ || m->inlined || m->kernel != r->kernel || e->as.read.count != r->naxes) {
+        c->ok = false;
+        return;
+    }
+    for (int i = 0; i < r->naxes; i++) {
+        const IrExpr *x = e->as.read.idx[i];
+        if (x->kind != X_AXIS || ir_find(c->ir, x->as.axis) != ir_find(c->ir, r->axes[i])) {
+            c->ok = false;
+            return;
+        }
+    }
+}
+
+static bool state_in_place(const IrProgram *ir, const IrLoop *loop, int s)
+{
+    const IrNode *r = loop->result[s];
+    if (r->kind != N_MAP || !r->materialised || r->kernel < 0 || r->loop != loop->id || loop->state[s] == r)
+        return false;
+    const IrKernel *k = ir->kernels[r->kernel];
+    int at = -1; /* the result's place in its kernel */
+    for (int i = 0; i < k->nnodes; i++)
+        if (k->nodes[i] == r)
+            at = i;
+    if (at < 0)
+        return false;
+    InPlace c = {ir, loop->state[s], r, NULL, false, true};
+    for (int i = 0; i < ir->nnodes && c.ok; i++) {
+        const IrNode *m = ir->nodes[i];
+        if (m->kind == N_DEAD || !m->value)
+            continue;
+        c.reader = m;
+        c.found = false;
+        ir_each_read(m->value, in_place_read, &c);
+        if (c.found && m != r) {
+            /* a reader after the result in the kernel would see the new value */
+            bool before = false;
+            for (int j = 0; j < at; j++)
+                before |= k->nodes[j] == m;
+            c.ok = c.ok && before;
+        }
+    }
+    return c.ok;
+}
+
+static void find_read(const IrExpr *e, void *ctx)
+{
+    const IrNode **target = ctx;
+    if (e->as.read.node == *target)
+        *target = NULL;
+}
+
+/* An in-place state's initial value can live in the result's buffer when it
+ * is a map computed for the loop alone: read by no expression, no output,
+ * and no other loop's initial value, state or result. */
+static bool init_can_share(const IrProgram *ir, const IrLoop *loop, int s)
+{
+    const IrNode *init = loop->init[s];
+    if (init->kind != N_MAP || !init->materialised || init->kernel < 0 || init->loop != loop->parent)
+        return false;
+    for (int i = 0; i < ir->noutputs; i++)
+        if (ir->outputs[i] == init)
+            return false;
+    for (int l = 0; l < ir->nloops; l++)
+        for (int t = 0; t < ir->loops[l]->nstate; t++)
+            if ((ir->loops[l] != loop || t != s) && (ir->loops[l]->init[t] == init ||
+                ir->loops[l]->state[t] == init || ir->loops[l]->result[t] == init))
+                return false;
+    for (int i = 0; i < ir->nnodes; i++) {
+        const IrNode *probe = init;
+        if (ir->nodes[i]->kind != N_DEAD && ir->nodes[i]->value)
+            ir_each_read(ir->nodes[i]->value, find_read, &probe);
+        if (!probe)
+            return false;
+    }
+    return true;
+}
+
+static void mark_in_place(IrProgram *ir)
+{
+    for (int l = 0; l < ir->nloops; l++) {
+        IrLoop *loop = ir->loops[l];
+        loop->in_place = arena_alloc(ir->arena, sizeof(bool) * (size_t)(loop->nstate + 1));
+        loop->init_shared = arena_alloc(ir->arena, sizeof(bool) * (size_t)(loop->nstate + 1));
+        for (int s = 0; s < loop->nstate; s++) {
+            loop->in_place[s] = state_in_place(ir, loop, s);
+            loop->init_shared[s] = loop->in_place[s] && init_can_share(ir, loop, s);
+        }
+    }
+}
+
 void ir_fuse(IrProgram *ir, FuseOptions options)
 {
     Fuse fuse_state = {.ir = ir, .options = options};
@@ -656,6 +762,7 @@ void ir_fuse(IrProgram *ir, FuseOptions options)
                 ir->nodes[i]->materialised = true;
     for (int i = 0; i < ir->nkernels; i++)
         choose_strategy(ir, ir->kernels[i]);
+    mark_in_place(ir);
     build_steps(ir);
     ir->fused = true;
 }

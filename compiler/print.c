@@ -394,7 +394,8 @@ void ir_print(FILE *out, const IrProgram *ir, const Source *source)
         print_expr(out, ir, l->count, 0);
         fputs(", state", out);
         for (int s = 0; s < l->nstate; s++)
-            fprintf(out, " n%d (from n%d, next n%d)", l->state[s]->id, l->init[s]->id, l->result[s]->id);
+            fprintf(out, " n%d (from n%d, next n%d%s)", l->state[s]->id, l->init[s]->id, l->result[s]->id,
+                    l->in_place && l->in_place[s] ? ", in place" : "");
         print_line(out, source, l->range);
         fputc('\n', out);
     }
@@ -579,6 +580,8 @@ static Life *lifetimes(const IrProgram *ir, int *nkernels_out)
                 c.at = span[2 * l + 1];
                 extend(&c, keep[k]);
             }
+            if (loop->init_shared && loop->init_shared[s] && life[loop->init[s]->id].first < life[loop->result[s]->id].first)
+                life[loop->result[s]->id].first = life[loop->init[s]->id].first;
         }
     }
     for (int i = 0; i < ir->nnodes; i++) {
@@ -594,9 +597,10 @@ static Life *lifetimes(const IrProgram *ir, int *nkernels_out)
 }
 
 /* Bytes of every buffer: a loop's state needs a second buffer for the
- * next value (double buffering); the state node's own buffer is the view
- * the runtime points at the current one, so it holds no bytes. */
-static int64_t buffer_bytes(const IrProgram *ir, const IrNode *n, const HostValue *hosts)
+ * next value unless it is updated in place (double buffering); the state
+ * node's own buffer is the view the runtime points at the current one, so
+ * it holds no bytes. */
+int64_t ir_buffer_bytes(const IrProgram *ir, const IrNode *n, const HostValue *hosts)
 {
     if (n->kind == N_DEAD)
         return 0;
@@ -606,9 +610,13 @@ static int64_t buffer_bytes(const IrProgram *ir, const IrNode *n, const HostValu
         return 0;
     int64_t bytes = ir_node_bytes(ir, n, hosts);
     for (int l = 0; l < ir->nloops; l++)
-        for (int s = 0; s < ir->loops[l]->nstate; s++)
-            if (ir->loops[l]->result[s] == n)
+        for (int s = 0; s < ir->loops[l]->nstate; s++) {
+            const IrLoop *loop = ir->loops[l];
+            if (loop->result[s] == n && !(loop->in_place && loop->in_place[s]))
                 bytes *= 2;
+            if (loop->init[s] == n && loop->init_shared && loop->init_shared[s])
+                return 0; /* in the result's buffer */
+        }
     return bytes;
 }
 
@@ -621,13 +629,13 @@ PlanSummary ir_plan_summary(const IrProgram *ir, const HostValue *hosts)
         int64_t live = 0;
         for (int i = 0; i < ir->nnodes; i++)
             if (life[i].first <= at && at <= life[i].last)
-                live += buffer_bytes(ir, ir->nodes[i], hosts);
+                live += ir_buffer_bytes(ir, ir->nodes[i], hosts);
         if (live > s.peak_bytes)
             s.peak_bytes = live;
     }
     for (int i = 0; i < ir->nnodes; i++) {
         const IrNode *n = ir->nodes[i];
-        int64_t b = buffer_bytes(ir, n, hosts);
+        int64_t b = ir_buffer_bytes(ir, n, hosts);
         s.total_bytes += b;
         bool output = false;
         for (int o = 0; o < ir->noutputs; o++)
@@ -668,7 +676,7 @@ void ir_print_plan(FILE *out, const IrProgram *ir, const Source *source, const H
     fprintf(out, "%-6s %-10s %-14s %-22s %14s\n", "node", "kind", "name", "shape", "bytes");
     for (int i = 0; i < ir->nnodes; i++) {
         const IrNode *n = ir->nodes[i];
-        int64_t b = buffer_bytes(ir, n, hosts);
+        int64_t b = ir_buffer_bytes(ir, n, hosts);
         if (b == 0 && !(n->kind == N_INPUT && n->param >= 0) && !n->materialised)
             continue;
         if (n->kind == N_DEAD || (n->kind == N_INPUT && n->param < 0))

@@ -24,6 +24,8 @@ typedef struct {
     int *first, *last; /* lifetimes in kernel positions */
     int *pos;          /* per kernel: its position */
     int *pinned;       /* per node: held by running loops, never freed inside them */
+    int *shares;       /* per node: the node whose buffer it is computed in (a loop's
+                          initial value in the in-place result's), or -1 */
     int current_loop;  /* the innermost host loop running, -1 at the top */
     void **preset;     /* per node: a caller's buffer for an output, or NULL */
     ExecStats *stats;
@@ -59,6 +61,13 @@ static size_t alloc_size(int64_t bytes) { return bytes < 64 ? 64 : (size_t)bytes
 
 static bool allocate(Exec *X, int node)
 {
+    if (X->shares[node] >= 0) {
+        int owner = X->shares[node];
+        if (!X->B[owner] && !allocate(X, owner))
+            return false;
+        X->B[node] = X->B[owner];
+        return true;
+    }
     if (X->base[node] || X->bytes[node] == 0)
         return true;
     if (X->preset[node]) {
@@ -110,6 +119,9 @@ static void release(Exec *X, int node)
     X->base[node] = NULL;
     X->B[node] = NULL;
     X->in_use -= X->bytes[node];
+    for (int i = 0; i < X->ir->nnodes; i++)
+        if (X->shares[i] == node)
+            X->B[i] = NULL;
 }
 
 /* Chunk size from the sizes alone. */
@@ -303,7 +315,8 @@ static bool run_loop(Exec *X, const IrLoop *loop, const PlanStep *steps, int nst
     }
     int64_t count = count_v.i[0];
     /* the results' buffers hold two values: the next state is written to
-     * one half while the current one is read from the other */
+     * one half while the current one is read from the other; or one, which
+     * the next state overwrites in place */
     for (int s = 0; s < loop->nstate; s++) {
         if (!allocate(X, loop->result[s]->id))
             return false;
@@ -320,6 +333,11 @@ static bool run_loop(Exec *X, const IrLoop *loop, const PlanStep *steps, int nst
         X->hosts[loop->index_host].i[0] = t;
         for (int s = 0; s < loop->nstate; s++) {
             int r = loop->result[s]->id;
+            if (loop->in_place[s]) {
+                X->B[loop->state[s]->id] = t == 0 ? X->B[loop->init[s]->id] : X->base[r];
+                X->B[r] = X->base[r];
+                continue;
+            }
             char *half = (char *)X->base[r] + (X->bytes[r] / 2) * (t % 2);
             char *prev = (char *)X->base[r] + (X->bytes[r] / 2) * ((t + 1) % 2);
             X->B[loop->state[s]->id] = t == 0 ? X->B[loop->init[s]->id] : prev;
@@ -338,7 +356,9 @@ static bool run_loop(Exec *X, const IrLoop *loop, const PlanStep *steps, int nst
     if (count <= 0)
         for (int s = 0; s < loop->nstate; s++) {
             int r = loop->result[s]->id;
-            X->be->copy(X->be_ctx, X->base[r], X->B[loop->init[s]->id], (size_t)(X->bytes[r] / 2));
+            if (X->base[r] != X->B[loop->init[s]->id])
+                X->be->copy(X->be_ctx, X->base[r], X->B[loop->init[s]->id],
+                            (size_t)(loop->in_place[s] ? X->bytes[r] : X->bytes[r] / 2));
             X->B[r] = X->base[r];
         }
     /* what the loop read or held that nothing after it reads */
@@ -358,20 +378,6 @@ static bool run_steps(Exec *X, const PlanStep *steps, int nsteps)
             return false;
     }
     return true;
-}
-
-static int64_t plan_bytes(const IrProgram *ir, const IrNode *n, const HostValue *hosts)
-{
-    if (n->kind == N_DEAD || (n->kind == N_INPUT && n->param < 0))
-        return 0;
-    if (n->kind != N_INPUT && !n->materialised)
-        return 0;
-    int64_t b = ir_node_bytes(ir, n, hosts);
-    for (int l = 0; l < ir->nloops; l++)
-        for (int s = 0; s < ir->loops[l]->nstate; s++)
-            if (ir->loops[l]->result[s] == n)
-                b *= 2;
-    return b;
 }
 
 void plan_order_init(const IrProgram *ir, PlanOrder *order)
@@ -410,6 +416,13 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
     X.last = order->last;
     X.pos = order->pos;
     X.pinned = calloc((size_t)nn + 1, sizeof(int));
+    X.shares = malloc(sizeof(int) * ((size_t)nn + 1));
+    for (int i = 0; X.shares && i <= nn; i++)
+        X.shares[i] = -1;
+    for (int l = 0; X.shares && l < ir->nloops; l++)
+        for (int s = 0; s < ir->loops[l]->nstate; s++)
+            if (ir->loops[l]->init_shared && ir->loops[l]->init_shared[s])
+                X.shares[ir->loops[l]->init[s]->id] = ir->loops[l]->result[s]->id;
     X.preset = calloc((size_t)nn + 1, sizeof(void *));
     /* outputs the caller gave memory for (loop results excepted: they are
      * double buffered) */
@@ -422,10 +435,10 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
         if (outputs[o] && !loop_result)
             X.preset[n->id] = outputs[o];
     }
-    if (!X.B || !X.base || !X.bytes || !X.pinned || !X.preset)
+    if (!X.B || !X.base || !X.bytes || !X.pinned || !X.preset || !X.shares)
         abort();
     for (int i = 0; i < nn; i++)
-        X.bytes[i] = plan_bytes(ir, ir->nodes[i], hosts);
+        X.bytes[i] = ir_buffer_bytes(ir, ir->nodes[i], hosts);
     for (int i = 0; i < nn; i++) {
         const IrNode *n = ir->nodes[i];
         if (n->kind == N_INPUT && n->param >= 0) {
@@ -479,6 +492,7 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
     free(X.base);
     free(X.bytes);
     free(X.pinned);
+    free(X.shares);
     free(X.preset);
     return ok ? DPP_OK : X.status;
 }

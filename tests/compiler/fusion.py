@@ -222,6 +222,56 @@ entry f(x: [n]f32) -> [n]f32 {
     map(|v| v / s, x)
 }""", "f", [x], kernels=2, explain=["needs the complete result of the reduction"], tol=SUM_TOL)
 
+
+# Loop state updated in place: only where the next value reads the state at
+# its own index alone, before writing it; the initial value computed in the
+# same buffer when nothing else reads it.  Results against the interpreter.
+def in_place(name, program, entry, args, states, shared):
+    global passed
+    path = os.path.join(work, name + ".dpp")
+    with open(path, "w") as f:
+        f.write(PRELUDE + program)
+    try:
+        fused = sh("--emit=fused-ir", path, "--entry", entry).stdout
+        got = fused.count(", in place")
+        if got != states:
+            raise AssertionError(f"{got} states in place, expected {states}\n{fused}")
+        plan = sh("--emit=plan", path, "--entry", entry, "--size", "n=64", "--size", "k=5").stdout
+        zero = len(re.findall(r"^n\d+ +temporary .* 0$", plan, re.M))
+        if zero != shared:
+            raise AssertionError(f"{zero} initial values in the result's buffer, expected {shared}\n{plan}")
+        outs = {}
+        for label, extra in (("interp", ["--target=interp"]), ("cpu", ["--target=cpu"]),
+                             ("cpu --no-fuse", ["--target=cpu", "--no-fuse"])):
+            files = [os.path.join(work, f"{name}_{label.replace(' ', '_')}_{i}.npy") for i in range(2)]
+            sh("run", path, "--entry", entry, *map(str, args), *extra, *sum((["-o", f] for f in files), []))
+            outs[label] = [np.load(f) for f in files]
+        for label in ("cpu", "cpu --no-fuse"):
+            for a, b in zip(outs["interp"], outs[label]):
+                if not np.allclose(a, b, rtol=1e-6, atol=1e-6):
+                    raise AssertionError(f"{label} differs from the interpreter by {np.max(np.abs(a - b)):g}")
+        passed += 1
+    except Exception as e:
+        failures.append(f"{name}: {e}")
+
+
+xs = rng.random(64).astype(np.float32)
+in_place("in_place_own_index", """
+entry f(x: [n]f32, k: i32) -> ([n]f32, [n]f32) {
+    let start = map(|v| v + 1.0, x);
+    loop ((a, b) = (x, start)) for t < k do (map(|u, v| u + v, a, b), map(|u, v| u * 2.0 + v, a, b))
+}""", "f", [save("ip_x.npy", xs), 5], states=1, shared=1)
+in_place("in_place_not_neighbours", """
+entry f(x: [n]f32, k: i32) -> ([n]f32, [n]f32) =
+    loop ((a, b) = (x, x)) for t < k do (map(|i| a[min(i + 1, n - 1)] + b[i], iota(n)), map(|i| b[max(i - 1, 0)], iota(n)))""",
+         "f", [save("ip_x2.npy", xs), 5], states=0, shared=0)
+in_place("in_place_init_read_after", """
+entry f(x: [n]f32, k: i32) -> ([n]f32, [n]f32) {
+    let start = map(|v| v + 1.0, x);
+    let r = loop ((a, b) = (x, start)) for t < k do (map(|u, v| u + v, a, b), map(|u, v| u * 2.0 + v, a, b));
+    (r.0, map(|p, q| p + q, r.1, start))
+}""", "f", [save("ip_x3.npy", xs), 5], states=1, shared=0)
+
 for f in failures:
     print("FAIL", f)
 print(f"{passed} passed, {len(failures)} failed")

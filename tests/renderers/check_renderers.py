@@ -182,6 +182,10 @@ check("sr unfused peak near samples x h x w x bytes", sr_unfused >= 16 * per_sam
 check("tsr unfused peak about a quarter of sr's (4 tiles)", 0.2 <= tsr_unfused / sr_unfused <= 0.3,
       f"{tsr_unfused} / {sr_unfused}")
 check("sr fused peak: volume, table and image", 0 < sr_fused < 0.01 * sr_unfused, f"{sr_fused}")
+# tsr fused: sr's plus one tile of the image (its loop updates the image in place, and makes the
+# first image in the same buffer)
+tsr_fused, tile_bytes = plan("tsr", False), (256 // 4) * 256 * 12
+check("tsr fused peak: sr's plus one tile", 0 < tsr_fused <= sr_fused + tile_bytes, f"{tsr_fused} vs {sr_fused} + {tile_bytes}")
 print(f"plans at 64^3, 256x256, 200 samples: sr unfused {sr_unfused} bytes ({sr_unfused / per_sample:.1f} a sample), "
       f"tsr unfused {tsr_unfused}, sr fused {sr_fused}")
 
