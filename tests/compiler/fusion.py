@@ -49,12 +49,49 @@ def save(name, a):
     return p
 
 
-def case(name, program, entry, args, kernels, temporaries=0, strategy=None, explain=(), tol=None,
-         plan_sizes=(), early=None, split=None):
-    global passed
+def write_program(name, program):
     path = os.path.join(work, name + ".dpp")
     with open(path, "w") as f:
         f.write(PRELUDE + program)
+    return path
+
+
+def run_targets(name, path, entry, args, outputs):
+    """The entry's arrays and printed numbers on the interpreter, the CPU
+    fused and the CPU with --no-fuse; and the fused CPU run's statistics."""
+    outs, cpu_stats = {}, ""
+    for label, extra in (("interp", ["--target=interp"]), ("cpu", ["--target=cpu"]),
+                         ("cpu --no-fuse", ["--target=cpu", "--no-fuse"])):
+        files = [os.path.join(work, f"{name}_{label.replace(' ', '_')}_{i}.npy") for i in range(outputs)]
+        r = sh("run", path, "--entry", entry, *map(str, args), *extra, "--stats",
+               *sum((["-o", f] for f in files), []))
+        printed = [float(v) for line in r.stdout.splitlines() if not line.startswith("wrote ")
+                   for v in re.findall(r"-?(?:\d+\.?\d*(?:e[-+]?\d+)?|inf|nan)", line)]
+        outs[label] = [np.load(f) for f in files] + [np.array(printed)]
+        if label == "cpu":
+            cpu_stats = r.stderr
+    return outs, cpu_stats
+
+
+def agree(outs, tol):
+    """The compiled runs against the interpreter: integers exactly, floats within tol."""
+    ref = outs["interp"]
+    for label in ("cpu", "cpu --no-fuse"):
+        for a, b in zip(ref, outs[label]):
+            if a.shape != b.shape:
+                raise AssertionError(f"{label}: shape {b.shape}, interpreter {a.shape}")
+            if a.dtype.kind in "iub":
+                if not np.array_equal(a, b):
+                    raise AssertionError(f"{label} differs from the interpreter (integers must match)")
+            elif not np.allclose(a, b, **(tol or dict(rtol=0, atol=0)), equal_nan=True):
+                err = np.max(np.abs(a.astype(np.float64) - b))
+                raise AssertionError(f"{label} differs from the interpreter by {err:g} (tolerance {tol})")
+
+
+def case(name, program, entry, args, kernels, temporaries=0, strategy=None, explain=(), tol=None,
+         plan_sizes=(), early=None, split=None):
+    global passed
+    path = write_program(name, program)
     try:
         fused = sh("--emit=fused-ir", path, "--entry", entry).stdout
         got = len(re.findall(r"^kernel k", fused, re.M))
@@ -79,38 +116,18 @@ def case(name, program, entry, args, kernels, temporaries=0, strategy=None, expl
                 raise AssertionError(f"--explain-fusion lacks '{text}':\n{why}")
         if not explain and "not fused" in why:
             raise AssertionError(f"unexpected boundaries:\n{why}")
-        outputs = output_arrays(ir)
-        outs = {}
-        for label, extra in (("interp", ["--target=interp"]), ("cpu", ["--target=cpu"]),
-                             ("cpu --no-fuse", ["--target=cpu", "--no-fuse"])):
-            files = [os.path.join(work, f"{name}_{label.replace(' ', '_')}_{i}.npy") for i in range(outputs)]
-            r = sh("run", path, "--entry", entry, *map(str, args), *extra, "--stats",
-                   *sum((["-o", f] for f in files), []))
-            printed = [float(v) for line in r.stdout.splitlines() if not line.startswith("wrote ")
-                       for v in re.findall(r"-?(?:\d+\.?\d*(?:e[-+]?\d+)?|inf|nan)", line)]
-            outs[label] = [np.load(f) for f in files] + [np.array(printed)]
-            if label == "cpu":
-                launched = int(re.search(r"(\d+) kernel launches", r.stderr).group(1))
-                if launched == 0 and kernels > 0:
-                    raise AssertionError("the CPU run launched no kernel")
-                if early is not None:
-                    ev = int(re.search(r"(\d+) elements evaluated", r.stderr).group(1))
-                    if ev != early:
-                        raise AssertionError(f"{ev} elements evaluated by early-exit reductions, expected {early}")
-                sp = int(re.search(r"(\d+) segments reduced by the whole pool", r.stderr).group(1))
-                if sp != (split or 0):
-                    raise AssertionError(f"{sp} segments reduced by the whole pool, expected {split or 0}")
-        ref = outs["interp"]
-        for label in ("cpu", "cpu --no-fuse"):
-            for a, b in zip(ref, outs[label]):
-                if a.shape != b.shape:
-                    raise AssertionError(f"{label}: shape {b.shape}, interpreter {a.shape}")
-                if a.dtype.kind in "iub":
-                    if not np.array_equal(a, b):
-                        raise AssertionError(f"{label} differs from the interpreter (integers must match)")
-                elif not np.allclose(a, b, **(tol or dict(rtol=0, atol=0)), equal_nan=True):
-                    err = np.max(np.abs(a.astype(np.float64) - b))
-                    raise AssertionError(f"{label} differs from the interpreter by {err:g} (tolerance {tol})")
+        outs, stats = run_targets(name, path, entry, args, output_arrays(ir))
+        launched = int(re.search(r"(\d+) kernel launches", stats).group(1))
+        if launched == 0 and kernels > 0:
+            raise AssertionError("the CPU run launched no kernel")
+        if early is not None:
+            ev = int(re.search(r"(\d+) elements evaluated", stats).group(1))
+            if ev != early:
+                raise AssertionError(f"{ev} elements evaluated by early-exit reductions, expected {early}")
+        sp = int(re.search(r"(\d+) segments reduced by the whole pool", stats).group(1))
+        if sp != (split or 0):
+            raise AssertionError(f"{sp} segments reduced by the whole pool, expected {split or 0}")
+        agree(outs, tol)
         passed += 1
     except Exception as e:  # report every case
         failures.append(f"{name}: {e}")
@@ -228,9 +245,7 @@ entry f(x: [n]f32) -> [n]f32 {
 # same buffer when nothing else reads it.  Results against the interpreter.
 def in_place(name, program, entry, args, states, shared):
     global passed
-    path = os.path.join(work, name + ".dpp")
-    with open(path, "w") as f:
-        f.write(PRELUDE + program)
+    path = write_program(name, program)
     try:
         fused = sh("--emit=fused-ir", path, "--entry", entry).stdout
         got = fused.count(", in place")
@@ -240,16 +255,8 @@ def in_place(name, program, entry, args, states, shared):
         zero = len(re.findall(r"^n\d+ +temporary .* 0$", plan, re.M))
         if zero != shared:
             raise AssertionError(f"{zero} initial values in the result's buffer, expected {shared}\n{plan}")
-        outs = {}
-        for label, extra in (("interp", ["--target=interp"]), ("cpu", ["--target=cpu"]),
-                             ("cpu --no-fuse", ["--target=cpu", "--no-fuse"])):
-            files = [os.path.join(work, f"{name}_{label.replace(' ', '_')}_{i}.npy") for i in range(2)]
-            sh("run", path, "--entry", entry, *map(str, args), *extra, *sum((["-o", f] for f in files), []))
-            outs[label] = [np.load(f) for f in files]
-        for label in ("cpu", "cpu --no-fuse"):
-            for a, b in zip(outs["interp"], outs[label]):
-                if not np.allclose(a, b, rtol=1e-6, atol=1e-6):
-                    raise AssertionError(f"{label} differs from the interpreter by {np.max(np.abs(a - b)):g}")
+        outs, _ = run_targets(name, path, entry, args, 2)
+        agree(outs, dict(rtol=1e-6, atol=1e-6))
         passed += 1
     except Exception as e:
         failures.append(f"{name}: {e}")
