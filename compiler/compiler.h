@@ -258,6 +258,8 @@ typedef void (*IrVisit)(const IrExpr *e, void *ctx);
 void ir_each_child(const IrExpr *e, IrVisit fn, void *ctx);
 /* Calls fn on every X_READ, X_SAMPLE and X_LOOKUP inside e, outermost first. */
 void ir_each_read(const IrExpr *e, IrVisit fn, void *ctx);
+/* The operator's index in ir->ops (and ir->opinfo), or -1. */
+int ir_op_index(const IrProgram *ir, const Decl *op);
 /* A map cheap enough to recompute wherever it is gathered. */
 bool ir_cheap_map(const IrNode *node);
 bool ir_is_identity_read(const IrProgram *ir, const IrExpr *read);

@@ -695,10 +695,8 @@ static const char *sample_call(Emit *E, const IrExpr *r, const IrNode *n, const 
 
 static const char *op_name(Emit *E, const Decl *op)
 {
-    for (int i = 0; i < E->ir->nops; i++)
-        if (E->ir->ops[i] == op)
-            return fmt(E, "op%d_%s", i, op->name);
-    return "op_unknown";
+    int i = ir_op_index(E->ir, op);
+    return i >= 0 ? fmt(E, "op%d_%s", i, op->name) : "op_unknown";
 }
 
 static const char *expr(Emit *E, const IrExpr *e)
@@ -1136,6 +1134,18 @@ static void decode_parallel(Emit *E, const IrKernel *k)
     line(E, "(void)rest;");
 }
 
+/* One element's nodes (those of the up phase only, when up), in the
+ * loops the kernel opens for them. */
+static void emit_nodes(Emit *E, const IrKernel *k, bool up)
+{
+    decode_parallel(E, k);
+    for (int i = 0; i < k->nnodes; i++)
+        if (!up || E->in_up[i])
+            emit_node(E, k->nodes[i]);
+    while (E->depth > 0)
+        close_loop(E);
+}
+
 static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char *chunk_type)
 {
     const IrProgram *ir = E->ir;
@@ -1178,12 +1188,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     }
     E->cur = &root->body;
     E->indent = 2;
-    decode_parallel(E, k);
-    for (int i = 0; i < k->nnodes; i++)
-        if (!up || E->in_up[i])
-            emit_node(E, k->nodes[i]);
-    while (E->depth > 0)
-        close_loop(E);
+    emit_nodes(E, k, up);
     E->cur = &post;
     E->indent = 1;
     Buf lane_in = {0}, lane_out = {0};
@@ -1372,10 +1377,8 @@ static bool staged_reduce(const IrProgram *ir, const IrKernel *k, const IrNode *
 
 static bool commutative_op(const IrProgram *ir, const Decl *op)
 {
-    for (int i = 0; i < ir->nops; i++)
-        if (ir->ops[i] == op)
-            return ir->opinfo[i].commutative;
-    return false;
+    int i = ir_op_index(ir, op);
+    return i >= 0 && ir->opinfo[i].commutative;
 }
 
 /* A reduce over a CUDA reduce kernel's whole range whose operator commutes:
@@ -1480,12 +1483,7 @@ static void cuda_body(Emit *E, const IrKernel *k, bool up, Buf *body, int indent
     *root = (Block){.loop = -1, .early_reduce = -1};
     E->cur = &root->body;
     E->indent = indent;
-    decode_parallel(E, k);
-    for (int i = 0; i < k->nnodes; i++)
-        if (!up || E->in_up[i])
-            emit_node(E, k->nodes[i]);
-    while (E->depth > 0)
-        close_loop(E);
+    emit_nodes(E, k, up);
     *body = root->body;
     root->body = (Buf){0};
 }

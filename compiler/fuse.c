@@ -526,10 +526,7 @@ static bool can_stop_early(const IrProgram *ir, const IrKernel *k, int pos)
     const IrNode *r = k->nodes[pos];
     if (r->kind != N_REDUCE || parallel_reduce(ir, k, r) || k->place[pos] < 0)
         return false;
-    int op = -1;
-    for (int i = 0; i < ir->nops; i++)
-        if (ir->ops[i] == r->op)
-            op = i;
+    int op = ir_op_index(ir, r->op);
     if (op < 0 || ir->opinfo[op].nabsorb == 0)
         return false;
     int loop = k->place[pos];

@@ -187,6 +187,14 @@ static void visit_reads(const IrExpr *e, void *ctx)
     ir_each_child(e, visit_reads, v);
 }
 
+int ir_op_index(const IrProgram *ir, const Decl *op)
+{
+    for (int i = 0; i < ir->nops; i++)
+        if (ir->ops[i] == op)
+            return i;
+    return -1;
+}
+
 void ir_each_read(const IrExpr *e, IrVisit fn, void *ctx)
 {
     if (!e)
@@ -661,10 +669,7 @@ static LVal *lower_reduce_scan(Lower *L, const Expr *e, Env *env, Builtin b)
         n->par[0] = axis;
     }
     n->value = close_over(L, elem, 0);
-    bool known = false;
-    for (int i = 0; i < L->ir->nops; i++)
-        known |= L->ir->ops[i] == op;
-    if (!known) {
+    if (ir_op_index(L->ir, op) < 0) {
         IrProgram *ir = L->ir;
         int cap = ir->nops;
         const Decl **grown = arena_alloc(L->arena, sizeof *grown * (size_t)(cap + 1));
