@@ -23,12 +23,8 @@ summary "commit $(git rev-parse HEAD 2>/dev/null || echo unknown); $(date -u +%F
 python3 tests/examples/check_examples.py "$dppc" dsl/examples >"$out/examples.log" 2>&1 || status=1
 summary "examples: $(tail -1 "$out/examples.log")"
 
-passed=0 failed=0
-for f in tests/golden/run/*.dpp tests/golden/exact/*.dpp; do
-  if tests/golden/run_golden "$dppc" "$f" >>"$out/golden.log" 2>&1; then passed=$((passed + 1))
-  else failed=$((failed + 1)); echo "FAILED: $f" >>"$out/golden.log"; status=1; fi
-done
-summary "golden programs: $passed passed, $failed failed"
+golden=$(bench/gpu/golden.sh "$dppc" "$out/golden.log") || status=1
+summary "$golden"
 
 python3 tests/renderers/check_renderers.py "$dppc" renderers/render.dpp >"$out/renderers.log" 2>&1 || status=1
 summary "renderers: $(tail -1 "$out/renderers.log")"

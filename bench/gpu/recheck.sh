@@ -14,12 +14,7 @@ echo "$(date -u +%F); $("$dppc" --version | tail -1)" >"$out/summary.txt"
 timeout 90 build-gpu/prims bench/gpu/prims.dpp --check >"$out/prims_check.csv" 2>&1
 echo "primitive checks: $(grep -c ',exact\|,ok' "$out/prims_check.csv") passed, $(grep -c WRONG "$out/prims_check.csv") wrong; $(grep matscan "$out/prims_check.csv" | cut -d, -f4)" >>"$out/summary.txt"
 timeout 120 build-gpu/prims bench/gpu/prims.dpp --sizes 24,26,28,30 --runs 20 >"$out/prims.csv" 2>&1
-passed=0 failed=0
-for f in tests/golden/run/*.dpp tests/golden/exact/*.dpp; do
-  if timeout 30 tests/golden/run_golden "$dppc" "$f" >>"$out/golden.log" 2>&1; then passed=$((passed + 1))
-  else failed=$((failed + 1)); echo "FAILED: $f" >>"$out/golden.log"; fi
-done
-echo "golden programs: $passed passed, $failed failed" >>"$out/summary.txt"
+bench/gpu/golden.sh "$dppc" "$out/golden.log" >>"$out/summary.txt"
 timeout 90 python3 tests/compiler/random_programs.py "$dppc" "$count" 2026 >"$out/random.log" 2>&1
 echo "random programs ($count, seed 2026): $(tail -1 "$out/random.log")" >>"$out/summary.txt"
 cat "$out/summary.txt"
