@@ -49,6 +49,8 @@ static const char usage[] =
     "  --entry NAME            only this entry point\n"
     "  --no-fuse               one kernel per operation, every array in memory\n"
     "  --size NAME=VALUE       a size or scalar parameter, for the plan\n"
+    "  --f64                   the program with every f32 made f64 (as run --f64\n"
+    "                          compiles it)\n"
     "\n"
     "options of run:\n"
     "  --entry NAME            the entry point to run (required)\n"
@@ -68,9 +70,12 @@ static const char usage[] =
     "  -o FILE.npy             write the next array result to FILE.npy; repeat it\n"
     "                          for each array of a tuple result, in order; results\n"
     "                          without a file are printed to standard output\n"
-    "  --f64                   interpreter: float64 mode, every f32 operation, built-in\n"
-    "                          and array element in double (the accuracy oracle);\n"
-    "                          f32 array results are then written as float64\n"
+    "  --f64                   float64 mode, every f32 operation, built-in and array\n"
+    "                          element in double (the accuracy oracle); f32 array\n"
+    "                          results are then written as float64.  interp: f32\n"
+    "                          is evaluated in double; cpu, cuda: the program is\n"
+    "                          compiled with every f32 made f64, f32 arguments are\n"
+    "                          widened and scalars read as f64 (also for --emit)\n"
     "  --debug                 an out-of-range array index is an error (otherwise\n"
     "                          it is clamped to the nearest element)\n"
     "  --steps N               interpreter: stop with an error after N evaluation steps\n"
@@ -151,7 +156,7 @@ static void compilation_free(Compilation *c)
 }
 
 /* Load, lex, parse and check. Returns false after reporting errors. */
-static bool front_end(Compilation *c, const char *path, bool check)
+static bool front_end(Compilation *c, const char *path, bool check, bool promote_f32)
 {
     memset(c, 0, sizeof *c);
     c->source = source_load(path, stderr);
@@ -163,6 +168,7 @@ static bool front_end(Compilation *c, const char *path, bool check)
     if (!check)
         return c->diag.error_count == 0;
     c->program = parse_program(c->arena, c->source, &c->tokens, &c->diag);
+    c->program->promote_f32 = promote_f32;
     /* Check what parsed even after syntax errors, to report more at once. */
     if (!c->diag.gave_up)
         check_program(c->arena, c->program, &c->diag);
@@ -271,7 +277,10 @@ static bool bind_extent(BoundSize *sizes, int *count, const Size *s, int64_t got
     return true;
 }
 
-static bool load_array(const char *path, const Type *t, BoundSize *sizes, int *size_count, dpp_value *out)
+/* widen: a compiled float64 run, whose f64 parameters take float32 files
+ * (the runtime widens them) */
+static bool load_array(const char *path, const Type *t, bool widen, BoundSize *sizes, int *size_count,
+                       dpp_value *out)
 {
     dpp_npy npy;
     char err[512];
@@ -289,7 +298,7 @@ static bool load_array(const char *path, const Type *t, BoundSize *sizes, int *s
         return false;
     }
     bool ok = true;
-    if (npy.dtype != want) {
+    if (npy.dtype != want && !(widen && npy.dtype == DPP_F32 && want == DPP_F64)) {
         fprintf(stderr, "dppc: error: %s: wrong dtype: the file holds %s, the parameter needs %s\n", path,
                 dpp_dtype_name(npy.dtype), dpp_dtype_name(want));
         ok = false;
@@ -626,9 +635,10 @@ static int run_entry(Compilation *c, const char *entry_name, char **args, int ar
             sizes[size_count++] = (BoundSize){entry->params[i].binding, v->i[0], strdup(what)};
         }
     }
+    bool widen = ro->options.float64 && ro->target != DPP_TARGET_INTERP;
     for (int i = 0; i < arg_count && !status; i++)
         if (entry->param_types[i]->kind == T_ARRAY &&
-            !load_array(args[i], entry->param_types[i], sizes, &size_count, &values[i]))
+            !load_array(args[i], entry->param_types[i], widen, sizes, &size_count, &values[i]))
             status = 1;
     dpp_context *ctx = NULL;
     dpp_program *prog = NULL;
@@ -860,7 +870,7 @@ static int dppc_main(int argc, char **argv)
         else if (!front_only)
             return usage_error("unknown --emit kind '%s' (tokens, ast, ir, fused-ir, plan, c, cuda or ptx)", what);
         const char *file = NULL, *entry = NULL, *arch = "sm_90";
-        bool no_fuse = false, texture = false;
+        bool no_fuse = false, texture = false, float64 = false;
         SizeOption *sizes = calloc((size_t)argc, sizeof(SizeOption));
         int nsizes = 0;
         for (int i = 2; i < argc; i++) {
@@ -886,6 +896,8 @@ static int dppc_main(int argc, char **argv)
                 sizes[nsizes++].value = n;
             } else if (!front_only && !strcmp(a, "--no-fuse")) {
                 no_fuse = true;
+            } else if (!front_only && !strcmp(a, "--f64")) {
+                float64 = true;
             } else if (view == VIEW_PTX && !strncmp(a, "--arch=", 7) && a[7]) {
                 arch = a + 7;
             } else if ((view == VIEW_PTX || view == VIEW_CUDA) && !strcmp(a, "--texture")) {
@@ -906,7 +918,7 @@ static int dppc_main(int argc, char **argv)
         }
         bool tokens = !strcmp(what, "tokens");
         Compilation c;
-        bool ok = front_end(&c, file, !tokens);
+        bool ok = front_end(&c, file, !tokens, float64);
         int status = ok ? 0 : 1;
         if (ok || (tokens && c.source)) {
             if (tokens)
@@ -926,7 +938,7 @@ static int dppc_main(int argc, char **argv)
         if (argc != 3)
             return usage_error("%s", "--check-ops needs exactly one FILE");
         Compilation c;
-        bool ok = front_end(&c, argv[2], true);
+        bool ok = front_end(&c, argv[2], true, false);
         int failed = ok ? check_ops(stdout, c.program, c.source) : 0;
         compilation_free(&c);
         return ok ? (failed ? 1 : 0) : 1;
@@ -935,7 +947,7 @@ static int dppc_main(int argc, char **argv)
         if (argc != 3)
             return usage_error("%s", "check needs exactly one FILE");
         Compilation c;
-        bool ok = front_end(&c, argv[2], true);
+        bool ok = front_end(&c, argv[2], true, false);
         compilation_free(&c);
         return ok ? 0 : 1;
     }
@@ -1015,14 +1027,13 @@ static int dppc_main(int argc, char **argv)
             status = usage_error("%s", "run needs a FILE");
         if (!status && !entry)
             status = usage_error("%s", "run needs --entry NAME");
-        if (!status && ro.target != DPP_TARGET_INTERP && (ro.options.float64 || ro.options.step_budget)) {
-            /* float64 and step budgets are properties of the reference interpreter */
-            status = usage_error("%s", ro.options.float64 ? "--f64 needs --target=interp"
-                                                          : "--steps needs --target=interp");
-        }
+        if (!status && ro.target != DPP_TARGET_INTERP && ro.options.step_budget)
+            status = usage_error("%s", "--steps needs --target=interp"); /* a property of the interpreter */
+        if (!status && ro.target == DPP_TARGET_CUDA && ro.options.float64 && ro.options.texture)
+            status = usage_error("%s", "--f64 and --texture do not go together (the texture unit filters in float)");
         if (!status) {
             Compilation c;
-            if (front_end(&c, file, true))
+            if (front_end(&c, file, true, ro.options.float64 && ro.target != DPP_TARGET_INTERP))
                 status = run_entry(&c, entry, args, arg_count, outputs, output_count, &ro);
             else
                 status = 1;

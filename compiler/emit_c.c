@@ -677,19 +677,20 @@ static const char *sample_call(Emit *E, const IrExpr *r, const IrNode *n, const 
                                int rest)
 {
     if (r->kind == X_SAMPLE && rest == 3 && count == 0 && E->dialect == DIALECT_CUDA && E->ir->texture &&
-        E->tex_slot && E->tex_slot[n->id] >= 0) {
+        E->tex_slot && E->tex_slot[n->id] >= 0 && r->type->kind == T_F32) {
         TypeKind k = n->elem->kind;
         /* integer texels are read normalised to [0, 1]: scaled back */
         const char *scale = k == T_U8 ? "255.0f" : k == T_U16 ? "65535.0f" : "1.0f";
         return fmt(E, "dpp_tex_sample(A.t[%d], %s, %s, %s, %s, %s)", E->tex_slot[n->id], extent_var(E, n->axes[0]),
                    extent_var(E, n->axes[1]), extent_var(E, n->axes[2]), at, scale);
     }
+    /* the sample's type (f32 or f64) is the precision of its weights */
     if (r->kind == X_SAMPLE && rest == 3)
-        return fmt(E, "dpp_sample_%s(%s, %s, %s, %s, %s)", short_name(n->elem->kind), base,
-                   extent_var(E, n->axes[count]), extent_var(E, n->axes[count + 1]),
-                   extent_var(E, n->axes[count + 2]), at);
+        return fmt(E, "dpp_sample%s_%s(%s, %s, %s, %s, %s)", r->type->kind == T_F64 ? "64" : "",
+                   short_name(n->elem->kind), base, extent_var(E, n->axes[count]),
+                   extent_var(E, n->axes[count + 1]), extent_var(E, n->axes[count + 2]), at);
     const Type *t = n->elem;
-    const char *which = t->kind == T_VEC ? fmt(E, "f32x%d", t->width) : short_name(t->kind);
+    const char *which = t->kind == T_VEC ? fmt(E, "%sx%d", short_name(t->base), t->width) : short_name(t->kind);
     return fmt(E, "dpp_lookup_%s(%s, %s, %s)", which, base, extent_var(E, n->axes[count]), at);
 }
 
@@ -1433,7 +1434,8 @@ static void mark_texture(const IrExpr *r, void *ctx)
     TexCtx *c = ctx;
     const IrNode *n = r->as.read.node;
     TypeKind k = n->elem->kind;
-    if (r->kind == X_SAMPLE && r->as.read.count == 0 && n->naxes == 3 &&
+    /* the texture unit filters in float: f64 samples read memory */
+    if (r->kind == X_SAMPLE && r->as.read.count == 0 && n->naxes == 3 && r->type->kind == T_F32 &&
         (k == T_F32 || k == T_F16 || k == T_U8 || k == T_U16) && c->slot[n->id] < 0)
         c->slot[n->id] = 0; /* numbered below, in node order */
 }
@@ -2122,64 +2124,72 @@ static const char prelude_common[] =
     "}\n"
     "\n"
     "/* trilinear sampling, voxel centres at integer coordinates: inside the box\n"
-    " * [-0.5, n - 0.5] positions clamp to the outer centres; outside it is 0 */\n"
-    "#define DPP_SAMPLE(name, T, LOAD) \\\n"
-    "DPP_FN float dpp_sample_##name(const T *v, int64_t nz, int64_t ny, int64_t nx, dpp_f32x3 p) \\\n"
+    " * [-0.5, n - 0.5] positions clamp to the outer centres; outside it is 0.\n"
+    " * R (float or double, math functions with suffix S) is the precision of\n"
+    " * the weights and the blends: dpp_sample_* in float, dpp_sample64_* in double */\n"
+    "#define DPP_SAMPLE(name, T, LOAD, R, S, P) \\\n"
+    "DPP_FN R name(const T *v, int64_t nz, int64_t ny, int64_t nx, P p) \\\n"
     "{ \\\n"
     "    int64_t n[3] = {nx, ny, nz}, i0[3], i1[3]; \\\n"
-    "    float t[3]; \\\n"
+    "    R t[3]; \\\n"
     "    for (int a = 0; a < 3; a++) { \\\n"
-    "        float x = p.v[a]; \\\n"
-    "        if (n[a] == 0 || !(x >= -0.5f && (double)x <= (double)n[a] - 0.5)) return 0.0f; \\\n"
-    "        float c = fminf(fmaxf(x, 0.0f), (float)(n[a] - 1)); \\\n"
-    "        float f = floorf(c); \\\n"
+    "        R x = p.v[a]; \\\n"
+    "        if (n[a] == 0 || !(x >= (R)-0.5 && (double)x <= (double)n[a] - 0.5)) return (R)0; \\\n"
+    "        R c = fmin##S(fmax##S(x, (R)0), (R)(n[a] - 1)); \\\n"
+    "        R f = floor##S(c); \\\n"
     "        i0[a] = (int64_t)f; \\\n"
     "        i1[a] = i0[a] + 1 < n[a] ? i0[a] + 1 : n[a] - 1; \\\n"
     "        t[a] = c - f; \\\n"
     "    } \\\n"
     "    const T *r00 = v + (i0[2] * ny + i0[1]) * nx, *r01 = v + (i0[2] * ny + i1[1]) * nx; \\\n"
     "    const T *r10 = v + (i1[2] * ny + i0[1]) * nx, *r11 = v + (i1[2] * ny + i1[1]) * nx; \\\n"
-    "    float c00 = LOAD(r00[i0[0]]) + t[0] * (LOAD(r00[i1[0]]) - LOAD(r00[i0[0]])); \\\n"
-    "    float c01 = LOAD(r01[i0[0]]) + t[0] * (LOAD(r01[i1[0]]) - LOAD(r01[i0[0]])); \\\n"
-    "    float c10 = LOAD(r10[i0[0]]) + t[0] * (LOAD(r10[i1[0]]) - LOAD(r10[i0[0]])); \\\n"
-    "    float c11 = LOAD(r11[i0[0]]) + t[0] * (LOAD(r11[i1[0]]) - LOAD(r11[i0[0]])); \\\n"
-    "    float c0 = c00 + t[1] * (c01 - c00), c1 = c10 + t[1] * (c11 - c10); \\\n"
+    "    R c00 = (R)LOAD(r00[i0[0]]) + t[0] * ((R)LOAD(r00[i1[0]]) - (R)LOAD(r00[i0[0]])); \\\n"
+    "    R c01 = (R)LOAD(r01[i0[0]]) + t[0] * ((R)LOAD(r01[i1[0]]) - (R)LOAD(r01[i0[0]])); \\\n"
+    "    R c10 = (R)LOAD(r10[i0[0]]) + t[0] * ((R)LOAD(r10[i1[0]]) - (R)LOAD(r10[i0[0]])); \\\n"
+    "    R c11 = (R)LOAD(r11[i0[0]]) + t[0] * ((R)LOAD(r11[i1[0]]) - (R)LOAD(r11[i0[0]])); \\\n"
+    "    R c0 = c00 + t[1] * (c01 - c00), c1 = c10 + t[1] * (c11 - c10); \\\n"
     "    return c0 + t[2] * (c1 - c0); \\\n"
     "}\n"
-    "#define DPP_LOAD_F(x) (x)\n"
-    "#define DPP_LOAD_I(x) ((float)(x))\n"
+    "#define DPP_LOAD(x) (x)\n"
     "#define DPP_LOAD_H(x) dpp_h2f(x)\n"
-    "DPP_SAMPLE(f32, float, DPP_LOAD_F) DPP_SAMPLE(u8, uint8_t, DPP_LOAD_I)\n"
-    "DPP_SAMPLE(u16, uint16_t, DPP_LOAD_I) DPP_SAMPLE(f16, dpp_f16, DPP_LOAD_H)\n"
+    "#define DPP_SAMPLES(name, T, LOAD) \\\n"
+    "    DPP_SAMPLE(dpp_sample_##name, T, LOAD, float, f, dpp_f32x3) \\\n"
+    "    DPP_SAMPLE(dpp_sample64_##name, T, LOAD, double, , dpp_f64x3)\n"
+    "DPP_SAMPLES(f32, float, DPP_LOAD) DPP_SAMPLES(f64, double, DPP_LOAD) DPP_SAMPLES(u8, uint8_t, DPP_LOAD)\n"
+    "DPP_SAMPLES(u16, uint16_t, DPP_LOAD) DPP_SAMPLES(f16, dpp_f16, DPP_LOAD_H)\n"
     "\n"
-    "/* 1-D table over [0, 1] with linear interpolation; x clamps, NaN reads entry 0 */\n"
-    "DPP_FN float dpp_lookup_pos(int64_t n, float x, int64_t *i0, int64_t *i1)\n"
-    "{\n"
-    "    float c = fminf(fmaxf(x, 0.0f), 1.0f);\n"
-    "    float pos = c * (float)(n - 1);\n"
-    "    float f = floorf(pos);\n"
-    "    *i0 = (int64_t)f;\n"
-    "    *i1 = *i0 + 1 < n ? *i0 + 1 : n - 1;\n"
-    "    return pos - f;\n"
-    "}\n"
-    "DPP_FN float dpp_lookup_f32(const float *tab, int64_t n, float x)\n"
-    "{\n"
-    "    if (n <= 1) return n ? tab[0] : 0.0f;\n"
-    "    int64_t i0, i1;\n"
-    "    float w = dpp_lookup_pos(n, x, &i0, &i1);\n"
-    "    return tab[i0] + w * (tab[i1] - tab[i0]);\n"
-    "}\n"
-    "#define DPP_LOOKUP_VEC(W) \\\n"
-    "DPP_FN dpp_f32x##W dpp_lookup_f32x##W(const dpp_f32x##W *tab, int64_t n, float x) \\\n"
+    "/* 1-D table over [0, 1] with linear interpolation; x clamps, NaN reads\n"
+    " * entry 0; in the table's precision (f32 or f64) */\n"
+    "#define DPP_LOOKUP(E, R, S) \\\n"
+    "DPP_FN R dpp_lookup_pos_##E(int64_t n, R x, int64_t *i0, int64_t *i1) \\\n"
     "{ \\\n"
-    "    dpp_f32x##W r = {{0}}; \\\n"
+    "    R c = fmin##S(fmax##S(x, (R)0), (R)1); \\\n"
+    "    R pos = c * (R)(n - 1); \\\n"
+    "    R f = floor##S(pos); \\\n"
+    "    *i0 = (int64_t)f; \\\n"
+    "    *i1 = *i0 + 1 < n ? *i0 + 1 : n - 1; \\\n"
+    "    return pos - f; \\\n"
+    "} \\\n"
+    "DPP_FN R dpp_lookup_##E(const R *tab, int64_t n, R x) \\\n"
+    "{ \\\n"
+    "    if (n <= 1) return n ? tab[0] : (R)0; \\\n"
+    "    int64_t i0, i1; \\\n"
+    "    R w = dpp_lookup_pos_##E(n, x, &i0, &i1); \\\n"
+    "    return tab[i0] + w * (tab[i1] - tab[i0]); \\\n"
+    "}\n"
+    "#define DPP_LOOKUP_VEC(E, R, W) \\\n"
+    "DPP_FN dpp_##E##x##W dpp_lookup_##E##x##W(const dpp_##E##x##W *tab, int64_t n, R x) \\\n"
+    "{ \\\n"
+    "    dpp_##E##x##W r = {{0}}; \\\n"
     "    if (n <= 1) return n ? tab[0] : r; \\\n"
     "    int64_t i0, i1; \\\n"
-    "    float w = dpp_lookup_pos(n, x, &i0, &i1); \\\n"
+    "    R w = dpp_lookup_pos_##E(n, x, &i0, &i1); \\\n"
     "    for (int k = 0; k < W; k++) r.v[k] = tab[i0].v[k] + w * (tab[i1].v[k] - tab[i0].v[k]); \\\n"
     "    return r; \\\n"
     "}\n"
-    "DPP_LOOKUP_VEC(2) DPP_LOOKUP_VEC(3) DPP_LOOKUP_VEC(4)\n"
+    "DPP_LOOKUP(f32, float, f) DPP_LOOKUP(f64, double, )\n"
+    "DPP_LOOKUP_VEC(f32, float, 2) DPP_LOOKUP_VEC(f32, float, 3) DPP_LOOKUP_VEC(f32, float, 4)\n"
+    "DPP_LOOKUP_VEC(f64, double, 2) DPP_LOOKUP_VEC(f64, double, 3) DPP_LOOKUP_VEC(f64, double, 4)\n"
     "\n";
 
 char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)

@@ -81,6 +81,14 @@ static int find_builtin(const char *name)
     return -1;
 }
 
+/* f32, or f64 where the program is checked with every f32 promoted */
+static TypeKind real_kind(const Checker *c, TypeKind k)
+{
+    return k == T_F32 && c->program->promote_f32 ? T_F64 : k;
+}
+
+static Type *real_type(const Checker *c) { return type_scalar(real_kind(c, T_F32)); }
+
 /* Scalar and vector type names: bool, i32, ..., f32x3, i32x2, ... */
 static Type *named_builtin_type(Checker *c, const char *name)
 {
@@ -92,11 +100,12 @@ static Type *named_builtin_type(Checker *c, const char *name)
         size_t n = strlen(scalars[i].name);
         if (strncmp(name, scalars[i].name, n) != 0)
             continue;
+        TypeKind k = real_kind(c, scalars[i].kind);
         if (name[n] == 0)
-            return type_scalar(scalars[i].kind);
+            return type_scalar(k);
         if (name[n] == 'x' && name[n + 1] >= '2' && name[n + 1] <= '4' && name[n + 2] == 0 &&
-            (scalars[i].kind == T_F32 || scalars[i].kind == T_F64 || scalars[i].kind == T_I32))
-            return type_vec(c->arena, scalars[i].kind, name[n + 1] - '0');
+            (k == T_F32 || k == T_F64 || k == T_I32))
+            return type_vec(c->arena, k, name[n + 1] - '0');
     }
     return NULL;
 }
@@ -297,7 +306,7 @@ static bool literal_fits(uint64_t v, TypeKind k)
     }
 }
 
-static Type *suffix_type(const char *suffix)
+static Type *suffix_type(const Checker *c, const char *suffix)
 {
     static const struct { const char *s; TypeKind k; } map[] = {
         {"i32", T_I32}, {"i64", T_I64}, {"u8", T_U8}, {"u16", T_U16},
@@ -305,7 +314,7 @@ static Type *suffix_type(const char *suffix)
     };
     for (size_t i = 0; i < sizeof map / sizeof map[0]; i++)
         if (strcmp(map[i].s, suffix) == 0)
-            return type_scalar(map[i].k);
+            return type_scalar(real_kind(c, map[i].k));
     return TYPE_ERROR;
 }
 
@@ -723,7 +732,7 @@ static Type *check_math(Checker *c, Expr *e, Builtin b, Type *hint)
         if (i == lead)
             t[i] = h;
         else
-            t[i] = check(c, args[i], b == BUILTIN_MIX && i == 2 ? scalar_part(h ? h : TYPE_F32) : (h ? h : hint));
+            t[i] = check(c, args[i], b == BUILTIN_MIX && i == 2 ? scalar_part(h ? h : real_type(c)) : (h ? h : hint));
         if (t[i]->kind == T_ERROR)
             return set(e, TYPE_ERROR);
     }
@@ -854,34 +863,40 @@ static Type *check_builtin(Checker *c, Expr *e, int index, Type *hint)
             return set(e, TYPE_ERROR);
         }
         TypeKind k = v->elem->kind;
-        if (k != T_U8 && k != T_U16 && k != T_F16 && k != T_F32) {
-            diag_error(c->diag, D_TYPE, args[0]->range, "sample reads volumes of u8, u16, f16 or f32, not %s",
+        if (k != T_U8 && k != T_U16 && k != T_F16 && k != T_F32 && k != T_F64) {
+            diag_error(c->diag, D_TYPE, args[0]->range, "sample reads volumes of u8, u16, f16, f32 or f64, not %s",
                        tstr(c, v->elem));
             return set(e, TYPE_ERROR);
         }
-        if (!(p->kind == T_VEC && p->base == T_F32 && p->width == 3)) {
-            diag_error(c->diag, D_TYPE, args[1]->range, "the sample position must be an f32x3, found %s",
+        /* the position's precision is the weights' and the result's */
+        if (!(p->kind == T_VEC && (p->base == T_F32 || p->base == T_F64) && p->width == 3)) {
+            diag_error(c->diag, D_TYPE, args[1]->range, "the sample position must be an f32x3 or f64x3, found %s",
                        tstr(c, p));
             return set(e, TYPE_ERROR);
         }
-        return set(e, TYPE_F32);
+        return set(e, type_scalar(p->base));
     }
     case BUILTIN_LOOKUP: {
         Type *tab = check_array_arg(c, args[0], "the table");
-        Type *x = check(c, args[1], TYPE_F32);
-        if (tab->kind == T_ERROR || x->kind == T_ERROR)
+        if (tab->kind == T_ERROR)
+            return set(e, TYPE_ERROR);
+        /* the coordinate has the table's precision */
+        Type *real = tab->rank == 1 && tab->elem->kind == T_VEC ? type_scalar(tab->elem->base)
+                     : tab->rank == 1 && type_is_float(tab->elem) ? tab->elem : real_type(c);
+        Type *x = check(c, args[1], real);
+        if (x->kind == T_ERROR)
             return set(e, TYPE_ERROR);
         if (tab->rank != 1) {
             diag_error(c->diag, D_RANK, args[0]->range, "lookup needs a rank-1 table, and this array has rank %d",
                        tab->rank);
             return set(e, TYPE_ERROR);
         }
-        if (!(tab->elem->kind == T_F32 || (tab->elem->kind == T_VEC && tab->elem->base == T_F32))) {
-            diag_error(c->diag, D_TYPE, args[0]->range, "lookup tables hold f32 or f32 vectors, not %s",
+        if (!(type_is_float(tab->elem) || (tab->elem->kind == T_VEC && tab->elem->base != T_I32))) {
+            diag_error(c->diag, D_TYPE, args[0]->range, "lookup tables hold f32, f64 or their vectors, not %s",
                        tstr(c, tab->elem));
             return set(e, TYPE_ERROR);
         }
-        if (!expect_type(c, args[1], x, TYPE_F32, "the lookup coordinate"))
+        if (!expect_type(c, args[1], x, real, "the lookup coordinate"))
             return set(e, TYPE_ERROR);
         return set(e, tab->elem);
     }
@@ -1328,7 +1343,7 @@ static Type *check(Checker *c, Expr *e, Type *hint)
 {
     switch (e->kind) {
     case E_INT: {
-        Type *t = e->as.int_lit.suffix ? suffix_type(e->as.int_lit.suffix)
+        Type *t = e->as.int_lit.suffix ? suffix_type(c, e->as.int_lit.suffix)
                   : hint && (type_is_numeric(hint) || hint->kind == T_F16) ? hint : TYPE_I32;
         if (t->kind == T_ERROR) {
             diag_error(c->diag, D_TYPE, e->range, "'%s' is not an integer suffix (use i32, i64, u8 or u16)",
@@ -1343,8 +1358,8 @@ static Type *check(Checker *c, Expr *e, Type *hint)
         return set(e, t);
     }
     case E_FLOAT: {
-        Type *t = e->as.float_lit.suffix ? suffix_type(e->as.float_lit.suffix)
-                  : hint && (type_is_float(hint) || hint->kind == T_F16) ? hint : TYPE_F32;
+        Type *t = e->as.float_lit.suffix ? suffix_type(c, e->as.float_lit.suffix)
+                  : hint && (type_is_float(hint) || hint->kind == T_F16) ? hint : real_type(c);
         if (!isfinite(e->as.float_lit.value)) {
             diag_error(c->diag, D_TYPE, e->range, "float literal is too large");
             return set(e, TYPE_ERROR);

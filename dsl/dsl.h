@@ -363,6 +363,9 @@ typedef struct {
     Decl **decls;
     int broken_count;     /* declarations that failed to parse, by name: */
     const char **broken;  /* uses of them are not reported again */
+    /* set before checking: every f32 in the program (types, literals,
+     * conversions, samples) is checked as f64, for compiled float64 runs */
+    bool promote_f32;
 } Program;
 
 /* Parses tokens into a Program; syntax errors are reported and the parser

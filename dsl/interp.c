@@ -805,8 +805,9 @@ static Value eval_convert(Interp *I, const Expr *e, Value *v, int n)
 
 /* Trilinear sample with voxel centres at integer coordinates: inside the
  * box [-0.5, n-0.5] on every axis the position is clamped to the outer
- * centres, outside it the value is 0. */
-static double sample_volume(Interp *I, const Array *vol, const double *p)
+ * centres, outside it the value is 0.  k is the result's type (f32 or
+ * f64), the precision of the weights and the blends. */
+static double sample_volume(Interp *I, const Array *vol, const double *p, TypeKind k)
 {
     int64_t n[3] = {vol->shape[2], vol->shape[1], vol->shape[0]}; /* x, y, z */
     int64_t i0[3], i1[3];
@@ -819,7 +820,7 @@ static double sample_volume(Interp *I, const Array *vol, const double *p)
         double f = floor(c);
         i0[a] = (int64_t)f;
         i1[a] = i0[a] + 1 < n[a] ? i0[a] + 1 : n[a] - 1;
-        t[a] = round_float(I, T_F32, c - f);
+        t[a] = round_float(I, k, c - f);
     }
     double corner[2][2][2];
     for (int z = 0; z < 2; z++)
@@ -827,10 +828,10 @@ static double sample_volume(Interp *I, const Array *vol, const double *p)
             for (int x = 0; x < 2; x++) {
                 int64_t idx = ((z ? i1[2] : i0[2]) * n[1] + (y ? i1[1] : i0[1])) * n[0] + (x ? i1[0] : i0[0]);
                 Value v = element_get(vol, idx);
-                corner[z][y][x] = round_float(I, T_F32, vol->storage == STORE_U8 || vol->storage == STORE_U16
-                                                             ? (double)v.as.i : v.as.f);
+                corner[z][y][x] = round_float(I, k, vol->storage == STORE_U8 || vol->storage == STORE_U16
+                                                        ? (double)v.as.i : v.as.f);
             }
-#define LERP(a, b, w) round_float(I, T_F32, (a) + round_float(I, T_F32, (w) * round_float(I, T_F32, (b) - (a))))
+#define LERP(a, b, w) round_float(I, k, (a) + round_float(I, k, (w) * round_float(I, k, (b) - (a))))
     double c00 = LERP(corner[0][0][0], corner[0][0][1], t[0]);
     double c01 = LERP(corner[0][1][0], corner[0][1][1], t[0]);
     double c10 = LERP(corner[1][0][0], corner[1][0][1], t[0]);
@@ -842,22 +843,22 @@ static double sample_volume(Interp *I, const Array *vol, const double *p)
 
 /* Linear interpolation in a 1-D table over [0, 1]; x is clamped, NaN
  * reads entry 0. */
-static Value lookup_table(Interp *I, const Array *tab, double x)
+static Value lookup_table(Interp *I, const Array *tab, double x, TypeKind k)
 {
     int64_t n = tab->shape[0];
     Value r = element_get(tab, 0);
     if (n <= 1)
         return r;
     double c = fmin(fmax(x, 0.0), 1.0);
-    double pos = round_float(I, T_F32, c * (double)(n - 1));
+    double pos = round_float(I, k, c * (double)(n - 1));
     double f = floor(pos);
     int64_t i0 = (int64_t)f, i1 = i0 + 1 < n ? i0 + 1 : n - 1;
-    double w = round_float(I, T_F32, pos - f);
+    double w = round_float(I, k, pos - f);
     Value a = element_get(tab, i0), b = element_get(tab, i1);
     if (tab->components == 1)
         return scalar_f(LERP(a.as.f, b.as.f, w));
-    for (int k = 0; k < tab->components; k++)
-        r.as.v[k] = LERP(a.as.v[k], b.as.v[k], w);
+    for (int comp = 0; comp < tab->components; comp++)
+        r.as.v[comp] = LERP(a.as.v[comp], b.as.v[comp], w);
     return r;
 #undef LERP
 }
@@ -1099,10 +1100,10 @@ static Value eval_call(Interp *I, const Expr *e)
         break;
     case BUILTIN_SAMPLE:
         I->samples++;
-        r = scalar_f(sample_volume(I, v[0].as.array, v[1].as.v));
+        r = scalar_f(sample_volume(I, v[0].as.array, v[1].as.v, e->type->kind));
         break;
     case BUILTIN_LOOKUP:
-        r = lookup_table(I, v[0].as.array, v[1].as.f);
+        r = lookup_table(I, v[0].as.array, v[1].as.f, e->as.call.args[1]->type->kind);
         break;
     default:
         r = eval_math(I, e, b, v, n);

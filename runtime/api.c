@@ -167,6 +167,8 @@ dpp_status dpp_compile(dpp_context *c, const char *path, const char *text, size_
     diag_init(&diag, source, diag_out);
     TokenList tokens = lex_source(arena, source, &diag);
     Program *ast = parse_program(arena, source, &tokens, &diag);
+    /* compiled float64: the program itself is checked with f64 for f32 */
+    ast->promote_f32 = c->options.float64 && c->target != DPP_TARGET_INTERP;
     bool ok = check_program(arena, ast, &diag) && diag.error_count == 0;
     fclose(diag_out);
     if (!ok) {
@@ -901,6 +903,66 @@ dpp_status dpp_run_into(dpp_program *p, const char *entry, const dpp_value *args
     return run(p, entry, args, nargs, outputs, noutputs, false, result);
 }
 
+/* Compiled float64 runs take the f32 arguments the program declares:
+ * scalars and host arrays are widened exactly to the f64 the promoted
+ * program computes in.  *wide is NULL when nothing needed widening. */
+static dpp_status widen_args(dpp_context *c, const dpp_value *args, int nargs, bool device, dpp_value **wide)
+{
+    *wide = NULL;
+    if (!c->options.float64 || c->target == DPP_TARGET_INTERP)
+        return DPP_OK;
+    bool any = false;
+    for (int i = 0; i < nargs; i++)
+        any |= (args[i].kind == DPP_VALUE_SCALAR && args[i].dtype == DPP_F32) ||
+               (args[i].kind == DPP_VALUE_ARRAY && args[i].array.dtype == DPP_F32);
+    if (!any)
+        return DPP_OK;
+    dpp_value *w = calloc((size_t)nargs, sizeof *w);
+    if (!w)
+        return fail(c, DPP_ERROR_MEMORY, "out of memory widening the arguments to float64");
+    for (int i = 0; i < nargs; i++) {
+        w[i] = args[i];
+        if (w[i].kind == DPP_VALUE_SCALAR && w[i].dtype == DPP_F32)
+            w[i].dtype = DPP_F64;
+        if (w[i].kind != DPP_VALUE_ARRAY || w[i].array.dtype != DPP_F32)
+            continue;
+        if (device) {
+            free(w);
+            return fail(c, DPP_ERROR_ARGUMENT, "argument %d: a float64 run takes float64 device arrays, and this "
+                                               "one is float32", i + 1);
+        }
+        const float *from = args[i].array.data;
+        double *to = malloc((size_t)(args[i].array.count ? args[i].array.count : 1) * sizeof *to);
+        if (!to) {
+            for (int k = 0; k < i; k++)
+                if (args[k].kind == DPP_VALUE_ARRAY && args[k].array.dtype == DPP_F32)
+                    free(w[k].array.data);
+            free(w);
+            return fail(c, DPP_ERROR_MEMORY, "out of memory widening argument %d (%lld elements) to float64", i + 1,
+                        (long long)args[i].array.count);
+        }
+        for (int64_t k = 0; k < args[i].array.count; k++)
+            to[k] = from[k];
+        w[i].array.dtype = DPP_F64;
+        w[i].array.data = to;
+    }
+    *wide = w;
+    return DPP_OK;
+}
+
+static void free_wide(const dpp_value *args, dpp_value *wide, int nargs)
+{
+    if (!wide)
+        return;
+    for (int i = 0; i < nargs; i++)
+        if (args[i].kind == DPP_VALUE_ARRAY && wide[i].array.data != args[i].array.data)
+            free(wide[i].array.data);
+    free(wide);
+}
+
+static dpp_status run_checked(dpp_program *p, const Decl *d, const dpp_value *args, int nargs, dpp_value *given,
+                              int ngiven, bool device, dpp_value *result);
+
 static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
                       int ngiven, bool device, dpp_value *result)
 {
@@ -920,6 +982,19 @@ static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, 
             }
         return DPP_ERROR_ARGUMENT;
     }
+    dpp_value *wide;
+    dpp_status st = widen_args(c, args, nargs, device, &wide);
+    if (st != DPP_OK)
+        return st;
+    st = run_checked(p, d, wide ? wide : args, nargs, given, ngiven, device, result);
+    free_wide(args, wide, nargs);
+    return st;
+}
+
+static dpp_status run_checked(dpp_program *p, const Decl *d, const dpp_value *args, int nargs, dpp_value *given,
+                              int ngiven, bool device, dpp_value *result)
+{
+    dpp_context *c = p->ctx;
     dpp_status st = check_args(c, d, args, nargs);
     if (st != DPP_OK)
         return st;

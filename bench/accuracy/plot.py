@@ -27,7 +27,7 @@ if not timed:
     sys.exit(f"{a.results}: no timed points")
 curves = defaultdict(list)
 for r in timed:
-    label = r["method"] + ("" if r["fused"] else " --no-fuse")
+    label = r["method"] + ("" if r["fused"] else " --no-fuse") + (" --f64" if r["precision"] == "f64" else "")
     if r["method"] == "over":
         label += f" (et {r['et_tol']:g})"
     curves[label].append(r)
@@ -36,7 +36,7 @@ fig, ax = plt.subplots(figsize=(9, 6))
 ax.set_prop_cycle(color=[plt.get_cmap("tab20")(i % 20) for i in range(len(curves))])
 for label, pts in sorted(curves.items()):
     pts.sort(key=lambda r: -r["step"])  # coarse to fine
-    style = "--" if "--no-fuse" in label else "-"
+    style = "--" if "--no-fuse" in label else ":" if "--f64" in label else "-"
     ax.loglog([r["ms"] for r in pts], [r["rel_l2"] for r in pts], style, marker="o", markersize=3, label=label)
 ax.axhline(a.target_error, color="gray", linewidth=0.8)
 first = timed[0]
@@ -54,7 +54,7 @@ good = [r for r in timed if r["rel_l2"] <= a.target_error]
 if good:
     best = min(good, key=lambda r: r["ms"])
     print(f"cheapest setting with relative L2 <= {a.target_error:g}: {best['method']} "
-          f"({'fused' if best['fused'] else '--no-fuse'}, {best['transmittance']} transmittance, "
+          f"({'fused' if best['fused'] else '--no-fuse'}, {best['precision']}, {best['transmittance']} transmittance, "
           f"{best['summation']} sums, et {best['et_tol']}) at step {best['step']:g} voxels: "
           f"{best['ms']:.2f} ms, error {best['rel_l2']:.3g}")
 else:

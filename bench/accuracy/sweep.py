@@ -2,10 +2,13 @@
 renderers/render.dpp, swept over samples per voxel (0.25 to 4), the
 accumulation choices (transmittance as a product or in log space, plain or
 compensated sums), the early-termination tolerance of `over`, fused and
---no-fuse; each point's time (dppc run --repeat, median) and its error
-against a converged float64 reference (the interpreter's float64 mode at 8
-and 16 samples per voxel, Richardson-extrapolated for this first-order
-scheme; the last change is recorded with it).  Writes JSON lines.
+--no-fuse, float32 and compiled float64 (--f64); each point's time (dppc
+run --repeat, median) and its error against a converged float64 reference
+(sr compiled in float64, the step halved from 8 samples per voxel until its
+Richardson extrapolation for this first-order scheme changes by less than
+1e-5 relative L2; the final step and last change are recorded in every row,
+with the compiled reference's distance from the interpreter's float64 mode).
+Writes JSON lines.
 
 usage: sweep.py DPPC OUT.jsonl [--size N] [--image W] [--repeat R]
 """
@@ -96,15 +99,33 @@ def rel_l2(x, ref):
     return float(np.linalg.norm(x - ref) / np.linalg.norm(ref))
 
 
-# the reference: float64 sr at 8 and 16 samples per voxel, extrapolated
-print("reference: the interpreter in float64 at 8 and 16 samples per voxel", file=sys.stderr)
-r8, _ = render("sr", 8, target="interp", f64=True)
-r16, _ = render("sr", 16, target="interp", f64=True)
-reference = 2 * r16 - r8
-last_change = rel_l2(r16, r8)
+# the reference: sr compiled in float64 (every f32 made f64), the step halved
+# from 8 samples per voxel until the Richardson-extrapolated image (2 r(h/2) -
+# r(h), this scheme being first order) changes by less than 1e-5 relative L2
+print("reference: sr compiled in float64, refined from 8 samples per voxel", file=sys.stderr)
+spv, previous = 8, render("sr", 8, f64=True)[0]
+extrapolated, ref_change, plain_change = None, math.inf, math.inf
+while ref_change >= 1e-5 and spv < 8192:
+    spv *= 2
+    finer = render("sr", spv, f64=True)[0]
+    plain_change = rel_l2(finer, previous)
+    richardson = 2 * finer - previous
+    if extrapolated is not None:
+        ref_change = rel_l2(richardson, extrapolated)
+    print(f"  {spv} samples per voxel: change {plain_change:.3g}, extrapolated change {ref_change:.3g}",
+          file=sys.stderr)
+    previous, extrapolated = finer, richardson
+reference = extrapolated
+reference_info = {"precision": "f64", "target": "cpu", "samples_per_voxel": spv, "extrapolation": "richardson",
+                  "last_change": ref_change, "last_plain_change": plain_change}
 np.save(os.path.join(os.path.dirname(os.path.abspath(a.out)), "accuracy_reference.npy"), reference.astype(np.float32))
-print(f"reference: change from 8 to 16 samples per voxel {last_change:.3g} relative L2; "
-      f"Richardson's correction {rel_l2(reference, r16):.3g}", file=sys.stderr)
+# the interpreter's float64 mode, an independent evaluation, at the coarsest step
+interp8 = render("sr", 8, target="interp", f64=True)[0]
+compiled8 = render("sr", 8, f64=True)[0]
+reference_info["interp_vs_compiled_f64_at_8"] = rel_l2(compiled8, interp8)
+print(f"reference: {spv} samples per voxel, extrapolated change {ref_change:.3g}, plain change "
+      f"{plain_change:.3g}; compiled float64 against the interpreter's float64 at 8 samples per voxel "
+      f"{reference_info['interp_vs_compiled_f64_at_8']:.3g}", file=sys.stderr)
 
 commit = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
                         text=True).stdout.strip() or "unknown"
@@ -130,21 +151,22 @@ choices = {  # entry: (transmittance, summation)
     "over": ("product", "plain"),
 }
 with open(a.out, "w") as out:
-    def record(method, entry, spv, no_fuse, et_tol, program=render_dpp):
-        img, st = render(entry, spv, no_fuse=no_fuse, program=program, repeat=a.repeat)
+    def record(method, entry, spv, no_fuse, et_tol, program=render_dpp, f64=False):
+        img, st = render(entry, spv, no_fuse=no_fuse, program=program, repeat=a.repeat, f64=f64)
         tr, summ = choices[entry]
+        # sr_f64 samples and classifies in float32 and accumulates in float64; --f64
+        # compiles the whole program with every f32 made f64
+        precision = "f64" if f64 else "f32+f64 accumulation" if entry == "sr_f64" else "f32"
         row = {"bench": "render_accuracy", "method": method, "fused": not no_fuse, "target": "cpu", "device": device,
                "n": n, "img": w, "step": 1.0 / spv,
-               # sr_f64 samples and classifies in float32 and accumulates in float64
-               "precision": "f64" if entry == "sr_f64" else "f32", "transmittance": tr, "summation": summ,
+               "precision": precision, "transmittance": tr, "summation": summ,
                "et_tol": et_tol, "ms": st["ms"], "compile_ms": st["compile_ms"], "peak_bytes": st["peak_bytes"],
                "rel_l2": rel_l2(img, reference), "max_abs": float(np.abs(img - reference).max()),
-               "reference": {"precision": "f64", "samples_per_voxel": [8, 16], "extrapolation": "richardson",
-                             "last_change": last_change},
+               "reference": reference_info,
                "date": date, "commit": commit}
         out.write(json.dumps(row) + "\n")
         out.flush()
-        print(f"{method:15s} {'fused' if not no_fuse else 'unfused':8s} spv {spv:<5} et {et_tol}: "
+        print(f"{method:15s} {'fused' if not no_fuse else 'unfused':8s} {precision:5s} spv {spv:<5} et {et_tol}: "
               f"{st['ms']:.2f} ms, rel L2 {row['rel_l2']:.3g}", file=sys.stderr)
 
     for spv in (0.25, 0.5, 1, 2, 4):
@@ -155,6 +177,10 @@ with open(a.out, "w") as out:
                 record(entry, entry, spv, no_fuse, None)
         for tol, program in et_programs.items():
             record("over", "over", spv, False, float(tol), program)
+        # whole renderers in float64: what double precision costs
+        for entry in ("sr", "sr_alpha"):
+            record(entry, entry, spv, False, None, f64=True)
+        record("over", "over", spv, False, 1e-4, f64=True)
     # the float64 interpreter itself, as a point of its own (its time is the interpreter's)
     for spv in (0.5, 2):
         img, st = render("sr", spv, target="interp", f64=True)

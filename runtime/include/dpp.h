@@ -68,7 +68,9 @@ typedef enum {
 typedef struct {
     int no_fuse;           /* materialise every operation (the benchmark baseline) */
     int debug;             /* an out-of-range index is an error rather than clamped */
-    int float64;           /* interpreter only: evaluate f32 in double */
+    int float64;           /* evaluate f32 in double: the interpreter rounds nothing; a compiled
+                              target compiles the program with every f32 made f64 (f32 arguments
+                              are widened, f32 results come back as f64) */
     int threads;           /* CPU worker threads; 0 for one per core */
     int64_t step_budget;   /* interpreter only: stop after this many evaluation steps; 0: no limit */
     int texture;           /* CUDA only: sample whole volumes with the texture unit's trilinear filter

@@ -35,11 +35,12 @@ EYE_Z = -10.0
 
 
 def vec(v):
-    return ",".join(repr(float(x)) for x in v)
+    """scalars as float32 values, so that every target and mode reads the same numbers"""
+    return ",".join(repr(float(np.float32(x))) for x in v)
 
 
 def render(entry, vol, tf, step, nsamples, background, eye=(0, 0, EYE_Z), fwd=(0, 0, 1), size=(1, 1), target=None,
-           scale=1e-3):
+           scale=1e-3, extra=()):
     """entry's image (h, w, 3 or 4) for vol[z][y][x] and tf rows (r, g, b, kappa)"""
     vp, tp, wp = (os.path.join(work, f) for f in ("vol.npy", "tf.npy", "whole.npy"))
     np.save(vp, np.asarray(vol, np.float32))
@@ -52,10 +53,10 @@ def render(entry, vol, tf, step, nsamples, background, eye=(0, 0, EYE_Z), fwd=(0
     out = os.path.join(work, "img.npy")
     w, h = size
     args = [vp, tp, "1", "0", "1,1,1", wp, str(1 << 30), vec(eye), vec(right), vec(up), vec(fwd), str(w), str(h),
-            repr(step), str(nsamples), vec(background)]
+            vec([step]), str(nsamples), vec(background)]
     if entry == "tsr":
         args.append("1")
-    r = subprocess.run([dppc, "run", program, "--entry", entry, *args, "-o", out, target or TARGET],
+    r = subprocess.run([dppc, "run", program, "--entry", entry, *args, "-o", out, target or TARGET, *extra],
                        capture_output=True, text=True, timeout=900)
     if r.returncode != 0:
         raise RuntimeError(f"{entry}: {r.stderr}")
@@ -266,6 +267,37 @@ check("negative control: clipping at the outer voxel centres changes the image b
       err_centres > 1e-3, f"{err_centres:.3g}")
 print(f"clipping: at the sampler's border {err_border:.3g} relative L2 from the marcher; "
       f"at the outer voxel centres {err_centres:.3g}")
+
+# ---- the float64 reference: every renderer compiled with each f32 made f64 (--f64 on a
+# compiled target) against the interpreter's float64 mode on the same view; the two
+# evaluate the same operations in double, so they agree to a few double roundings
+# (the compiled reductions are reordered: 1e-12 relative allows for that)
+view = dict(eye=(3.3, 2.1, -10), size=(6, 5), scale=0.4)
+f64_entries = ("sr", "tsr", "aor", "over", "sr_compensated", "sr_log", "sr_log_plain", "sr_f64", "sr_alpha")
+f64_errs = {}
+for entry in f64_entries:
+    ref, _ = render(entry, blob, tf, 0.25, 80, bg, target="--target=interp", extra=["--f64"], **view)
+    img, _ = render(entry, blob, tf, 0.25, 80, bg, extra=["--f64"], **view)
+    err = f64_errs[entry] = float(np.abs(img - ref).max() / np.abs(ref).max())
+    check(f"{entry} compiled in float64: within 1e-12 of the interpreter's float64 render", err <= 1e-12,
+          f"{err:.3g}")
+f32_img, _ = render("sr", blob, tf, 0.25, 80, bg, **view)
+ref, _ = render("sr", blob, tf, 0.25, 80, bg, target="--target=interp", extra=["--f64"], **view)
+err32 = float(np.abs(f32_img - ref).max() / np.abs(ref).max())
+check("negative control: sr in float32 differs from the float64 render by more than 1e-9", err32 > 1e-9,
+      f"{err32:.3g}")
+# and it is double all through: the plain running product at tau 200, which underflows in float32
+nz, step = 100, 0.5
+deep = [[0, 0, 0, 200 / nz]] * 2
+prod64, _ = render("sr", np.ones((nz, 1, 1)), deep, step, nsamples_for(nz, step), (1, 1, 1), extra=["--f64"])
+_, tau = discrete(column(np.ones(nz), deep, step), step, (1, 1, 1))
+minus_log = -math.log(prod64[0, 0, 0]) if prod64[0, 0, 0] > 0 else math.inf
+check("tau 200: sr's running product compiled in float64 gives -log T within 1e-12 relative",
+      rel(minus_log, tau) <= 1e-12, f"{minus_log} vs {tau}")
+print("float64 compiled against the interpreter's float64 mode (max relative): " +
+      ", ".join(f"{k} {v:.2g}" for k, v in f64_errs.items()))
+print(f"float64 compiled: sr float32 differs from the float64 reference by {err32:.3g} (max relative); "
+      f"tau 200 product in float64 -log T = {minus_log:.15g}")
 # ---- NaN and Inf voxels.  The policy: a sample that is NaN looks up the
 # transfer function's entry 0 (the language's lookup rule), an infinite one its
 # last entry (lookup clamps), so a render stays finite and the rays that

@@ -56,6 +56,34 @@ static void test_operator_with_tuples_and_absorbing(void **state)
     compiled_free(c);
 }
 
+/* samples and lookups in f64; and a program checked with every f32 promoted */
+static void test_float64_samples_and_promotion(void **state)
+{
+    (void)state;
+    Compiled *c = compile("entry s(v: [a][b][c]u8, t: [n]f64x4, p: f64x3) -> f64x4 = lookup(t, sample(v, p))");
+    assert_true(c->ok);
+    assert_int_equal(c->program->decls[0]->body->as.call.args[1]->type->kind, T_F64);
+    compiled_free(c);
+    /* the coordinate has the table's precision */
+    c = compile("entry s(t: [n]f64, x: f32) -> f64 = lookup(t, x)");
+    assert_false(c->ok);
+    compiled_free(c);
+    const char *text = "type V = f32\n"
+                       "entry s(v: [a][b][c]V, t: [n]f32x4, p: f32x3) -> f32x4 = lookup(t, sample(v, p) * 0.1 + f32(1))";
+    c = compile_text(text, strlen(text), false);
+    c->program->promote_f32 = true;
+    assert_true(check_program(c->arena, c->program, &c->diag));
+    const Decl *e = c->program->decls[1];
+    assert_int_equal(e->param_types[0]->elem->kind, T_F64);
+    assert_int_equal(e->param_types[1]->elem->base, T_F64);
+    assert_int_equal(e->param_types[2]->base, T_F64);
+    assert_int_equal(e->result_type->base, T_F64);
+    const Expr *sum = e->body->as.call.args[1];
+    assert_int_equal(sum->as.binary.left->as.binary.right->type->kind, T_F64); /* the 0.1 */
+    assert_int_equal(sum->as.binary.right->type->kind, T_F64);                /* f32(1) */
+    compiled_free(c);
+}
+
 static void test_error_count_is_exact(void **state)
 {
     (void)state;
@@ -96,6 +124,7 @@ int main(void)
         cmocka_unit_test(test_extents_flow_through_calls),
         cmocka_unit_test(test_segmented_reduce_type),
         cmocka_unit_test(test_operator_with_tuples_and_absorbing),
+        cmocka_unit_test(test_float64_samples_and_promotion),
         cmocka_unit_test(test_error_count_is_exact),
         cmocka_unit_test(test_recursion_found_through_map),
         cmocka_unit_test(test_internal_errors_name_the_compiler),

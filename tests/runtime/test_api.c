@@ -113,6 +113,52 @@ static void test_tuple_results(void **state)
     dpp_context_destroy(c);
 }
 
+/* float64 on the CPU: the program compiled with every f32 made f64; f32
+ * arguments are widened, results come back as f64, and a scan of 0.1s
+ * stays within double rounding where the f32 one drifts */
+static void test_float64_cpu(void **state)
+{
+    (void)state;
+    dpp_options o;
+    dpp_options_default(&o);
+    o.threads = 2;
+    o.float64 = 1;
+    dpp_context *c = NULL;
+    char err[256];
+    assert_int_equal(dpp_context_create(DPP_TARGET_CPU, &o, &c, err, sizeof err), DPP_OK);
+    dpp_program *p = compile(c);
+    int64_t n = 1 << 20;
+    dpp_npy x = array_f32(n, 0.0f);
+    for (int64_t i = 0; i < n; i++)
+        ((float *)x.data)[i] = 0.1f;
+    dpp_value arg = dpp_array(&x), r;
+    assert_int_equal(dpp_run(p, "stats", &arg, 1, &r), DPP_OK);
+    assert_int_equal(r.items[0].dtype, DPP_F64);
+    assert_int_equal(r.items[1].array.dtype, DPP_F64);
+    double exact = (double)n * (double)0.1f;
+    assert_true(fabs(r.items[0].f[0] - exact) <= 1e-12 * exact);
+    assert_true(fabs(((double *)r.items[1].array.data)[n - 1] - exact) <= 1e-12 * exact);
+    dpp_value_free(&r);
+    /* a scalar f32 argument is widened too */
+    dpp_value args[3] = {dpp_float(DPP_F32, 0.5), dpp_array(&x), dpp_array(&x)};
+    assert_int_equal(dpp_run(p, "saxpy", args, 3, &r), DPP_OK);
+    assert_int_equal(r.array.dtype, DPP_F64);
+    assert_true(((double *)r.array.data)[7] == 1.5 * (double)0.1f);
+    dpp_value_free(&r);
+    dpp_program_free(p);
+    dpp_context_destroy(c);
+    /* the negative control: in float32 the scan of 0.1s is visibly off */
+    c = context(DPP_TARGET_CPU, 0);
+    p = compile(c);
+    assert_int_equal(dpp_run(p, "stats", &arg, 1, &r), DPP_OK);
+    assert_int_equal(r.items[1].array.dtype, DPP_F32);
+    assert_true(fabs(((float *)r.items[1].array.data)[n - 1] - exact) > 1e-6 * exact);
+    dpp_value_free(&r);
+    free(x.data);
+    dpp_program_free(p);
+    dpp_context_destroy(c);
+}
+
 static void test_errors(void **state)
 {
     (void)state;
@@ -230,8 +276,8 @@ int main(int argc, char **argv)
     /* with --threads-only, the test ThreadSanitizer runs */
     const struct CMUnitTest all[] = {
         cmocka_unit_test(test_saxpy_interp), cmocka_unit_test(test_saxpy_cpu),
-        cmocka_unit_test(test_tuple_results), cmocka_unit_test(test_errors),
-        cmocka_unit_test(test_two_threads),
+        cmocka_unit_test(test_tuple_results), cmocka_unit_test(test_float64_cpu),
+        cmocka_unit_test(test_errors), cmocka_unit_test(test_two_threads),
     };
     const struct CMUnitTest threads[] = {cmocka_unit_test(test_two_threads)};
     if (argc > 1 && !strcmp(argv[1], "--threads-only"))
