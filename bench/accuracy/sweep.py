@@ -69,7 +69,9 @@ diag = n * math.sqrt(3)
 
 
 def vec(v):
-    return ",".join(repr(float(x)) for x in v)
+    """as float32 values: the interpreter's float64 mode reads f32 scalars so, the
+    compiled float64 program as given, and the two must see the same numbers"""
+    return ",".join(repr(float(np.float32(x))) for x in v)
 
 
 def render(entry, spv, target="cpu", no_fuse=False, f64=False, program=render_dpp, repeat=0):
@@ -77,7 +79,7 @@ def render(entry, spv, target="cpu", no_fuse=False, f64=False, program=render_dp
     out = os.path.join(work, "img.npy")
     args = [os.path.join(work, "vol.npy"), os.path.join(work, "tf.npy"), "1", "0", "1,1,1",
             os.path.join(work, "whole.npy"), str(1 << 30), vec(eye_), vec(right), vec(up), vec(fwd), str(w), str(w),
-            repr(step), str(int(math.ceil(diag / step))), "0,0,0"]
+            vec([step]), str(int(math.ceil(diag / step))), "0,0,0"]
     if entry == "tsr":
         args.append("4")
     cmd = [a.dppc, "run", program, "--entry", entry, *args, "-o", out, f"--target={target}", "--stats"]
