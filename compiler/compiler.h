@@ -229,6 +229,9 @@ typedef struct {
     bool texture;
     /* every volume sample taken is counted (the run's samples_evaluated) */
     bool count_samples;
+    /* a reduce folded by one thread along its axis (a ray's samples, a row)
+     * is a cascade, the pairwise sum in order, unless it stops early */
+    bool pairwise;
     /* after ir_fuse */
     bool fused;
     int nkernels;

@@ -51,6 +51,7 @@ static const char usage[] =
     "  --size NAME=VALUE       a size or scalar parameter, for the plan\n"
     "  --f64                   the program with every f32 made f64 (as run --f64\n"
     "                          compiles it)\n"
+    "  --pairwise              one thread's reduces folded pairwise (as run --pairwise)\n"
     "\n"
     "options of run:\n"
     "  --entry NAME            the entry point to run (required)\n"
@@ -62,6 +63,10 @@ static const char usage[] =
     "  --texture               cuda: sample volumes with the texture unit's trilinear\n"
     "                          filter (8-bit weights: faster, less exact; also for\n"
     "                          --emit=cuda and --emit=ptx)\n"
+    "  --pairwise              cpu, cuda: a reduce one thread folds along its axis\n"
+    "                          (a ray's samples, a row) is summed pairwise, in\n"
+    "                          order: error log2(n) u, not n u (not one that stops\n"
+    "                          early at its absorbing element)\n"
     "  --count-samples         cpu, cuda: count the volume samples taken (shown by\n"
     "                          --stats; the counting kernels are a little slower)\n"
     "  --repeat N              run the entry N more times and print their median\n"
@@ -732,7 +737,7 @@ static bool plan_hosts(const IrProgram *ir, const SizeOption *opts, int nopts, H
 typedef enum { VIEW_IR, VIEW_FUSED, VIEW_PLAN, VIEW_C, VIEW_CUDA, VIEW_PTX, VIEW_EXPLAIN } View;
 
 static int emit_view(Compilation *c, View view, const char *entry_name, bool no_fuse, const SizeOption *sizes,
-                     int nsizes, const char *arch, bool texture)
+                     int nsizes, const char *arch, bool texture, bool pairwise)
 {
     int status = 0;
     bool any = false;
@@ -751,6 +756,7 @@ static int emit_view(Compilation *c, View view, const char *entry_name, bool no_
         if (view != VIEW_IR)
             ir_fuse(ir, (FuseOptions){.no_fuse = no_fuse});
         ir->texture = texture && (view == VIEW_CUDA || view == VIEW_PTX);
+        ir->pairwise = pairwise;
         switch (view) {
         case VIEW_IR: case VIEW_FUSED:
             ir_print(stdout, ir, c->source);
@@ -870,7 +876,7 @@ static int dppc_main(int argc, char **argv)
         else if (!front_only)
             return usage_error("unknown --emit kind '%s' (tokens, ast, ir, fused-ir, plan, c, cuda or ptx)", what);
         const char *file = NULL, *entry = NULL, *arch = "sm_90";
-        bool no_fuse = false, texture = false, float64 = false;
+        bool no_fuse = false, texture = false, float64 = false, pairwise = false;
         SizeOption *sizes = calloc((size_t)argc, sizeof(SizeOption));
         int nsizes = 0;
         for (int i = 2; i < argc; i++) {
@@ -898,6 +904,8 @@ static int dppc_main(int argc, char **argv)
                 no_fuse = true;
             } else if (!front_only && !strcmp(a, "--f64")) {
                 float64 = true;
+            } else if (!front_only && !strcmp(a, "--pairwise")) {
+                pairwise = true;
             } else if (view == VIEW_PTX && !strncmp(a, "--arch=", 7) && a[7]) {
                 arch = a + 7;
             } else if ((view == VIEW_PTX || view == VIEW_CUDA) && !strcmp(a, "--texture")) {
@@ -926,7 +934,7 @@ static int dppc_main(int argc, char **argv)
             else if (!strcmp(what, "ast"))
                 ast_print(stdout, c.source, c.program);
             else if (ok)
-                status = emit_view(&c, view, entry, no_fuse, sizes, nsizes, arch, texture);
+                status = emit_view(&c, view, entry, no_fuse, sizes, nsizes, arch, texture, pairwise);
         }
         compilation_free(&c);
         for (int i = 0; i < nsizes; i++)
@@ -1009,6 +1017,8 @@ static int dppc_main(int argc, char **argv)
                 ro.options.no_fuse = 1;
             } else if (!strcmp(a, "--texture")) {
                 ro.options.texture = 1;
+            } else if (!strcmp(a, "--pairwise")) {
+                ro.options.pairwise = 1;
             } else if (!strcmp(a, "--count-samples")) {
                 ro.options.count_samples = 1;
             } else if (!strcmp(a, "--repeat") && i + 1 < argc) {
@@ -1027,6 +1037,9 @@ static int dppc_main(int argc, char **argv)
             status = usage_error("%s", "run needs a FILE");
         if (!status && !entry)
             status = usage_error("%s", "run needs --entry NAME");
+        if (!status && ro.target == DPP_TARGET_INTERP && ro.options.pairwise)
+            status = usage_error("%s", "--pairwise needs --target=cpu or cuda (the interpreter's reduce is the left "
+                                       "fold that defines the result)");
         if (!status && ro.target != DPP_TARGET_INTERP && ro.options.step_budget)
             status = usage_error("%s", "--steps needs --target=interp"); /* a property of the interpreter */
         if (!status && ro.target == DPP_TARGET_CUDA && ro.options.float64 && ro.options.texture)

@@ -961,13 +961,22 @@ static void emit_node(Emit *E, const IrNode *n)
             line(E, "stage_r%d[DPP_PAD(slot)] = %s;", n->id, v);
             break;
         }
+        /* pairwise: a binary counter of partial folds, level l holding the
+         * fold of the 2^l elements before the current run; combined from the
+         * oldest (highest) level down at the end, so the order is kept */
+        bool cascade = !par_reduce && ir->pairwise && !n->stops_early;
         if (!par_reduce) {
             Block *b = top(E);
             Buf *saved = E->cur;
             E->cur = &b->decls;
             E->indent = E->depth;
             line(E, "%s r%d = %s_neutral();", tname(E, n->elem), n->id, opn);
+            if (cascade)
+                line(E, "%s r%d_lv[32]; uint32_t r%d_n = 0;", tname(E, n->elem), n->id, n->id);
             E->cur = &b->post;
+            if (cascade)
+                line(E, "for (int pw_l = 31; pw_l >= 0; pw_l--) if (r%d_n >> pw_l & 1) r%d = %s(r%d, r%d_lv[pw_l]);",
+                     n->id, n->id, opn, n->id, n->id);
             if (E->mode == 1 && n == k->split) {
                 line(E, "chunks[chunk].p%d = r%d;", n->id, n->id);
                 E->split_done = true;
@@ -980,7 +989,13 @@ static void emit_node(Emit *E, const IrNode *n)
                 b->early_reduce = n->id;
         }
         const char *v = expr(E, n->value);
-        line(E, "r%d = %s(r%d, %s);", n->id, opn, n->id, v);
+        if (cascade) {
+            line(E, "{ %s pw_v = %s; uint32_t pw_c = r%d_n++; int pw_l = 0;", tname(E, n->elem), v, n->id);
+            line(E, "  for (; pw_c & 1; pw_c >>= 1, pw_l++) pw_v = %s(r%d_lv[pw_l], pw_v);", opn, n->id);
+            line(E, "  r%d_lv[pw_l] = pw_v; }", n->id);
+        } else {
+            line(E, "r%d = %s(r%d, %s);", n->id, opn, n->id, v);
+        }
         break;
     }
     case N_SCAN: case N_EXSCAN: {

@@ -516,6 +516,7 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
         fo.wrong_barrier_fusion = true;
     ir_fuse(ir, fo);
     ir->count_samples = c->options.count_samples != 0;
+    ir->pairwise = c->options.pairwise != 0;
     if (c->target == DPP_TARGET_CUDA) {
         ir->texture = c->options.texture != 0;
         CudaCompileStats cs = {0};

@@ -77,6 +77,10 @@ typedef struct {
                               (weights with 8 fraction bits: faster, less exact than the default) */
     int count_samples;     /* compiled targets: count every volume sample taken (dpp_stats.samples_evaluated);
                               the kernels then do a little more work than the uncounted ones */
+    int pairwise;          /* compiled targets: a reduce that one thread folds along its axis (a ray's
+                              samples, a row of a segmented reduce) is folded as a cascade, the
+                              pairwise sum in the same order (error bound log2(n) u for sums, not
+                              n u), except a reduce that stops early at its absorbing element */
     const char *cache_dir; /* NULL: $DPP_CACHE_DIR, $XDG_CACHE_HOME/dpp or ~/.cache/dpp; "": no cache */
 } dpp_options;
 

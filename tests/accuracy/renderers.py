@@ -188,10 +188,15 @@ results = {}
 for entry in ("sr_log", "sr_f64", "sr_log_plain", "sr_compensated", "sr"):
     img, _ = render(entry, np.ones((nz, 1, 1)), tf, step, n, (0.5, 0.5, 0.5))
     results[entry] = rel(img[0, 0, :3], want)
+# pairwise sums (--pairwise: a ray's reduces folded as a cascade) in place of compensated ones
+img, _ = render("sr_log_plain", np.ones((nz, 1, 1)), tf, step, n, (0.5, 0.5, 0.5), extra=["--pairwise"])
+results["sr_log_plain --pairwise"] = rel(img[0, 0, :3], want)
 check("thin media: log space with compensated sums within 1e-5", results["sr_log"] <= 1e-5, f"{results['sr_log']:.3g}")
 check("thin media: float64 accumulation (sr_f64) within 1e-5", results["sr_f64"] <= 1e-5, f"{results['sr_f64']:.3g}")
 check("negative control: the running product (1 - alpha rounds to 1) exceeds 1e-3", results["sr"] > 1e-3,
       f"{results['sr']:.3g}")
+check("thin media: log space with pairwise sums (sr_log_plain --pairwise) within 1e-5",
+      results["sr_log_plain --pairwise"] <= 1e-5, f"{results['sr_log_plain --pairwise']:.3g}")
 check("negative control: log space with plain sums exceeds 1e-5", results["sr_log_plain"] > 1e-5,
       f"{results['sr_log_plain']:.3g}")
 check("negative control: compensated sums alone do not fix the product's transmittance",

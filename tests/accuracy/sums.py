@@ -12,9 +12,13 @@ which for positive values bounds every partial sum's error too):
                                              rounding of sum + compensation
   scan on the CPU          (g + c + 8) u     a chunk's own prefix, then c chunk totals
   compensated scan         4 u
+  a row folded by one      (n - 1) u         a segmented reduce of 32 rows, each folded
+  thread, sequential                         along the row by one thread
+  the same, --pairwise     log2(n) u         the fold as a cascade (a binary counter of
+                                             partial sums): the balanced tree, in order
 
 Negative controls, expected to exceed a bound: the sequential sum exceeds the
-pairwise bound at 2^24, and the compensated operator compiled with
+pairwise bound at 2^24, the sequential row fold exceeds it at 2^20, and the compensated operator compiled with
 reassociation allowed (DPP_UNSAFE_MATH_FOR_TESTS: -ffast-math) loses its
 compensation and exceeds 4 u.
 
@@ -94,6 +98,27 @@ for log_n in (12, 16, 20, 24):
         check("negative control: at 2^24 the sequential sum exceeds the pairwise bound", seq > log_n * U,
               f"{seq / U:.1f} u vs {log_n} u")
 
+
+# Rows folded by one thread each (32 rows: too many to split a row over the
+# pool), sequentially and with --pairwise
+for log_n in (12, 16, 20):
+    n = 1 << log_n
+    x = rng.random((32, n), dtype=np.float32)
+    path, out = os.path.join(work, f"rows{log_n}.npy"), os.path.join(work, "rows_out.npy")
+    np.save(path, x)
+    exact = np.array([math.fsum(row) for row in x.astype(np.float64)])
+    errs = {}
+    for name, extra, bound in [("sequential", [], (n - 1) * U), ("pairwise", ["--pairwise"], log_n * U)]:
+        r = subprocess.run([dppc, "run", program, "--entry", "sum_row", path, "-o", out, "--target=cpu", *extra],
+                           capture_output=True, text=True, timeout=900)
+        err = float(np.max(np.abs(np.load(out).astype(np.float64) - exact) / exact)) if r.returncode == 0 else math.inf
+        errs[name] = err
+        check(f"2^{log_n} rows, {name} fold by one thread, within {bound / U:.0f} u", err <= bound,
+              f"largest relative error {err / U:.2f} u {r.stderr}")
+    print(f"rows of 2^{log_n}: sequential fold {errs['sequential'] / U:.2f} u, pairwise {errs['pairwise'] / U:.2f} u")
+    if log_n == 20:
+        check("negative control: at 2^20 the sequential row fold exceeds the pairwise bound",
+              errs["sequential"] > log_n * U, f"{errs['sequential'] / U:.1f} u vs {log_n} u")
 
 # A hard sum: 1 followed by 2^20 - 1 values of 0.75 u, each below half an ulp
 # of 1, so a running sum that starts at 1 drops them all.  The CPU's reduce

@@ -56,6 +56,15 @@ for path in programs:
             entries += 1
 print(f"NVRTC compiled {entries} entry variants of {len(programs)} programs")
 
+# every renderer compiled in float64 (--f64: double samples and lookups) and
+# with pairwise folds (--pairwise: the cascade's local arrays)
+render_dpp = os.path.join(root, "renderers/render.dpp")
+for entry in re.findall(r"^entry\s+(\w+)", open(render_dpp).read(), re.M):
+    for extra in (["--f64"], ["--pairwise"]):
+        r = dppc_run("--emit=ptx", render_dpp, "--entry", entry, *extra)
+        check(f"renderers/render.dpp:{entry} {extra[0]}", r.returncode == 0 and ".target sm_90" in r.stdout and
+              (extra[0] != "--f64" or ".f64" in r.stdout), r.stderr[-3000:])
+
 # volumes sampled through the texture unit
 render = os.path.join(root, "dsl/examples/render_sr.dpp")
 r = dppc_run("--emit=ptx", render, "--texture")
