@@ -1,7 +1,7 @@
 """Speed against error on the CPU: every renderer formulation of
 renderers/render.dpp, swept over samples per voxel (0.25 to 4), the
-accumulation choices (transmittance as a product or in log space, plain or
-compensated sums), the early-termination tolerance of `over`, fused and
+accumulation choices (transmittance as a product or in log space, plain,
+pairwise or compensated sums), the early-termination tolerance of `over`, fused and
 --no-fuse, float32 and compiled float64 (--f64); each point's time (dppc
 run --repeat, median) and its error against a converged float64 reference
 (sr compiled in float64, the step halved from 8 samples per voxel until its
@@ -74,7 +74,7 @@ def vec(v):
     return ",".join(repr(float(np.float32(x))) for x in v)
 
 
-def render(entry, spv, target="cpu", no_fuse=False, f64=False, program=render_dpp, repeat=0):
+def render(entry, spv, target="cpu", no_fuse=False, f64=False, program=render_dpp, repeat=0, pairwise=False):
     step = 1.0 / spv
     out = os.path.join(work, "img.npy")
     args = [os.path.join(work, "vol.npy"), os.path.join(work, "tf.npy"), "1", "0", "1,1,1",
@@ -83,7 +83,7 @@ def render(entry, spv, target="cpu", no_fuse=False, f64=False, program=render_dp
     if entry == "tsr":
         args.append("4")
     cmd = [a.dppc, "run", program, "--entry", entry, *args, "-o", out, f"--target={target}", "--stats"]
-    cmd += (["--no-fuse"] if no_fuse else []) + (["--f64"] if f64 else [])
+    cmd += (["--no-fuse"] if no_fuse else []) + (["--f64"] if f64 else []) + (["--pairwise"] if pairwise else [])
     cmd += ["--repeat", str(repeat)] if repeat else []
     r = sh(cmd)
     img = np.load(out).astype(np.float64)[..., :3]
@@ -149,13 +149,14 @@ for tol in ("1e-2", "1e-3", "1e-4", "1e-6"):
 
 choices = {  # entry: (transmittance, summation)
     "sr": ("product", "plain"), "sr_compensated": ("product", "compensated"), "sr_log": ("log", "compensated"),
-    "sr_log_plain": ("log", "plain"), "sr_alpha": ("product", "plain"), "sr_f64": ("product", "plain"), "tsr": ("product", "plain"), "aor": ("product", "plain"),
-    "over": ("product", "plain"),
+    "sr_log_plain": ("log", "plain"), "sr_alpha": ("product", "plain"), "sr_f64": ("product", "plain"),
+    "tsr": ("product", "plain"), "aor": ("product", "plain"), "over": ("product", "plain"),
 }
 with open(a.out, "w") as out:
-    def record(method, entry, spv, no_fuse, et_tol, program=render_dpp, f64=False):
-        img, st = render(entry, spv, no_fuse=no_fuse, program=program, repeat=a.repeat, f64=f64)
+    def record(method, entry, spv, no_fuse, et_tol, program=render_dpp, f64=False, pairwise=False):
+        img, st = render(entry, spv, no_fuse=no_fuse, program=program, repeat=a.repeat, f64=f64, pairwise=pairwise)
         tr, summ = choices[entry]
+        summ = "pairwise" if pairwise else summ
         # sr_f64 samples and classifies in float32 and accumulates in float64; --f64
         # compiles the whole program with every f32 made f64
         precision = "f64" if f64 else "f32+f64 accumulation" if entry == "sr_f64" else "f32"
@@ -183,6 +184,9 @@ with open(a.out, "w") as out:
         for entry in ("sr", "sr_alpha"):
             record(entry, entry, spv, False, None, f64=True)
         record("over", "over", spv, False, 1e-4, f64=True)
+        # pairwise sums of each ray's radiance (and optical depth) in place of plain ones
+        for entry in ("sr", "sr_log_plain"):
+            record(entry + " --pairwise", entry, spv, False, None, pairwise=True)
     # the float64 interpreter itself, as a point of its own (its time is the interpreter's)
     for spv in (0.5, 2):
         img, st = render("sr", spv, target="interp", f64=True)
