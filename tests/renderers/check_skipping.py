@@ -3,9 +3,12 @@ counted: the occupancy entry against a NumPy computation of the same grid,
 every formulation's image with skipping equal to the image without it (the
 skipped samples add exactly nothing), a negative control (a grid without the
 one-voxel apron that trilinear sampling reads changes the image), and the
-samples taken (dppc run --count-samples) on a volume that is 90% empty with
-an opaque ball: skipping must cut them at least 3x, and early termination at
-least 3x again of what skipping leaves.
+samples taken (dppc run --count-samples) on two volumes that are 90% empty:
+a layer across the view, its front half translucent and its back half
+opaque, where skipping and early termination must each cut the samples at
+least 3x; and an opaque ball seen whole, where skipping must cut them at
+least 3x and early termination at least 3x again of what skipping leaves
+(alone it cuts little: most rays miss the ball and never stop).
 
 usage: check_skipping.py DPPC RENDER_DPP   (DPP_TEST_TARGET=cuda for a GPU)
 """
@@ -121,6 +124,42 @@ _, interp_n = run("sr", render_args(path("blob.npy"), path("tf.npy"), path("grid
                   "--target=interp")
 _, compiled_n = run("sr", render_args(path("blob.npy"), path("tf.npy"), path("grid.npy"), brick, camera), TARGET)
 check("sr takes the same samples compiled as interpreted", interp_n == compiled_n > 0, f"{compiled_n} vs {interp_n}")
+
+# ---- 90% empty, half opaque: a layer across the view a sixth of the way in, a
+# tenth of the depth thick, its front half translucent and its back half opaque;
+# the camera sees only the layer (every ray crosses it)
+n = 96
+layer = np.zeros((n, n, n), np.float32)
+z0, z1 = 16, 16 + n // 10
+layer[z0:(z0 + z1) // 2] = 0.3   # translucent: kappa 0.05 a voxel
+layer[(z0 + z1) // 2:z1] = 1.0   # opaque: kappa 8 a voxel
+check("the layer volume is 90% empty", abs((layer == 0).mean() - 0.9) < 0.01, f"{(layer == 0).mean():.3f} empty")
+np.save(path("layer.npy"), layer)
+tf_layer = np.zeros((11, 4), np.float32)
+tf_layer[:, :3] = (0.9, 0.8, 0.6)
+tf_layer[3, 3], tf_layer[10, 3] = 0.05, 8.0   # kappa at 0.3 and 1.0, 0 at 0 (linear between)
+np.save(path("tf_layer.npy"), tf_layer)
+brick = 4
+nb = [(n + brick - 1) // brick] * 3
+grid, _ = run("occupancy", [path("layer.npy"), path("tf_layer.npy"), "1", "0", str(brick), *map(str, nb)], TARGET)
+np.save(path("layer_grid.npy"), grid)
+c = (n - 1) / 2
+camera = [vec([c, c, -2.0 * n]), vec([0.1, 0, 0]), vec([0, 0.1, 0]), vec([0, 0, 1]), "48", "48", "0.5", str(3 * n),
+          vec([0.1, 0.1, 0.2])]
+whole = render_args(path("layer.npy"), path("tf_layer.npy"), path("whole.npy"), 1 << 30, camera)
+skipping = render_args(path("layer.npy"), path("tf_layer.npy"), path("layer_grid.npy"), brick, camera)
+img_none, none = run("sr", whole, TARGET)   # sr walks every sample of the ray
+img_skip, skip = run("sr", skipping, TARGET)
+img_et, et = run("over", whole, TARGET)     # over stops at transmittance 1e-4
+img_both, both = run("over", skipping, TARGET)
+check("layer: the image unchanged by skipping", np.array_equal(img_none, img_skip) and np.array_equal(img_et, img_both))
+err = float(np.abs(img_et - img_none).max() / np.abs(img_none).max())
+check("layer: early termination changes the image by less than 1e-3", err < 1e-3, f"{err:.3g}")
+check("layer: skipping alone cuts the samples taken at least 3x", none >= 3 * skip, f"{none} / {skip} = {none / skip:.2f}")
+check("layer: early termination alone cuts them at least 3x", none >= 3 * et, f"{none} / {et} = {none / et:.2f}")
+print(f"layer {n}^3 (90% empty; translucent then opaque, z {z0} to {z1}), 48x48, {3 * n} samples a ray: samples "
+      f"taken: neither {none}, skipping {skip} ({none / skip:.2f}x fewer), early termination {et} "
+      f"({none / et:.2f}x fewer), both {both} ({none / both:.1f}x fewer)")
 
 # ---- 90% empty, an opaque ball: the samples taken, counted
 n = 96
