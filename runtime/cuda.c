@@ -24,7 +24,14 @@ struct CudaTarget {
     int nvrtc_major, nvrtc_minor;
     BufferCache *cache;   /* device buffers kept for reuse between runs */
     CUdeviceptr status;   /* [5] long long: the index status words, the early-exit and sample counts */
-    size_t free_at_start; /* of the run in progress */
+    long long *status_host; /* pinned: where each run's status words are copied */
+    CUevent start, stop;  /* around a run's launches (reused by every run) */
+    CUevent done;         /* after the status words' copy */
+    /* of the run in progress: the GPU's free memory before its first fresh
+     * allocation (asked of the driver only then: a run served from the
+     * buffer cache asks nothing), and the lowest seen since */
+    bool free_known;
+    size_t free_at_start;
     size_t lowest_free;
 };
 
@@ -102,13 +109,15 @@ CudaTarget *cuda_target_new(char *err, size_t err_size)
     TRY(cu.DevicePrimaryCtxRetain(&t->context, t->device), "cuDevicePrimaryCtxRetain");
     TRY(cu.CtxSetCurrent(t->context), "cuCtxSetCurrent");
     TRY(cu.MemAlloc(&t->status, 5 * sizeof(long long)), "cuMemAlloc of the status words");
+    TRY(cu.MemAllocHost((void **)&t->status_host, 5 * sizeof(long long)), "cuMemAllocHost of the status words");
+    TRY(cu.EventCreate(&t->start, 0), "cuEventCreate");
+    TRY(cu.EventCreate(&t->stop, 0), "cuEventCreate");
+    TRY(cu.EventCreate(&t->done, CU_EVENT_DISABLE_TIMING), "cuEventCreate");
 #undef TRY
     if (ok && !nvrtc_available(err, err_size, &t->nvrtc_major, &t->nvrtc_minor))
         ok = false;
     if (!ok) {
-        if (t->context)
-            cu.DevicePrimaryCtxRelease(t->device);
-        free(t);
+        cuda_target_free(t);
         return NULL;
     }
     size_t free_b = 0, total_b = 0;
@@ -122,11 +131,22 @@ void cuda_target_free(CudaTarget *t)
 {
     if (!t)
         return;
-    cu.CtxSetCurrent(t->context);
-    buffer_cache_free(t->cache);
-    if (t->status)
-        cu.MemFree(t->status);
-    cu.DevicePrimaryCtxRelease(t->device);
+    if (t->context) {
+        cu.CtxSetCurrent(t->context);
+        if (t->cache)
+            buffer_cache_free(t->cache);
+        if (t->status)
+            cu.MemFree(t->status);
+        if (t->status_host)
+            cu.MemFreeHost(t->status_host);
+        if (t->start)
+            cu.EventDestroy(t->start);
+        if (t->stop)
+            cu.EventDestroy(t->stop);
+        if (t->done)
+            cu.EventDestroy(t->done);
+        cu.DevicePrimaryCtxRelease(t->device);
+    }
     free(t);
 }
 
@@ -311,11 +331,20 @@ const char *cuda_entry_arch(const CudaEntry *e) { return e->arch; }
 typedef struct {
     CudaTarget *t;
     CudaEntry *e;
-    CUevent start, stop; /* around the run's launches */
     Texture *tex;        /* per slot */
     bool *produced;      /* per node: written by a launch of this run */
     int64_t tex_bytes;   /* held by textures' arrays now */
 } CudaRun;
+
+/* before an allocation that may take memory from the GPU */
+static void learn_free_memory(CudaTarget *t)
+{
+    size_t total_b = 0;
+    if (!t->free_known && cu.MemGetInfo(&t->free_at_start, &total_b) == CUDA_SUCCESS) {
+        t->lowest_free = t->free_at_start;
+        t->free_known = true;
+    }
+}
 
 static void note_free_memory(CudaTarget *t)
 {
@@ -331,6 +360,7 @@ static void *cuda_alloc(void *ctx, size_t size)
     if (p)
         return p;
     CUdeviceptr d = 0;
+    learn_free_memory(R->t);
     CUresult r = cu.MemAlloc(&d, size);
     if (r == CUDA_ERROR_OUT_OF_MEMORY) {
         /* what the cache holds may be what is missing */
@@ -401,6 +431,7 @@ static dpp_status update_textures(CudaRun *R, const LaunchArgs *a, char *err, si
                      : n->elem->kind == T_F16 ? CU_AD_FORMAT_HALF : CU_AD_FORMAT_FLOAT;
         size_t elem = ir_type_size(n->elem);
         CudaArray3DDesc ad = {nx, ny, nz, format, 1, 0};
+        learn_free_memory(R->t);
         CUresult r = cu.Array3DCreate(&x->array, &ad);
         if (r == CUDA_ERROR_OUT_OF_MEMORY) {
             /* what the cache holds may be what is missing, as for buffers */
@@ -609,17 +640,21 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
 static bool cuda_finish(void *ctx, int64_t *status, int64_t *counts, ExecStats *stats, char *err, size_t err_size)
 {
     CudaRun *R = ctx;
-    long long words[5] = {0, 0, 0, 0, 0};
-    CUresult r = cu.EventRecord(R->stop, NULL);
+    long long *words = R->t->status_host;
+    CUresult r = cu.EventRecord(R->t->stop, NULL);
     if (r == CUDA_SUCCESS)
-        r = cu.MemcpyDtoH(words, R->t->status, sizeof words); /* waits for every launch */
+        r = cu.MemcpyDtoHAsync(words, R->t->status, 5 * sizeof(long long), NULL);
+    if (r == CUDA_SUCCESS)
+        r = cu.EventRecord(R->t->done, NULL);
+    if (r == CUDA_SUCCESS)
+        r = cu.EventSynchronize(R->t->done); /* waits for every launch */
     if (r != CUDA_SUCCESS) {
         if (err)
             snprintf(err, err_size, "a kernel of entry '%s' failed: %s", R->e->ir->entry->name, cuda_error_text(r));
         return false;
     }
     float ms = 0;
-    if (cu.EventElapsedTime(&ms, R->start, R->stop) == CUDA_SUCCESS)
+    if (cu.EventElapsedTime(&ms, R->t->start, R->t->stop) == CUDA_SUCCESS)
         stats->kernel_ms += ms;
     for (int i = 0; i < 3; i++)
         status[i] = words[i];
@@ -637,10 +672,8 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
         snprintf(err, err_size, "cannot make the GPU's context current");
         return DPP_ERROR_TARGET;
     }
-    size_t total_b = 0;
-    cu.MemGetInfo(&t->free_at_start, &total_b);
-    t->lowest_free = t->free_at_start;
-    CudaRun R = {t, e, NULL, NULL, NULL, NULL, 0};
+    t->free_known = false;
+    CudaRun R = {t, e, NULL, NULL, 0};
     R.tex = calloc((size_t)e->ntex + 1, sizeof(Texture));
     R.produced = calloc((size_t)ir->nnodes + 1, sizeof(bool));
     if (!R.tex || !R.produced)
@@ -658,11 +691,7 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
             given[o] = true;
         }
     dpp_status st = DPP_OK;
-    CUresult r0 = cu.EventCreate(&R.start, 0);
-    if (r0 == CUDA_SUCCESS)
-        r0 = cu.EventCreate(&R.stop, 0);
-    if (r0 == CUDA_SUCCESS)
-        r0 = cu.MemsetD32Async(t->status, 0, 10, NULL);
+    CUresult r0 = cu.MemsetD32Async(t->status, 0, 10, NULL);
     if (r0 != CUDA_SUCCESS) {
         snprintf(err, err_size, "preparing a run on the GPU failed: %s", cuda_error_text(r0));
         st = DPP_ERROR_TARGET;
@@ -690,7 +719,7 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
             }
         }
     }
-    if (st == DPP_OK && cu.EventRecord(R.start, NULL) != CUDA_SUCCESS) {
+    if (st == DPP_OK && cu.EventRecord(t->start, NULL) != CUDA_SUCCESS) {
         snprintf(err, err_size, "cuEventRecord failed");
         st = DPP_ERROR_TARGET;
     }
@@ -720,15 +749,11 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
         if (dev_in[i] && !device)
             cuda_release(&R, dev_in[i], input_bytes[i] < 64 ? 64 : (size_t)input_bytes[i]);
 
-    stats->device_drop_bytes = (int64_t)(t->free_at_start - t->lowest_free);
+    stats->device_drop_bytes = t->free_known ? (int64_t)(t->free_at_start - t->lowest_free) : 0;
     for (int i = 0; i < e->ntex; i++)
         texture_free(&R.tex[i]);
     free(R.tex);
     free(R.produced);
-    if (R.start)
-        cu.EventDestroy(R.start);
-    if (R.stop)
-        cu.EventDestroy(R.stop);
     free(dev_in);
     free(dev_out);
     free(given);

@@ -262,6 +262,9 @@ static void cu_load(void)
     LOOKUP(cu, lib, MemGetInfo, "cuMemGetInfo_v2");
     LOOKUP(cu, lib, MemcpyHtoD, "cuMemcpyHtoD_v2");
     LOOKUP(cu, lib, MemcpyDtoH, "cuMemcpyDtoH_v2");
+    LOOKUP(cu, lib, MemcpyDtoHAsync, "cuMemcpyDtoHAsync_v2");
+    LOOKUP(cu, lib, MemAllocHost, "cuMemAllocHost_v2");
+    LOOKUP(cu, lib, MemFreeHost, "cuMemFreeHost");
     LOOKUP(cu, lib, MemcpyDtoD, "cuMemcpyDtoD_v2");
     LOOKUP(cu, lib, MemsetD32Async, "cuMemsetD32Async");
     LOOKUP(cu, lib, EventCreate, "cuEventCreate");

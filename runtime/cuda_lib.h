@@ -76,6 +76,7 @@ enum {
     CU_RESOURCE_TYPE_ARRAY = 0x00,
     CU_TR_ADDRESS_MODE_CLAMP = 1,
     CU_TR_FILTER_MODE_LINEAR = 1,
+    CU_EVENT_DISABLE_TIMING = 0x2,
 };
 
 typedef struct {
@@ -104,6 +105,9 @@ typedef struct {
     CUresult (*MemGetInfo)(size_t *, size_t *);
     CUresult (*MemcpyHtoD)(CUdeviceptr, const void *, size_t);
     CUresult (*MemcpyDtoH)(void *, CUdeviceptr, size_t);
+    CUresult (*MemcpyDtoHAsync)(void *, CUdeviceptr, size_t, CUstream);
+    CUresult (*MemAllocHost)(void **, size_t);
+    CUresult (*MemFreeHost)(void *);
     CUresult (*MemcpyDtoD)(CUdeviceptr, CUdeviceptr, size_t);
     CUresult (*MemsetD32Async)(CUdeviceptr, unsigned, size_t, CUstream);
     CUresult (*EventCreate)(CUevent *, unsigned);
