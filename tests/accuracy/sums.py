@@ -12,13 +12,14 @@ which for positive values bounds every partial sum's error too):
                                              rounding of sum + compensation
   scan on the CPU          (g + c + 8) u     a chunk's own prefix, then c chunk totals
   compensated scan         4 u
+  pairwise scan (maps)     log2(n) u         each prefix a balanced tree (Hillis-Steele)
   a row folded by one      (n - 1) u         a segmented reduce of 32 rows, each folded
   thread, sequential                         along the row by one thread
   the same, --pairwise     log2(n) u         the fold as a cascade (a binary counter of
                                              partial sums): the balanced tree, in order
 
-Negative controls, expected to exceed a bound: the sequential sum exceeds the
-pairwise bound at 2^24, the sequential row fold exceeds it at 2^20, and the compensated operator compiled with
+Negative controls, expected to exceed a bound: the sequential sum and the
+plain scan exceed the pairwise bound at 2^24, the sequential row fold exceeds it at 2^20, and the compensated operator compiled with
 reassociation allowed (DPP_UNSAFE_MATH_FOR_TESTS: -ffast-math) loses its
 compensation and exceeds 4 u.
 
@@ -86,8 +87,10 @@ for log_n in (12, 16, 20, 24):
             results[(target, name)] = err
             check(f"2^{log_n} {name} sum on {target} within {bound / U:.0f} u", err <= bound,
                   f"relative error {err:.3g} = {err / U:.2f} u")
-    for name, entry, bound in [("scan", "scan_plain", cpu_scan_bound(n)), ("compensated scan", "scan_kahan", 4 * U)]:
-        got = run(entry, [path])
+    for name, entry, args, bound in [("scan", "scan_plain", [path], cpu_scan_bound(n)),
+                                     ("pairwise scan", "scan_pairwise", [path, str(log_n)], log_n * U),
+                                     ("compensated scan", "scan_kahan", [path], 4 * U)]:
+        got = run(entry, args)
         err = float(np.max(np.abs(got - prefix) / prefix))
         results[("cpu", name)] = err
         check(f"2^{log_n} {name} on cpu within {bound / U:.0f} u at every prefix", err <= bound,
@@ -97,6 +100,9 @@ for log_n in (12, 16, 20, 24):
         seq = results[("cpu", "sequential")]
         check("negative control: at 2^24 the sequential sum exceeds the pairwise bound", seq > log_n * U,
               f"{seq / U:.1f} u vs {log_n} u")
+        plain_scan = results[("cpu", "scan")]
+        check("negative control: at 2^24 the plain scan exceeds the pairwise scan's bound", plain_scan > log_n * U,
+              f"{plain_scan / U:.1f} u vs {log_n} u")
 
 
 # Rows folded by one thread each (32 rows: too many to split a row over the
