@@ -125,6 +125,8 @@ np.save(os.path.join(os.path.dirname(os.path.abspath(a.out)), "accuracy_referenc
 interp8 = render("sr", 8, target="interp", f64=True)[0]
 compiled8 = render("sr", 8, f64=True)[0]
 reference_info["interp_vs_compiled_f64_at_8"] = rel_l2(compiled8, interp8)
+with open(os.path.join(os.path.dirname(os.path.abspath(a.out)), "accuracy_reference.json"), "w") as f:
+    json.dump({"image": "accuracy_reference.npy", "entry": "sr", "n": n, "img": w, **reference_info}, f, indent=1)
 print(f"reference: {spv} samples per voxel, extrapolated change {ref_change:.3g}, plain change "
       f"{plain_change:.3g}; compiled float64 against the interpreter's float64 at 8 samples per voxel "
       f"{reference_info['interp_vs_compiled_f64_at_8']:.3g}", file=sys.stderr)
