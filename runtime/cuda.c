@@ -25,6 +25,7 @@ struct CudaTarget {
     BufferCache *cache;   /* device buffers kept for reuse between runs */
     CUdeviceptr status;   /* [5] long long: the index status words, the early-exit and sample counts */
     long long *status_host; /* pinned: where each run's status words are copied */
+    bool status_dirty;    /* the words may not be zero: cleared before the next run */
     CUevent start, stop;  /* around a run's launches (reused by every run) */
     CUevent done;         /* after the status words' copy */
     /* of the run in progress: the GPU's free memory before its first fresh
@@ -110,6 +111,7 @@ CudaTarget *cuda_target_new(char *err, size_t err_size)
     TRY(cu.CtxSetCurrent(t->context), "cuCtxSetCurrent");
     TRY(cu.MemAlloc(&t->status, 5 * sizeof(long long)), "cuMemAlloc of the status words");
     TRY(cu.MemAllocHost((void **)&t->status_host, 5 * sizeof(long long)), "cuMemAllocHost of the status words");
+    t->status_dirty = true;
     TRY(cu.EventCreate(&t->start, 0), "cuEventCreate");
     TRY(cu.EventCreate(&t->stop, 0), "cuEventCreate");
     TRY(cu.EventCreate(&t->done, CU_EVENT_DISABLE_TIMING), "cuEventCreate");
@@ -660,6 +662,8 @@ static bool cuda_finish(void *ctx, int64_t *status, int64_t *counts, ExecStats *
         status[i] = words[i];
     counts[0] = words[3];
     counts[1] = words[4];
+    /* most runs leave every word 0, and the next needs no memset */
+    R->t->status_dirty = words[0] || words[1] || words[2] || words[3] || words[4];
     return true;
 }
 
@@ -691,7 +695,8 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
             given[o] = true;
         }
     dpp_status st = DPP_OK;
-    CUresult r0 = cu.MemsetD32Async(t->status, 0, 10, NULL);
+    CUresult r0 = t->status_dirty ? cu.MemsetD32Async(t->status, 0, 10, NULL) : CUDA_SUCCESS;
+    t->status_dirty = true; /* until this run's words are read back as 0 */
     if (r0 != CUDA_SUCCESS) {
         snprintf(err, err_size, "preparing a run on the GPU failed: %s", cuda_error_text(r0));
         st = DPP_ERROR_TARGET;
