@@ -88,6 +88,9 @@ endif()
 # then the same generator against a deliberately wrong fusion rule.
 add_test(NAME compiler/random_programs COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py
          $<TARGET_FILE:dppc> 1000 2026)
+# 300 of them in float64: the interpreter's float64 mode against the CPU with every f32 made f64
+add_test(NAME compiler/random_programs_f64 COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py
+         $<TARGET_FILE:dppc> 300 2028 --f64)
 add_test(NAME compiler/random_catches_wrong_fusion COMMAND ${DPP_PYTHON}
          ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> 200 2027 --expect-mismatch)
 

@@ -18,11 +18,18 @@ differ by far less (n * 2^-24 relative at worst), and a wrong fusion
 rule is off by O(1).  A mismatch is shrunk (lets dropped or replaced by
 their operands, sizes reduced) to a minimal failing program, printed.
 
+With --f64 both sides run in float64: the interpreter's float64 mode
+against the program compiled with every f32 made f64 (dppc run --f64 on the
+CPU, fused and, one in four, --no-fuse); floats must then agree within
+1e-9 of the largest magnitude (double sums in another order differ by
+about n 2^-53; an operation left in float32 is off by 1e-7 or more), or
+1e-3 where a reduce stops early at its absorbing element.
+
 With --ptx the programs are not run: each one's CUDA kernels, fused and
 --no-fuse, must compile through NVRTC (dppc --emit=ptx), which CI checks
 without a GPU.
 
-usage: random_programs.py DPPC COUNT SEED [--expect-mismatch | --ptx]
+usage: random_programs.py DPPC COUNT SEED [--expect-mismatch | --ptx | --f64]
 DPP_TEST_TARGET=cuda compares the CUDA target with the interpreter instead
 of the CPU (the GPU check script does this).
 """
@@ -41,6 +48,7 @@ import numpy as np
 dppc, count, seed = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 expect_mismatch = "--expect-mismatch" in sys.argv
 ptx_only = "--ptx" in sys.argv
+float64 = "--f64" in sys.argv
 work = tempfile.mkdtemp()
 
 OPS = """
@@ -263,7 +271,7 @@ def run(p, tag, target):
     return (np.load(out), float(lines[-1]) if lines else None)
 
 
-def same(p, a, b):
+def same(p, a, b, tol=1e-3):
     if isinstance(a[0], str) or isinstance(b[0], str):
         return isinstance(a[0], str) and isinstance(b[0], str) and a[1] == b[1]
     (x, s), (y, t) = a, b
@@ -273,11 +281,11 @@ def same(p, a, b):
         return np.array_equal(x, y) and s == t
     finite = np.abs(x[np.isfinite(x)])  # infinities must match exactly, not widen the tolerance
     scale = max(1.0, float(np.max(finite)) if finite.size else 1.0)
-    ok = np.allclose(x, y, rtol=0, atol=1e-3 * scale, equal_nan=True)
+    ok = np.allclose(x, y, rtol=0, atol=tol * scale, equal_nan=True)
     if s is not None and t is not None and np.isnan(s) and np.isnan(t):
         return ok  # NaN from both (an infinite neutral element meets its negation)
     sc = max(1.0, abs(s)) if s is not None and np.isfinite(s) else 1.0
-    return ok and (s == t or (s is not None and t is not None and abs(s - t) <= 1e-3 * sc))
+    return ok and (s == t or (s is not None and t is not None and abs(s - t) <= tol * sc))
 
 
 def agree(p, tag, ref, got):
@@ -377,12 +385,17 @@ def one(i):
     targets = [compiled] + ([compiled + " --no-fuse"] if i % 4 == 0 else [])
     if expect_mismatch:
         targets = [compiled + " wrong"]
-    ref = run(p, tag, "--target=interp")
+    if float64:
+        targets = [t + " --f64" for t in targets]
+    ref = run(p, tag, "--target=interp" + (" --f64" if float64 else ""))
     if isinstance(ref[0], str):
         return i, p, ("interpreter", ref, None)
     for target in targets:
         got = run(p, tag, target)
-        if not agree(p, tag, ref, got):
+        # a reduce that stops at its absorbing element differs from the interpreter's full fold
+        # by up to the element's tolerance (1e-4), in float64 as in float32
+        tight = 1e-3 if "reduce(over" in p.text() else 1e-9
+        if not (same(p, ref, got, tight) if float64 else agree(p, tag, ref, got)):
             return i, p, (target, ref, got)
     return i, p, None
 
