@@ -52,6 +52,8 @@ static const char usage[] =
     "  --target cpu|cuda|interp  (default cuda when a GPU is usable, else cpu)\n"
     "  --no-fuse               one kernel per operation, every array in memory\n"
     "  --texture               cuda: sample with the texture unit's filter\n"
+    "  --f64                   the renderer compiled in float64 (every f32 a double; an\n"
+    "                          f32 volume is widened): the reference for a render's error\n"
     "  --brick N               empty-space skipping over bricks of N^3 voxels (default 8)\n"
     "  --no-skip               take every sample inside the volume's box\n"
     "  --count-samples         count the volume samples taken (the counting kernels\n"
@@ -60,7 +62,7 @@ static const char usage[] =
     "                          as the paper's PyTorch renderers did, to measure its cost\n"
     "output:\n"
     "  -o FILE.png             the image (default out/render.png)\n"
-    "  --npy FILE.npy          the linear image, float32 [h][w][3]\n"
+    "  --npy FILE.npy          the linear image, float32 [h][w][3] (float64 with --f64)\n"
     "  --frames N              an orbit of N frames, FILE_0000.png ...\n";
 
 static int die(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
@@ -278,14 +280,15 @@ static void make_parent(const char *path)
     mkdir(dir, 0755);
 }
 
-static int write_png(const char *path, const float *img, int w, int h)
+/* img: [h][w][3] floats of the given dtype (float32, or float64 with --f64) */
+static int write_png(const char *path, const dpp_npy *img, int w, int h)
 {
     make_parent(path);
     unsigned char *rgb = malloc((size_t)w * (size_t)h * 3);
     if (!rgb)
         return die("out of memory for the PNG");
     for (size_t i = 0; i < (size_t)w * (size_t)h * 3; i++) {
-        double v = img[i];
+        double v = img->dtype == DPP_F64 ? ((const double *)img->data)[i] : ((const float *)img->data)[i];
         v = !(v > 0) ? 0 : v > 1 ? 1 : v;
         rgb[i] = (unsigned char)lrint(255 * pow(v, 1 / 2.2)); /* linear to display gamma */
     }
@@ -427,10 +430,10 @@ static int make_occupancy(dpp_context *ctx, dpp_program *prog, const dpp_value *
     dpp_get_stats(ctx, &s);
     oc->ms = s.run_ms;
     oc->bricks = oc->grid.array.count;
-    const float *g = oc->grid.array.data;
+    const dpp_npy *g = &oc->grid.array; /* float32, or float64 with --f64 */
     oc->occupied = 0;
     for (int64_t i = 0; i < oc->bricks; i++)
-        oc->occupied += g[i] != 0;
+        oc->occupied += g->dtype == DPP_F64 ? ((const double *)g->data)[i] != 0 : ((const float *)g->data)[i] != 0;
     oc->made = true;
     return 0;
 }
@@ -546,7 +549,7 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
             dpp_value pre[14];
             for (int i = 0; i < 4; i++) {
                 pre[i] = dpp_array(&rgba.items[i].array);
-                rgba_bytes += rgba.items[i].array.count * 4;
+                rgba_bytes += rgba.items[i].array.count * (int64_t)dpp_dtype_size(rgba.items[i].array.dtype);
             }
             pre[4] = args[4]; /* spacing, then the camera and the rest, without the occupancy grid */
             for (int i = 5; i < 14; i++)
@@ -567,7 +570,8 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
         printf("dpprender: preclassified: an RGBA volume of %lld bytes (the volume: %lld), classified in %.2f ms\n",
                (long long)rgba_bytes, (long long)(a->count * (int64_t)dpp_dtype_size(a->dtype)), classify_ms);
     if (!quiet) {
-        int64_t volume_bytes = a->count * (int64_t)dpp_dtype_size(a->dtype), image_bytes = 12 * (int64_t)sc->w * sc->h;
+        int64_t volume_bytes = a->count * (int64_t)dpp_dtype_size(a->dtype);
+        int64_t image_bytes = 3 * (int64_t)dpp_dtype_size(r.array.dtype) * sc->w * sc->h;
         printf("dpprender: %s on %s: %dx%d, %d samples a ray, %.2f ms (kernels %.2f ms), %lld kernel launches, "
                "peak %lld bytes (volume + image: %lld bytes)",
                sc->preclassify ? "sr (preclassified)" : sc->method, dpp_context_device(ctx), sc->w, sc->h, nsamples,
@@ -585,7 +589,7 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
                (long long)nsamples * sc->w * sc->h, nsamples);
     int status = 0;
     if (png)
-        status = write_png(png, r.array.data, sc->w, sc->h);
+        status = write_png(png, &r.array, sc->w, sc->h);
     if (!status && npy) {
         char err[512];
         make_parent(npy);
@@ -615,7 +619,7 @@ int main(int argc, char **argv)
     const char *volume = NULL, *raw = NULL, *type = NULL, *tfname = NULL, *target = NULL;
     const char *png = "out/render.png", *npy = NULL;
     int dims[3] = {0, 0, 0}, proc = 0, frames = 0;
-    bool big_endian = false, no_fuse = false, texture = false, have_dims = false;
+    bool big_endian = false, no_fuse = false, texture = false, float64 = false, have_dims = false;
     int up_axis = -1;
     enum { MAX_LIST = 16 };
     const char *methods[MAX_LIST] = {"sr"};
@@ -727,6 +731,8 @@ int main(int argc, char **argv)
             sc.count_samples = true;
         } else if (!strcmp(a, "--texture")) {
             texture = true;
+        } else if (!strcmp(a, "--f64")) {
+            float64 = true;
         } else if (!strcmp(a, "--preclassify")) {
             sc.preclassify = true;
         } else if (!strcmp(a, "-o")) {
@@ -756,6 +762,8 @@ int main(int argc, char **argv)
         return die("--distance must be more than 0.5 diagonals (outside the volume)");
     if (!(sc.density >= 0))
         return die("--density must not be negative");
+    if (float64 && texture)
+        return die("--f64 and --texture do not go together (the texture unit filters in float)");
     if (!volume && !raw && !proc)
         proc = 128;
     sc.w = sizes[0][0];
@@ -767,6 +775,7 @@ int main(int argc, char **argv)
     dpp_options_default(&o);
     o.no_fuse = no_fuse;
     o.texture = texture;
+    o.float64 = float64;
     o.count_samples = sc.count_samples;
     dpp_context *ctx = NULL;
     char err[1024];
@@ -777,10 +786,19 @@ int main(int argc, char **argv)
             return die("%s", err);
         if (dpp_context_create(DPP_TARGET_CPU, &o, &ctx, err, sizeof err) != DPP_OK)
             return die("%s", err);
+        t = DPP_TARGET_CPU;
     }
     Volume vol;
     int status = 0;
-    if (proc)
+    if (proc && float64) {
+        /* the same u8 volume as without --f64: made in float32 */
+        dpp_context *gen = NULL;
+        dpp_options go = o;
+        go.float64 = 0;
+        status = dpp_context_create(t, &go, &gen, err, sizeof err) != DPP_OK ? die("%s", err)
+                 : procedural(gen, proc, &vol);
+        dpp_context_destroy(gen);
+    } else if (proc)
         status = procedural(ctx, proc, &vol);
     else if (volume)
         status = volume_read_nifti(volume, &vol, err, sizeof err) ? die("%s", err) : 0;

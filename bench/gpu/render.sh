@@ -4,7 +4,8 @@
 # size with every formulation at 512^2 and 1024^2, fused and --no-fuse
 # (each in one process, so an out-of-memory render is followed by the
 # next), printing time, kernel time, launches, peak device memory and the
-# fall in the GPU's free memory; then the MRI head, if given.  Logs and a
+# fall in the GPU's free memory; sr and over at the largest size in
+# float64 (--f64); then the MRI head, if given.  Logs and a
 # few images go to OUT_DIR.
 # usage: bench/gpu/render.sh LEXER_C OUT_DIR [SIZES] [MRI.nii.gz]
 set -uo pipefail
@@ -31,6 +32,12 @@ for skip in "" --no-skip; do
      -o "$out/img/counted${skip}.png" >>"$out/render.log" 2>&1
   echo "exit $?" >>"$out/render.log"
 done
+# what float64 costs on the GPU: the largest size again, compiled in float64
+n=${sizes##*,}
+echo "== procedural $n float64" >>"$out/render.log"
+$r --procedural "$n" --size 1024x1024 --method sr,over --target cuda --f64 -o "$out/img/f64_${n}.png" \
+   >>"$out/render.log" 2>&1
+echo "exit $?" >>"$out/render.log"
 if [ -n "$mri" ]; then
   echo "== MRI $mri" >>"$out/render.log"
   $r --volume "$mri" --tf mri --size 1024x1024 --method sr,over --target cuda -o "$out/img/mri.png" >>"$out/render.log" 2>&1

@@ -110,6 +110,11 @@ noskip = image(["--volume", os.path.join(work, "a.nii"), "--no-skip"], "no skip"
 check("--no-skip renders the same image", noskip is not None and a is not None and np.array_equal(noskip, a))
 r = run("--volume", os.path.join(work, "a.nii"), "--count-samples", "--brick", "2", "-o", os.path.join(work, "n.png"))
 check("--count-samples prints the samples taken", r.returncode == 0 and "samples taken:" in r.stdout, r.stdout + r.stderr)
+# --f64: the renderer compiled in float64, the same volume (the procedural one made in float32)
+f64 = image(["--procedural", "24", "--f64"], "procedural f64")
+err = float(np.linalg.norm(f64 - img) / np.linalg.norm(f64)) if f64 is not None and img is not None else 1.0
+check("--f64 writes a float64 image within float32 rounding of the float32 render",
+      f64 is not None and f64.dtype == np.float64 and 0 < err < 1e-5, f"relative L2 {err:.3g}")
 
 # bad inputs
 open(os.path.join(work, "text.nii"), "w").write("not a volume at all, but longer than nothing\n" * 10)
@@ -146,6 +151,7 @@ cases = [
     (["--procedural", "16", "--method", "xyz"], "--method is sr, tsr, aor or over"),
     (["--procedural", "16", "--size", "0x4"], "--size needs WxH"),
     (["--procedural", "1"], "--procedural needs a size"),
+    (["--procedural", "16", "--f64", "--texture"], "--f64 and --texture do not go together"),
     (["--frobnicate"], "unknown option '--frobnicate'"),
 ]
 for args, message in cases:
