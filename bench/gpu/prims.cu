@@ -72,6 +72,26 @@ template <class F> static double median_ms(F f)
     return t.size() % 2 ? t[t.size() / 2] : 0.5 * (t[t.size() / 2 - 1] + t[t.size() / 2]);
 }
 
+// The median of dpp's own device time over the same runs: its events around
+// a run's launches (memsets included), without the host work of the call
+// before them and the wait for the status words after them, which
+// median_ms counts.  dpp's time per call less this is its fixed overhead.
+template <class F> static double median_kernel_ms(F f)
+{
+    for (int i = 0; i < 3; i++)
+        f();
+    std::vector<double> t;
+    for (int i = 0; i < RUNS; i++) {
+        dpp_reset_stats(ctx);
+        f();
+        dpp_stats st;
+        dpp_get_stats(ctx, &st);
+        t.push_back(st.kernel_ms);
+    }
+    std::sort(t.begin(), t.end());
+    return t.size() % 2 ? t[t.size() / 2] : 0.5 * (t[t.size() / 2 - 1] + t[t.size() / 2]);
+}
+
 static void *dalloc(size_t bytes)
 {
     void *p = nullptr;
@@ -238,6 +258,9 @@ static void bench_size(int64_t n)
         double ms_cub = median_ms([&] { cub::DeviceScan::InclusiveSum(tmp, tmp_bytes, (int *)di, (int *)ci, n); });
         bool same = download<int>(oi, n) == download<int>(ci, n);
         emit("scan", "dpp", "i32", n, ms, 2.0 * fb, same ? 0 : 1, same ? "equal to CUB" : "DIFFERS FROM CUB");
+        emit("scan", "dpp_kernels", "i32", n, median_kernel_ms([&] {
+            run_dpp("scan_i32", {darray(DPP_I32, di, n)}, {darray(DPP_I32, oi, n)}, nullptr); }), 2.0 * fb, 0,
+             "dpp's device time alone");
         emit("scan", "cub", "i32", n, ms_cub, 2.0 * fb, 0);
 
         ms = median_ms([&] { run_dpp("scan_f32", {darray(DPP_F32, df, n)}, {darray(DPP_F32, of, n)}, nullptr); });
@@ -253,6 +276,8 @@ static void bench_size(int64_t n)
         int cub_sum = download<int>(r1, 1)[0];
         bool ok = got == cub_sum && got == (int)(unsigned)(unsigned long long)isum;
         emit("reduce", "dpp", "i32", n, ms, 1.0 * fb, ok ? 0 : 1, ok ? "equal to CUB and the host" : "DIFFERS");
+        emit("reduce", "dpp_kernels", "i32", n, median_kernel_ms([&] {
+            run_dpp("reduce_i32", {darray(DPP_I32, di, n)}, {}, nullptr); }), 1.0 * fb, 0, "dpp's device time alone");
         emit("reduce", "cub", "i32", n, ms_cub, 1.0 * fb, 0);
 
         ms = median_ms([&] { run_dpp("reduce_f32", {darray(DPP_F32, df, n)}, {}, nullptr); });
@@ -287,6 +312,9 @@ static void bench_size(int64_t n)
         snprintf(note, sizeof note, "peak %lld bytes (input + output %lld); %.2fx the three-kernel time",
                  (long long)st.peak_bytes, (long long)(2 * fb), ms_cub / ms);
         emit("map_scan_map", "dpp", "f32", n, ms, 2.0 * fb, rel_error(download<float>(of, n), ref), note);
+        emit("map_scan_map", "dpp_kernels", "f32", n, median_kernel_ms([&] {
+            run_dpp("map_scan_map", {darray(DPP_F32, df, n)}, {darray(DPP_F32, of, n)}, nullptr); }), 2.0 * fb, 0,
+             "dpp's device time alone");
         emit("map_scan_map", "thrust+cub+thrust", "f32", n, ms_cub, 6.0 * fb, rel_error(download<float>(cf, n), ref),
              "two intermediates of n floats");
         for (void *p : {di, df, oi, of, ci, cf, r1, tmp, m1, m2})
