@@ -52,6 +52,7 @@ static const char usage[] =
     "  --target cpu|cuda|interp  (default cuda when a GPU is usable, else cpu)\n"
     "  --no-fuse               one kernel per operation, every array in memory\n"
     "  --texture               cuda: sample with the texture unit's filter\n"
+    "  --pairwise              each ray's sums folded pairwise (error log2(n) u, not n u)\n"
     "  --f64                   the renderer compiled in float64 (every f32 a double; an\n"
     "                          f32 volume is widened): the reference for a render's error\n"
     "  --brick N               empty-space skipping over bricks of N^3 voxels (default 8)\n"
@@ -619,7 +620,7 @@ int main(int argc, char **argv)
     const char *volume = NULL, *raw = NULL, *type = NULL, *tfname = NULL, *target = NULL;
     const char *png = "out/render.png", *npy = NULL;
     int dims[3] = {0, 0, 0}, proc = 0, frames = 0;
-    bool big_endian = false, no_fuse = false, texture = false, float64 = false, have_dims = false;
+    bool big_endian = false, no_fuse = false, texture = false, float64 = false, pairwise = false, have_dims = false;
     int up_axis = -1;
     enum { MAX_LIST = 16 };
     const char *methods[MAX_LIST] = {"sr"};
@@ -733,6 +734,8 @@ int main(int argc, char **argv)
             texture = true;
         } else if (!strcmp(a, "--f64")) {
             float64 = true;
+        } else if (!strcmp(a, "--pairwise")) {
+            pairwise = true;
         } else if (!strcmp(a, "--preclassify")) {
             sc.preclassify = true;
         } else if (!strcmp(a, "-o")) {
@@ -776,6 +779,7 @@ int main(int argc, char **argv)
     o.no_fuse = no_fuse;
     o.texture = texture;
     o.float64 = float64;
+    o.pairwise = pairwise;
     o.count_samples = sc.count_samples;
     dpp_context *ctx = NULL;
     char err[1024];

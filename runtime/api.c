@@ -76,6 +76,11 @@ dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp
         snprintf(err, err_size, "unknown target %d", (int)target);
         return DPP_ERROR_ARGUMENT;
     }
+    if (target == DPP_TARGET_INTERP && options && options->pairwise) {
+        snprintf(err, err_size, "pairwise folds are for compiled targets (the interpreter's reduce is the left fold "
+                                "that defines the result)");
+        return DPP_ERROR_ARGUMENT;
+    }
     dpp_context *c = calloc(1, sizeof *c);
     if (!c) {
         snprintf(err, err_size, "out of memory");

@@ -116,6 +116,10 @@ err = float(np.linalg.norm(f64 - img) / np.linalg.norm(f64)) if f64 is not None 
 check("--f64 writes a float64 image within float32 rounding of the float32 render",
       f64 is not None and f64.dtype == np.float64 and 0 < err < 1e-5, f"relative L2 {err:.3g}")
 
+pw = image(["--procedural", "24", "--pairwise"], "procedural pairwise")
+err = float(np.linalg.norm(pw - img) / np.linalg.norm(img)) if pw is not None and img is not None else 1.0
+check("--pairwise renders the image within float32 rounding", pw is not None and err < 1e-5, f"relative L2 {err:.3g}")
+
 # bad inputs
 open(os.path.join(work, "text.nii"), "w").write("not a volume at all, but longer than nothing\n" * 10)
 nifti(os.path.join(work, "short.nii"), u8, 2, truncate=100)
@@ -152,6 +156,7 @@ cases = [
     (["--procedural", "16", "--size", "0x4"], "--size needs WxH"),
     (["--procedural", "1"], "--procedural needs a size"),
     (["--procedural", "16", "--f64", "--texture"], "--f64 and --texture do not go together"),
+    (["--procedural", "16", "--target", "interp", "--pairwise"], "pairwise folds are for compiled targets"),
     (["--frobnicate"], "unknown option '--frobnicate'"),
 ]
 for args, message in cases:
