@@ -909,6 +909,17 @@ dpp_status dpp_run_into(dpp_program *p, const char *entry, const dpp_value *args
     return run(p, entry, args, nargs, outputs, noutputs, false, result);
 }
 
+/* The arrays widen_args made (those not the caller's), and the list. */
+static void free_wide(const dpp_value *args, dpp_value *wide, int nargs)
+{
+    if (!wide)
+        return;
+    for (int i = 0; i < nargs; i++)
+        if (args[i].kind == DPP_VALUE_ARRAY && wide[i].array.data != args[i].array.data)
+            free(wide[i].array.data);
+    free(wide);
+}
+
 /* Compiled float64 runs take the f32 arguments the program declares:
  * scalars and host arrays are widened exactly to the f64 the promoted
  * program computes in.  *wide is NULL when nothing needed widening. */
@@ -933,17 +944,14 @@ static dpp_status widen_args(dpp_context *c, const dpp_value *args, int nargs, b
         if (w[i].kind != DPP_VALUE_ARRAY || w[i].array.dtype != DPP_F32)
             continue;
         if (device) {
-            free(w);
+            free_wide(args, w, nargs);
             return fail(c, DPP_ERROR_ARGUMENT, "argument %d: a float64 run takes float64 device arrays, and this "
                                                "one is float32", i + 1);
         }
         const float *from = args[i].array.data;
         double *to = malloc((size_t)(args[i].array.count ? args[i].array.count : 1) * sizeof *to);
         if (!to) {
-            for (int k = 0; k < i; k++)
-                if (args[k].kind == DPP_VALUE_ARRAY && args[k].array.dtype == DPP_F32)
-                    free(w[k].array.data);
-            free(w);
+            free_wide(args, w, nargs);
             return fail(c, DPP_ERROR_MEMORY, "out of memory widening argument %d (%lld elements) to float64", i + 1,
                         (long long)args[i].array.count);
         }
@@ -954,16 +962,6 @@ static dpp_status widen_args(dpp_context *c, const dpp_value *args, int nargs, b
     }
     *wide = w;
     return DPP_OK;
-}
-
-static void free_wide(const dpp_value *args, dpp_value *wide, int nargs)
-{
-    if (!wide)
-        return;
-    for (int i = 0; i < nargs; i++)
-        if (args[i].kind == DPP_VALUE_ARRAY && wide[i].array.data != args[i].array.data)
-            free(wide[i].array.data);
-    free(wide);
 }
 
 static dpp_status run_checked(dpp_program *p, const Decl *d, const dpp_value *args, int nargs, dpp_value *given,
