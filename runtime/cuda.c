@@ -16,6 +16,10 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* a run's status words: where an index was out of range (3), the elements
+ * evaluated by reductions that may stop early, the volume samples taken */
+enum { STATUS_WORDS = 5, STATUS_BYTES = STATUS_WORDS * sizeof(long long) };
+
 struct CudaTarget {
     CUdevice device;
     CUcontext context;
@@ -23,7 +27,7 @@ struct CudaTarget {
     char name[256];
     int nvrtc_major, nvrtc_minor;
     BufferCache *cache;   /* device buffers kept for reuse between runs */
-    CUdeviceptr status;   /* [5] long long: the index status words, the early-exit and sample counts */
+    CUdeviceptr status;   /* [STATUS_WORDS] long long: the index status words, the early-exit and sample counts */
     long long *status_host; /* pinned: where each run's status words are copied */
     bool status_dirty;    /* the words may not be zero: cleared before the next run */
     CUevent start, stop;  /* around a run's launches (reused by every run) */
@@ -109,8 +113,8 @@ CudaTarget *cuda_target_new(char *err, size_t err_size)
     TRY(cu.DeviceGetAttribute(&t->cc_minor, CU_ATTR_CC_MINOR, t->device), "cuDeviceGetAttribute");
     TRY(cu.DevicePrimaryCtxRetain(&t->context, t->device), "cuDevicePrimaryCtxRetain");
     TRY(cu.CtxSetCurrent(t->context), "cuCtxSetCurrent");
-    TRY(cu.MemAlloc(&t->status, 5 * sizeof(long long)), "cuMemAlloc of the status words");
-    TRY(cu.MemAllocHost((void **)&t->status_host, 5 * sizeof(long long)), "cuMemAllocHost of the status words");
+    TRY(cu.MemAlloc(&t->status, STATUS_BYTES), "cuMemAlloc of the status words");
+    TRY(cu.MemAllocHost((void **)&t->status_host, STATUS_BYTES), "cuMemAllocHost of the status words");
     t->status_dirty = true;
     TRY(cu.EventCreate(&t->start, 0), "cuEventCreate");
     TRY(cu.EventCreate(&t->stop, 0), "cuEventCreate");
@@ -645,7 +649,7 @@ static bool cuda_finish(void *ctx, int64_t *status, int64_t *counts, ExecStats *
     long long *words = R->t->status_host;
     CUresult r = cu.EventRecord(R->t->stop, NULL);
     if (r == CUDA_SUCCESS)
-        r = cu.MemcpyDtoHAsync(words, R->t->status, 5 * sizeof(long long), NULL);
+        r = cu.MemcpyDtoHAsync(words, R->t->status, STATUS_BYTES, NULL);
     if (r == CUDA_SUCCESS)
         r = cu.EventRecord(R->t->done, NULL);
     if (r == CUDA_SUCCESS)
@@ -663,7 +667,9 @@ static bool cuda_finish(void *ctx, int64_t *status, int64_t *counts, ExecStats *
     counts[0] = words[3];
     counts[1] = words[4];
     /* most runs leave every word 0, and the next needs no memset */
-    R->t->status_dirty = words[0] || words[1] || words[2] || words[3] || words[4];
+    R->t->status_dirty = false;
+    for (int i = 0; i < STATUS_WORDS; i++)
+        R->t->status_dirty |= words[i] != 0;
     return true;
 }
 
@@ -695,7 +701,7 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
             given[o] = true;
         }
     dpp_status st = DPP_OK;
-    CUresult r0 = t->status_dirty ? cu.MemsetD32Async(t->status, 0, 10, NULL) : CUDA_SUCCESS;
+    CUresult r0 = t->status_dirty ? cu.MemsetD32Async(t->status, 0, STATUS_BYTES / 4, NULL) : CUDA_SUCCESS;
     t->status_dirty = true; /* until this run's words are read back as 0 */
     if (r0 != CUDA_SUCCESS) {
         snprintf(err, err_size, "preparing a run on the GPU failed: %s", cuda_error_text(r0));
