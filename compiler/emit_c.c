@@ -1505,17 +1505,31 @@ static void cuda_body(Emit *E, const IrKernel *k, bool up, Buf *body, int indent
     root->body = (Buf){0};
 }
 
+/* A body this short is unrolled over a full tile's items: their loads are
+ * issued together and their addresses are one base plus constants. */
+#define CUDA_UNROLL_BODY 2048
+
 /* The tile loop of a staged kernel: items rows of threads elements, each
- * element's body run by the thread of its column. */
+ * element's body run by the thread of its column; count is how many of the
+ * tile's elements exist.  A full tile (all but the last) runs unguarded. */
 static void cuda_tile_loop(Buf *out, const Buf *body)
 {
-    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n"
-                 "            const int slot = i * DPP_THREADS + (int)threadIdx.x;\n"
-                 "            const int64_t e = tile + slot;\n"
-                 "            if (e < hi) {\n");
+    const char *slot = "            const int slot = i * DPP_THREADS + (int)threadIdx.x;\n"
+                       "            const int64_t e = tile + slot;\n";
+    bprintf(out, "        if (count == DPP_THREADS * DPP_ITEMS) {\n");
+    if (body->len < CUDA_UNROLL_BODY)
+        bprintf(out, "#pragma unroll\n");
+    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            {\n", slot);
     bappend(out, body);
-    bprintf(out, "            }\n        }\n");
+    bprintf(out, "            }\n        }\n        } else {\n");
+    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            if (slot < count) {\n", slot);
+    bappend(out, body);
+    bprintf(out, "            }\n        }\n        }\n");
 }
+
+/* count, the elements of the tile at tile that lie below hi */
+static const char cuda_tile_count[] =
+    "        const int count = (int)(hi - tile < DPP_THREADS * DPP_ITEMS ? hi - tile : DPP_THREADS * DPP_ITEMS);\n";
 
 /* The shared memory and the block's accumulator of one staged reduce. */
 static void cuda_staged_decl(Emit *E, Buf *out, const IrNode *n)
@@ -1535,7 +1549,7 @@ static void cuda_fold_staged(Emit *E, Buf *out, const IrNode *n)
     bprintf(out, "        {\n            %s x = %s_neutral();\n", T, op);
     bprintf(out, "            for (int j = 0; j < DPP_ITEMS; j++) {\n"
                  "                const int idx = (int)threadIdx.x * DPP_ITEMS + j;\n"
-                 "                if (tile + idx < hi)\n"
+                 "                if (idx < count)\n"
                  "                    x = %s(x, stage_r%d[DPP_PAD(idx)]);\n            }\n", op, n->id);
     bprintf(out, "            x = dpp_block_reduce<%s, %s>(x, warp_r%d, %s_neutral());\n", T, op, n->id, op);
     bprintf(out, "            if (threadIdx.x == 0)\n                acc_r%d = %s(acc_r%d, x);\n        }\n", n->id, op,
@@ -1679,13 +1693,13 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
                  "    const int64_t hi = lo + per_block < inner ? lo + per_block : inner;\n"
                  "    (void)total;\n");
     cuda_staged_decl(E, out, r);
-    bprintf(out, "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n"
+    bprintf(out, "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n%s"
                  "        for (int i = 0; i < DPP_ITEMS; i++) {\n"
                  "            const int slot = i * DPP_THREADS + (int)threadIdx.x;\n"
                  "            const int64_t a = tile + slot;\n"
-                 "            if (a < hi) {\n                %s v;\n                %s\n"
+                 "            if (slot < count) {\n                %s v;\n                %s\n"
                  "                stage_r%d[DPP_PAD(slot)] = v;\n            }\n        }\n"
-                 "        __syncthreads();\n", T, value, r->id);
+                 "        __syncthreads();\n", cuda_tile_count, T, value, r->id);
     cuda_fold_staged(E, out, r);
     bprintf(out, "    }\n");
     bprintf(out, "    if (threadIdx.x != 0)\n        return;\n"
@@ -1732,6 +1746,7 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
         bprintf(&code, "    const int64_t lo = (int64_t)blockIdx.x * per_block;\n"
                        "    const int64_t hi = lo + per_block < total ? lo + per_block : total;\n"
                        "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n");
+        bprintf(&code, "%s", cuda_tile_count);
         cuda_tile_loop(&code, &body);
         if (staged)
             bprintf(&code, "        __syncthreads();\n");
@@ -1765,17 +1780,22 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
                        "    __syncthreads();\n"
                        "    const int64_t tile = (int64_t)tile_id * (DPP_THREADS * DPP_ITEMS);\n"
                        "    const int64_t hi = tile + DPP_THREADS * DPP_ITEMS < total ? tile + DPP_THREADS * DPP_ITEMS : total;\n"
+                       "    const int count = (int)(hi - tile);\n"
                        "    /* up: the scan's inputs, staged */\n    {\n");
         cuda_tile_loop(&code, &upb);
         bprintf(&code, "    }\n    __syncthreads();\n");
         bprintf(&code, "    {\n        /* each thread scans its own items, the block its threads' totals */\n"
-                       "        %s x = %s_neutral();\n"
-                       "        for (int j = 0; j < DPP_ITEMS; j++) {\n"
-                       "            const int idx = (int)threadIdx.x * DPP_ITEMS + j;\n"
-                       "            if (tile + idx < hi) {\n"
-                       "                x = %s(x, stage_s%d[DPP_PAD(idx)]);\n"
-                       "                stage_s%d[DPP_PAD(idx)] = x;\n            }\n        }\n",
-                T, op, op, s->id, s->id);
+                       "        %s x = %s_neutral();\n", T, op);
+        for (int full = 1; full >= 0; full--)
+            bprintf(&code, "%s"
+                           "#pragma unroll\n"
+                           "        for (int j = 0; j < DPP_ITEMS; j++) {\n"
+                           "            const int idx = (int)threadIdx.x * DPP_ITEMS + j;\n"
+                           "            if (%s) {\n"
+                           "                x = %s(x, stage_s%d[DPP_PAD(idx)]);\n"
+                           "                stage_s%d[DPP_PAD(idx)] = x;\n            }\n        }\n%s",
+                    full ? "        if (count == DPP_THREADS * DPP_ITEMS) {\n" : "        } else {\n",
+                    full ? "true" : "idx < count", op, s->id, s->id, full ? "" : "        }\n");
         bprintf(&code, "        %s aggregate;\n"
                        "        const %s before = dpp_block_exclusive_scan<%s, %s>(x, %s_neutral(), warp_s%d, &aggregate);\n",
                 T, T, T, op, op, s->id);
