@@ -224,6 +224,8 @@ void dpp_program_free(dpp_program *p)
 {
     if (!p)
         return;
+    if (cuda_pending(p->ctx->cuda, p->source))
+        dpp_sync(p->ctx); /* its queued runs read its source and modules; an error stays in dpp_last_error */
     for (int i = 0; i < p->nentries; i++) {
         jit_free(p->entries[i].cpu.jit);
         cuda_entry_free(p->entries[i].cuda);
@@ -588,7 +590,7 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
 }
 
 static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args, int nargs, dpp_value *given,
-                          int ngiven, bool device, dpp_value *result)
+                          int ngiven, bool device, bool async, dpp_value *result)
 {
     dpp_context *c = p->ctx;
     if (!en->cpu.jit && !en->cuda) {
@@ -625,23 +627,29 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
         if (args[i].kind == DPP_VALUE_ARRAY)
             inputs[i] = args[i].array.data;
     bool *preset = calloc((size_t)ir->noutputs + 1, sizeof(bool));
-    if (given) {
+    if (given || async) {
+        const char *fn = async ? "dpp_run_async" : device ? "dpp_run_device" : "dpp_run_into";
         int k = 0;
         dpp_status bad = DPP_OK;
         for (int o = 0; o < ir->noutputs && bad == DPP_OK; o++) {
             const IrNode *n = ir->outputs[o];
-            if (n->naxes == 0)
-                continue;
+            if (n->naxes == 0 && !async)
+                continue; /* a scalar part: to *result */
             dpp_dtype want;
             const Type *el = n->elem->kind == T_VEC ? type_scalar(n->elem->base) : n->elem;
             int64_t count = n->elem->kind == T_VEC ? n->elem->width : 1;
+            if (n->naxes == 0 && !dtype_of(el->kind, &want)) {
+                bad = fail(c, DPP_ERROR_UNSUPPORTED, "dpp_run_async: part %d of the result is a tuple scalar, which "
+                                                     "has no array to be given as; use dpp_run_device", o + 1);
+                break;
+            }
             for (int d = 0; d < n->naxes; d++)
                 count *= ir_axis_extent(ir, n->axes[d], hosts);
             if (k >= ngiven)
-                bad = fail(c, DPP_ERROR_ARGUMENT, "dpp_run_into: the result has more arrays than the %d given", ngiven);
+                bad = fail(c, DPP_ERROR_ARGUMENT, "%s: the result has more arrays than the %d given", fn, ngiven);
             else if (!dtype_of(el->kind, &want) || given[k].kind != DPP_VALUE_ARRAY || given[k].array.dtype != want ||
                      given[k].array.count != count || !given[k].array.data)
-                bad = fail(c, DPP_ERROR_ARGUMENT, "dpp_run_into: output %d must be an array of %lld %s elements", k,
+                bad = fail(c, DPP_ERROR_ARGUMENT, "%s: output %d must be an array of %lld %s elements", fn, k,
                            (long long)count, dtype_of(el->kind, &want) ? dpp_dtype_name(want) : "tuple");
             else {
                 outputs[o] = given[k].array.data;
@@ -650,7 +658,7 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
             }
         }
         if (bad == DPP_OK && k != ngiven)
-            bad = fail(c, DPP_ERROR_ARGUMENT, "dpp_run_into: %d arrays given, the result has %d", ngiven, k);
+            bad = fail(c, DPP_ERROR_ARGUMENT, "%s: %d arrays given, the result has %d", fn, ngiven, k);
         if (bad != DPP_OK) {
             free(preset);
             free(hosts);
@@ -671,8 +679,8 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
             input_bytes[i] = args[i].kind == DPP_VALUE_ARRAY
                                  ? args[i].array.count * (int64_t)dpp_dtype_size(args[i].array.dtype)
                                  : -1;
-        st = cuda_execute(c->cuda, en->cuda, hosts, inputs, input_bytes, nargs, outputs, device, &es, p->source, err,
-                          sizeof err);
+        st = cuda_execute(c->cuda, en->cuda, hosts, inputs, input_bytes, nargs, outputs, device, async, &es,
+                          p->source, err, sizeof err);
         free(input_bytes);
         if (es.device_drop_bytes > c->stats.device_drop_bytes)
             c->stats.device_drop_bytes = es.device_drop_bytes;
@@ -691,7 +699,7 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
     c->stats.kernel_ms += es.kernel_ms;
     c->stats.segments_split += es.segments_split;
     c->stats.runs++;
-    if (st == DPP_OK) {
+    if (st == DPP_OK && !async) {
         int next = 0;
         if (!build_result(ir, en->decl->result_type, outputs, &next, hosts, result, preset))
             st = fail(c, DPP_ERROR_UNSUPPORTED, "internal error: the results do not match the entry's type");
@@ -886,11 +894,11 @@ static dpp_status run_interp(dpp_program *p, Entry *en, const dpp_value *args, i
 }
 
 static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
-                      int ngiven, bool device, dpp_value *result);
+                      int ngiven, bool device, bool async, dpp_value *result);
 
 dpp_status dpp_run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *result)
 {
-    return run(p, entry, args, nargs, NULL, 0, false, result);
+    return run(p, entry, args, nargs, NULL, 0, false, false, result);
 }
 
 dpp_status dpp_run_device(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *outputs,
@@ -898,7 +906,31 @@ dpp_status dpp_run_device(dpp_program *p, const char *entry, const dpp_value *ar
 {
     if (p->ctx->target != DPP_TARGET_CUDA)
         return fail(p->ctx, DPP_ERROR_UNSUPPORTED, "dpp_run_device is available on the CUDA target");
-    return run(p, entry, args, nargs, outputs, noutputs, true, result);
+    return run(p, entry, args, nargs, outputs, noutputs, true, false, result);
+}
+
+dpp_status dpp_run_async(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *outputs,
+                         int noutputs)
+{
+    if (p->ctx->target != DPP_TARGET_CUDA)
+        return fail(p->ctx, DPP_ERROR_UNSUPPORTED, "dpp_run_async is available on the CUDA target");
+    dpp_value result;
+    return run(p, entry, args, nargs, outputs, noutputs, true, true, &result);
+}
+
+dpp_status dpp_sync(dpp_context *c)
+{
+    c->error[0] = 0;
+    if (!c->cuda)
+        return DPP_OK;
+    int64_t counts[2];
+    char err[1024] = "";
+    dpp_status st = cuda_sync(c->cuda, counts, err, sizeof err);
+    c->stats.early_exit_evaluated += counts[0];
+    c->stats.samples_evaluated += counts[1];
+    if (st != DPP_OK)
+        return fail(c, st, "%s", err);
+    return DPP_OK;
 }
 
 dpp_status dpp_run_into(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *outputs,
@@ -906,7 +938,7 @@ dpp_status dpp_run_into(dpp_program *p, const char *entry, const dpp_value *args
 {
     if (p->ctx->target != DPP_TARGET_CPU)
         return fail(p->ctx, DPP_ERROR_UNSUPPORTED, "dpp_run_into is available on the CPU target (its arrays are host memory)");
-    return run(p, entry, args, nargs, outputs, noutputs, false, result);
+    return run(p, entry, args, nargs, outputs, noutputs, false, false, result);
 }
 
 /* The arrays widen_args made (those not the caller's), and the list. */
@@ -965,10 +997,10 @@ static dpp_status widen_args(dpp_context *c, const dpp_value *args, int nargs, b
 }
 
 static dpp_status run_checked(dpp_program *p, const Decl *d, const dpp_value *args, int nargs, dpp_value *given,
-                              int ngiven, bool device, dpp_value *result);
+                              int ngiven, bool device, bool async, dpp_value *result);
 
 static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
-                      int ngiven, bool device, dpp_value *result)
+                      int ngiven, bool device, bool async, dpp_value *result)
 {
     dpp_context *c = p->ctx;
     c->error[0] = 0;
@@ -990,13 +1022,13 @@ static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, 
     dpp_status st = widen_args(c, args, nargs, device, &wide);
     if (st != DPP_OK)
         return st;
-    st = run_checked(p, d, wide ? wide : args, nargs, given, ngiven, device, result);
+    st = run_checked(p, d, wide ? wide : args, nargs, given, ngiven, device, async, result);
     free_wide(args, wide, nargs);
     return st;
 }
 
 static dpp_status run_checked(dpp_program *p, const Decl *d, const dpp_value *args, int nargs, dpp_value *given,
-                              int ngiven, bool device, dpp_value *result)
+                              int ngiven, bool device, bool async, dpp_value *result)
 {
     dpp_context *c = p->ctx;
     dpp_status st = check_args(c, d, args, nargs);
@@ -1012,7 +1044,7 @@ static dpp_status run_checked(dpp_program *p, const Decl *d, const dpp_value *ar
     }
     if (c->target == DPP_TARGET_INTERP)
         return run_interp(p, en, args, nargs, result);
-    return run_compiled(p, en, args, nargs, given, ngiven, device, result);
+    return run_compiled(p, en, args, nargs, given, ngiven, device, async, result);
 }
 
 /* For dppc: the IR of an entry as the CPU target compiles it. */

@@ -38,6 +38,10 @@ struct CudaTarget {
     bool free_known;
     size_t free_at_start;
     size_t lowest_free;
+    /* runs queued by dpp_run_async since the last wait: their status words
+     * add up on the device (the first index error wins) until cuda_sync */
+    int pending;
+    const Source *pending_source; /* the program they ran, NULL if several */
 };
 
 struct CudaEntry {
@@ -337,6 +341,8 @@ const char *cuda_entry_arch(const CudaEntry *e) { return e->arch; }
 typedef struct {
     CudaTarget *t;
     CudaEntry *e;
+    bool async;          /* queued only: cuda_sync waits for it */
+    const Source *source; /* the program's, for the status words' positions */
     Texture *tex;        /* per slot */
     bool *produced;      /* per node: written by a launch of this run */
     int64_t tex_bytes;   /* held by textures' arrays now */
@@ -647,6 +653,15 @@ static bool cuda_finish(void *ctx, int64_t *status, int64_t *counts, ExecStats *
 {
     CudaRun *R = ctx;
     long long *words = R->t->status_host;
+    if (R->async) {
+        /* nothing to wait for: the words are read by cuda_sync */
+        CudaTarget *t = R->t;
+        if (t->pending++ == 0)
+            t->pending_source = R->source;
+        else if (t->pending_source != R->source)
+            t->pending_source = NULL;
+        return true;
+    }
     CUresult r = cu.EventRecord(R->t->stop, NULL);
     if (r == CUDA_SUCCESS)
         r = cu.MemcpyDtoHAsync(words, R->t->status, STATUS_BYTES, NULL);
@@ -673,17 +688,75 @@ static bool cuda_finish(void *ctx, int64_t *status, int64_t *counts, ExecStats *
     return true;
 }
 
+bool cuda_pending(const CudaTarget *t, const Source *source)
+{
+    return t && t->pending > 0 && (!source || !t->pending_source || t->pending_source == source);
+}
+
+dpp_status cuda_sync(CudaTarget *t, int64_t counts[2], char *err, size_t err_size)
+{
+    counts[0] = counts[1] = 0;
+    if (!t || t->pending == 0)
+        return DPP_OK;
+    int runs = t->pending;
+    const Source *source = t->pending_source;
+    t->pending = 0;
+    t->pending_source = NULL;
+    long long *words = t->status_host;
+    CUresult r = cu.CtxSetCurrent(t->context);
+    if (r == CUDA_SUCCESS)
+        r = cu.MemcpyDtoHAsync(words, t->status, STATUS_BYTES, NULL);
+    if (r == CUDA_SUCCESS)
+        r = cu.EventRecord(t->done, NULL);
+    if (r == CUDA_SUCCESS)
+        r = cu.EventSynchronize(t->done);
+    if (r != CUDA_SUCCESS) {
+        snprintf(err, err_size, "a kernel of the %d asynchronous run%s since the last wait failed: %s", runs,
+                 runs == 1 ? "" : "s", cuda_error_text(r));
+        return DPP_ERROR_TARGET;
+    }
+    counts[0] = words[3];
+    counts[1] = words[4];
+    t->status_dirty = false;
+    for (int i = 0; i < STATUS_WORDS; i++)
+        t->status_dirty |= words[i] != 0;
+    if (!words[0])
+        return DPP_OK;
+    int32_t line = 0, col = 0;
+    if (source && words[0] - 1 < source->length)
+        source_position(source, (int32_t)(words[0] - 1), &line, &col);
+    if (source)
+        snprintf(err, err_size, "%s:%d:%d: runtime error: index %lld is out of range for extent %lld (in one of the "
+                 "%d asynchronous runs since the last wait)", source->path, line, col, words[1], words[2], runs);
+    else
+        snprintf(err, err_size, "runtime error: index %lld is out of range for extent %lld, in one of the %d "
+                 "asynchronous runs (of several programs) since the last wait", words[1], words[2], runs);
+    return DPP_ERROR_RUN;
+}
+
 dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **inputs, const int64_t *input_bytes,
-                        int ninputs, void **outputs, bool device, ExecStats *stats, const Source *source, char *err,
-                        size_t err_size)
+                        int ninputs, void **outputs, bool device, bool async, ExecStats *stats, const Source *source,
+                        char *err, size_t err_size)
 {
     const IrProgram *ir = e->ir;
     if (cu.CtxSetCurrent(t->context) != CUDA_SUCCESS) {
         snprintf(err, err_size, "cannot make the GPU's context current");
         return DPP_ERROR_TARGET;
     }
+    if (!async && t->pending) {
+        /* the words would mix this run's status with the queued runs' */
+        int64_t counts[2];
+        char why[1024];
+        dpp_status st = cuda_sync(t, counts, why, sizeof why);
+        stats->early_exit_evaluated += counts[0];
+        stats->samples_evaluated += counts[1];
+        if (st != DPP_OK) {
+            snprintf(err, err_size, "an earlier asynchronous run failed: %s", why);
+            return st;
+        }
+    }
     t->free_known = false;
-    CudaRun R = {t, e, NULL, NULL, 0};
+    CudaRun R = {.t = t, .e = e, .async = async, .source = source};
     R.tex = calloc((size_t)e->ntex + 1, sizeof(Texture));
     R.produced = calloc((size_t)ir->nnodes + 1, sizeof(bool));
     if (!R.tex || !R.produced)
@@ -701,7 +774,9 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
             given[o] = true;
         }
     dpp_status st = DPP_OK;
-    CUresult r0 = t->status_dirty ? cu.MemsetD32Async(t->status, 0, STATUS_BYTES / 4, NULL) : CUDA_SUCCESS;
+    /* queued runs' words are kept until they are read */
+    CUresult r0 = t->status_dirty && !t->pending ? cu.MemsetD32Async(t->status, 0, STATUS_BYTES / 4, NULL)
+                                                 : CUDA_SUCCESS;
     t->status_dirty = true; /* until this run's words are read back as 0 */
     if (r0 != CUDA_SUCCESS) {
         snprintf(err, err_size, "preparing a run on the GPU failed: %s", cuda_error_text(r0));
@@ -730,7 +805,7 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
             }
         }
     }
-    if (st == DPP_OK && cu.EventRecord(t->start, NULL) != CUDA_SUCCESS) {
+    if (st == DPP_OK && !async && cu.EventRecord(t->start, NULL) != CUDA_SUCCESS) {
         snprintf(err, err_size, "cuEventRecord failed");
         st = DPP_ERROR_TARGET;
     }

@@ -201,9 +201,17 @@ const char *cuda_entry_arch(const CudaEntry *entry);
  * a scalar parameter), runs
  * the plan and downloads each output into a malloc'd buffer.  With device
  * set, inputs are device pointers used in place, and an output given a
- * device pointer is written there (the others are downloaded). */
+ * device pointer is written there (the others are downloaded).  With async
+ * set (device too, every output given) the run is queued and not waited
+ * for: cuda_sync reads its status. */
 dpp_status cuda_execute(CudaTarget *target, CudaEntry *entry, HostValue *hosts, void **inputs,
-                        const int64_t *input_bytes, int ninputs, void **outputs, bool device, ExecStats *stats,
-                        const Source *source, char *err, size_t err_size);
+                        const int64_t *input_bytes, int ninputs, void **outputs, bool device, bool async,
+                        ExecStats *stats, const Source *source, char *err, size_t err_size);
+/* Waits for the runs queued asynchronously since the last wait and reads
+ * their status words (counts: early-exit elements and samples). */
+dpp_status cuda_sync(CudaTarget *target, int64_t counts[2], char *err, size_t err_size);
+/* Whether queued runs wait to be read (of source, or of any program when
+ * source is NULL). */
+bool cuda_pending(const CudaTarget *target, const Source *source);
 
 #endif

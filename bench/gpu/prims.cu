@@ -4,9 +4,13 @@
 // Every figure is the median of RUNS timed runs after 3 warm-up runs, each
 // bracketed by CUDA events on the default stream; temporary storage for CUB
 // and the intermediates of the multi-kernel baselines are allocated before
-// the timed loop.  dpp runs through dpp_run_device on arrays already on the
-// GPU, so its figure includes its host-side work per call (plan, launches,
-// the final status read) and nothing is copied but scalar results.
+// the timed loop.  dpp runs on arrays already on the GPU through
+// dpp_run_async, queued as CUB's calls are, so its figure (impl "dpp")
+// includes its host-side work per call before the launches; its status
+// words are read by dpp_sync after the closing event.  "dpp_wait" rows
+// time dpp_run_device, which waits for the status words (and copies a
+// scalar result to the host); "dpp_kernels" rows are dpp's own events
+// around its launches, the device time alone.
 // Results are checked equal between dpp and CUB (integers bit for bit) and
 // each float figure carries its error against a float64 reference computed
 // on the host: max |got - ref| / max |ref|.
@@ -62,6 +66,10 @@ template <class F> static double median_ms(F f)
         f();
         CK(cudaEventRecord(b, 0));
         CK(cudaEventSynchronize(b));
+        if (dpp_sync(ctx) != DPP_OK) { // what a queued dpp run found, outside the timing
+            fprintf(stderr, "dpp: %s\n", dpp_last_error(ctx));
+            exit(3);
+        }
         float ms = 0;
         CK(cudaEventElapsedTime(&ms, a, b));
         t.push_back(ms);
@@ -126,6 +134,16 @@ static void run_dpp(const char *entry, std::vector<dpp_value> args, std::vector<
         *result = r;
     else
         dpp_value_free(&r);
+}
+
+// Queues an entry on device arrays (dpp_run_async): every part of the
+// result, scalars too, is written to outs; median_ms checks it.
+static void run_async(const char *entry, std::vector<dpp_value> args, std::vector<dpp_value> outs)
+{
+    if (dpp_run_async(prog, entry, args.data(), (int)args.size(), outs.data(), (int)outs.size()) != DPP_OK) {
+        fprintf(stderr, "dpp %s: %s\n", entry, dpp_last_error(ctx));
+        exit(3);
+    }
 }
 
 static void emit(const char *bench, const char *impl, const char *dtype, int64_t n, double ms, double bytes,
@@ -254,35 +272,40 @@ static void bench_size(int64_t n)
         for (int64_t i = 0; i < n; i++)
             isum += xi[(size_t)i];
 
-        double ms = median_ms([&] { run_dpp("scan_i32", {darray(DPP_I32, di, n)}, {darray(DPP_I32, oi, n)}, nullptr); });
+        double ms = median_ms([&] { run_async("scan_i32", {darray(DPP_I32, di, n)}, {darray(DPP_I32, oi, n)}); });
         double ms_cub = median_ms([&] { cub::DeviceScan::InclusiveSum(tmp, tmp_bytes, (int *)di, (int *)ci, n); });
         bool same = download<int>(oi, n) == download<int>(ci, n);
         emit("scan", "dpp", "i32", n, ms, 2.0 * fb, same ? 0 : 1, same ? "equal to CUB" : "DIFFERS FROM CUB");
+        emit("scan", "dpp_wait", "i32", n, median_ms([&] {
+            run_dpp("scan_i32", {darray(DPP_I32, di, n)}, {darray(DPP_I32, oi, n)}, nullptr); }), 2.0 * fb, 0,
+             "dpp_run_device: waits for the status words");
         emit("scan", "dpp_kernels", "i32", n, median_kernel_ms([&] {
             run_dpp("scan_i32", {darray(DPP_I32, di, n)}, {darray(DPP_I32, oi, n)}, nullptr); }), 2.0 * fb, 0,
              "dpp's device time alone");
         emit("scan", "cub", "i32", n, ms_cub, 2.0 * fb, 0);
 
-        ms = median_ms([&] { run_dpp("scan_f32", {darray(DPP_F32, df, n)}, {darray(DPP_F32, of, n)}, nullptr); });
+        ms = median_ms([&] { run_async("scan_f32", {darray(DPP_F32, df, n)}, {darray(DPP_F32, of, n)}); });
         ms_cub = median_ms([&] { cub::DeviceScan::InclusiveSum(tmp, tmp_bytes, (float *)df, (float *)cf, n); });
         emit("scan", "dpp", "f32", n, ms, 2.0 * fb, rel_error(download<float>(of, n), ref));
         emit("scan", "cub", "f32", n, ms_cub, 2.0 * fb, rel_error(download<float>(cf, n), ref));
 
         dpp_value res;
-        ms = median_ms([&] { run_dpp("reduce_i32", {darray(DPP_I32, di, n)}, {}, nullptr); });
+        void *rd = dalloc(8);
+        ms = median_ms([&] { run_async("reduce_i32", {darray(DPP_I32, di, n)}, {darray(DPP_I32, rd, 1)}); });
+        int got = download<int>(rd, 1)[0];
         run_dpp("reduce_i32", {darray(DPP_I32, di, n)}, {}, &res);
-        int got = (int)res.i[0];
         ms_cub = median_ms([&] { cub::DeviceReduce::Sum(tmp, tmp_bytes, (int *)di, (int *)r1, n); });
         int cub_sum = download<int>(r1, 1)[0];
-        bool ok = got == cub_sum && got == (int)(unsigned)(unsigned long long)isum;
+        bool ok = got == cub_sum && got == (int)(unsigned)(unsigned long long)isum && (int)res.i[0] == got;
         emit("reduce", "dpp", "i32", n, ms, 1.0 * fb, ok ? 0 : 1, ok ? "equal to CUB and the host" : "DIFFERS");
+        emit("reduce", "dpp_wait", "i32", n, median_ms([&] { run_dpp("reduce_i32", {darray(DPP_I32, di, n)}, {}, nullptr); }),
+             1.0 * fb, 0, "dpp_run_device: waits, and copies the sum to the host");
         emit("reduce", "dpp_kernels", "i32", n, median_kernel_ms([&] {
             run_dpp("reduce_i32", {darray(DPP_I32, di, n)}, {}, nullptr); }), 1.0 * fb, 0, "dpp's device time alone");
         emit("reduce", "cub", "i32", n, ms_cub, 1.0 * fb, 0);
 
-        ms = median_ms([&] { run_dpp("reduce_f32", {darray(DPP_F32, df, n)}, {}, nullptr); });
-        run_dpp("reduce_f32", {darray(DPP_F32, df, n)}, {}, &res);
-        double gotf = res.f[0];
+        ms = median_ms([&] { run_async("reduce_f32", {darray(DPP_F32, df, n)}, {darray(DPP_F32, rd, 1)}); });
+        double gotf = download<float>(rd, 1)[0];
         ms_cub = median_ms([&] { cub::DeviceReduce::Sum(tmp, tmp_bytes, (float *)df, (float *)r1, n); });
         double cubf = download<float>(r1, 1)[0];
         double scale = std::fabs(sum_ref) > 0 ? std::fabs(sum_ref) : 1;
@@ -299,7 +322,7 @@ static void bench_size(int64_t n)
             ref[(size_t)i] = 0.5 * acc;
         }
         dpp_reset_stats(ctx);
-        ms = median_ms([&] { run_dpp("map_scan_map", {darray(DPP_F32, df, n)}, {darray(DPP_F32, of, n)}, nullptr); });
+        ms = median_ms([&] { run_async("map_scan_map", {darray(DPP_F32, df, n)}, {darray(DPP_F32, of, n)}); });
         dpp_stats st;
         dpp_get_stats(ctx, &st);
         thrust::device_ptr<float> in((float *)df), t1((float *)m1), t2p((float *)m2), out((float *)cf);
@@ -317,7 +340,7 @@ static void bench_size(int64_t n)
              "dpp's device time alone");
         emit("map_scan_map", "thrust+cub+thrust", "f32", n, ms_cub, 6.0 * fb, rel_error(download<float>(cf, n), ref),
              "two intermediates of n floats");
-        for (void *p : {di, df, oi, of, ci, cf, r1, tmp, m1, m2})
+        for (void *p : {di, df, oi, of, ci, cf, r1, rd, tmp, m1, m2})
             CK(cudaFree(p));
     }
     // a tuple user operator: the affine-map composition
@@ -340,7 +363,7 @@ static void bench_size(int64_t n)
         tmp_bytes = std::max(tmp_bytes, t2);
         void *tmp = dalloc(tmp_bytes);
         double ms = median_ms([&] {
-            run_dpp("scan_compose", {darray(DPP_F32, da, n), darray(DPP_F32, db, n)}, {darray(DPP_F32, o, n)}, nullptr);
+            run_async("scan_compose", {darray(DPP_F32, da, n), darray(DPP_F32, db, n)}, {darray(DPP_F32, o, n)});
         });
         double ms_cub = median_ms([&] { cub::DeviceScan::InclusiveScan(tmp, tmp_bytes, pairs, seconds, Compose(), n); });
         emit("scan", "dpp", "compose(f32,f32)", n, ms, 3.0 * fb, rel_error(download<float>(o, n), ref));
@@ -353,7 +376,8 @@ static void bench_size(int64_t n)
         ms_cub = median_ms([&] { cub::DeviceReduce::Reduce(tmp, tmp_bytes, pairs, (float2 *)r2, n, Compose(), make_float2(1, 0)); });
         float2 cr = download<float2>(r2, 1)[0];
         double scale = std::max(1e-30, std::fabs(B));
-        emit("reduce", "dpp", "compose(f32,f32)", n, ms, 2.0 * fb, std::fabs(got - B) / scale);
+        emit("reduce", "dpp", "compose(f32,f32)", n, ms, 2.0 * fb, std::fabs(got - B) / scale,
+             "dpp_run_device: a tuple scalar result waits and is copied to the host");
         emit("reduce", "cub", "compose(f32,f32)", n, ms_cub, 2.0 * fb, std::fabs(cr.y - B) / scale);
         for (void *p : {da, db, o, c, r2, tmp})
             CK(cudaFree(p));
@@ -380,7 +404,7 @@ static void bench_size(int64_t n)
                                         (int *)doff + 1);
         void *tmp = dalloc(tmp_bytes);
         double ms = median_ms([&] {
-            run_dpp("segreduce_f32", {darray(DPP_F32, dm, rows, cols)}, {darray(DPP_F32, o, rows)}, nullptr);
+            run_async("segreduce_f32", {darray(DPP_F32, dm, rows, cols)}, {darray(DPP_F32, o, rows)});
         });
         double ms_cub = median_ms([&] {
             cub::DeviceSegmentedReduce::Sum(tmp, tmp_bytes, (float *)dm, (float *)c, (int)rows, (int *)doff,
@@ -404,7 +428,7 @@ static void bench_size(int64_t n)
                 v = 0.999 * v + 0.001;
             ref[(size_t)i] = v;
         }
-        double ms = median_ms([&] { run_dpp("madd50", {darray(DPP_F32, dx, n)}, {darray(DPP_F32, o, n)}, nullptr); });
+        double ms = median_ms([&] { run_async("madd50", {darray(DPP_F32, dx, n)}, {darray(DPP_F32, o, n)}); });
         thrust::device_ptr<float> in((float *)dx), out((float *)c);
         double ms_t = median_ms([&] { thrust::transform(thrust::cuda::par, in, in + n, out, Madd50()); });
         emit("madd50", "dpp", "f32", n, ms, 2.0 * fb, rel_error(download<float>(o, n), ref));

@@ -152,6 +152,21 @@ dpp_status dpp_run_into(dpp_program *program, const char *entry, const dpp_value
 dpp_status dpp_run_device(dpp_program *program, const char *entry, const dpp_value *args, int nargs,
                           dpp_value *outputs, int noutputs, dpp_value *result);
 
+/* CUDA: dpp_run_device without the wait: returns once the run's kernels
+ * are queued on the default stream (in order with the caller's work there),
+ * so that runs and the caller's kernels follow each other on the GPU with
+ * no host round trip between them.  Every part of the result is given in
+ * outputs as device memory, a scalar part as an array of one element (of
+ * its width, for a vector); a tuple scalar cannot be.  The outputs are
+ * ready after dpp_sync, which reports the first error a queued run's
+ * kernels found (an index out of range, a failed launch); a run that waits
+ * (dpp_run, dpp_run_device) waits for the queued runs first and fails with
+ * their error.  Async runs add nothing to kernel_ms. */
+dpp_status dpp_run_async(dpp_program *program, const char *entry, const dpp_value *args, int nargs,
+                         dpp_value *outputs, int noutputs);
+/* Waits for the runs dpp_run_async queued on this context. */
+dpp_status dpp_sync(dpp_context *context);
+
 /* Totals since the context was made (or last reset). */
 typedef struct {
     int64_t runs;
