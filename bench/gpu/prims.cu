@@ -485,6 +485,83 @@ static int check_sizes(void)
     return failures;
 }
 
+// Queued runs: many in a row are right after one dpp_sync; an index out of
+// range in a queued run (debug mode) is reported by dpp_sync with its
+// position, and by the next run that waits; then runs work again.
+static int check_async(void)
+{
+    int failures = 0;
+    auto report = [&](const char *what, bool ok, const char *detail) {
+        printf("check,async %s,%s,%s\n", what, detail, ok ? "ok" : "WRONG");
+        failures += !ok;
+    };
+    // 20 scans queued back to back, each into its own output
+    int64_t n = ((int64_t)1 << 22) + 5;
+    std::vector<int> x = random_ints(n, 11);
+    void *dx = upload(x);
+    std::vector<void *> outs;
+    for (int r = 0; r < 20; r++) {
+        outs.push_back(dalloc(4 * (size_t)n));
+        run_async("scan_i32", {darray(DPP_I32, dx, n)}, {darray(DPP_I32, outs.back(), n)});
+    }
+    bool synced = dpp_sync(ctx) == DPP_OK;
+    std::vector<int> ref((size_t)n);
+    unsigned acc = 0;
+    for (int64_t i = 0; i < n; i++)
+        ref[(size_t)i] = (int)(acc += (unsigned)x[(size_t)i]);
+    int right = 0;
+    for (void *o : outs) {
+        right += download<int>(o, n) == ref;
+        CK(cudaFree(o));
+    }
+    char detail[256];
+    snprintf(detail, sizeof detail, "%d of 20 queued scans of %lld exact", right, (long long)n);
+    report("queued", synced && right == 20, detail);
+    CK(cudaFree(dx));
+
+    dpp_options o;
+    dpp_options_default(&o);
+    o.debug = 1;
+    dpp_context *dc = nullptr;
+    dpp_program *dp = nullptr;
+    char err[1024];
+    static const char text[] = "entry pick(x: [n]i32, idx: [m]i32) -> [m]i32 = map(|i| x[i], idx)\n";
+    if (dpp_context_create(DPP_TARGET_CUDA, &o, &dc, err, sizeof err) != DPP_OK ||
+        dpp_compile(dc, "pick.dpp", text, sizeof text - 1, &dp) != DPP_OK) {
+        report("setup", false, dc ? dpp_last_error(dc) : err);
+        dpp_context_destroy(dc);
+        return failures;
+    }
+    std::vector<int> xs = {10, 20, 30}, good = {2, 0, 1}, bad = {1, 3, 0};
+    void *dxs = upload(xs), *dg = upload(good), *db = upload(bad), *out = dalloc(12);
+    auto pick = [&](void *idx, bool wait) {
+        dpp_value args[2] = {darray(DPP_I32, dxs, 3), darray(DPP_I32, idx, 3)}, res = darray(DPP_I32, out, 3), r;
+        dpp_status st = wait ? dpp_run_device(dp, "pick", args, 2, &res, 1, &r) : dpp_run_async(dp, "pick", args, 2, &res, 1);
+        if (wait && st == DPP_OK)
+            dpp_value_free(&r);
+        return st;
+    };
+    dpp_status st = pick(db, false);
+    dpp_status ss = dpp_sync(dc);
+    report("error at dpp_sync", st == DPP_OK && ss == DPP_ERROR_RUN && strstr(dpp_last_error(dc), "pick.dpp:1:") &&
+           strstr(dpp_last_error(dc), "index 3 is out of range for extent 3"), dpp_last_error(dc));
+    st = pick(dg, false);
+    ss = dpp_sync(dc);
+    report("after the error", st == DPP_OK && ss == DPP_OK && download<int>(out, 3) == std::vector<int>({30, 10, 20}),
+           "a queued run then succeeds");
+    pick(db, false);
+    st = pick(dg, true);
+    report("error at the next wait", st == DPP_ERROR_RUN && strstr(dpp_last_error(dc), "an earlier asynchronous run"),
+           dpp_last_error(dc));
+    st = pick(dg, true);
+    report("waiting run after it", st == DPP_OK && dpp_sync(dc) == DPP_OK, "dpp_run_device then succeeds");
+    for (void *p : {dxs, dg, db, out})
+        CK(cudaFree(p));
+    dpp_program_free(dp);
+    dpp_context_destroy(dc);
+    return failures;
+}
+
 static int check_matscan(int64_t n, int repeat)
 {
     std::vector<int> x = random_ints(n, 9);
@@ -643,6 +720,7 @@ int main(int argc, char **argv)
         failures += check_sizes();
         failures += check_memory(argv[1]);
         failures += check_out_of_memory();
+        failures += check_async();
         failures += check_matscan((int64_t)1 << 30, repeat);
     } else {
         printf("bench,impl,dtype,n,median_ms,gbps,error,note\n");

@@ -192,6 +192,9 @@ static void test_errors(void **state)
     dpp_value out = dpp_array(&x);
     assert_int_equal(dpp_run_device(p, "pick", args, 2, &out, 1, &r), DPP_ERROR_UNSUPPORTED);
     assert_non_null(strstr(dpp_last_error(c), "CUDA target"));
+    assert_int_equal(dpp_run_async(p, "pick", args, 2, &out, 1), DPP_ERROR_UNSUPPORTED);
+    assert_non_null(strstr(dpp_last_error(c), "dpp_run_async is available on the CUDA target"));
+    assert_int_equal(dpp_sync(c), DPP_OK); /* nothing queued */
     assert_string_equal(dpp_context_device(c), "the CPU");
     dpp_context_trim(c);
     free(x.data);
