@@ -1660,12 +1660,31 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
     bprintf(out, "    (void)per_block; (void)scratch; (void)flags;\n");
     prologue(E, out);
     cuda_inner_extent(out, &ext, inner);
-    bprintf(out, "    __shared__ %s stage[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T);
+    bool commutes = commutative_op(E->ir, r->op);
+    if (!commutes)
+        bprintf(out, "    __shared__ %s stage[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T);
     bprintf(out, "    const int warp = threadIdx.x >> 5, lane = threadIdx.x & 31;\n"
                  "    const int base = warp * 32 * DPP_ITEMS;\n"
+                 "    (void)base;\n"
                  "    const int64_t row = (int64_t)blockIdx.x * DPP_WARPS + warp;\n"
                  "    if (row >= total)\n        return;\n");
     bprintf(out, "    %s acc = %s_neutral();\n", T, op);
+    if (commutes) {
+        /* the operator commutes: each lane folds its elements in registers,
+         * full tiles unguarded, and the warp its lanes at the end */
+        bprintf(out, "    for (int64_t tile = 0; tile < inner; tile += 32 * DPP_ITEMS) {\n"
+                     "        const int count = (int)(inner - tile < 32 * DPP_ITEMS ? inner - tile : 32 * DPP_ITEMS);\n");
+        for (int full = 1; full >= 0; full--)
+            bprintf(out, "%s"
+                         "        for (int i = 0; i < DPP_ITEMS; i++) {\n"
+                         "            const int slot = i * 32 + lane;\n"
+                         "            const int64_t a = tile + slot;\n"
+                         "            if (%s) {\n                %s v;\n                %s\n"
+                         "                acc = %s(acc, v);\n            }\n        }\n%s",
+                    full ? "        if (count == 32 * DPP_ITEMS) {\n#pragma unroll\n" : "        } else {\n",
+                    full ? "true" : "slot < count", T, value, op, full ? "" : "        }\n");
+        bprintf(out, "    }\n    acc = dpp_warp_reduce<%s, %s>(acc);\n", T, op);
+    } else {
     bprintf(out, "    for (int64_t tile = 0; tile < inner; tile += 32 * DPP_ITEMS) {\n"
                  "        for (int i = 0; i < DPP_ITEMS; i++) {\n"
                  "            const int slot = i * 32 + lane;\n"
@@ -1681,6 +1700,7 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
                  "        if (lane == 0)\n            acc = %s(acc, x);\n"
                  "        __syncwarp();\n    }\n",
             T, op, op, T, op, op);
+    }
     bprintf(out, "    if (lane == 0) {\n        %s c;\n        c.p%d = acc;\n"
                  "        k%d_join(row, 1, A, (char *)&c, status, counts);\n    }\n}\n\n", chunk, r->id, k->id);
     /* blocks per row */
@@ -1692,6 +1712,22 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
                  "    const int64_t lo = part * per_block;\n"
                  "    const int64_t hi = lo + per_block < inner ? lo + per_block : inner;\n"
                  "    (void)total;\n");
+    if (commutes) {
+        /* in registers, as in the warp kernel; the block's threads at the end */
+        bprintf(out, "    __shared__ %s warp_r%d[DPP_WARPS + 1];\n    %s acc_r%d = %s_neutral();\n", T, r->id, T, r->id, op);
+        bprintf(out, "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n%s", cuda_tile_count);
+        for (int full = 1; full >= 0; full--)
+            bprintf(out, "%s"
+                         "        for (int i = 0; i < DPP_ITEMS; i++) {\n"
+                         "            const int slot = i * DPP_THREADS + (int)threadIdx.x;\n"
+                         "            const int64_t a = tile + slot;\n"
+                         "            if (%s) {\n                %s v;\n                %s\n"
+                         "                acc_r%d = %s(acc_r%d, v);\n            }\n        }\n%s",
+                    full ? "        if (count == DPP_THREADS * DPP_ITEMS) {\n#pragma unroll\n" : "        } else {\n",
+                    full ? "true" : "slot < count", T, value, r->id, op, r->id, full ? "" : "        }\n");
+        bprintf(out, "    }\n    acc_r%d = dpp_block_reduce<%s, %s>(acc_r%d, warp_r%d, %s_neutral());\n", r->id, T, op,
+                r->id, r->id, op);
+    } else {
     cuda_staged_decl(E, out, r);
     bprintf(out, "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n%s"
                  "        for (int i = 0; i < DPP_ITEMS; i++) {\n"
@@ -1702,6 +1738,7 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
                  "        __syncthreads();\n", cuda_tile_count, T, value, r->id);
     cuda_fold_staged(E, out, r);
     bprintf(out, "    }\n");
+    }
     bprintf(out, "    if (threadIdx.x != 0)\n        return;\n"
                  "    if (parts == 1) {\n        %s c;\n        c.p%d = acc_r%d;\n"
                  "        k%d_join(row, 1, A, (char *)&c, status, counts);\n        return;\n    }\n",
