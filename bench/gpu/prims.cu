@@ -149,7 +149,8 @@ static void run_async(const char *entry, std::vector<dpp_value> args, std::vecto
 static void emit(const char *bench, const char *impl, const char *dtype, int64_t n, double ms, double bytes,
                  double err, const std::string &note = "")
 {
-    printf("%s,%s,%s,%lld,%.4f,%.1f,%.3g,%s\n", bench, impl, dtype, (long long)n, ms, bytes / ms / 1e6, err,
+    // dtype and note quoted: a tuple's dtype has commas
+    printf("%s,%s,\"%s\",%lld,%.4f,%.1f,%.3g,\"%s\"\n", bench, impl, dtype, (long long)n, ms, bytes / ms / 1e6, err,
            note.c_str());
     fflush(stdout);
 }
