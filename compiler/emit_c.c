@@ -1563,6 +1563,64 @@ static void cuda_fold_tile(Emit *E, Buf *out, const IrKernel *k)
             cuda_fold_staged(E, out, k->nodes[i]);
 }
 
+/* A reduce kernel with an ordered (staged) reduce gives each warp a
+ * contiguous part of its block's range, folded tile by tile through the
+ * warp's own rows of the stage: no block-wide barrier until the end, where
+ * the warps' folds are combined in order.  count is how many of the warp
+ * tile's 32 * items elements exist; the body's slot is its stage index, e
+ * its element. */
+static void cuda_warp_tile_loop(Buf *out, const Buf *body)
+{
+    const char *slot = "            const int slot = warp * 32 * DPP_ITEMS + i * 32 + lane;\n"
+                       "            const int64_t e = tile + i * 32 + lane;\n";
+    bprintf(out, "        if (count == 32 * DPP_ITEMS) {\n");
+    if (body->len < CUDA_UNROLL_BODY)
+        bprintf(out, "#pragma unroll\n");
+    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            {\n", slot);
+    bappend(out, body);
+    bprintf(out, "            }\n        }\n        } else {\n");
+    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            if (i * 32 + lane < count) {\n", slot);
+    bappend(out, body);
+    bprintf(out, "            }\n        }\n        }\n");
+}
+
+/* Each lane folds its own items of the warp's tile in order, the warp its
+ * lanes, lane 0 into the warp's accumulator. */
+static void cuda_fold_warp_tile(Emit *E, Buf *out, const IrKernel *k)
+{
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (!staged_reduce(E->ir, k, n) || register_reduce(E->ir, k, n, true))
+            continue;
+        const char *T = tname(E, n->elem), *op = op_name(E, n->op);
+        bprintf(out, "        {\n            %s x = %s_neutral();\n", T, op);
+        bprintf(out, "            for (int j = 0; j < DPP_ITEMS; j++) {\n"
+                     "                const int idx = lane * DPP_ITEMS + j;\n"
+                     "                if (idx < count)\n"
+                     "                    x = %s(x, stage_r%d[DPP_PAD(warp * 32 * DPP_ITEMS + idx)]);\n            }\n",
+                op, n->id);
+        bprintf(out, "            x = dpp_warp_reduce<%s, %s>(x);\n"
+                     "            if (lane == 0)\n                acc_r%d = %s(acc_r%d, x);\n        }\n",
+                T, op, n->id, op, n->id);
+    }
+}
+
+/* Thread 0 combines the warps' accumulators in warp order. */
+static void cuda_join_warps(Emit *E, Buf *out, const IrKernel *k)
+{
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (!staged_reduce(E->ir, k, n) || register_reduce(E->ir, k, n, true))
+            continue;
+        const char *op = op_name(E, n->op);
+        bprintf(out, "    if (lane == 0)\n        warp_r%d[warp] = acc_r%d;\n    __syncthreads();\n"
+                     "    if (threadIdx.x == 0) {\n        acc_r%d = warp_r%d[0];\n"
+                     "        for (int w = 1; w < DPP_WARPS; w++)\n            acc_r%d = %s(acc_r%d, warp_r%d[w]);\n    }\n"
+                     "    __syncthreads();\n",
+                n->id, n->id, n->id, n->id, n->id, op, n->id, n->id);
+    }
+}
+
 /* Publishes each block's (or tile's) partial; the last to finish combines
  * them in order and stores the result. */
 static void cuda_complete(Emit *E, Buf *out, const IrKernel *k, const char *slot, int64_t offset0)
@@ -1781,14 +1839,25 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
         for (int i = 0; i < k->nnodes; i++)
             staged |= staged_reduce(E->ir, k, k->nodes[i]) && !register_reduce(E->ir, k, k->nodes[i], true);
         bprintf(&code, "    const int64_t lo = (int64_t)blockIdx.x * per_block;\n"
-                       "    const int64_t hi = lo + per_block < total ? lo + per_block : total;\n"
-                       "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n");
-        bprintf(&code, "%s", cuda_tile_count);
-        cuda_tile_loop(&code, &body);
-        if (staged)
-            bprintf(&code, "        __syncthreads();\n");
-        cuda_fold_tile(E, &code, k);
-        bprintf(&code, "    }\n");
+                       "    const int64_t hi = lo + per_block < total ? lo + per_block : total;\n");
+        if (staged) {
+            /* per_block is a whole number of tiles: of warp tiles per warp */
+            bprintf(&code, "    const int warp = threadIdx.x >> 5, lane = threadIdx.x & 31;\n"
+                           "    const int64_t wlo = lo + warp * (per_block / DPP_WARPS);\n"
+                           "    const int64_t whi = wlo + per_block / DPP_WARPS < hi ? wlo + per_block / DPP_WARPS : hi;\n"
+                           "    for (int64_t tile = wlo; tile < whi; tile += 32 * DPP_ITEMS) {\n"
+                           "        const int count = (int)(whi - tile < 32 * DPP_ITEMS ? whi - tile : 32 * DPP_ITEMS);\n");
+            cuda_warp_tile_loop(&code, &body);
+            bprintf(&code, "        __syncwarp();\n");
+            cuda_fold_warp_tile(E, &code, k);
+            bprintf(&code, "        __syncwarp();\n    }\n");
+            cuda_join_warps(E, &code, k);
+        } else {
+            bprintf(&code, "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n");
+            bprintf(&code, "%s", cuda_tile_count);
+            cuda_tile_loop(&code, &body);
+            bprintf(&code, "    }\n");
+        }
         for (int i = 0; i < k->nnodes; i++) {
             const IrNode *n = k->nodes[i];
             if (!register_reduce(E->ir, k, n, true))
