@@ -1509,22 +1509,31 @@ static void cuda_body(Emit *E, const IrKernel *k, bool up, Buf *body, int indent
  * issued together and their addresses are one base plus constants. */
 #define CUDA_UNROLL_BODY 2048
 
-/* The tile loop of a staged kernel: items rows of threads elements, each
- * element's body run by the thread of its column; count is how many of the
- * tile's elements exist.  A full tile (all but the last) runs unguarded. */
-static void cuda_tile_loop(Buf *out, const Buf *body)
+/* A tile loop: items rows of width elements, the body (with slot, its
+ * stage index, and e, its element, as index defines them) run for each
+ * element below count, the number of the tile's elements that exist; a
+ * full tile (all but the last) runs unguarded. */
+static void cuda_items_loop(Buf *out, const Buf *body, const char *width, const char *index, const char *below)
 {
-    const char *slot = "            const int slot = i * DPP_THREADS + (int)threadIdx.x;\n"
-                       "            const int64_t e = tile + slot;\n";
-    bprintf(out, "        if (count == DPP_THREADS * DPP_ITEMS) {\n");
+    bprintf(out, "        if (count == %s * DPP_ITEMS) {\n", width);
     if (body->len < CUDA_UNROLL_BODY)
         bprintf(out, "#pragma unroll\n");
-    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            {\n", slot);
+    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            {\n", index);
     bappend(out, body);
     bprintf(out, "            }\n        }\n        } else {\n");
-    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            if (slot < count) {\n", slot);
+    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            if (%s < count) {\n", index, below);
     bappend(out, body);
     bprintf(out, "            }\n        }\n        }\n");
+}
+
+/* The tile loop of a staged kernel: items rows of threads elements, each
+ * element's body run by the thread of its column. */
+static void cuda_tile_loop(Buf *out, const Buf *body)
+{
+    cuda_items_loop(out, body, "DPP_THREADS",
+                    "            const int slot = i * DPP_THREADS + (int)threadIdx.x;\n"
+                    "            const int64_t e = tile + slot;\n",
+                    "slot");
 }
 
 /* count, the elements of the tile at tile that lie below hi */
@@ -1571,17 +1580,10 @@ static void cuda_fold_tile(Emit *E, Buf *out, const IrKernel *k)
  * its element. */
 static void cuda_warp_tile_loop(Buf *out, const Buf *body)
 {
-    const char *slot = "            const int slot = warp * 32 * DPP_ITEMS + i * 32 + lane;\n"
-                       "            const int64_t e = tile + i * 32 + lane;\n";
-    bprintf(out, "        if (count == 32 * DPP_ITEMS) {\n");
-    if (body->len < CUDA_UNROLL_BODY)
-        bprintf(out, "#pragma unroll\n");
-    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            {\n", slot);
-    bappend(out, body);
-    bprintf(out, "            }\n        }\n        } else {\n");
-    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            if (i * 32 + lane < count) {\n", slot);
-    bappend(out, body);
-    bprintf(out, "            }\n        }\n        }\n");
+    cuda_items_loop(out, body, "32",
+                    "            const int slot = warp * 32 * DPP_ITEMS + i * 32 + lane;\n"
+                    "            const int64_t e = tile + i * 32 + lane;\n",
+                    "i * 32 + lane");
 }
 
 /* Each lane folds its own items of the warp's tile in order, the warp its
