@@ -7,3 +7,11 @@ if(DPP_HAVE_CPU AND OpenMP_C_FOUND)
   # the hand-written baseline gets the best flags a user would give it
   set_source_files_properties(cpu/handwritten.c PROPERTIES COMPILE_OPTIONS "-O3;-march=native")
 endif()
+
+# The runtime's host work per CUDA call, on a machine without a GPU: a
+# driver that does nothing, and the program that times calls through it.
+if(DPP_HAVE_CUDA)
+  add_library(null_cuda SHARED host/null_driver.c)
+  add_executable(host_overhead host/overhead.c)
+  target_link_libraries(host_overhead PRIVATE dpp_runtime)
+endif()

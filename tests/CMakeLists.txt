@@ -65,6 +65,9 @@ if(DPP_HAVE_CUDA)
   # CUDA kernels compile through NVRTC
   add_test(NAME compiler/random_programs_ptx COMMAND ${DPP_PYTHON}
            ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> 300 2026 --ptx)
+  # queued and waiting runs end to end through a driver that does nothing
+  # (bench/host): the async path's bookkeeping, without a GPU
+  add_test(NAME runtime/null_driver COMMAND host_overhead ${PROJECT_SOURCE_DIR}/bench/gpu/prims.dpp 50)
 endif()
 
 # The renderers on the CPU against each other, the interpreter in float64,
@@ -111,3 +114,7 @@ add_test(NAME bench/accuracy_plot COMMAND ${DPP_PYTHON} ${PROJECT_SOURCE_DIR}/be
 get_property(dpp_all_tests DIRECTORY PROPERTY TESTS)
 set_tests_properties(${dpp_all_tests} PROPERTIES
                      ENVIRONMENT "DPP_CACHE_DIR=${CMAKE_BINARY_DIR}/kernel-cache")
+if(DPP_HAVE_CUDA)
+  set_tests_properties(runtime/null_driver PROPERTIES ENVIRONMENT
+                       "DPP_CACHE_DIR=${CMAKE_BINARY_DIR}/kernel-cache;DPP_LIBCUDA=$<TARGET_FILE:null_cuda>")
+endif()

@@ -1,0 +1,102 @@
+/* A libcuda.so.1 that does nothing: one device (sm_90, 132 SMs) whose
+ * modules load, kernels launch and events complete at once, memory is
+ * host memory never touched, and copies to the host give zeros.  With it
+ * (DPP_LIBCUDA) bench/host/overhead.c measures the runtime's own host work
+ * per call on a machine without a GPU; nothing computed is meaningful. */
+#include <stdlib.h>
+#include <string.h>
+
+typedef int CUresult;
+typedef unsigned long long CUdeviceptr;
+enum { OK = 0, INVALID_VALUE = 1, OUT_OF_MEMORY = 2, NOT_SUPPORTED = 801 };
+
+static char handle; /* what every context, module, function and event is */
+
+CUresult cuInit(unsigned flags) { (void)flags; return OK; }
+CUresult cuDriverGetVersion(int *v) { *v = 13000; return OK; }
+CUresult cuGetErrorName(CUresult r, const char **s) { *s = r ? "CUDA_ERROR_NOT_SUPPORTED" : "CUDA_SUCCESS"; return OK; }
+CUresult cuGetErrorString(CUresult r, const char **s) { *s = r ? "not supported by the null driver" : "no error"; return OK; }
+CUresult cuDeviceGetCount(int *n) { *n = 1; return OK; }
+CUresult cuDeviceGet(int *d, int ordinal) { *d = 0; return ordinal == 0 ? OK : INVALID_VALUE; }
+
+CUresult cuDeviceGetName(char *name, int len, int dev)
+{
+    (void)dev;
+    strncpy(name, "null driver (no GPU)", (size_t)len - 1);
+    name[len - 1] = 0;
+    return OK;
+}
+
+CUresult cuDeviceGetAttribute(int *v, int attribute, int dev)
+{
+    (void)dev;
+    *v = attribute == 16 ? 132 : attribute == 75 ? 9 : 0; /* SMs, compute capability 9.0 */
+    return OK;
+}
+
+CUresult cuDevicePrimaryCtxRetain(void **ctx, int dev) { (void)dev; *ctx = &handle; return OK; }
+CUresult cuDevicePrimaryCtxRelease_v2(int dev) { (void)dev; return OK; }
+CUresult cuCtxSetCurrent(void *ctx) { (void)ctx; return OK; }
+CUresult cuCtxSynchronize(void) { return OK; }
+CUresult cuModuleLoadData(void **m, const void *image) { (void)image; *m = &handle; return OK; }
+CUresult cuModuleUnload(void *m) { (void)m; return OK; }
+CUresult cuModuleGetFunction(void **f, void *m, const char *name) { (void)m; (void)name; *f = &handle; return OK; }
+
+CUresult cuLaunchKernel(void *f, unsigned gx, unsigned gy, unsigned gz, unsigned bx, unsigned by, unsigned bz,
+                        unsigned shared, void *stream, void **params, void **extra)
+{
+    (void)f, (void)gx, (void)gy, (void)gz, (void)bx, (void)by, (void)bz, (void)shared, (void)stream, (void)params,
+        (void)extra;
+    return OK;
+}
+
+CUresult cuMemAlloc_v2(CUdeviceptr *p, size_t size)
+{
+    void *m = malloc(size ? size : 1);
+    *p = (CUdeviceptr)m;
+    return m ? OK : OUT_OF_MEMORY;
+}
+
+CUresult cuMemFree_v2(CUdeviceptr p) { free((void *)p); return OK; }
+
+CUresult cuMemGetInfo_v2(size_t *free_b, size_t *total_b)
+{
+    *free_b = (size_t)80 << 30;
+    *total_b = (size_t)80 << 30;
+    return OK;
+}
+
+CUresult cuMemAllocHost_v2(void **p, size_t size) { *p = malloc(size); return *p ? OK : OUT_OF_MEMORY; }
+CUresult cuMemFreeHost(void *p) { free(p); return OK; }
+CUresult cuMemcpyHtoD_v2(CUdeviceptr d, const void *s, size_t n) { (void)d, (void)s, (void)n; return OK; }
+CUresult cuMemcpyDtoH_v2(void *d, CUdeviceptr s, size_t n) { (void)s; memset(d, 0, n); return OK; }
+
+CUresult cuMemcpyDtoHAsync_v2(void *d, CUdeviceptr s, size_t n, void *stream)
+{
+    (void)s, (void)stream;
+    memset(d, 0, n);
+    return OK;
+}
+
+CUresult cuMemcpyDtoD_v2(CUdeviceptr d, CUdeviceptr s, size_t n) { (void)d, (void)s, (void)n; return OK; }
+
+CUresult cuMemsetD32Async(CUdeviceptr d, unsigned v, size_t n, void *stream)
+{
+    (void)d, (void)v, (void)n, (void)stream;
+    return OK;
+}
+
+CUresult cuEventCreate(void **e, unsigned flags) { (void)flags; *e = &handle; return OK; }
+CUresult cuEventRecord(void *e, void *stream) { (void)e, (void)stream; return OK; }
+CUresult cuEventSynchronize(void *e) { (void)e; return OK; }
+CUresult cuEventElapsedTime(float *ms, void *a, void *b) { (void)a, (void)b; *ms = 0; return OK; }
+CUresult cuEventDestroy_v2(void *e) { (void)e; return OK; }
+
+/* textures: not needed for the primitives */
+#define UNSUPPORTED(name) \
+    CUresult name(void) { return NOT_SUPPORTED; }
+UNSUPPORTED(cuArray3DCreate_v2)
+UNSUPPORTED(cuArrayDestroy)
+UNSUPPORTED(cuMemcpy3DAsync_v2)
+UNSUPPORTED(cuTexObjectCreate)
+UNSUPPORTED(cuTexObjectDestroy)
