@@ -836,6 +836,14 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
             cuda_release(&R, dev_in[i], input_bytes[i] < 64 ? 64 : (size_t)input_bytes[i]);
 
     stats->device_drop_bytes = t->free_known ? (int64_t)(t->free_at_start - t->lowest_free) : 0;
+    /* a queued run's textures are freed here: its kernels must be done */
+    if (async && e->ntex && st == DPP_OK) {
+        CUresult r = cu.CtxSynchronize();
+        if (r != CUDA_SUCCESS) {
+            snprintf(err, err_size, "a kernel of entry '%s' failed: %s", ir->entry->name, cuda_error_text(r));
+            st = DPP_ERROR_TARGET;
+        }
+    }
     for (int i = 0; i < e->ntex; i++)
         texture_free(&R.tex[i]);
     free(R.tex);

@@ -161,7 +161,9 @@ dpp_status dpp_run_device(dpp_program *program, const char *entry, const dpp_val
  * ready after dpp_sync, which reports the first error a queued run's
  * kernels found (an index out of range, a failed launch); a run that waits
  * (dpp_run, dpp_run_device) waits for the queued runs first and fails with
- * their error.  Async runs add nothing to kernel_ms. */
+ * their error.  Async runs add nothing to kernel_ms.  A run that samples
+ * through textures (dpp_options.texture) waits for its kernels before it
+ * returns, as its texture objects are made and freed by the run. */
 dpp_status dpp_run_async(dpp_program *program, const char *entry, const dpp_value *args, int nargs,
                          dpp_value *outputs, int noutputs);
 /* Waits for the runs dpp_run_async queued on this context. */
