@@ -206,15 +206,20 @@ typedef struct {
 static dpp_status cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size);
 
 /* An index out of range (status[0] is where, plus one) becomes a located error. */
+void index_error_text(const Source *source, const int64_t *status, char *out, size_t size)
+{
+    int32_t line = 0, col = 0;
+    if (source && status[0] - 1 < source->length)
+        source_position(source, (int32_t)(status[0] - 1), &line, &col);
+    snprintf(out, size, "%s:%d:%d: runtime error: index %lld is out of range for extent %lld",
+             source ? source->path : "program", line, col, (long long)status[1], (long long)status[2]);
+}
+
 static bool check_status(Exec *X, const int64_t *status)
 {
     if (!status[0])
         return true;
-    int32_t line = 0, col = 0;
-    if (X->source && status[0] - 1 < X->source->length)
-        source_position(X->source, (int32_t)(status[0] - 1), &line, &col);
-    snprintf(X->err, X->err_size, "%s:%d:%d: runtime error: index %lld is out of range for extent %lld",
-             X->source ? X->source->path : "program", line, col, (long long)status[1], (long long)status[2]);
+    index_error_text(X->source, status, X->err, X->err_size);
     X->status = DPP_ERROR_RUN;
     return false;
 }

@@ -649,6 +649,24 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
     return DPP_OK;
 }
 
+/* Copies the status words to the host and waits for them (and so for
+ * every launch before); notes whether they need clearing before the next run. */
+static CUresult read_status_words(CudaTarget *t)
+{
+    CUresult r = cu.MemcpyDtoHAsync(t->status_host, t->status, STATUS_BYTES, NULL);
+    if (r == CUDA_SUCCESS)
+        r = cu.EventRecord(t->done, NULL);
+    if (r == CUDA_SUCCESS)
+        r = cu.EventSynchronize(t->done);
+    if (r != CUDA_SUCCESS)
+        return r;
+    /* most runs leave every word 0, and the next needs no memset */
+    t->status_dirty = false;
+    for (int i = 0; i < STATUS_WORDS; i++)
+        t->status_dirty |= t->status_host[i] != 0;
+    return CUDA_SUCCESS;
+}
+
 static bool cuda_finish(void *ctx, int64_t *status, int64_t *counts, ExecStats *stats, char *err, size_t err_size)
 {
     CudaRun *R = ctx;
@@ -664,11 +682,7 @@ static bool cuda_finish(void *ctx, int64_t *status, int64_t *counts, ExecStats *
     }
     CUresult r = cu.EventRecord(R->t->stop, NULL);
     if (r == CUDA_SUCCESS)
-        r = cu.MemcpyDtoHAsync(words, R->t->status, STATUS_BYTES, NULL);
-    if (r == CUDA_SUCCESS)
-        r = cu.EventRecord(R->t->done, NULL);
-    if (r == CUDA_SUCCESS)
-        r = cu.EventSynchronize(R->t->done); /* waits for every launch */
+        r = read_status_words(R->t);
     if (r != CUDA_SUCCESS) {
         if (err)
             snprintf(err, err_size, "a kernel of entry '%s' failed: %s", R->e->ir->entry->name, cuda_error_text(r));
@@ -681,10 +695,6 @@ static bool cuda_finish(void *ctx, int64_t *status, int64_t *counts, ExecStats *
         status[i] = words[i];
     counts[0] = words[3];
     counts[1] = words[4];
-    /* most runs leave every word 0, and the next needs no memset */
-    R->t->status_dirty = false;
-    for (int i = 0; i < STATUS_WORDS; i++)
-        R->t->status_dirty |= words[i] != 0;
     return true;
 }
 
@@ -702,14 +712,10 @@ dpp_status cuda_sync(CudaTarget *t, int64_t counts[2], char *err, size_t err_siz
     const Source *source = t->pending_source;
     t->pending = 0;
     t->pending_source = NULL;
-    long long *words = t->status_host;
+    const long long *words = t->status_host;
     CUresult r = cu.CtxSetCurrent(t->context);
     if (r == CUDA_SUCCESS)
-        r = cu.MemcpyDtoHAsync(words, t->status, STATUS_BYTES, NULL);
-    if (r == CUDA_SUCCESS)
-        r = cu.EventRecord(t->done, NULL);
-    if (r == CUDA_SUCCESS)
-        r = cu.EventSynchronize(t->done);
+        r = read_status_words(t);
     if (r != CUDA_SUCCESS) {
         snprintf(err, err_size, "a kernel of the %d asynchronous run%s since the last wait failed: %s", runs,
                  runs == 1 ? "" : "s", cuda_error_text(r));
@@ -717,18 +723,14 @@ dpp_status cuda_sync(CudaTarget *t, int64_t counts[2], char *err, size_t err_siz
     }
     counts[0] = words[3];
     counts[1] = words[4];
-    t->status_dirty = false;
-    for (int i = 0; i < STATUS_WORDS; i++)
-        t->status_dirty |= words[i] != 0;
     if (!words[0])
         return DPP_OK;
-    int32_t line = 0, col = 0;
-    if (source && words[0] - 1 < source->length)
-        source_position(source, (int32_t)(words[0] - 1), &line, &col);
-    if (source)
-        snprintf(err, err_size, "%s:%d:%d: runtime error: index %lld is out of range for extent %lld (in one of the "
-                 "%d asynchronous runs since the last wait)", source->path, line, col, words[1], words[2], runs);
-    else
+    if (source) {
+        const int64_t status[3] = {words[0], words[1], words[2]};
+        index_error_text(source, status, err, err_size);
+        size_t used = strlen(err);
+        snprintf(err + used, err_size - used, " (in one of the %d asynchronous runs since the last wait)", runs);
+    } else
         snprintf(err, err_size, "runtime error: index %lld is out of range for extent %lld, in one of the %d "
                  "asynchronous runs (of several programs) since the last wait", words[1], words[2], runs);
     return DPP_ERROR_RUN;

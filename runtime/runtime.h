@@ -157,6 +157,10 @@ typedef struct {
     bool (*finish)(void *ctx, int64_t *status, int64_t *counts, ExecStats *stats, char *err, size_t err_size);
 } ExecBackend;
 
+/* The message of an index out of range that a run's status words report
+ * (status[0]: its source offset + 1, then the index and the extent). */
+void index_error_text(const Source *source, const int64_t *status, char *out, size_t size);
+
 /* Runs a fused program's plan on a backend: buffers are allocated before
  * the first kernel that needs them and released after the last, so the
  * peak is the plan's.  inputs are the entry's arrays (in the target's
