@@ -1586,24 +1586,31 @@ static void cuda_warp_tile_loop(Buf *out, const Buf *body)
                     "i * 32 + lane");
 }
 
-/* Each lane folds its own items of the warp's tile in order, the warp its
- * lanes, lane 0 into the warp's accumulator. */
+/* Each lane folds its own items of a warp's tile (those where guard holds)
+ * from stage at base in order, the warp its lanes, lane 0 into acc. */
+static void cuda_warp_fold(Buf *out, const char *T, const char *op, const char *stage, const char *base,
+                           const char *guard, const char *acc)
+{
+    bprintf(out, "        {\n            %s x = %s_neutral();\n", T, op);
+    bprintf(out, "            for (int j = 0; j < DPP_ITEMS; j++) {\n"
+                 "                const int idx = lane * DPP_ITEMS + j;\n"
+                 "                if (%s)\n"
+                 "                    x = %s(x, %s[DPP_PAD(%s + idx)]);\n            }\n",
+            guard, op, stage, base);
+    bprintf(out, "            x = dpp_warp_reduce<%s, %s>(x);\n"
+                 "            if (lane == 0)\n                %s = %s(%s, x);\n        }\n",
+            T, op, acc, op, acc);
+}
+
+/* The warp tile's fold of each ordered reduce, into the warp's accumulator. */
 static void cuda_fold_warp_tile(Emit *E, Buf *out, const IrKernel *k)
 {
     for (int i = 0; i < k->nnodes; i++) {
         const IrNode *n = k->nodes[i];
         if (!staged_reduce(E->ir, k, n) || register_reduce(E->ir, k, n, true))
             continue;
-        const char *T = tname(E, n->elem), *op = op_name(E, n->op);
-        bprintf(out, "        {\n            %s x = %s_neutral();\n", T, op);
-        bprintf(out, "            for (int j = 0; j < DPP_ITEMS; j++) {\n"
-                     "                const int idx = lane * DPP_ITEMS + j;\n"
-                     "                if (idx < count)\n"
-                     "                    x = %s(x, stage_r%d[DPP_PAD(warp * 32 * DPP_ITEMS + idx)]);\n            }\n",
-                op, n->id);
-        bprintf(out, "            x = dpp_warp_reduce<%s, %s>(x);\n"
-                     "            if (lane == 0)\n                acc_r%d = %s(acc_r%d, x);\n        }\n",
-                T, op, n->id, op, n->id);
+        cuda_warp_fold(out, tname(E, n->elem), op_name(E, n->op), fmt(E, "stage_r%d", n->id), "warp * 32 * DPP_ITEMS",
+                       "idx < count", fmt(E, "acc_r%d", n->id));
     }
 }
 
@@ -1693,7 +1700,8 @@ static void cuda_inner_extent(Buf *out, Buf *ext, const char *inner)
  * a row from its partials in order.  k<N>_rows_warp gives each row a warp;
  * k<N>_rows gives each row one or more blocks, each a contiguous range of
  * per_block elements, the last block of a row to finish joining it.  Both
- * stage the values in shared memory and fold them in order. */
+ * stage the values in shared memory and fold them in order, or, when the
+ * operator commutes, fold them in registers. */
 static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
 {
     const IrNode *r = k->split;
@@ -1721,30 +1729,28 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
     prologue(E, out);
     cuda_inner_extent(out, &ext, inner);
     bool commutes = commutative_op(E->ir, r->op);
-    if (!commutes)
-        bprintf(out, "    __shared__ %s stage[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T);
     bprintf(out, "    const int warp = threadIdx.x >> 5, lane = threadIdx.x & 31;\n"
-                 "    const int base = warp * 32 * DPP_ITEMS;\n"
-                 "    (void)base;\n"
                  "    const int64_t row = (int64_t)blockIdx.x * DPP_WARPS + warp;\n"
                  "    if (row >= total)\n        return;\n");
     bprintf(out, "    %s acc = %s_neutral();\n", T, op);
+    /* with a commuting operator, one element's value folded into the
+     * warp's (acc) or the block's (acc_r<N>) accumulator */
+    Buf fold = {0}, fold_block = {0};
+    bprintf(&fold, "                %s v;\n                %s\n                acc = %s(acc, v);\n", T, value, op);
+    bprintf(&fold_block, "                %s v;\n                %s\n                acc_r%d = %s(acc_r%d, v);\n", T, value,
+            r->id, op, r->id);
     if (commutes) {
-        /* the operator commutes: each lane folds its elements in registers,
-         * full tiles unguarded, and the warp its lanes at the end */
+        /* each lane folds its elements in registers, the warp its lanes at the end */
         bprintf(out, "    for (int64_t tile = 0; tile < inner; tile += 32 * DPP_ITEMS) {\n"
                      "        const int count = (int)(inner - tile < 32 * DPP_ITEMS ? inner - tile : 32 * DPP_ITEMS);\n");
-        for (int full = 1; full >= 0; full--)
-            bprintf(out, "%s"
-                         "        for (int i = 0; i < DPP_ITEMS; i++) {\n"
-                         "            const int slot = i * 32 + lane;\n"
-                         "            const int64_t a = tile + slot;\n"
-                         "            if (%s) {\n                %s v;\n                %s\n"
-                         "                acc = %s(acc, v);\n            }\n        }\n%s",
-                    full ? "        if (count == 32 * DPP_ITEMS) {\n#pragma unroll\n" : "        } else {\n",
-                    full ? "true" : "slot < count", T, value, op, full ? "" : "        }\n");
+        cuda_items_loop(out, &fold, "32",
+                        "            const int slot = i * 32 + lane;\n"
+                        "            const int64_t a = tile + slot;\n",
+                        "slot");
         bprintf(out, "    }\n    acc = dpp_warp_reduce<%s, %s>(acc);\n", T, op);
     } else {
+    bprintf(out, "    __shared__ %s stage[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n"
+                 "    const int base = warp * 32 * DPP_ITEMS;\n", T);
     bprintf(out, "    for (int64_t tile = 0; tile < inner; tile += 32 * DPP_ITEMS) {\n"
                  "        for (int i = 0; i < DPP_ITEMS; i++) {\n"
                  "            const int slot = i * 32 + lane;\n"
@@ -1752,14 +1758,8 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
                  "            if (a < inner) {\n                %s v;\n                %s\n"
                  "                stage[DPP_PAD(base + slot)] = v;\n            }\n        }\n"
                  "        __syncwarp();\n", T, value);
-    bprintf(out, "        %s x = %s_neutral();\n"
-                 "        for (int j = 0; j < DPP_ITEMS; j++) {\n"
-                 "            const int idx = lane * DPP_ITEMS + j;\n"
-                 "            if (tile + idx < inner)\n                x = %s(x, stage[DPP_PAD(base + idx)]);\n        }\n"
-                 "        x = dpp_warp_reduce<%s, %s>(x);\n"
-                 "        if (lane == 0)\n            acc = %s(acc, x);\n"
-                 "        __syncwarp();\n    }\n",
-            T, op, op, T, op, op);
+    cuda_warp_fold(out, T, op, "stage", "base", "tile + idx < inner", "acc");
+    bprintf(out, "        __syncwarp();\n    }\n");
     }
     bprintf(out, "    if (lane == 0) {\n        %s c;\n        c.p%d = acc;\n"
                  "        k%d_join(row, 1, A, (char *)&c, status, counts);\n    }\n}\n\n", chunk, r->id, k->id);
@@ -1776,15 +1776,10 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
         /* in registers, as in the warp kernel; the block's threads at the end */
         bprintf(out, "    __shared__ %s warp_r%d[DPP_WARPS + 1];\n    %s acc_r%d = %s_neutral();\n", T, r->id, T, r->id, op);
         bprintf(out, "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n%s", cuda_tile_count);
-        for (int full = 1; full >= 0; full--)
-            bprintf(out, "%s"
-                         "        for (int i = 0; i < DPP_ITEMS; i++) {\n"
-                         "            const int slot = i * DPP_THREADS + (int)threadIdx.x;\n"
-                         "            const int64_t a = tile + slot;\n"
-                         "            if (%s) {\n                %s v;\n                %s\n"
-                         "                acc_r%d = %s(acc_r%d, v);\n            }\n        }\n%s",
-                    full ? "        if (count == DPP_THREADS * DPP_ITEMS) {\n#pragma unroll\n" : "        } else {\n",
-                    full ? "true" : "slot < count", T, value, r->id, op, r->id, full ? "" : "        }\n");
+        cuda_items_loop(out, &fold_block, "DPP_THREADS",
+                        "            const int slot = i * DPP_THREADS + (int)threadIdx.x;\n"
+                        "            const int64_t a = tile + slot;\n",
+                        "slot");
         bprintf(out, "    }\n    acc_r%d = dpp_block_reduce<%s, %s>(acc_r%d, warp_r%d, %s_neutral());\n", r->id, T, op,
                 r->id, r->id, op);
     } else {
@@ -1811,6 +1806,8 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
                  "        k%d_join(row, parts, A, (char *)chunks, status, counts);\n    }\n}\n\n",
             chunk, chunk, r->id, r->id, k->id);
     bfree(&ext);
+    bfree(&fold);
+    bfree(&fold_block);
 }
 
 static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
@@ -1894,16 +1891,12 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
         bprintf(&code, "    }\n    __syncthreads();\n");
         bprintf(&code, "    {\n        /* each thread scans its own items, the block its threads' totals */\n"
                        "        %s x = %s_neutral();\n", T, op);
-        for (int full = 1; full >= 0; full--)
-            bprintf(&code, "%s"
-                           "#pragma unroll\n"
-                           "        for (int j = 0; j < DPP_ITEMS; j++) {\n"
-                           "            const int idx = (int)threadIdx.x * DPP_ITEMS + j;\n"
-                           "            if (%s) {\n"
-                           "                x = %s(x, stage_s%d[DPP_PAD(idx)]);\n"
-                           "                stage_s%d[DPP_PAD(idx)] = x;\n            }\n        }\n%s",
-                    full ? "        if (count == DPP_THREADS * DPP_ITEMS) {\n" : "        } else {\n",
-                    full ? "true" : "idx < count", op, s->id, s->id, full ? "" : "        }\n");
+        Buf local = {0};
+        bprintf(&local, "                x = %s(x, stage_s%d[DPP_PAD(idx)]);\n"
+                        "                stage_s%d[DPP_PAD(idx)] = x;\n", op, s->id, s->id);
+        cuda_items_loop(&code, &local, "DPP_THREADS", "            const int idx = (int)threadIdx.x * DPP_ITEMS + i;\n",
+                        "idx");
+        bfree(&local);
         bprintf(&code, "        %s aggregate;\n"
                        "        const %s before = dpp_block_exclusive_scan<%s, %s>(x, %s_neutral(), warp_s%d, &aggregate);\n",
                 T, T, T, op, op, s->id);
