@@ -52,6 +52,12 @@ static int RUNS = 20;
 static dpp_context *ctx;
 static dpp_program *prog;
 
+static double median(std::vector<double> t)
+{
+    std::sort(t.begin(), t.end());
+    return t.size() % 2 ? t[t.size() / 2] : 0.5 * (t[t.size() / 2 - 1] + t[t.size() / 2]);
+}
+
 template <class F> static double median_ms(F f)
 {
     cudaEvent_t a, b;
@@ -76,14 +82,14 @@ template <class F> static double median_ms(F f)
     }
     CK(cudaEventDestroy(a));
     CK(cudaEventDestroy(b));
-    std::sort(t.begin(), t.end());
-    return t.size() % 2 ? t[t.size() / 2] : 0.5 * (t[t.size() / 2 - 1] + t[t.size() / 2]);
+    return median(t);
 }
 
 // The median of dpp's own device time over the same runs: its events around
 // a run's launches (memsets included), without the host work of the call
 // before them and the wait for the status words after them, which
-// median_ms counts.  dpp's time per call less this is its fixed overhead.
+// median_ms counts for a waiting call.  dpp_run_device's time per call less
+// this is its fixed overhead.
 template <class F> static double median_kernel_ms(F f)
 {
     for (int i = 0; i < 3; i++)
@@ -96,8 +102,7 @@ template <class F> static double median_kernel_ms(F f)
         dpp_get_stats(ctx, &st);
         t.push_back(st.kernel_ms);
     }
-    std::sort(t.begin(), t.end());
-    return t.size() % 2 ? t[t.size() / 2] : 0.5 * (t[t.size() / 2 - 1] + t[t.size() / 2]);
+    return median(t);
 }
 
 static void *dalloc(size_t bytes)
