@@ -590,7 +590,7 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
 }
 
 static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args, int nargs, dpp_value *given,
-                          int ngiven, bool device, bool async, dpp_value *result)
+                          int ngiven, RunMode mode, dpp_value *result)
 {
     dpp_context *c = p->ctx;
     if (!en->cpu.jit && !en->cuda) {
@@ -627,13 +627,13 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
         if (args[i].kind == DPP_VALUE_ARRAY)
             inputs[i] = args[i].array.data;
     bool *preset = calloc((size_t)ir->noutputs + 1, sizeof(bool));
-    if (given || async) {
-        const char *fn = async ? "dpp_run_async" : device ? "dpp_run_device" : "dpp_run_into";
+    if (given || mode == RUN_QUEUED) {
+        const char *fn = mode == RUN_QUEUED ? "dpp_run_async" : mode == RUN_DEVICE ? "dpp_run_device" : "dpp_run_into";
         int k = 0;
         dpp_status bad = DPP_OK;
         for (int o = 0; o < ir->noutputs && bad == DPP_OK; o++) {
             const IrNode *n = ir->outputs[o];
-            if (n->naxes == 0 && !async)
+            if (n->naxes == 0 && mode != RUN_QUEUED)
                 continue; /* a scalar part: to *result */
             dpp_dtype want;
             const Type *el = n->elem->kind == T_VEC ? type_scalar(n->elem->base) : n->elem;
@@ -679,7 +679,7 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
             input_bytes[i] = args[i].kind == DPP_VALUE_ARRAY
                                  ? args[i].array.count * (int64_t)dpp_dtype_size(args[i].array.dtype)
                                  : -1;
-        st = cuda_execute(c->cuda, en->cuda, hosts, inputs, input_bytes, nargs, outputs, device, async, &es,
+        st = cuda_execute(c->cuda, en->cuda, hosts, inputs, input_bytes, nargs, outputs, mode, &es,
                           p->source, err, sizeof err);
         free(input_bytes);
         if (es.device_drop_bytes > c->stats.device_drop_bytes)
@@ -699,7 +699,7 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
     c->stats.kernel_ms += es.kernel_ms;
     c->stats.segments_split += es.segments_split;
     c->stats.runs++;
-    if (st == DPP_OK && !async) {
+    if (st == DPP_OK && mode != RUN_QUEUED) {
         int next = 0;
         if (!build_result(ir, en->decl->result_type, outputs, &next, hosts, result, preset))
             st = fail(c, DPP_ERROR_UNSUPPORTED, "internal error: the results do not match the entry's type");
@@ -894,11 +894,11 @@ static dpp_status run_interp(dpp_program *p, Entry *en, const dpp_value *args, i
 }
 
 static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
-                      int ngiven, bool device, bool async, dpp_value *result);
+                      int ngiven, RunMode mode, dpp_value *result);
 
 dpp_status dpp_run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *result)
 {
-    return run(p, entry, args, nargs, NULL, 0, false, false, result);
+    return run(p, entry, args, nargs, NULL, 0, RUN_HOST, result);
 }
 
 dpp_status dpp_run_device(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *outputs,
@@ -906,7 +906,7 @@ dpp_status dpp_run_device(dpp_program *p, const char *entry, const dpp_value *ar
 {
     if (p->ctx->target != DPP_TARGET_CUDA)
         return fail(p->ctx, DPP_ERROR_UNSUPPORTED, "dpp_run_device is available on the CUDA target");
-    return run(p, entry, args, nargs, outputs, noutputs, true, false, result);
+    return run(p, entry, args, nargs, outputs, noutputs, RUN_DEVICE, result);
 }
 
 dpp_status dpp_run_async(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *outputs,
@@ -915,7 +915,7 @@ dpp_status dpp_run_async(dpp_program *p, const char *entry, const dpp_value *arg
     if (p->ctx->target != DPP_TARGET_CUDA)
         return fail(p->ctx, DPP_ERROR_UNSUPPORTED, "dpp_run_async is available on the CUDA target");
     dpp_value result;
-    return run(p, entry, args, nargs, outputs, noutputs, true, true, &result);
+    return run(p, entry, args, nargs, outputs, noutputs, RUN_QUEUED, &result);
 }
 
 dpp_status dpp_sync(dpp_context *c)
@@ -938,7 +938,7 @@ dpp_status dpp_run_into(dpp_program *p, const char *entry, const dpp_value *args
 {
     if (p->ctx->target != DPP_TARGET_CPU)
         return fail(p->ctx, DPP_ERROR_UNSUPPORTED, "dpp_run_into is available on the CPU target (its arrays are host memory)");
-    return run(p, entry, args, nargs, outputs, noutputs, false, false, result);
+    return run(p, entry, args, nargs, outputs, noutputs, RUN_HOST, result);
 }
 
 /* The arrays widen_args made (those not the caller's), and the list. */
@@ -955,7 +955,7 @@ static void free_wide(const dpp_value *args, dpp_value *wide, int nargs)
 /* Compiled float64 runs take the f32 arguments the program declares:
  * scalars and host arrays are widened exactly to the f64 the promoted
  * program computes in.  *wide is NULL when nothing needed widening. */
-static dpp_status widen_args(dpp_context *c, const dpp_value *args, int nargs, bool device, dpp_value **wide)
+static dpp_status widen_args(dpp_context *c, const dpp_value *args, int nargs, RunMode mode, dpp_value **wide)
 {
     *wide = NULL;
     if (!c->options.float64 || c->target == DPP_TARGET_INTERP)
@@ -975,7 +975,7 @@ static dpp_status widen_args(dpp_context *c, const dpp_value *args, int nargs, b
             w[i].dtype = DPP_F64;
         if (w[i].kind != DPP_VALUE_ARRAY || w[i].array.dtype != DPP_F32)
             continue;
-        if (device) {
+        if (mode != RUN_HOST) {
             free_wide(args, w, nargs);
             return fail(c, DPP_ERROR_ARGUMENT, "argument %d: a float64 run takes float64 device arrays, and this "
                                                "one is float32", i + 1);
@@ -997,10 +997,10 @@ static dpp_status widen_args(dpp_context *c, const dpp_value *args, int nargs, b
 }
 
 static dpp_status run_checked(dpp_program *p, const Decl *d, const dpp_value *args, int nargs, dpp_value *given,
-                              int ngiven, bool device, bool async, dpp_value *result);
+                              int ngiven, RunMode mode, dpp_value *result);
 
 static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
-                      int ngiven, bool device, bool async, dpp_value *result)
+                      int ngiven, RunMode mode, dpp_value *result)
 {
     dpp_context *c = p->ctx;
     c->error[0] = 0;
@@ -1019,16 +1019,16 @@ static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, 
         return DPP_ERROR_ARGUMENT;
     }
     dpp_value *wide;
-    dpp_status st = widen_args(c, args, nargs, device, &wide);
+    dpp_status st = widen_args(c, args, nargs, mode, &wide);
     if (st != DPP_OK)
         return st;
-    st = run_checked(p, d, wide ? wide : args, nargs, given, ngiven, device, async, result);
+    st = run_checked(p, d, wide ? wide : args, nargs, given, ngiven, mode, result);
     free_wide(args, wide, nargs);
     return st;
 }
 
 static dpp_status run_checked(dpp_program *p, const Decl *d, const dpp_value *args, int nargs, dpp_value *given,
-                              int ngiven, bool device, bool async, dpp_value *result)
+                              int ngiven, RunMode mode, dpp_value *result)
 {
     dpp_context *c = p->ctx;
     dpp_status st = check_args(c, d, args, nargs);
@@ -1044,7 +1044,7 @@ static dpp_status run_checked(dpp_program *p, const Decl *d, const dpp_value *ar
     }
     if (c->target == DPP_TARGET_INTERP)
         return run_interp(p, en, args, nargs, result);
-    return run_compiled(p, en, args, nargs, given, ngiven, device, async, result);
+    return run_compiled(p, en, args, nargs, given, ngiven, mode, result);
 }
 
 /* For dppc: the IR of an entry as the CPU target compiles it. */

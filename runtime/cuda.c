@@ -737,7 +737,7 @@ dpp_status cuda_sync(CudaTarget *t, int64_t counts[2], char *err, size_t err_siz
 }
 
 dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **inputs, const int64_t *input_bytes,
-                        int ninputs, void **outputs, bool device, bool async, ExecStats *stats, const Source *source,
+                        int ninputs, void **outputs, RunMode mode, ExecStats *stats, const Source *source,
                         char *err, size_t err_size)
 {
     const IrProgram *ir = e->ir;
@@ -745,7 +745,7 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
         snprintf(err, err_size, "cannot make the GPU's context current");
         return DPP_ERROR_TARGET;
     }
-    if (!async && t->pending) {
+    if (mode != RUN_QUEUED && t->pending) {
         /* the words would mix this run's status with the queued runs' */
         int64_t counts[2];
         char why[1024];
@@ -758,7 +758,7 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
         }
     }
     t->free_known = false;
-    CudaRun R = {.t = t, .e = e, .async = async, .source = source};
+    CudaRun R = {.t = t, .e = e, .async = mode == RUN_QUEUED, .source = source};
     R.tex = calloc((size_t)e->ntex + 1, sizeof(Texture));
     R.produced = calloc((size_t)ir->nnodes + 1, sizeof(bool));
     if (!R.tex || !R.produced)
@@ -771,7 +771,7 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
     if (!dev_in || !dev_out || !given)
         abort();
     for (int o = 0; o < ir->noutputs; o++)
-        if (device && outputs[o]) {
+        if (mode != RUN_HOST && outputs[o]) {
             dev_out[o] = outputs[o]; /* the caller's device memory, written in place */
             given[o] = true;
         }
@@ -787,7 +787,7 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
     for (int i = 0; i < ninputs && st == DPP_OK; i++) {
         if (input_bytes[i] < 0)
             continue; /* a scalar */
-        if (device) {
+        if (mode != RUN_HOST) {
             dev_in[i] = inputs[i];
             continue;
         }
@@ -807,7 +807,7 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
             }
         }
     }
-    if (st == DPP_OK && !async && cu.EventRecord(t->start, NULL) != CUDA_SUCCESS) {
+    if (st == DPP_OK && mode != RUN_QUEUED && cu.EventRecord(t->start, NULL) != CUDA_SUCCESS) {
         snprintf(err, err_size, "cuEventRecord failed");
         st = DPP_ERROR_TARGET;
     }
@@ -834,12 +834,12 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
             cuda_release(&R, dev_out[o], size < 64 ? 64 : (size_t)size);
         }
     for (int i = 0; i < ninputs; i++)
-        if (dev_in[i] && !device)
+        if (dev_in[i] && mode == RUN_HOST)
             cuda_release(&R, dev_in[i], input_bytes[i] < 64 ? 64 : (size_t)input_bytes[i]);
 
     stats->device_drop_bytes = t->free_known ? (int64_t)(t->free_at_start - t->lowest_free) : 0;
     /* a queued run's textures are freed here: its kernels must be done */
-    if (async && e->ntex && st == DPP_OK) {
+    if (mode == RUN_QUEUED && e->ntex && st == DPP_OK) {
         CUresult r = cu.CtxSynchronize();
         if (r != CUDA_SUCCESS) {
             snprintf(err, err_size, "a kernel of entry '%s' failed: %s", ir->entry->name, cuda_error_text(r));

@@ -201,15 +201,19 @@ CudaEntry *cuda_entry_new(CudaTarget *target, IrProgram *ir, bool debug, const c
                           const Source *source, CudaCompileStats *stats, char *err, size_t err_size);
 void cuda_entry_free(CudaEntry *entry);
 const char *cuda_entry_arch(const CudaEntry *entry);
+/* Where a CUDA run's arrays live, and whether the call waits for it. */
+typedef enum {
+    RUN_HOST,   /* host arrays, uploaded and downloaded; the call waits */
+    RUN_DEVICE, /* device arrays used in place (outputs not given are
+                 * downloaded); the call waits */
+    RUN_QUEUED, /* device arrays, every output given; queued and not waited
+                 * for: cuda_sync reads its status */
+} RunMode;
 /* Uploads the inputs (host memory, input_bytes each, by parameter; -1 for
- * a scalar parameter), runs
- * the plan and downloads each output into a malloc'd buffer.  With device
- * set, inputs are device pointers used in place, and an output given a
- * device pointer is written there (the others are downloaded).  With async
- * set (device too, every output given) the run is queued and not waited
- * for: cuda_sync reads its status. */
+ * a scalar parameter), runs the plan and downloads each output into a
+ * malloc'd buffer, or, as mode says, uses device arrays in place. */
 dpp_status cuda_execute(CudaTarget *target, CudaEntry *entry, HostValue *hosts, void **inputs,
-                        const int64_t *input_bytes, int ninputs, void **outputs, bool device, bool async,
+                        const int64_t *input_bytes, int ninputs, void **outputs, RunMode mode,
                         ExecStats *stats, const Source *source, char *err, size_t err_size);
 /* Waits for the runs queued asynchronously since the last wait and reads
  * their status words (counts: early-exit elements and samples). */
