@@ -49,6 +49,7 @@ struct CudaEntry {
     CUmodule module;
     CUfunction *fn;
     CUfunction *fn_warp, *fn_rows; /* segments shared by a warp, by blocks */
+    int *resident, *resident_rows; /* blocks of fn and fn_rows an SM holds at once */
     CudaKernelInfo *info;
     PlanOrder order;
     char arch[32]; /* what the module was built for: sm_NN, or compute_NN for PTX */
@@ -276,7 +277,9 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *
     e->fn_warp = calloc((size_t)ir->nkernels + 1, sizeof(CUfunction));
     e->fn_rows = calloc((size_t)ir->nkernels + 1, sizeof(CUfunction));
     e->info = calloc((size_t)ir->nkernels + 1, sizeof(CudaKernelInfo));
-    if (!e->fn || !e->fn_warp || !e->fn_rows || !e->info)
+    e->resident = calloc((size_t)ir->nkernels + 1, sizeof(int));
+    e->resident_rows = calloc((size_t)ir->nkernels + 1, sizeof(int));
+    if (!e->fn || !e->fn_warp || !e->fn_rows || !e->info || !e->resident || !e->resident_rows)
         abort();
     for (int k = 0; k < ir->nkernels; k++) {
         char name[32];
@@ -300,6 +303,18 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *
                 cuda_entry_free(e);
                 return NULL;
             }
+        }
+        /* the grid-sized kernels launch as many blocks as the SMs hold at
+         * once (registers and shared memory decide), one wave */
+        r = cu.OccupancyMaxActiveBlocksPerMultiprocessor(&e->resident[k], e->fn[k], e->info[k].threads, 0);
+        if (r == CUDA_SUCCESS && e->info[k].split)
+            r = cu.OccupancyMaxActiveBlocksPerMultiprocessor(&e->resident_rows[k], e->fn_rows[k],
+                                                             e->info[k].threads, 0);
+        if (r != CUDA_SUCCESS || e->resident[k] < 1 || (e->info[k].split && e->resident_rows[k] < 1)) {
+            snprintf(err, err_size, "kernel k%d cannot run on this device (cuOccupancyMaxActiveBlocksPerMultiprocessor: "
+                                    "%s)", k, r != CUDA_SUCCESS ? cuda_error_text(r) : "no block fits an SM");
+            cuda_entry_free(e);
+            return NULL;
         }
     }
     e->args_size = cuda_args_size(ir);
@@ -329,6 +344,8 @@ void cuda_entry_free(CudaEntry *e)
     free(e->fn_warp);
     free(e->fn_rows);
     free(e->info);
+    free(e->resident);
+    free(e->resident_rows);
     free(e->tex_slot);
     plan_order_free(&e->order);
     free(e);
@@ -524,7 +541,8 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
             fn = R->e->fn_warp[k->id];
             blocks = (unsigned)((total + 7) / 8);
         } else {
-            long long tiles = (inner + tile - 1) / tile, target = (long long)t->sm_count * 8;
+            long long tiles = (inner + tile - 1) / tile,
+                      target = (long long)t->sm_count * R->e->resident_rows[k->id];
             long long parts = (target + total - 1) / total;
             if (parts > tiles)
                 parts = tiles;
@@ -548,9 +566,9 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
         break;
     }
     case CUDA_REDUCE: {
-        /* contiguous ranges of whole tiles, a few blocks per SM; with no
-         * elements one block stores the neutral element */
-        long long tiles = (total + tile - 1) / tile, most = (long long)t->sm_count * 8;
+        /* contiguous ranges of whole tiles, as many blocks as the SMs hold
+         * at once; with no elements one block stores the neutral element */
+        long long tiles = (total + tile - 1) / tile, most = (long long)t->sm_count * R->e->resident[k->id];
         long long nb = tiles < most ? tiles : most;
         if (nb < 1)
             nb = 1;

@@ -256,6 +256,7 @@ static void cu_load(void)
     LOOKUP(cu, lib, ModuleLoadData, "cuModuleLoadData");
     LOOKUP(cu, lib, ModuleUnload, "cuModuleUnload");
     LOOKUP(cu, lib, ModuleGetFunction, "cuModuleGetFunction");
+    LOOKUP(cu, lib, OccupancyMaxActiveBlocksPerMultiprocessor, "cuOccupancyMaxActiveBlocksPerMultiprocessor");
     LOOKUP(cu, lib, LaunchKernel, "cuLaunchKernel");
     LOOKUP(cu, lib, MemAlloc, "cuMemAlloc_v2");
     LOOKUP(cu, lib, MemFree, "cuMemFree_v2");

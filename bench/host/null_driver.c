@@ -42,6 +42,13 @@ CUresult cuModuleLoadData(void **m, const void *image) { (void)image; *m = &hand
 CUresult cuModuleUnload(void *m) { (void)m; return OK; }
 CUresult cuModuleGetFunction(void **f, void *m, const char *name) { (void)m; (void)name; *f = &handle; return OK; }
 
+CUresult cuOccupancyMaxActiveBlocksPerMultiprocessor(int *n, void *f, int threads, size_t shared)
+{
+    (void)f, (void)shared;
+    *n = threads > 0 ? 2048 / threads : 0;
+    return OK;
+}
+
 CUresult cuLaunchKernel(void *f, unsigned gx, unsigned gy, unsigned gz, unsigned bx, unsigned by, unsigned bz,
                         unsigned shared, void *stream, void **params, void **extra)
 {
