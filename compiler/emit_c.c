@@ -115,6 +115,12 @@ typedef struct {
     int noverride;
     int override_axis[64];
     const char *override_expr[64];
+    /* printing a CUDA full tile's body whose elements move four at a time
+     * (cuda_vec_body): a read of a node's element at e is vl<id>[i], a
+     * store of one is vs<id>[i]; vec_bad when the body reads back what it
+     * stores, which then cannot wait to be stored */
+    bool vec, vec_bad;
+    bool *vec_load, *vec_store; /* per node id */
 } Emit;
 
 static const char *fmt(Emit *E, const char *f, ...) __attribute__((format(printf, 2, 3)));
@@ -580,6 +586,23 @@ static const char *index_exprs(Emit *E, const IrExpr *r, const char **idx, bool 
 }
 
 static const char *node_value(Emit *E, const IrExpr *r);
+static bool updated_in_place(const IrProgram *ir, const IrNode *n);
+
+/* While E->vec: whether a read (count indices) or store of n addresses
+ * the element the kernel's own index e stands for, n's axes being the
+ * kernel's parallel axes in order, so that its neighbours in memory are a
+ * thread's neighbouring items. */
+static bool vec_element(Emit *E, const IrNode *n, int count, bool identity)
+{
+    const IrKernel *k = E->k;
+    if (!E->vec || !identity || E->noverride > 0 || count != n->naxes || n->naxes == 0 || n->naxes != k->npar ||
+        updated_in_place(E->ir, n))
+        return false;
+    for (int d = 0; d < n->naxes; d++)
+        if (ir_find(E->ir, n->axes[d]) != ir_find(E->ir, k->par[d]))
+            return false;
+    return true;
+}
 
 /* A map's element computed again here, in a block of its own: its lets
  * may stand for other values than where the map was first computed (a
@@ -645,6 +668,15 @@ static const char *node_value(Emit *E, const IrExpr *r)
         return "0";
     }
 from_memory:;
+    if (vec_element(E, n, r->as.read.count, identity)) {
+        if (E->vec_store[n->id])
+            E->vec_bad = true;
+        else {
+            E->vec_load[n->id] = true;
+            buffer(E, n);
+            return fmt(E, "vl%d[i]", n->id);
+        }
+    }
     const char *idx[IR_MAX_AXES] = {0};
     index_exprs(E, r, idx, identity);
     return fmt(E, "%s[%s]", buffer(E, n), linear(E, n, idx, r->as.read.count));
@@ -913,6 +945,12 @@ static bool parallel_axis(const IrProgram *ir, const IrKernel *k, int axis)
 
 static void store(Emit *E, const IrNode *n, const char *value)
 {
+    if (vec_element(E, n, n->naxes, true) && E->depth == 0 && !E->vec_load[n->id]) {
+        E->vec_store[n->id] = true;
+        buffer(E, n);
+        line(E, "vs%d[i] = %s;", n->id, value);
+        return;
+    }
     const char *idx[IR_MAX_AXES] = {0};
     for (int d = 0; d < n->naxes; d++)
         idx[d] = axis_var(E, n->axes[d]);
@@ -1526,14 +1564,96 @@ static void cuda_items_loop(Buf *out, const Buf *body, const char *width, const 
     bprintf(out, "            }\n        }\n        }\n");
 }
 
-/* The tile loop of a staged kernel: items rows of threads elements, each
- * element's body run by the thread of its column. */
-static void cuda_tile_loop(Buf *out, const Buf *body)
+/* A full tile's body whose elements move four at a time: each thread's
+ * items are groups of four neighbouring elements, so that the nodes read
+ * and stored at the element (vec_element) move as 16-byte (or smaller)
+ * vector accesses, and more of a thread's loads are in flight at once
+ * (ptxas keeps about four loads of a thread outstanding, whatever their
+ * width).  The order of a thread's items changes, which only the staged
+ * slots and commutative register folds see.  Empty where no node moves,
+ * where the body reads back what it stores, where it is too long to be
+ * unrolled (the vectors must live in registers) or where the moved items
+ * would take more than CUDA_VEC_BYTES of registers. */
+typedef struct {
+    Buf body;
+    int loads[16], nloads;
+    int stores[16], nstores;
+} VecBody;
+
+#define CUDA_VEC_BYTES 256
+
+static void cuda_vec_body(Emit *E, const IrKernel *k, bool up, VecBody *v, int indent)
 {
-    cuda_items_loop(out, body, "DPP_THREADS",
-                    "            const int slot = i * DPP_THREADS + (int)threadIdx.x;\n"
-                    "            const int64_t e = tile + slot;\n",
-                    "slot");
+    *v = (VecBody){0};
+    CudaKernelInfo info;
+    cuda_kernel_info(E->ir, k, &info);
+    if (info.items % 4)
+        return;
+    memset(E->vec_load, 0, sizeof(bool) * (size_t)E->ir->nnodes);
+    memset(E->vec_store, 0, sizeof(bool) * (size_t)E->ir->nnodes);
+    E->vec = true;
+    E->vec_bad = false;
+    cuda_body(E, k, up, &v->body, indent);
+    E->vec = false;
+    size_t bytes = 0;
+    bool fits = !E->vec_bad && v->body.len < CUDA_UNROLL_BODY;
+    for (int i = 0; i < E->ir->nnodes && fits; i++) {
+        const IrNode *n = E->ir->nodes[i];
+        if (E->vec_load[i] && v->nloads < 16) {
+            v->loads[v->nloads++] = i;
+            bytes += ir_type_size(n->elem) * (size_t)info.items;
+        } else if (E->vec_store[i] && v->nstores < 16) {
+            v->stores[v->nstores++] = i;
+            bytes += ir_type_size(n->elem) * 4;
+        } else if (E->vec_load[i] || E->vec_store[i])
+            fits = false;
+    }
+    if (!fits || bytes > CUDA_VEC_BYTES || v->nloads + v->nstores == 0) {
+        bfree(&v->body);
+        *v = (VecBody){0};
+    }
+}
+
+/* The tile loop of a staged kernel: items rows of threads elements, each
+ * element's body run by the thread of its column; with a vector body,
+ * full tiles whose moved arrays are aligned run it instead. */
+static void cuda_tile_loop(Emit *E, Buf *out, const Buf *body, const VecBody *v)
+{
+    static const char index[] = "            const int slot = i * DPP_THREADS + (int)threadIdx.x;\n"
+                                "            const int64_t e = tile + slot;\n";
+    if (!v || v->nloads + v->nstores == 0) {
+        cuda_items_loop(out, body, "DPP_THREADS", index, "slot");
+        return;
+    }
+    bprintf(out, "        if (count == DPP_THREADS * DPP_ITEMS");
+    for (int j = 0; j < v->nloads; j++)
+        bprintf(out, " && dpp_aligned4(b%d)", v->loads[j]);
+    for (int j = 0; j < v->nstores; j++)
+        bprintf(out, " && dpp_aligned4(b%d)", v->stores[j]);
+    bprintf(out, ") {\n");
+    for (int j = 0; j < v->nloads; j++)
+        bprintf(out, "        %s vl%d[DPP_ITEMS];\n", tname(E, E->ir->nodes[v->loads[j]]->elem), v->loads[j]);
+    for (int j = 0; j < v->nstores; j++)
+        bprintf(out, "        %s vs%d[DPP_ITEMS];\n", tname(E, E->ir->nodes[v->stores[j]]->elem), v->stores[j]);
+    bprintf(out, "#pragma unroll\n        for (int i = 0; i < DPP_ITEMS; i += 4) {\n");
+    for (int j = 0; j < v->nloads; j++)
+        bprintf(out, "            dpp_load4(vl%d + i, b%d + tile + DPP_VSLOT(i));\n", v->loads[j], v->loads[j]);
+    bprintf(out, "        }\n#pragma unroll\n        for (int i = 0; i < DPP_ITEMS; i++) {\n"
+                 "            const int slot = DPP_VSLOT(i);\n            const int64_t e = tile + slot;\n"
+                 "            {\n");
+    bappend(out, &v->body);
+    bprintf(out, "            }\n");
+    if (v->nstores) {
+        bprintf(out, "            if ((i & 3) == 3) {\n");
+        for (int j = 0; j < v->nstores; j++)
+            bprintf(out, "                dpp_store4(b%d + tile + DPP_VSLOT(i - 3), vs%d + i - 3);\n", v->stores[j],
+                    v->stores[j]);
+        bprintf(out, "            }\n");
+    }
+    bprintf(out, "        }\n        } else {\n");
+    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            if (slot < count) {\n", index);
+    bappend(out, body);
+    bprintf(out, "            }\n        }\n        }\n");
 }
 
 /* count, the elements of the tile at tile that lie below hi */
@@ -1852,10 +1972,13 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
             bprintf(&code, "        __syncwarp();\n    }\n");
             cuda_join_warps(E, &code, k);
         } else {
+            VecBody vec;
+            cuda_vec_body(E, k, false, &vec, 4);
             bprintf(&code, "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n");
             bprintf(&code, "%s", cuda_tile_count);
-            cuda_tile_loop(&code, &body);
+            cuda_tile_loop(E, &code, &body, &vec);
             bprintf(&code, "    }\n");
+            bfree(&vec.body);
         }
         for (int i = 0; i < k->nnodes; i++) {
             const IrNode *n = k->nodes[i];
@@ -1878,6 +2001,9 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
         Buf upb = {0}, runb = {0};
         cuda_body(E, k, true, &upb, 4);
         cuda_body(E, k, false, &runb, 4);
+        VecBody upv, runv;
+        cuda_vec_body(E, k, true, &upv, 4);
+        cuda_vec_body(E, k, false, &runv, 4);
         bprintf(&code, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n");
         cuda_stage_decls(E, &code, k);
         bprintf(&code, "    __shared__ long long tile_id;\n"
@@ -1887,7 +2013,7 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
                        "    const int64_t hi = tile + DPP_THREADS * DPP_ITEMS < total ? tile + DPP_THREADS * DPP_ITEMS : total;\n"
                        "    const int count = (int)(hi - tile);\n"
                        "    /* up: the scan's inputs, staged */\n    {\n");
-        cuda_tile_loop(&code, &upb);
+        cuda_tile_loop(E, &code, &upb, &upv);
         bprintf(&code, "    }\n    __syncthreads();\n");
         bprintf(&code, "    {\n        /* each thread scans its own items, the block its threads' totals */\n"
                        "        %s x = %s_neutral();\n", T, op);
@@ -1910,13 +2036,15 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
                        "        __syncthreads();\n    }\n",
                 T, T, op, op, s->id, s->id, op, s->id);
         bprintf(&code, "    /* run: the scan's values and what reads them */\n    {\n");
-        cuda_tile_loop(&code, &runb);
+        cuda_tile_loop(E, &code, &runb, &runv);
         bprintf(&code, "        __syncthreads();\n");
         cuda_fold_tile(E, &code, k);
         bprintf(&code, "    }\n");
         cuda_complete(E, &code, k, "tile_id", 2 * (int64_t)slot_size(s->elem));
         bfree(&upb);
         bfree(&runb);
+        bfree(&upv.body);
+        bfree(&runv.body);
     }
     bprintf(&code, "    DPP_FLUSH_COUNTS();\n");
     bprintf(out, "#undef DPP_ITEMS\n#define DPP_ITEMS %d\n", info.items);
@@ -1960,6 +2088,41 @@ static const char prims_cuda[] =
     "#pragma unroll\n"
     "    for (int i = 0; i < (int)(sizeof(u.w) / 4); i++) u.w[i] = __shfl_up_sync(0xffffffffu, u.w[i], d);\n"
     "    return u.v;\n"
+    "}\n"
+    "/* a full tile's items in groups of four neighbouring elements (cuda_vec_body) */\n"
+    "#define DPP_VSLOT(i) (((i) >> 2) * DPP_THREADS * 4 + (int)threadIdx.x * 4 + ((i) & 3))\n"
+    "/* four neighbouring elements as one to four vector accesses of 16, 8 or 4\n"
+    " * bytes, for which p must be aligned */\n"
+    "template <typename T> __device__ __forceinline__ bool dpp_aligned4(const T *p)\n"
+    "{\n"
+    "    const unsigned long long a = 4 * sizeof(T) % 16 == 0 ? 16 : 4 * sizeof(T) % 8 == 0 ? 8 : 4;\n"
+    "    return ((unsigned long long)p & (a - 1)) == 0;\n"
+    "}\n"
+    "template <typename W, typename T> __device__ __forceinline__ void dpp_move4(T *to, const T *from)\n"
+    "{\n"
+    "    W w[4 * sizeof(T) / sizeof(W)];\n"
+    "#pragma unroll\n"
+    "    for (int k = 0; k < (int)(4 * sizeof(T) / sizeof(W)); k++) w[k] = ((const W *)from)[k];\n"
+    "    memcpy(to, w, sizeof w);\n"
+    "}\n"
+    "template <typename T> __device__ __forceinline__ void dpp_load4(T *to, const T *from)\n"
+    "{\n"
+    "    if constexpr (4 * sizeof(T) % 16 == 0) dpp_move4<uint4>(to, from);\n"
+    "    else if constexpr (4 * sizeof(T) % 8 == 0) dpp_move4<uint2>(to, from);\n"
+    "    else dpp_move4<unsigned>(to, from);\n"
+    "}\n"
+    "template <typename W, typename T> __device__ __forceinline__ void dpp_put4(T *to, const T *from)\n"
+    "{\n"
+    "    W w[4 * sizeof(T) / sizeof(W)];\n"
+    "    memcpy(w, from, sizeof w);\n"
+    "#pragma unroll\n"
+    "    for (int k = 0; k < (int)(4 * sizeof(T) / sizeof(W)); k++) ((W *)to)[k] = w[k];\n"
+    "}\n"
+    "template <typename T> __device__ __forceinline__ void dpp_store4(T *to, const T *from)\n"
+    "{\n"
+    "    if constexpr (4 * sizeof(T) % 16 == 0) dpp_put4<uint4>(to, from);\n"
+    "    else if constexpr (4 * sizeof(T) % 8 == 0) dpp_put4<uint2>(to, from);\n"
+    "    else dpp_put4<unsigned>(to, from);\n"
     "}\n"
     "/* stores and loads that bypass L1, for values other blocks publish */\n"
     "template <typename T> __device__ __forceinline__ void dpp_store_cg(dpp_slot<T> *p, T v)\n"
@@ -2130,8 +2293,8 @@ static const char header_c[] =
     "#define DPP_CLAIM(p, v) __extension__({ int64_t none_ = 0; \\\n"
     "    __atomic_compare_exchange_n(p, &none_, v, 0, __ATOMIC_RELAXED, __ATOMIC_RELAXED); })\n"
     "typedef _Bool dpp_bool;\n"
-    "static inline float dpp_u32_as_f32(uint32_t u) { float f; __builtin_memcpy(&f, &u, 4); return f; }\n"
-    "static inline uint64_t dpp_f64_as_u64(double x) { uint64_t u; __builtin_memcpy(&u, &x, 8); return u; }\n"
+    "static inline float dpp_u32_as_f32(uint32_t u) { float f; memcpy(&f, &u, 4); return f; }\n"
+    "static inline uint64_t dpp_f64_as_u64(double x) { uint64_t u; memcpy(&u, &x, 8); return u; }\n"
     "\n";
 
 /* NVRTC compiles C++ without the C library's headers: the fixed-width types
@@ -2334,8 +2497,10 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
     Emit *E = &emit_state;
     E->emitted = calloc((size_t)ir->nnodes + 1, sizeof(bool));
     E->uses_buffer = calloc((size_t)ir->nnodes + 1, sizeof(bool));
+    E->vec_load = calloc((size_t)ir->nnodes + 1, sizeof(bool));
+    E->vec_store = calloc((size_t)ir->nnodes + 1, sizeof(bool));
     E->let_value = calloc((size_t)ir->nvars + 1, sizeof(IrExpr *));
-    if (!E->emitted || !E->uses_buffer || !E->let_value)
+    if (!E->emitted || !E->uses_buffer || !E->vec_load || !E->vec_store || !E->let_value)
         abort();
     int ntex = 0;
     if (dialect == DIALECT_CUDA && ir->texture) {
@@ -2373,6 +2538,8 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
     bfree(&E->types);
     free(E->emitted);
     free(E->uses_buffer);
+    free(E->vec_load);
+    free(E->vec_store);
     free(E->scope);
     free(E->let_value);
     free(E->tex_slot);
