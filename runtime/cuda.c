@@ -584,7 +584,7 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
             return DPP_ERROR_TARGET;
         }
         blocks = (unsigned)(tiles < 1 ? 1 : tiles);
-        nflags += blocks;
+        nflags += 2 * (size_t)blocks; /* a tile's state: two words (dpp_look_back) */
         break;
     }
     }
