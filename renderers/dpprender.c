@@ -50,7 +50,8 @@ static const char usage[] =
     "  --density K             scales every kappa (default 1)\n"
     "  --background R,G,B      (default 0,0,0)\n"
     "  --target cpu|cuda|interp  (default cuda when a GPU is usable, else cpu)\n"
-    "  --no-fuse               one kernel per operation, every array in memory\n"
+    "  --no-fuse               one kernel per operation, every array in memory (the\n"
+    "                          renders; the occupancy grid is still made fused)\n"
     "  --texture               cuda: sample with the texture unit's filter\n"
     "  --pairwise              each ray's sums folded pairwise (error log2(n) u, not n u)\n"
     "  --f64                   the renderer compiled in float64 (every f32 a double; an\n"
@@ -408,8 +409,11 @@ typedef struct {
 } Scene;
 
 /* The occupancy grid of a volume and transfer function (render.dpp's
- * occupancy entry), made once for all frames. */
+ * occupancy entry), made once for all frames; with --no-fuse by a fused
+ * context of its own (ctx, prog), since --no-fuse measures the renders. */
 typedef struct {
+    dpp_context *ctx;
+    dpp_program *prog;
     bool made;
     dpp_value grid;
     double ms;
@@ -418,6 +422,10 @@ typedef struct {
 
 static int make_occupancy(dpp_context *ctx, dpp_program *prog, const dpp_value *args, int brick, Occupancy *oc)
 {
+    if (oc->ctx) {
+        ctx = oc->ctx;
+        prog = oc->prog;
+    }
     const dpp_npy *a = &args[0].array;
     int nb[3];
     for (int i = 0; i < 3; i++)
@@ -828,6 +836,19 @@ int main(int argc, char **argv)
            (long long)vol.data.shape[2], (long long)vol.data.shape[1], (long long)vol.data.shape[0],
            dtype_voxel(vol.data.dtype), vol.spacing[0], vol.spacing[1], vol.spacing[2], vol.lo, vol.hi);
     Occupancy oc = {0};
+    if (no_fuse && sc.brick && !sc.preclassify) {
+        dpp_options go = o;
+        go.no_fuse = false;
+        if (dpp_context_create(t, &go, &oc.ctx, err, sizeof err) != DPP_OK ||
+            !(oc.prog = compile_renderer(oc.ctx, vol.data.dtype))) {
+            if (oc.ctx)
+                dpp_context_destroy(oc.ctx);
+            dpp_program_free(prog);
+            volume_free(&vol);
+            dpp_context_destroy(ctx);
+            return oc.ctx ? 1 : die("%s", err);
+        }
+    }
     if (frames) {
         /* an orbit: FILE_0000.png ... with a progress bar */
         const char *dot = strrchr(png, '.');
@@ -871,6 +892,8 @@ int main(int argc, char **argv)
     }
     if (oc.made)
         dpp_value_free(&oc.grid);
+    dpp_program_free(oc.prog);
+    dpp_context_destroy(oc.ctx);
     dpp_program_free(prog);
     volume_free(&vol);
     dpp_context_destroy(ctx);
