@@ -293,6 +293,20 @@ static bool dtype_of(TypeKind k, dpp_dtype *out)
     return false;
 }
 
+/* A tuple whose fields are all one scalar type lies in memory as an array
+ * of that type: the field type, with *count the fields; NULL otherwise. */
+static const Type *uniform_tuple(const Type *t, int64_t *count)
+{
+    dpp_dtype d;
+    if (t->kind != T_TUPLE || t->count < 1 || !dtype_of(t->fields[0]->kind, &d))
+        return NULL;
+    for (int i = 1; i < t->count; i++)
+        if (t->fields[i]->kind != t->fields[0]->kind)
+            return NULL;
+    *count = t->count;
+    return t->fields[0];
+}
+
 static bool is_float_kind(TypeKind k) { return k == T_F16 || k == T_F32 || k == T_F64; }
 
 /* ---- checking arguments ---- */
@@ -638,9 +652,14 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
             dpp_dtype want;
             const Type *el = n->elem->kind == T_VEC ? type_scalar(n->elem->base) : n->elem;
             int64_t count = n->elem->kind == T_VEC ? n->elem->width : 1;
+            /* a queued tuple scalar of one field type is given as an array of its fields */
+            const Type *field = n->naxes == 0 ? uniform_tuple(n->elem, &count) : NULL;
+            if (field)
+                el = field;
             if (n->naxes == 0 && !dtype_of(el->kind, &want)) {
-                bad = fail(c, DPP_ERROR_UNSUPPORTED, "dpp_run_async: part %d of the result is a tuple scalar, which "
-                                                     "has no array to be given as; use dpp_run_device", o + 1);
+                bad = fail(c, DPP_ERROR_UNSUPPORTED, "dpp_run_async: part %d of the result is a tuple scalar whose "
+                                                     "fields differ in type, which has no array to be given as; use "
+                                                     "dpp_run_device", o + 1);
                 break;
             }
             for (int d = 0; d < n->naxes; d++)

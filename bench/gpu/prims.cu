@@ -352,7 +352,7 @@ static void bench_size(int64_t n)
     // a tuple user operator: the affine-map composition
     {
         std::vector<float> a = random_floats(n, 3, 0.5f, 1.0f), b = random_floats(n, 4, -1.0f, 1.0f);
-        void *da = upload(a), *db = upload(b), *o = dalloc(fb), *c = dalloc(fb), *r2 = dalloc(8);
+        void *da = upload(a), *db = upload(b), *o = dalloc(fb), *c = dalloc(fb), *r2 = dalloc(8), *d2 = dalloc(8);
         std::vector<double> ref((size_t)n);
         double A = 1, B = 0;
         for (int64_t i = 0; i < n; i++) {
@@ -374,18 +374,26 @@ static void bench_size(int64_t n)
         double ms_cub = median_ms([&] { cub::DeviceScan::InclusiveScan(tmp, tmp_bytes, pairs, seconds, Compose(), n); });
         emit("scan", "dpp", "compose(f32,f32)", n, ms, 3.0 * fb, rel_error(download<float>(o, n), ref));
         emit("scan", "cub", "compose(f32,f32)", n, ms_cub, 3.0 * fb, rel_error(download<float>(c, n), ref));
+        // queued, the tuple scalar written to a device array of its two fields
+        ms = median_ms([&] {
+            run_async("reduce_compose", {darray(DPP_F32, da, n), darray(DPP_F32, db, n)}, {darray(DPP_F32, d2, 2)});
+        });
+        double got = download<float>(d2, 2)[1];
         dpp_value res;
-        ms = median_ms([&] { run_dpp("reduce_compose", {darray(DPP_F32, da, n), darray(DPP_F32, db, n)}, {}, nullptr); });
+        double ms_wait =
+            median_ms([&] { run_dpp("reduce_compose", {darray(DPP_F32, da, n), darray(DPP_F32, db, n)}, {}, nullptr); });
         run_dpp("reduce_compose", {darray(DPP_F32, da, n), darray(DPP_F32, db, n)}, {}, &res);
-        double got = res.count == 2 ? res.items[1].f[0] : NAN;
+        double got_wait = res.count == 2 ? res.items[1].f[0] : NAN;
         dpp_value_free(&res);
         ms_cub = median_ms([&] { cub::DeviceReduce::Reduce(tmp, tmp_bytes, pairs, (float2 *)r2, n, Compose(), make_float2(1, 0)); });
         float2 cr = download<float2>(r2, 1)[0];
         double scale = std::max(1e-30, std::fabs(B));
         emit("reduce", "dpp", "compose(f32,f32)", n, ms, 2.0 * fb, std::fabs(got - B) / scale,
-             "dpp_run_device: a tuple scalar result waits and is copied to the host");
+             "dpp_run_async: the tuple scalar given as an array of its 2 fields");
+        emit("reduce", "dpp_wait", "compose(f32,f32)", n, ms_wait, 2.0 * fb, std::fabs(got_wait - B) / scale,
+             "dpp_run_device: waits, and copies the tuple to the host");
         emit("reduce", "cub", "compose(f32,f32)", n, ms_cub, 2.0 * fb, std::fabs(cr.y - B) / scale);
-        for (void *p : {da, db, o, c, r2, tmp})
+        for (void *p : {da, db, o, c, r2, d2, tmp})
             CK(cudaFree(p));
     }
     // segmented reduce: 8 segments, and segments of 512

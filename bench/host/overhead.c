@@ -61,17 +61,18 @@ int main(int argc, char **argv)
         int nargs, nouts;
         dpp_dtype dtype;
         int64_t n0, n1;
+        int64_t scalar; /* the elements of a scalar result (a tuple's fields), or 0 */
     } cases[] = {
-        {"scan_i32", 1, 1, DPP_I32, n, -1},         {"reduce_i32", 1, 1, DPP_I32, n, -1},
-        {"map_scan_map", 1, 1, DPP_F32, n, -1},     {"scan_compose", 2, 1, DPP_F32, n, -1},
-        {"segreduce_f32", 1, 1, DPP_F32, n / 512, 512}, {"madd50", 1, 1, DPP_F32, n, -1},
+        {"scan_i32", 1, 1, DPP_I32, n, -1, 0},         {"reduce_i32", 1, 1, DPP_I32, n, -1, 1},
+        {"map_scan_map", 1, 1, DPP_F32, n, -1, 0},     {"scan_compose", 2, 1, DPP_F32, n, -1, 0},
+        {"reduce_compose", 2, 1, DPP_F32, n, -1, 2},   {"segreduce_f32", 1, 1, DPP_F32, n / 512, 512, 0},
+        {"madd50", 1, 1, DPP_F32, n, -1, 0},
     };
     printf("entry,call,n,us_per_call\n");
     for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
         dpp_value args[2] = {device_array(cases[k].dtype, in, cases[k].n0, cases[k].n1),
                              device_array(cases[k].dtype, in2, cases[k].n0, cases[k].n1)};
-        int64_t rows = cases[k].n1 < 0 ? cases[k].n0 : cases[k].n0;
-        int64_t out_n = !strncmp(cases[k].entry, "reduce", 6) ? 1 : rows;
+        int64_t out_n = cases[k].scalar ? cases[k].scalar : cases[k].n0;
         dpp_value outs[1] = {device_array(cases[k].dtype, out, out_n, -1)};
         for (int mode = 0; mode < 2; mode++) {
             double best = 1e300;
@@ -83,7 +84,7 @@ int main(int argc, char **argv)
                     if (mode == 0) {
                         st = dpp_run_async(p, cases[k].entry, args, cases[k].nargs, outs, cases[k].nouts);
                     } else {
-                        int nouts = out_n == 1 ? 0 : cases[k].nouts; /* a scalar comes back in r */
+                        int nouts = cases[k].scalar ? 0 : cases[k].nouts; /* a scalar comes back in r */
                         st = dpp_run_device(p, cases[k].entry, args, cases[k].nargs, outs, nouts, &r);
                         if (st == DPP_OK)
                             dpp_value_free(&r);

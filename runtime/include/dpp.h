@@ -157,7 +157,8 @@ dpp_status dpp_run_device(dpp_program *program, const char *entry, const dpp_val
  * so that runs and the caller's kernels follow each other on the GPU with
  * no host round trip between them.  Every part of the result is given in
  * outputs as device memory, a scalar part as an array of one element (of
- * its width, for a vector); a tuple scalar cannot be.  The outputs are
+ * its width, for a vector; of its fields, for a tuple whose fields share
+ * one type); a tuple scalar of mixed field types cannot be.  The outputs are
  * ready after dpp_sync, which reports the first error a queued run's
  * kernels found (an index out of range, a failed launch); a run that waits
  * (dpp_run, dpp_run_device) waits for the queued runs first and fails with
