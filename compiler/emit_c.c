@@ -120,6 +120,7 @@ typedef struct {
      * store of one is vs<id>[i]; vec_bad when the body reads back what it
      * stores, which then cannot wait to be stored */
     bool vec, vec_bad;
+    bool vec_gathers; /* the body reads memory elsewhere than at e (gathers, samples) */
     bool *vec_load, *vec_store; /* per node id */
 } Emit;
 
@@ -677,6 +678,7 @@ from_memory:;
             return fmt(E, "vl%d[i]", n->id);
         }
     }
+    E->vec_gathers = true;
     const char *idx[IR_MAX_AXES] = {0};
     index_exprs(E, r, idx, identity);
     return fmt(E, "%s[%s]", buffer(E, n), linear(E, n, idx, r->as.read.count));
@@ -689,6 +691,7 @@ static const char *sample_call(Emit *E, const IrExpr *r, const IrNode *n, const 
 static const char *sample(Emit *E, const IrExpr *r)
 {
     const IrNode *n = r->as.read.node;
+    E->vec_gathers = true;
     const char *idx[IR_MAX_AXES] = {0};
     index_exprs(E, r, idx, false);
     int count = r->as.read.count;
@@ -1582,17 +1585,16 @@ typedef struct {
 
 #define CUDA_VEC_BYTES 256
 
-static void cuda_vec_body(Emit *E, const IrKernel *k, bool up, VecBody *v, int indent)
+static void cuda_vec_body(Emit *E, const IrKernel *k, bool up, VecBody *v, int indent, int items)
 {
     *v = (VecBody){0};
-    CudaKernelInfo info;
-    cuda_kernel_info(E->ir, k, &info);
-    if (info.items % 4)
+    if (items % 4)
         return;
     memset(E->vec_load, 0, sizeof(bool) * (size_t)E->ir->nnodes);
     memset(E->vec_store, 0, sizeof(bool) * (size_t)E->ir->nnodes);
     E->vec = true;
     E->vec_bad = false;
+    E->vec_gathers = false;
     cuda_body(E, k, up, &v->body, indent);
     E->vec = false;
     size_t bytes = 0;
@@ -1601,7 +1603,7 @@ static void cuda_vec_body(Emit *E, const IrKernel *k, bool up, VecBody *v, int i
         const IrNode *n = E->ir->nodes[i];
         if (E->vec_load[i] && v->nloads < 16) {
             v->loads[v->nloads++] = i;
-            bytes += ir_type_size(n->elem) * (size_t)info.items;
+            bytes += ir_type_size(n->elem) * (size_t)items;
         } else if (E->vec_store[i] && v->nstores < 16) {
             v->stores[v->nstores++] = i;
             bytes += ir_type_size(n->elem) * 4;
@@ -1654,6 +1656,43 @@ static void cuda_tile_loop(Emit *E, Buf *out, const Buf *body, const VecBody *v)
     bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            if (slot < count) {\n", index);
     bappend(out, body);
     bprintf(out, "            }\n        }\n        }\n");
+}
+
+/* The grid-stride loop of an elementwise kernel.  With a vector body, and
+ * when every thread of the grid has at least four elements (fewer would
+ * leave threads idle), each thread takes four neighbouring elements at a
+ * time, their moved arrays read and written as vectors; the last
+ * total % 4, and everything when an array is not aligned, take the loop
+ * of one element at a time. */
+static void cuda_elements_loop(Emit *E, Buf *out, const Buf *body, const VecBody *v)
+{
+    bprintf(out, "    const int64_t stride = (int64_t)gridDim.x * blockDim.x;\n"
+                 "    const int64_t first = (int64_t)blockIdx.x * blockDim.x + threadIdx.x;\n"
+                 "    int64_t done = 0;\n");
+    if (v->nloads + v->nstores) {
+        bprintf(out, "    if (total >= 4 * stride");
+        for (int j = 0; j < v->nloads; j++)
+            bprintf(out, " && dpp_aligned4(b%d)", v->loads[j]);
+        for (int j = 0; j < v->nstores; j++)
+            bprintf(out, " && dpp_aligned4(b%d)", v->stores[j]);
+        bprintf(out, ") {\n        done = total / 4 * 4;\n"
+                     "        for (int64_t g = first; g < total / 4; g += stride) {\n");
+        for (int j = 0; j < v->nloads; j++)
+            bprintf(out, "            %s vl%d[4];\n            dpp_load4(vl%d, b%d + g * 4);\n",
+                    tname(E, E->ir->nodes[v->loads[j]]->elem), v->loads[j], v->loads[j], v->loads[j]);
+        for (int j = 0; j < v->nstores; j++)
+            bprintf(out, "            %s vs%d[4];\n", tname(E, E->ir->nodes[v->stores[j]]->elem), v->stores[j]);
+        bprintf(out, "#pragma unroll\n            for (int i = 0; i < 4; i++) {\n"
+                     "                const int64_t e = g * 4 + i;\n                {\n");
+        bappend(out, &v->body);
+        bprintf(out, "                }\n            }\n");
+        for (int j = 0; j < v->nstores; j++)
+            bprintf(out, "            dpp_store4(b%d + g * 4, vs%d);\n", v->stores[j], v->stores[j]);
+        bprintf(out, "        }\n    }\n");
+    }
+    bprintf(out, "    for (int64_t e = done + first; e < total; e += stride) {\n");
+    bappend(out, body);
+    bprintf(out, "    }\n");
 }
 
 /* count, the elements of the tile at tile that lie below hi */
@@ -1942,12 +1981,22 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
     if (info.shape == CUDA_ELEMENTS) {
         Buf body = {0};
         cuda_body(E, k, false, &body, 2);
-        bprintf(&code, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n"
-                       "    const int64_t stride = (int64_t)gridDim.x * blockDim.x;\n"
-                       "    for (int64_t e = (int64_t)blockIdx.x * blockDim.x + threadIdx.x; e < total; e += stride) {\n");
-        bappend(&code, &body);
-        bprintf(&code, "    }\n");
+        /* a segmented kernel's thread-per-row loop keeps one row a thread:
+         * four rows a thread would spread a warp's row reads further; so does
+         * a body that gathers */
+        VecBody vec = {0};
+        if (!k->split)
+            cuda_vec_body(E, k, false, &vec, 4, 4);
+        if (E->vec_gathers) {
+            /* four neighbours a thread would spread a warp's gathers over
+             * four times the memory each access */
+            bfree(&vec.body);
+            vec = (VecBody){0};
+        }
+        bprintf(&code, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n");
+        cuda_elements_loop(E, &code, &body, &vec);
         bfree(&body);
+        bfree(&vec.body);
     } else if (info.shape == CUDA_REDUCE) {
         Buf body = {0};
         E->reduce_shape = true;
@@ -1973,7 +2022,7 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
             cuda_join_warps(E, &code, k);
         } else {
             VecBody vec;
-            cuda_vec_body(E, k, false, &vec, 4);
+            cuda_vec_body(E, k, false, &vec, 4, info.items);
             bprintf(&code, "    for (int64_t tile = lo; tile < hi; tile += DPP_THREADS * DPP_ITEMS) {\n");
             bprintf(&code, "%s", cuda_tile_count);
             cuda_tile_loop(E, &code, &body, &vec);
@@ -2002,8 +2051,8 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
         cuda_body(E, k, true, &upb, 4);
         cuda_body(E, k, false, &runb, 4);
         VecBody upv, runv;
-        cuda_vec_body(E, k, true, &upv, 4);
-        cuda_vec_body(E, k, false, &runv, 4);
+        cuda_vec_body(E, k, true, &upv, 4, info.items);
+        cuda_vec_body(E, k, false, &runv, 4, info.items);
         bprintf(&code, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n");
         cuda_stage_decls(E, &code, k);
         bprintf(&code, "    __shared__ long long tile_id;\n"
