@@ -4,8 +4,8 @@
 # size with every formulation at 512^2 and 1024^2, fused and --no-fuse
 # (each in one process, so an out-of-memory render is followed by the
 # next), printing time, kernel time, launches, peak device memory and the
-# fall in the GPU's free memory; sr and over at the largest size in
-# float64 (--f64); then the MRI head, if given.  Logs and a
+# fall in the GPU's free memory; the MRI head, if given; then sr and over
+# at the largest size up to 1024^3 in float64 (--f64).  Logs and a
 # few images go to OUT_DIR.
 # usage: bench/gpu/render.sh LEXER_C OUT_DIR [SIZES] [MRI.nii.gz]
 set -uo pipefail
@@ -32,12 +32,6 @@ for skip in "" --no-skip; do
      -o "$out/img/counted${skip}.png" >>"$out/render.log" 2>&1
   echo "exit $?" >>"$out/render.log"
 done
-# what float64 costs on the GPU: the largest size again, compiled in float64
-n=${sizes##*,}
-echo "== procedural $n float64" >>"$out/render.log"
-$r --procedural "$n" --size 1024x1024 --method sr,over --target cuda --f64 -o "$out/img/f64_${n}.png" \
-   >>"$out/render.log" 2>&1
-echo "exit $?" >>"$out/render.log"
 if [ -n "$mri" ]; then
   echo "== MRI $mri" >>"$out/render.log"
   $r --volume "$mri" --tf mri --size 1024x1024 --method sr,over --target cuda -o "$out/img/mri.png" >>"$out/render.log" 2>&1
@@ -47,4 +41,12 @@ if [ -n "$mri" ]; then
   $r --volume "$mri" --tf mri --size 1024x1024 --method sr --target cuda -o "$out/img/mri_sr.png" \
      --npy "$out/mri_sr.npy" >>"$out/render.log" 2>&1
 fi
+# what float64 costs on the GPU: the largest size up to 1024^3 again, compiled
+# in float64 (after the MRI head, which is quicker)
+n=${sizes##*,}
+[ "$n" -gt 1024 ] && n=1024
+echo "== procedural $n float64" >>"$out/render.log"
+$r --procedural "$n" --size 1024x1024 --method sr,over --target cuda --f64 -o "$out/img/f64_${n}.png" \
+   >>"$out/render.log" 2>&1
+echo "exit $?" >>"$out/render.log"
 grep -E "^==|on .*: [0-9]+x|error|exit" "$out/render.log" | head -200
