@@ -9,6 +9,8 @@
    with a stub libcuda whose cuInit reports no device, reports success and
    then zero devices, or fails outright.
 3. --emit=ptx without NVRTC, and for an unknown architecture, is a clear error.
+4. Full tiles and elementwise kernels move their arrays at the element as
+   16-byte vectors, and kernels that gather do not.
 
 usage: cuda_nogpu.py DPPC STUB_LIBCUDA SOURCE_DIR
 """
@@ -71,6 +73,22 @@ r = dppc_run("--emit=ptx", render, "--texture")
 check("render_sr --texture", r.returncode == 0 and "tex.3d" in r.stdout, r.stderr[-3000:])
 r = dppc_run("--emit=ptx", render)
 check("render_sr without --texture", r.returncode == 0 and "tex.3d" not in r.stdout, r.stderr[-3000:])
+
+# vector moves: a full tile's and an elementwise kernel's arrays at the
+# element go as 16-byte accesses (the loads a thread keeps in flight are 16
+# bytes each, not 4); kernels that gather or sample, and the segmented
+# thread-per-row kernel, keep one element a thread
+prims_dpp = os.path.join(root, "bench/gpu/prims.dpp")
+for entry, loads, stores in [("scan_i32", 4, 4), ("reduce_f32", 4, 0), ("madd50", 1, 1), ("map_scan_map", 4, 4)]:
+    r = dppc_run("--emit=ptx", prims_dpp, "--entry", entry)
+    got = (len(re.findall(r"ld\.global\.v4\.", r.stdout)), len(re.findall(r"st\.global\.v4\.", r.stdout)))
+    check(f"vector moves: {entry}", r.returncode == 0 and got == (loads, stores),
+          f"{got[0]} 16-byte loads and {got[1]} stores, expected {loads} and {stores}")
+for path, entry in [(prims_dpp, "segreduce_f32"), (os.path.join(root, "renderers/render.dpp"), "sr"),
+                    (os.path.join(root, "dsl/examples/render_aor.dpp"), "render")]:
+    r = dppc_run("--emit=cuda", path, "--entry", entry)
+    check(f"no vector moves: {os.path.basename(path)}:{entry}",
+          r.returncode == 0 and "total >= 4 * stride" not in r.stdout, r.stderr[-3000:])
 
 # running without a GPU
 work = tempfile.mkdtemp()
