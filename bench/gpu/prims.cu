@@ -435,13 +435,16 @@ static void bench_size(int64_t n)
     {
         std::vector<float> x = random_floats(n, 6, -1.0f, 1.0f);
         void *dx = upload(x), *o = dalloc(fb), *c = dalloc(fb);
-        std::vector<double> ref((size_t)n);
-        for (int64_t i = 0; i < n; i++) {
-            double v = x[(size_t)i];
-            for (int t = 0; t < 50; t++)
-                v = 0.999 * v + 0.001;
-            ref[(size_t)i] = v;
+        // the 50 steps y -> 0.999 y + 0.001 are one affine map, composed once
+        // in float64 (stepping each of 2^30 elements took most of a minute)
+        double A = 1, C = 0;
+        for (int t = 0; t < 50; t++) {
+            A = 0.999 * A;
+            C = 0.999 * C + 0.001;
         }
+        std::vector<double> ref((size_t)n);
+        for (int64_t i = 0; i < n; i++)
+            ref[(size_t)i] = A * x[(size_t)i] + C;
         double ms = median_ms([&] { run_async("madd50", {darray(DPP_F32, dx, n)}, {darray(DPP_F32, o, n)}); });
         thrust::device_ptr<float> in((float *)dx), out((float *)c);
         double ms_t = median_ms([&] { thrust::transform(thrust::cuda::par, in, in + n, out, Madd50()); });
