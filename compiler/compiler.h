@@ -229,6 +229,9 @@ typedef struct {
     bool texture;
     /* every volume sample taken is counted (the run's samples_evaluated) */
     bool count_samples;
+    /* CUDA: the most items a thread takes in a scan or reduce kernel's
+     * tile; 0 for the default (16); see cuda_items_valid */
+    int cuda_items;
     /* a reduce folded by one thread along its axis (a ray's samples, a row)
      * is a cascade, the pairwise sum in order, unless it stops early */
     bool pairwise;
@@ -345,6 +348,9 @@ typedef struct {
     int64_t chunk_bytes;
 } CudaKernelInfo;
 void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *info);
+/* A most-items setting (IrProgram.cuda_items, dpp_options.cuda_items): 0,
+ * or a multiple of 4 from 4 to 32. */
+static inline bool cuda_items_valid(int n) { return n == 0 || (n >= 4 && n <= 32 && n % 4 == 0); }
 /* Bytes of the dpp_args record: 64 per host scalar, 8 per node, 8 per
  * texture (when ir->texture). */
 size_t cuda_args_size(const IrProgram *ir);

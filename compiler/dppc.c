@@ -52,6 +52,9 @@ static const char usage[] =
     "  --f64                   the program with every f32 made f64 (as run --f64\n"
     "                          compiles it)\n"
     "  --pairwise              one thread's reduces folded pairwise (as run --pairwise)\n"
+    "  --cuda-items=N          cuda, ptx: the most items a thread takes in a scan or\n"
+    "                          reduce kernel's tile (4 to 32, a multiple of 4;\n"
+    "                          default 16), for tuning\n"
     "\n"
     "options of run:\n"
     "  --entry NAME            the entry point to run (required)\n"
@@ -737,7 +740,7 @@ static bool plan_hosts(const IrProgram *ir, const SizeOption *opts, int nopts, H
 typedef enum { VIEW_IR, VIEW_FUSED, VIEW_PLAN, VIEW_C, VIEW_CUDA, VIEW_PTX, VIEW_EXPLAIN } View;
 
 static int emit_view(Compilation *c, View view, const char *entry_name, bool no_fuse, const SizeOption *sizes,
-                     int nsizes, const char *arch, bool texture, bool pairwise)
+                     int nsizes, const char *arch, bool texture, bool pairwise, int cuda_items)
 {
     int status = 0;
     bool any = false;
@@ -757,6 +760,7 @@ static int emit_view(Compilation *c, View view, const char *entry_name, bool no_
             ir_fuse(ir, (FuseOptions){.no_fuse = no_fuse});
         ir->texture = texture && (view == VIEW_CUDA || view == VIEW_PTX);
         ir->pairwise = pairwise;
+        ir->cuda_items = cuda_items;
         switch (view) {
         case VIEW_IR: case VIEW_FUSED:
             ir_print(stdout, ir, c->source);
@@ -877,6 +881,7 @@ static int dppc_main(int argc, char **argv)
             return usage_error("unknown --emit kind '%s' (tokens, ast, ir, fused-ir, plan, c, cuda or ptx)", what);
         const char *file = NULL, *entry = NULL, *arch = "sm_90";
         bool no_fuse = false, texture = false, float64 = false, pairwise = false;
+        int cuda_items = 0;
         SizeOption *sizes = calloc((size_t)argc, sizeof(SizeOption));
         int nsizes = 0;
         for (int i = 2; i < argc; i++) {
@@ -910,6 +915,14 @@ static int dppc_main(int argc, char **argv)
                 arch = a + 7;
             } else if ((view == VIEW_PTX || view == VIEW_CUDA) && !strcmp(a, "--texture")) {
                 texture = true;
+            } else if ((view == VIEW_PTX || view == VIEW_CUDA) && !strncmp(a, "--cuda-items=", 13)) {
+                char *end = NULL;
+                long n = strtol(a + 13, &end, 10);
+                if (!a[13] || *end || !cuda_items_valid((int)n) || n == 0) {
+                    free(sizes);
+                    return usage_error("--cuda-items needs a multiple of 4 from 4 to 32, not '%s'", a + 13);
+                }
+                cuda_items = (int)n;
             } else if (a[0] == '-' && a[1]) {
                 free(sizes);
                 return usage_error("unknown option '%s'", a);
@@ -934,7 +947,7 @@ static int dppc_main(int argc, char **argv)
             else if (!strcmp(what, "ast"))
                 ast_print(stdout, c.source, c.program);
             else if (ok)
-                status = emit_view(&c, view, entry, no_fuse, sizes, nsizes, arch, texture, pairwise);
+                status = emit_view(&c, view, entry, no_fuse, sizes, nsizes, arch, texture, pairwise, cuda_items);
         }
         compilation_free(&c);
         for (int i = 0; i < nsizes; i++)

@@ -1474,10 +1474,13 @@ void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *in
             info->slot_bytes += 2 * (int64_t)slot_size(n->elem); /* aggregate, inclusive prefix */
         }
     }
-    /* items per thread: as many as the shared memory allows, at most 16 */
+    /* items per thread: as many as the shared memory allows, at most 16 or
+     * ir->cuda_items; above 16 a multiple of 4 (the vector moves) */
     size_t per_item = staged * CUDA_THREADS * 33 / 32 + 1;
-    int items = (int)(CUDA_STAGE_BYTES / per_item);
-    info->items = items < 1 ? 1 : items > 16 ? 16 : items;
+    int items = (int)(CUDA_STAGE_BYTES / per_item), most = ir->cuda_items ? ir->cuda_items : 16;
+    if (most > 16 && items > 16)
+        items = items / 4 * 4;
+    info->items = items < 1 ? 1 : items > most ? most : items;
 }
 
 typedef struct {

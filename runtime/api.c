@@ -81,6 +81,11 @@ dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp
                                 "that defines the result)");
         return DPP_ERROR_ARGUMENT;
     }
+    if (options && !cuda_items_valid(options->cuda_items)) {
+        snprintf(err, err_size, "dpp_options.cuda_items must be 0 or a multiple of 4 from 4 to 32, not %d",
+                 options->cuda_items);
+        return DPP_ERROR_ARGUMENT;
+    }
     dpp_context *c = calloc(1, sizeof *c);
     if (!c) {
         snprintf(err, err_size, "out of memory");
@@ -537,6 +542,7 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
         fo.wrong_barrier_fusion = true;
     ir_fuse(ir, fo);
     ir->count_samples = c->options.count_samples != 0;
+    ir->cuda_items = c->options.cuda_items;
     ir->pairwise = c->options.pairwise != 0;
     if (c->target == DPP_TARGET_CUDA) {
         ir->texture = c->options.texture != 0;

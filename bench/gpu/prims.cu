@@ -20,7 +20,10 @@
 // 2^28 and the repeated 2^30 matrix-product scan checked bit for bit
 // against a sequential host loop.
 //
-// usage: prims PRIMS.dpp [--sizes LOG2,...] [--runs R] [--check] [--repeat N]
+// --items N compiles the scans and reduces with at most N items a thread in
+// a tile (dpp_options.cuda_items; default 16), to tune the tile.
+//
+// usage: prims PRIMS.dpp [--sizes LOG2,...] [--runs R] [--check] [--repeat N] [--items N]
 #include "dpp.h"
 
 #include <cub/cub.cuh>
@@ -696,12 +699,14 @@ static int check_out_of_memory(void)
 int main(int argc, char **argv)
 {
     if (argc < 2) {
-        fprintf(stderr, "usage: prims PRIMS.dpp [--sizes LOG2,...] [--runs R] [--check] [--repeat N]\n");
+        fprintf(stderr, "usage: prims PRIMS.dpp [--sizes LOG2,...] [--runs R] [--check] [--repeat N] [--items N]\n");
         return 1;
     }
     std::vector<int> sizes = {20, 22, 24, 26, 28, 30};
     bool check = false;
     int repeat = 50;
+    dpp_options options;
+    dpp_options_default(&options);
     for (int i = 2; i < argc; i++) {
         if (!strcmp(argv[i], "--sizes") && i + 1 < argc) {
             sizes.clear();
@@ -713,6 +718,8 @@ int main(int argc, char **argv)
             check = true;
         } else if (!strcmp(argv[i], "--repeat") && i + 1 < argc) {
             repeat = atoi(argv[++i]);
+        } else if (!strcmp(argv[i], "--items") && i + 1 < argc) {
+            options.cuda_items = atoi(argv[++i]); // the most items a thread takes in a scan or reduce tile
         } else {
             fprintf(stderr, "prims: unknown option %s\n", argv[i]);
             return 1;
@@ -720,7 +727,7 @@ int main(int argc, char **argv)
     }
     CK(cudaFree(0)); // the runtime's primary context, shared with dpp's
     char err[1024];
-    if (dpp_context_create(DPP_TARGET_CUDA, nullptr, &ctx, err, sizeof err) != DPP_OK) {
+    if (dpp_context_create(DPP_TARGET_CUDA, &options, &ctx, err, sizeof err) != DPP_OK) {
         fprintf(stderr, "prims: %s\n", err);
         return 1;
     }
@@ -730,8 +737,9 @@ int main(int argc, char **argv)
     }
     int version = 0;
     cudaRuntimeGetVersion(&version);
-    printf("# device: %s; CUDA runtime %d; CUB %d.%d.%d; %d timed runs after 3 warm-up runs\n",
-           dpp_context_device(ctx), version, CUB_MAJOR_VERSION, CUB_MINOR_VERSION, CUB_SUBMINOR_VERSION, RUNS);
+    printf("# device: %s; CUDA runtime %d; CUB %d.%d.%d; %d timed runs after 3 warm-up runs; at most %d items a thread\n",
+           dpp_context_device(ctx), version, CUB_MAJOR_VERSION, CUB_MINOR_VERSION, CUB_SUBMINOR_VERSION, RUNS,
+           options.cuda_items ? options.cuda_items : 16);
     int failures = 0;
     if (check) {
         failures += check_sizes();

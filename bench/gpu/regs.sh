@@ -5,15 +5,17 @@
 # spill_stores,spill_loads,smem_bytes,blocks_per_sm (resident blocks of 256
 # threads allowed by registers and shared memory on sm_90: 64K registers,
 # 227 KB of shared memory, 2,048 threads an SM).
-# usage: bench/gpu/regs.sh [PROGRAM.dpp] [ARCH] [DPPC]
+# ITEMS, if given, is dppc's --cuda-items (the most items a thread takes in
+# a scan or reduce tile).
+# usage: bench/gpu/regs.sh [PROGRAM.dpp] [ARCH] [DPPC] [ITEMS]
 set -euo pipefail
-prog=${1:-bench/gpu/prims.dpp} arch=${2:-sm_90} dppc=${3:-build/compiler/dppc}
+prog=${1:-bench/gpu/prims.dpp} arch=${2:-sm_90} dppc=${3:-build/compiler/dppc} items=${4:-}
 ptxas=$(command -v ptxas || echo /usr/local/cuda/bin/ptxas)
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 echo "entry,kernel,registers,spill_stores,spill_loads,smem_bytes,blocks_per_sm"
 for entry in $(grep -oE '^entry +[A-Za-z_][A-Za-z0-9_]*' "$prog" | awk '{print $2}'); do
-    "$dppc" --emit=ptx --arch="$arch" --entry "$entry" "$prog" >"$tmp/k.ptx"
+    "$dppc" --emit=ptx --arch="$arch" ${items:+--cuda-items="$items"} --entry "$entry" "$prog" >"$tmp/k.ptx"
     "$ptxas" -arch="$arch" -v "$tmp/k.ptx" -o /dev/null 2>&1 | awk -v entry="$entry" '
         /Compiling entry function/ { match($0, /\x27[^\x27]*\x27/); kernel = substr($0, RSTART + 1, RLENGTH - 2) }
         /spill stores/ { split($0, w, /[ ,]+/); for (i in w) { if (w[i] == "stores") st = w[i - 3]; if (w[i] == "loads") ld = w[i - 3] } }

@@ -82,6 +82,9 @@ typedef struct {
                               pairwise sum in the same order (error bound log2(n) u for sums, not
                               n u), except a reduce that stops early at its absorbing element */
     const char *cache_dir; /* NULL: $DPP_CACHE_DIR, $XDG_CACHE_HOME/dpp or ~/.cache/dpp; "": no cache */
+    int cuda_items;        /* CUDA only, for tuning: the most items a thread takes in a tile of a scan or
+                              reduce kernel, a multiple of 4 from 4 to 32 (fewer where shared memory
+                              is short); 0: 16 */
 } dpp_options;
 
 void dpp_options_default(dpp_options *options);

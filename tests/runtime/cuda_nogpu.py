@@ -84,6 +84,13 @@ for entry, loads, stores in [("scan_i32", 4, 4), ("reduce_f32", 4, 0), ("madd50"
     got = (len(re.findall(r"ld\.global\.v4\.", r.stdout)), len(re.findall(r"st\.global\.v4\.", r.stdout)))
     check(f"vector moves: {entry}", r.returncode == 0 and got == (loads, stores),
           f"{got[0]} 16-byte loads and {got[1]} stores, expected {loads} and {stores}")
+# a tuned tile (--cuda-items): 32 items a thread, eight 16-byte loads; a
+# count that is not a multiple of 4 from 4 to 32 is a usage error
+r = dppc_run("--emit=ptx", prims_dpp, "--entry", "scan_i32", "--cuda-items=32")
+check("--cuda-items=32", r.returncode == 0 and len(re.findall(r"ld\.global\.v4\.", r.stdout)) == 8, r.stderr[-3000:])
+r = dppc_run("--emit=cuda", prims_dpp, "--entry", "scan_i32", "--cuda-items=7")
+check("--cuda-items=7 refused", r.returncode == 2 and "--cuda-items needs a multiple of 4 from 4 to 32" in r.stderr,
+      r.stderr[-3000:])
 for path, entry in [(prims_dpp, "segreduce_f32"), (os.path.join(root, "renderers/render.dpp"), "sr"),
                     (os.path.join(root, "dsl/examples/render_aor.dpp"), "render")]:
     r = dppc_run("--emit=cuda", path, "--entry", entry)

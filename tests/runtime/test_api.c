@@ -204,6 +204,13 @@ static void test_errors(void **state)
      * one, the context works) */
     char err[1024];
     dpp_context *gpu = NULL;
+    /* a tile's most items: 0 or a multiple of 4 from 4 to 32 */
+    dpp_options tuned;
+    dpp_options_default(&tuned);
+    tuned.cuda_items = 6;
+    assert_int_equal(dpp_context_create(DPP_TARGET_CUDA, &tuned, &gpu, err, sizeof err), DPP_ERROR_ARGUMENT);
+    assert_null(gpu);
+    assert_non_null(strstr(err, "dpp_options.cuda_items must be 0 or a multiple of 4 from 4 to 32, not 6"));
     dpp_status st = dpp_context_create(DPP_TARGET_CUDA, NULL, &gpu, err, sizeof err);
     if (st == DPP_OK) {
         assert_non_null(strstr(dpp_context_device(gpu), "sm_"));
