@@ -2407,8 +2407,8 @@ static const char header_c[] =
     "#define DPP_CLAIM(p, v) __extension__({ int64_t none_ = 0; \\\n"
     "    __atomic_compare_exchange_n(p, &none_, v, 0, __ATOMIC_RELAXED, __ATOMIC_RELAXED); })\n"
     "typedef _Bool dpp_bool;\n"
-    "static inline float dpp_u32_as_f32(uint32_t u) { float f; memcpy(&f, &u, 4); return f; }\n"
-    "static inline uint64_t dpp_f64_as_u64(double x) { uint64_t u; memcpy(&u, &x, 8); return u; }\n"
+    "static inline float dpp_u32_as_f32(uint32_t u) { float f; __builtin_memcpy(&f, &u, 4); return f; }\n"
+    "static inline uint64_t dpp_f64_as_u64(double x) { uint64_t u; __builtin_memcpy(&u, &x, 8); return u; }\n"
     "\n";
 
 /* NVRTC compiles C++ without the C library's headers: the fixed-width types
