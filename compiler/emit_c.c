@@ -1557,6 +1557,17 @@ static void cuda_body(Emit *E, const IrKernel *k, bool up, Buf *body, int indent
  * stage index, and e, its element, as index defines them) run for each
  * element below count, the number of the tile's elements that exist; a
  * full tile (all but the last) runs unguarded. */
+/* The loop over a tile's items that runs the body for those below count
+ * (the last tile's, or any tile's when the full tile's loop does not apply),
+ * and closes the full tile's branch. */
+static void cuda_guarded_items(Buf *out, const Buf *body, const char *index, const char *below)
+{
+    bprintf(out, "        } else {\n");
+    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            if (%s < count) {\n", index, below);
+    bappend(out, body);
+    bprintf(out, "            }\n        }\n        }\n");
+}
+
 static void cuda_items_loop(Buf *out, const Buf *body, const char *width, const char *index, const char *below)
 {
     bprintf(out, "        if (count == %s * DPP_ITEMS) {\n", width);
@@ -1564,10 +1575,8 @@ static void cuda_items_loop(Buf *out, const Buf *body, const char *width, const 
         bprintf(out, "#pragma unroll\n");
     bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            {\n", index);
     bappend(out, body);
-    bprintf(out, "            }\n        }\n        } else {\n");
-    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            if (%s < count) {\n", index, below);
-    bappend(out, body);
-    bprintf(out, "            }\n        }\n        }\n");
+    bprintf(out, "            }\n        }\n");
+    cuda_guarded_items(out, body, index, below);
 }
 
 /* A full tile's body whose elements move four at a time: each thread's
@@ -1619,6 +1628,15 @@ static void cuda_vec_body(Emit *E, const IrKernel *k, bool up, VecBody *v, int i
     }
 }
 
+/* " && dpp_aligned4(b<id>)" for each array a vector body moves */
+static void vec_aligned(Buf *out, const VecBody *v)
+{
+    for (int j = 0; j < v->nloads; j++)
+        bprintf(out, " && dpp_aligned4(b%d)", v->loads[j]);
+    for (int j = 0; j < v->nstores; j++)
+        bprintf(out, " && dpp_aligned4(b%d)", v->stores[j]);
+}
+
 /* The tile loop of a staged kernel: items rows of threads elements, each
  * element's body run by the thread of its column; with a vector body,
  * full tiles whose moved arrays are aligned run it instead. */
@@ -1631,10 +1649,7 @@ static void cuda_tile_loop(Emit *E, Buf *out, const Buf *body, const VecBody *v)
         return;
     }
     bprintf(out, "        if (count == DPP_THREADS * DPP_ITEMS");
-    for (int j = 0; j < v->nloads; j++)
-        bprintf(out, " && dpp_aligned4(b%d)", v->loads[j]);
-    for (int j = 0; j < v->nstores; j++)
-        bprintf(out, " && dpp_aligned4(b%d)", v->stores[j]);
+    vec_aligned(out, v);
     bprintf(out, ") {\n");
     for (int j = 0; j < v->nloads; j++)
         bprintf(out, "        %s vl%d[DPP_ITEMS];\n", tname(E, E->ir->nodes[v->loads[j]]->elem), v->loads[j]);
@@ -1655,10 +1670,8 @@ static void cuda_tile_loop(Emit *E, Buf *out, const Buf *body, const VecBody *v)
                     v->stores[j]);
         bprintf(out, "            }\n");
     }
-    bprintf(out, "        }\n        } else {\n");
-    bprintf(out, "        for (int i = 0; i < DPP_ITEMS; i++) {\n%s            if (slot < count) {\n", index);
-    bappend(out, body);
-    bprintf(out, "            }\n        }\n        }\n");
+    bprintf(out, "        }\n");
+    cuda_guarded_items(out, body, index, "slot");
 }
 
 /* The grid-stride loop of an elementwise kernel.  With a vector body, and
@@ -1674,10 +1687,7 @@ static void cuda_elements_loop(Emit *E, Buf *out, const Buf *body, const VecBody
                  "    int64_t done = 0;\n");
     if (v->nloads + v->nstores) {
         bprintf(out, "    if (total >= 4 * stride");
-        for (int j = 0; j < v->nloads; j++)
-            bprintf(out, " && dpp_aligned4(b%d)", v->loads[j]);
-        for (int j = 0; j < v->nstores; j++)
-            bprintf(out, " && dpp_aligned4(b%d)", v->stores[j]);
+        vec_aligned(out, v);
         bprintf(out, ") {\n        done = total / 4 * 4;\n"
                      "        for (int64_t g = first; g < total / 4; g += stride) {\n");
         for (int j = 0; j < v->nloads; j++)
@@ -1984,17 +1994,15 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
     if (info.shape == CUDA_ELEMENTS) {
         Buf body = {0};
         cuda_body(E, k, false, &body, 2);
-        /* a segmented kernel's thread-per-row loop keeps one row a thread:
-         * four rows a thread would spread a warp's row reads further; so does
-         * a body that gathers */
+        /* one element a thread where four would spread a warp's reads over
+         * four times the memory: a segmented kernel's rows, a body's gathers */
         VecBody vec = {0};
-        if (!k->split)
+        if (!k->split) {
             cuda_vec_body(E, k, false, &vec, 4, 4);
-        if (E->vec_gathers) {
-            /* four neighbours a thread would spread a warp's gathers over
-             * four times the memory each access */
-            bfree(&vec.body);
-            vec = (VecBody){0};
+            if (E->vec_gathers) {
+                bfree(&vec.body);
+                vec = (VecBody){0};
+            }
         }
         bprintf(&code, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n");
         cuda_elements_loop(E, &code, &body, &vec);
@@ -2267,6 +2275,14 @@ static const char prims_cuda[] =
     "        if (n[a] == 0 || !(p.v[a] >= -0.5f && (double)p.v[a] <= (double)n[a] - 0.5)) return 0.0f;\n"
     "    return scale * tex3D<float>(tex, p.v[0] + 0.5f, p.v[1] + 0.5f, p.v[2] + 0.5f);\n"
     "}\n"
+    "/* a look-back window's values (lane l: tile p - l; neutral past the nearest\n"
+    " * inclusive prefix) combined in tile order, on every lane */\n"
+    "template <typename T, T (*OP)(T, T)> __device__ __forceinline__ T dpp_window(T v)\n"
+    "{\n"
+    "    /* tiles in ascending order are lanes in descending order */\n"
+    "    const T w = dpp_warp_reduce<T, OP>(dpp_shfl(v, 31 - (int)(threadIdx.x & 31)));\n"
+    "    return dpp_shfl(w, 0);\n"
+    "}\n"
     "/* decoupled look-back, by the first warp of a tile: publishes the tile's\n"
     " * aggregate, then looks at the 32 tiles before it at once: where one has\n"
     " * its inclusive prefix, the nearest such and the aggregates after it are\n"
@@ -2305,11 +2321,7 @@ static const char prims_cuda[] =
     "        T v = neutral;\n"
     "        if (q >= 0 && lane <= first)\n"
     "            v = f == 2 ? dpp_load_cg(&inc[q]) : dpp_load_cg(&agg[q]);\n"
-    "        /* tiles in ascending order are lanes in descending order */\n"
-    "        T w = dpp_shfl(v, 31 - lane);\n"
-    "        w = dpp_warp_reduce<T, OP>(w);\n"
-    "        w = dpp_shfl(w, 0);\n"
-    "        prefix = OP(w, prefix);\n"
+    "        prefix = OP(dpp_window<T, OP>(v), prefix);\n"
     "        if (have)\n"
     "            break;\n"
     "    }\n"
@@ -2359,11 +2371,7 @@ static const char prims_cuda[] =
     "        const unsigned have = __ballot_sync(0xffffffffu, f == 2);\n"
     "        const int first = have ? __ffs(have) - 1 : 32; /* the nearest tile with its prefix */\n"
     "        const T v = q >= 0 && lane <= first ? dpp_unpack<T>(w) : neutral;\n"
-    "        /* tiles in ascending order are lanes in descending order */\n"
-    "        T x = dpp_shfl(v, 31 - lane);\n"
-    "        x = dpp_warp_reduce<T, OP>(x);\n"
-    "        x = dpp_shfl(x, 0);\n"
-    "        prefix = OP(x, prefix);\n"
+    "        prefix = OP(dpp_window<T, OP>(v), prefix);\n"
     "        if (have)\n"
     "            break;\n"
     "    }\n"
