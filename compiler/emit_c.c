@@ -1203,20 +1203,30 @@ static void emit_nodes(Emit *E, const IrKernel *k, bool up)
         close_loop(E);
 }
 
-static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char *chunk_type)
+/* Clears what emitting a kernel body leaves behind (the nodes emitted, the
+ * open loops, scopes and temporaries) and starts the body of the root block
+ * at the given indent; returns the root block. */
+static Block *begin_body(Emit *E, bool up, int indent)
 {
-    const IrProgram *ir = E->ir;
     E->up = up;
-    memset(E->emitted, 0, sizeof(bool) * (size_t)ir->nnodes);
-    memset(E->uses_buffer, 0, sizeof(bool) * (size_t)ir->nnodes);
+    memset(E->emitted, 0, sizeof(bool) * (size_t)E->ir->nnodes);
     E->depth = 0;
     E->nscope = 0;
     E->tmp = 0;
     Block *root = &E->blocks[0];
     *root = (Block){.loop = -1, .early_reduce = -1};
+    E->cur = &root->body;
+    E->indent = indent;
+    return root;
+}
+
+static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char *chunk_type)
+{
+    const IrProgram *ir = E->ir;
+    Block *root = begin_body(E, up, 1);
+    memset(E->uses_buffer, 0, sizeof(bool) * (size_t)ir->nnodes);
     Buf pre = {0}, post = {0};
     E->cur = &pre;
-    E->indent = 1;
     line(E, "%s *chunks = (%s *)scratch;", chunk_type, chunk_type);
     line(E, "(void)chunks;");
     line(E, "int64_t evaluated = 0, sampled = 0;");
@@ -1310,18 +1320,10 @@ static void emit_split(Emit *E, Buf *out, const IrKernel *k, int mode, const cha
 {
     const IrProgram *ir = E->ir;
     const IrNode *r = k->split;
-    E->up = false;
+    Block *root = begin_body(E, false, 1);
     E->mode = mode;
     E->split_done = false;
-    memset(E->emitted, 0, sizeof(bool) * (size_t)ir->nnodes);
     memset(E->uses_buffer, 0, sizeof(bool) * (size_t)ir->nnodes);
-    E->depth = 0;
-    E->nscope = 0;
-    E->tmp = 0;
-    Block *root = &E->blocks[0];
-    *root = (Block){.loop = -1, .early_reduce = -1};
-    E->cur = &root->body;
-    E->indent = 1;
     line(E, "%s *chunks = (%s *)scratch;", chunk_type, chunk_type);
     line(E, "(void)chunks;");
     line(E, "int64_t evaluated = 0, sampled = 0;");
@@ -1535,15 +1537,7 @@ static const char *cuda_params =
 /* The body of one element (the parallel index e) for the up or run phase. */
 static void cuda_body(Emit *E, const IrKernel *k, bool up, Buf *body, int indent)
 {
-    E->up = up;
-    memset(E->emitted, 0, sizeof(bool) * (size_t)E->ir->nnodes);
-    E->depth = 0;
-    E->nscope = 0;
-    E->tmp = 0;
-    Block *root = &E->blocks[0];
-    *root = (Block){.loop = -1, .early_reduce = -1};
-    E->cur = &root->body;
-    E->indent = indent;
+    Block *root = begin_body(E, up, indent);
     emit_nodes(E, k, up);
     *body = root->body;
     root->body = (Buf){0};
