@@ -203,6 +203,15 @@ struct IrKernel {
                            a reduce's accumulation loop */
 };
 
+/* CUDA kernel shape settings (dpp_options.cuda_items, cuda_threads and
+ * cuda_backoff_ns), each 0 for its default. */
+typedef struct {
+    int items;      /* the most items a thread takes in a scan or reduce tile (16); cuda_items_valid */
+    int threads;    /* the threads of a block (256); cuda_threads_valid */
+    int backoff_ns; /* what a scan's look-back sleeps before each look at a tile whose state
+                       is not yet published (0: it spins); cuda_backoff_valid */
+} CudaTuning;
+
 typedef struct {
     Arena *arena;
     const Program *ast;
@@ -229,9 +238,8 @@ typedef struct {
     bool texture;
     /* every volume sample taken is counted (the run's samples_evaluated) */
     bool count_samples;
-    /* CUDA: the most items a thread takes in a scan or reduce kernel's
-     * tile; 0 for the default (16); see cuda_items_valid */
-    int cuda_items;
+    /* CUDA: the kernels' shape, for tuning on a GPU */
+    CudaTuning cuda;
     /* a reduce folded by one thread along its axis (a ray's samples, a row)
      * is a cascade, the pairwise sum in order, unless it stops early */
     bool pairwise;
@@ -348,9 +356,15 @@ typedef struct {
     int64_t chunk_bytes;
 } CudaKernelInfo;
 void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *info);
-/* A most-items setting (IrProgram.cuda_items, dpp_options.cuda_items): 0,
+/* A most-items setting (CudaTuning.items, dpp_options.cuda_items): 0,
  * or a multiple of 4 from 4 to 32. */
 static inline bool cuda_items_valid(int n) { return n == 0 || (n >= 4 && n <= 32 && n % 4 == 0); }
+/* A threads setting (CudaTuning.threads, dpp_options.cuda_threads): 0,
+ * or a multiple of 32 from 64 to 512. */
+static inline bool cuda_threads_valid(int n) { return n == 0 || (n >= 64 && n <= 512 && n % 32 == 0); }
+/* A look-back sleep (CudaTuning.backoff_ns, dpp_options.cuda_backoff_ns): 0 to
+ * 10000 nanoseconds. */
+static inline bool cuda_backoff_valid(int ns) { return ns >= 0 && ns <= 10000; }
 /* Bytes of the dpp_args record: 64 per host scalar, 8 per node, 8 per
  * texture (when ir->texture). */
 size_t cuda_args_size(const IrProgram *ir);

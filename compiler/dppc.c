@@ -55,6 +55,11 @@ static const char usage[] =
     "  --cuda-items=N          cuda, ptx: the most items a thread takes in a scan or\n"
     "                          reduce kernel's tile (4 to 32, a multiple of 4;\n"
     "                          default 16), for tuning\n"
+    "  --cuda-threads=N        cuda, ptx: the threads of a block (64 to 512, a\n"
+    "                          multiple of 32; default 256), for tuning\n"
+    "  --cuda-backoff=NS       cuda, ptx: a scan's look-back sleeps NS nanoseconds\n"
+    "                          before each look at a tile not yet published (0 to\n"
+    "                          10000; default 0, a spin), for tuning\n"
     "\n"
     "options of run:\n"
     "  --entry NAME            the entry point to run (required)\n"
@@ -740,7 +745,7 @@ static bool plan_hosts(const IrProgram *ir, const SizeOption *opts, int nopts, H
 typedef enum { VIEW_IR, VIEW_FUSED, VIEW_PLAN, VIEW_C, VIEW_CUDA, VIEW_PTX, VIEW_EXPLAIN } View;
 
 static int emit_view(Compilation *c, View view, const char *entry_name, bool no_fuse, const SizeOption *sizes,
-                     int nsizes, const char *arch, bool texture, bool pairwise, int cuda_items)
+                     int nsizes, const char *arch, bool texture, bool pairwise, CudaTuning tuning)
 {
     int status = 0;
     bool any = false;
@@ -760,7 +765,7 @@ static int emit_view(Compilation *c, View view, const char *entry_name, bool no_
             ir_fuse(ir, (FuseOptions){.no_fuse = no_fuse});
         ir->texture = texture && (view == VIEW_CUDA || view == VIEW_PTX);
         ir->pairwise = pairwise;
-        ir->cuda_items = cuda_items;
+        ir->cuda = tuning;
         switch (view) {
         case VIEW_IR: case VIEW_FUSED:
             ir_print(stdout, ir, c->source);
@@ -824,6 +829,19 @@ static int emit_view(Compilation *c, View view, const char *entry_name, bool no_
 
 /* ---- command line ---- */
 
+/* Whether a is the option "PREFIX=N"; *value is N, or -1 where N is not a
+ * whole number from 0 to 1000000. */
+static bool int_option(const char *a, const char *prefix, int *value)
+{
+    size_t len = strlen(prefix);
+    if (strncmp(a, prefix, len))
+        return false;
+    char *end = NULL;
+    long n = strtol(a + len, &end, 10);
+    *value = !a[len] || *end || n < 0 || n > 1000000 ? -1 : (int)n;
+    return true;
+}
+
 static int usage_error(const char *fmt, const char *arg)
 {
     fputs("dppc: error: ", stderr);
@@ -881,7 +899,7 @@ static int dppc_main(int argc, char **argv)
             return usage_error("unknown --emit kind '%s' (tokens, ast, ir, fused-ir, plan, c, cuda or ptx)", what);
         const char *file = NULL, *entry = NULL, *arch = "sm_90";
         bool no_fuse = false, texture = false, float64 = false, pairwise = false;
-        int cuda_items = 0;
+        CudaTuning tuning = {0};
         SizeOption *sizes = calloc((size_t)argc, sizeof(SizeOption));
         int nsizes = 0;
         for (int i = 2; i < argc; i++) {
@@ -915,14 +933,21 @@ static int dppc_main(int argc, char **argv)
                 arch = a + 7;
             } else if ((view == VIEW_PTX || view == VIEW_CUDA) && !strcmp(a, "--texture")) {
                 texture = true;
-            } else if ((view == VIEW_PTX || view == VIEW_CUDA) && !strncmp(a, "--cuda-items=", 13)) {
-                char *end = NULL;
-                long n = strtol(a + 13, &end, 10);
-                if (!a[13] || *end || !cuda_items_valid((int)n) || n == 0) {
+            } else if ((view == VIEW_PTX || view == VIEW_CUDA) && int_option(a, "--cuda-items=", &tuning.items)) {
+                if (!cuda_items_valid(tuning.items) || tuning.items == 0) {
                     free(sizes);
                     return usage_error("--cuda-items needs a multiple of 4 from 4 to 32, not '%s'", a + 13);
                 }
-                cuda_items = (int)n;
+            } else if ((view == VIEW_PTX || view == VIEW_CUDA) && int_option(a, "--cuda-threads=", &tuning.threads)) {
+                if (!cuda_threads_valid(tuning.threads) || tuning.threads == 0) {
+                    free(sizes);
+                    return usage_error("--cuda-threads needs a multiple of 32 from 64 to 512, not '%s'", a + 15);
+                }
+            } else if ((view == VIEW_PTX || view == VIEW_CUDA) && int_option(a, "--cuda-backoff=", &tuning.backoff_ns)) {
+                if (!cuda_backoff_valid(tuning.backoff_ns)) {
+                    free(sizes);
+                    return usage_error("--cuda-backoff needs nanoseconds from 0 to 10000, not '%s'", a + 15);
+                }
             } else if (a[0] == '-' && a[1]) {
                 free(sizes);
                 return usage_error("unknown option '%s'", a);
@@ -947,7 +972,7 @@ static int dppc_main(int argc, char **argv)
             else if (!strcmp(what, "ast"))
                 ast_print(stdout, c.source, c.program);
             else if (ok)
-                status = emit_view(&c, view, entry, no_fuse, sizes, nsizes, arch, texture, pairwise, cuda_items);
+                status = emit_view(&c, view, entry, no_fuse, sizes, nsizes, arch, texture, pairwise, tuning);
         }
         compilation_free(&c);
         for (int i = 0; i < nsizes; i++)

@@ -1424,10 +1424,12 @@ static void emit_kernel(Emit *E, Buf *out, const IrKernel *k)
 
 /* ---- the CUDA dialect's kernels ---- */
 
-#define CUDA_THREADS 256
+#define CUDA_THREADS 256 /* a block's threads unless ir->cuda.threads says otherwise */
 #define CUDA_STAGE_BYTES 36864 /* shared memory for the staged tiles of one block */
 
 static size_t slot_size(const Type *t) { return (ir_type_size(t) + 7) / 8 * 8; }
+
+static int cuda_threads(const IrProgram *ir) { return ir->cuda.threads ? ir->cuda.threads : CUDA_THREADS; }
 
 static bool staged_reduce(const IrProgram *ir, const IrKernel *k, const IrNode *n)
 {
@@ -1452,10 +1454,11 @@ static bool register_reduce(const IrProgram *ir, const IrKernel *k, const IrNode
 
 void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *info)
 {
-    *info = (CudaKernelInfo){.shape = CUDA_ELEMENTS, .threads = CUDA_THREADS, .items = 1};
+    const int threads = cuda_threads(ir);
+    *info = (CudaKernelInfo){.shape = CUDA_ELEMENTS, .threads = threads, .items = 1};
     if (k->split) {
         /* segments shared by a warp or by blocks: items as for a staged reduce */
-        size_t per_item = ir_type_size(k->split->elem) * CUDA_THREADS * 33 / 32 + 1;
+        size_t per_item = ir_type_size(k->split->elem) * (size_t)threads * 33 / 32 + 1;
         int items = (int)(CUDA_STAGE_BYTES / per_item);
         info->split = true;
         info->items = items < 1 ? 1 : items > 16 ? 16 : items;
@@ -1477,9 +1480,9 @@ void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *in
         }
     }
     /* items per thread: as many as the shared memory allows, at most 16 or
-     * ir->cuda_items; above 16 a multiple of 4 (the vector moves) */
-    size_t per_item = staged * CUDA_THREADS * 33 / 32 + 1;
-    int items = (int)(CUDA_STAGE_BYTES / per_item), most = ir->cuda_items ? ir->cuda_items : 16;
+     * ir->cuda.items; above 16 a multiple of 4 (the vector moves) */
+    size_t per_item = staged * (size_t)threads * 33 / 32 + 1;
+    int items = (int)(CUDA_STAGE_BYTES / per_item), most = ir->cuda.items ? ir->cuda.items : 16;
     if (most > 16 && items > 16)
         items = items / 4 * 4;
     info->items = items < 1 ? 1 : items > most ? most : items;
@@ -2115,7 +2118,6 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
  * move between lanes word by word; every combination keeps the operands'
  * order, so non-commutative operators are right. */
 static const char prims_cuda[] =
-    "#define DPP_THREADS 256\n"
     "#define DPP_WARPS (DPP_THREADS / 32)\n"
     "#define DPP_PAD(i) ((i) + ((i) >> 5)) /* one word of padding per 32: no bank conflicts */\n"
     "/* a value as the 32-bit words shuffles and L2 accesses move */\n"
@@ -2269,6 +2271,12 @@ static const char prims_cuda[] =
     "        if (n[a] == 0 || !(p.v[a] >= -0.5f && (double)p.v[a] <= (double)n[a] - 0.5)) return 0.0f;\n"
     "    return scale * tex3D<float>(tex, p.v[0] + 0.5f, p.v[1] + 0.5f, p.v[2] + 0.5f);\n"
     "}\n"
+    "/* a look-back's wait for a tile's state: a spin, or with DPP_BACKOFF_NS a\n"
+    " * sleep, which leaves L2 to other blocks' loads and stores (for tuning) */\n"
+    "__device__ __forceinline__ void dpp_backoff()\n"
+    "{\n"
+    "    if (DPP_BACKOFF_NS > 0) __nanosleep(DPP_BACKOFF_NS);\n"
+    "}\n"
     "/* a look-back window's values (lane l: tile p - l; neutral past the nearest\n"
     " * inclusive prefix) combined in tile order, on every lane */\n"
     "template <typename T, T (*OP)(T, T)> __device__ __forceinline__ T dpp_window(T v)\n"
@@ -2301,13 +2309,14 @@ static const char prims_cuda[] =
     "        __threadfence();\n"
     "        atomicExch(&flags[tile], 1u);\n"
     "    }\n"
+    "    dpp_backoff(); /* the tiles before have a moment to publish */\n"
     "    T prefix = neutral;\n"
     "    for (long long p = tile - 1;; p -= 32) {\n"
     "        const long long q = p - lane; /* lane l looks at tile p - l */\n"
     "        unsigned f = 2;\n"
     "        if (q >= 0)\n"
     "            while ((f = *(volatile unsigned *)&flags[q]) == 0)\n"
-    "                ;\n"
+    "                dpp_backoff();\n"
     "        __syncwarp();\n"
     "        __threadfence();\n"
     "        const unsigned have = __ballot_sync(0xffffffffu, f == 2);\n"
@@ -2354,13 +2363,14 @@ static const char prims_cuda[] =
     "    }\n"
     "    if (lane == 0)\n"
     "        atomicExch(&state[tile], dpp_pack(1u, aggregate));\n"
+    "    dpp_backoff(); /* the tiles before have a moment to publish */\n"
     "    T prefix = neutral;\n"
     "    for (long long p = tile - 1;; p -= 32) {\n"
     "        const long long q = p - lane; /* lane l looks at tile p - l */\n"
     "        unsigned long long w = 2ull << 32;\n"
     "        if (q >= 0)\n"
     "            while (((w = *(volatile unsigned long long *)&state[q]) >> 32) == 0)\n"
-    "                ;\n"
+    "                dpp_backoff();\n"
     "        const unsigned f = (unsigned)(w >> 32);\n"
     "        const unsigned have = __ballot_sync(0xffffffffu, f == 2);\n"
     "        const int first = have ? __ffs(have) - 1 : 32; /* the nearest tile with its prefix */\n"
@@ -2644,7 +2654,8 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
                 ir->nnodes > 0 ? ir->nnodes : 1);
         if (ntex)
             bprintf(&out, " unsigned long long t[%d];", ntex);
-        bprintf(&out, " } dpp_args;\n%s", prims_cuda);
+        bprintf(&out, " } dpp_args;\n#define DPP_THREADS %d\n#define DPP_BACKOFF_NS %d\n%s", cuda_threads(ir),
+                ir->cuda.backoff_ns, prims_cuda);
     }
     bprintf(&out, "\n");
     bappend(&out, &ops);

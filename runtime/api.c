@@ -86,6 +86,16 @@ dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp
                  options->cuda_items);
         return DPP_ERROR_ARGUMENT;
     }
+    if (options && !cuda_threads_valid(options->cuda_threads)) {
+        snprintf(err, err_size, "dpp_options.cuda_threads must be 0 or a multiple of 32 from 64 to 512, not %d",
+                 options->cuda_threads);
+        return DPP_ERROR_ARGUMENT;
+    }
+    if (options && !cuda_backoff_valid(options->cuda_backoff_ns)) {
+        snprintf(err, err_size, "dpp_options.cuda_backoff_ns must be from 0 to 10000, not %d",
+                 options->cuda_backoff_ns);
+        return DPP_ERROR_ARGUMENT;
+    }
     dpp_context *c = calloc(1, sizeof *c);
     if (!c) {
         snprintf(err, err_size, "out of memory");
@@ -542,7 +552,8 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
         fo.wrong_barrier_fusion = true;
     ir_fuse(ir, fo);
     ir->count_samples = c->options.count_samples != 0;
-    ir->cuda_items = c->options.cuda_items;
+    ir->cuda = (CudaTuning){.items = c->options.cuda_items, .threads = c->options.cuda_threads,
+                            .backoff_ns = c->options.cuda_backoff_ns};
     ir->pairwise = c->options.pairwise != 0;
     if (c->target == DPP_TARGET_CUDA) {
         ir->texture = c->options.texture != 0;

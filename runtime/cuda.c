@@ -537,9 +537,10 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
         long long warps = (long long)t->sm_count * 64;
         if (inner < 32 || (total >= warps * 32 && inner < 256))
             break;
-        if (total >= warps && total <= 0x7fffffffLL * 8) {
+        long long warps_per_block = info->threads / 32;
+        if (total >= warps && total <= 0x7fffffffLL * warps_per_block) {
             fn = R->e->fn_warp[k->id];
-            blocks = (unsigned)((total + 7) / 8);
+            blocks = (unsigned)((total + warps_per_block - 1) / warps_per_block);
         } else {
             long long tiles = (inner + tile - 1) / tile,
                       target = (long long)t->sm_count * R->e->resident_rows[k->id];

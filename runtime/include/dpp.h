@@ -85,6 +85,10 @@ typedef struct {
     int cuda_items;        /* CUDA only, for tuning: the most items a thread takes in a tile of a scan or
                               reduce kernel, a multiple of 4 from 4 to 32 (fewer where shared memory
                               is short); 0: 16 */
+    int cuda_threads;      /* CUDA only, for tuning: the threads of a block, a multiple of 32 from 64 to
+                              512; 0: 256 */
+    int cuda_backoff_ns;   /* CUDA only, for tuning: nanoseconds a scan's look-back sleeps before each
+                              look at a tile whose state is not yet published, 0 to 10000; 0: it spins */
 } dpp_options;
 
 void dpp_options_default(dpp_options *options);

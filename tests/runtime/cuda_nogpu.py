@@ -91,6 +91,25 @@ check("--cuda-items=32", r.returncode == 0 and len(re.findall(r"ld\.global\.v4\.
 r = dppc_run("--emit=cuda", prims_dpp, "--entry", "scan_i32", "--cuda-items=7")
 check("--cuda-items=7 refused", r.returncode == 2 and "--cuda-items needs a multiple of 4 from 4 to 32" in r.stderr,
       r.stderr[-3000:])
+# a tuned block (--cuda-threads, --cuda-backoff): every kernel of every
+# primitive is launched with that many threads (.maxntid), a 128-thread scan
+# tile of 24 items still moves six 16-byte vectors a thread, and the
+# look-back sleeps (nanosleep) only when asked to
+for threads in (64, 128, 512):
+    r = dppc_run("--emit=ptx", prims_dpp, f"--cuda-threads={threads}", "--cuda-items=24", "--cuda-backoff=600")
+    bounds = set(re.findall(r"\.maxntid (\d+), 1, 1", r.stdout))
+    check(f"--cuda-threads={threads}", r.returncode == 0 and bounds == {str(threads)}, f"{bounds} {r.stderr[-3000:]}")
+r = dppc_run("--emit=ptx", prims_dpp, "--entry", "scan_i32", "--cuda-threads=128", "--cuda-items=24")
+check("--cuda-threads=128 --cuda-items=24: six vector loads",
+      r.returncode == 0 and len(re.findall(r"ld\.global\.v4\.", r.stdout)) == 6, r.stderr[-3000:])
+check("no sleep in the look-back by default", r.returncode == 0 and "nanosleep" not in r.stdout)
+r = dppc_run("--emit=ptx", prims_dpp, "--entry", "scan_i32", "--cuda-backoff=600")
+check("--cuda-backoff=600 sleeps", r.returncode == 0 and "nanosleep.u32" in r.stdout, r.stderr[-3000:])
+for bad, message in [("--cuda-threads=100", "--cuda-threads needs a multiple of 32 from 64 to 512"),
+                     ("--cuda-threads=1024", "--cuda-threads needs a multiple of 32 from 64 to 512"),
+                     ("--cuda-backoff=-5", "--cuda-backoff needs nanoseconds from 0 to 10000")]:
+    r = dppc_run("--emit=cuda", prims_dpp, "--entry", "scan_i32", bad)
+    check(f"{bad} refused", r.returncode == 2 and message in r.stderr, r.stderr[-3000:])
 for path, entry in [(prims_dpp, "segreduce_f32"), (os.path.join(root, "renderers/render.dpp"), "sr"),
                     (os.path.join(root, "dsl/examples/render_aor.dpp"), "render")]:
     r = dppc_run("--emit=cuda", path, "--entry", entry)

@@ -211,6 +211,18 @@ static void test_errors(void **state)
     assert_int_equal(dpp_context_create(DPP_TARGET_CUDA, &tuned, &gpu, err, sizeof err), DPP_ERROR_ARGUMENT);
     assert_null(gpu);
     assert_non_null(strstr(err, "dpp_options.cuda_items must be 0 or a multiple of 4 from 4 to 32, not 6"));
+    /* a block's threads: 0 or a multiple of 32 from 64 to 512; the look-back's sleep 0 to 10000 ns */
+    dpp_options_default(&tuned);
+    tuned.cuda_threads = 97;
+    assert_int_equal(dpp_context_create(DPP_TARGET_CUDA, &tuned, &gpu, err, sizeof err), DPP_ERROR_ARGUMENT);
+    assert_non_null(strstr(err, "dpp_options.cuda_threads must be 0 or a multiple of 32 from 64 to 512, not 97"));
+    tuned.cuda_threads = 1024;
+    assert_int_equal(dpp_context_create(DPP_TARGET_CUDA, &tuned, &gpu, err, sizeof err), DPP_ERROR_ARGUMENT);
+    tuned.cuda_threads = 128;
+    tuned.cuda_backoff_ns = -1;
+    assert_int_equal(dpp_context_create(DPP_TARGET_CUDA, &tuned, &gpu, err, sizeof err), DPP_ERROR_ARGUMENT);
+    assert_non_null(strstr(err, "dpp_options.cuda_backoff_ns must be from 0 to 10000, not -1"));
+    assert_null(gpu);
     dpp_status st = dpp_context_create(DPP_TARGET_CUDA, NULL, &gpu, err, sizeof err);
     if (st == DPP_OK) {
         assert_non_null(strstr(dpp_context_device(gpu), "sm_"));
