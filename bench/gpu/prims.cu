@@ -21,9 +21,16 @@
 // against a sequential host loop.
 //
 // --items N compiles the scans and reduces with at most N items a thread in
-// a tile (dpp_options.cuda_items; default 16), to tune the tile.
+// a tile (dpp_options.cuda_items; default 16), --threads N with N threads a
+// block (cuda_threads; default 256), --backoff NS with a look-back that
+// sleeps NS nanoseconds before each look at a tile not yet published
+// (cuda_backoff_ns; default 0, a spin): to tune the kernels.
 //
-// usage: prims PRIMS.dpp [--sizes LOG2,...] [--runs R] [--check] [--repeat N] [--items N]
+// --only GROUP,... runs those groups of benchmarks alone: copy, plain (scans
+// and reduces of i32 and f32, map-scan-map), tuple, segmented, madd50.
+//
+// usage: prims PRIMS.dpp [--sizes LOG2,...] [--runs R] [--check] [--repeat N] [--only GROUP,...]
+//              [--items N] [--threads N] [--backoff NS]
 #include "dpp.h"
 
 #include <cub/cub.cuh>
@@ -243,11 +250,20 @@ struct Madd50 {
 
 // ---- benchmarks at one size ----
 
+// the groups of benchmarks --only names (empty: all of them)
+static std::vector<std::string> ONLY;
+static const char *const GROUPS[] = {"copy", "plain", "tuple", "segmented", "madd50"};
+
+static bool wanted(const char *group)
+{
+    return ONLY.empty() || std::find(ONLY.begin(), ONLY.end(), group) != ONLY.end();
+}
+
 static void bench_size(int64_t n)
 {
     const size_t fb = sizeof(float) * (size_t)n;
     // copy: the bandwidth ceiling
-    {
+    if (wanted("copy")) {
         void *a = dalloc(fb), *b = dalloc(fb);
         CK(cudaMemset(a, 1, fb));
         double ms = median_ms([&] { CK(cudaMemcpyAsync(b, a, fb, cudaMemcpyDeviceToDevice, 0)); });
@@ -255,8 +271,8 @@ static void bench_size(int64_t n)
         CK(cudaFree(a));
         CK(cudaFree(b));
     }
-    // inclusive scans and reductions of i32 and f32
-    {
+    // inclusive scans and reductions of i32 and f32, and map-scan-map
+    if (wanted("plain")) {
         std::vector<int> xi = random_ints(n, 1);
         std::vector<float> xf = random_floats(n, 2, 0.0f, 1.0f);
         void *di = upload(xi), *df = upload(xf);
@@ -353,7 +369,7 @@ static void bench_size(int64_t n)
             CK(cudaFree(p));
     }
     // a tuple user operator: the affine-map composition
-    {
+    if (wanted("tuple")) {
         std::vector<float> a = random_floats(n, 3, 0.5f, 1.0f), b = random_floats(n, 4, -1.0f, 1.0f);
         void *da = upload(a), *db = upload(b), *o = dalloc(fb), *c = dalloc(fb), *r2 = dalloc(8), *d2 = dalloc(8);
         std::vector<double> ref((size_t)n);
@@ -402,7 +418,7 @@ static void bench_size(int64_t n)
     // segmented reduce: 8 segments, and segments of 512
     for (int64_t cols : {n / 8, (int64_t)512}) {
         int64_t rows = cols > 0 ? n / cols : 0;
-        if (rows == 0 || cols == 0)
+        if (rows == 0 || cols == 0 || !wanted("segmented"))
             continue;
         std::vector<float> m = random_floats(rows * cols, 5, 0.0f, 1.0f);
         std::vector<int> offsets((size_t)rows + 1);
@@ -435,7 +451,7 @@ static void bench_size(int64_t n)
             CK(cudaFree(p));
     }
     // 50 multiply-adds per element
-    {
+    if (wanted("madd50")) {
         std::vector<float> x = random_floats(n, 6, -1.0f, 1.0f);
         void *dx = upload(x), *o = dalloc(fb), *c = dalloc(fb);
         // the 50 steps y -> 0.999 y + 0.001 are one affine map, composed once
@@ -699,7 +715,8 @@ static int check_out_of_memory(void)
 int main(int argc, char **argv)
 {
     if (argc < 2) {
-        fprintf(stderr, "usage: prims PRIMS.dpp [--sizes LOG2,...] [--runs R] [--check] [--repeat N] [--items N]\n");
+        fprintf(stderr, "usage: prims PRIMS.dpp [--sizes LOG2,...] [--runs R] [--check] [--repeat N] "
+                        "[--only GROUP,...] [--items N] [--threads N] [--backoff NS]\n");
         return 1;
     }
     std::vector<int> sizes = {20, 22, 24, 26, 28, 30};
@@ -720,6 +737,18 @@ int main(int argc, char **argv)
             repeat = atoi(argv[++i]);
         } else if (!strcmp(argv[i], "--items") && i + 1 < argc) {
             options.cuda_items = atoi(argv[++i]); // the most items a thread takes in a scan or reduce tile
+        } else if (!strcmp(argv[i], "--only") && i + 1 < argc) {
+            for (char *p = strtok(argv[++i], ","); p; p = strtok(nullptr, ",")) {
+                if (std::find(std::begin(GROUPS), std::end(GROUPS), std::string(p)) == std::end(GROUPS)) {
+                    fprintf(stderr, "prims: --only takes copy, plain, tuple, segmented or madd50, not '%s'\n", p);
+                    return 1;
+                }
+                ONLY.push_back(p);
+            }
+        } else if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
+            options.cuda_threads = atoi(argv[++i]); // a block's threads
+        } else if (!strcmp(argv[i], "--backoff") && i + 1 < argc) {
+            options.cuda_backoff_ns = atoi(argv[++i]); // the look-back's sleep before each look
         } else {
             fprintf(stderr, "prims: unknown option %s\n", argv[i]);
             return 1;
@@ -737,9 +766,11 @@ int main(int argc, char **argv)
     }
     int version = 0;
     cudaRuntimeGetVersion(&version);
-    printf("# device: %s; CUDA runtime %d; CUB %d.%d.%d; %d timed runs after 3 warm-up runs; at most %d items a thread\n",
+    printf("# device: %s; CUDA runtime %d; CUB %d.%d.%d; %d timed runs after 3 warm-up runs; at most %d items a thread, "
+           "%d threads a block, look-back sleep %d ns\n",
            dpp_context_device(ctx), version, CUB_MAJOR_VERSION, CUB_MINOR_VERSION, CUB_SUBMINOR_VERSION, RUNS,
-           options.cuda_items ? options.cuda_items : 16);
+           options.cuda_items ? options.cuda_items : 16, options.cuda_threads ? options.cuda_threads : 256,
+           options.cuda_backoff_ns);
     int failures = 0;
     if (check) {
         failures += check_sizes();
