@@ -361,9 +361,15 @@ static bool run_loop(Exec *X, const IrLoop *loop, const PlanStep *steps, int nst
     if (count <= 0)
         for (int s = 0; s < loop->nstate; s++) {
             int r = loop->result[s]->id;
-            if (X->base[r] != X->B[loop->init[s]->id])
-                X->be->copy(X->be_ctx, X->base[r], X->B[loop->init[s]->id],
-                            (size_t)(loop->in_place[s] ? X->bytes[r] : X->bytes[r] / 2));
+            if (X->base[r] != X->B[loop->init[s]->id]) {
+                dpp_status st = X->be->copy(X->be_ctx, X->base[r], X->B[loop->init[s]->id],
+                                            (size_t)(loop->in_place[s] ? X->bytes[r] : X->bytes[r] / 2), X->err,
+                                            X->err_size);
+                if (st != DPP_OK) {
+                    X->status = st;
+                    return false;
+                }
+            }
             X->B[r] = X->base[r];
         }
     /* what the loop read or held that nothing after it reads */
@@ -472,22 +478,23 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
         int64_t size = ir_node_bytes(ir, ir->outputs[o], hosts);
         if (X.preset[id])
             continue; /* written in place */
-        if (outputs[o]) {
-            if (size > 0 && X.B[id])
-                be->copy(be_ctx, outputs[o], X.B[id], (size_t)size);
-        } else if (X.B[id] && X.B[id] == X.base[id] && X.bytes[id] == size) {
+        if (!outputs[o] && X.B[id] && X.B[id] == X.base[id] && X.bytes[id] == size) {
             outputs[o] = X.base[id]; /* hand the buffer over */
             X.base[id] = NULL;
-        } else {
-            outputs[o] = be->alloc(be_ctx, alloc_size(size));
-            if (!outputs[o]) {
-                snprintf(err, err_size, "out of memory: %lld bytes for a result", (long long)size);
-                X.status = DPP_ERROR_MEMORY;
-                ok = false;
-                break;
-            }
-            if (size > 0 && X.B[id])
-                be->copy(be_ctx, outputs[o], X.B[id], (size_t)size);
+            continue;
+        }
+        if (!outputs[o] && !(outputs[o] = be->alloc(be_ctx, alloc_size(size)))) {
+            snprintf(err, err_size, "out of memory: %lld bytes for a result", (long long)size);
+            X.status = DPP_ERROR_MEMORY;
+            ok = false;
+            break;
+        }
+        dpp_status st = size > 0 && X.B[id] ? be->copy(be_ctx, outputs[o], X.B[id], (size_t)size, err, err_size)
+                                            : DPP_OK;
+        if (st != DPP_OK) {
+            X.status = st;
+            ok = false;
+            break;
         }
     }
     for (int i = 0; i < nn; i++)
@@ -517,10 +524,11 @@ static void cpu_release(void *ctx, void *p, size_t size)
     buffer_cache_put(cb->cache, p, size);
 }
 
-static void cpu_copy(void *ctx, void *dst, const void *src, size_t size)
+static dpp_status cpu_copy(void *ctx, void *dst, const void *src, size_t size, char *err, size_t err_size)
 {
-    (void)ctx;
+    (void)ctx, (void)err, (void)err_size;
     memcpy(dst, src, size);
+    return DPP_OK;
 }
 
 dpp_status cpu_execute(CpuEntry *entry, Pool *pool, BufferCache *cache, HostValue *hosts, void **inputs,

@@ -132,7 +132,8 @@ CudaTarget *cuda_target_new(char *err, size_t err_size)
         return NULL;
     }
     size_t free_b = 0, total_b = 0;
-    cu.MemGetInfo(&free_b, &total_b);
+    if (cu.MemGetInfo(&free_b, &total_b) != CUDA_SUCCESS)
+        total_b = 0; /* then no buffers are kept for reuse */
     /* keep up to a quarter of the device for reuse between runs */
     t->cache = buffer_cache_new((int64_t)(total_b / 4), device_dispose, t);
     return t;
@@ -169,8 +170,8 @@ void cuda_target_describe(const CudaTarget *t, char *out, size_t size)
 
 void cuda_target_trim(CudaTarget *t)
 {
-    cu.CtxSetCurrent(t->context);
-    buffer_cache_trim(t->cache);
+    if (cu.CtxSetCurrent(t->context) == CUDA_SUCCESS) /* else the buffers stay cached */
+        buffer_cache_trim(t->cache);
 }
 
 /* ---- compiling ---- */
@@ -265,8 +266,9 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *
         cache_store(cache_dir, key, ext, image, size);
     }
     free(code);
-    cu.CtxSetCurrent(t->context);
-    CUresult r = cu.ModuleLoadData(&e->module, image);
+    CUresult r = cu.CtxSetCurrent(t->context);
+    if (r == CUDA_SUCCESS)
+        r = cu.ModuleLoadData(&e->module, image);
     free(image);
     if (r != CUDA_SUCCESS) {
         snprintf(err, err_size, "cuModuleLoadData (%s) failed: %s", e->arch, cuda_error_text(r));
@@ -408,11 +410,15 @@ static void cuda_release(void *ctx, void *p, size_t size)
     buffer_cache_put(R->t->cache, p, size);
 }
 
-static void cuda_copy(void *ctx, void *dst, const void *src, size_t size)
+static dpp_status cuda_copy(void *ctx, void *dst, const void *src, size_t size, char *err, size_t err_size)
 {
-    (void)ctx;
-    if (size)
-        cu.MemcpyDtoD((CUdeviceptr)dst, (CUdeviceptr)src, size);
+    CudaRun *R = ctx;
+    CUresult r = size ? cu.MemcpyDtoD((CUdeviceptr)dst, (CUdeviceptr)src, size) : CUDA_SUCCESS;
+    if (r == CUDA_SUCCESS)
+        return DPP_OK;
+    snprintf(err, err_size, "copying %zu bytes on the GPU for entry '%s' failed: %s", size, R->e->ir->entry->name,
+             cuda_error_text(r));
+    return DPP_ERROR_TARGET;
 }
 
 static void cuda_describe_memory(void *ctx, char *out, size_t size)
@@ -448,8 +454,11 @@ static dpp_status update_textures(CudaRun *R, const LaunchArgs *a, char *err, si
         if (n->kind != N_INPUT && !R->produced[i])
             continue; /* not written yet */
         R->tex_bytes -= x->bytes;
-        if (x->array)
-            cu.CtxSynchronize(); /* launches queued before may still read it */
+        CUresult r = x->array ? cu.CtxSynchronize() : CUDA_SUCCESS; /* launches queued before may still read it */
+        if (r != CUDA_SUCCESS) {
+            snprintf(err, err_size, "a kernel of entry '%s' failed: %s", ir->entry->name, cuda_error_text(r));
+            return DPP_ERROR_TARGET;
+        }
         texture_free(x);
         size_t nz = (size_t)ir_axis_extent(ir, n->axes[0], a->hosts);
         size_t ny = (size_t)ir_axis_extent(ir, n->axes[1], a->hosts);
@@ -461,7 +470,7 @@ static dpp_status update_textures(CudaRun *R, const LaunchArgs *a, char *err, si
         size_t elem = ir_type_size(n->elem);
         CudaArray3DDesc ad = {nx, ny, nz, format, 1, 0};
         learn_free_memory(R->t);
-        CUresult r = cu.Array3DCreate(&x->array, &ad);
+        r = cu.Array3DCreate(&x->array, &ad);
         if (r == CUDA_ERROR_OUT_OF_MEMORY) {
             /* what the cache holds may be what is missing, as for buffers */
             buffer_cache_trim(R->t->cache);

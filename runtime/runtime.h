@@ -144,7 +144,9 @@ typedef struct {
 typedef struct {
     void *(*alloc)(void *ctx, size_t size); /* NULL when it does not fit */
     void (*release)(void *ctx, void *p, size_t size);
-    void (*copy)(void *ctx, void *dst, const void *src, size_t size); /* within the target's memory */
+    /* within the target's memory: DPP_OK, or DPP_ERROR_TARGET with the
+     * message in err */
+    dpp_status (*copy)(void *ctx, void *dst, const void *src, size_t size, char *err, size_t err_size);
     /* DPP_OK, or the failure's status (DPP_ERROR_MEMORY when something does
      * not fit) with the message in err */
     dpp_status (*launch)(void *ctx, const IrKernel *k, const LaunchArgs *args, char *err, size_t err_size);

@@ -68,6 +68,10 @@ if(DPP_HAVE_CUDA)
   # queued and waiting runs end to end through a driver that does nothing
   # (bench/host): the async path's bookkeeping, without a GPU
   add_test(NAME runtime/null_driver COMMAND host_overhead ${PROJECT_SOURCE_DIR}/bench/gpu/prims.dpp 50)
+  # a failing driver call in a run is an error naming it (the null driver
+  # failing one entry point at a time)
+  add_test(NAME runtime/cuda_failures COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime/cuda_failures.py
+           $<TARGET_FILE:dppc> $<TARGET_FILE:null_cuda> ${PROJECT_SOURCE_DIR})
 endif()
 
 # The renderers on the CPU against each other, the interpreter in float64,

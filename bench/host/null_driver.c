@@ -2,7 +2,10 @@
  * modules load, kernels launch and events complete at once, memory is
  * host memory never touched, and copies to the host give zeros.  With it
  * (DPP_LIBCUDA) bench/host/overhead.c measures the runtime's own host work
- * per call on a machine without a GPU; nothing computed is meaningful. */
+ * per call on a machine without a GPU; nothing computed is meaningful.
+ * DPP_NULL_FAIL=NAME,... makes those entry points fail (cuMemAlloc_v2 as
+ * out of memory, the others as not supported), so that tests can see how
+ * the runtime reports each failure (tests/runtime/cuda_failures.py). */
 #include <stdlib.h>
 #include <string.h>
 
@@ -12,10 +15,42 @@ enum { OK = 0, INVALID_VALUE = 1, OUT_OF_MEMORY = 2, NOT_SUPPORTED = 801 };
 
 static char handle; /* what every context, module, function and event is */
 
+static const char *failing = ""; /* DPP_NULL_FAIL, read once when loaded */
+
+__attribute__((constructor)) static void read_failing(void)
+{
+    const char *v = getenv("DPP_NULL_FAIL");
+    failing = v ? v : "";
+}
+
+/* r, unless DPP_NULL_FAIL names the entry point */
+static CUresult unless_failing(const char *name, CUresult r, CUresult failure)
+{
+    size_t len = strlen(name);
+    for (const char *p = failing; *p;) {
+        const char *end = strchr(p, ',');
+        size_t n = end ? (size_t)(end - p) : strlen(p);
+        if (n == len && !strncmp(p, name, n))
+            return failure;
+        p += n + (end != NULL);
+    }
+    return r;
+}
+#define CHECKED(r, failure) unless_failing(__func__, (r), (failure))
+
 CUresult cuInit(unsigned flags) { (void)flags; return OK; }
 CUresult cuDriverGetVersion(int *v) { *v = 13000; return OK; }
-CUresult cuGetErrorName(CUresult r, const char **s) { *s = r ? "CUDA_ERROR_NOT_SUPPORTED" : "CUDA_SUCCESS"; return OK; }
-CUresult cuGetErrorString(CUresult r, const char **s) { *s = r ? "not supported by the null driver" : "no error"; return OK; }
+CUresult cuGetErrorName(CUresult r, const char **s)
+{
+    *s = r == OK ? "CUDA_SUCCESS" : r == OUT_OF_MEMORY ? "CUDA_ERROR_OUT_OF_MEMORY" : "CUDA_ERROR_NOT_SUPPORTED";
+    return OK;
+}
+
+CUresult cuGetErrorString(CUresult r, const char **s)
+{
+    *s = r == OK ? "no error" : r == OUT_OF_MEMORY ? "out of memory" : "not supported by the null driver";
+    return OK;
+}
 CUresult cuDeviceGetCount(int *n) { *n = 1; return OK; }
 CUresult cuDeviceGet(int *d, int ordinal) { *d = 0; return ordinal == 0 ? OK : INVALID_VALUE; }
 
@@ -38,7 +73,12 @@ CUresult cuDevicePrimaryCtxRetain(void **ctx, int dev) { (void)dev; *ctx = &hand
 CUresult cuDevicePrimaryCtxRelease_v2(int dev) { (void)dev; return OK; }
 CUresult cuCtxSetCurrent(void *ctx) { (void)ctx; return OK; }
 CUresult cuCtxSynchronize(void) { return OK; }
-CUresult cuModuleLoadData(void **m, const void *image) { (void)image; *m = &handle; return OK; }
+CUresult cuModuleLoadData(void **m, const void *image)
+{
+    (void)image;
+    *m = &handle;
+    return CHECKED(OK, NOT_SUPPORTED);
+}
 CUresult cuModuleUnload(void *m) { (void)m; return OK; }
 CUresult cuModuleGetFunction(void **f, void *m, const char *name) { (void)m; (void)name; *f = &handle; return OK; }
 
@@ -54,11 +94,14 @@ CUresult cuLaunchKernel(void *f, unsigned gx, unsigned gy, unsigned gz, unsigned
 {
     (void)f, (void)gx, (void)gy, (void)gz, (void)bx, (void)by, (void)bz, (void)shared, (void)stream, (void)params,
         (void)extra;
-    return OK;
+    return CHECKED(OK, NOT_SUPPORTED);
 }
 
 CUresult cuMemAlloc_v2(CUdeviceptr *p, size_t size)
 {
+    CUresult r = CHECKED(OK, OUT_OF_MEMORY);
+    if (r != OK)
+        return r;
     void *m = malloc(size ? size : 1);
     *p = (CUdeviceptr)m;
     return m ? OK : OUT_OF_MEMORY;
@@ -75,7 +118,11 @@ CUresult cuMemGetInfo_v2(size_t *free_b, size_t *total_b)
 
 CUresult cuMemAllocHost_v2(void **p, size_t size) { *p = malloc(size); return *p ? OK : OUT_OF_MEMORY; }
 CUresult cuMemFreeHost(void *p) { free(p); return OK; }
-CUresult cuMemcpyHtoD_v2(CUdeviceptr d, const void *s, size_t n) { (void)d, (void)s, (void)n; return OK; }
+CUresult cuMemcpyHtoD_v2(CUdeviceptr d, const void *s, size_t n)
+{
+    (void)d, (void)s, (void)n;
+    return CHECKED(OK, NOT_SUPPORTED);
+}
 CUresult cuMemcpyDtoH_v2(void *d, CUdeviceptr s, size_t n) { (void)s; memset(d, 0, n); return OK; }
 
 CUresult cuMemcpyDtoHAsync_v2(void *d, CUdeviceptr s, size_t n, void *stream)
@@ -85,7 +132,11 @@ CUresult cuMemcpyDtoHAsync_v2(void *d, CUdeviceptr s, size_t n, void *stream)
     return OK;
 }
 
-CUresult cuMemcpyDtoD_v2(CUdeviceptr d, CUdeviceptr s, size_t n) { (void)d, (void)s, (void)n; return OK; }
+CUresult cuMemcpyDtoD_v2(CUdeviceptr d, CUdeviceptr s, size_t n)
+{
+    (void)d, (void)s, (void)n;
+    return CHECKED(OK, NOT_SUPPORTED);
+}
 
 CUresult cuMemsetD32Async(CUdeviceptr d, unsigned v, size_t n, void *stream)
 {
@@ -95,7 +146,7 @@ CUresult cuMemsetD32Async(CUdeviceptr d, unsigned v, size_t n, void *stream)
 
 CUresult cuEventCreate(void **e, unsigned flags) { (void)flags; *e = &handle; return OK; }
 CUresult cuEventRecord(void *e, void *stream) { (void)e, (void)stream; return OK; }
-CUresult cuEventSynchronize(void *e) { (void)e; return OK; }
+CUresult cuEventSynchronize(void *e) { (void)e; return CHECKED(OK, NOT_SUPPORTED); }
 CUresult cuEventElapsedTime(float *ms, void *a, void *b) { (void)a, (void)b; *ms = 0; return OK; }
 CUresult cuEventDestroy_v2(void *e) { (void)e; return OK; }
 
