@@ -192,12 +192,13 @@ dpp_status dpp_cuda_compile(const char *source, const char *name, const char *ar
     }
     r = nv.CompileProgram(prog, (int)(sizeof opts / sizeof opts[0]), opts);
     size_t nlog = 0;
-    nv.GetProgramLogSize(prog, &nlog);
+    if (nv.GetProgramLogSize(prog, &nlog) != 0)
+        nlog = 0; /* no log to show */
     char *text = malloc(nlog + 1);
     if (text) {
         text[0] = 0;
-        if (nlog)
-            nv.GetProgramLog(prog, text);
+        if (nlog && nv.GetProgramLog(prog, text) != 0)
+            text[0] = 0;
         text[nlog] = 0;
     }
     if (r != 0) {
