@@ -470,6 +470,9 @@ static dpp_value vec3(const double *v)
     return x;
 }
 
+/* the most samples a ray takes (a 4096^3 volume at the default step takes 14,189) */
+#define MAX_SAMPLES (1 << 24)
+
 static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, const float *tf, const Scene *sc,
                         Occupancy *oc, double azimuth, const char *png, const char *npy, bool quiet)
 {
@@ -508,8 +511,11 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
         up[i] *= t;
     }
     double vox = fmin(vol->spacing[0], fmin(vol->spacing[1], vol->spacing[2]));
-    double step = sc->step * vox;
-    int nsamples = (int)ceil(diag / step);
+    double step = sc->step * vox, steps = ceil(diag / step);
+    if (steps > MAX_SAMPLES)
+        return die("--step %g gives %.0f samples a ray across this volume, more than the %d a render takes", sc->step,
+                   steps, MAX_SAMPLES);
+    int nsamples = (int)steps;
     /* the transfer function's [0, 1] spans the range; kappa is per voxel of the smallest spacing */
     double lo = sc->have_range ? sc->range[0] : vol->lo, hi = sc->have_range ? sc->range[1] : vol->hi;
     double span = hi > lo ? hi - lo : 1;

@@ -144,6 +144,7 @@ cases = [
     (["--raw", os.path.join(work, "a.raw")], "--raw needs --dims"),
     (["--procedural", "16", "--distance", "0.1"], "--distance must be more than 0.5"),
     (["--procedural", "16", "--fov", "200"], "--fov needs an angle"),
+    (["--procedural", "16", "--step", "1e-6"], "--step 1e-06 gives 27712813 samples a ray across this volume"),
     (["--procedural", "16", "--tf", os.path.join(work, "bad.csv")], "bad.csv:2: expected value,r,g,b,kappa"),
     (["--procedural", "16", "--tf", "nosuch"], "--tf nosuch: not a preset"),
     (["--procedural", "16", "--tf", os.path.join(work, "bad.json")], "bad.json:points[1]: expected [value, r, g, b, kappa]"),
