@@ -14,6 +14,9 @@
 // Results are checked equal between dpp and CUB (integers bit for bit) and
 // each float figure carries its error against a float64 reference computed
 // on the host: max |got - ref| / max |ref|.
+// The bandwidth ceiling is cudaMemcpy from device to device ("copy"); the
+// same copy as a kernel ("kernel_copy": dpp's identity map, Thrust's copy)
+// shows what a kernel's own loads and stores reach.
 //
 // It prints CSV: bench,impl,dtype,n,median_ms,gbps,error,note
 // and, with --check, the correctness sweep at sizes 0, 1, 1023, 2^20+17,
@@ -26,14 +29,16 @@
 // sleeps NS nanoseconds before each look at a tile not yet published
 // (cuda_backoff_ns; default 0, a spin): to tune the kernels.
 //
-// --only GROUP,... runs those groups of benchmarks alone: copy, plain (scans
-// and reduces of i32 and f32, map-scan-map), tuple, segmented, madd50.
+// --only GROUP,... runs those groups of benchmarks alone: copy (with
+// kernel_copy), plain (scans and reduces of i32 and f32, map-scan-map),
+// tuple, segmented, madd50.
 //
 // usage: prims PRIMS.dpp [--sizes LOG2,...] [--runs R] [--check] [--repeat N] [--only GROUP,...]
 //              [--items N] [--threads N] [--backoff NS]
 #include "dpp.h"
 
 #include <cub/cub.cuh>
+#include <thrust/copy.h>
 #include <thrust/device_ptr.h>
 #include <thrust/execution_policy.h>
 #include <thrust/iterator/transform_iterator.h>
@@ -268,6 +273,16 @@ static void bench_size(int64_t n)
         CK(cudaMemset(a, 1, fb));
         double ms = median_ms([&] { CK(cudaMemcpyAsync(b, a, fb, cudaMemcpyDeviceToDevice, 0)); });
         emit("copy", "cudaMemcpy", "f32", n, ms, 2.0 * fb, 0);
+        // the same copy as a kernel: dpp's identity map, and Thrust's copy
+        ms = median_ms([&] { run_async("copy_f32", {darray(DPP_F32, a, n)}, {darray(DPP_F32, b, n)}); });
+        std::vector<float> want = download<float>(a, n);
+        bool same = download<float>(b, n) == want;
+        emit("kernel_copy", "dpp", "f32", n, ms, 2.0 * fb, same ? 0 : 1, same ? "equal" : "DIFFERS");
+        CK(cudaMemset(b, 0, fb));
+        thrust::device_ptr<float> from((float *)a), to((float *)b);
+        ms = median_ms([&] { thrust::copy(thrust::cuda::par, from, from + n, to); });
+        same = download<float>(b, n) == want;
+        emit("kernel_copy", "thrust", "f32", n, ms, 2.0 * fb, same ? 0 : 1, same ? "equal" : "DIFFERS");
         CK(cudaFree(a));
         CK(cudaFree(b));
     }
