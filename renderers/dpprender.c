@@ -96,6 +96,9 @@ static bool parse_doubles(const char *s, double *out, int n)
     return *s == 0;
 }
 
+/* the most voxels a raw volume's axis may have */
+#define MAX_DIM 65536
+
 /* ---- transfer functions: 256 entries of (r, g, b, kappa per voxel) ---- */
 
 #define TF_SIZE 256
@@ -662,9 +665,14 @@ int main(int argc, char **argv)
             raw = v;
         } else if (!strcmp(a, "--dims")) {
             NEED();
-            if (sscanf(v, "%d,%d,%d", &dims[0], &dims[1], &dims[2]) != 3 || dims[0] <= 0 || dims[1] <= 0 ||
-                dims[2] <= 0)
-                return die("--dims needs X,Y,Z with positive integers, not '%s'", v);
+            double xyz[3];
+            bool ok = parse_doubles(v, xyz, 3);
+            for (int k = 0; k < 3 && ok; k++) {
+                ok = xyz[k] >= 1 && xyz[k] <= MAX_DIM && xyz[k] == floor(xyz[k]);
+                dims[k] = ok ? (int)xyz[k] : 0;
+            }
+            if (!ok)
+                return die("--dims needs X,Y,Z with whole numbers from 1 to %d, not '%s'", MAX_DIM, v);
             have_dims = true;
         } else if (!strcmp(a, "--type")) {
             NEED();
