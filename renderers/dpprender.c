@@ -10,6 +10,7 @@
 #include "dpp.h"
 #include "volume.h"
 
+#include <ctype.h>
 #include <errno.h>
 #include <math.h>
 #include <png.h>
@@ -78,6 +79,25 @@ static int die(const char *fmt, ...)
     va_end(ap);
     return 1;
 }
+
+/* A whole number from lo to hi at *s (digits only, no sign or spaces);
+ * advances *s past it. */
+static bool parse_whole(const char **s, long lo, long hi, int *out)
+{
+    if (!isdigit((unsigned char)**s))
+        return false;
+    char *end;
+    errno = 0;
+    long n = strtol(*s, &end, 10);
+    if (errno || n < lo || n > hi)
+        return false;
+    *out = (int)n;
+    *s = end;
+    return true;
+}
+
+/* The whole option value s as a number from lo to hi. */
+static bool parse_count(const char *s, long lo, long hi, int *out) { return parse_whole(&s, lo, hi, out) && !*s; }
 
 static bool parse_doubles(const char *s, double *out, int n)
 {
@@ -681,19 +701,17 @@ int main(int argc, char **argv)
             big_endian = true;
         } else if (!strcmp(a, "--procedural")) {
             NEED();
-            proc = atoi(v);
-            if (proc < 2 || proc > 4096)
+            if (!parse_count(v, 2, 4096, &proc))
                 return die("--procedural needs a size from 2 to 4096, not '%s'", v);
         } else if (!strcmp(a, "--size")) {
             NEED();
             nsizes = 0;
             for (const char *p = v; *p && nsizes < MAX_LIST; nsizes++) {
-                int used = 0;
-                int *w = &sizes[nsizes][0], *h = &sizes[nsizes][1];
-                if (sscanf(p, "%dx%d%n", w, h, &used) != 2 || *w <= 0 || *h <= 0 || *w > 16384 || *h > 16384 ||
-                    (p[used] && p[used] != ','))
+                bool ok = parse_whole(&p, 1, 16384, &sizes[nsizes][0]) && *p++ == 'x' &&
+                          parse_whole(&p, 1, 16384, &sizes[nsizes][1]) && (!*p || *p == ',');
+                if (!ok)
                     return die("--size needs WxH from 1x1 to 16384x16384 (or a list WxH,WxH), not '%s'", v);
-                p += used + (p[used] == ',');
+                p += *p == ',';
             }
         } else if (number_option(a, &sc)) {
             NEED();
@@ -733,9 +751,8 @@ int main(int argc, char **argv)
             }
         } else if (!strcmp(a, "--tiles")) {
             NEED();
-            sc.tiles = atoi(v);
-            if (sc.tiles < 1)
-                return die("--tiles needs a positive count, not '%s'", v);
+            if (!parse_count(v, 1, 16384, &sc.tiles))
+                return die("--tiles needs a count from 1 to 16384, not '%s'", v);
         } else if (!strcmp(a, "--target")) {
             NEED();
             if (strcmp(v, "cpu") && strcmp(v, "cuda") && strcmp(v, "interp"))
@@ -745,8 +762,7 @@ int main(int argc, char **argv)
             no_fuse = true;
         } else if (!strcmp(a, "--brick")) {
             NEED();
-            sc.brick = atoi(v);
-            if (sc.brick < 1 || sc.brick > 1024)
+            if (!parse_count(v, 1, 1024, &sc.brick))
                 return die("--brick needs a size from 1 to 1024 voxels, not '%s'", v);
         } else if (!strcmp(a, "--no-skip")) {
             sc.brick = 0;
@@ -768,8 +784,7 @@ int main(int argc, char **argv)
             npy = v;
         } else if (!strcmp(a, "--frames")) {
             NEED();
-            frames = atoi(v);
-            if (frames < 1 || frames > 100000)
+            if (!parse_count(v, 1, 100000, &frames))
                 return die("--frames needs a count from 1 to 100000, not '%s'", v);
         } else {
             return die("unknown option '%s' (dpprender --help lists them)", a);
