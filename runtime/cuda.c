@@ -94,7 +94,12 @@ CudaTarget *cuda_target_new(char *err, size_t err_size)
         return NULL;
     }
     const char *want = getenv("DPP_CUDA_DEVICE");
-    int ordinal = want && *want ? atoi(want) : 0;
+    char *end = NULL;
+    long ordinal = want && *want ? strtol(want, &end, 10) : 0;
+    if (end && *end) {
+        snprintf(err, err_size, "DPP_CUDA_DEVICE=%s: not a device number", want);
+        return NULL;
+    }
     if (ordinal < 0 || ordinal >= count) {
         snprintf(err, err_size, "DPP_CUDA_DEVICE=%s: there %s %d GPU%s (0 to %d)", want, count == 1 ? "is" : "are",
                  count, count == 1 ? "" : "s", count - 1);
@@ -111,7 +116,7 @@ CudaTarget *cuda_target_new(char *err, size_t err_size)
         snprintf(err, err_size, "%s failed: %s", what, cuda_error_text(r));                                      \
         ok = false;                                                                                              \
     }
-    TRY(cu.DeviceGet(&t->device, ordinal), "cuDeviceGet");
+    TRY(cu.DeviceGet(&t->device, (int)ordinal), "cuDeviceGet");
     TRY(cu.DeviceGetName(t->name, (int)sizeof t->name, t->device), "cuDeviceGetName");
     TRY(cu.DeviceGetAttribute(&t->sm_count, CU_ATTR_MULTIPROCESSOR_COUNT, t->device), "cuDeviceGetAttribute");
     TRY(cu.DeviceGetAttribute(&t->cc_major, CU_ATTR_CC_MAJOR, t->device), "cuDeviceGetAttribute");

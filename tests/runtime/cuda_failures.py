@@ -23,8 +23,8 @@ np.save(u, np.arange(5, dtype=np.float32))
 loop = os.path.join(root, "dsl/examples/loop.dpp")
 
 
-def run(fail, steps):
-    env = dict(os.environ, DPP_LIBCUDA=null_driver, DPP_NULL_FAIL=fail)
+def run(fail, steps, **more):
+    env = dict(os.environ, DPP_LIBCUDA=null_driver, DPP_NULL_FAIL=fail, **more)
     return subprocess.run([dppc, "run", loop, "--entry", "diffuse", "--target=cuda", u, "0.25", str(steps)],
                           capture_output=True, text=True, timeout=120, env=env)
 
@@ -47,4 +47,11 @@ for fail, steps, message in cases:
     r = run(fail, steps)
     check(f"{fail} fails", r.returncode == 1 and message in r.stderr and not r.stdout.strip(),
           f"exit {r.returncode}: {r.stderr.strip()} {r.stdout.strip()}")
+# the device asked for: one the driver has, as a number
+for device, message in [("x", "DPP_CUDA_DEVICE=x: not a device number"),
+                        ("3", "DPP_CUDA_DEVICE=3: there is 1 GPU (0 to 0)")]:
+    r = run("", 3, DPP_CUDA_DEVICE=device)
+    check(f"DPP_CUDA_DEVICE={device}", r.returncode == 1 and message in r.stderr, r.stderr)
+r = run("", 3, DPP_CUDA_DEVICE="0")
+check("DPP_CUDA_DEVICE=0", r.returncode == 0, r.stderr)
 finish()
