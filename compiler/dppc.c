@@ -92,6 +92,8 @@ static const char usage[] =
     "  --debug                 an out-of-range array index is an error (otherwise\n"
     "                          it is clamped to the nearest element)\n"
     "  --steps N               interpreter: stop with an error after N evaluation steps\n"
+    "  --cuda-items=N, --cuda-threads=N, --cuda-backoff=NS\n"
+    "                          cuda: the kernels' shape, as for --emit=cuda\n"
     "  --stats                 print statistics to standard error: evaluation steps\n"
     "                          (interpreter); kernels, bytes, peak, compile and run\n"
     "                          times and the kernel cache (cpu)\n"
@@ -842,6 +844,28 @@ static bool int_option(const char *a, const char *prefix, int *value)
     return true;
 }
 
+static int usage_error(const char *fmt, const char *arg);
+
+/* Whether a is --cuda-items=, --cuda-threads= or --cuda-backoff=, read into
+ * *t; *status is then 0, or a usage error's status for a bad value. */
+static bool tuning_option(const char *a, CudaTuning *t, int *status)
+{
+    *status = 0;
+    if (int_option(a, "--cuda-items=", &t->items)) {
+        if (!cuda_items_valid(t->items) || t->items == 0)
+            *status = usage_error("--cuda-items needs a multiple of 4 from 4 to 32, not '%s'", a + 13);
+    } else if (int_option(a, "--cuda-threads=", &t->threads)) {
+        if (!cuda_threads_valid(t->threads) || t->threads == 0)
+            *status = usage_error("--cuda-threads needs a multiple of 32 from 64 to 512, not '%s'", a + 15);
+    } else if (int_option(a, "--cuda-backoff=", &t->backoff_ns)) {
+        if (!cuda_backoff_valid(t->backoff_ns))
+            *status = usage_error("--cuda-backoff needs nanoseconds from 0 to 10000, not '%s'", a + 15);
+    } else {
+        return false;
+    }
+    return true;
+}
+
 static int usage_error(const char *fmt, const char *arg)
 {
     fputs("dppc: error: ", stderr);
@@ -900,6 +924,7 @@ static int dppc_main(int argc, char **argv)
         const char *file = NULL, *entry = NULL, *arch = "sm_90";
         bool no_fuse = false, texture = false, float64 = false, pairwise = false;
         CudaTuning tuning = {0};
+        int bad = 0;
         SizeOption *sizes = calloc((size_t)argc, sizeof(SizeOption));
         int nsizes = 0;
         for (int i = 2; i < argc; i++) {
@@ -933,20 +958,10 @@ static int dppc_main(int argc, char **argv)
                 arch = a + 7;
             } else if ((view == VIEW_PTX || view == VIEW_CUDA) && !strcmp(a, "--texture")) {
                 texture = true;
-            } else if ((view == VIEW_PTX || view == VIEW_CUDA) && int_option(a, "--cuda-items=", &tuning.items)) {
-                if (!cuda_items_valid(tuning.items) || tuning.items == 0) {
+            } else if ((view == VIEW_PTX || view == VIEW_CUDA) && tuning_option(a, &tuning, &bad)) {
+                if (bad) {
                     free(sizes);
-                    return usage_error("--cuda-items needs a multiple of 4 from 4 to 32, not '%s'", a + 13);
-                }
-            } else if ((view == VIEW_PTX || view == VIEW_CUDA) && int_option(a, "--cuda-threads=", &tuning.threads)) {
-                if (!cuda_threads_valid(tuning.threads) || tuning.threads == 0) {
-                    free(sizes);
-                    return usage_error("--cuda-threads needs a multiple of 32 from 64 to 512, not '%s'", a + 15);
-                }
-            } else if ((view == VIEW_PTX || view == VIEW_CUDA) && int_option(a, "--cuda-backoff=", &tuning.backoff_ns)) {
-                if (!cuda_backoff_valid(tuning.backoff_ns)) {
-                    free(sizes);
-                    return usage_error("--cuda-backoff needs nanoseconds from 0 to 10000, not '%s'", a + 15);
+                    return bad;
                 }
             } else if (a[0] == '-' && a[1]) {
                 free(sizes);
@@ -1004,8 +1019,9 @@ static int dppc_main(int argc, char **argv)
         int arg_count = 0, output_count = 0;
         RunOptions ro = {.target = DPP_HAVE_CPU ? DPP_TARGET_CPU : DPP_TARGET_INTERP};
         dpp_options_default(&ro.options);
-        bool rest = false;
-        int status = 0;
+        bool rest = false, tuned = false;
+        CudaTuning tuning = {0};
+        int status = 0, bad = 0;
         for (int i = 2; i < argc && !status; i++) {
             const char *a = argv[i];
             if (rest || a[0] != '-' || (a[1] >= '0' && a[1] <= '9') || a[1] == '.') {
@@ -1067,6 +1083,9 @@ static int dppc_main(int argc, char **argv)
                 ro.repeat = (int)n;
             } else if (!strcmp(a, "--stats")) {
                 ro.stats = true;
+            } else if (tuning_option(a, &tuning, &bad)) {
+                status = bad;
+                tuned = true;
             } else {
                 status = usage_error("unknown option '%s'", a);
             }
@@ -1080,6 +1099,11 @@ static int dppc_main(int argc, char **argv)
                                        "fold that defines the result)");
         if (!status && ro.target != DPP_TARGET_INTERP && ro.options.step_budget)
             status = usage_error("%s", "--steps needs --target=interp"); /* a property of the interpreter */
+        if (!status && tuned && ro.target != DPP_TARGET_CUDA)
+            status = usage_error("%s", "--cuda-items, --cuda-threads and --cuda-backoff need --target=cuda");
+        ro.options.cuda_items = tuning.items;
+        ro.options.cuda_threads = tuning.threads;
+        ro.options.cuda_backoff_ns = tuning.backoff_ns;
         if (!status && ro.target == DPP_TARGET_CUDA && ro.options.float64 && ro.options.texture)
             status = usage_error("%s", "--f64 and --texture do not go together (the texture unit filters in float)");
         if (!status) {

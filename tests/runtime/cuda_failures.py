@@ -54,4 +54,13 @@ for device, message in [("x", "DPP_CUDA_DEVICE=x: not a device number"),
     check(f"DPP_CUDA_DEVICE={device}", r.returncode == 1 and message in r.stderr, r.stderr)
 r = run("", 3, DPP_CUDA_DEVICE="0")
 check("DPP_CUDA_DEVICE=0", r.returncode == 0, r.stderr)
+
+# the kernels' shape for a run: on cuda only, and in range
+env = dict(os.environ, DPP_LIBCUDA=null_driver)
+for args, code, message in [(["--target=cuda", "--cuda-threads=128", "--cuda-backoff=600"], 0, ""),
+                            (["--target=cpu", "--cuda-threads=128"], 2, "need --target=cuda"),
+                            (["--target=cuda", "--cuda-threads=100"], 2, "--cuda-threads needs a multiple of 32")]:
+    r = subprocess.run([dppc, "run", loop, "--entry", "diffuse", *args, u, "0.25", "3"], capture_output=True,
+                       text=True, timeout=120, env=env)
+    check(f"run {' '.join(args)}", r.returncode == code and message in r.stderr, r.stderr)
 finish()
