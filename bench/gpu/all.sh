@@ -8,7 +8,7 @@
 set -uo pipefail
 lexer=$1 out=$2 count=${3:-100} sizes=${4:-20,24,27,30} render_sizes=${5:-1024,2048} mri=${6:-}
 work=$(mktemp -d)
-timeout 300 bash bench/gpu/recheck.sh "$lexer" "$work/prims" "$count" "$sizes" >/dev/null 2>&1
+timeout 330 bash bench/gpu/recheck.sh "$lexer" "$work/prims" "$count" "$sizes" >/dev/null 2>&1
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader >>"$work/prims/summary.txt" 2>&1
 timeout 170 bash bench/gpu/render.sh "$lexer" "$work/render" "$render_sizes" $mri >/dev/null 2>&1
 mkdir -p "$out"

@@ -15,7 +15,7 @@ export DPP_CACHE_DIR=$PWD/build-gpu/kernel-cache DPP_TEST_TARGET=cuda DPP_GOLDEN
 echo "$(date -u +%F); $("$dppc" --version | tail -1)" >"$out/summary.txt"
 timeout 90 build-gpu/prims bench/gpu/prims.dpp --check >"$out/prims_check.csv" 2>&1
 echo "primitive checks: $(grep -c ',exact\|,ok' "$out/prims_check.csv") passed, $(grep -c WRONG "$out/prims_check.csv") wrong; $(grep matscan "$out/prims_check.csv" | cut -d, -f4)" >>"$out/summary.txt"
-timeout 120 build-gpu/prims bench/gpu/prims.dpp --sizes "$sizes" --runs 20 >"$out/prims.csv" 2>&1
+timeout 150 build-gpu/prims bench/gpu/prims.dpp --sizes "$sizes" --runs 20 >"$out/prims.csv" 2>&1
 if [ "$count" -gt 0 ]; then
   bench/gpu/golden.sh "$dppc" "$out/golden.log" >>"$out/summary.txt"
   timeout 90 python3 tests/compiler/random_programs.py "$dppc" "$count" 2026 >"$out/random.log" 2>&1
