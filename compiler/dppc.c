@@ -380,41 +380,7 @@ static int64_t array_int(const dpp_npy *a, int64_t i)
     }
 }
 
-/* Element i of an array value (a tuple of arrays for tuple elements). */
-static void print_element(const Type *t, const dpp_value *v, int64_t i, bool float64)
-{
-    if (t->kind == T_TUPLE || t->kind == T_RECORD) {
-        if (t->kind == T_RECORD)
-            fputs(t->name, stdout);
-        putchar('(');
-        for (int k = 0; k < t->count; k++) {
-            if (k)
-                fputs(", ", stdout);
-            print_element(t->fields[k], &v->items[k], i, float64);
-        }
-        putchar(')');
-        return;
-    }
-    int width = t->kind == T_VEC ? t->width : 1;
-    TypeKind k = t->kind == T_VEC ? t->base : t->kind;
-    dpp_value s = {.kind = DPP_VALUE_SCALAR};
-    for (int c = 0; c < width; c++) {
-        bool fl = v->array.dtype == DPP_F16 || v->array.dtype == DPP_F32 || v->array.dtype == DPP_F64;
-        if (fl)
-            s.f[c] = array_float(&v->array, i * width + c);
-        else
-            s.i[c] = array_int(&v->array, i * width + c);
-    }
-    if (width > 1)
-        putchar('(');
-    for (int c = 0; c < width; c++) {
-        if (c)
-            fputs(", ", stdout);
-        print_number(k, &s, c, float64);
-    }
-    if (width > 1)
-        putchar(')');
-}
+static void print_value(const Type *t, const dpp_value *v, int64_t i, bool float64);
 
 static const dpp_npy *first_leaf(const dpp_value *v)
 {
@@ -436,12 +402,14 @@ static void print_rows(const Type *t, const dpp_value *v, int dim, int64_t offse
         if (dim + 1 < t->rank)
             print_rows(t, v, dim + 1, offset + i * per, float64);
         else
-            print_element(t->elem, v, offset + i, float64);
+            print_value(t->elem, v, offset + i, float64);
     }
     putchar(']');
 }
 
-static void print_value(const Type *t, const dpp_value *v, bool float64)
+/* A value of type t; with i >= 0, element i of an array value of elements
+ * of type t (a tuple of arrays for tuple elements). */
+static void print_value(const Type *t, const dpp_value *v, int64_t i, bool float64)
 {
     if (t->kind == T_ARRAY) {
         print_rows(t, v, 0, 0, float64);
@@ -454,12 +422,23 @@ static void print_value(const Type *t, const dpp_value *v, bool float64)
         for (int k = 0; k < t->count; k++) {
             if (k)
                 fputs(", ", stdout);
-            print_value(t->fields[k], &v->items[k], float64);
+            print_value(t->fields[k], &v->items[k], i, float64);
         }
         putchar(')');
         return;
     }
     int width = t->kind == T_VEC ? t->width : 1;
+    dpp_value s = {.kind = DPP_VALUE_SCALAR};
+    if (i >= 0) { /* the element's lanes as a scalar */
+        bool fl = v->array.dtype == DPP_F16 || v->array.dtype == DPP_F32 || v->array.dtype == DPP_F64;
+        for (int c = 0; c < width; c++) {
+            if (fl)
+                s.f[c] = array_float(&v->array, i * width + c);
+            else
+                s.i[c] = array_int(&v->array, i * width + c);
+        }
+        v = &s;
+    }
     if (width > 1)
         putchar('(');
     for (int c = 0; c < width; c++) {
@@ -496,7 +475,7 @@ static bool emit_results(const Type *t, const dpp_value *v, char **outputs, int 
         printf("wrote %s\n", path);
         return true;
     }
-    print_value(t, v, float64);
+    print_value(t, v, -1, float64);
     putchar('\n');
     return true;
 }
