@@ -537,6 +537,8 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
     char *diag_text = NULL;
     size_t diag_len = 0;
     FILE *diag_out = open_memstream(&diag_text, &diag_len);
+    if (!diag_out)
+        return fail(c, DPP_ERROR_MEMORY, "out of memory");
     Diag diag;
     diag_init(&diag, p->source, diag_out);
     IrProgram *ir = ir_lower(en->arena, p->ast, en->decl, &diag);
