@@ -15,3 +15,9 @@ if(DPP_HAVE_CUDA)
   add_executable(host_overhead host/overhead.c)
   target_link_libraries(host_overhead PRIVATE dpp_runtime)
 endif()
+
+# The hand-written ray marcher (gpu/marcher.h) on the CPU, checked against
+# dpp's renderers by tests/renderers/marcher_baseline.py.
+add_executable(marcher_host host/marcher_host.c)
+target_include_directories(marcher_host PRIVATE gpu)
+target_link_libraries(marcher_host PRIVATE dpp_runtime m)

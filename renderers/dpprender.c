@@ -66,6 +66,9 @@ static const char usage[] =
     "output:\n"
     "  -o FILE.png             the image (default out/render.png)\n"
     "  --npy FILE.npy          the linear image, float32 [h][w][3] (float64 with --f64)\n"
+    "  --repeat N              render N more times and print their median kernel time\n"
+    "  --scene DIR             also write the render's inputs (volume, transfer\n"
+    "                          function, occupancy grid, camera) for bench/gpu/marcher\n"
     "  --frames N              an orbit of N frames, FILE_0000.png ...\n";
 
 static int die(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
@@ -295,14 +298,17 @@ static int tf_load(const char *name, float *tf)
 /* ---- output ---- */
 
 /* the folder an output goes to, made if missing (one level) */
+/* Makes the folders above path that are missing (as mkdir -p); a failure
+ * shows when the file is written. */
 static void make_parent(const char *path)
 {
-    const char *slash = strrchr(path, '/');
-    if (!slash || slash == path)
-        return;
     char dir[4096];
-    snprintf(dir, sizeof dir, "%.*s", (int)(slash - path), path);
-    mkdir(dir, 0755);
+    snprintf(dir, sizeof dir, "%s", path);
+    for (char *p = dir + 1; (p = strchr(p, '/')); p++) {
+        *p = 0;
+        mkdir(dir, 0755);
+        *p = '/';
+    }
 }
 
 /* img: [h][w][3] floats of the given dtype (float32, or float64 with --f64) */
@@ -429,6 +435,8 @@ typedef struct {
     bool preclassify;
     int brick; /* empty-space skipping over bricks of brick^3 voxels; 0: none */
     bool count_samples;
+    const char *scene_dir; /* --scene: where the render's inputs are written */
+    int repeat;            /* --repeat: renders after the first, for a median kernel time */
 } Scene;
 
 /* The occupancy grid of a volume and transfer function (render.dpp's
@@ -495,6 +503,59 @@ static dpp_value vec3(const double *v)
 
 /* the most samples a ray takes (a 4096^3 volume at the default step takes 14,189) */
 #define MAX_SAMPLES (1 << 24)
+
+/* --scene DIR: the inputs of a render as a hand-written renderer reads them
+ * (bench/gpu/marcher.cu): the volume, the transfer function (r, g, b, kappa
+ * per world unit) and the occupancy grid as .npy, the scalars in scene.txt,
+ * one name and its values a line, as the renderers receive them (float). */
+static int write_scene(const char *dir, const dpp_value *args)
+{
+    static const char *const names[] = {"volume.npy", "tf.npy", "occupancy.npy"};
+    static const int arrays[] = {0, 1, 5};
+    char path[4096], err[512];
+    for (int i = 0; i < 3; i++) {
+        snprintf(path, sizeof path, "%s/%s", dir, names[i]);
+        make_parent(path);
+        if (dpp_npy_write(path, &args[arrays[i]].array, err, sizeof err))
+            return die("%s", err);
+    }
+    snprintf(path, sizeof path, "%s/scene.txt", dir);
+    FILE *f = fopen(path, "w");
+    if (!f)
+        return die("%s: cannot write: %s", path, strerror(errno));
+    /* scalars by parameter index (render.dpp's order), vectors of three */
+    static const struct {
+        const char *name;
+        int arg, width;
+    } rows[] = {{"vscale", 2, 1}, {"voff", 3, 1}, {"spacing", 4, 3}, {"brick", 6, 1}, {"eye", 7, 3},
+                {"right", 8, 3},  {"up", 9, 3},   {"fwd", 10, 3},    {"w", 11, 1},     {"h", 12, 1},
+                {"step", 13, 1},  {"nsamples", 14, 1}, {"background", 15, 3}};
+    for (size_t r = 0; r < sizeof rows / sizeof rows[0]; r++) {
+        const dpp_value *v = &args[rows[r].arg];
+        fputs(rows[r].name, f);
+        for (int c = 0; c < rows[r].width; c++)
+            if (v->dtype == DPP_I32)
+                fprintf(f, " %lld", (long long)v->i[c]);
+            else
+                fprintf(f, " %.9g", v->f[c]);
+        fputc('\n', f);
+    }
+    if (fclose(f))
+        return die("%s: cannot write: %s", path, strerror(errno));
+    return 0;
+}
+
+static int compare_doubles(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+static double median(double *v, int n)
+{
+    qsort(v, (size_t)n, sizeof *v, compare_doubles);
+    return n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
+}
 
 static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, const float *tf, const Scene *sc,
                         Occupancy *oc, double azimuth, const char *png, const char *npy, bool quiet)
@@ -571,6 +632,10 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
         args[5] = dpp_array(&oc->grid.array);
         args[6] = dpp_int(DPP_I32, sc->brick);
     }
+    if (sc->scene_dir && write_scene(sc->scene_dir, args)) {
+        free(tfk);
+        return 1;
+    }
     dpp_reset_stats(ctx);
     dpp_value r;
     dpp_status st;
@@ -599,11 +664,26 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     } else {
         st = dpp_run(prog, sc->method, args, nargs, &r);
     }
-    free(tfk);
-    if (st != DPP_OK)
-        return die("%s", dpp_last_error(ctx));
     dpp_stats s;
     dpp_get_stats(ctx, &s);
+    /* --repeat: the same render again, for the median kernel time */
+    double *times = calloc((size_t)sc->repeat + 1, sizeof(double));
+    int ntimes = 0;
+    for (int i = 0; i < sc->repeat && st == DPP_OK && !sc->preclassify; i++) {
+        dpp_value again;
+        dpp_reset_stats(ctx);
+        st = dpp_run(prog, sc->method, args, nargs, &again);
+        dpp_stats rs;
+        dpp_get_stats(ctx, &rs);
+        if (st == DPP_OK)
+            times[ntimes++] = rs.kernel_ms;
+        dpp_value_free(&again);
+    }
+    free(tfk);
+    if (st != DPP_OK) {
+        free(times);
+        return die("%s", dpp_last_error(ctx));
+    }
     if (!quiet && sc->preclassify)
         printf("dpprender: preclassified: an RGBA volume of %lld bytes (the volume: %lld), classified in %.2f ms\n",
                (long long)rgba_bytes, (long long)(a->count * (int64_t)dpp_dtype_size(a->dtype)), classify_ms);
@@ -618,7 +698,11 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
         if (s.device_launches)
             printf(", GPU free memory fell by %lld bytes", (long long)s.device_drop_bytes);
         printf("\n");
+        if (ntimes)
+            printf("dpprender: %s: kernels %.3f ms, the median of %d more renders\n", sc->method,
+                   median(times, ntimes), ntimes);
     }
+    free(times);
     if (!quiet && !strcmp(sc->method, "over") && !sc->preclassify)
         printf("dpprender: early termination: %lld of %lld samples evaluated\n", (long long)s.early_exit_evaluated,
                (long long)nsamples * sc->w * sc->h);
@@ -782,6 +866,13 @@ int main(int argc, char **argv)
         } else if (!strcmp(a, "--npy")) {
             NEED();
             npy = v;
+        } else if (!strcmp(a, "--scene")) {
+            NEED();
+            sc.scene_dir = v;
+        } else if (!strcmp(a, "--repeat")) {
+            NEED();
+            if (!parse_count(v, 0, 1000, &sc.repeat))
+                return die("--repeat needs a count from 0 to 1000, not '%s'", v);
         } else if (!strcmp(a, "--frames")) {
             NEED();
             if (!parse_count(v, 1, 100000, &frames))

@@ -89,6 +89,10 @@ if(TARGET dpprender)
            $<TARGET_FILE:dpprender>)
   add_test(NAME renderers/golden_image COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/golden_image.py
            $<TARGET_FILE:dpprender> ${CMAKE_CURRENT_SOURCE_DIR}/renderers/golden/ch2better_96.npy)
+  # the hand-written ray marcher, the GPU render benchmark's baseline,
+  # renders what dpp renders (on the CPU here)
+  add_test(NAME renderers/marcher_baseline COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/marcher_baseline.py
+           $<TARGET_FILE:dpprender> $<TARGET_FILE:marcher_host>)
 endif()
 
 # 1,000 random pipelines: interpreter against the CPU, fused and unfused;

@@ -162,6 +162,7 @@ cases = [
     (["--procedural", "16", "--tiles", "3abc"], "--tiles needs a count from 1 to 16384, not '3abc'"),
     (["--procedural", "16", "--size", "99999999999x1"], "--size needs WxH"),
     (["--procedural", "16", "--frames", "2x"], "--frames needs a count"),
+    (["--procedural", "16", "--repeat", "-1"], "--repeat needs a count from 0 to 1000"),
     (["--procedural", "16", "--f64", "--texture"], "--f64 and --texture do not go together"),
     (["--procedural", "16", "--target", "interp", "--pairwise"], "pairwise folds are for compiled targets"),
     (["--frobnicate"], "unknown option '--frobnicate'"),
