@@ -68,6 +68,17 @@ if(DPP_HAVE_CUDA)
   # queued and waiting runs end to end through a driver that does nothing
   # (bench/host): the async path's bookkeeping, without a GPU
   add_test(NAME runtime/null_driver COMMAND host_overhead ${PROJECT_SOURCE_DIR}/bench/gpu/prims.dpp 50)
+  # the GPU benchmarks' own CUDA sources (CUB and Thrust against dpp, the
+  # hand-written ray marcher) compile with the toolkit's nvcc, so that a GPU
+  # call is not spent finding that they do not
+  find_program(DPP_NVCC nvcc PATHS /usr/local/cuda/bin)
+  if(DPP_NVCC)
+    foreach(src prims marcher)
+      add_test(NAME bench/${src}_cu_compiles COMMAND ${DPP_NVCC} -O0 -arch=sm_90 -std=c++17
+               -I${PROJECT_SOURCE_DIR}/runtime/include -I${PROJECT_SOURCE_DIR}/bench/gpu -c
+               ${PROJECT_SOURCE_DIR}/bench/gpu/${src}.cu -o ${CMAKE_CURRENT_BINARY_DIR}/${src}_cu.o)
+    endforeach()
+  endif()
   # a failing driver call in a run is an error naming it (the null driver
   # failing one entry point at a time)
   add_test(NAME runtime/cuda_failures COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime/cuda_failures.py
