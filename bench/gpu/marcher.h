@@ -21,6 +21,13 @@
 #else
 #define MARCH_FN static inline
 #endif
+/* the scene's arrays are read-only for a render: on the GPU through the
+ * read-only data cache */
+#ifdef __CUDA_ARCH__
+#define MARCH_LOAD(p) __ldg(p)
+#else
+#define MARCH_LOAD(p) (*(p))
+#endif
 
 typedef struct {
     float x, y, z;
@@ -64,10 +71,12 @@ MARCH_FN float march_sample(const MarchScene *s, MarchVec p)
     const int64_t nx = s->nx, ny = s->ny;
     const uint8_t *r00 = s->vol + (i0[2] * ny + i0[1]) * nx, *r01 = s->vol + (i0[2] * ny + i1[1]) * nx;
     const uint8_t *r10 = s->vol + (i1[2] * ny + i0[1]) * nx, *r11 = s->vol + (i1[2] * ny + i1[1]) * nx;
-    float c00 = (float)r00[i0[0]] + t[0] * ((float)r00[i1[0]] - (float)r00[i0[0]]);
-    float c01 = (float)r01[i0[0]] + t[0] * ((float)r01[i1[0]] - (float)r01[i0[0]]);
-    float c10 = (float)r10[i0[0]] + t[0] * ((float)r10[i1[0]] - (float)r10[i0[0]]);
-    float c11 = (float)r11[i0[0]] + t[0] * ((float)r11[i1[0]] - (float)r11[i0[0]]);
+    float v000 = MARCH_LOAD(r00 + i0[0]), v001 = MARCH_LOAD(r00 + i1[0]);
+    float v010 = MARCH_LOAD(r01 + i0[0]), v011 = MARCH_LOAD(r01 + i1[0]);
+    float v100 = MARCH_LOAD(r10 + i0[0]), v101 = MARCH_LOAD(r10 + i1[0]);
+    float v110 = MARCH_LOAD(r11 + i0[0]), v111 = MARCH_LOAD(r11 + i1[0]);
+    float c00 = v000 + t[0] * (v001 - v000), c01 = v010 + t[0] * (v011 - v010);
+    float c10 = v100 + t[0] * (v101 - v100), c11 = v110 + t[0] * (v111 - v110);
     float c0 = c00 + t[1] * (c01 - c00), c1 = c10 + t[1] * (c11 - c10);
     return c0 + t[2] * (c1 - c0);
 }
@@ -81,7 +90,7 @@ MARCH_FN int march_occupied(const MarchScene *s, MarchVec p)
     i = i < s->obx - 1 ? i : s->obx - 1;
     j = j < s->oby - 1 ? j : s->oby - 1;
     k = k < s->obz - 1 ? k : s->obz - 1;
-    return s->occ[((int64_t)k * s->oby + j) * s->obx + i] != 0.0f;
+    return MARCH_LOAD(s->occ + ((int64_t)k * s->oby + j) * s->obx + i) != 0.0f;
 }
 
 /* the radiance through pixel (py, px); *taken counts the samples classified */
@@ -117,7 +126,11 @@ MARCH_FN MarchVec march_pixel(const MarchScene *s, int py, int px, int64_t *take
         float x = march_sample(s, p) * s->vscale + s->voff;
         float c = fminf(fmaxf(x, 0.0f), 1.0f), pos = c * (float)(s->ntf - 1), f = floorf(pos), wgt = pos - f;
         int i0 = (int)f, i1 = i0 + 1 < s->ntf ? i0 + 1 : s->ntf - 1;
-        const float *a = s->tf + 4 * i0, *b = s->tf + 4 * i1;
+        float a[4], b[4];
+        for (int q = 0; q < 4; q++) {
+            a[q] = MARCH_LOAD(s->tf + 4 * i0 + q);
+            b[q] = MARCH_LOAD(s->tf + 4 * i1 + q);
+        }
         float kd = (a[3] + wgt * (b[3] - a[3])) * s->step;
         float alpha = 1.0f - expf(-kd);
         lr += trans * (a[0] + wgt * (b[0] - a[0])) * kd;
