@@ -1550,10 +1550,6 @@ static void cuda_body(Emit *E, const IrKernel *k, bool up, Buf *body, int indent
  * issued together and their addresses are one base plus constants. */
 #define CUDA_UNROLL_BODY 2048
 
-/* A tile loop: items rows of width elements, the body (with slot, its
- * stage index, and e, its element, as index defines them) run for each
- * element below count, the number of the tile's elements that exist; a
- * full tile (all but the last) runs unguarded. */
 /* The loop over a tile's items that runs the body for those below count
  * (the last tile's, or any tile's when the full tile's loop does not apply),
  * and closes the full tile's branch. */
@@ -1565,6 +1561,10 @@ static void cuda_guarded_items(Buf *out, const Buf *body, const char *index, con
     bprintf(out, "            }\n        }\n        }\n");
 }
 
+/* A tile loop: items rows of width elements, the body (with slot, its
+ * stage index, and e, its element, as index defines them) run for each
+ * element below count, the number of the tile's elements that exist; a
+ * full tile (all but the last) runs unguarded. */
 static void cuda_items_loop(Buf *out, const Buf *body, const char *width, const char *index, const char *below)
 {
     bprintf(out, "        if (count == %s * DPP_ITEMS) {\n", width);

@@ -297,7 +297,6 @@ static int tf_load(const char *name, float *tf)
 
 /* ---- output ---- */
 
-/* the folder an output goes to, made if missing (one level) */
 /* Makes the folders above path that are missing (as mkdir -p); a failure
  * shows when the file is written. */
 static void make_parent(const char *path)
