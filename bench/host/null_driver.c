@@ -23,8 +23,8 @@ __attribute__((constructor)) static void read_failing(void)
     failing = v ? v : "";
 }
 
-/* r, unless DPP_NULL_FAIL names the entry point */
-static CUresult unless_failing(const char *name, CUresult r, CUresult failure)
+/* failure where DPP_NULL_FAIL names the entry point, else OK */
+static CUresult outcome(const char *name, CUresult failure)
 {
     size_t len = strlen(name);
     for (const char *p = failing; *p;) {
@@ -34,9 +34,9 @@ static CUresult unless_failing(const char *name, CUresult r, CUresult failure)
             return failure;
         p += n + (end != NULL);
     }
-    return r;
+    return OK;
 }
-#define CHECKED(r, failure) unless_failing(__func__, (r), (failure))
+#define OUTCOME(failure) outcome(__func__, (failure))
 
 CUresult cuInit(unsigned flags) { (void)flags; return OK; }
 CUresult cuDriverGetVersion(int *v) { *v = 13000; return OK; }
@@ -77,7 +77,7 @@ CUresult cuModuleLoadData(void **m, const void *image)
 {
     (void)image;
     *m = &handle;
-    return CHECKED(OK, NOT_SUPPORTED);
+    return OUTCOME(NOT_SUPPORTED);
 }
 CUresult cuModuleUnload(void *m) { (void)m; return OK; }
 CUresult cuModuleGetFunction(void **f, void *m, const char *name) { (void)m; (void)name; *f = &handle; return OK; }
@@ -94,12 +94,12 @@ CUresult cuLaunchKernel(void *f, unsigned gx, unsigned gy, unsigned gz, unsigned
 {
     (void)f, (void)gx, (void)gy, (void)gz, (void)bx, (void)by, (void)bz, (void)shared, (void)stream, (void)params,
         (void)extra;
-    return CHECKED(OK, NOT_SUPPORTED);
+    return OUTCOME(NOT_SUPPORTED);
 }
 
 CUresult cuMemAlloc_v2(CUdeviceptr *p, size_t size)
 {
-    CUresult r = CHECKED(OK, OUT_OF_MEMORY);
+    CUresult r = OUTCOME(OUT_OF_MEMORY);
     if (r != OK)
         return r;
     void *m = malloc(size ? size : 1);
@@ -121,7 +121,7 @@ CUresult cuMemFreeHost(void *p) { free(p); return OK; }
 CUresult cuMemcpyHtoD_v2(CUdeviceptr d, const void *s, size_t n)
 {
     (void)d, (void)s, (void)n;
-    return CHECKED(OK, NOT_SUPPORTED);
+    return OUTCOME(NOT_SUPPORTED);
 }
 CUresult cuMemcpyDtoH_v2(void *d, CUdeviceptr s, size_t n) { (void)s; memset(d, 0, n); return OK; }
 
@@ -135,7 +135,7 @@ CUresult cuMemcpyDtoHAsync_v2(void *d, CUdeviceptr s, size_t n, void *stream)
 CUresult cuMemcpyDtoD_v2(CUdeviceptr d, CUdeviceptr s, size_t n)
 {
     (void)d, (void)s, (void)n;
-    return CHECKED(OK, NOT_SUPPORTED);
+    return OUTCOME(NOT_SUPPORTED);
 }
 
 CUresult cuMemsetD32Async(CUdeviceptr d, unsigned v, size_t n, void *stream)
@@ -146,7 +146,7 @@ CUresult cuMemsetD32Async(CUdeviceptr d, unsigned v, size_t n, void *stream)
 
 CUresult cuEventCreate(void **e, unsigned flags) { (void)flags; *e = &handle; return OK; }
 CUresult cuEventRecord(void *e, void *stream) { (void)e, (void)stream; return OK; }
-CUresult cuEventSynchronize(void *e) { (void)e; return CHECKED(OK, NOT_SUPPORTED); }
+CUresult cuEventSynchronize(void *e) { (void)e; return OUTCOME(NOT_SUPPORTED); }
 CUresult cuEventElapsedTime(float *ms, void *a, void *b) { (void)a, (void)b; *ms = 0; return OK; }
 CUresult cuEventDestroy_v2(void *e) { (void)e; return OK; }
 
