@@ -96,10 +96,7 @@ int main(int argc, char **argv)
     CK(cudaMemcpy(&count, taken, sizeof count, cudaMemcpyDeviceToHost));
     std::vector<float> host(3 * (size_t)s.w * s.h);
     CK(cudaMemcpy(host.data(), img, image, cudaMemcpyDeviceToHost));
-    dpp_npy out = {};
-    out.dtype = DPP_F32, out.ndim = 3, out.count = (int64_t)host.size(), out.data = host.data();
-    out.shape[0] = s.h, out.shape[1] = s.w, out.shape[2] = 3;
-    if (dpp_npy_write(argv[2], &out, err, sizeof err)) {
+    if (march_write(argv[2], host.data(), &s, err, sizeof err)) {
         fprintf(stderr, "marcher: %s\n", err);
         return 1;
     }

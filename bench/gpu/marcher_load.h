@@ -1,7 +1,5 @@
-/* Reads a scene that dpprender --scene DIR wrote (volume.npy, tf.npy,
- * occupancy.npy and scene.txt) into a MarchScene whose arrays point into
- * arrays[0..2] (host memory, freed with dpp_npy_free).  0, or 1 with a
- * message naming the file and the problem in err. */
+/* Reading a scene that dpprender --scene DIR wrote (volume.npy, tf.npy,
+ * occupancy.npy and scene.txt), and writing the marcher's image. */
 #ifndef DPP_MARCHER_LOAD_H
 #define DPP_MARCHER_LOAD_H
 
@@ -11,6 +9,9 @@
 #include <stdio.h>
 #include <string.h>
 
+/* The scene in dir as a MarchScene whose arrays point into arrays[0..2]
+ * (host memory, freed with dpp_npy_free).  0, or 1 with a message naming
+ * the file and the problem in err. */
 static int march_load(const char *dir, MarchScene *s, dpp_npy arrays[3], char *err, size_t err_size)
 {
     static const char *const names[3] = {"volume.npy", "tf.npy", "occupancy.npy"};
@@ -85,6 +86,19 @@ static int march_load(const char *dir, MarchScene *s, dpp_npy arrays[3], char *e
     if (s->obx == 1 && s->oby == 1 && s->obz == 1)
         s->brick = 1 << 30; /* one brick: no skipping */
     return 0;
+}
+
+/* img, [h][w][3] floats, to path as .npy: 0, or 1 with the message in err */
+static int march_write(const char *path, float *img, const MarchScene *s, char *err, size_t err_size)
+{
+    dpp_npy out;
+    memset(&out, 0, sizeof out);
+    out.dtype = DPP_F32;
+    out.ndim = 3;
+    out.shape[0] = s->h, out.shape[1] = s->w, out.shape[2] = 3;
+    out.count = 3 * (int64_t)s->w * s->h;
+    out.data = img;
+    return dpp_npy_write(path, &out, err, err_size) ? 1 : 0;
 }
 
 #endif

@@ -31,9 +31,7 @@ int main(int argc, char **argv)
             float *o = img + 3 * ((size_t)py * (size_t)s.w + (size_t)px);
             o[0] = c.x, o[1] = c.y, o[2] = c.z;
         }
-    dpp_npy out = {.dtype = DPP_F32, .ndim = 3, .count = 3 * (int64_t)s.w * s.h, .data = img};
-    out.shape[0] = s.h, out.shape[1] = s.w, out.shape[2] = 3;
-    int status = dpp_npy_write(argv[2], &out, err, sizeof err) ? 1 : 0;
+    int status = march_write(argv[2], img, &s, err, sizeof err);
     if (status)
         fprintf(stderr, "marcher_host: %s\n", err);
     else
