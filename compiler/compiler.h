@@ -356,14 +356,14 @@ typedef struct {
     int64_t chunk_bytes;
 } CudaKernelInfo;
 void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *info);
-/* A most-items setting (CudaTuning.items, dpp_options.cuda_items): 0,
- * or a multiple of 4 from 4 to 32. */
+/* The CudaTuning settings (dpp_options.cuda_items, cuda_threads and
+ * cuda_backoff_ns) each may take, 0 aside for items and threads (their
+ * default), and the rules as the error messages of dppc and the API say them. */
+#define CUDA_ITEMS_RULE "a multiple of 4 from 4 to 32"
+#define CUDA_THREADS_RULE "a multiple of 32 from 64 to 512"
+#define CUDA_BACKOFF_RULE "from 0 to 10000"
 static inline bool cuda_items_valid(int n) { return n == 0 || (n >= 4 && n <= 32 && n % 4 == 0); }
-/* A threads setting (CudaTuning.threads, dpp_options.cuda_threads): 0,
- * or a multiple of 32 from 64 to 512. */
 static inline bool cuda_threads_valid(int n) { return n == 0 || (n >= 64 && n <= 512 && n % 32 == 0); }
-/* A look-back sleep (CudaTuning.backoff_ns, dpp_options.cuda_backoff_ns): 0 to
- * 10000 nanoseconds. */
 static inline bool cuda_backoff_valid(int ns) { return ns >= 0 && ns <= 10000; }
 /* Bytes of the dpp_args record: 64 per host scalar, 8 per node, 8 per
  * texture (when ir->texture). */

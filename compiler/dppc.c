@@ -832,13 +832,13 @@ static bool tuning_option(const char *a, CudaTuning *t, int *status)
     *status = 0;
     if (int_option(a, "--cuda-items=", &t->items)) {
         if (!cuda_items_valid(t->items) || t->items == 0)
-            *status = usage_error("--cuda-items needs a multiple of 4 from 4 to 32, not '%s'", a + 13);
+            *status = usage_error("--cuda-items needs " CUDA_ITEMS_RULE ", not '%s'", a + 13);
     } else if (int_option(a, "--cuda-threads=", &t->threads)) {
         if (!cuda_threads_valid(t->threads) || t->threads == 0)
-            *status = usage_error("--cuda-threads needs a multiple of 32 from 64 to 512, not '%s'", a + 15);
+            *status = usage_error("--cuda-threads needs " CUDA_THREADS_RULE ", not '%s'", a + 15);
     } else if (int_option(a, "--cuda-backoff=", &t->backoff_ns)) {
         if (!cuda_backoff_valid(t->backoff_ns))
-            *status = usage_error("--cuda-backoff needs nanoseconds from 0 to 10000, not '%s'", a + 15);
+            *status = usage_error("--cuda-backoff needs nanoseconds " CUDA_BACKOFF_RULE ", not '%s'", a + 15);
     } else {
         return false;
     }

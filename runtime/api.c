@@ -82,17 +82,17 @@ dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp
         return DPP_ERROR_ARGUMENT;
     }
     if (options && !cuda_items_valid(options->cuda_items)) {
-        snprintf(err, err_size, "dpp_options.cuda_items must be 0 or a multiple of 4 from 4 to 32, not %d",
+        snprintf(err, err_size, "dpp_options.cuda_items must be 0 or " CUDA_ITEMS_RULE ", not %d",
                  options->cuda_items);
         return DPP_ERROR_ARGUMENT;
     }
     if (options && !cuda_threads_valid(options->cuda_threads)) {
-        snprintf(err, err_size, "dpp_options.cuda_threads must be 0 or a multiple of 32 from 64 to 512, not %d",
+        snprintf(err, err_size, "dpp_options.cuda_threads must be 0 or " CUDA_THREADS_RULE ", not %d",
                  options->cuda_threads);
         return DPP_ERROR_ARGUMENT;
     }
     if (options && !cuda_backoff_valid(options->cuda_backoff_ns)) {
-        snprintf(err, err_size, "dpp_options.cuda_backoff_ns must be from 0 to 10000, not %d",
+        snprintf(err, err_size, "dpp_options.cuda_backoff_ns must be " CUDA_BACKOFF_RULE ", not %d",
                  options->cuda_backoff_ns);
         return DPP_ERROR_ARGUMENT;
     }
