@@ -1535,7 +1535,7 @@ size_t cuda_args_size(const IrProgram *ir)
  * the references k<N>_part and k<N>_join take */
 static const char *cuda_params =
     "(const __grid_constant__ dpp_args A, long long total, long long per_block, long long *restrict status, "
-    "long long *restrict counts, char *restrict scratch, unsigned *restrict flags)";
+    "long long *restrict counts, char *restrict scratch, unsigned *restrict flags, unsigned epoch)";
 
 /* The body of one element (the parallel index e) for the up or run phase. */
 static void cuda_body(Emit *E, const IrKernel *k, bool up, Buf *body, int indent)
@@ -1824,7 +1824,8 @@ static void cuda_complete(Emit *E, Buf *out, const IrKernel *k, const char *slot
             bprintf(out, "        dpp_store_cg(&part_r%d[%s], acc_r%d);\n", n->id, slot, n->id);
     }
     bprintf(out, "        __threadfence();\n"
-                 "        last = atomicAdd(&flags[1], 1u) == gridDim.x - 1;\n    }\n"
+                 "        last = atomicAdd(&flags[1], 1u) == gridDim.x - 1;\n"
+                 "        if (last)\n            flags[1] = 0; /* every block has counted: ready for the next launch */\n    }\n"
                  "    __syncthreads();\n    if (last) {\n        __threadfence();\n");
     for (int i = 0; i < k->nnodes; i++) {
         const IrNode *n = k->nodes[i];
@@ -1894,7 +1895,7 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
     /* a warp per row */
     bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) k%d_rows_warp%s\n{\n", k->id,
             cuda_params);
-    bprintf(out, "    (void)per_block; (void)scratch; (void)flags;\n");
+    bprintf(out, "    (void)per_block; (void)scratch; (void)flags; (void)epoch;\n");
     prologue(E, out);
     cuda_inner_extent(out, &ext, inner);
     bool commutes = commutative_op(E->ir, r->op);
@@ -1971,6 +1972,7 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
                  "    chunks[part].p%d = acc_r%d;\n"
                  "    __threadfence();\n"
                  "    if (atomicAdd(&flags[2 + row], 1u) == parts - 1) {\n"
+                 "        flags[2 + row] = 0; /* the row's parts have all counted */\n"
                  "        __threadfence();\n"
                  "        k%d_join(row, parts, A, (char *)chunks, status, counts);\n    }\n}\n\n",
             chunk, chunk, r->id, r->id, k->id);
@@ -2064,7 +2066,9 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
         bprintf(&code, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n");
         cuda_stage_decls(E, &code, k);
         bprintf(&code, "    __shared__ long long tile_id;\n"
-                       "    if (threadIdx.x == 0)\n        tile_id = atomicAdd(&flags[0], 1u);\n"
+                       "    if (threadIdx.x == 0) {\n        tile_id = atomicAdd(&flags[0], 1u);\n"
+                       "        if (tile_id == gridDim.x - 1)\n"
+                       "            flags[0] = 0; /* the last tile handed out: ready for the next launch */\n    }\n"
                        "    __syncthreads();\n"
                        "    const int64_t tile = (int64_t)tile_id * (DPP_THREADS * DPP_ITEMS);\n"
                        "    const int64_t hi = tile + DPP_THREADS * DPP_ITEMS < total ? tile + DPP_THREADS * DPP_ITEMS : total;\n"
@@ -2085,7 +2089,7 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
                 T, T, T, op, op, s->id);
         bprintf(&code, "        dpp_slot<%s> *agg = (dpp_slot<%s> *)scratch, *inc = agg + gridDim.x;\n", T, T);
         bprintf(&code, "        if (threadIdx.x < 32) {\n"
-                       "            const %s p = dpp_look_back<%s, %s>(agg, inc, flags + 2, tile_id, aggregate, %s_neutral());\n"
+                       "            const %s p = dpp_look_back<%s, %s>(agg, inc, flags + 2, epoch, tile_id, aggregate, %s_neutral());\n"
                        "            if (threadIdx.x == 0)\n                prefix_s%d = p;\n        }\n"
                        "        __syncthreads();\n"
                        "        /* what comes before each thread's items; the run phase adds it */\n"
@@ -2290,24 +2294,27 @@ static const char prims_cuda[] =
     " * its inclusive prefix, the nearest such and the aggregates after it are\n"
     " * combined in tile order and the walk ends; else all 32 aggregates are, and\n"
     " * the window moves back.  Publishes the tile's inclusive prefix and returns\n"
-    " * the exclusive one.  flags: 0 nothing yet, 1 aggregate, 2 inclusive prefix;\n"
-    " * the values are in agg and inc, published before their flag. */\n"
+    " * the exclusive one.  A flag is the launch's epoch times 4 plus 1 for an\n"
+    " * aggregate, 2 for an inclusive prefix; a flag of another epoch (an earlier\n"
+    " * launch's, or 0) is nothing yet, so the state needs no clearing between\n"
+    " * launches.  The values are in agg and inc, published before their flag. */\n"
     "template <typename T, T (*OP)(T, T)>\n"
-    "__device__ T dpp_look_back_split(dpp_slot<T> *agg, dpp_slot<T> *inc, unsigned *flags, long long tile, T aggregate, T neutral)\n"
+    "__device__ T dpp_look_back_split(dpp_slot<T> *agg, dpp_slot<T> *inc, unsigned *flags, unsigned epoch, long long tile,\n"
+    "                                T aggregate, T neutral)\n"
     "{\n"
     "    const int lane = threadIdx.x & 31;\n"
     "    if (tile == 0) {\n"
     "        if (lane == 0) {\n"
     "            dpp_store_cg(&inc[0], aggregate);\n"
     "            __threadfence();\n"
-    "            atomicExch(&flags[0], 2u);\n"
+    "            atomicExch(&flags[0], epoch << 2 | 2u);\n"
     "        }\n"
     "        return neutral;\n"
     "    }\n"
     "    if (lane == 0) {\n"
     "        dpp_store_cg(&agg[tile], aggregate);\n"
     "        __threadfence();\n"
-    "        atomicExch(&flags[tile], 1u);\n"
+    "        atomicExch(&flags[tile], epoch << 2 | 1u);\n"
     "    }\n"
     "    dpp_backoff(); /* the tiles before have a moment to publish */\n"
     "    T prefix = neutral;\n"
@@ -2315,8 +2322,9 @@ static const char prims_cuda[] =
     "        const long long q = p - lane; /* lane l looks at tile p - l */\n"
     "        unsigned f = 2;\n"
     "        if (q >= 0)\n"
-    "            while ((f = *(volatile unsigned *)&flags[q]) == 0)\n"
+    "            while (((f = *(volatile unsigned *)&flags[q]) >> 2) != epoch)\n"
     "                dpp_backoff();\n"
+    "        f &= 3u;\n"
     "        __syncwarp();\n"
     "        __threadfence();\n"
     "        const unsigned have = __ballot_sync(0xffffffffu, f == 2);\n"
@@ -2331,12 +2339,12 @@ static const char prims_cuda[] =
     "    if (lane == 0) {\n"
     "        dpp_store_cg(&inc[tile], OP(prefix, aggregate));\n"
     "        __threadfence();\n"
-    "        atomicExch(&flags[tile], 2u);\n"
+    "        atomicExch(&flags[tile], epoch << 2 | 2u);\n"
     "    }\n"
     "    return prefix;\n"
     "}\n"
     "/* The same walk for a value of at most 4 bytes: a tile's state is one\n"
-    " * 8-byte word, its flag in the high half and the value's bits in the low,\n"
+    " * 8-byte word, its flag (with the epoch) in the high half and the value's bits in the low,\n"
     " * published and read in one access (no fence between value and flag, one\n"
     " * trip to L2 a step, as CUB's tile state for primitive types). */\n"
     "template <typename T> __device__ __forceinline__ unsigned long long dpp_pack(unsigned flag, T v)\n"
@@ -2353,25 +2361,25 @@ static const char prims_cuda[] =
     "    return v;\n"
     "}\n"
     "template <typename T, T (*OP)(T, T)>\n"
-    "__device__ T dpp_look_back_packed(unsigned long long *state, long long tile, T aggregate, T neutral)\n"
+    "__device__ T dpp_look_back_packed(unsigned long long *state, unsigned epoch, long long tile, T aggregate, T neutral)\n"
     "{\n"
     "    const int lane = threadIdx.x & 31;\n"
     "    if (tile == 0) {\n"
     "        if (lane == 0)\n"
-    "            atomicExch(&state[0], dpp_pack(2u, aggregate));\n"
+    "            atomicExch(&state[0], dpp_pack(epoch << 2 | 2u, aggregate));\n"
     "        return neutral;\n"
     "    }\n"
     "    if (lane == 0)\n"
-    "        atomicExch(&state[tile], dpp_pack(1u, aggregate));\n"
+    "        atomicExch(&state[tile], dpp_pack(epoch << 2 | 1u, aggregate));\n"
     "    dpp_backoff(); /* the tiles before have a moment to publish */\n"
     "    T prefix = neutral;\n"
     "    for (long long p = tile - 1;; p -= 32) {\n"
     "        const long long q = p - lane; /* lane l looks at tile p - l */\n"
-    "        unsigned long long w = 2ull << 32;\n"
+    "        unsigned long long w = (unsigned long long)(epoch << 2 | 2u) << 32;\n"
     "        if (q >= 0)\n"
-    "            while (((w = *(volatile unsigned long long *)&state[q]) >> 32) == 0)\n"
+    "            while (((w = *(volatile unsigned long long *)&state[q]) >> 34) != epoch)\n"
     "                dpp_backoff();\n"
-    "        const unsigned f = (unsigned)(w >> 32);\n"
+    "        const unsigned f = (unsigned)(w >> 32) & 3u;\n"
     "        const unsigned have = __ballot_sync(0xffffffffu, f == 2);\n"
     "        const int first = have ? __ffs(have) - 1 : 32; /* the nearest tile with its prefix */\n"
     "        const T v = q >= 0 && lane <= first ? dpp_unpack<T>(w) : neutral;\n"
@@ -2380,17 +2388,18 @@ static const char prims_cuda[] =
     "            break;\n"
     "    }\n"
     "    if (lane == 0)\n"
-    "        atomicExch(&state[tile], dpp_pack(2u, OP(prefix, aggregate)));\n"
+    "        atomicExch(&state[tile], dpp_pack(epoch << 2 | 2u, OP(prefix, aggregate)));\n"
     "    return prefix;\n"
     "}\n"
     "/* flags holds two words a tile: the packed states, or the split flags */\n"
     "template <typename T, T (*OP)(T, T)>\n"
-    "__device__ T dpp_look_back(dpp_slot<T> *agg, dpp_slot<T> *inc, unsigned *flags, long long tile, T aggregate, T neutral)\n"
+    "__device__ T dpp_look_back(dpp_slot<T> *agg, dpp_slot<T> *inc, unsigned *flags, unsigned epoch, long long tile,\n"
+    "                          T aggregate, T neutral)\n"
     "{\n"
     "    if constexpr (sizeof(T) <= 4)\n"
-    "        return dpp_look_back_packed<T, OP>((unsigned long long *)flags, tile, aggregate, neutral);\n"
+    "        return dpp_look_back_packed<T, OP>((unsigned long long *)flags, epoch, tile, aggregate, neutral);\n"
     "    else\n"
-    "        return dpp_look_back_split<T, OP>(agg, inc, flags, tile, aggregate, neutral);\n"
+    "        return dpp_look_back_split<T, OP>(agg, inc, flags, epoch, tile, aggregate, neutral);\n"
     "}\n"
     "\n";
 

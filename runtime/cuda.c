@@ -42,6 +42,12 @@ struct CudaTarget {
      * add up on the device (the first index error wins) until cuda_sync */
     int pending;
     const Source *pending_source; /* the program they ran, NULL if several */
+    /* the staged kernels' counters and tile states, kept between launches:
+     * each launch puts its counters back to 0 and tags its tile states with
+     * its epoch, so only a new (or regrown) buffer needs a memset */
+    CUdeviceptr flags;
+    size_t flags_words;
+    unsigned epoch; /* of the last launch; below 2^30 */
 };
 
 struct CudaEntry {
@@ -154,6 +160,8 @@ void cuda_target_free(CudaTarget *t)
             buffer_cache_free(t->cache);
         if (t->status)
             cu.MemFree(t->status);
+        if (t->flags)
+            cu.MemFree(t->flags);
         if (t->status_host)
             cu.MemFreeHost(t->status_host);
         if (t->start)
@@ -522,6 +530,32 @@ static dpp_status update_textures(CudaRun *R, const LaunchArgs *a, char *err, si
     return DPP_OK;
 }
 
+/* The target's flags words for a staged launch of at least words, grown
+ * when too few; the next epoch taken.  *clear says the whole buffer must be
+ * zeroed first: it is new (from the buffer cache, holding anything), or the
+ * epochs have run out and start again at 1. */
+static bool take_flags(CudaRun *R, size_t words, bool *clear)
+{
+    CudaTarget *t = R->t;
+    *clear = false;
+    if (words > t->flags_words) {
+        size_t want = words < 2 * t->flags_words ? 2 * t->flags_words : words;
+        void *p = cuda_alloc(R, 4 * want);
+        if (!p)
+            return false;
+        if (t->flags)
+            cuda_release(R, (void *)t->flags, 4 * t->flags_words);
+        t->flags = (CUdeviceptr)p;
+        t->flags_words = want;
+        *clear = true;
+    }
+    if (++t->epoch >= 1u << 30)
+        *clear = true;
+    if (*clear)
+        t->epoch = 1;
+    return true;
+}
+
 static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size)
 {
     CudaRun *R = ctx;
@@ -627,13 +661,13 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
     /* scratch: partials or tile state, and the flags, counted in the peak */
     if (info->shape != CUDA_ELEMENTS)
         scratch_size = (size_t)info->slot_bytes * blocks;
-    size_t flags_size = staged ? 4 * nflags : 0;
-    CUdeviceptr scratch = 0, flags = 0;
-    bool ok = true;
+    CUdeviceptr scratch = 0;
+    bool ok = true, clear = false;
     if (scratch_size && !(scratch = (CUdeviceptr)cuda_alloc(R, scratch_size)))
         ok = false;
-    if (ok && flags_size && !(flags = (CUdeviceptr)cuda_alloc(R, flags_size)))
+    if (ok && staged && !take_flags(R, nflags, &clear))
         ok = false;
+    size_t flags_size = staged ? 4 * (ok ? t->flags_words : nflags) : 0;
     if (!ok) {
         free(args);
         if (scratch)
@@ -653,11 +687,15 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
      * scratch can go back to the cache as soon as this one is queued */
     CUdeviceptr status = t->status, counts = t->status + 3 * sizeof(long long);
     CUresult r = CUDA_SUCCESS;
-    if (flags_size) {
-        r = cu.MemsetD32Async(flags, 0, nflags, NULL);
+    CUdeviceptr flags = staged ? t->flags : 0;
+    unsigned epoch = t->epoch;
+    if (clear) {
+        r = cu.MemsetD32Async(flags, 0, t->flags_words, NULL);
         a->stats->device_memsets++;
+        if (r != CUDA_SUCCESS)
+            t->epoch = (1u << 30) - 1; /* the next launch clears the buffer again */
     }
-    void *params[] = {args, &total, &per_block, &status, &counts, &scratch, &flags};
+    void *params[] = {args, &total, &per_block, &status, &counts, &scratch, &flags, &epoch};
     if (r == CUDA_SUCCESS)
         r = cu.LaunchKernel(fn, blocks, 1, 1, (unsigned)info->threads, 1, 1, 0, NULL, params, NULL);
     if (r == CUDA_SUCCESS)
@@ -665,8 +703,6 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
     free(args);
     if (scratch)
         cuda_release(R, (void *)scratch, scratch_size);
-    if (flags)
-        cuda_release(R, (void *)flags, flags_size);
     if (r != CUDA_SUCCESS) {
         snprintf(err, err_size, "launching kernel k%d of entry '%s' failed: %s", k->id, ir->entry->name,
                  cuda_error_text(r));
