@@ -686,18 +686,24 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
      * wins) and read once at the end; launches are stream-ordered, so the
      * scratch can go back to the cache as soon as this one is queued */
     CUdeviceptr status = t->status, counts = t->status + 3 * sizeof(long long);
-    CUresult r = CUDA_SUCCESS;
+    CUresult r;
     CUdeviceptr flags = staged ? t->flags : 0;
     unsigned epoch = t->epoch;
     if (clear) {
         r = cu.MemsetD32Async(flags, 0, t->flags_words, NULL);
         a->stats->device_memsets++;
-        if (r != CUDA_SUCCESS)
+        if (r != CUDA_SUCCESS) {
             t->epoch = (1u << 30) - 1; /* the next launch clears the buffer again */
+            free(args);
+            if (scratch)
+                cuda_release(R, (void *)scratch, scratch_size);
+            snprintf(err, err_size, "clearing the tile state of kernel k%d of entry '%s' failed: %s", k->id,
+                     ir->entry->name, cuda_error_text(r));
+            return DPP_ERROR_TARGET;
+        }
     }
     void *params[] = {args, &total, &per_block, &status, &counts, &scratch, &flags, &epoch};
-    if (r == CUDA_SUCCESS)
-        r = cu.LaunchKernel(fn, blocks, 1, 1, (unsigned)info->threads, 1, 1, 0, NULL, params, NULL);
+    r = cu.LaunchKernel(fn, blocks, 1, 1, (unsigned)info->threads, 1, 1, 0, NULL, params, NULL);
     if (r == CUDA_SUCCESS)
         a->stats->device_launches++;
     free(args);

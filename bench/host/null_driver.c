@@ -141,7 +141,7 @@ CUresult cuMemcpyDtoD_v2(CUdeviceptr d, CUdeviceptr s, size_t n)
 CUresult cuMemsetD32Async(CUdeviceptr d, unsigned v, size_t n, void *stream)
 {
     (void)d, (void)v, (void)n, (void)stream;
-    return OK;
+    return OUTCOME(NOT_SUPPORTED);
 }
 
 CUresult cuEventCreate(void **e, unsigned flags) { (void)flags; *e = &handle; return OK; }

@@ -4,7 +4,7 @@
  * host (argument checks, the plan, the kernel records, the buffer cache)
  * plus the null driver's trivial functions.  On a GPU this time comes before
  * the first launch reaches the device; a real driver adds its own cost per
- * launch and memset.  Prints CSV: entry,call,n,us_per_call.
+ * launch.  Prints CSV: entry,call,n,us_per_call.
  * usage: host_overhead PRIMS.dpp [CALLS] */
 #define _POSIX_C_SOURCE 200809L
 #include "dpp.h"
@@ -104,6 +104,17 @@ int main(int argc, char **argv)
             printf("%s,%s,%lld,%.2f\n", cases[k].entry, mode == 0 ? "dpp_run_async" : "dpp_run_device",
                    (long long)(cases[k].n0 * (cases[k].n1 < 0 ? 1 : cases[k].n1)), best);
         }
+    }
+    /* the staged kernels' counters and tile states are cleared only when
+     * their buffer is new or grows: a handful of memsets in all these runs */
+    dpp_stats st;
+    dpp_get_stats(c, &st);
+    fprintf(stderr, "host_overhead: %lld launches, %lld memsets\n", (long long)st.device_launches,
+            (long long)st.device_memsets);
+    if (st.device_memsets > 4 || st.device_launches < calls) {
+        fprintf(stderr, "host_overhead: expected at most 4 memsets of tile state in %lld launches\n",
+                (long long)st.device_launches);
+        return 1;
     }
     dpp_program_free(p);
     dpp_context_destroy(c);

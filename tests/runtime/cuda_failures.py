@@ -47,6 +47,17 @@ for fail, steps, message in cases:
     r = run(fail, steps)
     check(f"{fail} fails", r.returncode == 1 and message in r.stderr and not r.stdout.strip(),
           f"exit {r.returncode}: {r.stderr.strip()} {r.stdout.strip()}")
+# a memset (of the status words at a run's start, of a scan's tile state
+# before its buffer's first launch) that fails
+prims = os.path.join(root, "bench/gpu/prims.dpp")
+x = os.path.join(work, "x.npy")
+np.save(x, np.arange(5000, dtype=np.int32))
+for fail, code, message in [("", 0, ""), ("cuMemsetD32Async", 1, "failed: CUDA_ERROR_NOT_SUPPORTED")]:
+    r = subprocess.run([dppc, "run", prims, "--entry", "scan_i32", "--target=cuda", x], capture_output=True,
+                       text=True, timeout=120, env=dict(os.environ, DPP_LIBCUDA=null_driver, DPP_NULL_FAIL=fail))
+    check(f"scan, {fail or 'no failure'}", r.returncode == code and message in r.stderr and
+          (code == 0) == bool(r.stdout.strip()), f"exit {r.returncode}: {r.stderr.strip()}")
+
 # the device asked for: one the driver has, as a number
 for device, message in [("x", "DPP_CUDA_DEVICE=x: not a device number"),
                         ("3", "DPP_CUDA_DEVICE=3: there is 1 GPU (0 to 0)")]:
