@@ -1532,10 +1532,14 @@ size_t cuda_args_size(const IrProgram *ir)
 }
 
 /* A is __grid_constant__: read in place in parameter space, also through
- * the references k<N>_part and k<N>_join take */
+ * the references k<N>_part and k<N>_join take.  flags are counters (a
+ * scan's tile tickets, the blocks of a reduce or a row that have finished),
+ * 0 at a launch and put back to 0 by it; states are a scan's tile states,
+ * tagged with the launch's epoch, left as they are. */
 static const char *cuda_params =
     "(const __grid_constant__ dpp_args A, long long total, long long per_block, long long *restrict status, "
-    "long long *restrict counts, char *restrict scratch, unsigned *restrict flags, unsigned epoch)";
+    "long long *restrict counts, char *restrict scratch, unsigned *restrict flags, unsigned *restrict states, "
+    "unsigned epoch)";
 
 /* The body of one element (the parallel index e) for the up or run phase. */
 static void cuda_body(Emit *E, const IrKernel *k, bool up, Buf *body, int indent)
@@ -1895,7 +1899,7 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
     /* a warp per row */
     bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) k%d_rows_warp%s\n{\n", k->id,
             cuda_params);
-    bprintf(out, "    (void)per_block; (void)scratch; (void)flags; (void)epoch;\n");
+    bprintf(out, "    (void)per_block; (void)scratch; (void)flags; (void)states; (void)epoch;\n");
     prologue(E, out);
     cuda_inner_extent(out, &ext, inner);
     bool commutes = commutative_op(E->ir, r->op);
@@ -2089,7 +2093,7 @@ static void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
                 T, T, T, op, op, s->id);
         bprintf(&code, "        dpp_slot<%s> *agg = (dpp_slot<%s> *)scratch, *inc = agg + gridDim.x;\n", T, T);
         bprintf(&code, "        if (threadIdx.x < 32) {\n"
-                       "            const %s p = dpp_look_back<%s, %s>(agg, inc, flags + 2, epoch, tile_id, aggregate, %s_neutral());\n"
+                       "            const %s p = dpp_look_back<%s, %s>(agg, inc, states, epoch, tile_id, aggregate, %s_neutral());\n"
                        "            if (threadIdx.x == 0)\n                prefix_s%d = p;\n        }\n"
                        "        __syncthreads();\n"
                        "        /* what comes before each thread's items; the run phase adds it */\n"
@@ -2391,7 +2395,7 @@ static const char prims_cuda[] =
     "        atomicExch(&state[tile], dpp_pack(epoch << 2 | 2u, OP(prefix, aggregate)));\n"
     "    return prefix;\n"
     "}\n"
-    "/* flags holds two words a tile: the packed states, or the split flags */\n"
+    "/* two words a tile: the packed states, or the split flags */\n"
     "template <typename T, T (*OP)(T, T)>\n"
     "__device__ T dpp_look_back(dpp_slot<T> *agg, dpp_slot<T> *inc, unsigned *flags, unsigned epoch, long long tile,\n"
     "                          T aggregate, T neutral)\n"

@@ -20,6 +20,13 @@
  * evaluated by reductions that may stop early, the volume samples taken */
 enum { STATUS_WORDS = 5, STATUS_BYTES = STATUS_WORDS * sizeof(long long) };
 
+/* 32-bit words on the device, kept by the target */
+typedef struct {
+    CUdeviceptr p;
+    size_t words;
+    bool zeroed; /* cleared since it was allocated (or the epochs ran out) */
+} KeptWords;
+
 struct CudaTarget {
     CUdevice device;
     CUcontext context;
@@ -42,11 +49,10 @@ struct CudaTarget {
      * add up on the device (the first index error wins) until cuda_sync */
     int pending;
     const Source *pending_source; /* the program they ran, NULL if several */
-    /* the staged kernels' counters and tile states, kept between launches:
-     * each launch puts its counters back to 0 and tags its tile states with
-     * its epoch, so only a new (or regrown) buffer needs a memset */
-    CUdeviceptr flags;
-    size_t flags_words;
+    /* the staged kernels' counters and a scan's tile states, kept between
+     * launches: each launch puts its counters back to 0 and tags its tile
+     * states with its epoch, so only a new (or grown) buffer needs a memset */
+    KeptWords counters, states;
     unsigned epoch; /* of the last launch; below 2^30 */
 };
 
@@ -160,8 +166,10 @@ void cuda_target_free(CudaTarget *t)
             buffer_cache_free(t->cache);
         if (t->status)
             cu.MemFree(t->status);
-        if (t->flags)
-            cu.MemFree(t->flags);
+        if (t->counters.p)
+            cu.MemFree(t->counters.p);
+        if (t->states.p)
+            cu.MemFree(t->states.p);
         if (t->status_host)
             cu.MemFreeHost(t->status_host);
         if (t->start)
@@ -530,30 +538,35 @@ static dpp_status update_textures(CudaRun *R, const LaunchArgs *a, char *err, si
     return DPP_OK;
 }
 
-/* The target's flags words for a staged launch of at least words, grown
- * when too few; the next epoch taken.  *clear says the whole buffer must be
- * zeroed first: it is new (from the buffer cache, holding anything), or the
- * epochs have run out and start again at 1. */
-static bool take_flags(CudaRun *R, size_t words, bool *clear)
+/* At least words of k, grown when too few (to twice as many, at least); a
+ * new buffer (from the buffer cache, holding anything) is to be zeroed
+ * before use (clear_words). */
+static bool keep_words(CudaRun *R, KeptWords *k, size_t words)
 {
-    CudaTarget *t = R->t;
-    *clear = false;
-    if (words > t->flags_words) {
-        size_t want = words < 2 * t->flags_words ? 2 * t->flags_words : words;
-        void *p = cuda_alloc(R, 4 * want);
-        if (!p)
-            return false;
-        if (t->flags)
-            cuda_release(R, (void *)t->flags, 4 * t->flags_words);
-        t->flags = (CUdeviceptr)p;
-        t->flags_words = want;
-        *clear = true;
-    }
-    if (++t->epoch >= 1u << 30)
-        *clear = true;
-    if (*clear)
-        t->epoch = 1;
+    if (words <= k->words)
+        return true;
+    size_t want = words < 2 * k->words ? 2 * k->words : words;
+    void *p = cuda_alloc(R, 4 * want);
+    if (!p)
+        return false;
+    if (k->p)
+        cuda_release(R, (void *)k->p, 4 * k->words);
+    k->p = (CUdeviceptr)p;
+    k->words = want;
+    k->zeroed = false;
     return true;
+}
+
+/* Zeroes k unless it is known to be; true if it was cleared now. */
+static CUresult clear_words(KeptWords *k, ExecStats *stats, bool *cleared)
+{
+    *cleared = false;
+    if (k->zeroed)
+        return CUDA_SUCCESS;
+    CUresult r = cu.MemsetD32Async(k->p, 0, k->words, NULL);
+    stats->device_memsets++;
+    k->zeroed = *cleared = r == CUDA_SUCCESS;
+    return r;
 }
 
 static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size)
@@ -566,7 +579,7 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
     long long per_block = 0;
     long long tile = (long long)info->threads * info->items;
     unsigned blocks = 0;
-    size_t nflags = 2;
+    size_t ncounters = 2, nstates = 0;
     CUfunction fn = R->e->fn[k->id];
     size_t scratch_size = 0;
     bool staged = info->shape != CUDA_ELEMENTS;
@@ -607,7 +620,7 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
             blocks = (unsigned)(total * parts);
             if (parts > 1) {
                 staged = true;
-                nflags += (size_t)total;
+                ncounters += (size_t)total;
                 scratch_size = (size_t)info->chunk_bytes * blocks;
             }
         }
@@ -633,7 +646,7 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
             return DPP_ERROR_TARGET;
         }
         blocks = (unsigned)(tiles < 1 ? 1 : tiles);
-        nflags += 2 * (size_t)blocks; /* a tile's state: two words (dpp_look_back) */
+        nstates = 2 * (size_t)blocks; /* a tile's state: two words (dpp_look_back) */
         break;
     }
     }
@@ -662,18 +675,20 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
     if (info->shape != CUDA_ELEMENTS)
         scratch_size = (size_t)info->slot_bytes * blocks;
     CUdeviceptr scratch = 0;
-    bool ok = true, clear = false;
+    bool ok = true;
     if (scratch_size && !(scratch = (CUdeviceptr)cuda_alloc(R, scratch_size)))
         ok = false;
-    if (ok && staged && !take_flags(R, nflags, &clear))
+    if (ok && staged && !keep_words(R, &t->counters, ncounters))
         ok = false;
-    size_t flags_size = staged ? 4 * (ok ? t->flags_words : nflags) : 0;
+    if (ok && nstates && !keep_words(R, &t->states, nstates))
+        ok = false;
+    size_t flags_size = staged ? 4 * (t->counters.words + (nstates ? t->states.words : 0)) : 0;
     if (!ok) {
         free(args);
         if (scratch)
             cuda_release(R, (void *)scratch, scratch_size);
         snprintf(err, err_size, "out of memory: %zu bytes of a kernel's %s, with %lld bytes in use",
-                 scratch_size + flags_size, info->shape == CUDA_SCAN ? "tile state" : "partial results",
+                 scratch_size + 4 * (ncounters + nstates), info->shape == CUDA_SCAN ? "tile state" : "partial results",
                  (long long)a->in_use);
         size_t used = strlen(err);
         cuda_describe_memory(R, err + used, err_size - used);
@@ -686,23 +701,24 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
      * wins) and read once at the end; launches are stream-ordered, so the
      * scratch can go back to the cache as soon as this one is queued */
     CUdeviceptr status = t->status, counts = t->status + 3 * sizeof(long long);
-    CUresult r;
-    CUdeviceptr flags = staged ? t->flags : 0;
+    CUdeviceptr flags = staged ? t->counters.p : 0, states = nstates ? t->states.p : 0;
+    if (nstates && ++t->epoch >= 1u << 30)
+        t->states.zeroed = false; /* the epochs have run out: cleared, and from 1 again */
+    bool cleared = false;
+    CUresult r = staged ? clear_words(&t->counters, a->stats, &cleared) : CUDA_SUCCESS;
+    if (r == CUDA_SUCCESS && nstates && (r = clear_words(&t->states, a->stats, &cleared)) == CUDA_SUCCESS &&
+        cleared)
+        t->epoch = 1;
     unsigned epoch = t->epoch;
-    if (clear) {
-        r = cu.MemsetD32Async(flags, 0, t->flags_words, NULL);
-        a->stats->device_memsets++;
-        if (r != CUDA_SUCCESS) {
-            t->epoch = (1u << 30) - 1; /* the next launch clears the buffer again */
-            free(args);
-            if (scratch)
-                cuda_release(R, (void *)scratch, scratch_size);
-            snprintf(err, err_size, "clearing the tile state of kernel k%d of entry '%s' failed: %s", k->id,
-                     ir->entry->name, cuda_error_text(r));
-            return DPP_ERROR_TARGET;
-        }
+    if (r != CUDA_SUCCESS) {
+        free(args);
+        if (scratch)
+            cuda_release(R, (void *)scratch, scratch_size);
+        snprintf(err, err_size, "clearing the tile state of kernel k%d of entry '%s' failed: %s", k->id,
+                 ir->entry->name, cuda_error_text(r));
+        return DPP_ERROR_TARGET;
     }
-    void *params[] = {args, &total, &per_block, &status, &counts, &scratch, &flags, &epoch};
+    void *params[] = {args, &total, &per_block, &status, &counts, &scratch, &flags, &states, &epoch};
     r = cu.LaunchKernel(fn, blocks, 1, 1, (unsigned)info->threads, 1, 1, 0, NULL, params, NULL);
     if (r == CUDA_SUCCESS)
         a->stats->device_launches++;
