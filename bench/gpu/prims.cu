@@ -20,7 +20,8 @@
 //
 // It prints CSV: bench,impl,dtype,n,median_ms,gbps,error,note
 // and, with --check, the correctness sweep at sizes 0, 1, 1023, 2^20+17,
-// 2^28 and the repeated 2^30 matrix-product scan checked bit for bit
+// 2^28 and down again (scans, reduces, 8-row segmented reduces) and the
+// repeated 2^30 matrix-product scan checked bit for bit
 // against a sequential host loop.
 //
 // --items N compiles the scans and reduces with at most N items a thread in
@@ -494,7 +495,10 @@ static void bench_size(int64_t n)
 static int check_sizes(void)
 {
     int failures = 0;
-    for (int64_t n : {(int64_t)0, (int64_t)1, (int64_t)1023, ((int64_t)1 << 20) + 17, (int64_t)1 << 28}) {
+    // up, then down again: a scan after longer ones meets their tile states
+    // (tagged with older epochs) in the buffer the runtime keeps
+    for (int64_t n : {(int64_t)0, (int64_t)1, (int64_t)1023, ((int64_t)1 << 20) + 17, (int64_t)1 << 28,
+                      ((int64_t)1 << 20) + 17, (int64_t)1023}) {
         std::vector<int> xi = random_ints(n, 7);
         std::vector<float> xf = random_floats(n, 8, 0.0f, 1.0f);
         void *di = upload(xi), *df = upload(xf), *o = dalloc(4 * (size_t)n);
@@ -502,8 +506,10 @@ static int check_sizes(void)
         run_dpp("scan_i32", {darray(DPP_I32, di, n)}, {darray(DPP_I32, o, n)}, nullptr);
         dpp_stats launched;
         dpp_get_stats(ctx, &launched);
-        bool one = launched.device_launches == 1 && launched.device_memsets <= 1;
-        printf("check,scan_i32 launches,n=%lld,%lld kernel launch and %lld memset,%s\n", (long long)n,
+        // one launch; a memset each of the runtime's kept counters and tile
+        // states only when they are new or have grown
+        bool one = launched.device_launches == 1 && launched.device_memsets <= 2;
+        printf("check,scan_i32 launches,n=%lld,%lld kernel launch and %lld memsets,%s\n", (long long)n,
                (long long)launched.device_launches, (long long)launched.device_memsets, one ? "ok" : "WRONG");
         failures += !one;
         std::vector<int> got = download<int>(o, n);
@@ -530,6 +536,21 @@ static int check_sizes(void)
         ok = err < 1e-5;
         printf("check,scan_f32,n=%lld,error %.3g (bound 1e-5),%s\n", (long long)n, err, ok ? "ok" : "WRONG");
         failures += !ok;
+        // 8 long segments, after the scans: a row split over blocks counts
+        // its finished parts in the counters the scans' tickets used
+        const int64_t rows = 8, cols = n / rows;
+        if (cols > 0) {
+            run_dpp("segreduce_f32", {darray(DPP_F32, df, rows, cols)}, {darray(DPP_F32, o, rows)}, nullptr);
+            std::vector<double> sums((size_t)rows, 0.0);
+            for (int64_t r = 0; r < rows; r++)
+                for (int64_t j = 0; j < cols; j++)
+                    sums[(size_t)r] += xf[(size_t)(r * cols + j)];
+            err = rel_error(download<float>(o, rows), sums);
+            ok = err < 1e-5;
+            printf("check,segreduce_f32 8 rows,n=%lld,error %.3g (bound 1e-5),%s\n", (long long)(rows * cols), err,
+                   ok ? "ok" : "WRONG");
+            failures += !ok;
+        }
         for (void *p : {di, df, o})
             CK(cudaFree(p));
     }
