@@ -557,15 +557,14 @@ static bool keep_words(CudaRun *R, KeptWords *k, size_t words)
     return true;
 }
 
-/* Zeroes k unless it is known to be; true if it was cleared now. */
-static CUresult clear_words(KeptWords *k, ExecStats *stats, bool *cleared)
+/* Zeroes k unless it is known to be zero. */
+static CUresult clear_words(KeptWords *k, ExecStats *stats)
 {
-    *cleared = false;
     if (k->zeroed)
         return CUDA_SUCCESS;
     CUresult r = cu.MemsetD32Async(k->p, 0, k->words, NULL);
     stats->device_memsets++;
-    k->zeroed = *cleared = r == CUDA_SUCCESS;
+    k->zeroed = r == CUDA_SUCCESS;
     return r;
 }
 
@@ -704,29 +703,25 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
     CUdeviceptr flags = staged ? t->counters.p : 0, states = nstates ? t->states.p : 0;
     if (nstates && ++t->epoch >= 1u << 30)
         t->states.zeroed = false; /* the epochs have run out: cleared, and from 1 again */
-    bool cleared = false;
-    CUresult r = staged ? clear_words(&t->counters, a->stats, &cleared) : CUDA_SUCCESS;
-    if (r == CUDA_SUCCESS && nstates && (r = clear_words(&t->states, a->stats, &cleared)) == CUDA_SUCCESS &&
-        cleared)
+    CUresult r = staged ? clear_words(&t->counters, a->stats) : CUDA_SUCCESS;
+    if (r == CUDA_SUCCESS && nstates && !t->states.zeroed) {
+        r = clear_words(&t->states, a->stats);
         t->epoch = 1;
-    unsigned epoch = t->epoch;
-    if (r != CUDA_SUCCESS) {
-        free(args);
-        if (scratch)
-            cuda_release(R, (void *)scratch, scratch_size);
-        snprintf(err, err_size, "clearing the tile state of kernel k%d of entry '%s' failed: %s", k->id,
-                 ir->entry->name, cuda_error_text(r));
-        return DPP_ERROR_TARGET;
     }
+    const char *what = "clearing the counters and tile states of";
+    unsigned epoch = t->epoch;
     void *params[] = {args, &total, &per_block, &status, &counts, &scratch, &flags, &states, &epoch};
-    r = cu.LaunchKernel(fn, blocks, 1, 1, (unsigned)info->threads, 1, 1, 0, NULL, params, NULL);
+    if (r == CUDA_SUCCESS) {
+        what = "launching";
+        r = cu.LaunchKernel(fn, blocks, 1, 1, (unsigned)info->threads, 1, 1, 0, NULL, params, NULL);
+    }
     if (r == CUDA_SUCCESS)
         a->stats->device_launches++;
     free(args);
     if (scratch)
         cuda_release(R, (void *)scratch, scratch_size);
     if (r != CUDA_SUCCESS) {
-        snprintf(err, err_size, "launching kernel k%d of entry '%s' failed: %s", k->id, ir->entry->name,
+        snprintf(err, err_size, "%s kernel k%d of entry '%s' failed: %s", what, k->id, ir->entry->name,
                  cuda_error_text(r));
         return DPP_ERROR_TARGET;
     }

@@ -194,6 +194,16 @@ static double rel_error(const std::vector<float> &got, const std::vector<double>
     return scale > 0 ? err / scale : err;
 }
 
+// the float64 sum of each of rows rows of cols elements of m (row-major)
+static std::vector<double> row_sums(const std::vector<float> &m, int64_t rows, int64_t cols)
+{
+    std::vector<double> sums((size_t)rows, 0.0);
+    for (int64_t r = 0; r < rows; r++)
+        for (int64_t j = 0; j < cols; j++)
+            sums[(size_t)r] += m[(size_t)(r * cols + j)];
+    return sums;
+}
+
 static std::vector<float> random_floats(int64_t n, unsigned seed, float lo, float hi)
 {
     std::vector<float> v((size_t)n);
@@ -441,13 +451,7 @@ static void bench_size(int64_t n)
         for (int64_t r = 0; r <= rows; r++)
             offsets[(size_t)r] = (int)(r * cols);
         void *dm = upload(m), *doff = upload(offsets), *o = dalloc(4 * (size_t)rows), *c = dalloc(4 * (size_t)rows);
-        std::vector<double> ref((size_t)rows);
-        for (int64_t r = 0; r < rows; r++) {
-            double s = 0;
-            for (int64_t j = 0; j < cols; j++)
-                s += m[(size_t)(r * cols + j)];
-            ref[(size_t)r] = s;
-        }
+        std::vector<double> ref = row_sums(m, rows, cols);
         size_t tmp_bytes = 0;
         cub::DeviceSegmentedReduce::Sum(nullptr, tmp_bytes, (float *)dm, (float *)c, (int)rows, (int *)doff,
                                         (int *)doff + 1);
@@ -541,11 +545,7 @@ static int check_sizes(void)
         const int64_t rows = 8, cols = n / rows;
         if (cols > 0) {
             run_dpp("segreduce_f32", {darray(DPP_F32, df, rows, cols)}, {darray(DPP_F32, o, rows)}, nullptr);
-            std::vector<double> sums((size_t)rows, 0.0);
-            for (int64_t r = 0; r < rows; r++)
-                for (int64_t j = 0; j < cols; j++)
-                    sums[(size_t)r] += xf[(size_t)(r * cols + j)];
-            err = rel_error(download<float>(o, rows), sums);
+            err = rel_error(download<float>(o, rows), row_sums(xf, rows, cols));
             ok = err < 1e-5;
             printf("check,segreduce_f32 8 rows,n=%lld,error %.3g (bound 1e-5),%s\n", (long long)(rows * cols), err,
                    ok ? "ok" : "WRONG");
