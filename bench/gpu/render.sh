@@ -4,8 +4,9 @@
 # size with every formulation at 512^2 and 1024^2, fused and --no-fuse
 # (each in one process, so an out-of-memory render is followed by the
 # next), printing time, kernel time, launches, peak device memory and the
-# fall in the GPU's free memory; the MRI head, if given; then sr and over
-# at the largest size up to 1024^3 in float64 (--f64).  Logs and a
+# fall in the GPU's free memory; the MRI head, if given; then sr at the
+# largest size up to 1024^3 in float32 and float64 (--f64; the relative L2
+# between them in the log) and over in float64.  Logs and a
 # few images go to OUT_DIR.
 # usage: bench/gpu/render.sh LEXER_C OUT_DIR [SIZES] [MRI.nii.gz]
 set -uo pipefail
@@ -41,12 +42,26 @@ if [ -n "$mri" ]; then
   $r --volume "$mri" --tf mri --size 1024x1024 --method sr --target cuda -o "$out/img/mri_sr.png" \
      --npy "$out/mri_sr.npy" >>"$out/render.log" 2>&1
 fi
-# what float64 costs on the GPU: the largest size up to 1024^3 again, compiled
-# in float64 (after the MRI head, which is quicker)
+# what float64 costs on the GPU, and float32's error against it: sr at the
+# largest size up to 1024^3 in float32 and compiled in float64, over in
+# float64 (after the MRI head, which is quicker)
 n=${sizes##*,}
 [ "$n" -gt 1024 ] && n=1024
 echo "== procedural $n float64" >>"$out/render.log"
-$r --procedural "$n" --size 1024x1024 --method sr,over --target cuda --f64 -o "$out/img/f64_${n}.png" \
+for prec in f32 f64; do
+  $r --procedural "$n" --size 1024x1024 --method sr --target cuda $([ $prec = f64 ] && echo --f64) \
+     -o "$out/img/${prec}_${n}_sr_1024x1024.png" --npy "$out/${prec}_${n}_sr.npy" >>"$out/render.log" 2>&1
+  echo "exit $?" >>"$out/render.log"
+done
+$r --procedural "$n" --size 1024x1024 --method over --target cuda --f64 -o "$out/img/f64_${n}_over_1024x1024.png" \
    >>"$out/render.log" 2>&1
 echo "exit $?" >>"$out/render.log"
-grep -E "^==|on .*: [0-9]+x|error|exit" "$out/render.log" | head -200
+python3 - "$out/f32_${n}_sr.npy" "$out/f64_${n}_sr.npy" >>"$out/render.log" 2>&1 <<'EOF'
+import sys
+import numpy as np
+a, ref = np.load(sys.argv[1]), np.load(sys.argv[2])
+print(f"sr float32 vs float64: relative L2 {np.linalg.norm(a - ref) / np.linalg.norm(ref):.3e}, "
+      f"largest difference {np.abs(a - ref).max():.3e}")
+EOF
+rm -f "$out/f32_${n}_sr.npy" "$out/f64_${n}_sr.npy"
+grep -E "^==|on .*: [0-9]+x|error|exit|vs float64" "$out/render.log" | head -200
