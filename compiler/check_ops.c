@@ -33,7 +33,6 @@ static uint64_t next(uint64_t *s)
 static const double float_edges[] = {0.0, 1.0, -1.0, 0.5, 2.0, -3.25, 1e-3, 1e3, 1e-6, 7.0, INFINITY, -INFINITY};
 static const int64_t int_edges[] = {0, 1, -1, 2, -7, 100, 12345, INT32_MAX, INT32_MIN};
 
-static bool is_float_kind(TypeKind k) { return k == T_F16 || k == T_F32 || k == T_F64; }
 
 static bool supported(const Type *t)
 {
@@ -88,11 +87,11 @@ static Value make(const Type *t, uint64_t *s)
     if (t->kind == T_VEC) {
         v.kind = VAL_VEC;
         for (int i = 0; i < t->width; i++)
-            v.as.v[i] = is_float_kind(t->base) ? sample_float(s, t->base) : (double)sample_int(s, t->base);
+            v.as.v[i] = kind_is_float(t->base) ? sample_float(s, t->base) : (double)sample_int(s, t->base);
         return v;
     }
     v.kind = VAL_SCALAR;
-    if (is_float_kind(t->kind))
+    if (kind_is_float(t->kind))
         v.as.f = sample_float(s, t->kind);
     else
         v.as.i = sample_int(s, t->kind);
@@ -124,7 +123,7 @@ static double magnitude(const Type *t, Value v)
                 m = fmax(m, fabs(v.as.v[i]));
         return m;
     }
-    if (is_float_kind(t->kind))
+    if (kind_is_float(t->kind))
         return isfinite(v.as.f) ? fabs(v.as.f) : 0;
     return 0;
 }
@@ -139,11 +138,11 @@ static bool has(const Type *t, Value v, int (*pred)(double))
     }
     if (t->kind == T_VEC) {
         for (int i = 0; i < t->width; i++)
-            if (is_float_kind(t->base) && pred(v.as.v[i]))
+            if (kind_is_float(t->base) && pred(v.as.v[i]))
                 return true;
         return false;
     }
-    return is_float_kind(t->kind) && pred(v.as.f);
+    return kind_is_float(t->kind) && pred(v.as.f);
 }
 
 static int is_nan(double x) { return isnan(x); }
@@ -159,12 +158,12 @@ static bool equal(const Type *t, Value a, Value b, double scale)
     }
     if (t->kind == T_VEC) {
         for (int i = 0; i < t->width; i++) {
-            if (is_float_kind(t->base) ? !close_enough(a.as.v[i], b.as.v[i], scale) : a.as.v[i] != b.as.v[i])
+            if (kind_is_float(t->base) ? !close_enough(a.as.v[i], b.as.v[i], scale) : a.as.v[i] != b.as.v[i])
                 return false;
         }
         return true;
     }
-    if (is_float_kind(t->kind))
+    if (kind_is_float(t->kind))
         return close_enough(a.as.f, b.as.f, scale);
     return a.as.i == b.as.i;
 }

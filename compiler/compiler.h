@@ -212,6 +212,27 @@ typedef struct {
                        is not yet published (0: it spins); cuda_backoff_valid */
 } CudaTuning;
 
+/* Everything that decides what one entry compiles to, for fusion and
+ * emission alike.  dppc and the runtime fill it from their options and hand
+ * it to compile_entry once; no pass changes it afterwards. */
+typedef struct {
+    bool no_fuse;       /* materialise every operation (an eager array library) */
+    /* test hook, deliberately wrong: ignore the barrier of a reduction over
+     * the kernel's parallel axes, so that a consumer reads a partial result */
+    bool wrong_barrier_fusion;
+    bool debug;         /* out-of-range indices are errors (else clamped) */
+    /* CUDA: whole rank-3 volumes are sampled by the texture unit's trilinear
+     * filter (weights with 8 fraction bits) instead of exactly in software */
+    bool texture;
+    /* every volume sample taken is counted (the run's samples_evaluated) */
+    bool count_samples;
+    /* a reduce folded by one thread along its axis (a ray's samples, a row)
+     * is a cascade, the pairwise sum in order, unless it stops early */
+    bool pairwise;
+    /* CUDA: the kernels' shape, for tuning on a GPU */
+    CudaTuning cuda;
+} CompileOptions;
+
 typedef struct {
     Arena *arena;
     const Program *ast;
@@ -233,16 +254,8 @@ typedef struct {
     int nops;
     const Decl **ops;
     IrOp *opinfo; /* parallel to ops, after ir_lower */
-    /* CUDA: whole rank-3 volumes are sampled by the texture unit's trilinear
-     * filter (weights with 8 fraction bits) instead of exactly in software */
-    bool texture;
-    /* every volume sample taken is counted (the run's samples_evaluated) */
-    bool count_samples;
-    /* CUDA: the kernels' shape, for tuning on a GPU */
-    CudaTuning cuda;
-    /* a reduce folded by one thread along its axis (a ray's samples, a row)
-     * is a cascade, the pairwise sum in order, unless it stops early */
-    bool pairwise;
+    /* what the pipeline was asked for (compile_entry), fixed before lowering */
+    CompileOptions options;
     /* after ir_fuse */
     bool fused;
     int nkernels;
@@ -255,15 +268,11 @@ typedef struct {
 
 /* Lowers one checked entry point.  Constructs the compiled backends do not
  * support yet are reported as located errors; returns NULL after any. */
-IrProgram *ir_lower(Arena *arena, const Program *program, const Decl *entry, Diag *diag);
-
-typedef struct {
-    bool no_fuse; /* materialise every operation */
-    /* test hook, deliberately wrong: ignore the barrier of a reduction over
-     * the kernel's parallel axes, so that a consumer reads a partial result */
-    bool wrong_barrier_fusion;
-} FuseOptions;
-void ir_fuse(IrProgram *ir, FuseOptions options);
+IrProgram *ir_lower(Arena *arena, const Program *program, const Decl *entry, const CompileOptions *options,
+                    Diag *diag);
+/* Groups the nodes into kernels (unless options.no_fuse), chooses each
+ * kernel's strategy and orders the plan's steps. */
+void ir_fuse(IrProgram *ir);
 
 int ir_find(const IrProgram *ir, int axis);
 /* Calls fn on each direct operand of e (a read's indices and argument
@@ -325,7 +334,20 @@ int ir_kernel_order(const IrProgram *ir, int *position_of_kernel);
  * runtime finds by name: k<N>_run (and k<N>_finish, k<N>_scratch for
  * kernels with a reduction or scan over the whole pool). */
 typedef enum { DIALECT_C, DIALECT_CUDA } Dialect;
-char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug);
+char *emit_kernels(const IrProgram *ir, Dialect dialect);
+
+/* The compiler's one pipeline (pipeline.c), which dppc and the runtime both
+ * call: lower the checked entry, fuse it into kernels and order the plan,
+ * then print its kernels in a dialect, stopping after the stage asked for
+ * (dppc --emit=ir stops after lowering).  The texture option is kept only
+ * for the CUDA dialect.  Returns false after a located error in diag. */
+typedef enum { STAGE_LOWER, STAGE_FUSE, STAGE_EMIT } CompileStage;
+typedef struct {
+    IrProgram *ir;  /* in arena */
+    char *code;     /* STAGE_EMIT: the kernels' source, malloc'd (the caller frees it) */
+} CompiledEntry;
+bool compile_entry(Arena *arena, const Program *program, const Decl *entry, const CompileOptions *options,
+                   CompileStage last, Dialect dialect, Diag *diag, CompiledEntry *out);
 
 /* The CUDA dialect has one kernel per IR kernel, extern "C" k<N>, of the
  * signature

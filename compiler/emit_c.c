@@ -218,7 +218,6 @@ static const char *tname(Emit *E, const Type *t)
     return name;
 }
 
-static bool is_float_kind(TypeKind k) { return k == T_F32 || k == T_F64; }
 
 /* ---- variables in scope ---- */
 
@@ -265,7 +264,7 @@ static const char *float_literal(Emit *E, double v, TypeKind k)
 static const char *constant(Emit *E, const IrExpr *e)
 {
     TypeKind k = e->type->kind;
-    if (is_float_kind(k))
+    if (kind_is_arith_float(k))
         return float_literal(E, e->as.c.f, k);
     if (k == T_F16)
         return fmt(E, "dpp_f2h(%a)", e->as.c.f);
@@ -292,7 +291,7 @@ static const char *arith(Emit *E, TokenKind op, TypeKind k, const char *a, const
         const char *c = op == TOK_AMP ? "&" : op == TOK_PIPE ? "|" : "^";
         return fmt(E, "((dpp_bool)(%s %s %s))", a, c, b);
     }
-    if (is_float_kind(k)) {
+    if (kind_is_arith_float(k)) {
         switch (op) {
         case TOK_PLUS: return fmt(E, "(%s + %s)", a, b);
         case TOK_MINUS: return fmt(E, "(%s - %s)", a, b);
@@ -386,7 +385,7 @@ static const char *unary(Emit *E, const IrExpr *e)
     int n = t->kind == T_VEC ? t->width : 1;
     for (int i = 0; i < n; i++) {
         const char *x = component(E, t, a, i);
-        parts[i] = is_float_kind(k) ? fmt(E, "(-%s)", x)
+        parts[i] = kind_is_arith_float(k) ? fmt(E, "(-%s)", x)
                                     : fmt(E, "((%s)(0 - (%s)%s))", scalar_name(k), unsigned_of(k), x);
     }
     return t->kind == T_VEC ? make_vec(E, t, parts) : parts[0];
@@ -396,7 +395,7 @@ static const char *math_scalar(Emit *E, Builtin b, TypeKind k, const char **v)
 {
     bool f = k == T_F32;
     const char *sfx = f ? "f" : "";
-    if (!is_float_kind(k)) {
+    if (!kind_is_arith_float(k)) {
         const char *T = scalar_name(k);
         switch (b) {
         case BUILTIN_ABS: return fmt(E, "((%s)(%s < 0 ? (%s)(0 - (%s)%s) : %s))", T, v[0], T, unsigned_of(k), v[0], v[0]);
@@ -500,11 +499,11 @@ static const char *convert_scalar(Emit *E, TypeKind from, TypeKind to, const cha
         return convert_scalar(E, T_F32, to, fmt(E, "dpp_h2f(%s)", v));
     if (to == T_F16)
         return fmt(E, "dpp_f2h((double)%s)", v);
-    if (is_float_kind(to))
+    if (kind_is_arith_float(to))
         return fmt(E, "((%s)%s)", scalar_name(to), v);
     if (to == T_BOOL)
         return fmt(E, "((dpp_bool)(%s != 0))", v);
-    if (is_float_kind(from))
+    if (kind_is_arith_float(from))
         return fmt(E, "dpp_f2i_%s((double)%s)", short_name(to), v);
     return fmt(E, "((%s)%s)", scalar_name(to), v);
 }
@@ -687,7 +686,7 @@ from_memory:;
 static const char *sample_call(Emit *E, const IrExpr *r, const IrNode *n, const char *base, const char *at, int count,
                                int rest);
 
-/* a sample or lookup; volume samples are counted when ir->count_samples */
+/* a sample or lookup; volume samples are counted when options.count_samples */
 static const char *sample(Emit *E, const IrExpr *r)
 {
     const IrNode *n = r->as.read.node;
@@ -703,7 +702,7 @@ static const char *sample(Emit *E, const IrExpr *r)
         size = fmt(E, "(%s * %s)", size, extent_var(E, n->axes[d]));
     const char *base = fmt(E, "(%s + (%s) * %s)", buffer(E, n), count ? lin : "0", size);
     const char *at = expr(E, r->as.read.arg);
-    if (r->kind == X_SAMPLE && E->ir->count_samples)
+    if (r->kind == X_SAMPLE && E->ir->options.count_samples)
         return fmt(E, "(sampled++, %s)", sample_call(E, r, n, base, at, count, rest));
     return sample_call(E, r, n, base, at, count, rest);
 }
@@ -711,7 +710,7 @@ static const char *sample(Emit *E, const IrExpr *r)
 static const char *sample_call(Emit *E, const IrExpr *r, const IrNode *n, const char *base, const char *at, int count,
                                int rest)
 {
-    if (r->kind == X_SAMPLE && rest == 3 && count == 0 && E->dialect == DIALECT_CUDA && E->ir->texture &&
+    if (r->kind == X_SAMPLE && rest == 3 && count == 0 && E->dialect == DIALECT_CUDA && E->ir->options.texture &&
         E->tex_slot && E->tex_slot[n->id] >= 0 && r->type->kind == T_F32) {
         TypeKind k = n->elem->kind;
         /* integer texels are read normalised to [0, 1]: scaled back */
@@ -1005,7 +1004,7 @@ static void emit_node(Emit *E, const IrNode *n)
         /* pairwise: a binary counter of partial folds, level l holding the
          * fold of the 2^l elements before the current run; combined from the
          * oldest (highest) level down at the end, so the order is kept */
-        bool cascade = !par_reduce && ir->pairwise && !n->stops_early;
+        bool cascade = !par_reduce && ir->options.pairwise && !n->stops_early;
         if (!par_reduce) {
             Block *b = top(E);
             Buf *saved = E->cur;
@@ -1142,13 +1141,13 @@ static void prologue(Emit *E, Buf *out)
             bprintf(out, "    const %s h%d = {{", tname(E, t), h);
             for (int c = 0; c < t->width; c++)
                 bprintf(out, "%s(%s)%s[%d].%s[%d]", c ? ", " : "", scalar_name(t->base), S, h,
-                        is_float_kind(t->base) ? "f" : "i", c);
+                        kind_is_arith_float(t->base) ? "f" : "i", c);
             bprintf(out, "}};\n");
         } else if (t->kind == T_F16) {
             bprintf(out, "    const dpp_f16 h%d = (dpp_f16)%s[%d].i[0];\n", h, S, h);
         } else {
             bprintf(out, "    const %s h%d = (%s)%s[%d].%s[0];\n", scalar_name(t->kind), h, scalar_name(t->kind), S, h,
-                    is_float_kind(t->kind) ? "f" : "i");
+                    kind_is_arith_float(t->kind) ? "f" : "i");
         }
         bprintf(out, "    (void)h%d;\n", h);
     }
@@ -1424,12 +1423,12 @@ static void emit_kernel(Emit *E, Buf *out, const IrKernel *k)
 
 /* ---- the CUDA dialect's kernels ---- */
 
-#define CUDA_THREADS 256 /* a block's threads unless ir->cuda.threads says otherwise */
+#define CUDA_THREADS 256 /* a block's threads unless ir->options.cuda.threads says otherwise */
 #define CUDA_STAGE_BYTES 36864 /* shared memory for the staged tiles of one block */
 
 static size_t slot_size(const Type *t) { return (ir_type_size(t) + 7) / 8 * 8; }
 
-static int cuda_threads(const IrProgram *ir) { return ir->cuda.threads ? ir->cuda.threads : CUDA_THREADS; }
+static int cuda_threads(const IrProgram *ir) { return ir->options.cuda.threads ? ir->options.cuda.threads : CUDA_THREADS; }
 
 static bool staged_reduce(const IrProgram *ir, const IrKernel *k, const IrNode *n)
 {
@@ -1480,9 +1479,9 @@ void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *in
         }
     }
     /* items per thread: as many as the shared memory allows, at most 16 or
-     * ir->cuda.items; above 16 a multiple of 4 (the vector moves) */
+     * ir->options.cuda.items; above 16 a multiple of 4 (the vector moves) */
     size_t per_item = staged * (size_t)threads * 33 / 32 + 1;
-    int items = (int)(CUDA_STAGE_BYTES / per_item), most = ir->cuda.items ? ir->cuda.items : 16;
+    int items = (int)(CUDA_STAGE_BYTES / per_item), most = ir->options.cuda.items ? ir->options.cuda.items : 16;
     if (most > 16 && items > 16)
         items = items / 4 * 4;
     info->items = items < 1 ? 1 : items > most ? most : items;
@@ -1521,7 +1520,7 @@ int cuda_texture_slots(const IrProgram *ir, int *slot_of_node)
 size_t cuda_args_size(const IrProgram *ir)
 {
     size_t size = 64 * (size_t)(ir->nhosts > 0 ? ir->nhosts : 1) + 8 * (size_t)(ir->nnodes > 0 ? ir->nnodes : 1);
-    if (ir->texture) {
+    if (ir->options.texture) {
         int *slot = calloc((size_t)ir->nnodes + 1, sizeof(int));
         if (!slot)
             abort();
@@ -2637,9 +2636,9 @@ static const char prelude_common[] =
     "DPP_LOOKUP_VEC(f64, double, 2) DPP_LOOKUP_VEC(f64, double, 3) DPP_LOOKUP_VEC(f64, double, 4)\n"
     "\n";
 
-char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
+char *emit_kernels(const IrProgram *ir, Dialect dialect)
 {
-    Emit emit_state = {.ir = ir, .dialect = dialect, .debug = debug};
+    Emit emit_state = {.ir = ir, .dialect = dialect, .debug = ir->options.debug};
     Emit *E = &emit_state;
     E->emitted = calloc((size_t)ir->nnodes + 1, sizeof(bool));
     E->uses_buffer = calloc((size_t)ir->nnodes + 1, sizeof(bool));
@@ -2649,7 +2648,7 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
     if (!E->emitted || !E->uses_buffer || !E->vec_load || !E->vec_store || !E->let_value)
         abort();
     int ntex = 0;
-    if (dialect == DIALECT_CUDA && ir->texture) {
+    if (dialect == DIALECT_CUDA && ir->options.texture) {
         E->tex_slot = calloc((size_t)ir->nnodes + 1, sizeof(int));
         if (!E->tex_slot)
             abort();
@@ -2667,7 +2666,7 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
     bprintf(&out, "/* generated by dppc from entry '%s': %d kernel%s */\n", ir->entry->name, ir->nkernels,
             ir->nkernels == 1 ? "" : "s");
     bprintf(&out, "%s%s", dialect == DIALECT_CUDA ? header_cuda : header_c, prelude_common);
-    bprintf(&out, "#define DPP_COUNT_SAMPLES %d\n", ir->count_samples ? 1 : 0);
+    bprintf(&out, "#define DPP_COUNT_SAMPLES %d\n", ir->options.count_samples ? 1 : 0);
     bappend(&out, &E->types);
     if (dialect == DIALECT_CUDA) {
         bprintf(&out, "typedef struct { dpp_host s[%d]; void *b[%d];", ir->nhosts > 0 ? ir->nhosts : 1,
@@ -2675,7 +2674,7 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, bool debug)
         if (ntex)
             bprintf(&out, " unsigned long long t[%d];", ntex);
         bprintf(&out, " } dpp_args;\n#define DPP_THREADS %d\n#define DPP_BACKOFF_NS %d\n%s", cuda_threads(ir),
-                ir->cuda.backoff_ns, prims_cuda);
+                ir->options.cuda.backoff_ns, prims_cuda);
     }
     bprintf(&out, "\n");
     bappend(&out, &ops);

@@ -20,7 +20,7 @@
 
 typedef struct {
     IrProgram *ir;
-    FuseOptions options;
+    CompileOptions options;
     int cap;          /* kernels allocated */
     int *open;        /* per kernel: the open loop path */
     int *nopen;
@@ -696,8 +696,9 @@ static void mark_in_place(IrProgram *ir)
     }
 }
 
-void ir_fuse(IrProgram *ir, FuseOptions options)
+void ir_fuse(IrProgram *ir)
 {
+    const CompileOptions options = ir->options;
     Fuse fuse_state = {.ir = ir, .options = options};
     Fuse *F = &fuse_state;
     F->node_pos = arena_alloc(ir->arena, sizeof(int) * (size_t)(ir->nnodes + 1));

@@ -1527,9 +1527,11 @@ static void add_output(Lower *L, LVal *v, Range where)
     ir->outputs = grown;
 }
 
-IrProgram *ir_lower(Arena *arena, const Program *program, const Decl *entry, Diag *diag)
+IrProgram *ir_lower(Arena *arena, const Program *program, const Decl *entry, const CompileOptions *options,
+                    Diag *diag)
 {
     IrProgram *ir = arena_alloc(arena, sizeof *ir);
+    ir->options = *options;
     ir->arena = arena;
     ir->ast = program;
     ir->entry = entry;

@@ -25,7 +25,7 @@ char *arena_strndup(Arena *arena, const char *s, size_t n);
 
 /* ---- source and diagnostics ------------------------------------------ */
 
-typedef struct {
+typedef struct Source {
     char *path;     /* as the user named it */
     char *text;     /* contents, followed by one NUL sentinel */
     int32_t length; /* bytes, without the sentinel */
@@ -190,6 +190,8 @@ Type *type_array(Arena *arena, Type *elem, int rank, const Size *dims);
 Type *type_tuple(Arena *arena, int count, Type **fields);
 bool type_is_int(const Type *type);
 bool type_is_float(const Type *type); /* f32, f64 (not the storage f16) */
+bool kind_is_float(TypeKind kind);      /* f16, f32, f64: a value held as a double */
+bool kind_is_arith_float(TypeKind kind); /* f32, f64: what float arithmetic is done in */
 bool type_is_numeric(const Type *type);
 bool type_contains_array(const Type *type);
 /* Same shape ignoring array extents; T_ERROR matches anything. */
@@ -358,7 +360,7 @@ struct Decl {
     bool checked;            /* a constant's type is known */
 };
 
-typedef struct {
+typedef struct Program {
     int count;
     Decl **decls;
     int broken_count;     /* declarations that failed to parse, by name: */

@@ -123,7 +123,6 @@ static double round_float(const Interp *I, TypeKind k, double x)
     return x;
 }
 
-static bool is_float_kind(TypeKind k) { return k == T_F16 || k == T_F32 || k == T_F64; }
 
 /* Saturating float to integer conversion; NaN becomes 0. */
 static int64_t float_to_int(TypeKind k, double x)
@@ -147,14 +146,14 @@ static int64_t float_to_int(TypeKind k, double x)
 
 static double scalar_as_double(TypeKind k, Value v)
 {
-    return is_float_kind(k) ? v.as.f : (double)v.as.i;
+    return kind_is_float(k) ? v.as.f : (double)v.as.i;
 }
 
 static Value convert_scalar(const Interp *I, TypeKind from, TypeKind to, Value v)
 {
-    if (is_float_kind(to))
+    if (kind_is_float(to))
         return scalar_f(round_float(I, to, scalar_as_double(from, v)));
-    if (is_float_kind(from))
+    if (kind_is_float(from))
         return scalar_i(float_to_int(to, v.as.f));
     return scalar_i(wrap_int(to, v.as.i));
 }
@@ -509,7 +508,7 @@ static void release_all(Value *values, int count)
 /* Elementwise arithmetic on one scalar kind. */
 static Value arith(Interp *I, TokenKind op, TypeKind k, Value a, Value b)
 {
-    if (is_float_kind(k)) {
+    if (kind_is_float(k)) {
         double x = a.as.f, y = b.as.f, r;
         switch (op) {
         case TOK_PLUS: r = x + y; break;
@@ -571,14 +570,14 @@ static Value binary_values(Interp *I, TokenKind op, const Type *ta, const Type *
     for (int k = 0; k < result->width; k++) {
         Value x = ta->kind == T_VEC ? component(a, k) : a;
         Value y = tb->kind == T_VEC ? component(b, k) : b;
-        if (!is_float_kind(base)) {
+        if (!kind_is_float(base)) {
             if (ta->kind == T_VEC)
                 x = scalar_i((int64_t)x.as.f);
             if (tb->kind == T_VEC)
                 y = scalar_i((int64_t)y.as.f);
         }
         Value z = arith(I, op, base, x, y);
-        r.as.v[k] = is_float_kind(base) ? z.as.f : (double)z.as.i;
+        r.as.v[k] = kind_is_float(base) ? z.as.f : (double)z.as.i;
     }
     return r;
 }
@@ -605,7 +604,7 @@ static Value eval_binary(Interp *I, const Expr *e)
     switch (op) {
     case TOK_EQ: case TOK_NE: case TOK_LT: case TOK_LE: case TOK_GT: case TOK_GE: {
         bool result;
-        if (is_float_kind(ta->kind)) {
+        if (kind_is_float(ta->kind)) {
             double x = a.as.f, y = b.as.f;
             result = op == TOK_EQ ? x == y : op == TOK_NE ? x != y : op == TOK_LT ? x < y
                      : op == TOK_LE ? x <= y : op == TOK_GT ? x > y : x >= y;
@@ -637,10 +636,10 @@ static Value eval_unary(Interp *I, const Expr *e)
     default:
         if (t->kind == T_VEC) {
             for (int k = 0; k < t->width; k++)
-                a.as.v[k] = is_float_kind(t->base) ? -a.as.v[k] : (double)wrap_int(t->base, -(int64_t)a.as.v[k]);
+                a.as.v[k] = kind_is_float(t->base) ? -a.as.v[k] : (double)wrap_int(t->base, -(int64_t)a.as.v[k]);
             return a;
         }
-        if (is_float_kind(t->kind))
+        if (kind_is_float(t->kind))
             return scalar_f(-a.as.f);
         return scalar_i(wrap_int(t->kind, (int64_t)(0 - (uint64_t)a.as.i)));
     }
@@ -690,7 +689,7 @@ static double math2(const Interp *I, Builtin b, TypeKind k, double x, double y)
 
 static Value scalar_math(Interp *I, Builtin b, TypeKind k, Value *v, int n)
 {
-    if (!is_float_kind(k)) {
+    if (!kind_is_float(k)) {
         int64_t x = v[0].as.i;
         switch (b) {
         case BUILTIN_ABS: return scalar_i(wrap_int(k, x < 0 ? (int64_t)(0 - (uint64_t)x) : x));
@@ -763,11 +762,11 @@ static Value eval_math(Interp *I, const Expr *e, Builtin b, Value *v, int n)
         for (int a = 0; a < n; a++) {
             const Type *ta = e->as.call.args[a]->type;
             parts[a] = ta->kind == T_VEC ? scalar_f(v[a].as.v[i]) : v[a];
-            if (!is_float_kind(k))
+            if (!kind_is_float(k))
                 parts[a] = ta->kind == T_VEC ? scalar_i((int64_t)v[a].as.v[i]) : v[a];
         }
         Value z = scalar_math(I, b, k, parts, n);
-        r.as.v[i] = is_float_kind(k) ? z.as.f : (double)z.as.i;
+        r.as.v[i] = kind_is_float(k) ? z.as.f : (double)z.as.i;
     }
     return r;
 }
@@ -789,14 +788,14 @@ static Value eval_convert(Interp *I, const Expr *e, Value *v, int n)
             TypeKind fk;
             if (n == 1 && from->kind == T_VEC) {
                 fk = from->base;
-                s = is_float_kind(fk) ? scalar_f(v[0].as.v[k]) : scalar_i((int64_t)v[0].as.v[k]);
+                s = kind_is_float(fk) ? scalar_f(v[0].as.v[k]) : scalar_i((int64_t)v[0].as.v[k]);
             } else {
                 Value src = n == 1 ? v[0] : v[k];
                 fk = (n == 1 ? from : e->as.call.args[k]->type)->kind;
                 s = src;
             }
             Value c = convert_scalar(I, fk, to->base, s);
-            r.as.v[k] = is_float_kind(to->base) ? c.as.f : (double)c.as.i;
+            r.as.v[k] = kind_is_float(to->base) ? c.as.f : (double)c.as.i;
         }
         return r;
     }
@@ -1206,7 +1205,7 @@ static Value eval(Interp *I, const Expr *e)
         return NONE;
     switch (e->kind) {
     case E_INT:
-        if (is_float_kind(e->type->kind))
+        if (kind_is_float(e->type->kind))
             return scalar_f(round_float(I, e->type->kind, (double)e->as.int_lit.value));
         return scalar_i(wrap_int(e->type->kind, (int64_t)e->as.int_lit.value));
     case E_FLOAT:
@@ -1241,7 +1240,7 @@ static Value eval(Interp *I, const Expr *e)
         int k = e->as.field.position;
         if (base.kind == VAL_VEC) {
             const Type *bt = e->as.field.base->type;
-            return is_float_kind(bt->base) ? scalar_f(base.as.v[k]) : scalar_i((int64_t)base.as.v[k]);
+            return kind_is_float(bt->base) ? scalar_f(base.as.v[k]) : scalar_i((int64_t)base.as.v[k]);
         }
         Value r = base.as.tuple->items[k];
         value_retain(r);
@@ -1431,7 +1430,7 @@ void value_print(FILE *out, const Type *t, Value v, bool float64)
         for (int k = 0; k < t->width; k++) {
             if (k)
                 fputs(", ", out);
-            Value s = is_float_kind(t->base) ? scalar_f(v.as.v[k]) : scalar_i((int64_t)v.as.v[k]);
+            Value s = kind_is_float(t->base) ? scalar_f(v.as.v[k]) : scalar_i((int64_t)v.as.v[k]);
             print_scalar(out, t->base, s, float64);
         }
         fputc(')', out);

@@ -66,7 +66,9 @@ bool type_is_int(const Type *t)
     return t->kind == T_I32 || t->kind == T_I64 || t->kind == T_U8 || t->kind == T_U16;
 }
 
-bool type_is_float(const Type *t) { return t->kind == T_F32 || t->kind == T_F64; }
+bool kind_is_float(TypeKind k) { return k == T_F16 || k == T_F32 || k == T_F64; }
+bool kind_is_arith_float(TypeKind k) { return k == T_F32 || k == T_F64; }
+bool type_is_float(const Type *t) { return kind_is_arith_float(t->kind); }
 bool type_is_numeric(const Type *t) { return type_is_int(t) || type_is_float(t); }
 
 bool type_contains_array(const Type *t)

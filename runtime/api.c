@@ -34,6 +34,7 @@ struct dpp_program {
     Arena *arena;
     Source *source;
     Program *ast;
+    bool owned; /* arena, source and ast are the program's to free */
     int nentries;
     Entry *entries;
 };
@@ -167,6 +168,28 @@ void dpp_reset_stats(dpp_context *c) { memset(&c->stats, 0, sizeof c->stats); }
 
 /* ---- compiling ---- */
 
+/* A program over a checked AST; with owned, the program frees the arena
+ * and source when it is freed, else they are the caller's (dpp_compile_checked). */
+static dpp_status program_new(dpp_context *c, Source *source, Arena *arena, Program *ast, bool owned,
+                              dpp_program **out)
+{
+    dpp_program *p = calloc(1, sizeof *p);
+    Entry *entries = calloc((size_t)ast->count + 1, sizeof(Entry));
+    if (!p || !entries) {
+        free(p);
+        free(entries);
+        return fail(c, DPP_ERROR_MEMORY, "out of memory");
+    }
+    p->ctx = c;
+    p->arena = arena;
+    p->source = source;
+    p->ast = ast;
+    p->owned = owned;
+    p->entries = entries;
+    *out = p;
+    return DPP_OK;
+}
+
 dpp_status dpp_compile(dpp_context *c, const char *path, const char *text, size_t length, dpp_program **out)
 {
     *out = NULL;
@@ -199,19 +222,29 @@ dpp_status dpp_compile(dpp_context *c, const char *path, const char *text, size_
         return DPP_ERROR_PROGRAM;
     }
     free(diag_text);
-    dpp_program *p = calloc(1, sizeof *p);
-    if (!p)
-        abort();
-    p->ctx = c;
-    p->arena = arena;
-    p->source = source;
-    p->ast = ast;
-    p->entries = calloc((size_t)ast->count + 1, sizeof(Entry));
-    if (!p->entries)
-        abort();
+    c->stats.front_end_runs++;
+    dpp_status st = program_new(c, source, arena, ast, true, out);
+    if (st != DPP_OK) {
+        arena_free(arena);
+        source_free(source);
+    }
     c->stats.compile_ms += runtime_now_ms() - t0;
-    *out = p;
-    return DPP_OK;
+    return st;
+}
+
+dpp_status dpp_compile_checked(dpp_context *c, const struct Source *source, const struct Program *ast,
+                               dpp_program **out)
+{
+    *out = NULL;
+    c->error[0] = 0;
+    if (!source || !ast)
+        return fail(c, DPP_ERROR_ARGUMENT, "dpp_compile_checked: no program given");
+    bool promote = c->options.float64 && c->target != DPP_TARGET_INTERP;
+    if (ast->promote_f32 != promote)
+        return fail(c, DPP_ERROR_ARGUMENT, "dpp_compile_checked: %s was checked %s f32 made f64, but this context "
+                                           "%s it", source->path, ast->promote_f32 ? "with" : "without",
+                    promote ? "needs" : "does not want");
+    return program_new(c, (Source *)source, NULL, (Program *)ast, false, out);
 }
 
 dpp_status dpp_compile_file(dpp_context *c, const char *path, dpp_program **out)
@@ -250,8 +283,10 @@ void dpp_program_free(dpp_program *p)
             arena_free(p->entries[i].arena);
     }
     free(p->entries);
-    arena_free(p->arena);
-    source_free(p->source);
+    if (p->owned) {
+        arena_free(p->arena);
+        source_free(p->source);
+    }
     free(p);
 }
 
@@ -294,8 +329,9 @@ void dpp_value_free(dpp_value *v)
     memset(v, 0, sizeof *v);
 }
 
-static bool dtype_of(TypeKind k, dpp_dtype *out)
+int dpp_dtype_of_kind(int type_kind, dpp_dtype *out)
 {
+    TypeKind k = (TypeKind)type_kind;
     static const struct { TypeKind k; dpp_dtype d; } map[] = {
         {T_BOOL, DPP_BOOL}, {T_U8, DPP_U8}, {T_U16, DPP_U16}, {T_F16, DPP_F16},
         {T_I32, DPP_I32}, {T_I64, DPP_I64}, {T_F32, DPP_F32}, {T_F64, DPP_F64},
@@ -313,7 +349,7 @@ static bool dtype_of(TypeKind k, dpp_dtype *out)
 static const Type *uniform_tuple(const Type *t, int64_t *count)
 {
     dpp_dtype d;
-    if (t->kind != T_TUPLE || t->count < 1 || !dtype_of(t->fields[0]->kind, &d))
+    if (t->kind != T_TUPLE || t->count < 1 || !dpp_dtype_of_kind(t->fields[0]->kind, &d))
         return NULL;
     for (int i = 1; i < t->count; i++)
         if (t->fields[i]->kind != t->fields[0]->kind)
@@ -322,7 +358,6 @@ static const Type *uniform_tuple(const Type *t, int64_t *count)
     return t->fields[0];
 }
 
-static bool is_float_kind(TypeKind k) { return k == T_F16 || k == T_F32 || k == T_F64; }
 
 /* ---- checking arguments ---- */
 
@@ -347,7 +382,7 @@ static dpp_status check_args(dpp_context *c, const Decl *e, const dpp_value *arg
         const Type *s = t->kind == T_VEC ? type_scalar(t->base) : t;
         int width = t->kind == T_VEC ? t->width : 1;
         dpp_dtype want;
-        if (!dtype_of(s->kind, &want))
+        if (!dpp_dtype_of_kind(s->kind, &want))
             return fail(c, DPP_ERROR_UNSUPPORTED, "parameter '%s' of entry '%s' is a tuple or record, which cannot "
                                                   "be passed yet", name, e->name);
         if (a->kind != DPP_VALUE_SCALAR || a->dtype != want || a->width != width)
@@ -365,7 +400,7 @@ static dpp_status check_args(dpp_context *c, const Decl *e, const dpp_value *arg
         const Type *el = t->elem;
         int width = el->kind == T_VEC ? el->width : 1;
         dpp_dtype want;
-        if (!dtype_of(el->kind == T_VEC ? el->base : el->kind, &want))
+        if (!dpp_dtype_of_kind(el->kind == T_VEC ? el->base : el->kind, &want))
             return fail(c, DPP_ERROR_UNSUPPORTED, "parameter '%s' of entry '%s' is an array of tuples or records, "
                                                   "which cannot be passed yet", name, e->name);
         if (a->kind != DPP_VALUE_ARRAY)
@@ -417,7 +452,7 @@ static void read_scalar(const Type *t, const char *p, dpp_value *v)
     const Type *s = t->kind == T_VEC ? type_scalar(t->base) : t;
     int width = t->kind == T_VEC ? t->width : 1;
     *v = (dpp_value){.kind = DPP_VALUE_SCALAR, .width = width};
-    dtype_of(s->kind, &v->dtype);
+    dpp_dtype_of_kind(s->kind, &v->dtype);
     size_t size = ir_type_size(s);
     for (int k = 0; k < width; k++, p += size) {
         switch (s->kind) {
@@ -430,7 +465,7 @@ static void read_scalar(const Type *t, const char *p, dpp_value *v)
         case T_F64: v->f[k] = *(const double *)p; break;
         default: break;
         }
-        if (is_float_kind(s->kind))
+        if (kind_is_float(s->kind))
             v->i[k] = 0;
         else
             v->f[k] = (double)v->i[k];
@@ -473,7 +508,7 @@ static void read_array(const Type *t, const char *data, int64_t count, size_t st
     *v = (dpp_value){.kind = DPP_VALUE_ARRAY};
     const Type *s = t->kind == T_VEC ? type_scalar(t->base) : t;
     int width = t->kind == T_VEC ? t->width : 1;
-    dtype_of(s->kind, &v->array.dtype);
+    dpp_dtype_of_kind(s->kind, &v->array.dtype);
     v->array.ndim = rank + (width > 1);
     for (int d = 0; d < rank; d++)
         v->array.shape[d] = shape[d];
@@ -541,28 +576,34 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
         return fail(c, DPP_ERROR_MEMORY, "out of memory");
     Diag diag;
     diag_init(&diag, p->source, diag_out);
-    IrProgram *ir = ir_lower(en->arena, p->ast, en->decl, &diag);
+    const dpp_options *o = &c->options;
+    CompileOptions co = {
+        .no_fuse = o->no_fuse != 0,
+        .wrong_barrier_fusion = getenv("DPP_WRONG_FUSION_FOR_TESTS") != NULL,
+        .debug = o->debug != 0,
+        .texture = o->texture != 0,
+        .count_samples = o->count_samples != 0,
+        .pairwise = o->pairwise != 0,
+        .cuda = {.items = o->cuda_items, .threads = o->cuda_threads, .backoff_ns = o->cuda_backoff_ns},
+    };
+    CompiledEntry compiled;
+    bool ok = compile_entry(en->arena, p->ast, en->decl, &co, STAGE_EMIT,
+                            c->target == DPP_TARGET_CUDA ? DIALECT_CUDA : DIALECT_C, &diag, &compiled);
     fclose(diag_out);
-    if (!ir) {
+    if (!ok) {
         set_message(c, diag_text, "cannot compile the entry");
         free(diag_text);
         return DPP_ERROR_UNSUPPORTED;
     }
     free(diag_text);
-    FuseOptions fo = {.no_fuse = c->options.no_fuse != 0};
-    if (getenv("DPP_WRONG_FUSION_FOR_TESTS"))
-        fo.wrong_barrier_fusion = true;
-    ir_fuse(ir, fo);
-    ir->count_samples = c->options.count_samples != 0;
-    ir->cuda = (CudaTuning){.items = c->options.cuda_items, .threads = c->options.cuda_threads,
-                            .backoff_ns = c->options.cuda_backoff_ns};
-    ir->pairwise = c->options.pairwise != 0;
+    IrProgram *ir = compiled.ir;
+    char *code = compiled.code;
     if (c->target == DPP_TARGET_CUDA) {
-        ir->texture = c->options.texture != 0;
         CudaCompileStats cs = {0};
         char err[16384];
-        en->cuda = cuda_entry_new(c->cuda, ir, c->options.debug != 0, c->cache_dir[0] ? c->cache_dir : NULL,
-                                  p->source, &cs, err, sizeof err);
+        en->cuda = cuda_entry_new(c->cuda, ir, code, c->cache_dir[0] ? c->cache_dir : NULL, p->source, &cs, err,
+                                  sizeof err);
+        free(code);
         c->stats.nvrtc_ms += cs.nvrtc_ms;
         c->stats.nvrtc_runs += cs.nvrtc_runs;
         c->stats.cache_hits += cs.cache.hits;
@@ -574,7 +615,6 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
         c->stats.compile_ms += runtime_now_ms() - t0;
         return DPP_OK;
     }
-    char *code = emit_kernels(ir, DIALECT_C, c->options.debug != 0);
     char options[128];
     snprintf(options, sizeof options, "c; O3; debug=%d", c->options.debug != 0);
     JitStats js = {0};
@@ -675,7 +715,7 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
             const Type *field = n->naxes == 0 ? uniform_tuple(n->elem, &count) : NULL;
             if (field)
                 el = field;
-            if (n->naxes == 0 && !dtype_of(el->kind, &want)) {
+            if (n->naxes == 0 && !dpp_dtype_of_kind(el->kind, &want)) {
                 bad = fail(c, DPP_ERROR_UNSUPPORTED, "dpp_run_async: part %d of the result is a tuple scalar whose "
                                                      "fields differ in type, which has no array to be given as; use "
                                                      "dpp_run_device", o + 1);
@@ -685,10 +725,10 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
                 count *= ir_axis_extent(ir, n->axes[d], hosts);
             if (k >= ngiven)
                 bad = fail(c, DPP_ERROR_ARGUMENT, "%s: the result has more arrays than the %d given", fn, ngiven);
-            else if (!dtype_of(el->kind, &want) || given[k].kind != DPP_VALUE_ARRAY || given[k].array.dtype != want ||
+            else if (!dpp_dtype_of_kind(el->kind, &want) || given[k].kind != DPP_VALUE_ARRAY || given[k].array.dtype != want ||
                      given[k].array.count != count || !given[k].array.data)
                 bad = fail(c, DPP_ERROR_ARGUMENT, "%s: output %d must be an array of %lld %s elements", fn, k,
-                           (long long)count, dtype_of(el->kind, &want) ? dpp_dtype_name(want) : "tuple");
+                           (long long)count, dpp_dtype_of_kind(el->kind, &want) ? dpp_dtype_name(want) : "tuple");
             else {
                 outputs[o] = given[k].array.data;
                 preset[o] = true;
@@ -776,11 +816,11 @@ static dpp_status to_interp(dpp_context *c, Interp *I, const Type *t, const dpp_
     if (t->kind == T_VEC) {
         out->kind = VAL_VEC;
         for (int k = 0; k < t->width; k++)
-            out->as.v[k] = is_float_kind(t->base) ? a->f[k] : (double)a->i[k];
+            out->as.v[k] = kind_is_float(t->base) ? a->f[k] : (double)a->i[k];
         return DPP_OK;
     }
     out->kind = VAL_SCALAR;
-    if (is_float_kind(t->kind))
+    if (kind_is_float(t->kind))
         out->as.f = a->f[0];
     else
         out->as.i = a->i[0];
@@ -807,7 +847,7 @@ static void from_interp(const Type *t, Value x, bool float64, dpp_value *v)
         return;
     case T_VEC:
         *v = (dpp_value){.kind = DPP_VALUE_SCALAR, .width = t->width};
-        dtype_of(t->base, &v->dtype);
+        dpp_dtype_of_kind(t->base, &v->dtype);
         for (int k = 0; k < t->width; k++) {
             v->f[k] = x.as.v[k];
             v->i[k] = (int64_t)x.as.v[k];
@@ -815,8 +855,8 @@ static void from_interp(const Type *t, Value x, bool float64, dpp_value *v)
         return;
     default:
         *v = (dpp_value){.kind = DPP_VALUE_SCALAR, .width = 1};
-        dtype_of(t->kind, &v->dtype);
-        if (is_float_kind(t->kind))
+        dpp_dtype_of_kind(t->kind, &v->dtype);
+        if (kind_is_float(t->kind))
             v->f[0] = x.as.f;
         else {
             v->i[0] = x.as.i;
@@ -867,7 +907,7 @@ static void from_interp_array(const Type *elem, const Array *a, int depth, const
     }
     /* a field of tuple elements: gather it */
     const Type *s = elem->kind == T_VEC ? type_scalar(elem->base) : elem;
-    dtype_of(s->kind, &v->array.dtype);
+    dpp_dtype_of_kind(s->kind, &v->array.dtype);
     if (s->kind == T_F32 && a->storage == STORE_VALUE)
         v->array.dtype = DPP_F32;
     v->array.ndim = a->rank + (width > 1);
@@ -882,7 +922,7 @@ static void from_interp_array(const Type *elem, const Array *a, int depth, const
         Value el = array_get(a, i);
         Value f = field_at(el, depth, path);
         for (int k = 0; k < width; k++) {
-            double d = f.kind == VAL_VEC ? f.as.v[k] : is_float_kind(s->kind) ? f.as.f : (double)f.as.i;
+            double d = f.kind == VAL_VEC ? f.as.v[k] : kind_is_float(s->kind) ? f.as.f : (double)f.as.i;
             int64_t iv = f.kind == VAL_VEC ? (int64_t)f.as.v[k] : f.as.i;
             char *p = (char *)v->array.data + (size_t)(i * width + k) * es;
             switch (v->array.dtype) {

@@ -65,7 +65,7 @@ struct CudaEntry {
     CudaKernelInfo *info;
     PlanOrder order;
     char arch[32]; /* what the module was built for: sm_NN, or compute_NN for PTX */
-    int ntex;      /* volumes sampled through textures (ir->texture) */
+    int ntex;      /* volumes sampled through textures (ir->options.texture) */
     size_t args_size; /* the kernels' dpp_args record */
     int *tex_slot; /* per node: its texture slot, or -1 */
 };
@@ -236,7 +236,7 @@ static void map_log(const char *code, const char *log, const Source *source, cha
     }
 }
 
-CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *cache_dir, const Source *source,
+CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, const char *code, const char *cache_dir, const Source *source,
                           CudaCompileStats *st, char *err, size_t err_size)
 {
     double t0 = runtime_now_ms();
@@ -260,7 +260,6 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *
         /* a device newer than NVRTC: PTX, which the driver compiles */
         snprintf(e->arch, sizeof e->arch, "compute_%d", newest);
     }
-    char *code = emit_kernels(ir, DIALECT_CUDA, debug);
     char nvrtc_version[64];
     snprintf(nvrtc_version, sizeof nvrtc_version, "nvrtc %d.%d", t->nvrtc_major, t->nvrtc_minor);
     CacheKey key = cache_key_start();
@@ -280,13 +279,11 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *
         st->nvrtc_runs++;
         if (s != DPP_OK) {
             map_log(code, log, source, err, err_size);
-            free(code);
             free(e);
             return NULL;
         }
         cache_store(cache_dir, key, ext, image, size);
     }
-    free(code);
     CUresult r = cu.CtxSetCurrent(t->context);
     if (r == CUDA_SUCCESS)
         r = cu.ModuleLoadData(&e->module, image);
@@ -347,7 +344,7 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, bool debug, const char *
         cuda_entry_free(e);
         return NULL;
     }
-    if (ir->texture) {
+    if (ir->options.texture) {
         e->tex_slot = calloc((size_t)ir->nnodes + 1, sizeof(int));
         if (!e->tex_slot)
             abort();

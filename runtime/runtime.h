@@ -199,7 +199,7 @@ void cuda_target_describe(const CudaTarget *target, char *out, size_t size);
 void cuda_target_trim(CudaTarget *target);
 /* Compiles an entry's kernels (or finds them in the cache) and loads them;
  * a compiler message names the program's lines (source may be NULL). */
-CudaEntry *cuda_entry_new(CudaTarget *target, IrProgram *ir, bool debug, const char *cache_dir,
+CudaEntry *cuda_entry_new(CudaTarget *target, IrProgram *ir, const char *code, const char *cache_dir,
                           const Source *source, CudaCompileStats *stats, char *err, size_t err_size);
 void cuda_entry_free(CudaEntry *entry);
 const char *cuda_entry_arch(const CudaEntry *entry);

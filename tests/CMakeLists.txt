@@ -46,7 +46,7 @@ add_test(NAME runtime/npy_cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/
 
 add_subdirectory(fuzz)
 add_test(NAME compiler/cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/cli.py
-         $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/compiler/dppc.c ${PROJECT_SOURCE_DIR}/dsl/examples/saxpy.dpp)
+         $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/tools/dppc/options.c ${PROJECT_SOURCE_DIR}/dsl/examples/saxpy.dpp)
 add_test(NAME compiler/fusion COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/fusion.py
          $<TARGET_FILE:dppc>)
 add_test(NAME compiler/check_ops COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/check_ops.py

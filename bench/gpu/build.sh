@@ -18,4 +18,4 @@ nvcc=${NVCC:-$(command -v nvcc || echo /usr/local/cuda/bin/nvcc)}
         -ldl -lpthread -lm
 "$nvcc" -O3 -arch=sm_90 -std=c++17 -Iruntime/include -Ibench/gpu bench/gpu/marcher.cu -o "$build/marcher" \
         "$build/runtime/libdpp_runtime.a" -ldl -lpthread -lm
-"$build/compiler/dppc" --version
+"$build/tools/dppc/dppc" --version

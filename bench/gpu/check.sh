@@ -13,7 +13,7 @@ set -uo pipefail
 lexer=$1 out=$2 count=${3:-1000}
 mkdir -p "$out"
 bench/gpu/build.sh "$lexer" build-gpu >"$out/build.log" 2>&1 || { cat "$out/build.log"; exit 1; }
-dppc=$PWD/build-gpu/compiler/dppc
+dppc=$PWD/build-gpu/tools/dppc/dppc
 export DPP_CACHE_DIR=$PWD/build-gpu/kernel-cache DPP_TEST_TARGET=cuda DPP_GOLDEN_TARGETS=cuda
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader >"$out/gpu.txt" 2>&1
 status=0

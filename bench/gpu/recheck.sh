@@ -10,7 +10,7 @@ set -uo pipefail
 lexer=$1 out=$2 count=${3:-100} sizes=${4:-24,26,28,30}
 mkdir -p "$out"
 timeout 150 bench/gpu/build.sh "$lexer" build-gpu >"$out/build.log" 2>&1 || { tail -30 "$out/build.log"; exit 1; }
-dppc=$PWD/build-gpu/compiler/dppc
+dppc=$PWD/build-gpu/tools/dppc/dppc
 export DPP_CACHE_DIR=$PWD/build-gpu/kernel-cache DPP_TEST_TARGET=cuda DPP_GOLDEN_TARGETS=cuda
 echo "$(date -u +%F); $("$dppc" --version | tail -1)" >"$out/summary.txt"
 timeout 90 build-gpu/prims bench/gpu/prims.dpp --check >"$out/prims_check.csv" 2>&1

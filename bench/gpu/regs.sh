@@ -10,7 +10,7 @@
 # threads, 256 if not given) and --cuda-backoff (the look-back's sleep).
 # usage: bench/gpu/regs.sh [PROGRAM.dpp] [ARCH] [DPPC] [ITEMS] [THREADS] [BACKOFF]
 set -euo pipefail
-prog=${1:-bench/gpu/prims.dpp} arch=${2:-sm_90} dppc=${3:-build/compiler/dppc} items=${4:-} threads=${5:-} backoff=${6:-}
+prog=${1:-bench/gpu/prims.dpp} arch=${2:-sm_90} dppc=${3:-build/tools/dppc/dppc} items=${4:-} threads=${5:-} backoff=${6:-}
 ptxas=$(command -v ptxas || echo /usr/local/cuda/bin/ptxas)
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT

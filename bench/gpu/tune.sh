@@ -21,7 +21,7 @@ work=$(mktemp -d)
   { tail -30 "$out/build.log"; exit 1; }
 export DPP_CACHE_DIR=$PWD/build-gpu/kernel-cache
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader >"$work/gpu.txt" 2>&1 || true
-echo "$(date -u +%F); $(build-gpu/compiler/dppc --version | tail -1)" >>"$work/gpu.txt"
+echo "$(date -u +%F); $(build-gpu/tools/dppc/dppc --version | tail -1)" >>"$work/gpu.txt"
 : >"$out/tune.md"
 for shape in ${shapes//,/ }; do
   IFS=: read -r items threads backoff <<<"$shape"

@@ -113,6 +113,18 @@ void dpp_context_trim(dpp_context *context);
 dpp_status dpp_compile(dpp_context *context, const char *path, const char *text, size_t length,
                        dpp_program **out);
 dpp_status dpp_compile_file(dpp_context *context, const char *path, dpp_program **out);
+/* For a tool that ran dpp's front end itself (dsl.h: lex, parse, check; dppc
+ * does): the program is compiled from that checked AST, without reading the
+ * text again.  source and ast are borrowed and must outlive the program; the
+ * AST must have been checked with promote_f32 set as the context needs it
+ * (float64 on a compiled target). */
+struct Source;
+struct Program;
+dpp_status dpp_compile_checked(dpp_context *context, const struct Source *source, const struct Program *ast,
+                               dpp_program **out);
+/* The dtype of arrays of a dsl.h scalar TypeKind; false for the kinds that
+ * have none (vectors, tuples, records). */
+int dpp_dtype_of_kind(int type_kind, dpp_dtype *out);
 void dpp_program_free(dpp_program *program);
 
 typedef enum { DPP_VALUE_SCALAR, DPP_VALUE_ARRAY, DPP_VALUE_TUPLE } dpp_value_kind;
@@ -180,6 +192,7 @@ dpp_status dpp_sync(dpp_context *context);
 /* Totals since the context was made (or last reset). */
 typedef struct {
     int64_t runs;
+    int64_t front_end_runs;   /* programs lexed, parsed and checked by the library (dpp_compile) */
     int64_t interp_steps;     /* interpreter: evaluation steps */
     int64_t kernels_launched;
     int64_t bytes_allocated;  /* device buffers, in total */

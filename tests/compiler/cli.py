@@ -15,7 +15,7 @@ def run(*args):
 
 
 help_text = run("--help").stdout
-# every option string compared in dppc.c must appear in the help text
+# every option string compared in tools/dppc/options.c must appear in the help text
 options = set(re.findall(r'"(--?[a-z][a-z0-9=-]*)"', source)) - {"-h"}
 for option in sorted(options):
     if option not in help_text:
@@ -40,7 +40,16 @@ if r.returncode != 1 or "takes 3 arguments" not in r.stderr:
 r = run("run", sys.argv[3], "--entry", "saxpy", "abc", "x.npy", "y.npy")
 if r.returncode != 1 or "must be a number" not in r.stderr:
     failures.append(f"bad scalar: {r.stderr!r}")
+# dppc run reads and checks the file once and hands the checked program to
+# the runtime, whose own front end then never runs (on every target)
+import os
+render = os.path.join(os.path.dirname(sys.argv[3]), "render_sr.dpp")
+targets = ["interp"] + (["cpu"] if "cpu (available" in run("--version").stdout else [])
+for target in targets:
+    r = run("run", render, "--entry", "render", "4", "3", "8", f"--target={target}", "--stats")
+    if r.returncode != 0 or "front end runs: 1 by dppc, 0 by the library" not in r.stderr:
+        failures.append(f"--target={target}: the front end ran more than once: {r.stderr!r}")
 for f in failures:
     print("FAIL", f)
-print(f"{len(options) + 7 + 15 + 3 - len(failures)} passed, {len(failures)} failed")
+print(f"{len(options) + 7 + 15 + 3 + len(targets) - len(failures)} passed, {len(failures)} failed")
 sys.exit(1 if failures else 0)

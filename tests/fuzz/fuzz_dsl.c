@@ -35,11 +35,10 @@ static void compile_entries(const Program *program, const Source *source)
             Arena *arena = arena_new();
             Diag diag;
             diag_init(&diag, source, sink());
-            IrProgram *ir = ir_lower(arena, program, d, &diag);
-            if (ir) {
-                ir_fuse(ir, (FuseOptions){.no_fuse = no_fuse != 0});
-                free(emit_kernels(ir, DIALECT_C, no_fuse != 0));
-            }
+            CompileOptions options = {.no_fuse = no_fuse != 0, .debug = no_fuse != 0};
+            CompiledEntry compiled;
+            if (compile_entry(arena, program, d, &options, STAGE_EMIT, DIALECT_C, &diag, &compiled))
+                free(compiled.code);
             arena_free(arena);
         }
     }

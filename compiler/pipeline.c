@@ -1,0 +1,33 @@
+/* pipeline.c: the compiler's one entry, in the order its stages run.
+ *
+ *   lower   typed AST of one entry -> IR dataflow graph     (lower.c)
+ *   fuse    nodes -> kernels, strategies, plan steps        (fuse.c)
+ *   emit    kernels -> C or CUDA C source text              (emit_*.c)
+ *
+ * The buffer plan's sizes need the run's host values, so the plan itself
+ * is evaluated later (plan.c) from what this returns.  dppc and the
+ * runtime's dpp_compile both come here; neither repeats a stage.
+ */
+#include "compiler.h"
+
+#include <stdlib.h>
+
+bool compile_entry(Arena *arena, const Program *program, const Decl *entry, const CompileOptions *options,
+                   CompileStage last, Dialect dialect, Diag *diag, CompiledEntry *out)
+{
+    *out = (CompiledEntry){0};
+    CompileOptions o = *options;
+    if (dialect != DIALECT_CUDA)
+        o.texture = false; /* the C dialect has no texture unit */
+    IrProgram *ir = ir_lower(arena, program, entry, &o, diag);
+    if (!ir)
+        return false;
+    out->ir = ir;
+    if (last == STAGE_LOWER)
+        return true;
+    ir_fuse(ir);
+    if (last == STAGE_FUSE)
+        return true;
+    out->code = emit_kernels(ir, dialect);
+    return true;
+}

@@ -1,0 +1,2 @@
+# The tools room: programs above the compiler and the runtime.
+add_subdirectory(dppc)
