@@ -349,55 +349,11 @@ typedef struct {
 bool compile_entry(Arena *arena, const Program *program, const Decl *entry, const CompileOptions *options,
                    CompileStage last, Dialect dialect, Diag *diag, CompiledEntry *out);
 
-/* The CUDA dialect has one kernel per IR kernel, extern "C" k<N>, of the
- * signature
- *   (const dpp_args A, long long total, long long per_block, long long *status,
- *    long long *counts, char *scratch, unsigned *flags)
- * where A holds the host scalars and buffer pointers by value.  Its shape
- * says how the runtime launches it:
- *   elements: threads over [0, total) with a grid-stride loop;
- *   reduce:   blocks over contiguous ranges of per_block elements, each
- *             folding its range in tiles of threads * items; the last block
- *             to finish combines the blocks' partials in order (single pass);
- *   scan:     one block per tile, tiles taken in order from a counter, the
- *             carry between tiles by decoupled look-back (single pass).
- * flags: [0] the tile counter, [1] the finished-block counter, then one
- * status word per tile, zeroed before each launch; scratch: slot_bytes per
- * block (reduce) or per tile (scan). */
-typedef enum { CUDA_ELEMENTS, CUDA_REDUCE, CUDA_SCAN } CudaShape;
-typedef struct {
-    CudaShape shape;
-    int threads;        /* per block */
-    int items;          /* per thread in a tile */
-    int64_t slot_bytes; /* scratch per block or tile */
-    /* a segmented reduce that threads can share: k<N>_rows_warp (a warp per
-     * row) and k<N>_rows (blocks of per_block elements per row; scratch of
-     * chunk_bytes per block, flags[2 + row] counting a row's finished
-     * blocks) besides k<N> (a thread per row) */
-    bool split;
-    int64_t chunk_bytes;
-} CudaKernelInfo;
-void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *info);
-/* The CudaTuning settings (dpp_options.cuda_items, cuda_threads and
- * cuda_backoff_ns) each may take, 0 aside for items and threads (their
- * default), and the rules as the error messages of dppc and the API say them. */
-#define CUDA_ITEMS_RULE "a multiple of 4 from 4 to 32"
-#define CUDA_THREADS_RULE "a multiple of 32 from 64 to 512"
-#define CUDA_BACKOFF_RULE "from 0 to 10000"
-static inline bool cuda_items_valid(int n) { return n == 0 || (n >= 4 && n <= 32 && n % 4 == 0); }
-static inline bool cuda_threads_valid(int n) { return n == 0 || (n >= 64 && n <= 512 && n % 32 == 0); }
-static inline bool cuda_backoff_valid(int ns) { return ns >= 0 && ns <= 10000; }
-/* Bytes of the dpp_args record: 64 per host scalar, 8 per node, 8 per
- * texture (when ir->texture). */
-size_t cuda_args_size(const IrProgram *ir);
-/* The volumes sampled whole (rank 3, f32, f16, u8 or u16), which the CUDA
- * dialect reads through textures when ir->texture is set: slot_of_node[id]
- * is the texture's slot in dpp_args.t, or -1; returns the count. */
-int cuda_texture_slots(const IrProgram *ir, int *slot_of_node);
-
 /* Checks each user operator for associativity and its neutral element on
  * sampled values; prints warnings with the operator's source line.
  * Returns the number of operators that failed. */
 int check_ops(FILE *out, const Program *program, const Source *source);
+
+#include "kernel_abi.h"
 
 #endif

@@ -337,7 +337,7 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, const char *code, const 
             return NULL;
         }
     }
-    e->args_size = cuda_args_size(ir);
+    e->args_size = abi_args_size(ir);
     if (e->args_size > 32000) {
         snprintf(err, err_size, "entry '%s' has too many arrays and scalars for one kernel's parameters (%zu bytes)",
                  ir->entry->name, e->args_size);
@@ -348,7 +348,7 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, const char *code, const 
         e->tex_slot = calloc((size_t)ir->nnodes + 1, sizeof(int));
         if (!e->tex_slot)
             abort();
-        e->ntex = cuda_texture_slots(ir, e->tex_slot);
+        e->ntex = abi_texture_slots(ir, e->tex_slot);
     }
     st->load_ms += runtime_now_ms() - t0;
     return e;

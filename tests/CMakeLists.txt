@@ -68,6 +68,12 @@ if(DPP_HAVE_CUDA)
   # queued and waiting runs end to end through a driver that does nothing
   # (bench/host): the async path's bookkeeping, without a GPU
   add_test(NAME runtime/null_driver COMMAND host_overhead ${PROJECT_SOURCE_DIR}/bench/gpu/prims.dpp 50)
+  # the kernel preludes (compiler/prelude/) compile on their own: C through
+  # clang -fsyntax-only, CUDA through NVRTC
+  if(DPP_HAVE_CPU)
+    dpp_unit_test(test_preludes compiler/test_preludes.c)
+    target_compile_definitions(test_preludes PRIVATE DPP_CLANG="${DPP_CLANG_EXECUTABLE}")
+  endif()
   # the GPU benchmarks' own CUDA sources (CUB and Thrust against dpp, the
   # hand-written ray marcher) compile with the toolkit's nvcc, so that a GPU
   # call is not spent finding that they do not

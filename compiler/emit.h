@@ -1,0 +1,182 @@
+/* emit.h: the kernel printer's private header, shared by emit.c (the
+ * expression and loop-nest printer and the entry, emit_kernels), emit_c.c
+ * (the C dialect's kernels) and emit_cuda.c (the CUDA dialect's).  The
+ * contract with the runtime (names, parameters, slots, launch shapes) is
+ * kernel_abi.h, not this.
+ */
+#ifndef DPP_EMIT_H
+#define DPP_EMIT_H
+
+#include "compiler.h"
+
+#include <inttypes.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct {
+    char *data;
+    size_t len, cap;
+} Buf;
+
+static inline void bvprintf(Buf *b, const char *fmt, va_list ap)
+{
+    va_list copy;
+    va_copy(copy, ap);
+    int n = vsnprintf(NULL, 0, fmt, copy);
+    va_end(copy);
+    if (n < 0)
+        return;
+    if (b->len + (size_t)n + 1 > b->cap) {
+        size_t cap = b->cap ? b->cap : 256;
+        while (cap < b->len + (size_t)n + 1)
+            cap *= 2;
+        char *grown = realloc(b->data, cap);
+        if (!grown)
+            abort();
+        b->data = grown;
+        b->cap = cap;
+    }
+    vsnprintf(b->data + b->len, (size_t)n + 1, fmt, ap);
+    b->len += (size_t)n;
+}
+
+static inline void bprintf(Buf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static inline void bprintf(Buf *b, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    bvprintf(b, fmt, ap);
+    va_end(ap);
+}
+
+static inline void bappend(Buf *b, const Buf *src)
+{
+    if (src->len)
+        bprintf(b, "%s", src->data);
+}
+
+static inline void bfree(Buf *b)
+{
+    free(b->data);
+    *b = (Buf){0};
+}
+
+/* A C block being built: a loop of the nest, or an if branch. */
+typedef struct {
+    Buf decls; /* before the loop opens (accumulators) */
+    Buf body;
+    Buf post;  /* after it closes (stores of reductions) */
+    int loop;  /* kernel loop, or -1 */
+    int scope_mark;
+    int early_reduce; /* node id of a reduce that may stop this loop early, or -1 */
+} Block;
+
+typedef struct {
+    const IrProgram *ir;
+    Dialect dialect;
+    bool debug;
+    Buf types;
+    int ntypes;
+    const char **type_keys;
+    const char **type_names;
+    /* the kernel being printed */
+    const IrKernel *k;
+    bool up;           /* printing the scan's up phase */
+    bool reduce_shape; /* printing a CUDA reduce kernel (CUDA_REDUCE) */
+    bool *in_up;       /* per kernel node: needed by the up phase */
+    Block blocks[IR_MAX_AXES + 64];
+    int depth;
+    int *scope;        /* defined variables, innermost last */
+    /* per variable: the value of the let whose body is being emitted; the
+     * variable is defined where it is first used, so a let that only one
+     * branch of an if reads is computed in that branch alone */
+    const IrExpr **let_value;
+    int nscope, scope_cap;
+    int scope_floor;   /* variables below it are hidden (a recomputation's block) */
+    bool *emitted;     /* per node id, in this phase */
+    bool *uses_buffer; /* per node id */
+    int tmp;
+    Buf *cur;          /* where statements go */
+    int indent;
+    /* 0: a kernel phase; 1: k<N>_part, one piece of one segment; 2: k<N>_join */
+    int mode;
+    bool split_done;
+    int *tex_slot;     /* CUDA with textures: per node id, its texture slot or -1 */
+    /* while recomputing a gathered map: its axes stand for the indices */
+    int noverride;
+    int override_axis[64];
+    const char *override_expr[64];
+    /* printing a CUDA full tile's body whose elements move four at a time
+     * (cuda_vec_body): a read of a node's element at e is vl<id>[i], a
+     * store of one is vs<id>[i]; vec_bad when the body reads back what it
+     * stores, which then cannot wait to be stored */
+    bool vec, vec_bad;
+    bool vec_gathers; /* the body reads memory elsewhere than at e (gathers, samples) */
+    bool *vec_load, *vec_store; /* per node id */
+} Emit;
+
+static inline const char *fmt(Emit *E, const char *f, ...) __attribute__((format(printf, 2, 3)));
+static inline const char *fmt(Emit *E, const char *f, ...)
+{
+    va_list ap;
+    va_start(ap, f);
+    char small[512];
+    int n = vsnprintf(small, sizeof small, f, ap);
+    va_end(ap);
+    if (n < (int)sizeof small)
+        return arena_strndup(E->ir->arena, small, (size_t)n);
+    char *big = arena_alloc(E->ir->arena, (size_t)n + 1);
+    va_start(ap, f);
+    vsnprintf(big, (size_t)n + 1, f, ap);
+    va_end(ap);
+    return big;
+}
+
+static inline void line(Emit *E, const char *f, ...) __attribute__((format(printf, 2, 3)));
+static inline void line(Emit *E, const char *f, ...)
+{
+    for (int i = 0; i < E->indent; i++)
+        bprintf(E->cur, "    ");
+    va_list ap;
+    va_start(ap, f);
+    bvprintf(E->cur, f, ap);
+    va_end(ap);
+    bprintf(E->cur, "\n");
+}
+
+/* ---- shared by the printer (emit.c) and the dialects (emit_c.c, emit_cuda.c) ---- */
+
+typedef struct {
+    const IrKernel *k;
+    bool *in_up;
+} UpCtx;
+
+const char *emit_type_name(Emit *E, const Type *t);
+const char *emit_expr(Emit *E, const IrExpr *e);
+const char *emit_buffer(Emit *E, const IrNode *n);
+const char *emit_op_name(Emit *E, const Decl *op);
+bool emit_vec_element(Emit *E, const IrNode *n, int count, bool identity);
+/* the user operators as functions, before the kernels */
+void emit_ops(Emit *E, Buf *out);
+/* one node of the kernel E->k, in the loop of the nest it is placed in */
+void emit_node(Emit *E, const IrNode *n);
+void emit_close_loop(Emit *E);
+/* marks what the scan's up phase needs of node n and its producers */
+void emit_mark_up_node(const IrNode *n, UpCtx *c);
+/* host scalars, extents and buffer pointers the body uses */
+void emit_prologue(Emit *E, Buf *out);
+void emit_decode_parallel(Emit *E, const IrKernel *k);
+void emit_nodes(Emit *E, const IrKernel *k, bool up);
+Block *emit_begin_body(Emit *E, bool up, int indent);
+
+/* the C dialect (emit_c.c) */
+void emit_kernel_c(Emit *E, Buf *out, const IrKernel *k);
+/* a segmented reduce's k<N>_part (mode 1) or k<N>_join (mode 2), both dialects */
+void emit_split(Emit *E, Buf *out, const IrKernel *k, int mode, const char *chunk_type);
+/* the CUDA dialect (emit_cuda.c) */
+void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k);
+
+#endif

@@ -1,0 +1,125 @@
+/* kernel_abi.c: the decisions both the CUDA dialect and the runtime read
+ * (kernel_abi.h): a kernel's name, its launch shape, the size of its
+ * argument record and its texture slots.
+ */
+#include "compiler.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+
+#define CUDA_THREADS 256 /* a block's threads unless ir->options.cuda.threads says otherwise */
+#define CUDA_STAGE_BYTES 36864 /* shared memory for the staged tiles of one block */
+
+size_t abi_slot_size(const Type *t) { return (ir_type_size(t) + 7) / 8 * 8; }
+
+int abi_cuda_threads(const IrProgram *ir) { return ir->options.cuda.threads ? ir->options.cuda.threads : CUDA_THREADS; }
+
+bool abi_staged_reduce(const IrProgram *ir, const IrKernel *k, const IrNode *n)
+{
+    return n->kind == N_REDUCE && abi_parallel_axis(ir, k, n->red_axis);
+}
+
+bool abi_commutative_op(const IrProgram *ir, const Decl *op)
+{
+    int i = ir_op_index(ir, op);
+    return i >= 0 && ir->opinfo[i].commutative;
+}
+
+/* A reduce over a CUDA reduce kernel's whole range whose operator commutes:
+ * each thread folds its own elements (one in every DPP_THREADS of each
+ * tile) in registers across all of its block's tiles, and the block's
+ * threads are combined once at the end.  Any other parallel reduce keeps
+ * the order of its elements: it is staged in shared memory tile by tile. */
+bool abi_register_reduce(const IrProgram *ir, const IrKernel *k, const IrNode *n, bool reduce_shape)
+{
+    return reduce_shape && abi_staged_reduce(ir, k, n) && abi_commutative_op(ir, n->op);
+}
+
+void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *info)
+{
+    const int threads = abi_cuda_threads(ir);
+    *info = (CudaKernelInfo){.shape = CUDA_ELEMENTS, .threads = threads, .items = 1};
+    if (k->split) {
+        /* segments shared by a warp or by blocks: items as for a staged reduce */
+        size_t per_item = ir_type_size(k->split->elem) * (size_t)threads * 33 / 32 + 1;
+        int items = (int)(CUDA_STAGE_BYTES / per_item);
+        info->split = true;
+        info->items = items < 1 ? 1 : items > 16 ? 16 : items;
+        info->chunk_bytes = (int64_t)ir_type_size(k->split->elem) + 16;
+    }
+    if (k->strategy != STRAT_REDUCE && k->strategy != STRAT_SCAN)
+        return;
+    info->shape = k->scan ? CUDA_SCAN : CUDA_REDUCE;
+    size_t staged = 0;
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (abi_staged_reduce(ir, k, n)) {
+            staged += ir_type_size(n->elem);
+            info->slot_bytes += (int64_t)abi_slot_size(n->elem);
+        }
+        if (n == k->scan) {
+            staged += ir_type_size(n->elem);
+            info->slot_bytes += 2 * (int64_t)abi_slot_size(n->elem); /* aggregate, inclusive prefix */
+        }
+    }
+    /* items per thread: as many as the shared memory allows, at most 16 or
+     * ir->options.cuda.items; above 16 a multiple of 4 (the vector moves) */
+    size_t per_item = staged * (size_t)threads * 33 / 32 + 1;
+    int items = (int)(CUDA_STAGE_BYTES / per_item), most = ir->options.cuda.items ? ir->options.cuda.items : 16;
+    if (most > 16 && items > 16)
+        items = items / 4 * 4;
+    info->items = items < 1 ? 1 : items > most ? most : items;
+}
+
+typedef struct {
+    int *slot;
+    int count;
+} TexCtx;
+
+static void mark_texture(const IrExpr *r, void *ctx)
+{
+    TexCtx *c = ctx;
+    const IrNode *n = r->as.read.node;
+    TypeKind k = n->elem->kind;
+    /* the texture unit filters in float: f64 samples read memory */
+    if (r->kind == X_SAMPLE && r->as.read.count == 0 && n->naxes == 3 && r->type->kind == T_F32 &&
+        (k == T_F32 || k == T_F16 || k == T_U8 || k == T_U16) && c->slot[n->id] < 0)
+        c->slot[n->id] = 0; /* numbered below, in node order */
+}
+
+int abi_texture_slots(const IrProgram *ir, int *slot_of_node)
+{
+    TexCtx c = {slot_of_node, 0};
+    for (int i = 0; i < ir->nnodes; i++)
+        slot_of_node[i] = -1;
+    for (int i = 0; i < ir->nnodes; i++)
+        if (ir->nodes[i]->value && ir->nodes[i]->kind != N_DEAD)
+            ir_each_read(ir->nodes[i]->value, mark_texture, &c);
+    for (int i = 0; i < ir->nnodes; i++)
+        if (slot_of_node[i] >= 0)
+            slot_of_node[i] = c.count++;
+    return c.count;
+}
+
+size_t abi_args_size(const IrProgram *ir)
+{
+    size_t size = abi_textures_offset(ir);
+    if (ir->options.texture) {
+        int *slot = calloc((size_t)ir->nnodes + 1, sizeof(int));
+        if (!slot)
+            abort();
+        size += ABI_POINTER_BYTES * (size_t)abi_texture_slots(ir, slot);
+        free(slot);
+    }
+    return size;
+}
+
+
+bool abi_parallel_axis(const IrProgram *ir, const IrKernel *k, int axis)
+{
+    for (int i = 0; i < k->npar; i++)
+        if (ir_find(ir, k->par[i]) == ir_find(ir, axis))
+            return true;
+    return false;
+}
+
