@@ -1,6 +1,6 @@
 # The runtime room: the public C API, host arrays and .npy files, the
 # thread pool, the CPU target (Clang + LLVM + ORC JIT) and, later, CUDA.
-set(DPP_RUNTIME_SOURCES npy.c api.c pool.c cpu.c cache.c cuda_lib.c cuda.c)
+set(DPP_RUNTIME_SOURCES npy.c api.c pool.c plan_exec.c cpu.c cache.c cuda_lib.c cuda.c)
 if(DPP_HAVE_CPU)
   list(APPEND DPP_RUNTIME_SOURCES jit.c)
 else()
