@@ -236,6 +236,7 @@ typedef struct {
 typedef struct {
     Arena *arena;
     const Program *ast;
+    const Source *source; /* the program's text, for the generated code's provenance */
     const Decl *entry;
     IrAxis *axes;
     int naxes, axes_cap;

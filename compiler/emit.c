@@ -79,6 +79,36 @@ const char *emit_type_name(Emit *E, const Type *t)
 }
 
 
+/* ---- names ---- */
+
+/* A generated name: a letter and a number, then the program's own name for
+ * the value where it has one that C can spell ("h4_vscale", "b0_vol",
+ * "v3_dir"), so that the generated code reads like the program. */
+static const char *named(Emit *E, char letter, int id, const char *name)
+{
+    size_t n = name ? strlen(name) : 0;
+    bool ok = n > 0 && n <= 48;
+    for (size_t i = 0; ok && i < n; i++)
+        ok = (name[i] >= 'a' && name[i] <= 'z') || (name[i] >= 'A' && name[i] <= 'Z') ||
+             (name[i] >= '0' && name[i] <= '9') || name[i] == '_';
+    return ok ? fmt(E, "%c%d_%s", letter, id, name) : fmt(E, "%c%d", letter, id);
+}
+
+const char *emit_host_name(Emit *E, int host)
+{
+    E->uses_host[host] = true;
+    return named(E, 'h', host, E->ir->hosts[host].name);
+}
+const char *emit_kernel_name(Emit *E, const IrKernel *k)
+{
+    char name[ABI_NAME_BYTES];
+    abi_kernel_name(E->ir, k, NULL, name);
+    return fmt(E, "%s", name);
+}
+
+const char *emit_var_name(Emit *E, int var) { return named(E, 'v', var, E->ir->vars[var].name); }
+static const char *buffer_name(Emit *E, const IrNode *n) { return named(E, 'b', n->id, n->name); }
+
 /* ---- variables in scope ---- */
 
 static bool var_defined(Emit *E, int var)
@@ -99,6 +129,7 @@ static void define_var(Emit *E, int var)
         E->scope = grown;
     }
     E->scope[E->nscope++] = var;
+    E->var_depth[var] = E->depth;
 }
 
 /* ---- expressions ---- */
@@ -410,7 +441,12 @@ static const char *axis_var(Emit *E, int axis)
             return E->override_expr[i];
     return fmt(E, "a%d", rep);
 }
-static const char *extent_var(Emit *E, int axis) { return fmt(E, "n%d", ir_find(E->ir, axis)); }
+static const char *extent_var(Emit *E, int axis)
+{
+    int a = ir_find(E->ir, axis);
+    E->uses_extent[a] = true;
+    return fmt(E, "n%d", a);
+}
 
 static const char *linear(Emit *E, const IrNode *n, const char **idx, int count)
 {
@@ -423,7 +459,7 @@ static const char *linear(Emit *E, const IrNode *n, const char **idx, int count)
 const char *emit_buffer(Emit *E, const IrNode *n)
 {
     E->uses_buffer[n->id] = true;
-    return fmt(E, "b%d", n->id);
+    return buffer_name(E, n);
 }
 
 static const char *index_exprs(Emit *E, const IrExpr *r, const char **idx, bool identity)
@@ -598,17 +634,17 @@ const char *emit_expr(Emit *E, const IrExpr *e)
 {
     switch (e->kind) {
     case X_CONST: return constant(E, e);
-    case X_HOST: return fmt(E, "h%d", e->as.host);
+    case X_HOST: return emit_host_name(E, e->as.host);
     case X_AXIS: return fmt(E, "((int32_t)%s)", axis_var(E, e->as.axis));
     case X_VAR: {
         int var = e->as.var;
         const IrExpr *value = E->let_value[var];
         if (value && !var_defined(E, var)) {
             const char *v = emit_expr(E, value);
-            line(E, "const %s v%d = %s;", emit_type_name(E, E->ir->vars[var].type), var, v);
+            line(E, "const %s %s = %s;", emit_type_name(E, E->ir->vars[var].type), emit_var_name(E, var), v);
             define_var(E, var);
         }
-        return fmt(E, "v%d", var);
+        return emit_var_name(E, var);
     }
     case X_LET: {
         int var = e->as.let.var;
@@ -667,19 +703,20 @@ const char *emit_expr(Emit *E, const IrExpr *e)
         const char *count = emit_expr(E, e->as.loop.count);
         const char *T = emit_type_name(E, e->type);
         int s = e->as.loop.state, i = e->as.loop.index;
-        line(E, "%s v%d = %s;", T, s, init);
-        line(E, "for (int32_t v%d = 0; v%d < %s; v%d++) {", i, i, count, i);
+        const char *state = emit_var_name(E, s), *index = emit_var_name(E, i);
+        line(E, "%s %s = %s;", T, state, init);
+        line(E, "for (int32_t %s = 0; %s < %s; %s++) {", index, index, count, index);
         E->indent++;
         int mark = E->nscope;
         define_var(E, s);
         define_var(E, i);
         const char *next = emit_expr(E, e->as.loop.body);
-        line(E, "v%d = %s;", s, next);
+        line(E, "%s = %s;", state, next);
         E->nscope = mark;
         E->indent--;
         line(E, "}");
         define_var(E, s);
-        return temp(E, e->type, fmt(E, "v%d", s));
+        return temp(E, e->type, state);
     }
     case X_OPCALL: {
         const char *a = emit_expr(E, e->as.opcall.a);
@@ -708,7 +745,8 @@ void emit_ops(Emit *E, Buf *out)
         define_var(E, op->b);
         const char *r = emit_expr(E, op->body);
         line(E, "return %s;", r);
-        bprintf(out, "DPP_FN %s %s(%s v%d, %s v%d)\n{\n", T, emit_op_name(E, op->decl), A, op->a, Bt, op->b);
+        bprintf(out, "DPP_FN %s %s(%s %s, %s %s)\n{\n", T, emit_op_name(E, op->decl), A, emit_var_name(E, op->a), Bt,
+                emit_var_name(E, op->b));
         bappend(out, &body);
         bprintf(out, "}\n\n");
         bfree(&body);
@@ -746,7 +784,7 @@ static void open_loop(Emit *E, int loop)
     Block *b = top(E);
     *b = (Block){.loop = loop, .scope_mark = E->nscope, .early_reduce = -1};
     E->cur = &b->body;
-    E->indent = E->depth + 1;
+    E->indent = E->base_indent + E->depth;
 }
 
 void emit_close_loop(Emit *E)
@@ -765,7 +803,7 @@ void emit_close_loop(Emit *E)
     E->depth--;
     Block *parent = top(E);
     E->cur = &parent->body;
-    E->indent = E->depth + 1;
+    E->indent = E->base_indent + E->depth;
     bappend(E->cur, &b->decls);
     const char *a = axis_var(E, axis), *n = extent_var(E, axis);
     if (E->mode == 1)
@@ -811,6 +849,134 @@ static void store(Emit *E, const IrNode *n, const char *value)
     line(E, "%s[%s] = %s;", emit_buffer(E, n), linear(E, n, idx, n->naxes), value);
 }
 
+/* ---- loop-invariant lets ---- */
+
+/* The depth of the block, on the chain of loops chain[0..n-1] (outermost
+ * first) that ends at the node's place, below which e cannot be computed:
+ * 0 for the element level, n when e needs the innermost loop (or when that
+ * cannot be shown: loop state, another node's value). */
+static int needed_depth(Emit *E, const IrExpr *e, const int *chain, int n);
+
+typedef struct {
+    Emit *E;
+    const int *chain;
+    int n, depth;
+} DepthCtx;
+
+static void child_depth(const IrExpr *e, void *ctx)
+{
+    DepthCtx *c = ctx;
+    int d = needed_depth(c->E, e, c->chain, c->n);
+    if (d > c->depth)
+        c->depth = d;
+}
+
+static int needed_depth(Emit *E, const IrExpr *e, const int *chain, int n)
+{
+    const IrKernel *k = E->k;
+    switch (e->kind) {
+    case X_AXIS: {
+        int a = ir_find(E->ir, e->as.axis);
+        if (abi_parallel_axis(E->ir, k, a))
+            return 0;
+        for (int d = 0; d < n; d++)
+            if (ir_find(E->ir, k->loops[chain[d]].axis) == a)
+                return d + 1;
+        return n;
+    }
+    case X_VAR: {
+        int var = e->as.var;
+        if (var_defined(E, var))
+            return E->var_depth[var];
+        return E->let_value[var] ? needed_depth(E, E->let_value[var], chain, n) : n;
+    }
+    case X_LET: {
+        /* the let's own variable is read through let_value inside its body */
+        const IrExpr *outer = E->let_value[e->as.let.var];
+        E->let_value[e->as.let.var] = e->as.let.value;
+        int d = needed_depth(E, e->as.let.body, chain, n);
+        E->let_value[e->as.let.var] = outer;
+        return d;
+    }
+    case X_LOOP: case X_OPCALL:
+        return n; /* their state and parameters are variables of their own */
+    case X_READ: case X_SAMPLE: case X_LOOKUP: {
+        const IrNode *r = e->as.read.node;
+        if (node_pos(k, r) >= 0 || r->inlined)
+            return n; /* a value of this kernel, or recomputed where read */
+        break;        /* memory: as its indices */
+    }
+    default:
+        break;
+    }
+    DepthCtx c = {E, chain, n, 0};
+    ir_each_child(e, child_depth, &c);
+    return c.depth;
+}
+
+/* The lets that wrap a node's value (the values of an enclosing map that it
+ * reads, made self-contained) are computed in the outermost block that has
+ * what they read, not in the loop the node is placed in: a ray's set-up once
+ * per ray, not once per sample.  Only the lets the value always evaluates
+ * (the chain at its top, never those inside a branch), and only while the
+ * node's loop is not yet open, so that no loop is split. */
+static void hoist_lets(Emit *E, const IrNode *n, int place)
+{
+    const IrKernel *k = E->k;
+    if (place < 0 || !n->value || n->value->kind != X_LET || E->noverride)
+        return;
+    int chain[IR_MAX_AXES + 1], count = 0;
+    for (int l = place; l >= 0 && count <= IR_MAX_AXES; l = k->loops[l].parent)
+        chain[count++] = l;
+    for (int i = 0; i < count / 2; i++) {
+        int t = chain[i];
+        chain[i] = chain[count - 1 - i];
+        chain[count - 1 - i] = t;
+    }
+    /* the open loops must be a prefix of the chain */
+    int open = 0;
+    while (open < E->depth && open < count && E->blocks[open + 1].loop == chain[open])
+        open++;
+    if (open != E->depth || open == count)
+        return;
+    const IrExpr *outer[64];
+    int saved = 0;
+    const IrExpr *e = n->value;
+    for (; e->kind == X_LET && saved < 64; e = e->as.let.body) {
+        int var = e->as.let.var;
+        outer[saved++] = E->let_value[var];
+        E->let_value[var] = e->as.let.value;
+        if (var_defined(E, var))
+            continue;
+        int depth = needed_depth(E, e->as.let.value, chain, count);
+        if (depth >= count)
+            continue;
+        while (E->depth < depth)
+            open_loop(E, chain[E->depth]);
+        const char *v = emit_expr(E, e->as.let.value);
+        line(E, "const %s %s = %s;", emit_type_name(E, E->ir->vars[var].type), emit_var_name(E, var), v);
+        define_var(E, var);
+    }
+    e = n->value;
+    for (int i = 0; i < saved; i++, e = e->as.let.body)
+        E->let_value[e->as.let.var] = outer[i];
+}
+
+/* A comment naming where in the program a node comes from (file, line,
+ * column and construct), in both dialects: for a reader, a profiler's
+ * source view, and NVRTC's messages (runtime/cuda.c maps them back). */
+static void provenance(Emit *E, const IrNode *n)
+{
+    const Source *source = E->ir->source;
+    if (!source || n->range.begin < 0 || n->range.begin >= source->length)
+        return;
+    int32_t l = 0, c = 0;
+    source_position(source, n->range.begin, &l, &c);
+    static const char *const kinds[] = {"input", "map", "reduce", "scan", "exscan", "dead"};
+    line(E, "/* from %s:%d:%d: %s%s%s%s */", source->path, l, c, kinds[n->kind], n->name ? " '" : "",
+         n->name ? n->name : "", n->name ? "'" : "");
+}
+
 void emit_node(Emit *E, const IrNode *n)
 {
     const IrKernel *k = E->k;
@@ -824,9 +990,9 @@ void emit_node(Emit *E, const IrNode *n)
             store(E, n, fmt(E, "r%d", n->id));
         return; /* the parts' work */
     }
+    hoist_lets(E, n, place);
     navigate(E, place);
-    if (E->dialect == DIALECT_CUDA && n->range.begin >= 0)
-        line(E, "/* dpp@%d */", n->range.begin); /* where in the program, for NVRTC's messages */
+    provenance(E, n);
     bool par_reduce = n->kind == N_REDUCE && abi_parallel_axis(ir, k, n->red_axis);
     bool par_scan = n == k->scan;
     const char *opn = n->op ? emit_op_name(E, n->op) : NULL;
@@ -859,7 +1025,7 @@ void emit_node(Emit *E, const IrNode *n)
             Block *b = top(E);
             Buf *saved = E->cur;
             E->cur = &b->decls;
-            E->indent = E->depth;
+            E->indent = E->base_indent + E->depth - 1;
             line(E, "%s r%d = %s_neutral();", emit_type_name(E, n->elem), n->id, opn);
             if (cascade)
                 line(E, "%s r%d_lv[32]; uint32_t r%d_n = 0;", emit_type_name(E, n->elem), n->id, n->id);
@@ -874,7 +1040,7 @@ void emit_node(Emit *E, const IrNode *n)
                 store(E, n, fmt(E, "r%d", n->id));
             }
             E->cur = saved;
-            E->indent = E->depth + 1;
+            E->indent = E->base_indent + E->depth;
             if (n->stops_early && !E->up)
                 b->early_reduce = n->id;
         }
@@ -914,10 +1080,10 @@ void emit_node(Emit *E, const IrNode *n)
             Block *b = top(E);
             Buf *saved = E->cur;
             E->cur = &b->decls;
-            E->indent = E->depth;
+            E->indent = E->base_indent + E->depth - 1;
             line(E, "%s s%d = %s_neutral();", emit_type_name(E, n->elem), n->id, opn);
             E->cur = saved;
-            E->indent = E->depth + 1;
+            E->indent = E->base_indent + E->depth;
         }
         const char *v = emit_expr(E, n->value);
         if (E->up) {
@@ -970,6 +1136,15 @@ static bool updated_in_place(const IrProgram *ir, const IrNode *n)
     return false;
 }
 
+void emit_reset_uses(Emit *E)
+{
+    memset(E->uses_buffer, 0, sizeof(bool) * (size_t)E->ir->nnodes);
+    memset(E->uses_host, 0, sizeof(bool) * (size_t)E->ir->nhosts);
+    memset(E->uses_extent, 0, sizeof(bool) * (size_t)E->ir->naxes);
+}
+
+/* Only what the kernel's text used is declared: its extents first (which
+ * read host slots), then the host slots, then the buffers. */
 void emit_prologue(Emit *E, Buf *out)
 {
     const IrProgram *ir = E->ir;
@@ -977,42 +1152,48 @@ void emit_prologue(Emit *E, Buf *out)
      * record, read from parameter space */
     const char *S = E->dialect == DIALECT_CUDA ? "A.s" : "S";
     const char *B = E->dialect == DIALECT_CUDA ? "A.b" : "B";
-    for (int h = 0; h < ir->nhosts; h++) {
-        const Type *t = ir->hosts[h].type;
-        if (t->kind == T_VEC) {
-            bprintf(out, "    const %s h%d = {{", emit_type_name(E, t), h);
-            for (int c = 0; c < t->width; c++)
-                bprintf(out, "%s(%s)%s[%d].%s[%d]", c ? ", " : "", scalar_name(t->base), S, h,
-                        kind_is_arith_float(t->base) ? "f" : "i", c);
-            bprintf(out, "}};\n");
-        } else if (t->kind == T_F16) {
-            bprintf(out, "    const dpp_f16 h%d = (dpp_f16)%s[%d].i[0];\n", h, S, h);
-        } else {
-            bprintf(out, "    const %s h%d = (%s)%s[%d].%s[0];\n", scalar_name(t->kind), h, scalar_name(t->kind), S, h,
-                    kind_is_arith_float(t->kind) ? "f" : "i");
-        }
-        bprintf(out, "    (void)h%d;\n", h);
-    }
+    Buf extents = {0};
     Emit saved = *E;
     E->nscope = 0;
     for (int a = 0; a < ir->naxes; a++) {
-        if (ir_find(ir, a) != a)
+        if (ir_find(ir, a) != a || !E->uses_extent[a])
             continue;
         Buf tmp = {0};
         E->cur = &tmp;
         E->indent = 1;
         const char *v = emit_expr(E, ir->axes[a].extent);
-        bappend(out, &tmp);
+        bappend(&extents, &tmp);
         bfree(&tmp);
-        bprintf(out, "    const int64_t n%d = (int64_t)(%s) < 0 ? 0 : (int64_t)(%s);\n    (void)n%d;\n", a, v, v, a);
+        bprintf(&extents, "    const int64_t n%d = (int64_t)(%s) < 0 ? 0 : (int64_t)(%s);\n", a, v, v);
     }
     E->cur = saved.cur;
     E->indent = saved.indent;
     E->nscope = saved.nscope;
+    for (int h = 0; h < ir->nhosts; h++) {
+        if (!E->uses_host[h])
+            continue;
+        const Type *t = ir->hosts[h].type;
+        const char *name = emit_host_name(E, h);
+        if (t->kind == T_VEC) {
+            bprintf(out, "    const %s %s = {{", emit_type_name(E, t), name);
+            for (int c = 0; c < t->width; c++)
+                bprintf(out, "%s(%s)%s[%d].%s[%d]", c ? ", " : "", scalar_name(t->base), S, h,
+                        kind_is_arith_float(t->base) ? "f" : "i", c);
+            bprintf(out, "}};\n");
+        } else if (t->kind == T_F16) {
+            bprintf(out, "    const dpp_f16 %s = (dpp_f16)%s[%d].i[0];\n", name, S, h);
+        } else {
+            bprintf(out, "    const %s %s = (%s)%s[%d].%s[0];\n", scalar_name(t->kind), name, scalar_name(t->kind), S, h,
+                    kind_is_arith_float(t->kind) ? "f" : "i");
+        }
+    }
+    bappend(out, &extents);
+    bfree(&extents);
     for (int i = 0; i < ir->nnodes; i++)
         if (E->uses_buffer[i])
-            bprintf(out, "    %s *%sb%d = (%s *)%s[%d];\n", emit_type_name(E, ir->nodes[i]->elem),
-                    updated_in_place(ir, ir->nodes[i]) ? "" : "restrict ", i, emit_type_name(E, ir->nodes[i]->elem), B, i);
+            bprintf(out, "    %s *%s%s = (%s *)%s[%d];\n", emit_type_name(E, ir->nodes[i]->elem),
+                    updated_in_place(ir, ir->nodes[i]) ? "" : "restrict ", buffer_name(E, ir->nodes[i]),
+                    emit_type_name(E, ir->nodes[i]->elem), B, i);
 }
 
 void emit_decode_parallel(Emit *E, const IrKernel *k)
@@ -1036,6 +1217,7 @@ void emit_decode_parallel(Emit *E, const IrKernel *k)
  * loops the kernel opens for them. */
 void emit_nodes(Emit *E, const IrKernel *k, bool up)
 {
+    E->base_indent = E->indent;
     emit_decode_parallel(E, k);
     for (int i = 0; i < k->nnodes; i++)
         if (!up || E->in_up[i])
@@ -1068,10 +1250,14 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect)
     Emit *E = &emit_state;
     E->emitted = calloc((size_t)ir->nnodes + 1, sizeof(bool));
     E->uses_buffer = calloc((size_t)ir->nnodes + 1, sizeof(bool));
+    E->uses_host = calloc((size_t)ir->nhosts + 1, sizeof(bool));
+    E->uses_extent = calloc((size_t)ir->naxes + 1, sizeof(bool));
     E->vec_load = calloc((size_t)ir->nnodes + 1, sizeof(bool));
     E->vec_store = calloc((size_t)ir->nnodes + 1, sizeof(bool));
     E->let_value = calloc((size_t)ir->nvars + 1, sizeof(IrExpr *));
-    if (!E->emitted || !E->uses_buffer || !E->vec_load || !E->vec_store || !E->let_value)
+    E->var_depth = calloc((size_t)ir->nvars + 1, sizeof(int));
+    if (!E->emitted || !E->uses_buffer || !E->vec_load || !E->vec_store || !E->let_value || !E->var_depth ||
+        !E->uses_host || !E->uses_extent)
         abort();
     int ntex = 0;
     if (dialect == DIALECT_CUDA && ir->options.texture) {
@@ -1110,10 +1296,13 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect)
     bfree(&E->types);
     free(E->emitted);
     free(E->uses_buffer);
+    free(E->uses_host);
+    free(E->uses_extent);
     free(E->vec_load);
     free(E->vec_store);
     free(E->scope);
     free(E->let_value);
+    free(E->var_depth);
     free(E->tex_slot);
     return out.data;
 }

@@ -98,9 +98,13 @@ typedef struct {
     int scope_floor;   /* variables below it are hidden (a recomputation's block) */
     bool *emitted;     /* per node id, in this phase */
     bool *uses_buffer; /* per node id */
+    bool *uses_host;   /* per host slot: read by the kernel being printed */
+    bool *uses_extent; /* per axis */
     int tmp;
     Buf *cur;          /* where statements go */
     int indent;
+    int base_indent;   /* the indent of the element level; a loop of depth d is at base + d */
+    int *var_depth;    /* per variable: the block depth it was defined at, while in scope */
     /* 0: a kernel phase; 1: k<N>_part, one piece of one segment; 2: k<N>_join */
     int mode;
     bool split_done;
@@ -158,6 +162,10 @@ const char *emit_type_name(Emit *E, const Type *t);
 const char *emit_expr(Emit *E, const IrExpr *e);
 const char *emit_buffer(Emit *E, const IrNode *n);
 const char *emit_op_name(Emit *E, const Decl *op);
+const char *emit_host_name(Emit *E, int host);
+/* the kernel's name (abi_kernel_name), which the runtime looks up */
+const char *emit_kernel_name(Emit *E, const IrKernel *k);
+const char *emit_var_name(Emit *E, int var);
 bool emit_vec_element(Emit *E, const IrNode *n, int count, bool identity);
 /* the user operators as functions, before the kernels */
 void emit_ops(Emit *E, Buf *out);
@@ -168,6 +176,8 @@ void emit_close_loop(Emit *E);
 void emit_mark_up_node(const IrNode *n, UpCtx *c);
 /* host scalars, extents and buffer pointers the body uses */
 void emit_prologue(Emit *E, Buf *out);
+/* forgets what the last kernel used, before printing the next */
+void emit_reset_uses(Emit *E);
 void emit_decode_parallel(Emit *E, const IrKernel *k);
 void emit_nodes(Emit *E, const IrKernel *k, bool up);
 Block *emit_begin_body(Emit *E, bool up, int indent);

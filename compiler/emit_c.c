@@ -15,7 +15,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
 {
     const IrProgram *ir = E->ir;
     Block *root = emit_begin_body(E, up, 1);
-    memset(E->uses_buffer, 0, sizeof(bool) * (size_t)ir->nnodes);
+    emit_reset_uses(E);
     Buf pre = {0}, post = {0};
     E->cur = &pre;
     line(E, "%s *chunks = (%s *)scratch;", chunk_type, chunk_type);
@@ -75,7 +75,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
             line(E, "chunks[chunk].total = s%d;", n->id);
     }
     line(E, "DPP_FLUSH_COUNTS();");
-    bprintf(out, "void k%d_%s%s\n{\n", k->id, up ? "up" : "run", kernel_params);
+    bprintf(out, "void %s_%s%s\n{\n", emit_kernel_name(E, k), up ? "up" : "run", kernel_params);
     emit_prologue(E, out);
     bappend(out, &pre);
     if (lanes) {
@@ -109,12 +109,11 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
  * partials in chunk order and finishes the row. */
 void emit_split(Emit *E, Buf *out, const IrKernel *k, int mode, const char *chunk_type)
 {
-    const IrProgram *ir = E->ir;
     const IrNode *r = k->split;
     Block *root = emit_begin_body(E, false, 1);
     E->mode = mode;
     E->split_done = false;
-    memset(E->uses_buffer, 0, sizeof(bool) * (size_t)ir->nnodes);
+    emit_reset_uses(E);
     line(E, "%s *chunks = (%s *)scratch;", chunk_type, chunk_type);
     line(E, "(void)chunks;");
     line(E, "int64_t evaluated = 0, sampled = 0;");
@@ -142,12 +141,13 @@ void emit_split(Emit *E, Buf *out, const IrKernel *k, int mode, const char *chun
         bprintf(out, "DPP_FN void k%d_join(int64_t row, int64_t nchunks, const dpp_args &A, char *scratch, "
                      "long long *status, long long *counts)\n{\n", k->id);
     else if (mode == 1)
-        bprintf(out, "void k%d_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, "
+        bprintf(out, "void %s_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, "
                      "void *const *restrict B, char *restrict scratch, int64_t *restrict status, "
-                     "int64_t *restrict counts)\n{\n", k->id);
+                     "int64_t *restrict counts)\n{\n", emit_kernel_name(E, k));
     else
-        bprintf(out, "void k%d_join(int64_t row, int64_t nchunks, const dpp_host *restrict S, void *const *restrict B, "
-                     "char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)\n{\n", k->id);
+        bprintf(out, "void %s_join(int64_t row, int64_t nchunks, const dpp_host *restrict S, void *const *restrict B, "
+                     "char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)\n{\n",
+                emit_kernel_name(E, k));
     emit_prologue(E, out);
     bappend(out, &root->body);
     bprintf(out, "}\n\n");
@@ -175,7 +175,7 @@ void emit_kernel_c(Emit *E, Buf *out, const IrKernel *k)
     bprintf(&chunk, "} %s;\n\n", chunk_type);
     bappend(out, &chunk);
     bfree(&chunk);
-    bprintf(out, "int64_t k%d_scratch(void) { return (int64_t)sizeof(%s); }\n\n", k->id, chunk_type);
+    bprintf(out, "int64_t %s_scratch(void) { return (int64_t)sizeof(%s); }\n\n", emit_kernel_name(E, k), chunk_type);
     bool in_up[512] = {0};
     E->in_up = in_up;
     if (k->scan && k->nnodes <= 512) {
@@ -185,7 +185,7 @@ void emit_kernel_c(Emit *E, Buf *out, const IrKernel *k)
         const char *T = emit_type_name(E, k->scan->elem);
         const char *opn = emit_op_name(E, k->scan->op);
         /* carries for chunks [first, first + count), continuing from the chunk before */
-        bprintf(out, "void k%d_mid(int64_t first, int64_t count, char *scratch)\n{\n", k->id);
+        bprintf(out, "void %s_mid(int64_t first, int64_t count, char *scratch)\n{\n", emit_kernel_name(E, k));
         bprintf(out, "    %s *chunks = (%s *)scratch;\n", chunk_type, chunk_type);
         bprintf(out, "    %s carry = first > 0 ? %s(chunks[first - 1].carry, chunks[first - 1].total) : %s_neutral();\n",
                 T, opn, opn);
@@ -197,7 +197,7 @@ void emit_kernel_c(Emit *E, Buf *out, const IrKernel *k)
         emit_split(E, out, k, 1, chunk_type);
         emit_split(E, out, k, 2, chunk_type);
     }
-    bprintf(out, "void k%d_finish(int64_t nchunks, void *const *restrict B, char *scratch)\n{\n", k->id);
+    bprintf(out, "void %s_finish(int64_t nchunks, void *const *restrict B, char *scratch)\n{\n", emit_kernel_name(E, k));
     bprintf(out, "    %s *chunks = (%s *)scratch;\n    (void)chunks;\n", chunk_type, chunk_type);
     for (int i = 0; i < k->nnodes; i++) {
         const IrNode *n = k->nodes[i];

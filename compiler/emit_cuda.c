@@ -108,12 +108,12 @@ static void cuda_vec_body(Emit *E, const IrKernel *k, bool up, VecBody *v, int i
 }
 
 /* " && dpp_aligned4(b<id>)" for each array a vector body moves */
-static void vec_aligned(Buf *out, const VecBody *v)
+static void vec_aligned(Emit *E, Buf *out, const VecBody *v)
 {
     for (int j = 0; j < v->nloads; j++)
-        bprintf(out, " && dpp_aligned4(b%d)", v->loads[j]);
+        bprintf(out, " && dpp_aligned4(%s)", emit_buffer(E, E->ir->nodes[v->loads[j]]));
     for (int j = 0; j < v->nstores; j++)
-        bprintf(out, " && dpp_aligned4(b%d)", v->stores[j]);
+        bprintf(out, " && dpp_aligned4(%s)", emit_buffer(E, E->ir->nodes[v->stores[j]]));
 }
 
 /* The tile loop of a staged kernel: items rows of threads elements, each
@@ -128,7 +128,7 @@ static void cuda_tile_loop(Emit *E, Buf *out, const Buf *body, const VecBody *v)
         return;
     }
     bprintf(out, "        if (count == DPP_THREADS * DPP_ITEMS");
-    vec_aligned(out, v);
+    vec_aligned(E, out, v);
     bprintf(out, ") {\n");
     for (int j = 0; j < v->nloads; j++)
         bprintf(out, "        %s vl%d[DPP_ITEMS];\n", emit_type_name(E, E->ir->nodes[v->loads[j]]->elem), v->loads[j]);
@@ -136,7 +136,8 @@ static void cuda_tile_loop(Emit *E, Buf *out, const Buf *body, const VecBody *v)
         bprintf(out, "        %s vs%d[DPP_ITEMS];\n", emit_type_name(E, E->ir->nodes[v->stores[j]]->elem), v->stores[j]);
     bprintf(out, "#pragma unroll\n        for (int i = 0; i < DPP_ITEMS; i += 4) {\n");
     for (int j = 0; j < v->nloads; j++)
-        bprintf(out, "            dpp_load4(vl%d + i, b%d + tile + DPP_VSLOT(i));\n", v->loads[j], v->loads[j]);
+        bprintf(out, "            dpp_load4(vl%d + i, %s + tile + DPP_VSLOT(i));\n", v->loads[j],
+                emit_buffer(E, E->ir->nodes[v->loads[j]]));
     bprintf(out, "        }\n#pragma unroll\n        for (int i = 0; i < DPP_ITEMS; i++) {\n"
                  "            const int slot = DPP_VSLOT(i);\n            const int64_t e = tile + slot;\n"
                  "            {\n");
@@ -145,8 +146,8 @@ static void cuda_tile_loop(Emit *E, Buf *out, const Buf *body, const VecBody *v)
     if (v->nstores) {
         bprintf(out, "            if ((i & 3) == 3) {\n");
         for (int j = 0; j < v->nstores; j++)
-            bprintf(out, "                dpp_store4(b%d + tile + DPP_VSLOT(i - 3), vs%d + i - 3);\n", v->stores[j],
-                    v->stores[j]);
+            bprintf(out, "                dpp_store4(%s + tile + DPP_VSLOT(i - 3), vs%d + i - 3);\n",
+                    emit_buffer(E, E->ir->nodes[v->stores[j]]), v->stores[j]);
         bprintf(out, "            }\n");
     }
     bprintf(out, "        }\n");
@@ -166,12 +167,13 @@ static void cuda_elements_loop(Emit *E, Buf *out, const Buf *body, const VecBody
                  "    int64_t done = 0;\n");
     if (v->nloads + v->nstores) {
         bprintf(out, "    if (total >= 4 * stride");
-        vec_aligned(out, v);
+        vec_aligned(E, out, v);
         bprintf(out, ") {\n        done = total / 4 * 4;\n"
                      "        for (int64_t g = first; g < total / 4; g += stride) {\n");
         for (int j = 0; j < v->nloads; j++)
-            bprintf(out, "            %s vl%d[4];\n            dpp_load4(vl%d, b%d + g * 4);\n",
-                    emit_type_name(E, E->ir->nodes[v->loads[j]]->elem), v->loads[j], v->loads[j], v->loads[j]);
+            bprintf(out, "            %s vl%d[4];\n            dpp_load4(vl%d, %s + g * 4);\n",
+                    emit_type_name(E, E->ir->nodes[v->loads[j]]->elem), v->loads[j], v->loads[j],
+                    emit_buffer(E, E->ir->nodes[v->loads[j]]));
         for (int j = 0; j < v->nstores; j++)
             bprintf(out, "            %s vs%d[4];\n", emit_type_name(E, E->ir->nodes[v->stores[j]]->elem), v->stores[j]);
         bprintf(out, "#pragma unroll\n            for (int i = 0; i < 4; i++) {\n"
@@ -179,7 +181,8 @@ static void cuda_elements_loop(Emit *E, Buf *out, const Buf *body, const VecBody
         bappend(out, &v->body);
         bprintf(out, "                }\n            }\n");
         for (int j = 0; j < v->nstores; j++)
-            bprintf(out, "            dpp_store4(b%d + g * 4, vs%d);\n", v->stores[j], v->stores[j]);
+            bprintf(out, "            dpp_store4(%s + g * 4, vs%d);\n", emit_buffer(E, E->ir->nodes[v->stores[j]]),
+                    v->stores[j]);
         bprintf(out, "        }\n    }\n");
     }
     bprintf(out, "    for (int64_t e = done + first; e < total; e += stride) {\n");
@@ -375,8 +378,8 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
     const char *value = fmt(E, "{ %s c; k%d_part(row, a, a + 1, 0, A, (char *)&c, status, counts); v = c.p%d; }", chunk,
                             k->id, r->id);
     /* a warp per row */
-    bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) k%d_rows_warp%s\n{\n", k->id,
-            cuda_params);
+    bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) %s_rows_warp%s\n{\n",
+            emit_kernel_name(E, k), cuda_params);
     bprintf(out, "    (void)per_block; (void)scratch; (void)flags; (void)states; (void)epoch;\n");
     emit_prologue(E, out);
     cuda_inner_extent(out, &ext, inner);
@@ -416,7 +419,8 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
     bprintf(out, "    if (lane == 0) {\n        %s c;\n        c.p%d = acc;\n"
                  "        k%d_join(row, 1, A, (char *)&c, status, counts);\n    }\n}\n\n", chunk, r->id, k->id);
     /* blocks per row */
-    bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) k%d_rows%s\n{\n", k->id, cuda_params);
+    bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) %s_rows%s\n{\n", emit_kernel_name(E, k),
+            cuda_params);
     emit_prologue(E, out);
     cuda_inner_extent(out, &ext, inner);
     bprintf(out, "    const int64_t parts = inner > 0 ? (inner + per_block - 1) / per_block : 1;\n"
@@ -468,7 +472,7 @@ void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
     E->k = k;
     CudaKernelInfo info;
     cuda_kernel_info(E->ir, k, &info);
-    memset(E->uses_buffer, 0, sizeof(bool) * (size_t)E->ir->nnodes);
+    emit_reset_uses(E);
     bool in_up[512] = {0};
     E->in_up = in_up;
     Buf code = {0};
@@ -591,7 +595,8 @@ void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
     }
     bprintf(&code, "    DPP_FLUSH_COUNTS();\n");
     bprintf(out, "#undef DPP_ITEMS\n#define DPP_ITEMS %d\n", info.items);
-    bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) k%d%s\n{\n", k->id, cuda_params);
+    bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) %s%s\n{\n", emit_kernel_name(E, k),
+            cuda_params);
     emit_prologue(E, out);
     bappend(out, &code);
     bprintf(out, "}\n\n");

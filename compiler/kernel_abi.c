@@ -123,3 +123,15 @@ bool abi_parallel_axis(const IrProgram *ir, const IrKernel *k, int axis)
     return false;
 }
 
+
+void abi_kernel_name(const IrProgram *ir, const IrKernel *k, const char *suffix, char out[ABI_NAME_BYTES])
+{
+    int32_t line = 0, col = 0;
+    Range at = k->nnodes ? k->nodes[0]->range : ir->entry->range;
+    if (ir->source && at.begin >= 0 && at.begin < ir->source->length)
+        source_position(ir->source, at.begin, &line, &col);
+    /* entry names are identifiers; a long one is cut so the name always fits */
+    int n = snprintf(out, ABI_NAME_BYTES, "%.100s_L%d_k%d", ir->entry->name, (int)line, k->id);
+    if (suffix && n > 0 && n < ABI_NAME_BYTES)
+        snprintf(out + n, ABI_NAME_BYTES - (size_t)n, "_%s", suffix);
+}

@@ -1532,6 +1532,7 @@ IrProgram *ir_lower(Arena *arena, const Program *program, const Decl *entry, con
 {
     IrProgram *ir = arena_alloc(arena, sizeof *ir);
     ir->options = *options;
+    ir->source = diag->source;
     ir->arena = arena;
     ir->ast = program;
     ir->entry = entry;

@@ -634,24 +634,25 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
     en->cpu.ir = ir;
     en->cpu.kernels = calloc((size_t)ir->nkernels + 1, sizeof(CpuKernel));
     for (int k = 0; k < ir->nkernels; k++) {
-        char name[64];
+        char name[ABI_NAME_BYTES];
         CpuKernel *ck = &en->cpu.kernels[k];
-        snprintf(name, sizeof name, "k%d_run", k);
+        const IrKernel *ik = ir->kernels[k];
+        abi_kernel_name(ir, ik, "run", name);
         ck->run = (KernelRun)jit_lookup(en->cpu.jit, name, err, sizeof err);
-        snprintf(name, sizeof name, "k%d_finish", k);
+        abi_kernel_name(ir, ik, "finish", name);
         ck->finish = (KernelFinish)jit_lookup(en->cpu.jit, name, err, sizeof err);
-        snprintf(name, sizeof name, "k%d_scratch", k);
+        abi_kernel_name(ir, ik, "scratch", name);
         ck->scratch = (KernelScratch)jit_lookup(en->cpu.jit, name, err, sizeof err);
-        if (ir->kernels[k]->scan) {
-            snprintf(name, sizeof name, "k%d_up", k);
+        if (ik->scan) {
+            abi_kernel_name(ir, ik, "up", name);
             ck->up = (KernelRun)jit_lookup(en->cpu.jit, name, err, sizeof err);
-            snprintf(name, sizeof name, "k%d_mid", k);
+            abi_kernel_name(ir, ik, "mid", name);
             ck->mid = (KernelMid)jit_lookup(en->cpu.jit, name, err, sizeof err);
         }
-        if (ir->kernels[k]->split) {
-            snprintf(name, sizeof name, "k%d_part", k);
+        if (ik->split) {
+            abi_kernel_name(ir, ik, "part", name);
             ck->part = (KernelPart)jit_lookup(en->cpu.jit, name, err, sizeof err);
-            snprintf(name, sizeof name, "k%d_join", k);
+            abi_kernel_name(ir, ik, "join", name);
             ck->join = (KernelJoin)jit_lookup(en->cpu.jit, name, err, sizeof err);
         }
         if (!ck->run || !ck->finish || !ck->scratch || (ir->kernels[k]->scan && (!ck->up || !ck->mid)) ||

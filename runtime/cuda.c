@@ -198,8 +198,9 @@ void cuda_target_trim(CudaTarget *t)
 /* ---- compiling ---- */
 
 /* NVRTC's messages name lines of the generated code; each node's code
- * begins with a marker of its offset in the program, so a message can say
- * which line of the program the failing code came from. */
+ * begins with a comment naming where in the program it comes from ("from
+ * FILE:LINE:COL: map 'x'"), so a message can say which line of the program
+ * the failing code came from. */
 static void map_log(const char *code, const char *log, const Source *source, char *out, size_t size)
 {
     size_t used = (size_t)snprintf(out, size, "%s", log);
@@ -217,19 +218,18 @@ static void map_log(const char *code, const char *log, const Source *source, cha
         const char *c = code, *mark = NULL;
         for (long l = 1; l < at && c; l++) {
             const char *nl = strchr(c, '\n');
-            const char *m = strstr(c, "/* dpp@");
+            const char *m = strstr(c, "/* from ");
             if (m && nl && m < nl)
                 mark = m;
             c = nl ? nl + 1 : NULL;
         }
         if (!mark)
             continue;
-        int offset = atoi(mark + 7), line = 0, col = 0;
-        if (offset < 0 || offset >= source->length)
+        const char *from = mark + 8, *end_of = strstr(from, " */");
+        if (!end_of)
             continue;
-        source_position(source, offset, &line, &col);
-        used += (size_t)snprintf(out + used, size - used, "%sgenerated line %ld comes from %s:%d:%d",
-                                 mapped ? "; " : "\nwhere: ", at, source->path, line, col);
+        used += (size_t)snprintf(out + used, size - used, "%sgenerated line %ld comes from %.*s",
+                                 mapped ? "; " : "\nwhere: ", at, (int)(end_of - from), from);
         mapped++;
         if (used >= size)
             return;
@@ -302,8 +302,8 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, const char *code, const 
     if (!e->fn || !e->fn_warp || !e->fn_rows || !e->info || !e->resident || !e->resident_rows)
         abort();
     for (int k = 0; k < ir->nkernels; k++) {
-        char name[32];
-        snprintf(name, sizeof name, "k%d", k);
+        char name[ABI_NAME_BYTES];
+        abi_kernel_name(ir, ir->kernels[k], NULL, name);
         r = cu.ModuleGetFunction(&e->fn[k], e->module, name);
         if (r != CUDA_SUCCESS) {
             snprintf(err, err_size, "kernel %s is missing from the module: %s", name, cuda_error_text(r));
@@ -312,10 +312,10 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, const char *code, const 
         }
         cuda_kernel_info(ir, ir->kernels[k], &e->info[k]);
         if (e->info[k].split) {
-            snprintf(name, sizeof name, "k%d_rows_warp", k);
+            abi_kernel_name(ir, ir->kernels[k], "rows_warp", name);
             r = cu.ModuleGetFunction(&e->fn_warp[k], e->module, name);
             if (r == CUDA_SUCCESS) {
-                snprintf(name, sizeof name, "k%d_rows", k);
+                abi_kernel_name(ir, ir->kernels[k], "rows", name);
                 r = cu.ModuleGetFunction(&e->fn_rows[k], e->module, name);
             }
             if (r != CUDA_SUCCESS) {

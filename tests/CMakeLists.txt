@@ -47,6 +47,10 @@ add_test(NAME runtime/npy_cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/
 add_subdirectory(fuzz)
 add_test(NAME compiler/cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/cli.py
          $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/tools/dppc/options.c ${PROJECT_SOURCE_DIR}/dsl/examples/saxpy.dpp)
+# the emitted code of a few programs against its checked-in text, and sr's
+# kernel's structure (names, provenance, nothing per ray in the sample loop)
+add_test(NAME compiler/golden_emit COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/golden/emit/run
+         $<TARGET_FILE:dppc>)
 add_test(NAME compiler/fusion COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/fusion.py
          $<TARGET_FILE:dppc>)
 add_test(NAME compiler/check_ops COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/check_ops.py

@@ -371,7 +371,7 @@ def compile_ptx(p, tag):
     for extra in ([], ["--no-fuse"]):
         r = subprocess.run([dppc, "--emit=ptx", src, "--entry", "main", *extra], capture_output=True, text=True,
                            timeout=600)
-        if r.returncode != 0 or ".entry k0" not in r.stdout:
+        if r.returncode != 0 or not re.search(r"\.entry main_L\d+_k0\(", r.stdout):
             return ("--emit=ptx " + " ".join(extra), ("error", r.stderr.strip()[-4000:]), None)
     return None
 

@@ -52,7 +52,7 @@ for path in programs:
                 r = dppc_run("--emit=ptx", path, "--entry", entry, f"--arch={arch}", *extra)
                 name = f"{os.path.relpath(path, root)}:{entry} {' '.join(extra)} {arch}"
                 ok = r.returncode == 0 and ".target sm_90" in r.stdout
-                found = len(re.findall(r"^\.visible \.entry k\d+\(", r.stdout, re.M))
+                found = len(re.findall(r"^\.visible \.entry \w+_L\d+_k\d+\(", r.stdout, re.M))
                 check(name, ok and found == kernels and kernels > 0,
                       r.stderr[-3000:] if not ok else f"{found} .entry in the PTX, {kernels} kernels in the IR")
             entries += 1
