@@ -818,21 +818,38 @@ void emit_close_loop(Emit *E)
     bfree(&b->post);
 }
 
+/* The kernel loops from the element level down to `loop`, outermost
+ * first (none for -1, the element itself); returns their count. */
+static int loop_chain(const IrKernel *k, int loop, int chain[IR_MAX_AXES + 1])
+{
+    int n = 0;
+    for (int l = loop; l >= 0 && n <= IR_MAX_AXES; l = k->loops[l].parent)
+        n++;
+    int d = n;
+    for (int l = loop; l >= 0 && d > 0; l = k->loops[l].parent)
+        chain[--d] = l;
+    return n;
+}
+
+/* How many of the open loops, from the outermost, are the chain's first. */
+static int open_prefix(const Emit *E, const int *chain, int n)
+{
+    int keep = 0;
+    while (keep < E->depth && keep < n && E->blocks[keep + 1].loop == chain[keep])
+        keep++;
+    return keep;
+}
+
 /* Opens and closes loops so that the innermost open one is `loop`. */
 static void navigate(Emit *E, int loop)
 {
-    const IrKernel *k = E->k;
-    int chain[IR_MAX_AXES + 1], n = 0;
-    for (int l = loop; l >= 0 && n <= IR_MAX_AXES; l = k->loops[l].parent)
-        chain[n++] = l;
-    /* chain is innermost first; the open path must be a prefix of it */
-    int keep = 0;
-    while (keep < E->depth && keep < n && E->blocks[keep + 1].loop == chain[n - 1 - keep])
-        keep++;
+    int chain[IR_MAX_AXES + 1];
+    int n = loop_chain(E->k, loop, chain);
+    int keep = open_prefix(E, chain, n);
     while (E->depth > keep)
         emit_close_loop(E);
     for (int d = keep; d < n; d++)
-        open_loop(E, chain[n - 1 - d]);
+        open_loop(E, chain[d]);
 }
 
 static void store(Emit *E, const IrNode *n, const char *value)
@@ -920,29 +937,24 @@ static int needed_depth(Emit *E, const IrExpr *e, const int *chain, int n)
  * per ray, not once per sample.  Only the lets the value always evaluates
  * (the chain at its top, never those inside a branch), and only while the
  * node's loop is not yet open, so that no loop is split. */
+/* the lets of one chain hoisted at most; past it the rest are computed
+ * where first read, as any let is (correct, only not hoisted) */
+#define HOIST_MAX_LETS 64
+
 static void hoist_lets(Emit *E, const IrNode *n, int place)
 {
-    const IrKernel *k = E->k;
     if (place < 0 || !n->value || n->value->kind != X_LET || E->noverride)
         return;
-    int chain[IR_MAX_AXES + 1], count = 0;
-    for (int l = place; l >= 0 && count <= IR_MAX_AXES; l = k->loops[l].parent)
-        chain[count++] = l;
-    for (int i = 0; i < count / 2; i++) {
-        int t = chain[i];
-        chain[i] = chain[count - 1 - i];
-        chain[count - 1 - i] = t;
-    }
-    /* the open loops must be a prefix of the chain */
-    int open = 0;
-    while (open < E->depth && open < count && E->blocks[open + 1].loop == chain[open])
-        open++;
+    int chain[IR_MAX_AXES + 1];
+    int count = loop_chain(E->k, place, chain);
+    /* the open loops must be a prefix of the chain, not yet all of it */
+    int open = open_prefix(E, chain, count);
     if (open != E->depth || open == count)
         return;
-    const IrExpr *outer[64];
+    const IrExpr *outer[HOIST_MAX_LETS];
     int saved = 0;
     const IrExpr *e = n->value;
-    for (; e->kind == X_LET && saved < 64; e = e->as.let.body) {
+    for (; e->kind == X_LET && saved < HOIST_MAX_LETS; e = e->as.let.body) {
         int var = e->as.let.var;
         outer[saved++] = E->let_value[var];
         E->let_value[var] = e->as.let.value;
