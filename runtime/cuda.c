@@ -652,20 +652,21 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
         snprintf(err, err_size, "out of memory");
         return DPP_ERROR_MEMORY;
     }
+    /* laid out as kernel_abi.h states and the generated dpp_args declares */
+    _Static_assert(sizeof(void *) == ABI_POINTER_BYTES && sizeof(CUtexObject) == ABI_POINTER_BYTES,
+                   "dpp_args holds buffer pointers and texture objects of ABI_POINTER_BYTES");
     for (int h = 0; h < ir->nhosts; h++)
-        memcpy(args + 64 * (size_t)h, &a->hosts[h], 64);
-    size_t hosts_size = 64 * (size_t)(ir->nhosts > 0 ? ir->nhosts : 1);
+        memcpy(args + ABI_HOST_SLOT_BYTES * (size_t)h, &a->hosts[h], ABI_HOST_SLOT_BYTES);
     for (int i = 0; i < ir->nnodes; i++)
-        memcpy(args + hosts_size + 8 * (size_t)i, &a->B[i], 8);
+        memcpy(args + abi_buffers_offset(ir) + ABI_POINTER_BYTES * (size_t)i, &a->B[i], ABI_POINTER_BYTES);
     if (R->e->ntex) {
         dpp_status st = update_textures(R, a, err, err_size);
         if (st != DPP_OK) {
             free(args);
             return st;
         }
-        size_t tex_at = hosts_size + 8 * (size_t)(ir->nnodes > 0 ? ir->nnodes : 1);
         for (int s = 0; s < R->e->ntex; s++)
-            memcpy(args + tex_at + 8 * (size_t)s, &R->tex[s].tex, 8);
+            memcpy(args + abi_textures_offset(ir) + ABI_POINTER_BYTES * (size_t)s, &R->tex[s].tex, ABI_POINTER_BYTES);
     }
     /* scratch: partials or tile state, and the flags, counted in the peak */
     if (info->shape != CUDA_ELEMENTS)
