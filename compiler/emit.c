@@ -974,6 +974,23 @@ static void hoist_lets(Emit *E, const IrNode *n, int place)
         E->let_value[e->as.let.var] = outer[i];
 }
 
+/* The program's path as a comment may hold it: "*" "/" would end the
+ * comment (a folder named "a*" would), so a "/" after a "*" becomes "\/";
+ * control characters become "?". */
+static const char *comment_path(Emit *E, const char *path)
+{
+    size_t n = strlen(path);
+    char *out = arena_alloc(E->ir->arena, 2 * n + 1), *o = out;
+    for (size_t i = 0; i < n; i++) {
+        unsigned char ch = (unsigned char)path[i];
+        if (ch == '/' && i > 0 && path[i - 1] == '*')
+            *o++ = '\\';
+        *o++ = ch < 32 || ch == 127 ? '?' : (char)ch;
+    }
+    *o = 0;
+    return out;
+}
+
 /* A comment naming where in the program a node comes from (file, line,
  * column and construct), in both dialects: for a reader, a profiler's
  * source view, and NVRTC's messages (runtime/cuda.c maps them back). */
@@ -985,8 +1002,8 @@ static void provenance(Emit *E, const IrNode *n)
     int32_t l = 0, c = 0;
     source_position(source, n->range.begin, &l, &c);
     static const char *const kinds[] = {"input", "map", "reduce", "scan", "exscan", "dead"};
-    line(E, "/* from %s:%d:%d: %s%s%s%s */", source->path, l, c, kinds[n->kind], n->name ? " '" : "",
-         n->name ? n->name : "", n->name ? "'" : "");
+    line(E, "/* from %s:%d:%d: %s%s%s%s */", comment_path(E, source->path), l, c, kinds[n->kind],
+         n->name ? " '" : "", n->name ? n->name : "", n->name ? "'" : "");
 }
 
 void emit_node(Emit *E, const IrNode *n)

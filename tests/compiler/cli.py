@@ -49,7 +49,21 @@ for target in targets:
     r = run("run", render, "--entry", "render", "4", "3", "8", f"--target={target}", "--stats")
     if r.returncode != 0 or "front end runs: 1 by dppc, 0 by the library" not in r.stderr:
         failures.append(f"--target={target}: the front end ran more than once: {r.stderr!r}")
+# a path that holds "*/" (a folder named "a*") is named in the generated
+# code's provenance comments without ending them
+import shutil
+import tempfile
+hostile = tempfile.mkdtemp()
+os.mkdir(os.path.join(hostile, "a*"))
+shutil.copy(render, os.path.join(hostile, "a*", "b.dpp"))
+r = run("run", os.path.join(hostile, "a*", "b.dpp"), "--entry", "render", "4", "3", "8")
+if r.returncode != 0:
+    failures.append(f"a path with '*/' breaks the generated code: {r.stderr[-500:]!r}")
+c = run("--emit=c", os.path.join(hostile, "a*", "b.dpp")).stdout
+if "/* from " not in c or "a*/b.dpp" in c:
+    failures.append("the provenance comment does not escape '*/' in the path")
+shutil.rmtree(hostile)
 for f in failures:
     print("FAIL", f)
-print(f"{len(options) + 7 + 15 + 3 + len(targets) - len(failures)} passed, {len(failures)} failed")
+print(f"{len(options) + 7 + 15 + 3 + len(targets) + 2 - len(failures)} passed, {len(failures)} failed")
 sys.exit(1 if failures else 0)
