@@ -9,6 +9,12 @@
 
 #define CUDA_THREADS 256 /* a block's threads unless ir->options.cuda.threads says otherwise */
 #define CUDA_STAGE_BYTES 36864 /* shared memory for the staged tiles of one block */
+/* the most items a thread takes in a tile unless ir->options.cuda.items
+ * says otherwise: 16 four-byte values, four 16-byte vector moves */
+#define CUDA_ITEMS 16
+/* a staged tile is padded by one word in every 32 (DPP_PAD in prims.cuh:
+ * no shared-memory bank conflicts), so it takes 33/32 of its values' bytes */
+#define STAGE_PADDED(bytes) ((bytes) * 33 / 32 + 1)
 
 size_t abi_slot_size(const Type *t) { return (ir_type_size(t) + 7) / 8 * 8; }
 
@@ -41,10 +47,10 @@ void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *in
     *info = (CudaKernelInfo){.shape = CUDA_ELEMENTS, .threads = threads, .items = 1};
     if (k->split) {
         /* segments shared by a warp or by blocks: items as for a staged reduce */
-        size_t per_item = ir_type_size(k->split->elem) * (size_t)threads * 33 / 32 + 1;
+        size_t per_item = STAGE_PADDED(ir_type_size(k->split->elem) * (size_t)threads);
         int items = (int)(CUDA_STAGE_BYTES / per_item);
         info->split = true;
-        info->items = items < 1 ? 1 : items > 16 ? 16 : items;
+        info->items = items < 1 ? 1 : items > CUDA_ITEMS ? CUDA_ITEMS : items;
         info->chunk_bytes = (int64_t)ir_type_size(k->split->elem) + 16;
     }
     if (k->strategy != STRAT_REDUCE && k->strategy != STRAT_SCAN)
@@ -62,11 +68,12 @@ void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *in
             info->slot_bytes += 2 * (int64_t)abi_slot_size(n->elem); /* aggregate, inclusive prefix */
         }
     }
-    /* items per thread: as many as the shared memory allows, at most 16 or
-     * ir->options.cuda.items; above 16 a multiple of 4 (the vector moves) */
-    size_t per_item = staged * (size_t)threads * 33 / 32 + 1;
-    int items = (int)(CUDA_STAGE_BYTES / per_item), most = ir->options.cuda.items ? ir->options.cuda.items : 16;
-    if (most > 16 && items > 16)
+    /* items per thread: as many as the shared memory allows, at most
+     * CUDA_ITEMS or ir->options.cuda.items; above CUDA_ITEMS a multiple of 4
+     * (the vector moves) */
+    size_t per_item = STAGE_PADDED(staged * (size_t)threads);
+    int items = (int)(CUDA_STAGE_BYTES / per_item), most = ir->options.cuda.items ? ir->options.cuda.items : CUDA_ITEMS;
+    if (most > CUDA_ITEMS && items > CUDA_ITEMS)
         items = items / 4 * 4;
     info->items = items < 1 ? 1 : items > most ? most : items;
 }

@@ -565,6 +565,21 @@ static CUresult clear_words(KeptWords *k, ExecStats *stats)
     return r;
 }
 
+/* The launch policy's numbers.  cuda_kernel_info (compiler/kernel_abi.c)
+ * decides a kernel's shape; these decide its grid for a run's sizes. */
+/* an elementwise kernel's grid-stride loop: at most this many blocks an SM,
+ * enough to hide memory latency without a block per element */
+#define CUDA_ELEMENT_BLOCKS_PER_SM 32
+/* the warps an sm_90 SM holds at once (2048 threads): rows enough to give
+ * each of them one fill the GPU with a warp per row */
+#define CUDA_WARPS_PER_SM 64
+/* rows shorter than a warp are a thread's each; with rows enough to fill
+ * every warp, so are rows shorter than this */
+#define CUDA_ROW_FOR_A_WARP 32
+#define CUDA_ROW_FOR_A_WARP_WHEN_MANY 256
+/* gridDim.x's limit */
+#define CUDA_GRID_MAX 0x7fffffffLL
+
 static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size)
 {
     CudaRun *R = ctx;
@@ -583,7 +598,7 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
     case CUDA_ELEMENTS: {
         if (total == 0)
             return DPP_OK;
-        long long want = (total + info->threads - 1) / info->threads, most = (long long)t->sm_count * 32;
+        long long want = (total + info->threads - 1) / info->threads, most = (long long)t->sm_count * CUDA_ELEMENT_BLOCKS_PER_SM;
         blocks = (unsigned)(want < most ? want : most);
         if (!info->split)
             break;
@@ -591,11 +606,11 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
          * a warp per row when there are enough rows to fill the GPU with
          * warps, else blocks per row, as many as fill it */
         long long inner = (long long)ir_axis_extent(ir, k->inner_axis, a->hosts);
-        long long warps = (long long)t->sm_count * 64;
-        if (inner < 32 || (total >= warps * 32 && inner < 256))
+        long long warps = (long long)t->sm_count * CUDA_WARPS_PER_SM;
+        if (inner < CUDA_ROW_FOR_A_WARP || (total >= warps * 32 && inner < CUDA_ROW_FOR_A_WARP_WHEN_MANY))
             break;
         long long warps_per_block = info->threads / 32;
-        if (total >= warps && total <= 0x7fffffffLL * warps_per_block) {
+        if (total >= warps && total <= CUDA_GRID_MAX * warps_per_block) {
             fn = R->e->fn_warp[k->id];
             blocks = (unsigned)((total + warps_per_block - 1) / warps_per_block);
         } else {
@@ -608,7 +623,7 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
                 parts = 1;
             per_block = (tiles + parts - 1) / parts * tile;
             parts = (inner + per_block - 1) / per_block;
-            if (total * parts > 0x7fffffffLL) {
+            if (total * parts > CUDA_GRID_MAX) {
                 snprintf(err, err_size, "%lld segments are too many for one launch", total);
                 return DPP_ERROR_TARGET;
             }
@@ -637,7 +652,7 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a,
     }
     case CUDA_SCAN: {
         long long tiles = (total + tile - 1) / tile;
-        if (tiles > 0x7fffffffLL) {
+        if (tiles > CUDA_GRID_MAX) {
             snprintf(err, err_size, "a scan of %lld elements is too long for one launch", total);
             return DPP_ERROR_TARGET;
         }
