@@ -1,6 +1,22 @@
-"""Structure and result tests for each fusion rule.
+"""Structure and result tests for each fusion rule, one program a rule in
+tests/compiler/fusion/NAME.dpp with its expectations in comments at its top,
+in the manner of Futhark's `-- structure` tests:
 
-For every case: the number of kernels fusion makes, the number of arrays
+  // run: ENTRY ARG...           the entry and its arguments: a number, or the
+                                 name of an array of DATA below
+  // structure: kernels=N        the kernels fusion makes
+  // temporaries: N at NAME=V... the arrays --emit=plan still puts in memory
+                                 besides inputs and outputs, at those sizes
+  // strategy: TEXT              text --emit=fused-ir must print
+  // explain: TEXT               a line --explain-fusion must give (repeatable;
+                                 without one, no boundary may be reported)
+  // tolerance: rtol=R atol=A    floats against the interpreter (else exact)
+  // early: N                    elements evaluated by early-exit reductions
+  // split: N                    segments reduced by the whole pool
+  // in place: N                 loop states updated in place (instead of
+  // shared: N                   the above): initial values in the result's buffer
+
+For every structure case: the number of kernels fusion makes, the number of arrays
 it still puts in memory besides inputs and outputs ("temporaries" of
 --emit=plan), the strategy it prints, the --explain-fusion lines it must
 give, and that --no-fuse makes one kernel per operation of --emit=ir.
@@ -21,19 +37,10 @@ work = tempfile.mkdtemp()
 rng = np.random.default_rng(7)
 failures, passed = [], 0
 
-PRELUDE = """
-op add(a: f32, b: f32) -> f32 neutral 0.0 = a + b
-op addi(a: i32, b: i32) -> i32 neutral 0 = a + b
-op mx(a: f32, b: f32) -> f32 neutral -1.0 / 0.0 = max(a, b)
-op mul(a: f32, b: f32) -> f32 neutral 1.0 absorbing 0.0 within 1e-7 = a * b
-op over(front: (f32, f32), back: (f32, f32)) -> (f32, f32)
-    neutral (0.0, 1.0) absorbing (_, 0.0) within 1e-6
-    = (front.0 + front.1 * back.0, front.1 * back.1)
-"""
-
-# Sums over n floats: a tree order and a sequential order differ by about
-# n * eps * sum|x|; 1e-4 relative covers n up to 10^4 with margin.
-SUM_TOL = dict(rtol=1e-4, atol=1e-4)
+here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fusion")
+# The cases' tolerances: sums over n floats in a tree order and a
+# sequential order differ by about n * eps * sum|x|, so 1e-4 relative
+# covers n up to 10^4 with margin (rtol=1e-4 atol=1e-4 in the files).
 
 
 def sh(*cmd, ok=True):
@@ -47,13 +54,6 @@ def save(name, a):
     p = os.path.join(work, name)
     np.save(p, a)
     return p
-
-
-def write_program(name, program):
-    path = os.path.join(work, name + ".dpp")
-    with open(path, "w") as f:
-        f.write(PRELUDE + program)
-    return path
 
 
 def run_targets(name, path, entry, args, outputs):
@@ -88,10 +88,9 @@ def agree(outs, tol):
                 raise AssertionError(f"{label} differs from the interpreter by {err:g} (tolerance {tol})")
 
 
-def case(name, program, entry, args, kernels, temporaries=0, strategy=None, explain=(), tol=None,
+def case(name, path, entry, args, kernels, temporaries=0, strategy=None, explain=(), tol=None,
          plan_sizes=(), early=None, split=None):
     global passed
-    path = write_program(name, program)
     try:
         fused = sh("--emit=fused-ir", path, "--entry", entry).stdout
         got = len(re.findall(r"^kernel k", fused, re.M))
@@ -140,112 +139,11 @@ def output_arrays(ir):
     return sum(1 for o in outs if shapes.get(o, "").strip())
 
 
-x = save("x.npy", rng.standard_normal(5000).astype(np.float32))
-xi = save("xi.npy", rng.integers(-100, 100, 3001).astype(np.int32))
-m = save("m.npy", rng.standard_normal((37, 301)).astype(np.float32))
-vol = save("vol.npy", rng.uniform(0, 2, (9, 6, 7)).astype(np.float32))
-opaque = save("opaque.npy", np.ones((5, 50), np.float32))
-g = save("g.npy", rng.uniform(0, 1, (5, 50)).astype(np.float32))
-
-case("vertical", "entry f(x: [n]f32) -> [n]f32 = map(|b| b * b - 1.0, map(|a| 2.0 * a + 1.0, x))",
-     "f", [x], kernels=1, strategy="strategy elements", plan_sizes=["n=5000"])
-case("horizontal", "entry f(x: [n]f32) -> (f32, f32) = (reduce(add, x), reduce(mx, x))",
-     "f", [x], kernels=1, strategy="strategy reduce", tol=SUM_TOL)
-case("horizontal_maps", "entry f(x: [n]f32) -> ([n]f32, [n]f32) = (map(|a| a + 1.0, x), map(|a| a * 3.0, x))",
-     "f", [x], kernels=1)
-case("map_into_reduce", "entry f(x: [n]f32) -> f32 = reduce(add, map(|a| a * a, x))",
-     "f", [x], kernels=1, strategy="strategy reduce", tol=SUM_TOL, plan_sizes=["n=5000"])
-case("map_into_scan", "entry f(x: [n]i32) -> [n]i32 = scan(addi, map(|a| 3 * a - 1, x))",
-     "f", [xi], kernels=1, strategy="strategy scan", plan_sizes=["n=3001"])
-case("scan_into_map", "entry f(x: [n]i32) -> [n]i32 = map(|s| s * 2 + 1, exscan(addi, x))",
-     "f", [xi], kernels=1, strategy="strategy scan", plan_sizes=["n=3001"])
-case("map_scan_map", "entry f(x: [n]f32) -> [n]f32 = map(|s| s * 0.5, scan(add, map(|a| a * a, x)))",
-     "f", [x], kernels=1, strategy="strategy scan", tol=SUM_TOL, plan_sizes=["n=5000"])
-case("reduce_of_scan", "entry f(x: [n]i32) -> i32 = reduce(addi, scan(addi, x))",
-     "f", [xi], kernels=1, strategy="strategy scan")
-case("nested_segments", """
-entry f(m: [r][c]f32) -> [r]f32 =
-    map(|row| {
-        let sq = map(|v| v * v, row);
-        let t = exscan(add, sq);
-        reduce(add, map(|a, b| a * b, sq, t))
-    }, m)""", "f", [m], kernels=1, strategy="strategy segments", tol=dict(rtol=1e-3, atol=1e-2),
-     plan_sizes=["r=37", "c=301"])
-# few long rows: each reduced by the whole pool (its own strategy), the
-# same kernel as for many short rows
-long_rows = save("long.npy", rng.standard_normal((2, 70001)).astype(np.float32))
-case("segments_whole_pool", """
-entry f(m: [r][c]f32) -> [r]f32 = map(|row| reduce(add, map(|v| v * v, row)), m)""", "f", [long_rows], kernels=1,
-     strategy="the whole pool per segment when segments are few and long", split=2, tol=SUM_TOL)
-case("loop_map_interchange", """
-entry f(x: [n]f32, steps: i32) -> [n]f32 =
-    loop (s = x) for i < steps do map(|v| v * 0.5 + f32(i), s)""", "f", [x, 7], kernels=1,
-     tol=dict(rtol=1e-6, atol=1e-6))
-case("aor_one_kernel", """
-entry render(vol: [d][h][w]f32, steps: i32) -> [h][w]f32 {
-    let dx = f32(d) / f32(steps);
-    loop (light = replicate(h, replicate(w, 0.0))) for k < steps do {
-        let z = (f32(steps - 1 - k) + 0.5) * dx - 0.5;
-        map(|py| map(|px| {
-            let density = sample(vol, f32x3(f32(px), f32(py), z));
-            light[py][px] * exp(-density * dx) + density * dx
-        }, iota(w)), iota(h))
-    }
-}""", "render", [vol, 13], kernels=1, tol=dict(rtol=1e-5, atol=1e-6))
-case("sr_one_kernel", """
-entry render(vol: [d][h][w]f32, s: i32) -> [h][w]f32 {
-    let dx = f32(d) / f32(s);
-    map(|py, px| {
-        let kappa = map(|k| sample(vol, f32x3(f32(px), f32(py), (f32(k) + 0.5) * dx - 0.5)), iota(s));
-        let trans = exscan(mul, map(|kp| exp(-kp * dx), kappa));
-        reduce(add, map(|kp, t| kp * dx * t, kappa, trans))
-    }, iota(h, w))
-}""", "render", [vol, 40], kernels=1, strategy="strategy segments", tol=dict(rtol=1e-5, atol=1e-6))
-case("ordered_early_exit", """
-entry f(alpha: [r][s]f32, g: [r][s]f32) -> [r]f32 =
-    map(|a, e| reduce(over, map(|ai, gi| (gi * ai, 1.0 - ai), a, e)).0, alpha, g)""",
-     "f", [opaque, g], kernels=1, strategy="stops early", tol=dict(rtol=1e-6, atol=1e-7), early=5)
-case("two_consumers", """
-entry f(x: [n]f32) -> (f32, [n]f32) {
-    let y = map(|a| a * a + 1.0, x);
-    (reduce(add, y), map(|b| b - 1.0, y))
-}""", "f", [x], kernels=1, tol=SUM_TOL)
-case("let_and_calls", """
-fn sumsq(v: [k]f32) -> f32 = reduce(add, map(|a| a * a, v))
-fn scale(v: f32, by: f32) -> f32 = v * by
-entry f(m: [r][c]f32) -> [r]f32 = map(|row| { let s = sumsq(row); scale(s, 0.5) }, m)""",
-     "f", [m], kernels=1, strategy="strategy segments", tol=SUM_TOL)
-case("captured_gather", """
-entry f(x: [n]f32) -> [n]f32 = map(|i| x[(i + 1) % n] * 2.0 + x[i], iota(n))""", "f", [x], kernels=1)
-case("index_space_2d", """
-entry f(m: [r][c]f32) -> [r][c]f32 = map(|i, j| m[i][j] * f32(i) + f32(j), iota(r, c))""", "f", [m], kernels=1)
-case("index_space_3d", """
-entry f(n: i32) -> [n][n][n]i32 = map(|z, y, x| z * 100 + y * 10 + x, iota(n, n, n))""", "f", [5], kernels=1)
-case("no_fuse_neighbours_of_scan", """
-entry f(x: [n]i32) -> [n]i32 {
-    let s = scan(addi, x);
-    map(|i| s[i] - s[max(i - 1, 0)], iota(n))
-}""", "f", [xi], kernels=2, temporaries=1, plan_sizes=["n=3001"],
-     explain=["reads scan n", "gathers elements of 's' at other indices than its own"])
-case("no_fuse_loop_reads_neighbours", """
-entry f(u0: [n]f32, steps: i32) -> [n]f32 =
-    loop (u = u0) for t < steps do
-        map(|i| 0.5 * (u[max(i - 1, 0)] + u[min(i + 1, n - 1)]), iota(n))""", "f", [x, 5], kernels=1,
-     explain=["loop 0 stays on the host", "reads elements of the state other than the one it computes"],
-     tol=dict(rtol=1e-6, atol=1e-6))
-case("no_fuse_reduce_barrier", """
-entry f(x: [n]f32) -> [n]f32 {
-    let s = reduce(add, x);
-    map(|v| v / s, x)
-}""", "f", [x], kernels=2, explain=["needs the complete result of the reduction"], tol=SUM_TOL)
-
-
 # Loop state updated in place: only where the next value reads the state at
 # its own index alone, before writing it; the initial value computed in the
 # same buffer when nothing else reads it.  Results against the interpreter.
-def in_place(name, program, entry, args, states, shared):
+def in_place(name, path, entry, args, states, shared, tol):
     global passed
-    path = write_program(name, program)
     try:
         fused = sh("--emit=fused-ir", path, "--entry", entry).stdout
         got = fused.count(", in place")
@@ -256,28 +154,61 @@ def in_place(name, program, entry, args, states, shared):
         if zero != shared:
             raise AssertionError(f"{zero} initial values in the result's buffer, expected {shared}\n{plan}")
         outs, _ = run_targets(name, path, entry, args, 2)
-        agree(outs, dict(rtol=1e-6, atol=1e-6))
+        agree(outs, tol)
         passed += 1
     except Exception as e:
         failures.append(f"{name}: {e}")
 
 
-xs = rng.random(64).astype(np.float32)
-in_place("in_place_own_index", """
-entry f(x: [n]f32, k: i32) -> ([n]f32, [n]f32) {
-    let start = map(|v| v + 1.0, x);
-    loop ((a, b) = (x, start)) for t < k do (map(|u, v| u + v, a, b), map(|u, v| u * 2.0 + v, a, b))
-}""", "f", [save("ip_x.npy", xs), 5], states=1, shared=1)
-in_place("in_place_not_neighbours", """
-entry f(x: [n]f32, k: i32) -> ([n]f32, [n]f32) =
-    loop ((a, b) = (x, x)) for t < k do (map(|i| a[min(i + 1, n - 1)] + b[i], iota(n)), map(|i| b[max(i - 1, 0)], iota(n)))""",
-         "f", [save("ip_x2.npy", xs), 5], states=0, shared=0)
-in_place("in_place_init_read_after", """
-entry f(x: [n]f32, k: i32) -> ([n]f32, [n]f32) {
-    let start = map(|v| v + 1.0, x);
-    let r = loop ((a, b) = (x, start)) for t < k do (map(|u, v| u + v, a, b), map(|u, v| u * 2.0 + v, a, b));
-    (r.0, map(|p, q| p + q, r.1, start))
-}""", "f", [save("ip_x3.npy", xs), 5], states=1, shared=0)
+# The arrays the cases name, made in this order from one seed.
+DATA = {}
+for name, make in (
+        ("x", lambda: rng.standard_normal(5000).astype(np.float32)),
+        ("xi", lambda: rng.integers(-100, 100, 3001).astype(np.int32)),
+        ("m", lambda: rng.standard_normal((37, 301)).astype(np.float32)),
+        ("vol", lambda: rng.uniform(0, 2, (9, 6, 7)).astype(np.float32)),
+        ("opaque", lambda: np.ones((5, 50), np.float32)),
+        ("g", lambda: rng.uniform(0, 1, (5, 50)).astype(np.float32)),
+        ("long", lambda: rng.standard_normal((2, 70001)).astype(np.float32)),
+        ("ip_x", lambda: rng.random(64).astype(np.float32))):
+    DATA[name] = save(name + ".npy", make())
+
+
+def expectations(path):
+    """The `// key: value` lines at the top of a case's file."""
+    keys = {}
+    for line in open(path):
+        m = re.match(r"// ([a-z ]+): (.*)$", line.rstrip("\n"))
+        if not m:
+            break
+        keys.setdefault(m.group(1), []).append(m.group(2))
+    return keys
+
+
+def numbers(text):
+    return dict(part.split("=") for part in text.split())
+
+
+cases = sorted(f for f in os.listdir(here) if f.endswith(".dpp"))
+for file in cases:
+    name, path = file[:-4], os.path.join(here, file)
+    keys = expectations(path)
+    run = keys["run"][0].split()
+    entry, args = run[0], [DATA.get(a, a) for a in run[1:]]
+    tol = {k: float(v) for k, v in numbers(keys["tolerance"][0]).items()} if "tolerance" in keys else None
+    if "in place" in keys:
+        in_place(name, path, entry, args, int(keys["in place"][0]), int(keys["shared"][0]), tol)
+        continue
+    temporaries, plan_sizes = 0, ()
+    if "temporaries" in keys:
+        count, sizes = keys["temporaries"][0].split(" at ")
+        temporaries, plan_sizes = int(count), sizes.split()
+    case(name, path, entry, args, int(numbers(keys["structure"][0])["kernels"]), temporaries=temporaries,
+         strategy=keys.get("strategy", [None])[0], explain=keys.get("explain", []), tol=tol, plan_sizes=plan_sizes,
+         early=int(keys["early"][0]) if "early" in keys else None,
+         split=int(keys["split"][0]) if "split" in keys else None)
+if len(cases) < 25:
+    failures.append(f"only {len(cases)} cases found in {here}")
 
 for f in failures:
     print("FAIL", f)
