@@ -450,20 +450,73 @@ typedef struct {
     int64_t bricks, occupied;
 } Occupancy;
 
-static int make_occupancy(dpp_context *ctx, dpp_program *prog, const dpp_value *args, int brick, Occupancy *oc)
+/* A render's inputs by the names render.dpp gives its parameters; each
+ * entry's arguments are gathered from them in that entry's own order. */
+#define MAX_INPUTS 24 /* more than any entry of render.dpp takes */
+typedef struct {
+    int count;
+    const char *names[MAX_INPUTS];
+    dpp_value values[MAX_INPUTS];
+} Inputs;
+
+static void set_input(Inputs *in, const char *name, dpp_value v)
+{
+    for (int i = 0; i < in->count; i++)
+        if (!strcmp(in->names[i], name)) {
+            in->values[i] = v;
+            return;
+        }
+    if (in->count < MAX_INPUTS) {
+        in->names[in->count] = name;
+        in->values[in->count++] = v;
+    }
+}
+
+static const dpp_value *input(const Inputs *in, const char *name)
+{
+    for (int i = 0; i < in->count; i++)
+        if (!strcmp(in->names[i], name))
+            return &in->values[i];
+    return NULL;
+}
+
+/* The arguments of entry, by name; *nargs their count.  Returns 1 (after
+ * saying which) when the entry needs a parameter that is not among the
+ * inputs, or takes more than MAX_INPUTS. */
+static int gather(const dpp_program *prog, const char *entry, const Inputs *in, dpp_value *args, int *nargs)
+{
+    const char *names[MAX_INPUTS];
+    int n = dpp_entry_params(prog, entry, names, MAX_INPUTS);
+    if (n < 0 || n > MAX_INPUTS)
+        return die("render.dpp: entry '%s' %s", entry, n < 0 ? "is missing" : "takes too many parameters");
+    for (int i = 0; i < n; i++) {
+        const dpp_value *v = input(in, names[i]);
+        if (!v)
+            return die("render.dpp: entry '%s' takes a parameter '%s' that dpprender does not give", entry, names[i]);
+        args[i] = *v;
+    }
+    *nargs = n;
+    return 0;
+}
+
+static int make_occupancy(dpp_context *ctx, dpp_program *prog, const Inputs *inputs, int brick, Occupancy *oc)
 {
     if (oc->ctx) {
         ctx = oc->ctx;
         prog = oc->prog;
     }
-    const dpp_npy *a = &args[0].array;
-    int nb[3];
+    const dpp_npy *a = &input(inputs, "vol")->array;
+    Inputs in = *inputs;
+    set_input(&in, "brick", dpp_int(DPP_I32, brick));
+    static const char *const counts[3] = {"obz", "oby", "obx"};
     for (int i = 0; i < 3; i++)
-        nb[i] = (int)((a->shape[i] + brick - 1) / brick);
-    dpp_value in[8] = {args[0], args[1], args[2], args[3], dpp_int(DPP_I32, brick), dpp_int(DPP_I32, nb[0]),
-                       dpp_int(DPP_I32, nb[1]), dpp_int(DPP_I32, nb[2])};
+        set_input(&in, counts[i], dpp_int(DPP_I32, (int)((a->shape[i] + brick - 1) / brick)));
+    dpp_value args[MAX_INPUTS];
+    int nargs;
+    if (gather(prog, "occupancy", &in, args, &nargs))
+        return 1;
     dpp_reset_stats(ctx);
-    if (dpp_run(prog, "occupancy", in, 8, &oc->grid) != DPP_OK)
+    if (dpp_run(prog, "occupancy", args, nargs, &oc->grid) != DPP_OK)
         return die("the occupancy grid: %s", dpp_last_error(ctx));
     dpp_stats s;
     dpp_get_stats(ctx, &s);
@@ -507,32 +560,28 @@ static dpp_value vec3(const double *v)
  * (bench/gpu/marcher.cu): the volume, the transfer function (r, g, b, kappa
  * per world unit) and the occupancy grid as .npy, the scalars in scene.txt,
  * one name and its values a line, as the renderers receive them (float). */
-static int write_scene(const char *dir, const dpp_value *args)
+static int write_scene(const char *dir, const Inputs *in)
 {
     static const char *const names[] = {"volume.npy", "tf.npy", "occupancy.npy"};
-    static const int arrays[] = {0, 1, 5};
+    static const char *const arrays[] = {"vol", "tf", "occ"};
     char path[4096], err[512];
     for (int i = 0; i < 3; i++) {
         snprintf(path, sizeof path, "%s/%s", dir, names[i]);
         make_parent(path);
-        if (dpp_npy_write(path, &args[arrays[i]].array, err, sizeof err))
+        if (dpp_npy_write(path, &input(in, arrays[i])->array, err, sizeof err))
             return die("%s", err);
     }
     snprintf(path, sizeof path, "%s/scene.txt", dir);
     FILE *f = fopen(path, "w");
     if (!f)
         return die("%s: cannot write: %s", path, strerror(errno));
-    /* scalars by parameter index (render.dpp's order), vectors of three */
-    static const struct {
-        const char *name;
-        int arg, width;
-    } rows[] = {{"vscale", 2, 1}, {"voff", 3, 1}, {"spacing", 4, 3}, {"brick", 6, 1}, {"eye", 7, 3},
-                {"right", 8, 3},  {"up", 9, 3},   {"fwd", 10, 3},    {"w", 11, 1},     {"h", 12, 1},
-                {"step", 13, 1},  {"nsamples", 14, 1}, {"background", 15, 3}};
+    /* the scalars by parameter name, vectors of three */
+    static const char *const rows[] = {"vscale", "voff", "spacing", "brick", "eye", "right", "up",
+                                       "fwd",    "w",    "h",       "step",  "nsamples", "background"};
     for (size_t r = 0; r < sizeof rows / sizeof rows[0]; r++) {
-        const dpp_value *v = &args[rows[r].arg];
-        fputs(rows[r].name, f);
-        for (int c = 0; c < rows[r].width; c++)
+        const dpp_value *v = input(in, rows[r]);
+        fputs(rows[r], f);
+        for (int c = 0; c < v->width; c++)
             if (v->dtype == DPP_I32)
                 fprintf(f, " %lld", (long long)v->i[c]);
             else
@@ -615,23 +664,39 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     float one = 1;
     dpp_npy whole = {.dtype = DPP_F32, .ndim = 3, .count = 1, .data = &one};
     whole.shape[0] = whole.shape[1] = whole.shape[2] = 1;
-    dpp_value args[17] = {dpp_array(a), dpp_array(&tfa), dpp_float(DPP_F32, vscale), dpp_float(DPP_F32, voff),
-                          vec3(sp), dpp_array(&whole), dpp_int(DPP_I32, 1 << 30), vec3(eye), vec3(right), vec3(up),
-                          vec3(fwd), dpp_int(DPP_I32, sc->w), dpp_int(DPP_I32, sc->h), dpp_float(DPP_F32, step),
-                          dpp_int(DPP_I32, nsamples), vec3(sc->background), dpp_int(DPP_I32, sc->tiles)};
-    int nargs = !strcmp(sc->method, "tsr") ? 17 : 16;
+    Inputs in = {0};
+    set_input(&in, "vol", dpp_array(a));
+    set_input(&in, "tf", dpp_array(&tfa));
+    set_input(&in, "vscale", dpp_float(DPP_F32, vscale));
+    set_input(&in, "voff", dpp_float(DPP_F32, voff));
+    set_input(&in, "spacing", vec3(sp));
+    set_input(&in, "occ", dpp_array(&whole));
+    set_input(&in, "brick", dpp_int(DPP_I32, 1 << 30));
+    set_input(&in, "eye", vec3(eye));
+    set_input(&in, "right", vec3(right));
+    set_input(&in, "up", vec3(up));
+    set_input(&in, "fwd", vec3(fwd));
+    set_input(&in, "w", dpp_int(DPP_I32, sc->w));
+    set_input(&in, "h", dpp_int(DPP_I32, sc->h));
+    set_input(&in, "step", dpp_float(DPP_F32, step));
+    set_input(&in, "nsamples", dpp_int(DPP_I32, nsamples));
+    set_input(&in, "background", vec3(sc->background));
+    set_input(&in, "tiles", dpp_int(DPP_I32, sc->tiles));
     if (sc->brick && !sc->preclassify) {
-        if (!oc->made && make_occupancy(ctx, prog, args, sc->brick, oc)) {
+        if (!oc->made && make_occupancy(ctx, prog, &in, sc->brick, oc)) {
             free(tfk);
             return 1;
         }
         if (!quiet)
             printf("dpprender: occupancy grid: %lld of %lld bricks of %d^3 voxels occupied, made in %.2f ms\n",
                    (long long)oc->occupied, (long long)oc->bricks, sc->brick, oc->ms);
-        args[5] = dpp_array(&oc->grid.array);
-        args[6] = dpp_int(DPP_I32, sc->brick);
+        set_input(&in, "occ", dpp_array(&oc->grid.array));
+        set_input(&in, "brick", dpp_int(DPP_I32, sc->brick));
     }
-    if (sc->scene_dir && write_scene(sc->scene_dir, args)) {
+    dpp_value args[MAX_INPUTS];
+    int nargs = 0;
+    if (gather(prog, sc->preclassify ? "preclassify" : sc->method, &in, args, &nargs) ||
+        (sc->scene_dir && write_scene(sc->scene_dir, &in))) {
         free(tfk);
         return 1;
     }
@@ -643,21 +708,25 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     if (sc->preclassify) {
         /* the RGBA volume first, then SR over it */
         dpp_value rgba;
-        st = dpp_run(prog, "preclassify", args, 4, &rgba);
+        st = dpp_run(prog, "preclassify", args, nargs, &rgba);
         if (st == DPP_OK) {
             dpp_stats cs;
             dpp_get_stats(ctx, &cs);
             classify_ms = cs.run_ms;
-            dpp_value pre[14];
+            static const char *const channels[4] = {"r", "g", "b", "kappa"};
             for (int i = 0; i < 4; i++) {
-                pre[i] = dpp_array(&rgba.items[i].array);
+                set_input(&in, channels[i], dpp_array(&rgba.items[i].array));
                 rgba_bytes += rgba.items[i].array.count * (int64_t)dpp_dtype_size(rgba.items[i].array.dtype);
             }
-            pre[4] = args[4]; /* spacing, then the camera and the rest, without the occupancy grid */
-            for (int i = 5; i < 14; i++)
-                pre[i] = args[i + 2];
+            dpp_value pre[MAX_INPUTS];
+            int npre = 0;
+            if (gather(prog, "sr_rgba", &in, pre, &npre)) {
+                dpp_value_free(&rgba);
+                free(tfk);
+                return 1;
+            }
             dpp_reset_stats(ctx);
-            st = dpp_run(prog, "sr_rgba", pre, 14, &r);
+            st = dpp_run(prog, "sr_rgba", pre, npre, &r);
             dpp_value_free(&rgba);
         }
     } else {

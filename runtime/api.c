@@ -268,6 +268,16 @@ dpp_status dpp_compile_file(dpp_context *c, const char *path, dpp_program **out)
     return st;
 }
 
+int dpp_entry_params(const dpp_program *p, const char *entry, const char **names, int max)
+{
+    const Decl *d = p && entry ? program_find(p->ast, entry) : NULL;
+    if (!d || d->kind != DECL_ENTRY)
+        return -1;
+    for (int i = 0; i < d->param_count && i < max; i++)
+        names[i] = d->params[i].name;
+    return d->param_count;
+}
+
 void dpp_program_free(dpp_program *p)
 {
     if (!p)

@@ -126,6 +126,11 @@ dpp_status dpp_compile_checked(dpp_context *context, const struct Source *source
  * have none (vectors, tuples, records). */
 int dpp_dtype_of_kind(int type_kind, dpp_dtype *out);
 void dpp_program_free(dpp_program *program);
+/* The parameters of an entry point by name, so that a caller can bind its
+ * arguments by name rather than by position: the count, with the first
+ * min(count, max) names in names (each valid while the program lives), or
+ * -1 when the program has no entry of that name. */
+int dpp_entry_params(const dpp_program *program, const char *entry, const char **names, int max);
 
 typedef enum { DPP_VALUE_SCALAR, DPP_VALUE_ARRAY, DPP_VALUE_TUPLE } dpp_value_kind;
 

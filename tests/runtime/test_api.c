@@ -86,6 +86,25 @@ static void saxpy_on(dpp_target target)
 static void test_saxpy_interp(void **state) { (void)state; saxpy_on(DPP_TARGET_INTERP); }
 static void test_saxpy_cpu(void **state) { (void)state; saxpy_on(DPP_TARGET_CPU); }
 
+/* An entry's parameters by name, for binding arguments by name. */
+static void test_entry_params(void **state)
+{
+    (void)state;
+    dpp_context *c = context(DPP_TARGET_INTERP, 0);
+    dpp_program *p = compile(c);
+    const char *names[2] = {NULL, NULL};
+    assert_int_equal(dpp_entry_params(p, "saxpy", names, 2), 3); /* the count, past max */
+    assert_string_equal(names[0], "a");
+    assert_string_equal(names[1], "x");
+    assert_int_equal(dpp_entry_params(p, "pick", names, 2), 2);
+    assert_string_equal(names[1], "i");
+    assert_int_equal(dpp_entry_params(p, "nope", names, 2), -1);
+    assert_int_equal(dpp_entry_params(p, "add", names, 2), -1); /* an operator, not an entry */
+    assert_int_equal(dpp_entry_params(NULL, "saxpy", names, 2), -1);
+    dpp_program_free(p);
+    dpp_context_destroy(c);
+}
+
 static void test_tuple_results(void **state)
 {
     (void)state;
@@ -298,6 +317,7 @@ int main(int argc, char **argv)
     /* with --threads-only, the test ThreadSanitizer runs */
     const struct CMUnitTest all[] = {
         cmocka_unit_test(test_saxpy_interp), cmocka_unit_test(test_saxpy_cpu),
+        cmocka_unit_test(test_entry_params),
         cmocka_unit_test(test_tuple_results), cmocka_unit_test(test_float64_cpu),
         cmocka_unit_test(test_errors), cmocka_unit_test(test_two_threads),
     };
