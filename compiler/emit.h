@@ -151,14 +151,26 @@ static inline void line(Emit *E, const char *f, ...)
     bprintf(E->cur, "\n");
 }
 
-/* ---- shared by the printer (emit.c) and the dialects (emit_c.c, emit_cuda.c) ---- */
+/* ---- shared by the printers (emit_expr.c, emit.c) and the dialects (emit_c.c, emit_cuda.c) ---- */
 
 typedef struct {
     const IrKernel *k;
     bool *in_up;
 } UpCtx;
 
+/* emit_expr.c: types, names, variables in scope, expressions, node values */
+const char *emit_scalar_name(TypeKind k);
 const char *emit_type_name(Emit *E, const Type *t);
+const char *emit_buffer_name(Emit *E, const IrNode *n);
+const char *emit_axis_var(Emit *E, int axis);
+const char *emit_extent_var(Emit *E, int axis);
+const char *emit_linear(Emit *E, const IrNode *n, const char **idx, int count);
+int emit_node_pos(const IrKernel *k, const IrNode *n);
+bool emit_var_defined(Emit *E, int var);
+void emit_define_var(Emit *E, int var);
+/* a loop state updated in place and its next value share one buffer:
+ * their pointers may not be restrict */
+bool emit_updated_in_place(const IrProgram *ir, const IrNode *n);
 const char *emit_expr(Emit *E, const IrExpr *e);
 const char *emit_buffer(Emit *E, const IrNode *n);
 const char *emit_op_name(Emit *E, const Decl *op);

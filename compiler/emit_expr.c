@@ -1,0 +1,783 @@
+/* emit_expr.c: the functor printer both dialects share.
+ *
+ * An expression becomes a sequence of named constants, never one nested
+ * expression, so that the program's depth is not the generated code's; a
+ * let's variable is defined where it is first read, so a let that only one
+ * branch of an if reads is computed in that branch alone.  Reads of other
+ * nodes are loads from their buffers, recomputations of cheap maps, or the
+ * value a loop of the nest holds; samples and lookups call the preludes'
+ * functions.  Names carry the IR's (h4_vscale, b0_vol, v2_dir).
+ */
+#include "emit.h"
+
+/* ---- types ---- */
+
+const char *emit_scalar_name(TypeKind k)
+{
+    switch (k) {
+    case T_BOOL: return "dpp_bool";
+    case T_I32: return "int32_t";
+    case T_I64: return "int64_t";
+    case T_U8: return "uint8_t";
+    case T_U16: return "uint16_t";
+    case T_F16: return "dpp_f16";
+    case T_F32: return "float";
+    case T_F64: return "double";
+    default: return "int32_t";
+    }
+}
+
+static const char *short_name(TypeKind k)
+{
+    switch (k) {
+    case T_BOOL: return "bool";
+    case T_I32: return "i32";
+    case T_I64: return "i64";
+    case T_U8: return "u8";
+    case T_U16: return "u16";
+    case T_F16: return "f16";
+    case T_F32: return "f32";
+    case T_F64: return "f64";
+    default: return "i32";
+    }
+}
+
+const char *emit_type_name(Emit *E, const Type *t)
+{
+    if (t->kind == T_VEC)
+        return fmt(E, "dpp_%sx%d", short_name(t->base), t->width);
+    if (t->kind != T_TUPLE && t->kind != T_RECORD)
+        return emit_scalar_name(t->kind);
+    const char *key = type_to_string(E->ir->arena, t);
+    for (int i = 0; i < E->ntypes; i++)
+        if (strcmp(E->type_keys[i], key) == 0)
+            return E->type_names[i];
+    /* fields first, so that definitions come in dependency order */
+    const char *fields[16];
+    for (int i = 0; i < t->count && i < 16; i++)
+        fields[i] = emit_type_name(E, t->fields[i]);
+    const char *name = fmt(E, "dpp_t%d", E->ntypes);
+    const char **keys = arena_alloc(E->ir->arena, sizeof(char *) * (size_t)(E->ntypes + 1));
+    const char **names = arena_alloc(E->ir->arena, sizeof(char *) * (size_t)(E->ntypes + 1));
+    if (E->ntypes) {
+        memcpy(keys, E->type_keys, sizeof(char *) * (size_t)E->ntypes);
+        memcpy(names, E->type_names, sizeof(char *) * (size_t)E->ntypes);
+    }
+    keys[E->ntypes] = key;
+    names[E->ntypes] = name;
+    E->type_keys = keys;
+    E->type_names = names;
+    E->ntypes++;
+    bprintf(&E->types, "typedef struct { ");
+    for (int i = 0; i < t->count && i < 16; i++)
+        bprintf(&E->types, "%s f%d; ", fields[i], i);
+    bprintf(&E->types, "} %s; /* %s */\n", name, key);
+    return name;
+}
+
+
+/* ---- names ---- */
+
+/* A generated name: a letter and a number, then the program's own name for
+ * the value where it has one that C can spell ("h4_vscale", "b0_vol",
+ * "v3_dir"), so that the generated code reads like the program. */
+static const char *named(Emit *E, char letter, int id, const char *name)
+{
+    size_t n = name ? strlen(name) : 0;
+    bool ok = n > 0 && n <= 48;
+    for (size_t i = 0; ok && i < n; i++)
+        ok = (name[i] >= 'a' && name[i] <= 'z') || (name[i] >= 'A' && name[i] <= 'Z') ||
+             (name[i] >= '0' && name[i] <= '9') || name[i] == '_';
+    return ok ? fmt(E, "%c%d_%s", letter, id, name) : fmt(E, "%c%d", letter, id);
+}
+
+const char *emit_host_name(Emit *E, int host)
+{
+    E->uses_host[host] = true;
+    return named(E, 'h', host, E->ir->hosts[host].name);
+}
+const char *emit_kernel_name(Emit *E, const IrKernel *k)
+{
+    char name[ABI_NAME_BYTES];
+    abi_kernel_name(E->ir, k, NULL, name);
+    return fmt(E, "%s", name);
+}
+
+const char *emit_var_name(Emit *E, int var) { return named(E, 'v', var, E->ir->vars[var].name); }
+const char *emit_buffer_name(Emit *E, const IrNode *n) { return named(E, 'b', n->id, n->name); }
+
+/* ---- variables in scope ---- */
+
+bool emit_var_defined(Emit *E, int var)
+{
+    for (int i = E->scope_floor; i < E->nscope; i++)
+        if (E->scope[i] == var)
+            return true;
+    return false;
+}
+
+void emit_define_var(Emit *E, int var)
+{
+    if (E->nscope == E->scope_cap) {
+        E->scope_cap = E->scope_cap ? 2 * E->scope_cap : 64;
+        int *grown = realloc(E->scope, sizeof(int) * (size_t)E->scope_cap);
+        if (!grown)
+            abort();
+        E->scope = grown;
+    }
+    E->scope[E->nscope++] = var;
+    E->var_depth[var] = E->depth;
+}
+
+/* ---- expressions ---- */
+
+const char *emit_expr(Emit *E, const IrExpr *e);
+
+static const char *temp(Emit *E, const Type *t, const char *value)
+{
+    const char *name = fmt(E, "t%d", E->tmp++);
+    line(E, "%s %s = %s;", emit_type_name(E, t), name, value);
+    return name;
+}
+
+static const char *float_literal(Emit *E, double v, TypeKind k)
+{
+    if (isnan(v))
+        return k == T_F32 ? "DPP_NANF" : "DPP_NAN";
+    if (isinf(v))
+        return v > 0 ? (k == T_F32 ? "DPP_INFF" : "DPP_INF") : (k == T_F32 ? "(-DPP_INFF)" : "(-DPP_INF)");
+    return fmt(E, k == T_F32 ? "%af" : "%a", v);
+}
+
+static const char *constant(Emit *E, const IrExpr *e)
+{
+    TypeKind k = e->type->kind;
+    if (kind_is_arith_float(k))
+        return float_literal(E, e->as.c.f, k);
+    if (k == T_F16)
+        return fmt(E, "dpp_f2h(%a)", e->as.c.f);
+    if (k == T_I64)
+        return fmt(E, "INT64_C(%" PRId64 ")", e->as.c.i);
+    if (k == T_I32 && e->as.c.i == INT32_MIN)
+        return "INT32_MIN";
+    return fmt(E, "((%s)%" PRId64 ")", emit_scalar_name(k), e->as.c.i);
+}
+
+static const char *unsigned_of(TypeKind k)
+{
+    switch (k) {
+    case T_I64: return "uint64_t";
+    default: return "uint32_t";
+    }
+}
+
+/* Scalar arithmetic with the language's rules: integers wrap, x / 0 = 0. */
+static const char *arith(Emit *E, TokenKind op, TypeKind k, const char *a, const char *b)
+{
+    const char *T = emit_scalar_name(k);
+    if (k == T_BOOL) {
+        const char *c = op == TOK_AMP ? "&" : op == TOK_PIPE ? "|" : "^";
+        return fmt(E, "((dpp_bool)(%s %s %s))", a, c, b);
+    }
+    if (kind_is_arith_float(k)) {
+        switch (op) {
+        case TOK_PLUS: return fmt(E, "(%s + %s)", a, b);
+        case TOK_MINUS: return fmt(E, "(%s - %s)", a, b);
+        case TOK_STAR: return fmt(E, "(%s * %s)", a, b);
+        case TOK_SLASH: return fmt(E, "(%s / %s)", a, b);
+        default: return fmt(E, "%s(%s, %s)", k == T_F32 ? "fmodf" : "fmod", a, b);
+        }
+    }
+    const char *U = unsigned_of(k);
+    const char *s = short_name(k);
+    switch (op) {
+    case TOK_PLUS: return fmt(E, "((%s)((%s)%s + (%s)%s))", T, U, a, U, b);
+    case TOK_MINUS: return fmt(E, "((%s)((%s)%s - (%s)%s))", T, U, a, U, b);
+    case TOK_STAR: return fmt(E, "((%s)((%s)%s * (%s)%s))", T, U, a, U, b);
+    case TOK_SLASH: return fmt(E, "dpp_div_%s(%s, %s)", s, a, b);
+    case TOK_PERCENT: return fmt(E, "dpp_mod_%s(%s, %s)", s, a, b);
+    case TOK_AMP: return fmt(E, "((%s)(%s & %s))", T, a, b);
+    case TOK_PIPE: return fmt(E, "((%s)(%s | %s))", T, a, b);
+    case TOK_CARET: return fmt(E, "((%s)(%s ^ %s))", T, a, b);
+    case TOK_SHL: return fmt(E, "dpp_shl_%s(%s, %s)", s, a, b);
+    case TOK_SHR: return fmt(E, "dpp_shr_%s(%s, %s)", s, a, b);
+    default: return "0";
+    }
+}
+
+static const char *component(Emit *E, const Type *t, const char *v, int k)
+{
+    return t->kind == T_VEC ? fmt(E, "%s.v[%d]", v, k) : v;
+}
+
+static const char *make_vec(Emit *E, const Type *t, const char **parts)
+{
+    char text[2048];
+    size_t used = (size_t)snprintf(text, sizeof text, "DPP_LIT(%s){{", emit_type_name(E, t));
+    for (int i = 0; i < t->width && used < sizeof text; i++)
+        used += (size_t)snprintf(text + used, sizeof text - used, "%s%s", i ? ", " : "", parts[i]);
+    if (used < sizeof text)
+        snprintf(text + used, sizeof text - used, "}}");
+    return temp(E, t, text);
+}
+
+static const char *binary(Emit *E, const IrExpr *e)
+{
+    TokenKind op = e->as.op.op;
+    const IrExpr *l = e->as.op.a, *r = e->as.op.b;
+    if (op == TOK_ANDAND || op == TOK_OROR) {
+        /* short circuit: the right operand's statements run only when needed */
+        const char *a = emit_expr(E, l);
+        const char *res = fmt(E, "t%d", E->tmp++);
+        line(E, "dpp_bool %s = %s;", res, a);
+        line(E, "if (%s%s) {", op == TOK_ANDAND ? "" : "!", res);
+        E->indent++;
+        int mark = E->nscope;
+        const char *b = emit_expr(E, r);
+        line(E, "%s = %s;", res, b);
+        E->nscope = mark;
+        E->indent--;
+        line(E, "}");
+        return res;
+    }
+    const char *a = emit_expr(E, l);
+    const char *b = emit_expr(E, r);
+    switch (op) {
+    case TOK_EQ: case TOK_NE: case TOK_LT: case TOK_LE: case TOK_GT: case TOK_GE: {
+        const char *c = op == TOK_EQ ? "==" : op == TOK_NE ? "!=" : op == TOK_LT ? "<" : op == TOK_LE ? "<="
+                        : op == TOK_GT ? ">" : ">=";
+        return fmt(E, "((dpp_bool)(%s %s %s))", a, c, b);
+    }
+    default:
+        break;
+    }
+    if (e->type->kind != T_VEC)
+        return arith(E, op, e->type->kind, a, b);
+    const char *parts[4];
+    for (int k = 0; k < e->type->width; k++)
+        parts[k] = arith(E, op, e->type->base, component(E, l->type, a, k), component(E, r->type, b, k));
+    return make_vec(E, e->type, parts);
+}
+
+static const char *unary(Emit *E, const IrExpr *e)
+{
+    const char *a = emit_expr(E, e->as.op.a);
+    const Type *t = e->type;
+    switch (e->as.op.op) {
+    case TOK_NOT: return fmt(E, "((dpp_bool)!%s)", a);
+    case TOK_TILDE: return fmt(E, "((%s)~%s)", emit_scalar_name(t->kind), a);
+    default: break;
+    }
+    TypeKind k = t->kind == T_VEC ? t->base : t->kind;
+    const char *parts[4];
+    int n = t->kind == T_VEC ? t->width : 1;
+    for (int i = 0; i < n; i++) {
+        const char *x = component(E, t, a, i);
+        parts[i] = kind_is_arith_float(k) ? fmt(E, "(-%s)", x)
+                                    : fmt(E, "((%s)(0 - (%s)%s))", emit_scalar_name(k), unsigned_of(k), x);
+    }
+    return t->kind == T_VEC ? make_vec(E, t, parts) : parts[0];
+}
+
+static const char *math_scalar(Emit *E, Builtin b, TypeKind k, const char **v)
+{
+    bool f = k == T_F32;
+    const char *sfx = f ? "f" : "";
+    if (!kind_is_arith_float(k)) {
+        const char *T = emit_scalar_name(k);
+        switch (b) {
+        case BUILTIN_ABS: return fmt(E, "((%s)(%s < 0 ? (%s)(0 - (%s)%s) : %s))", T, v[0], T, unsigned_of(k), v[0], v[0]);
+        case BUILTIN_MIN: return fmt(E, "(%s < %s ? %s : %s)", v[0], v[1], v[0], v[1]);
+        case BUILTIN_MAX: return fmt(E, "(%s > %s ? %s : %s)", v[0], v[1], v[0], v[1]);
+        case BUILTIN_CLAMP: {
+            const char *lo = fmt(E, "(%s < %s ? %s : %s)", v[0], v[1], v[1], v[0]);
+            return fmt(E, "(%s > %s ? %s : %s)", lo, v[2], v[2], lo);
+        }
+        default: return "0";
+        }
+    }
+    switch (b) {
+    case BUILTIN_ABS: return fmt(E, "fabs%s(%s)", sfx, v[0]);
+    case BUILTIN_MIN: return fmt(E, "fmin%s(%s, %s)", sfx, v[0], v[1]);
+    case BUILTIN_MAX: return fmt(E, "fmax%s(%s, %s)", sfx, v[0], v[1]);
+    case BUILTIN_CLAMP: return fmt(E, "fmin%s(fmax%s(%s, %s), %s)", sfx, sfx, v[0], v[1], v[2]);
+    case BUILTIN_EXP: return fmt(E, "exp%s(%s)", sfx, v[0]);
+    case BUILTIN_EXP2: return fmt(E, "exp2%s(%s)", sfx, v[0]);
+    case BUILTIN_EXPM1: return fmt(E, "expm1%s(%s)", sfx, v[0]);
+    case BUILTIN_LOG: return fmt(E, "log%s(%s)", sfx, v[0]);
+    case BUILTIN_LOG2: return fmt(E, "log2%s(%s)", sfx, v[0]);
+    case BUILTIN_LOG1P: return fmt(E, "log1p%s(%s)", sfx, v[0]);
+    case BUILTIN_SQRT: return fmt(E, "sqrt%s(%s)", sfx, v[0]);
+    case BUILTIN_RSQRT: return fmt(E, "(%s / sqrt%s(%s))", f ? "1.0f" : "1.0", sfx, v[0]);
+    case BUILTIN_POW: return fmt(E, "pow%s(%s, %s)", sfx, v[0], v[1]);
+    case BUILTIN_SIN: return fmt(E, "sin%s(%s)", sfx, v[0]);
+    case BUILTIN_COS: return fmt(E, "cos%s(%s)", sfx, v[0]);
+    case BUILTIN_TAN: return fmt(E, "tan%s(%s)", sfx, v[0]);
+    case BUILTIN_ASIN: return fmt(E, "asin%s(%s)", sfx, v[0]);
+    case BUILTIN_ACOS: return fmt(E, "acos%s(%s)", sfx, v[0]);
+    case BUILTIN_ATAN: return fmt(E, "atan%s(%s)", sfx, v[0]);
+    case BUILTIN_ATAN2: return fmt(E, "atan2%s(%s, %s)", sfx, v[0], v[1]);
+    case BUILTIN_FLOOR: return fmt(E, "floor%s(%s)", sfx, v[0]);
+    case BUILTIN_CEIL: return fmt(E, "ceil%s(%s)", sfx, v[0]);
+    case BUILTIN_ROUND: return fmt(E, "round%s(%s)", sfx, v[0]);
+    case BUILTIN_TRUNC: return fmt(E, "trunc%s(%s)", sfx, v[0]);
+    case BUILTIN_FMA: return fmt(E, "fma%s(%s, %s, %s)", sfx, v[0], v[1], v[2]);
+    case BUILTIN_MIX: return fmt(E, "(%s + %s * (%s - %s))", v[0], v[2], v[1], v[0]);
+    case BUILTIN_ISNAN: return fmt(E, "((dpp_bool)DPP_ISNAN(%s))", v[0]);
+    case BUILTIN_ISINF: return fmt(E, "((dpp_bool)DPP_ISINF(%s))", v[0]);
+    case BUILTIN_ISFINITE: return fmt(E, "((dpp_bool)DPP_ISFINITE(%s))", v[0]);
+    default: return "0";
+    }
+}
+
+static const char *math(Emit *E, const IrExpr *e)
+{
+    Builtin b = e->as.math.fn;
+    int n = e->as.math.count;
+    const char *v[3];
+    for (int i = 0; i < n; i++)
+        v[i] = temp(E, e->as.math.args[i]->type, emit_expr(E, e->as.math.args[i]));
+    const Type *t0 = e->as.math.args[0]->type;
+    if (b == BUILTIN_DOT || b == BUILTIN_LENGTH || b == BUILTIN_NORMALIZE) {
+        const char *w = b == BUILTIN_DOT ? v[1] : v[0];
+        char sum[1024];
+        size_t used = (size_t)snprintf(sum, sizeof sum, "(%s", b == BUILTIN_DOT || t0->base != T_F32 ? "" : "");
+        for (int i = 0; i < t0->width; i++)
+            used += (size_t)snprintf(sum + used, sizeof sum - used, "%s%s.v[%d] * %s.v[%d]", i ? " + " : "", v[0], i,
+                                     w, i);
+        snprintf(sum + used, sizeof sum - used, ")");
+        if (b == BUILTIN_DOT)
+            return fmt(E, "%s", sum);
+        const char *sfx = t0->base == T_F32 ? "f" : "";
+        const char *len = temp(E, type_scalar(t0->base), fmt(E, "sqrt%s%s", sfx, sum));
+        if (b == BUILTIN_LENGTH)
+            return len;
+        const char *parts[4];
+        for (int i = 0; i < t0->width; i++)
+            parts[i] = fmt(E, "(%s.v[%d] / %s)", v[0], i, len);
+        return make_vec(E, t0, parts);
+    }
+    if (b == BUILTIN_CROSS) {
+        const char *parts[3];
+        for (int i = 0; i < 3; i++) {
+            int j = (i + 1) % 3, l = (i + 2) % 3;
+            parts[i] = fmt(E, "(%s.v[%d] * %s.v[%d] - %s.v[%d] * %s.v[%d])", v[0], j, v[1], l, v[0], l, v[1], j);
+        }
+        return make_vec(E, t0, parts);
+    }
+    if (t0->kind != T_VEC)
+        return math_scalar(E, b, t0->kind, v);
+    const char *parts[4];
+    for (int i = 0; i < t0->width; i++) {
+        const char *c[3];
+        for (int a = 0; a < n; a++)
+            c[a] = component(E, e->as.math.args[a]->type, v[a], i);
+        parts[i] = math_scalar(E, b, t0->base, c);
+    }
+    if (e->type->kind != T_VEC)
+        return parts[0];
+    return make_vec(E, e->type, parts);
+}
+
+static const char *convert_scalar(Emit *E, TypeKind from, TypeKind to, const char *v)
+{
+    if (from == to)
+        return v;
+    if (from == T_F16)
+        return convert_scalar(E, T_F32, to, fmt(E, "dpp_h2f(%s)", v));
+    if (to == T_F16)
+        return fmt(E, "dpp_f2h((double)%s)", v);
+    if (kind_is_arith_float(to))
+        return fmt(E, "((%s)%s)", emit_scalar_name(to), v);
+    if (to == T_BOOL)
+        return fmt(E, "((dpp_bool)(%s != 0))", v);
+    if (kind_is_arith_float(from))
+        return fmt(E, "dpp_f2i_%s((double)%s)", short_name(to), v);
+    return fmt(E, "((%s)%s)", emit_scalar_name(to), v);
+}
+
+static const char *convert(Emit *E, const IrExpr *e)
+{
+    const Type *to = e->type, *from = e->as.math.args[0]->type;
+    const char *v = emit_expr(E, e->as.math.args[0]);
+    if (to->kind != T_VEC)
+        return convert_scalar(E, from->kind == T_VEC ? from->base : from->kind, to->kind, v);
+    v = temp(E, from, v);
+    const char *parts[4];
+    for (int k = 0; k < to->width; k++)
+        parts[k] = convert_scalar(E, from->kind == T_VEC ? from->base : from->kind, to->base,
+                                  component(E, from, v, k));
+    return make_vec(E, to, parts);
+}
+
+/* ---- node values ---- */
+
+int emit_node_pos(const IrKernel *k, const IrNode *n)
+{
+    for (int i = 0; i < k->nnodes; i++)
+        if (k->nodes[i] == n)
+            return i;
+    return -1;
+}
+
+static bool loop_open(Emit *E, int loop)
+{
+    if (loop < 0)
+        return true;
+    for (int d = 1; d <= E->depth; d++)
+        if (E->blocks[d].loop == loop)
+            return true;
+    return false;
+}
+
+const char *emit_axis_var(Emit *E, int axis)
+{
+    int rep = ir_find(E->ir, axis);
+    for (int i = E->noverride - 1; i >= 0; i--)
+        if (E->override_axis[i] == rep)
+            return E->override_expr[i];
+    return fmt(E, "a%d", rep);
+}
+const char *emit_extent_var(Emit *E, int axis)
+{
+    int a = ir_find(E->ir, axis);
+    E->uses_extent[a] = true;
+    return fmt(E, "n%d", a);
+}
+
+const char *emit_linear(Emit *E, const IrNode *n, const char **idx, int count)
+{
+    const char *lin = count ? idx[0] : "0";
+    for (int d = 1; d < count; d++)
+        lin = fmt(E, "(%s * %s + %s)", lin, emit_extent_var(E, n->axes[d]), idx[d]);
+    return lin;
+}
+
+const char *emit_buffer(Emit *E, const IrNode *n)
+{
+    E->uses_buffer[n->id] = true;
+    return emit_buffer_name(E, n);
+}
+
+static const char *index_exprs(Emit *E, const IrExpr *r, const char **idx, bool identity)
+{
+    const IrNode *n = r->as.read.node;
+    for (int d = 0; d < r->as.read.count; d++) {
+        if (identity) {
+            idx[d] = emit_axis_var(E, n->axes[d]);
+            continue;
+        }
+        const char *i = emit_expr(E, r->as.read.idx[d]);
+        const IrExpr *ix = r->as.read.idx[d];
+        Range at = ix->range.begin >= 0 ? ix->range : r->range;
+        int32_t where = at.begin >= 0 ? at.begin + 1 : 1;
+        idx[d] = temp(E, type_scalar(T_I64),
+                      fmt(E, "dpp_index((int64_t)%s, %s, status, %d, %d)", i, emit_extent_var(E, n->axes[d]), where,
+                          E->debug ? 1 : 0));
+    }
+    return NULL;
+}
+
+static const char *node_value(Emit *E, const IrExpr *r);
+
+/* While E->vec: whether a read (count indices) or store of n addresses
+ * the element the kernel's own index e stands for, n's axes being the
+ * kernel's parallel axes in order, so that its neighbours in memory are a
+ * thread's neighbouring items. */
+bool emit_vec_element(Emit *E, const IrNode *n, int count, bool identity)
+{
+    const IrKernel *k = E->k;
+    if (!E->vec || !identity || E->noverride > 0 || count != n->naxes || n->naxes == 0 || n->naxes != k->npar ||
+        emit_updated_in_place(E->ir, n))
+        return false;
+    for (int d = 0; d < n->naxes; d++)
+        if (ir_find(E->ir, n->axes[d]) != ir_find(E->ir, k->par[d]))
+            return false;
+    return true;
+}
+
+/* A map's element computed again here, in a block of its own: its lets
+ * may stand for other values than where the map was first computed (a
+ * gather recomputes it at another index), so none is shared. */
+static const char *recompute(Emit *E, const IrNode *n)
+{
+    const char *res = fmt(E, "t%d", E->tmp++);
+    line(E, "%s %s;", emit_type_name(E, n->elem), res);
+    line(E, "{");
+    E->indent++;
+    int mark = E->nscope, floor = E->scope_floor;
+    E->scope_floor = E->nscope;
+    const char *v = emit_expr(E, n->value);
+    line(E, "%s = %s;", res, v);
+    E->nscope = mark;
+    E->scope_floor = floor;
+    E->indent--;
+    line(E, "}");
+    return res;
+}
+
+/* A map recomputed at a gathered (clamped) index: while its element is
+ * printed, its axes stand for the index. */
+static const char *recompute_at(Emit *E, const IrExpr *r)
+{
+    const IrNode *n = r->as.read.node;
+    const char *idx[IR_MAX_AXES] = {0};
+    index_exprs(E, r, idx, false);
+    int saved = E->noverride;
+    for (int d = 0; d < n->naxes; d++) {
+        E->override_axis[E->noverride] = ir_find(E->ir, n->axes[d]);
+        E->override_expr[E->noverride++] = idx[d];
+    }
+    const char *v = recompute(E, n);
+    E->noverride = saved;
+    return v;
+}
+
+static const char *node_value(Emit *E, const IrExpr *r)
+{
+    const IrNode *n = r->as.read.node;
+    const IrKernel *k = E->k;
+    bool identity = ir_is_identity_read(E->ir, r);
+    if (n->inlined && !identity && E->noverride + n->naxes <= 64)
+        return recompute_at(E, r);
+    if (n->inlined)
+        return recompute(E, n);
+    if (n->kind != N_INPUT && n->kernel == k->id) {
+        int pos = emit_node_pos(k, n);
+        int place = k->place[pos];
+        if (n->kind == N_REDUCE && E->emitted[n->id])
+            return fmt(E, "r%d", n->id);
+        if ((n->kind == N_MAP || n->kind == N_SCAN || n->kind == N_EXSCAN) && E->emitted[n->id] && loop_open(E, place))
+            return fmt(E, "x%d", n->id);
+        if (n->materialised && identity)
+            goto from_memory;
+        if (n->kind == N_MAP && !identity && ir_cheap_map(n) && E->noverride + n->naxes <= 64)
+            return recompute_at(E, r);
+        if (n->kind == N_MAP)
+            return recompute(E, n);
+        /* fusion guarantees this is unreachable */
+        line(E, "/* internal: n%d is not available here */", n->id);
+        return "0";
+    }
+from_memory:;
+    if (emit_vec_element(E, n, r->as.read.count, identity)) {
+        if (E->vec_store[n->id])
+            E->vec_bad = true;
+        else {
+            E->vec_load[n->id] = true;
+            emit_buffer(E, n);
+            return fmt(E, "vl%d[i]", n->id);
+        }
+    }
+    E->vec_gathers = true;
+    const char *idx[IR_MAX_AXES] = {0};
+    index_exprs(E, r, idx, identity);
+    return fmt(E, "%s[%s]", emit_buffer(E, n), emit_linear(E, n, idx, r->as.read.count));
+}
+
+static const char *sample_call(Emit *E, const IrExpr *r, const IrNode *n, const char *base, const char *at, int count,
+                               int rest);
+
+/* a sample or lookup; volume samples are counted when options.count_samples */
+static const char *sample(Emit *E, const IrExpr *r)
+{
+    const IrNode *n = r->as.read.node;
+    E->vec_gathers = true;
+    const char *idx[IR_MAX_AXES] = {0};
+    index_exprs(E, r, idx, false);
+    int count = r->as.read.count;
+    int rest = n->naxes - count;
+    /* the base of the addressed sub-array */
+    const char *lin = emit_linear(E, n, idx, count);
+    const char *size = "1";
+    for (int d = count; d < n->naxes; d++)
+        size = fmt(E, "(%s * %s)", size, emit_extent_var(E, n->axes[d]));
+    const char *base = fmt(E, "(%s + (%s) * %s)", emit_buffer(E, n), count ? lin : "0", size);
+    const char *at = emit_expr(E, r->as.read.arg);
+    if (r->kind == X_SAMPLE && E->ir->options.count_samples)
+        return fmt(E, "(sampled++, %s)", sample_call(E, r, n, base, at, count, rest));
+    return sample_call(E, r, n, base, at, count, rest);
+}
+
+static const char *sample_call(Emit *E, const IrExpr *r, const IrNode *n, const char *base, const char *at, int count,
+                               int rest)
+{
+    if (r->kind == X_SAMPLE && rest == 3 && count == 0 && E->dialect == DIALECT_CUDA && E->ir->options.texture &&
+        E->tex_slot && E->tex_slot[n->id] >= 0 && r->type->kind == T_F32) {
+        TypeKind k = n->elem->kind;
+        /* integer texels are read normalised to [0, 1]: scaled back */
+        const char *scale = k == T_U8 ? "255.0f" : k == T_U16 ? "65535.0f" : "1.0f";
+        return fmt(E, "dpp_tex_sample(A.t[%d], %s, %s, %s, %s, %s)", E->tex_slot[n->id], emit_extent_var(E, n->axes[0]),
+                   emit_extent_var(E, n->axes[1]), emit_extent_var(E, n->axes[2]), at, scale);
+    }
+    /* the sample's type (f32 or f64) is the precision of its weights */
+    if (r->kind == X_SAMPLE && rest == 3)
+        return fmt(E, "dpp_sample%s_%s(%s, %s, %s, %s, %s)", r->type->kind == T_F64 ? "64" : "",
+                   short_name(n->elem->kind), base, emit_extent_var(E, n->axes[count]),
+                   emit_extent_var(E, n->axes[count + 1]), emit_extent_var(E, n->axes[count + 2]), at);
+    const Type *t = n->elem;
+    const char *which = t->kind == T_VEC ? fmt(E, "%sx%d", short_name(t->base), t->width) : short_name(t->kind);
+    return fmt(E, "dpp_lookup_%s(%s, %s, %s)", which, base, emit_extent_var(E, n->axes[count]), at);
+}
+
+const char *emit_op_name(Emit *E, const Decl *op)
+{
+    int i = ir_op_index(E->ir, op);
+    return i >= 0 ? fmt(E, "op%d_%s", i, op->name) : "op_unknown";
+}
+
+const char *emit_expr(Emit *E, const IrExpr *e)
+{
+    switch (e->kind) {
+    case X_CONST: return constant(E, e);
+    case X_HOST: return emit_host_name(E, e->as.host);
+    case X_AXIS: return fmt(E, "((int32_t)%s)", emit_axis_var(E, e->as.axis));
+    case X_VAR: {
+        int var = e->as.var;
+        const IrExpr *value = E->let_value[var];
+        if (value && !emit_var_defined(E, var)) {
+            const char *v = emit_expr(E, value);
+            line(E, "const %s %s = %s;", emit_type_name(E, E->ir->vars[var].type), emit_var_name(E, var), v);
+            emit_define_var(E, var);
+        }
+        return emit_var_name(E, var);
+    }
+    case X_LET: {
+        int var = e->as.let.var;
+        const IrExpr *outer = E->let_value[var];
+        E->let_value[var] = e->as.let.value;
+        const char *body = emit_expr(E, e->as.let.body);
+        E->let_value[var] = outer;
+        return body;
+    }
+    case X_UNARY: return unary(E, e);
+    case X_BINARY: return binary(E, e);
+    case X_IF: {
+        const char *c = emit_expr(E, e->as.if_.cond);
+        const char *res = fmt(E, "t%d", E->tmp++);
+        line(E, "%s %s;", emit_type_name(E, e->type), res);
+        line(E, "if (%s) {", c);
+        E->indent++;
+        int mark = E->nscope;
+        line(E, "%s = %s;", res, emit_expr(E, e->as.if_.then_));
+        E->nscope = mark;
+        E->indent--;
+        line(E, "} else {");
+        E->indent++;
+        line(E, "%s = %s;", res, emit_expr(E, e->as.if_.else_));
+        E->nscope = mark;
+        E->indent--;
+        line(E, "}");
+        return res;
+    }
+    case X_MATH: return math(E, e);
+    case X_CONVERT: return convert(E, e);
+    case X_MAKE: {
+        char text[4096];
+        bool vec = e->type->kind == T_VEC;
+        const char *items[64];
+        int n = e->as.make.count < 64 ? e->as.make.count : 64;
+        for (int i = 0; i < n; i++)
+            items[i] = emit_expr(E, e->as.make.items[i]);
+        size_t used = (size_t)snprintf(text, sizeof text, "DPP_LIT(%s){%s", emit_type_name(E, e->type), vec ? "{" : "");
+        for (int i = 0; i < n && used < sizeof text; i++)
+            used += (size_t)snprintf(text + used, sizeof text - used, "%s%s", i ? ", " : "", items[i]);
+        if (used < sizeof text)
+            snprintf(text + used, sizeof text - used, "%s}", vec ? "}" : "");
+        return temp(E, e->type, text);
+    }
+    case X_GET: {
+        const char *b = emit_expr(E, e->as.get.base);
+        if (e->as.get.base->type->kind == T_VEC)
+            return fmt(E, "%s.v[%d]", b, e->as.get.index);
+        return fmt(E, "%s.f%d", b, e->as.get.index);
+    }
+    case X_READ: return node_value(E, e);
+    case X_SAMPLE: case X_LOOKUP: return sample(E, e);
+    case X_LOOP: {
+        const char *init = emit_expr(E, e->as.loop.init);
+        const char *count = emit_expr(E, e->as.loop.count);
+        const char *T = emit_type_name(E, e->type);
+        int s = e->as.loop.state, i = e->as.loop.index;
+        const char *state = emit_var_name(E, s), *index = emit_var_name(E, i);
+        line(E, "%s %s = %s;", T, state, init);
+        line(E, "for (int32_t %s = 0; %s < %s; %s++) {", index, index, count, index);
+        E->indent++;
+        int mark = E->nscope;
+        emit_define_var(E, s);
+        emit_define_var(E, i);
+        const char *next = emit_expr(E, e->as.loop.body);
+        line(E, "%s = %s;", state, next);
+        E->nscope = mark;
+        E->indent--;
+        line(E, "}");
+        emit_define_var(E, s);
+        return temp(E, e->type, state);
+    }
+    case X_OPCALL: {
+        const char *a = emit_expr(E, e->as.opcall.a);
+        const char *b = emit_expr(E, e->as.opcall.b);
+        return fmt(E, "%s(%s, %s)", emit_op_name(E, e->as.opcall.op), a, b);
+    }
+    }
+    return "0";
+}
+
+/* ---- operators ---- */
+
+void emit_ops(Emit *E, Buf *out)
+{
+    const IrProgram *ir = E->ir;
+    for (int i = 0; i < ir->nops; i++) {
+        const IrOp *op = &ir->opinfo[i];
+        const char *T = emit_type_name(E, op->decl->result_type);
+        const char *A = emit_type_name(E, ir->vars[op->a].type);
+        const char *Bt = emit_type_name(E, ir->vars[op->b].type);
+        Buf body = {0};
+        E->cur = &body;
+        E->indent = 1;
+        E->nscope = 0;
+        emit_define_var(E, op->a);
+        emit_define_var(E, op->b);
+        const char *r = emit_expr(E, op->body);
+        line(E, "return %s;", r);
+        bprintf(out, "DPP_FN %s %s(%s %s, %s %s)\n{\n", T, emit_op_name(E, op->decl), A, emit_var_name(E, op->a), Bt,
+                emit_var_name(E, op->b));
+        bappend(out, &body);
+        bprintf(out, "}\n\n");
+        bfree(&body);
+        /* the neutral element */
+        Buf nb = {0};
+        E->cur = &nb;
+        E->nscope = 0;
+        r = emit_expr(E, op->neutral);
+        line(E, "return %s;", r);
+        bprintf(out, "DPP_FN %s %s_neutral(void)\n{\n", T, emit_op_name(E, op->decl));
+        bappend(out, &nb);
+        bprintf(out, "}\n\n");
+        bfree(&nb);
+        if (op->nabsorb) {
+            bprintf(out, "DPP_FN int %s_absorbed(%s x)\n{\n    return 1", emit_op_name(E, op->decl), T);
+            for (int c = 0; c < op->nabsorb; c++) {
+                const IrExpr *v = op->absorb_value[c];
+                const char *field = op->absorb_index[c] < 0 ? "x" : fmt(E, "x.f%d", op->absorb_index[c]);
+                double value = v->kind == X_CONST ? (type_is_float(v->type) ? v->as.c.f : (double)v->as.c.i)
+                               : v->kind == X_UNARY && v->as.op.a->kind == X_CONST ? -v->as.op.a->as.c.f : 0.0;
+                bprintf(out, " && fabs((double)%s - %a) <= %a", field, value, op->tolerance);
+            }
+            bprintf(out, ";\n}\n\n");
+        }
+    }
+}
+
+/* A loop state updated in place and its next value share one buffer: their
+ * pointers may not be restrict. */
+bool emit_updated_in_place(const IrProgram *ir, const IrNode *n)
+{
+    for (int l = 0; l < ir->nloops; l++)
+        for (int s = 0; s < ir->loops[l]->nstate; s++)
+            if (ir->loops[l]->in_place && ir->loops[l]->in_place[s] &&
+                (ir->loops[l]->state[s] == n || ir->loops[l]->result[s] == n))
+                return true;
+    return false;
+}
