@@ -1,5 +1,7 @@
 # The runtime room: the public C API, host arrays and .npy files, the
-# thread pool, the CPU target (Clang + LLVM + ORC JIT) and, later, CUDA.
+# thread pool, the plan executor both targets share, the CPU target (Clang +
+# LLVM + ORC JIT) and the CUDA target (NVRTC and the driver API, opened at
+# run time), and the kernel cache.
 set(DPP_RUNTIME_SOURCES npy.c api.c pool.c plan_exec.c cpu.c cache.c cuda_lib.c cuda.c)
 if(DPP_HAVE_CPU)
   list(APPEND DPP_RUNTIME_SOURCES jit.c)
