@@ -5,9 +5,8 @@
  * thread pool) or an NVIDIA GPU (CUDA C compiled by NVRTC, run through the
  * driver API; both libraries opened when first needed).  Compile a
  * program's text once (or, for a tool that ran the front end, its checked
- * AST: dpp_compile_checked), then run
- * its entry points with values: scalars, host arrays in NumPy layout, and
- * tuples of them.  Every function reports failure by its status and a
+ * AST: dpp_compile_checked), then run its entry points with values:
+ * scalars, host arrays in NumPy layout, and tuples of them.  Every function reports failure by its status and a
  * message (dpp_last_error); the library never exits the process and never
  * prints on its own.
  *
