@@ -286,6 +286,9 @@ void ir_each_read(const IrExpr *e, IrVisit fn, void *ctx);
 int ir_op_index(const IrProgram *ir, const Decl *op);
 /* A map cheap enough to recompute wherever it is gathered. */
 bool ir_cheap_map(const IrNode *node);
+/* Whether e is the index of the given axis (or of one unified with it). */
+bool ir_is_axis(const IrProgram *ir, const IrExpr *e, int axis);
+/* A read at exactly its node's own axes (not a gather). */
 bool ir_is_identity_read(const IrProgram *ir, const IrExpr *read);
 
 void ir_print(FILE *out, const IrProgram *ir, const Source *source);
