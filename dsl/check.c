@@ -110,6 +110,27 @@ static Type *named_builtin_type(Checker *c, const char *name)
     return NULL;
 }
 
+/* A type alias bound to another type for this compilation (see
+ * Program.type_bindings): its declared type, checked above, is the default. */
+static void bind_alias(Checker *c, Decl *d)
+{
+    for (int i = 0; i < c->program->type_binding_count; i++) {
+        const TypeBinding *b = &c->program->type_bindings[i];
+        if (strcmp(b->alias, d->name) != 0)
+            continue;
+        Type *t = named_builtin_type(c, b->type);
+        if (d->type_def->kind == TE_RECORD)
+            diag_error(c->diag, D_TYPE, d->name_range, "type binding %s=%s: '%s' is a record, not an alias of a "
+                       "scalar or vector type", b->alias, b->type, d->name);
+        else if (!t)
+            diag_error(c->diag, D_TYPE, d->name_range, "type binding %s=%s: '%s' is not a scalar or vector type "
+                       "(bool, i32, i64, u8, u16, f16, f32, f64, f32x3, ...)", b->alias, b->type, b->type);
+        else
+            d->type = t;
+        return;
+    }
+}
+
 Decl *program_find(const Program *program, const char *name)
 {
     for (int i = 0; i < program->count; i++)
@@ -1667,6 +1688,14 @@ bool check_program(Arena *arena, Program *program, Diag *diag)
                 d->type = TYPE_ERROR;
             }
         }
+        bind_alias(&c, d);
+    }
+    for (int i = 0; i < program->type_binding_count; i++) {
+        const TypeBinding *b = &program->type_bindings[i];
+        const Decl *d = program_find(program, b->alias);
+        if (!d || d->kind != DECL_TYPE)
+            diag_error(diag, D_UNKNOWN_NAME, NO_RANGE, "type binding %s=%s: the program declares no type alias '%s'",
+                       b->alias, b->type, b->alias);
     }
     /* Every signature before any body, so calls can be checked in any order. */
     for (int i = 0; i < program->count; i++) {

@@ -91,6 +91,10 @@ static void print_excerpt(Diag *diag, Range range)
 
 static void print_location(Diag *diag, Range range)
 {
+    if (range.begin < 0) { /* about the file as a whole */
+        fprintf(diag->out, "%s: ", diag->source->path);
+        return;
+    }
     int32_t line, col;
     source_position(diag->source, range.begin, &line, &col);
     fprintf(diag->out, "%s:%d:%d: ", diag->source->path, line, col);

@@ -368,7 +368,18 @@ typedef struct Program {
     /* set before checking: every f32 in the program (types, literals,
      * conversions, samples) is checked as f64, for compiled float64 runs */
     bool promote_f32;
+    /* set before checking: type aliases bound to other types for this
+     * compilation (dppc --type NAME=TYPE, dpp_compile_typed); each names a
+     * `type NAME = ...` of the program and a scalar or vector type, which
+     * the alias stands for in place of its declared one (its default) */
+    int type_binding_count;
+    const struct TypeBinding *type_bindings;
 } Program;
+
+typedef struct TypeBinding {
+    const char *alias; /* the name of a type alias in the program */
+    const char *type;  /* a scalar or vector type name: u8, f16, f32x3, ... */
+} TypeBinding;
 
 /* Parses tokens into a Program; syntax errors are reported and the parser
  * resynchronises at the next top-level keyword. */

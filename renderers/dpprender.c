@@ -369,7 +369,7 @@ static const char *dtype_voxel(dpp_dtype t)
     return t == DPP_U8 ? "u8" : t == DPP_U16 ? "u16" : t == DPP_F16 ? "f16" : "f32";
 }
 
-/* render.dpp with its Voxel alias set to the volume's type */
+/* render.dpp compiled with its Voxel alias bound to the volume's type */
 static dpp_program *compile_renderer(dpp_context *ctx, dpp_dtype voxel)
 {
     char path[4096];
@@ -380,23 +380,11 @@ static dpp_program *compile_renderer(dpp_context *ctx, dpp_dtype voxel)
         die("cannot read %s (set DPP_RENDERERS to the renderers folder)", path);
         return NULL;
     }
-    const char *alias = "type Voxel = f32";
-    char *at = strstr(text, alias);
-    if (!at) {
-        free(text);
-        die("%s has no line '%s'", path, alias);
-        return NULL;
-    }
-    char *out = malloc(len + 16);
-    size_t head = (size_t)(at - text);
-    memcpy(out, text, head);
-    int n = sprintf(out + head, "type Voxel = %s", dtype_voxel(voxel));
-    strcpy(out + head + (size_t)n, at + strlen(alias));
-    free(text);
+    dpp_type_binding voxel_type = {"Voxel", dtype_voxel(voxel)};
     dpp_program *prog = NULL;
-    if (dpp_compile(ctx, path, out, strlen(out), &prog) != DPP_OK)
+    if (dpp_compile_typed(ctx, path, text, len, &voxel_type, 1, &prog) != DPP_OK)
         die("%s", dpp_last_error(ctx));
-    free(out);
+    free(text);
     return prog;
 }
 

@@ -192,8 +192,20 @@ static dpp_status program_new(dpp_context *c, Source *source, Arena *arena, Prog
 
 dpp_status dpp_compile(dpp_context *c, const char *path, const char *text, size_t length, dpp_program **out)
 {
+    return dpp_compile_typed(c, path, text, length, NULL, 0, out);
+}
+
+dpp_status dpp_compile_typed(dpp_context *c, const char *path, const char *text, size_t length,
+                             const dpp_type_binding *types, int ntypes, dpp_program **out)
+{
     *out = NULL;
     c->error[0] = 0;
+    if (ntypes < 0 || (ntypes > 0 && !types))
+        return fail(c, DPP_ERROR_ARGUMENT, "dpp_compile_typed: %d type bindings at %p", ntypes, (const void *)types);
+    for (int i = 0; i < ntypes; i++)
+        if (!types[i].alias || !types[i].type)
+            return fail(c, DPP_ERROR_ARGUMENT, "dpp_compile_typed: type binding %d has no %s", i,
+                        types[i].alias ? "type" : "alias");
     double t0 = runtime_now_ms();
     Source *source = source_from_memory(path ? path : "<program>", text, length);
     if (!source)
@@ -212,6 +224,15 @@ dpp_status dpp_compile(dpp_context *c, const char *path, const char *text, size_
     Program *ast = parse_program(arena, source, &tokens, &diag);
     /* compiled float64: the program itself is checked with f64 for f32 */
     ast->promote_f32 = c->options.float64 && c->target != DPP_TARGET_INTERP;
+    if (ntypes > 0) { /* kept with the AST, which the program owns */
+        TypeBinding *bound = arena_alloc(arena, sizeof *bound * (size_t)ntypes);
+        for (int i = 0; i < ntypes; i++) {
+            bound[i].alias = arena_strndup(arena, types[i].alias, strlen(types[i].alias));
+            bound[i].type = arena_strndup(arena, types[i].type, strlen(types[i].type));
+        }
+        ast->type_bindings = bound;
+        ast->type_binding_count = ntypes;
+    }
     bool ok = check_program(arena, ast, &diag) && diag.error_count == 0;
     fclose(diag_out);
     if (!ok) {

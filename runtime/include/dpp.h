@@ -115,6 +115,19 @@ void dpp_context_trim(dpp_context *context);
 dpp_status dpp_compile(dpp_context *context, const char *path, const char *text, size_t length,
                        dpp_program **out);
 dpp_status dpp_compile_file(dpp_context *context, const char *path, dpp_program **out);
+/* As dpp_compile, with some of the program's type aliases bound to other
+ * types for this compilation: each binding names a `type NAME = ...` of the
+ * program (whose declared type is then its default) and a scalar or vector
+ * type name ("u8", "f16", "f32x3").  A binding that names no alias of the
+ * program, or no such type, is an error of the program (DPP_ERROR_PROGRAM).
+ * A renderer written over `type Voxel = f32` is compiled for u8 volumes
+ * with {"Voxel", "u8"}. */
+typedef struct {
+    const char *alias;
+    const char *type;
+} dpp_type_binding;
+dpp_status dpp_compile_typed(dpp_context *context, const char *path, const char *text, size_t length,
+                             const dpp_type_binding *types, int ntypes, dpp_program **out);
 /* For a tool that ran dpp's front end itself (dsl.h: lex, parse, check; dppc
  * does): the program is compiled from that checked AST, without reading the
  * text again.  source and ast are borrowed and must outlive the program; the

@@ -62,8 +62,25 @@ if r.returncode != 0:
 c = run("--emit=c", os.path.join(hostile, "a*", "b.dpp")).stdout
 if "/* from " not in c or "a*/b.dpp" in c:
     failures.append("the provenance comment does not escape '*/' in the path")
+# --type binds a type alias: the u8 program reads bytes, a wrong binding
+# is an error naming the file and the alias, a malformed one a usage error
+typed = os.path.join(hostile, "typed.dpp")
+with open(typed, "w") as f:
+    f.write("type V = f32\nentry f(n: i32) -> [n]V = map(|i| V(i * 100), iota(n))\n")
+typed_checks = 0
+for target in targets:
+    r = run("run", typed, "--entry", "f", "4", "--type", "V=u8", f"--target={target}")
+    typed_checks += 1
+    if r.returncode != 0 or r.stdout.split() != ["[0,", "100,", "200,", "44]"]:  # 300 wraps as a u8
+        failures.append(f"--type V=u8 on {target}: {r.returncode} {r.stdout!r} {r.stderr!r}")
+for binding, says, status in (("W=u8", "declares no type alias 'W'", 1), ("V=u9", "'u9' is not a scalar", 1),
+                              ("V", "--type needs ALIAS=TYPE", 2), ("=u8", "--type needs ALIAS=TYPE", 2)):
+    r = run("check", typed, "--type", binding)
+    typed_checks += 1
+    if r.returncode != status or says not in r.stderr:
+        failures.append(f"--type {binding}: exit {r.returncode}, {r.stderr!r}")
 shutil.rmtree(hostile)
 for f in failures:
     print("FAIL", f)
-print(f"{len(options) + 7 + 15 + 3 + len(targets) + 2 - len(failures)} passed, {len(failures)} failed")
+print(f"{len(options) + 7 + 15 + 3 + len(targets) + 2 + typed_checks - len(failures)} passed, {len(failures)} failed")
 sys.exit(1 if failures else 0)

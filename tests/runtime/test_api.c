@@ -105,6 +105,54 @@ static void test_entry_params(void **state)
     dpp_context_destroy(c);
 }
 
+/* A type alias bound at compile time: one program text over u8 and f32
+ * volumes, on both targets, and each wrong binding an error naming it. */
+static void test_type_bindings(void **state)
+{
+    (void)state;
+    static const char text[] = "type Voxel = f32\n"
+                               "type Pair = { a: i32 }\n"
+                               "entry scale(v: [n]Voxel, s: f32) -> [n]f32 = map(|x| f32(x) * s, v)\n";
+    for (int t = 0; t < 2; t++) {
+        dpp_context *c = context(t ? DPP_TARGET_CPU : DPP_TARGET_INTERP, 0);
+        dpp_program *p = NULL;
+        dpp_type_binding u8 = {"Voxel", "u8"};
+        assert_int_equal(dpp_compile_typed(c, "typed.dpp", text, strlen(text), &u8, 1, &p), DPP_OK);
+        uint8_t bytes[3] = {1, 2, 250};
+        dpp_npy v = {.dtype = DPP_U8, .ndim = 1, .count = 3, .shape = {3}, .data = bytes};
+        dpp_value args[2] = {dpp_array(&v), dpp_float(DPP_F32, 0.5)}, r;
+        assert_int_equal(dpp_run(p, "scale", args, 2, &r), DPP_OK);
+        assert_true(((float *)r.array.data)[2] == 125.0f);
+        dpp_value_free(&r);
+        dpp_npy f = array_f32(3, 0.0f); /* u8 was bound: f32 data is refused */
+        args[0] = dpp_array(&f);
+        assert_int_equal(dpp_run(p, "scale", args, 2, &r), DPP_ERROR_ARGUMENT);
+        dpp_program_free(p);
+        /* unbound, the alias is its declared f32 */
+        assert_int_equal(dpp_compile_typed(c, "typed.dpp", text, strlen(text), NULL, 0, &p), DPP_OK);
+        assert_int_equal(dpp_run(p, "scale", args, 2, &r), DPP_OK);
+        dpp_value_free(&r);
+        dpp_program_free(p);
+        free(f.data);
+        static const struct { dpp_type_binding b; const char *says; } wrong[] = {
+            {{"Voxels", "u8"}, "declares no type alias 'Voxels'"},
+            {{"Voxel", "u9"}, "'u9' is not a scalar or vector type"},
+            {{"Pair", "i32"}, "'Pair' is a record"},
+            {{"scale", "i32"}, "declares no type alias 'scale'"},
+        };
+        for (size_t i = 0; i < sizeof wrong / sizeof wrong[0]; i++) {
+            assert_int_equal(dpp_compile_typed(c, "typed.dpp", text, strlen(text), &wrong[i].b, 1, &p),
+                             DPP_ERROR_PROGRAM);
+            assert_null(p);
+            assert_non_null(strstr(dpp_last_error(c), wrong[i].says));
+        }
+        dpp_type_binding half = {"Voxel", NULL};
+        assert_int_equal(dpp_compile_typed(c, "typed.dpp", text, strlen(text), &half, 1, &p), DPP_ERROR_ARGUMENT);
+        assert_int_equal(dpp_compile_typed(c, "typed.dpp", text, strlen(text), NULL, 2, &p), DPP_ERROR_ARGUMENT);
+        dpp_context_destroy(c);
+    }
+}
+
 static void test_tuple_results(void **state)
 {
     (void)state;
@@ -317,7 +365,7 @@ int main(int argc, char **argv)
     /* with --threads-only, the test ThreadSanitizer runs */
     const struct CMUnitTest all[] = {
         cmocka_unit_test(test_saxpy_interp), cmocka_unit_test(test_saxpy_cpu),
-        cmocka_unit_test(test_entry_params),
+        cmocka_unit_test(test_entry_params), cmocka_unit_test(test_type_bindings),
         cmocka_unit_test(test_tuple_results), cmocka_unit_test(test_float64_cpu),
         cmocka_unit_test(test_errors), cmocka_unit_test(test_two_threads),
     };

@@ -33,6 +33,8 @@ typedef struct {
     const char *file;
     const char *entry;      /* --entry: the one entry to show or run */
     const char *code;       /* --explain CODE */
+    TypeBinding *types;     /* --type ALIAS=TYPE */
+    int ntypes;
     /* --emit and --explain-fusion */
     View view;
     const char *arch;       /* --emit=ptx */

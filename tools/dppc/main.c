@@ -23,7 +23,7 @@ static void compilation_free(Compilation *c)
 
 /* Load and lex, then (unless only the tokens are wanted) parse and check.
  * Returns false after reporting errors. */
-static bool front_end(Compilation *c, const char *path, bool check, bool promote_f32)
+static bool front_end(Compilation *c, const char *path, bool check, bool promote_f32, const Command *cmd)
 {
     memset(c, 0, sizeof *c);
     c->source = source_load(path, stderr);
@@ -36,6 +36,8 @@ static bool front_end(Compilation *c, const char *path, bool check, bool promote
         return c->diag.error_count == 0;
     c->program = parse_program(c->arena, c->source, &c->tokens, &c->diag);
     c->program->promote_f32 = promote_f32;
+    c->program->type_bindings = cmd->types;
+    c->program->type_binding_count = cmd->ntypes;
     /* Check what parsed even after syntax errors, to report more at once. */
     if (!c->diag.gave_up)
         check_program(c->arena, c->program, &c->diag);
@@ -212,7 +214,7 @@ static int dppc_main(int argc, char **argv)
         default: {
             Compilation c;
             bool tokens_only = cmd.kind == CMD_EMIT && cmd.view == VIEW_TOKENS;
-            bool ok = front_end(&c, cmd.file, !tokens_only, cmd.float64);
+            bool ok = front_end(&c, cmd.file, !tokens_only, cmd.float64, &cmd);
             status = ok ? 0 : 1;
             if (tokens_only && c.source)
                 print_tokens(&c);

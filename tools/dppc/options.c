@@ -33,6 +33,11 @@ const char dppc_usage[] =
     "  --help                  show this text\n"
     "  --version               show the version and the available targets\n"
     "\n"
+    "option of every command that reads FILE:\n"
+    "  --type ALIAS=TYPE       the program's `type ALIAS = ...` stands for TYPE (a\n"
+    "                          scalar or vector type such as u8 or f32x3) instead\n"
+    "                          of its declared type; repeatable\n"
+    "\n"
     "options of --emit=ir, fused-ir, plan, c, cuda, ptx and --explain-fusion:\n"
     "  --entry NAME            only this entry point\n"
     "  --no-fuse               one kernel per operation, every array in memory\n"
@@ -373,6 +378,22 @@ int options_parse(int argc, char **argv, Command *cmd)
         cmd->code = argv[2];
         return -1;
     }
+    /* --type NAME=TYPE, taken by every command that reads a program */
+    int kept = 2;
+    cmd->types = calloc((size_t)argc, sizeof(TypeBinding));
+    for (int i = 2; i < argc; i++) {
+        if (strcmp(argv[i], "--type") != 0) {
+            argv[kept++] = argv[i];
+            continue;
+        }
+        const char *v = i + 1 < argc ? argv[++i] : NULL;
+        const char *eq = v ? strchr(v, '=') : NULL;
+        if (!eq || eq == v || !eq[1])
+            return usage_error("--type needs ALIAS=TYPE (such as Voxel=u8), not '%s'", v ? v : "");
+        cmd->types[cmd->ntypes].alias = strndup(v, (size_t)(eq - v));
+        cmd->types[cmd->ntypes++].type = eq + 1;
+    }
+    argc = kept;
     if (!strncmp(a, "--emit=", 7) || !strcmp(a, "--explain-fusion"))
         return parse_emit(argc, argv, cmd);
     if (!strcmp(a, "--check-ops") || !strcmp(a, "check")) {
@@ -392,6 +413,9 @@ void command_free(Command *cmd)
     for (int i = 0; i < cmd->nsizes; i++)
         free((char *)cmd->sizes[i].name);
     free(cmd->sizes);
+    for (int i = 0; i < cmd->ntypes; i++)
+        free((char *)cmd->types[i].alias);
+    free(cmd->types);
     free(cmd->args);
     free(cmd->outputs);
 }
