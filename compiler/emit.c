@@ -179,6 +179,8 @@ static int needed_depth(Emit *E, const IrExpr *e, const int *chain, int n)
  * where first read, as any let is (correct, only not hoisted) */
 #define HOIST_MAX_LETS 64
 
+static void provenance_at(Emit *E, Range range, const char *kind, const char *name);
+
 static void hoist_lets(Emit *E, const IrNode *n, int place)
 {
     if (place < 0 || !n->value || n->value->kind != X_LET || E->noverride)
@@ -203,6 +205,8 @@ static void hoist_lets(Emit *E, const IrNode *n, int place)
             continue;
         while (E->depth < depth)
             open_loop(E, chain[E->depth]);
+        const IrVar *iv = &E->ir->vars[var];
+        provenance_at(E, iv->def ? iv->def->range : e->as.let.value->range, "let", iv->name);
         const char *v = emit_expr(E, e->as.let.value);
         line(E, "const %s %s = %s;", emit_type_name(E, E->ir->vars[var].type), emit_var_name(E, var), v);
         emit_define_var(E, var);
@@ -229,19 +233,25 @@ static const char *comment_path(Emit *E, const char *path)
     return out;
 }
 
-/* A comment naming where in the program a node comes from (file, line,
- * column and construct), in both dialects: for a reader, a profiler's
- * source view, and NVRTC's messages (runtime/cuda.c maps them back). */
-static void provenance(Emit *E, const IrNode *n)
+/* A comment naming where in the program a statement comes from (file,
+ * line, column and construct), in both dialects: for a reader, a
+ * profiler's source view, and NVRTC's messages (runtime/cuda.c maps them
+ * back). */
+static void provenance_at(Emit *E, Range range, const char *kind, const char *name)
 {
     const Source *source = E->ir->source;
-    if (!source || n->range.begin < 0 || n->range.begin >= source->length)
+    if (!source || range.begin < 0 || range.begin >= source->length)
         return;
     int32_t l = 0, c = 0;
-    source_position(source, n->range.begin, &l, &c);
+    source_position(source, range.begin, &l, &c);
+    line(E, "/* from %s:%d:%d: %s%s%s%s */", comment_path(E, source->path), l, c, kind, name ? " '" : "",
+         name ? name : "", name ? "'" : "");
+}
+
+static void provenance(Emit *E, const IrNode *n)
+{
     static const char *const kinds[] = {"input", "map", "reduce", "scan", "exscan", "dead"};
-    line(E, "/* from %s:%d:%d: %s%s%s%s */", comment_path(E, source->path), l, c, kinds[n->kind],
-         n->name ? " '" : "", n->name ? n->name : "", n->name ? "'" : "");
+    provenance_at(E, n->range, kinds[n->kind], n->name);
 }
 
 void emit_node(Emit *E, const IrNode *n)

@@ -78,10 +78,14 @@ void sr_L90_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *re
         rest /= n8;
         const int64_t a7 = rest;
         (void)rest;
+        /* from renderers/render.dpp:81:38: let 'lo' */
         dpp_f32x3 t0 = DPP_LIT(dpp_f32x3){{((-0x1p-1f) * h6_spacing.v[0]), ((-0x1p-1f) * h6_spacing.v[1]), ((-0x1p-1f) * h6_spacing.v[2])}};
         const dpp_f32x3 v3_lo = t0;
+        /* from renderers/render.dpp:40:14: let 'u' */
         const float v0_u = ((((((float)((int32_t)a8)) + 0x1p-1f) / ((float)h15_w)) * 0x1p+1f) - 0x1p+0f);
+        /* from renderers/render.dpp:41:13: let 'v' */
         const float v1_v = (0x1p+0f - (((((float)((int32_t)a7)) + 0x1p-1f) / ((float)h16_h)) * 0x1p+1f));
+        /* from renderers/render.dpp:42:5: let 'dir' */
         dpp_f32x3 t1 = DPP_LIT(dpp_f32x3){{(v0_u * h12_right.v[0]), (v0_u * h12_right.v[1]), (v0_u * h12_right.v[2])}};
         dpp_f32x3 t2 = DPP_LIT(dpp_f32x3){{(h14_fwd.v[0] + t1.v[0]), (h14_fwd.v[1] + t1.v[1]), (h14_fwd.v[2] + t1.v[2])}};
         dpp_f32x3 t3 = DPP_LIT(dpp_f32x3){{(v1_v * h13_up.v[0]), (v1_v * h13_up.v[1]), (v1_v * h13_up.v[2])}};
@@ -90,24 +94,30 @@ void sr_L90_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *re
         float t6 = sqrtf(t5.v[0] * t5.v[0] + t5.v[1] * t5.v[1] + t5.v[2] * t5.v[2]);
         dpp_f32x3 t7 = DPP_LIT(dpp_f32x3){{(t5.v[0] / t6), (t5.v[1] / t6), (t5.v[2] / t6)}};
         const dpp_f32x3 v2_dir = t7;
+        /* from renderers/render.dpp:47:14: let 'a' */
         dpp_f32x3 t8 = DPP_LIT(dpp_f32x3){{(v3_lo.v[0] - h11_eye.v[0]), (v3_lo.v[1] - h11_eye.v[1]), (v3_lo.v[2] - h11_eye.v[2])}};
         dpp_f32x3 t9 = DPP_LIT(dpp_f32x3){{(t8.v[0] / v2_dir.v[0]), (t8.v[1] / v2_dir.v[1]), (t8.v[2] / v2_dir.v[2])}};
         const dpp_f32x3 v5_a = t9;
+        /* from renderers/render.dpp:82:66: let 'hi' */
         dpp_f32x3 t10 = DPP_LIT(dpp_f32x3){{((float)h2_nx), ((float)h1_ny), ((float)h0_nz)}};
         dpp_f32x3 t11 = DPP_LIT(dpp_f32x3){{(t10.v[0] - 0x1p-1f), (t10.v[1] - 0x1p-1f), (t10.v[2] - 0x1p-1f)}};
         dpp_f32x3 t12 = DPP_LIT(dpp_f32x3){{(t11.v[0] * h6_spacing.v[0]), (t11.v[1] * h6_spacing.v[1]), (t11.v[2] * h6_spacing.v[2])}};
         const dpp_f32x3 v4_hi = t12;
+        /* from renderers/render.dpp:48:14: let 'b' */
         dpp_f32x3 t13 = DPP_LIT(dpp_f32x3){{(v4_hi.v[0] - h11_eye.v[0]), (v4_hi.v[1] - h11_eye.v[1]), (v4_hi.v[2] - h11_eye.v[2])}};
         dpp_f32x3 t14 = DPP_LIT(dpp_f32x3){{(t13.v[0] / v2_dir.v[0]), (t13.v[1] / v2_dir.v[1]), (t13.v[2] / v2_dir.v[2])}};
         const dpp_f32x3 v6_b = t14;
+        /* from renderers/render.dpp:49:16: let 'near' */
         dpp_f32x3 t15 = v5_a;
         dpp_f32x3 t16 = v6_b;
         dpp_f32x3 t17 = DPP_LIT(dpp_f32x3){{fminf(t15.v[0], t16.v[0]), fminf(t15.v[1], t16.v[1]), fminf(t15.v[2], t16.v[2])}};
         const dpp_f32x3 v7_near = t17;
+        /* from renderers/render.dpp:50:15: let 'far' */
         dpp_f32x3 t18 = v5_a;
         dpp_f32x3 t19 = v6_b;
         dpp_f32x3 t20 = DPP_LIT(dpp_f32x3){{fmaxf(t18.v[0], t19.v[0]), fmaxf(t18.v[1], t19.v[1]), fmaxf(t18.v[2], t19.v[2])}};
         const dpp_f32x3 v8_far = t20;
+        /* from renderers/render.dpp:51:5: let 'sp' */
         float t21 = v7_near.v[0];
         float t22 = v7_near.v[1];
         float t23 = fmaxf(t21, t22);
