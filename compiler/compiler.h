@@ -233,6 +233,18 @@ typedef struct {
     CudaTuning cuda;
 } CompileOptions;
 
+/* Two extents that a zip makes one axis, which must agree when the entry
+ * runs (map(f, x, y) over arrays of different lengths is an error, as the
+ * interpreter reports it).  The runtime evaluates them on the host before
+ * the kernels of the loop they belong to (-1: the entry) run. */
+typedef struct {
+    IrExpr *first, *other; /* the first array's extent, and another's */
+    Range range;           /* the other array's argument */
+    int loop;
+    IrExpr *when;          /* NULL, or a host condition: checked only if it holds
+                              (the count > 0 of an interchanged loop it was in) */
+} IrExtentCheck;
+
 typedef struct {
     Arena *arena;
     const Program *ast;
@@ -248,6 +260,8 @@ typedef struct {
     int nloops, loops_cap;
     IrHost *hosts;
     int nhosts, hosts_cap;
+    IrExtentCheck *checks;
+    int nchecks, checks_cap;
     int noutputs;
     IrNode **outputs;
     IrNode **inputs; /* per entry parameter: its node, or NULL for a scalar */

@@ -97,6 +97,35 @@ void lw_unify(Lower *L, int a, int b)
         L->ir->axes[b > a ? b : a].parent = b > a ? a : b;
 }
 
+/* Whether two extents are the same by their form: the same host value or
+ * constant.  Others may still be equal; the runtime checks them. */
+bool lw_same_extent(const IrProgram *ir, const IrExpr *a, const IrExpr *b)
+{
+    if (a == b)
+        return true;
+    if (a->kind != b->kind)
+        return false;
+    if (a->kind == X_HOST) {
+        /* extents of parameters that name the same size: the runtime
+         * checks that the arrays agree before the entry runs */
+        const IrHost *x = &ir->hosts[a->as.host], *y = &ir->hosts[b->as.host];
+        return a->as.host == b->as.host || (x->kind != HOST_LOOP && y->kind != HOST_LOOP &&
+                                            strcmp(x->name, y->name) == 0 && strncmp(x->name, "len(", 4) != 0);
+    }
+    if (a->kind == X_CONST)
+        return a->as.c.i == b->as.c.i;
+    return false;
+}
+
+void lw_check_extents(Lower *L, IrExpr *first, IrExpr *other, Range where)
+{
+    if (lw_same_extent(L->ir, first, other))
+        return;
+    IrProgram *ir = L->ir;
+    GROW(ir->checks, ir->nchecks, ir->checks_cap);
+    ir->checks[ir->nchecks++] = (IrExtentCheck){first, other, where, L->loop, NULL};
+}
+
 int lw_new_host(Lower *L, HostKind kind, const char *name, Type *type, int param, int dim)
 {
     IrProgram *ir = L->ir;
@@ -455,7 +484,7 @@ static LVal *lower_map(Lower *L, const Expr *e, Env *env)
     int saved_nctx = L->nctx, saved_npar = L->npar;
     int new_axes[3], nnew;
     LVal *args[8];
-    if (arrays[0]->kind == LV_SPACE) {
+    if (arrays[0]->kind == LV_SPACE && n == 1) { /* map(f, iota(h, w)): over an index space */
         nnew = arrays[0]->count;
         for (int d = 0; d < nnew; d++)
             new_axes[d] = lw_new_axis(L, arrays[0]->idx[d]);
@@ -469,6 +498,9 @@ static LVal *lower_map(Lower *L, const Expr *e, Env *env)
             arrays[i] = lw_as_view(L, arrays[i], e->as.call.args[1 + i]->range);
             if (L->failed)
                 return NULL;
+            if (i > 0)
+                lw_check_extents(L, lw_view_extent(L, arrays[0], 0), lw_view_extent(L, arrays[i], 0),
+                                 e->as.call.args[1 + i]->range);
             if (view_aligned(L, arrays[i])) {
                 int a = arrays[i]->node->axes[arrays[i]->count];
                 if (chosen < 0)

@@ -75,6 +75,10 @@ int lw_new_axis(Lower *L, IrExpr *extent);
 int lw_new_host(Lower *L, HostKind kind, const char *name, Type *type, int param, int dim);
 IrNode *lw_new_node(Lower *L, IrNodeKind kind, Type *elem, Range range);
 void lw_unify(Lower *L, int a, int b); /* two axes become one (union-find) */
+/* Two extents a zip makes one: the same by their form, or else checked by
+ * the runtime before the loop they are in runs (IrExtentCheck). */
+bool lw_same_extent(const IrProgram *ir, const IrExpr *a, const IrExpr *b);
+void lw_check_extents(Lower *L, IrExpr *first, IrExpr *other, Range where);
 
 /* Wraps e in the definitions of its free variables numbered min_var or
  * more, so that it stands alone. */

@@ -97,17 +97,19 @@ static IrExpr *interchange_rewrite(Lower *L, IrExpr *e, IrNode *state, int state
     return c;
 }
 
-static bool extents_equal(const IrExpr *a, const IrExpr *b)
+static void find_host(const IrExpr *e, void *ctx)
 {
-    if (a == b)
-        return true;
-    if (a->kind != b->kind)
-        return false;
-    if (a->kind == X_HOST)
-        return a->as.host == b->as.host;
-    if (a->kind == X_CONST)
-        return a->as.c.i == b->as.c.i;
-    return false;
+    int *want = ctx;
+    if (e->kind == X_HOST && e->as.host == want[0])
+        want[1] = 1;
+    ir_each_child(e, find_host, ctx);
+}
+
+static bool reads_host(const IrExpr *e, int host)
+{
+    int want[2] = {host, 0};
+    find_host(e, want);
+    return want[1];
 }
 
 static LVal *make_state_node(Lower *L, const LVal *init, Range where)
@@ -209,7 +211,7 @@ LVal *lw_loop(Lower *L, const Expr *e, Env *env)
     IrNode *r = nstate == 1 && body->kind == LV_VIEW && body->count == 0 ? body->node : NULL;
     bool swap = r && r->kind == N_MAP && ir->nnodes == body_first + 1 && r->naxes == loop->state[0]->naxes;
     for (int d = 0; swap && d < r->naxes; d++)
-        swap = extents_equal(ir->axes[ir_find(ir, r->axes[d])].extent,
+        swap = lw_same_extent(ir, ir->axes[ir_find(ir, r->axes[d])].extent,
                              ir->axes[ir_find(ir, loop->state[0]->axes[d])].extent);
     if (!swap) {
         loop->host_reason = nstate > 1 ? "its state is a tuple of arrays"
@@ -218,6 +220,15 @@ LVal *lw_loop(Lower *L, const Expr *e, Env *env)
                                                             : "its body's map is not over the state's shape";
         loop->reason_at = e->as.loop.body->range;
     }
+    /* a zip's extent check that reads the loop's index must run per
+     * iteration, which only a host loop does */
+    for (int c = 0; swap && c < ir->nchecks; c++)
+        if (ir->checks[c].loop == loop->id &&
+            (reads_host(ir->checks[c].first, loop->index_host) || reads_host(ir->checks[c].other, loop->index_host))) {
+            swap = false;
+            loop->host_reason = "the lengths its body zips depend on the loop index";
+            loop->reason_at = ir->checks[c].range;
+        }
     if (swap) {
         IrNode *s = loop->state[0];
         for (int d = 0; d < r->naxes; d++)
@@ -242,6 +253,25 @@ LVal *lw_loop(Lower *L, const Expr *e, Env *env)
             s->kind = N_DEAD;
             L->loop = saved_loop;
             ir->nloops--;
+            /* its zips' checks run before the map, if the loop runs at all */
+            for (int c = 0; c < ir->nchecks; c++) {
+                IrExtentCheck *ck = &ir->checks[c];
+                if (ck->loop != loop->id)
+                    continue;
+                ck->loop = saved_loop;
+                IrExpr *runs = lw_mk(L, X_BINARY, TYPE_BOOL, e->range);
+                runs->as.op.op = TOK_GT;
+                runs->as.op.a = count;
+                runs->as.op.b = lw_int(L, 0, TYPE_I32);
+                if (ck->when) {
+                    IrExpr *both = lw_mk(L, X_BINARY, TYPE_BOOL, e->range);
+                    both->as.op.op = TOK_ANDAND;
+                    both->as.op.a = runs;
+                    both->as.op.b = ck->when;
+                    runs = both;
+                }
+                ck->when = runs;
+            }
             IrNode *m = lw_new_node(L, N_MAP, r->elem, e->range);
             m->naxes = r->naxes;
             memcpy(m->axes, r->axes, sizeof m->axes);

@@ -214,6 +214,22 @@ void ir_print(FILE *out, const IrProgram *ir, const Source *source)
         print_expr(out, ir, ir->axes[a].extent, 0);
     }
     fputc('\n', out);
+    for (int c = 0; c < ir->nchecks; c++) {
+        const IrExtentCheck *k = &ir->checks[c];
+        fputs("check: ", out);
+        print_expr(out, ir, k->first, 0);
+        fputs(" == ", out);
+        print_expr(out, ir, k->other, 0);
+        if (k->loop >= 0)
+            fprintf(out, " in loop %d", k->loop);
+        if (k->when) {
+            fputs(" if ", out);
+            print_expr(out, ir, k->when, 0);
+        }
+        fputs(": zipped lengths", out);
+        print_line(out, source, k->range);
+        fputc('\n', out);
+    }
     for (int i = 0; i < ir->nloops; i++) {
         const IrLoop *l = ir->loops[i];
         fprintf(out, "loop %d: %s times", l->id, "count");

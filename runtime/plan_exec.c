@@ -125,6 +125,38 @@ static bool check_status(Exec *X, const int64_t *status)
     return false;
 }
 
+/* The extents each zip in the loop (-1: the entry) made one axis agree, as
+ * the interpreter requires: checked on the host before its kernels run. */
+static bool check_extents(Exec *X, int loop)
+{
+    const IrProgram *ir = X->ir;
+    for (int c = 0; c < ir->nchecks; c++) {
+        const IrExtentCheck *k = &ir->checks[c];
+        if (k->loop != loop)
+            continue;
+        HostValue a, b, when = {.i = {1}};
+        if ((k->when && !ir_host_eval(ir, k->when, X->hosts, &when)) || !ir_host_eval(ir, k->first, X->hosts, &a) ||
+            !ir_host_eval(ir, k->other, X->hosts, &b)) {
+            snprintf(X->err, X->err_size, "internal error (%s:%d): a zip's extent is not computable on the host",
+                     __FILE__, __LINE__);
+            X->status = DPP_ERROR_UNSUPPORTED;
+            return false;
+        }
+        /* an extent below zero is an empty axis, as the interpreter counts it */
+        long long na = a.i[0] < 0 ? 0 : (long long)a.i[0], nb = b.i[0] < 0 ? 0 : (long long)b.i[0];
+        if (!when.i[0] || na == nb)
+            continue;
+        int32_t line = 0, col = 0;
+        if (X->source && k->range.begin >= 0 && k->range.begin < X->source->length)
+            source_position(X->source, k->range.begin, &line, &col);
+        snprintf(X->err, X->err_size, "%s:%d:%d: runtime error: map over arrays of different lengths: %lld and %lld",
+                 X->source ? X->source->path : "program", line, col, na, nb);
+        X->status = DPP_ERROR_RUN;
+        return false;
+    }
+    return true;
+}
+
 static bool launch(Exec *X, const IrKernel *k)
 {
     int64_t status[3] = {0, 0, 0};
@@ -189,6 +221,10 @@ static bool run_loop(Exec *X, const IrLoop *loop, const PlanStep *steps, int nst
     X->current_loop = loop->id;
     for (int64_t t = 0; t < count; t++) {
         X->hosts[loop->index_host].i[0] = t;
+        if (!check_extents(X, loop->id)) {
+            X->current_loop = saved_loop;
+            return false;
+        }
         for (int s = 0; s < loop->nstate; s++) {
             int r = loop->result[s]->id;
             if (loop->in_place[s]) {
@@ -312,7 +348,7 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
     }
     if (X.in_use > stats->peak_bytes)
         stats->peak_bytes = X.in_use;
-    bool ok = run_steps(&X, ir->steps, ir->nsteps);
+    bool ok = check_extents(&X, -1) && run_steps(&X, ir->steps, ir->nsteps);
     if (be->finish) {
         /* a target that runs asynchronously reports its status words at the end */
         int64_t status[3] = {0, 0, 0}, counts[2] = {0, 0};

@@ -126,6 +126,17 @@ add_test(NAME compiler/random_programs_f64 COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT
 add_test(NAME compiler/random_catches_wrong_fusion COMMAND ${DPP_PYTHON}
          ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> 200 2027 --expect-mismatch)
 
+# Zipped arrays of different run-time lengths: every compiled run (CPU fused
+# and --no-fuse; CUDA through the do-nothing driver, for the runs that must
+# fail first) gives the interpreter's result or its exact error.
+if(TARGET null_cuda)
+  add_test(NAME compiler/extents COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/extents.py
+           $<TARGET_FILE:dppc> 40 2026 $<TARGET_FILE:null_cuda>)
+else()
+  add_test(NAME compiler/extents COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/extents.py
+           $<TARGET_FILE:dppc> 40 2026)
+endif()
+
 # Accuracy: hard numerical cases against closed forms and exact counts, each
 # with its stated bound and a negative control (ctest -L accuracy).
 add_test(NAME accuracy/sums COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/accuracy/sums.py
