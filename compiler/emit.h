@@ -21,6 +21,11 @@ typedef struct {
     size_t len, cap;
 } Buf;
 
+/* Brackets an expression's C text may nest before it becomes a temporary
+ * (emit_expr): well below clang's and NVRTC's limit of 256, with room for
+ * the statement around it. */
+#define EMIT_MAX_NESTING 48
+
 static inline void bvprintf(Buf *b, const char *fmt, va_list ap)
 {
     va_list copy;

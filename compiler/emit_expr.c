@@ -53,8 +53,8 @@ const char *emit_type_name(Emit *E, const Type *t)
         if (strcmp(E->type_keys[i], key) == 0)
             return E->type_names[i];
     /* fields first, so that definitions come in dependency order */
-    const char *fields[16];
-    for (int i = 0; i < t->count && i < 16; i++)
+    const char **fields = arena_alloc(E->ir->arena, sizeof(char *) * (size_t)(t->count ? t->count : 1));
+    for (int i = 0; i < t->count; i++)
         fields[i] = emit_type_name(E, t->fields[i]);
     const char *name = fmt(E, "dpp_t%d", E->ntypes);
     const char **keys = arena_alloc(E->ir->arena, sizeof(char *) * (size_t)(E->ntypes + 1));
@@ -69,7 +69,7 @@ const char *emit_type_name(Emit *E, const Type *t)
     E->type_names = names;
     E->ntypes++;
     bprintf(&E->types, "typedef struct { ");
-    for (int i = 0; i < t->count && i < 16; i++)
+    for (int i = 0; i < t->count; i++)
         bprintf(&E->types, "%s f%d; ", fields[i], i);
     bprintf(&E->types, "} %s; /* %s */\n", name, key);
     return name;
@@ -626,7 +626,34 @@ const char *emit_op_name(Emit *E, const Decl *op)
     return i >= 0 ? fmt(E, "op%d_%s", i, op->name) : "op_unknown";
 }
 
+/* The deepest nesting of brackets in an expression's text. */
+static int nesting(const char *s)
+{
+    int depth = 0, most = 0;
+    for (; *s; s++) {
+        if (*s == '(' || *s == '[' || *s == '{')
+            most = ++depth > most ? depth : most;
+        else if (*s == ')' || *s == ']' || *s == '}')
+            depth--;
+    }
+    return most;
+}
+
+static const char *expr_text(Emit *E, const IrExpr *e);
+
+/* An expression's C text.  Nested operations are written inline, fully
+ * bracketed, until the brackets are EMIT_MAX_NESTING deep: then the value
+ * becomes a temporary, so that the generated code's nesting never follows
+ * the program's depth (clang stops at 256). */
 const char *emit_expr(Emit *E, const IrExpr *e)
+{
+    const char *text = expr_text(E, e);
+    if (e->kind != X_VAR && nesting(text) > EMIT_MAX_NESTING)
+        return temp(E, e->type, text);
+    return text;
+}
+
+static const char *expr_text(Emit *E, const IrExpr *e)
 {
     switch (e->kind) {
     case X_CONST: return constant(E, e);
@@ -673,18 +700,19 @@ const char *emit_expr(Emit *E, const IrExpr *e)
     case X_MATH: return math(E, e);
     case X_CONVERT: return convert(E, e);
     case X_MAKE: {
-        char text[4096];
         bool vec = e->type->kind == T_VEC;
-        const char *items[64];
-        int n = e->as.make.count < 64 ? e->as.make.count : 64;
+        int n = e->as.make.count;
+        const char **items = arena_alloc(E->ir->arena, sizeof(char *) * (size_t)(n ? n : 1));
         for (int i = 0; i < n; i++)
             items[i] = emit_expr(E, e->as.make.items[i]);
-        size_t used = (size_t)snprintf(text, sizeof text, "DPP_LIT(%s){%s", emit_type_name(E, e->type), vec ? "{" : "");
-        for (int i = 0; i < n && used < sizeof text; i++)
-            used += (size_t)snprintf(text + used, sizeof text - used, "%s%s", i ? ", " : "", items[i]);
-        if (used < sizeof text)
-            snprintf(text + used, sizeof text - used, "%s}", vec ? "}" : "");
-        return temp(E, e->type, text);
+        Buf text = {0};
+        bprintf(&text, "DPP_LIT(%s){%s", emit_type_name(E, e->type), vec ? "{" : "");
+        for (int i = 0; i < n; i++)
+            bprintf(&text, "%s%s", i ? ", " : "", items[i]);
+        bprintf(&text, "%s}", vec ? "}" : "");
+        const char *made = temp(E, e->type, text.data);
+        free(text.data);
+        return made;
     }
     case X_GET: {
         const char *b = emit_expr(E, e->as.get.base);

@@ -1301,6 +1301,11 @@ static Type *check_list(Checker *c, Expr *e, Type *hint)
 {
     int n = e->as.list.count;
     if (e->kind == E_TUPLE) {
+        if (n > DSL_MAX_FIELDS) {
+            diag_error(c->diag, D_TYPE, e->as.list.items[DSL_MAX_FIELDS]->range, "tuples have at most %d fields",
+                       DSL_MAX_FIELDS);
+            return set(e, TYPE_ERROR);
+        }
         Type **fields = arena_alloc(c->arena, sizeof(Type *) * (size_t)n);
         bool ok = true;
         for (int i = 0; i < n; i++) {

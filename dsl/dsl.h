@@ -360,6 +360,12 @@ struct Decl {
     bool checked;            /* a constant's type is known */
 };
 
+/* The language's fixed capacities, each reported as a located error past
+ * it: the fields of a tuple or record (types, literals and patterns) and
+ * the parameters of a function or lambda. */
+#define DSL_MAX_FIELDS 64
+#define DSL_MAX_PARAMS 64
+
 typedef struct Program {
     int count;
     Decl **decls;

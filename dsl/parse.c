@@ -172,14 +172,14 @@ static TypeExpr *parse_type_inner(Parser *p)
     }
     if (t->kind == TOK_LPAREN) {
         advance(p);
-        TypeExpr *items[64];
+        TypeExpr *items[DSL_MAX_FIELDS];
         int count = 0;
         do {
             TypeExpr *item = parse_type(p);
             if (!item)
                 return NULL;
-            if (count == 64) {
-                diag_error(p->diag, D_TYPE, item->range, "tuples have at most 64 fields");
+            if (count == DSL_MAX_FIELDS) {
+                diag_error(p->diag, D_TYPE, item->range, "tuples have at most %d fields", DSL_MAX_FIELDS);
                 p->panic = true;
                 return NULL;
             }
@@ -198,9 +198,9 @@ static TypeExpr *parse_type_inner(Parser *p)
     }
     if (t->kind == TOK_LBRACE) {
         advance(p);
-        TypeExpr *items[64];
-        const char *names[64];
-        Range ranges[64];
+        TypeExpr *items[DSL_MAX_FIELDS];
+        const char *names[DSL_MAX_FIELDS];
+        Range ranges[DSL_MAX_FIELDS];
         int count = 0;
         do {
             if (peek_kind(p) == TOK_RBRACE)
@@ -213,8 +213,8 @@ static TypeExpr *parse_type_inner(Parser *p)
             TypeExpr *item = parse_type(p);
             if (!item)
                 return NULL;
-            if (count == 64) {
-                diag_error(p->diag, D_TYPE, item->range, "records have at most 64 fields");
+            if (count == DSL_MAX_FIELDS) {
+                diag_error(p->diag, D_TYPE, item->range, "records have at most %d fields", DSL_MAX_FIELDS);
                 p->panic = true;
                 return NULL;
             }
@@ -267,11 +267,11 @@ static Pattern *parse_pattern(Parser *p)
     } else if (accept(p, TOK_UNDERSCORE)) {
         pat->kind = PAT_WILDCARD;
     } else if (accept(p, TOK_LPAREN)) {
-        Pattern *items[64];
+        Pattern *items[DSL_MAX_FIELDS];
         int count = 0;
         do {
             Pattern *item = parse_pattern(p);
-            if (!item || count == 64) {
+            if (!item || count == DSL_MAX_FIELDS) {
                 if (item)
                     syntax_error(p, "at most 64 names in a pattern");
                 leave(p);
@@ -346,15 +346,15 @@ static int parse_list(Parser *p, TokenKind close, const char *close_text, Expr *
 static Expr *parse_lambda(Parser *p)
 {
     const Token *open = advance(p); /* '|' or '||' */
-    Param params[64];
+    Param params[DSL_MAX_PARAMS];
     int count = 0;
     if (open->kind == TOK_PIPE) {
         while (peek_kind(p) != TOK_PIPE) {
             const Token *name = peek(p);
             if (!expect(p, TOK_IDENT, "a parameter name"))
                 return NULL;
-            if (count == 64) {
-                diag_error(p->diag, D_ARITY, name->range, "a lambda has at most 64 parameters");
+            if (count == DSL_MAX_PARAMS) {
+                diag_error(p->diag, D_ARITY, name->range, "a lambda has at most %d parameters", DSL_MAX_PARAMS);
                 p->panic = true;
                 return NULL;
             }
@@ -761,14 +761,14 @@ static bool parse_params(Parser *p, Decl *d)
 {
     if (!expect(p, TOK_LPAREN, "'(' before the parameters"))
         return false;
-    Param params[64];
+    Param params[DSL_MAX_PARAMS];
     int count = 0;
     while (peek_kind(p) != TOK_RPAREN) {
         const Token *name = peek(p);
         if (!expect(p, TOK_IDENT, "a parameter name"))
             return false;
-        if (count == 64) {
-            diag_error(p->diag, D_ARITY, name->range, "a function has at most 64 parameters");
+        if (count == DSL_MAX_PARAMS) {
+            diag_error(p->diag, D_ARITY, name->range, "a function has at most %d parameters", DSL_MAX_PARAMS);
             p->panic = true;
             return false;
         }

@@ -195,8 +195,49 @@ dpp_status dpp_compile(dpp_context *c, const char *path, const char *text, size_
     return dpp_compile_typed(c, path, text, length, NULL, 0, out);
 }
 
+static dpp_status compile_typed(dpp_context *c, const char *path, const char *text, size_t length,
+                                const dpp_type_binding *types, int ntypes, dpp_program **out);
+
+/* A compilation or an interpreter's run, on the library's own stack
+ * (runtime_on_stack: the passes recurse as deep as the program nests). */
+typedef struct {
+    dpp_context *c;
+    const char *path, *text;
+    size_t length;
+    const dpp_type_binding *types;
+    int ntypes;
+    const Source *source;
+    const Program *ast;
+    dpp_program **out;
+    dpp_status status;
+} CompileJob;
+
+static void compile_job(void *arg)
+{
+    CompileJob *j = arg;
+    j->status = compile_typed(j->c, j->path, j->text, j->length, j->types, j->ntypes, j->out);
+}
+
 dpp_status dpp_compile_typed(dpp_context *c, const char *path, const char *text, size_t length,
                              const dpp_type_binding *types, int ntypes, dpp_program **out)
+{
+    if (!out)
+        return c ? fail(c, DPP_ERROR_ARGUMENT, "dpp_compile: no place for the program (out is NULL)")
+                 : DPP_ERROR_ARGUMENT;
+    *out = NULL;
+    if (!c)
+        return DPP_ERROR_ARGUMENT;
+    if (!text && length)
+        return fail(c, DPP_ERROR_ARGUMENT, "dpp_compile: no text (NULL) of %zu bytes", length);
+    CompileJob job = {c, path, text ? text : "", length, types, ntypes, NULL, NULL, out, DPP_OK};
+    if (!runtime_on_stack(compile_job, &job))
+        return fail(c, DPP_ERROR_MEMORY, "cannot start the compiler's thread (%zu MB of stack)",
+                    RUNTIME_STACK_BYTES >> 20);
+    return job.status;
+}
+
+static dpp_status compile_typed(dpp_context *c, const char *path, const char *text, size_t length,
+                                const dpp_type_binding *types, int ntypes, dpp_program **out)
 {
     *out = NULL;
     c->error[0] = 0;
@@ -253,9 +294,17 @@ dpp_status dpp_compile_typed(dpp_context *c, const char *path, const char *text,
     return st;
 }
 
+static void compile_checked_job(void *arg)
+{
+    CompileJob *j = arg;
+    j->status = program_new(j->c, (Source *)j->source, NULL, (Program *)j->ast, false, j->out);
+}
+
 dpp_status dpp_compile_checked(dpp_context *c, const struct Source *source, const struct Program *ast,
                                dpp_program **out)
 {
+    if (!c || !out)
+        return c ? fail(c, DPP_ERROR_ARGUMENT, "dpp_compile_checked: out is NULL") : DPP_ERROR_ARGUMENT;
     *out = NULL;
     c->error[0] = 0;
     if (!source || !ast)
@@ -265,7 +314,11 @@ dpp_status dpp_compile_checked(dpp_context *c, const struct Source *source, cons
         return fail(c, DPP_ERROR_ARGUMENT, "dpp_compile_checked: %s was checked %s f32 made f64, but this context "
                                            "%s it", source->path, ast->promote_f32 ? "with" : "without",
                     promote ? "needs" : "does not want");
-    return program_new(c, (Source *)source, NULL, (Program *)ast, false, out);
+    CompileJob job = {.c = c, .source = source, .ast = ast, .out = out};
+    if (!runtime_on_stack(compile_checked_job, &job))
+        return fail(c, DPP_ERROR_MEMORY, "cannot start the compiler's thread (%zu MB of stack)",
+                    RUNTIME_STACK_BYTES >> 20);
+    return job.status;
 }
 
 dpp_status dpp_compile_file(dpp_context *c, const char *path, dpp_program **out)
@@ -694,6 +747,18 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
     return DPP_OK;
 }
 
+typedef struct {
+    dpp_program *p;
+    Entry *en;
+    dpp_status status;
+} PrepareJob;
+
+static void prepare_job(void *arg)
+{
+    PrepareJob *j = arg;
+    j->status = prepare_compiled(j->p, j->en);
+}
+
 static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args, int nargs, dpp_value *given,
                           int ngiven, RunMode mode, dpp_value *result)
 {
@@ -701,7 +766,13 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
     if (!en->cpu.jit && !en->cuda) {
         if (en->failed)
             return DPP_ERROR_UNSUPPORTED;
-        dpp_status st = prepare_compiled(p, en);
+        /* an entry's first run compiles it: lowering and emitting recurse
+         * as deep as the program nests, on the library's stack */
+        PrepareJob job = {p, en, DPP_OK};
+        dpp_status st = runtime_on_stack(prepare_job, &job)
+                            ? job.status
+                            : fail(c, DPP_ERROR_MEMORY, "cannot start the compiler's thread (%zu MB of stack)",
+                                   RUNTIME_STACK_BYTES >> 20);
         if (st != DPP_OK) {
             en->failed = true;
             return st;
@@ -1109,8 +1180,54 @@ static dpp_status widen_args(dpp_context *c, const dpp_value *args, int nargs, R
 static dpp_status run_checked(dpp_program *p, const Decl *d, const dpp_value *args, int nargs, dpp_value *given,
                               int ngiven, RunMode mode, dpp_value *result);
 
+static dpp_status run_here(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
+                           int ngiven, RunMode mode, dpp_value *result);
+
+typedef struct {
+    dpp_program *p;
+    const char *entry;
+    const dpp_value *args;
+    int nargs;
+    dpp_value *given;
+    int ngiven;
+    RunMode mode;
+    dpp_value *result;
+    dpp_status status;
+} RunJob;
+
+static void run_job(void *arg)
+{
+    RunJob *j = arg;
+    j->status = run_here(j->p, j->entry, j->args, j->nargs, j->given, j->ngiven, j->mode, j->result);
+}
+
 static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
                       int ngiven, RunMode mode, dpp_value *result)
+{
+    if (!p)
+        return DPP_ERROR_ARGUMENT;
+    dpp_context *c = p->ctx;
+    if (!result)
+        return fail(c, DPP_ERROR_ARGUMENT, "dpp_run: result is NULL");
+    memset(result, 0, sizeof *result);
+    if (!entry)
+        return fail(c, DPP_ERROR_ARGUMENT, "dpp_run: no entry point named (NULL)");
+    if (nargs < 0 || (nargs > 0 && !args))
+        return fail(c, DPP_ERROR_ARGUMENT, "dpp_run: %d arguments at %p", nargs, (const void *)args);
+    if (ngiven < 0 || (ngiven > 0 && !given))
+        return fail(c, DPP_ERROR_ARGUMENT, "dpp_run: %d outputs at %p", ngiven, (const void *)given);
+    if (c->target != DPP_TARGET_INTERP)
+        return run_here(p, entry, args, nargs, given, ngiven, mode, result);
+    /* the interpreter recurses as deep as the program nests */
+    RunJob job = {p, entry, args, nargs, given, ngiven, mode, result, DPP_OK};
+    if (!runtime_on_stack(run_job, &job))
+        return fail(c, DPP_ERROR_MEMORY, "cannot start the interpreter's thread (%zu MB of stack)",
+                    RUNTIME_STACK_BYTES >> 20);
+    return job.status;
+}
+
+static dpp_status run_here(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
+                           int ngiven, RunMode mode, dpp_value *result)
 {
     dpp_context *c = p->ctx;
     c->error[0] = 0;

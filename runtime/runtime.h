@@ -20,6 +20,13 @@ static inline double runtime_now_ms(void)
     return (double)t.tv_sec * 1e3 + (double)t.tv_nsec / 1e6;
 }
 
+/* ---- the library's stack (stack.c) ---- */
+
+#define RUNTIME_STACK_BYTES ((size_t)256 << 20)
+/* Calls fn(arg) on a thread of the library's with RUNTIME_STACK_BYTES of
+ * stack and waits for it; false (fn not called) when no thread starts. */
+bool runtime_on_stack(void (*fn)(void *), void *arg);
+
 /* ---- thread pool ---- */
 
 typedef struct Pool Pool;

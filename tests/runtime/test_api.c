@@ -153,6 +153,54 @@ static void test_type_bindings(void **state)
     }
 }
 
+/* The library's recursive passes run on its own stack: a 1,990-term sum
+ * compiles and runs from a thread of 256 KB on both targets. */
+typedef struct {
+    dpp_target target;
+    double sum;
+    dpp_status compiled, ran;
+} SmallStack;
+
+static void *small_stack_job(void *arg)
+{
+    SmallStack *job = arg;
+    enum { TERMS = 1990 }; /* the parser allows trees 2,000 high */
+    static char text[32 + 4 * TERMS];
+    size_t used = (size_t)sprintf(text, "entry g(x: f32) -> f32 = x");
+    for (int i = 1; i < TERMS; i++)
+        used += (size_t)sprintf(text + used, " + x");
+    dpp_context *c = context(job->target, 0);
+    dpp_program *p = NULL;
+    job->compiled = dpp_compile(c, "deep.dpp", text, used, &p);
+    if (job->compiled == DPP_OK) {
+        dpp_value arg1 = dpp_float(DPP_F32, 0.5), r;
+        job->ran = dpp_run(p, "g", &arg1, 1, &r);
+        if (job->ran == DPP_OK)
+            job->sum = r.f[0];
+        dpp_program_free(p);
+    }
+    dpp_context_destroy(c);
+    return NULL;
+}
+
+static void test_small_stack(void **state)
+{
+    (void)state;
+    for (int t = 0; t < 2; t++) {
+        SmallStack job = {t ? DPP_TARGET_CPU : DPP_TARGET_INTERP, 0, -1, -1};
+        pthread_attr_t attr;
+        pthread_t thread;
+        assert_int_equal(pthread_attr_init(&attr), 0);
+        assert_int_equal(pthread_attr_setstacksize(&attr, 256 << 10), 0);
+        assert_int_equal(pthread_create(&thread, &attr, small_stack_job, &job), 0);
+        pthread_join(thread, NULL);
+        pthread_attr_destroy(&attr);
+        assert_int_equal(job.compiled, DPP_OK);
+        assert_int_equal(job.ran, DPP_OK);
+        assert_true(job.sum == 995.0);
+    }
+}
+
 static void test_tuple_results(void **state)
 {
     (void)state;
@@ -366,6 +414,7 @@ int main(int argc, char **argv)
     const struct CMUnitTest all[] = {
         cmocka_unit_test(test_saxpy_interp), cmocka_unit_test(test_saxpy_cpu),
         cmocka_unit_test(test_entry_params), cmocka_unit_test(test_type_bindings),
+        cmocka_unit_test(test_small_stack),
         cmocka_unit_test(test_tuple_results), cmocka_unit_test(test_float64_cpu),
         cmocka_unit_test(test_errors), cmocka_unit_test(test_two_threads),
     };
