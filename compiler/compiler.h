@@ -352,7 +352,9 @@ int ir_kernel_order(const IrProgram *ir, int *position_of_kernel);
  * runtime finds by name: k<N>_run (and k<N>_finish, k<N>_scratch for
  * kernels with a reduction or scan over the whole pool). */
 typedef enum { DIALECT_C, DIALECT_CUDA } Dialect;
-char *emit_kernels(const IrProgram *ir, Dialect dialect);
+/* NULL after an internal error, reported to diag with the compiler's file
+ * and line. */
+char *emit_kernels(const IrProgram *ir, Dialect dialect, Diag *diag);
 
 /* The compiler's one pipeline (pipeline.c), which dppc and the runtime both
  * call: lower the checked entry, fuse it into kernels and order the plan,

@@ -510,11 +510,12 @@ Block *emit_begin_body(Emit *E, bool up, int indent)
 }
 
 
-char *emit_kernels(const IrProgram *ir, Dialect dialect)
+char *emit_kernels(const IrProgram *ir, Dialect dialect, Diag *diag)
 {
     Emit emit_state = {.ir = ir, .dialect = dialect, .debug = ir->options.debug};
     Emit *E = &emit_state;
     E->emitted = calloc((size_t)ir->nnodes + 1, sizeof(bool));
+    E->recomputed = calloc((size_t)ir->nnodes + 1, sizeof(char *));
     E->uses_buffer = calloc((size_t)ir->nnodes + 1, sizeof(bool));
     E->uses_host = calloc((size_t)ir->nhosts + 1, sizeof(bool));
     E->uses_extent = calloc((size_t)ir->naxes + 1, sizeof(bool));
@@ -522,7 +523,7 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect)
     E->vec_store = calloc((size_t)ir->nnodes + 1, sizeof(bool));
     E->let_value = calloc((size_t)ir->nvars + 1, sizeof(IrExpr *));
     E->var_depth = calloc((size_t)ir->nvars + 1, sizeof(int));
-    if (!E->emitted || !E->uses_buffer || !E->vec_load || !E->vec_store || !E->let_value || !E->var_depth ||
+    if (!E->emitted || !E->recomputed || !E->uses_buffer || !E->vec_load || !E->vec_store || !E->let_value || !E->var_depth ||
         !E->uses_host || !E->uses_extent)
         abort();
     int ntex = 0;
@@ -561,6 +562,7 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect)
     bfree(&kernels);
     bfree(&E->types);
     free(E->emitted);
+    free(E->recomputed);
     free(E->uses_buffer);
     free(E->uses_host);
     free(E->uses_extent);
@@ -570,6 +572,12 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect)
     free(E->let_value);
     free(E->var_depth);
     free(E->tex_slot);
+    if (E->internal_file) {
+        diag_internal(diag, E->internal_file, E->internal_line, "emitting entry '%s': %s", ir->entry->name,
+                      E->internal_what);
+        free(out.data);
+        return NULL;
+    }
     return out.data;
 }
 

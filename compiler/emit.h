@@ -25,6 +25,13 @@ typedef struct {
  * (emit_expr): well below clang's and NVRTC's limit of 256, with room for
  * the statement around it. */
 #define EMIT_MAX_NESTING 48
+/* Axes a gathered map's recomputation may stand in for at once (maps
+ * recomputed inside maps recomputed at other indices). */
+#define EMIT_MAX_OVERRIDES 64
+
+/* Records an internal error (see Emit.internal_file) and gives the
+ * placeholder value the code, discarded, goes on with. */
+#define EMIT_INTERNAL(E, ...) emit_internal((E), __FILE__, __LINE__, __VA_ARGS__)
 
 static inline void bvprintf(Buf *b, const char *fmt, va_list ap)
 {
@@ -102,6 +109,8 @@ typedef struct {
     int nscope, scope_cap;
     int scope_floor;   /* variables below it are hidden (a recomputation's block) */
     bool *emitted;     /* per node id, in this phase */
+    const char **recomputed; /* per node id: the name its element was recomputed
+                                into for the recomputation being printed, or NULL */
     bool *uses_buffer; /* per node id */
     bool *uses_host;   /* per host slot: read by the kernel being printed */
     bool *uses_extent; /* per axis */
@@ -116,8 +125,14 @@ typedef struct {
     int *tex_slot;     /* CUDA with textures: per node id, its texture slot or -1 */
     /* while recomputing a gathered map: its axes stand for the indices */
     int noverride;
-    int override_axis[64];
-    const char *override_expr[64];
+    int override_axis[EMIT_MAX_OVERRIDES];
+    const char *override_expr[EMIT_MAX_OVERRIDES];
+    /* the first internal error (a case fusion should have made impossible):
+     * emit_kernels reports it with the compiler's file and line and returns
+     * no code, instead of code computing a placeholder */
+    const char *internal_file;
+    int internal_line;
+    char internal_what[200];
     /* printing a CUDA full tile's body whose elements move four at a time
      * (cuda_vec_body): a read of a node's element at e is vl<id>[i], a
      * store of one is vs<id>[i]; vec_bad when the body reads back what it
@@ -205,5 +220,8 @@ void emit_kernel_c(Emit *E, Buf *out, const IrKernel *k);
 void emit_split(Emit *E, Buf *out, const IrKernel *k, int mode, const char *chunk_type);
 /* the CUDA dialect (emit_cuda.c) */
 void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k);
+
+const char *emit_internal(Emit *E, const char *file, int line, const char *fmt, ...)
+    __attribute__((format(printf, 4, 5)));
 
 #endif

@@ -176,9 +176,11 @@ void emit_kernel_c(Emit *E, Buf *out, const IrKernel *k)
     bappend(out, &chunk);
     bfree(&chunk);
     bprintf(out, "int64_t %s_scratch(void) { return (int64_t)sizeof(%s); }\n\n", emit_kernel_name(E, k), chunk_type);
-    bool in_up[512] = {0};
+    /* per node of the kernel: needed by a scan's up phase */
+    bool *in_up = arena_alloc(E->ir->arena, sizeof(bool) * (size_t)(k->nnodes ? k->nnodes : 1));
+    memset(in_up, 0, sizeof(bool) * (size_t)(k->nnodes ? k->nnodes : 1));
     E->in_up = in_up;
-    if (k->scan && k->nnodes <= 512) {
+    if (k->scan) {
         UpCtx up = {k, in_up};
         emit_mark_up_node(k->scan, &up);
         emit_phase(E, out, k, true, chunk_type);

@@ -473,7 +473,9 @@ void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
     CudaKernelInfo info;
     cuda_kernel_info(E->ir, k, &info);
     emit_reset_uses(E);
-    bool in_up[512] = {0};
+    /* per node of the kernel: needed by a scan's up phase */
+    bool *in_up = arena_alloc(E->ir->arena, sizeof(bool) * (size_t)(k->nnodes ? k->nnodes : 1));
+    memset(in_up, 0, sizeof(bool) * (size_t)(k->nnodes ? k->nnodes : 1));
     E->in_up = in_up;
     Buf code = {0};
     if (info.shape == CUDA_ELEMENTS) {
@@ -539,10 +541,8 @@ void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
     } else {
         const IrNode *s = k->scan;
         const char *T = emit_type_name(E, s->elem), *op = emit_op_name(E, s->op);
-        if (k->nnodes <= 512) {
-            UpCtx up = {k, in_up};
-            emit_mark_up_node(s, &up);
-        }
+        UpCtx up = {k, in_up};
+        emit_mark_up_node(s, &up);
         Buf upb = {0}, runb = {0};
         cuda_body(E, k, true, &upb, 4);
         cuda_body(E, k, false, &runb, 4);

@@ -10,6 +10,8 @@
  */
 #include "emit.h"
 
+#include <stdarg.h>
+
 /* ---- types ---- */
 
 const char *emit_scalar_name(TypeKind k)
@@ -105,6 +107,19 @@ const char *emit_kernel_name(Emit *E, const IrKernel *k)
 
 const char *emit_var_name(Emit *E, int var) { return named(E, 'v', var, E->ir->vars[var].name); }
 const char *emit_buffer_name(Emit *E, const IrNode *n) { return named(E, 'b', n->id, n->name); }
+
+const char *emit_internal(Emit *E, const char *file, int line, const char *fmt, ...)
+{
+    if (!E->internal_file) {
+        E->internal_file = file;
+        E->internal_line = line;
+        va_list ap;
+        va_start(ap, fmt);
+        vsnprintf(E->internal_what, sizeof E->internal_what, fmt, ap);
+        va_end(ap);
+    }
+    return "0";
+}
 
 /* ---- variables in scope ---- */
 
@@ -496,10 +511,69 @@ bool emit_vec_element(Emit *E, const IrNode *n, int count, bool identity)
     return true;
 }
 
+static bool loop_open(Emit *E, int loop);
+
+/* Whether node_value recomputes n's element for a read of n at its own
+ * index (rather than reading it from memory or from a value in scope). */
+static bool recomputed_at_identity(Emit *E, const IrNode *n)
+{
+    if (n->inlined)
+        return true;
+    if (n->kind != N_MAP || n->kernel != E->k->id || n->materialised)
+        return false;
+    int place = E->k->place[emit_node_pos(E->k, n)];
+    return !(E->emitted[n->id] && loop_open(E, place));
+}
+
+typedef struct {
+    Emit *E;
+    const IrNode **nodes;
+    int count, cap;
+} Producers;
+
+static void collect_producer(const IrExpr *r, void *ctx)
+{
+    Producers *p = ctx;
+    const IrNode *n = r->as.read.node;
+    if (r->kind != X_READ || !ir_is_identity_read(p->E->ir, r) || p->E->recomputed[n->id] ||
+        !recomputed_at_identity(p->E, n))
+        return;
+    for (int i = 0; i < p->count; i++)
+        if (p->nodes[i] == n)
+            return;
+    if (p->count == p->cap) {
+        p->cap = p->cap ? 2 * p->cap : 8;
+        const IrNode **grown = arena_alloc(p->E->ir->arena, sizeof(IrNode *) * (size_t)p->cap);
+        if (p->count)
+            memcpy(grown, p->nodes, sizeof(IrNode *) * (size_t)p->count);
+        p->nodes = grown;
+    }
+    p->nodes[p->count++] = n;
+}
+
+static const char *recompute(Emit *E, const IrNode *n);
+static const char *recompute_block(Emit *E, const IrNode *n);
+
 /* A map's element computed again here, in a block of its own: its lets
  * may stand for other values than where the map was first computed (a
- * gather recomputes it at another index), so none is shared. */
+ * gather recomputes it at another index), so none is shared.  The maps it
+ * reads at its own index that would be recomputed inside it are recomputed
+ * first, before its block, so that a chain of them is a sequence of blocks
+ * and not a nest as deep as the chain (clang and NVRTC stop at 256). */
 static const char *recompute(Emit *E, const IrNode *n)
+{
+    Producers before = {E, NULL, 0, 0};
+    if (E->noverride == 0 && n->value)
+        ir_each_read(n->value, collect_producer, &before);
+    for (int i = 0; i < before.count; i++)
+        E->recomputed[before.nodes[i]->id] = recompute(E, before.nodes[i]);
+    const char *res = recompute_block(E, n);
+    for (int i = 0; i < before.count; i++)
+        E->recomputed[before.nodes[i]->id] = NULL;
+    return res;
+}
+
+static const char *recompute_block(Emit *E, const IrNode *n)
 {
     const char *res = fmt(E, "t%d", E->tmp++);
     line(E, "%s %s;", emit_type_name(E, n->elem), res);
@@ -538,7 +612,12 @@ static const char *node_value(Emit *E, const IrExpr *r)
     const IrNode *n = r->as.read.node;
     const IrKernel *k = E->k;
     bool identity = ir_is_identity_read(E->ir, r);
-    if (n->inlined && !identity && E->noverride + n->naxes <= 64)
+    if (identity && E->noverride == 0 && E->recomputed[n->id])
+        return E->recomputed[n->id];
+    if (n->inlined && !identity && E->noverride + n->naxes > EMIT_MAX_OVERRIDES)
+        return EMIT_INTERNAL(E, "maps recomputed inside one another at other indices, %d axes deep (at most %d)",
+                             E->noverride + n->naxes, EMIT_MAX_OVERRIDES);
+    if (n->inlined && !identity)
         return recompute_at(E, r);
     if (n->inlined)
         return recompute(E, n);
@@ -551,13 +630,16 @@ static const char *node_value(Emit *E, const IrExpr *r)
             return fmt(E, "x%d", n->id);
         if (n->materialised && identity)
             goto from_memory;
-        if (n->kind == N_MAP && !identity && ir_cheap_map(n) && E->noverride + n->naxes <= 64)
+        if (n->kind == N_MAP && !identity && ir_cheap_map(n)) {
+            if (E->noverride + n->naxes > EMIT_MAX_OVERRIDES)
+                return EMIT_INTERNAL(E, "maps recomputed inside one another at other indices, %d axes deep "
+                                        "(at most %d)", E->noverride + n->naxes, EMIT_MAX_OVERRIDES);
             return recompute_at(E, r);
-        if (n->kind == N_MAP)
+        }
+        if (n->kind == N_MAP && identity)
             return recompute(E, n);
         /* fusion guarantees this is unreachable */
-        line(E, "/* internal: n%d is not available here */", n->id);
-        return "0";
+        return EMIT_INTERNAL(E, "node n%d is read in kernel k%d where it is not available", n->id, k->id);
     }
 from_memory:;
     if (emit_vec_element(E, n, r->as.read.count, identity)) {

@@ -28,6 +28,6 @@ bool compile_entry(Arena *arena, const Program *program, const Decl *entry, cons
     ir_fuse(ir);
     if (last == STAGE_FUSE)
         return true;
-    out->code = emit_kernels(ir, dialect);
-    return true;
+    out->code = emit_kernels(ir, dialect, diag);
+    return out->code != NULL;
 }

@@ -141,6 +141,7 @@ void diag_note(Diag *diag, Range range, const char *fmt, ...)
 void diag_internal(Diag *diag, const char *file, int line, const char *fmt, ...)
 {
     diag->error_count++;
+    diag->internal_count++;
     fprintf(diag->out, "dppc: internal compiler error at %s:%d: ", file, line);
     va_list ap;
     va_start(ap, fmt);

@@ -69,6 +69,7 @@ typedef struct {
     int error_count;
     int max_errors; /* after this many, further errors are dropped */
     bool gave_up;   /* max_errors reached */
+    int internal_count; /* internal compiler errors (diag_internal) among them */
 } Diag;
 
 void diag_init(Diag *diag, const Source *source, FILE *out);

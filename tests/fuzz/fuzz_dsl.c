@@ -4,7 +4,7 @@
  * checks, every entry point whose parameters are all scalars runs in the
  * interpreter under a step budget and a memory budget, so that no input
  * can hang or exhaust the machine.  Diagnostics go to /dev/null.  Any
- * crash, sanitizer report or leak is a finding.
+ * crash, sanitizer report, leak or internal compiler error is a finding.
  */
 #include "compiler.h"
 #include "dsl.h"
@@ -39,6 +39,8 @@ static void compile_entries(const Program *program, const Source *source)
             CompiledEntry compiled;
             if (compile_entry(arena, program, d, &options, STAGE_EMIT, DIALECT_C, &diag, &compiled))
                 free(compiled.code);
+            if (diag.internal_count)
+                abort(); /* an internal compiler error is a finding */
             arena_free(arena);
         }
     }
