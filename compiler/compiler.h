@@ -321,6 +321,13 @@ int64_t ir_buffer_bytes(const IrProgram *ir, const IrNode *n, const HostValue *h
 /* Evaluates a host expression (extents, counts); false if it reads data
  * computed by kernels. */
 bool ir_host_eval(const IrProgram *ir, const IrExpr *e, const HostValue *hosts, HostValue *out);
+/* Element counts and bytes saturate at IR_TOO_LARGE instead of wrapping:
+ * no allocation can be that large, so it fails with a message. */
+#define IR_TOO_LARGE INT64_MAX
+int64_t ir_saturating_mul(int64_t a, int64_t b);
+int64_t ir_saturating_add(int64_t a, int64_t b);
+/* bytes as printed: the number, or "more than 2^63" for IR_TOO_LARGE */
+const char *ir_bytes_text(int64_t bytes, char out[32]);
 int64_t ir_axis_extent(const IrProgram *ir, int axis, const HostValue *hosts);
 /* The number of elements of a kernel's parallel index space. */
 int64_t ir_kernel_extent(const IrProgram *ir, const IrKernel *k, const HostValue *hosts);

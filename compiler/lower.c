@@ -31,6 +31,7 @@ void lw_unsupported(Lower *L, Range where, const char *fmt, ...)
 
 IrExpr *lw_mk(Lower *L, IrExprKind kind, Type *type, Range range)
 {
+    L->exprs++;
     IrExpr *e = arena_alloc(L->arena, sizeof *e);
     e->kind = kind;
     e->type = type;
@@ -622,6 +623,15 @@ static LVal *lower_replicate(Lower *L, const Expr *e, Env *env)
 
 static LVal *lower_call(Lower *L, const Expr *e, Env *env)
 {
+    if (L->exprs > LOWER_MAX_EXPRS && !L->failed) {
+        diag_error(L->diag, D_NESTING, e->range,
+                   "the entry is too large once its calls are inlined (more than %lld operations)",
+                   (long long)LOWER_MAX_EXPRS);
+        diag_note(L->diag, NO_RANGE, "the compiled targets inline every call, so a function that calls "
+                                     "another twice doubles its size; compute the value once with a let");
+        L->failed = true;
+        return NULL;
+    }
     Builtin b = e->as.call.builtin;
     int n = e->as.call.count;
     Expr *const *args = e->as.call.args;
@@ -811,6 +821,23 @@ static bool literal_leaves(Lower *L, const Expr *e, Env *env, int depth, int ran
     return true;
 }
 
+/* items[flat] for flat in [lo, hi): halves compared with "flat < mid" */
+static IrExpr *select_item(Lower *L, IrExpr *flat, IrExpr **items, int lo, int hi, Range where)
+{
+    if (hi - lo == 1)
+        return items[lo];
+    int mid = lo + (hi - lo) / 2;
+    IrExpr *cond = lw_mk(L, X_BINARY, TYPE_BOOL, where);
+    cond->as.op.op = TOK_LT;
+    cond->as.op.a = flat;
+    cond->as.op.b = lw_int(L, mid, TYPE_I32);
+    IrExpr *sel = lw_mk(L, X_IF, items[lo]->type, where);
+    sel->as.if_.cond = cond;
+    sel->as.if_.then_ = select_item(L, flat, items, lo, mid, where);
+    sel->as.if_.else_ = select_item(L, flat, items, mid, hi, where);
+    return sel;
+}
+
 static LVal *lower_array_literal(Lower *L, const Expr *e, Env *env)
 {
     int rank = e->type->rank;
@@ -844,20 +871,10 @@ static LVal *lower_array_literal(Lower *L, const Expr *e, Env *env)
             lin = add;
         }
     }
-    /* element i: a chain of selects on the flat index */
-    IrExpr *v = n ? items[n - 1] : lw_int(L, 0, e->type->elem);
+    /* element i: a balanced tree of selects on the flat index, log2(n)
+     * deep, so that the code grows as the literal does */
     IrExpr *flat = n > 1 ? share(L, lin, "i") : lin;
-    for (int i = n - 2; i >= 0; i--) {
-        IrExpr *cond = lw_mk(L, X_BINARY, TYPE_BOOL, e->range);
-        cond->as.op.op = TOK_EQ;
-        cond->as.op.a = flat;
-        cond->as.op.b = lw_int(L, i, TYPE_I32);
-        IrExpr *sel = lw_mk(L, X_IF, e->type->elem, e->range);
-        sel->as.if_.cond = cond;
-        sel->as.if_.then_ = items[i];
-        sel->as.if_.else_ = v;
-        v = sel;
-    }
+    IrExpr *v = n ? select_item(L, flat, items, 0, n, e->range) : lw_int(L, 0, e->type->elem);
     node->value = lw_close_over(L, v, 0);
     IrExpr *idx[IR_MAX_AXES];
     ctx_index(L, idx);

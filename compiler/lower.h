@@ -44,8 +44,15 @@ typedef struct {
     int loop;       /* current host loop */
     int scalar_loops; /* depth of scalar loops being lowered */
     Range where;      /* the expression being lowered */
+    int64_t exprs;    /* IR expressions made, against LOWER_MAX_EXPRS */
     bool failed;
 } Lower;
+
+/* Calls are inlined, so a program's IR can grow exponentially in its text
+ * (a function calling the one before it twice, 40 deep, doubles 40
+ * times): past this many IR expressions lowering stops with a located
+ * error at the call that went past it. */
+#define LOWER_MAX_EXPRS ((int64_t)1 << 21)
 
 #define GROW(ptr, count, cap)                                                             \
     do {                                                                                  \

@@ -128,11 +128,31 @@ int64_t ir_axis_extent(const IrProgram *ir, int axis, const HostValue *hosts)
     return v.i[0] < 0 ? 0 : v.i[0];
 }
 
+int64_t ir_saturating_mul(int64_t a, int64_t b)
+{
+    int64_t r;
+    return __builtin_mul_overflow(a, b, &r) ? IR_TOO_LARGE : r;
+}
+
+int64_t ir_saturating_add(int64_t a, int64_t b)
+{
+    int64_t r;
+    return __builtin_add_overflow(a, b, &r) ? IR_TOO_LARGE : r;
+}
+
+const char *ir_bytes_text(int64_t bytes, char out[32])
+{
+    if (bytes == IR_TOO_LARGE)
+        return "more than 2^63";
+    snprintf(out, 32, "%" PRId64, bytes);
+    return out;
+}
+
 int64_t ir_kernel_extent(const IrProgram *ir, const IrKernel *k, const HostValue *hosts)
 {
     int64_t n = 1;
     for (int d = 0; d < k->npar; d++)
-        n *= ir_axis_extent(ir, k->par[d], hosts);
+        n = ir_saturating_mul(n, ir_axis_extent(ir, k->par[d], hosts));
     return n;
 }
 
@@ -178,8 +198,8 @@ int64_t ir_node_bytes(const IrProgram *ir, const IrNode *n, const HostValue *hos
 {
     int64_t count = 1;
     for (int d = 0; d < n->naxes; d++)
-        count *= ir_axis_extent(ir, n->axes[d], hosts);
-    return count * (int64_t)ir_type_size(n->elem);
+        count = ir_saturating_mul(count, ir_axis_extent(ir, n->axes[d], hosts));
+    return ir_saturating_mul(count, (int64_t)ir_type_size(n->elem));
 }
 
 /* ---- buffer plan ---- */
@@ -317,7 +337,7 @@ int64_t ir_buffer_bytes(const IrProgram *ir, const IrNode *n, const HostValue *h
         for (int s = 0; s < ir->loops[l]->nstate; s++) {
             const IrLoop *loop = ir->loops[l];
             if (loop->result[s] == n && !(loop->in_place && loop->in_place[s]))
-                bytes *= 2;
+                bytes = ir_saturating_mul(bytes, 2);
             if (loop->init[s] == n && loop->init_shared && loop->init_shared[s])
                 return 0; /* in the result's buffer */
         }
@@ -333,23 +353,23 @@ PlanSummary ir_plan_summary(const IrProgram *ir, const HostValue *hosts)
         int64_t live = 0;
         for (int i = 0; i < ir->nnodes; i++)
             if (life[i].first <= at && at <= life[i].last)
-                live += ir_buffer_bytes(ir, ir->nodes[i], hosts);
+                live = ir_saturating_add(live, ir_buffer_bytes(ir, ir->nodes[i], hosts));
         if (live > s.peak_bytes)
             s.peak_bytes = live;
     }
     for (int i = 0; i < ir->nnodes; i++) {
         const IrNode *n = ir->nodes[i];
         int64_t b = ir_buffer_bytes(ir, n, hosts);
-        s.total_bytes += b;
+        s.total_bytes = ir_saturating_add(s.total_bytes, b);
         bool output = false;
         for (int o = 0; o < ir->noutputs; o++)
             output |= ir->outputs[o] == n;
         if (n->kind == N_INPUT)
-            s.input_bytes += b;
+            s.input_bytes = ir_saturating_add(s.input_bytes, b);
         else if (output)
-            s.output_bytes += b;
+            s.output_bytes = ir_saturating_add(s.output_bytes, b);
         else
-            s.intermediate_bytes += b;
+            s.intermediate_bytes = ir_saturating_add(s.intermediate_bytes, b);
     }
     return s;
 }
@@ -395,11 +415,14 @@ void ir_print_plan(FILE *out, const IrProgram *ir, const Source *source, const H
         for (int o = 0; o < ir->noutputs; o++)
             output |= ir->outputs[o] == n;
         const char *role = n->kind == N_INPUT ? "input" : output ? "output" : "temporary";
-        fprintf(out, "n%-5d %-10s %-14s %-22s %14" PRId64 "\n", n->id, role, n->name ? n->name : "-", shape, b);
+        char text[32];
+        fprintf(out, "n%-5d %-10s %-14s %-22s %14s\n", n->id, role, n->name ? n->name : "-", shape,
+                ir_bytes_text(b, text));
     }
     PlanSummary s = ir_plan_summary(ir, hosts);
-    fprintf(out, "inputs %" PRId64 " bytes, outputs %" PRId64 " bytes, intermediates %" PRId64 " bytes\n",
-            s.input_bytes, s.output_bytes, s.intermediate_bytes);
-    fprintf(out, "peak %" PRId64 " bytes\n", s.peak_bytes);
+    char t1[32], t2[32], t3[32];
+    fprintf(out, "inputs %s bytes, outputs %s bytes, intermediates %s bytes\n", ir_bytes_text(s.input_bytes, t1),
+            ir_bytes_text(s.output_bytes, t2), ir_bytes_text(s.intermediate_bytes, t3));
+    fprintf(out, "peak %s bytes\n", ir_bytes_text(s.peak_bytes, t1));
     (void)source;
 }

@@ -77,6 +77,12 @@ static bool allocate(Exec *X, int node)
             snprintf(what, sizeof what, "array '%s'", n->name);
         else
             snprintf(what, sizeof what, "the %s", kinds[n->kind <= N_EXSCAN ? n->kind : 5]);
+        if (X->bytes[node] == IR_TOO_LARGE) {
+            snprintf(X->err, X->err_size, "out of memory: %s at %s:%d:%d has more bytes than 64 bits can count",
+                     what, X->source ? X->source->path : "program", line, col);
+            X->status = DPP_ERROR_MEMORY;
+            return false;
+        }
         size_t used = (size_t)snprintf(X->err, X->err_size,
                                        "out of memory: %lld bytes for %s at %s:%d:%d, with %lld bytes in use",
                                        (long long)size, what, X->source ? X->source->path : "program", line, col,

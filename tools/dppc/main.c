@@ -134,12 +134,17 @@ static int show_plan(const Compilation *c, const Command *cmd, const IrProgram *
     }
     const IrProgram *fused = cmd->compile.no_fuse ? other.ir : ir, *unfused = cmd->compile.no_fuse ? ir : other.ir;
     PlanSummary f = ir_plan_summary(fused, hosts), u = ir_plan_summary(unfused, hosts);
-    printf("fused: %d kernel%s, peak %lld bytes, intermediates %lld bytes\n", fused->nkernels,
-           fused->nkernels == 1 ? "" : "s", (long long)f.peak_bytes, (long long)f.intermediate_bytes);
-    printf("unfused: %d kernel%s, peak %lld bytes, intermediates %lld bytes\n", unfused->nkernels,
-           unfused->nkernels == 1 ? "" : "s", (long long)u.peak_bytes, (long long)u.intermediate_bytes);
-    printf("fusion removes %lld bytes of intermediates and %lld bytes of peak\n",
-           (long long)(u.intermediate_bytes - f.intermediate_bytes), (long long)(u.peak_bytes - f.peak_bytes));
+    char t1[32], t2[32];
+    printf("fused: %d kernel%s, peak %s bytes, intermediates %s bytes\n", fused->nkernels,
+           fused->nkernels == 1 ? "" : "s", ir_bytes_text(f.peak_bytes, t1), ir_bytes_text(f.intermediate_bytes, t2));
+    printf("unfused: %d kernel%s, peak %s bytes, intermediates %s bytes\n", unfused->nkernels,
+           unfused->nkernels == 1 ? "" : "s", ir_bytes_text(u.peak_bytes, t1),
+           ir_bytes_text(u.intermediate_bytes, t2));
+    if (f.peak_bytes == IR_TOO_LARGE || u.peak_bytes == IR_TOO_LARGE || u.intermediate_bytes == IR_TOO_LARGE)
+        printf("these sizes overflow 64 bits: no machine can run them\n");
+    else
+        printf("fusion removes %lld bytes of intermediates and %lld bytes of peak\n",
+               (long long)(u.intermediate_bytes - f.intermediate_bytes), (long long)(u.peak_bytes - f.peak_bytes));
     free(hosts);
     return 0;
 }

@@ -4,6 +4,8 @@
  */
 #include "dppc.h"
 
+#include <errno.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -227,9 +229,10 @@ static int parse_emit(int argc, char **argv, Command *cmd)
             }
             const char *eq = strchr(v, '=');
             char *end = NULL;
+            errno = 0;
             long long n = eq ? strtoll(eq + 1, &end, 10) : -1;
-            if (!eq || eq == v || !*(eq + 1) || *end || n < 0)
-                return usage_error("--size needs NAME=VALUE with a non-negative integer, not '%s'", v);
+            if (!eq || eq == v || !*(eq + 1) || *end || n < 0 || errno == ERANGE || n > INT32_MAX)
+                return usage_error("--size needs NAME=VALUE with an integer from 0 to 2147483647, not '%s'", v);
             cmd->sizes[cmd->nsizes].name = strndup(v, (size_t)(eq - v));
             cmd->sizes[cmd->nsizes++].value = n;
         } else if (!front_only && !strcmp(a, "--no-fuse")) {
