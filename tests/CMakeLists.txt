@@ -137,6 +137,11 @@ else()
            $<TARGET_FILE:dppc> 40 2026)
 endif()
 
+# A program at each of the compiler's fixed capacities and one past it
+# (tests/limits/make.py wrote them): a located error past a limit, the
+# right value at it, on every target.
+add_test(NAME limits/programs COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/limits/run.py $<TARGET_FILE:dppc>)
+
 # Accuracy: hard numerical cases against closed forms and exact counts, each
 # with its stated bound and a negative control (ctest -L accuracy).
 add_test(NAME accuracy/sums COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/accuracy/sums.py
