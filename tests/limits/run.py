@@ -21,8 +21,13 @@ dppc = sys.argv[1]
 folder = sys.argv[2] if len(sys.argv) > 2 else os.path.dirname(os.path.abspath(__file__))
 version = subprocess.run([dppc, "--version"], capture_output=True, text=True).stdout
 targets = ["interp"] + (["cpu"] if "cpu (available" in version else [])
-cuda = "cuda (available" in version or "cuda (" in version
+# the CUDA kernels are compiled where this build has NVRTC (no GPU needed)
+probe = os.path.join(tempfile.mkdtemp(), "probe.dpp")
+with open(probe, "w") as f:
+    f.write("entry e(m: i32) -> [m]i32 = map(|i| i + 1, iota(m))\n")
+cuda = subprocess.run([dppc, "--emit=ptx", probe], capture_output=True, text=True).returncode == 0
 failures, checks = [], 0
+print(f"targets: {', '.join(targets)}{', cuda (kernels through NVRTC)' if cuda else ''}")
 # compile every kernel afresh: what a new user's first run does
 os.environ["DPP_CACHE_DIR"] = tempfile.mkdtemp()
 
