@@ -4,6 +4,7 @@
  * must be associative and its neutral element neutral on both sides.  For
  * each operator this evaluates, in the reference interpreter,
  *   op(op(a, b), c) against op(a, op(b, c)), and op(e, a), op(a, e) against a
+ * for a = op(x, y), a value the operator makes (a reduce holds no other),
  * on edge values (0, 1, -1, 0.5, 2, large and small magnitudes, +-Inf, the
  * integer limits) and on pseudo-random ones, and warns with the operator's
  * source line at the first failure.  Floats compare within a relative
@@ -210,8 +211,12 @@ static bool check_one(FILE *out, const Program *program, const Source *source, c
     for (int s = 0; s < CHECK_SAMPLES && passed; s++) {
         Value v[3] = {make(t, &seed), make(t, &seed), make(t, &seed)};
         Value ab, l, bc, r, ea, ae;
+        /* the neutral element is tried on a value the operator makes, a =
+         * op(x, y): an operator that keeps its values normalised (a
+         * double-word sum's renormalisation) need not leave an arbitrary
+         * tuple as it is, only the values a reduce can hold */
         bool run = apply(I, op, v[0], v[1], &ab) && apply(I, op, ab, v[2], &l) && apply(I, op, v[1], v[2], &bc) &&
-                   apply(I, op, v[0], bc, &r) && apply(I, op, e, v[0], &ea) && apply(I, op, v[0], e, &ae);
+                   apply(I, op, v[0], bc, &r) && apply(I, op, e, ab, &ea) && apply(I, op, ab, e, &ae);
         if (!run) {
             warn(out, source, op, "fails on sampled values");
             fprintf(out, "    %s\n", interp_error(I));
@@ -239,11 +244,11 @@ static bool check_one(FILE *out, const Program *program, const Source *source, c
             Value shown[] = {v[0], v[1], v[2], l, r};
             print_values(out, t, names, shown, 5);
             passed = false;
-        } else if (!equal(t, ea, v[0], fmax(scale, 1.0)) || !equal(t, ae, v[0], fmax(scale, 1.0))) {
+        } else if (!equal(t, ea, ab, fmax(scale, 1.0)) || !equal(t, ae, ab, fmax(scale, 1.0))) {
             warn(out, source, op, "has a neutral element that is not neutral: op(e, a) or op(a, e) differs from a");
-            const char *names[] = {"e", "a", "op(e, a)", "op(a, e)"};
-            Value shown[] = {e, v[0], ea, ae};
-            print_values(out, t, names, shown, 4);
+            const char *names[] = {"e", "a = op(x, y)", "x", "y", "op(e, a)", "op(a, e)"};
+            Value shown[] = {e, ab, v[0], v[1], ea, ae};
+            print_values(out, t, names, shown, 6);
             passed = false;
         }
         Value all[] = {v[0], v[1], v[2], ab, l, bc, r, ea, ae};
@@ -255,7 +260,7 @@ static bool check_one(FILE *out, const Program *program, const Source *source, c
     return passed;
 }
 
-int check_ops(FILE *out, const Program *program, const Source *source)
+int check_ops(FILE *out, const Program *program, const Source *source, bool summary)
 {
     int failed = 0, checked = 0;
     for (int i = 0; i < program->count; i++) {
@@ -266,7 +271,8 @@ int check_ops(FILE *out, const Program *program, const Source *source)
         if (!check_one(out, program, source, d))
             failed++;
     }
-    fprintf(out, "%s: %d operator%s checked on %d sampled triples each, %d failed\n", source->path, checked,
-            checked == 1 ? "" : "s", CHECK_SAMPLES, failed);
+    if (summary)
+        fprintf(out, "%s: %d operator%s checked on %d sampled triples each, %d failed\n", source->path, checked,
+                checked == 1 ? "" : "s", CHECK_SAMPLES, failed);
     return failed;
 }

@@ -376,10 +376,10 @@ typedef struct {
 bool compile_entry(Arena *arena, const Program *program, const Decl *entry, const CompileOptions *options,
                    CompileStage last, Dialect dialect, Diag *diag, CompiledEntry *out);
 
-/* Checks each user operator for associativity and its neutral element on
- * sampled values; prints warnings with the operator's source line.
- * Returns the number of operators that failed. */
-int check_ops(FILE *out, const Program *program, const Source *source);
+/* Tests each operator on sampled values (check_ops.c), printing a warning
+ * with the operands and location for each that fails, then (if summary)
+ * a count; returns the number that failed. */
+int check_ops(FILE *out, const Program *program, const Source *source, bool summary);
 
 #include "kernel_abi.h"
 

@@ -35,6 +35,7 @@ struct dpp_program {
     Source *source;
     Program *ast;
     bool owned; /* arena, source and ast are the program's to free */
+    char *warnings; /* the operator checks' warnings, or NULL */
     int nentries;
     Entry *entries;
 };
@@ -72,9 +73,33 @@ const char *dpp_target_name(dpp_target t)
 dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp_context **out, char *err,
                               size_t err_size)
 {
+    char ignored[8];
+    if (!err) {
+        err = ignored;
+        err_size = sizeof ignored;
+    }
+    if (!out) {
+        snprintf(err, err_size, "dpp_context_create: out is NULL");
+        return DPP_ERROR_ARGUMENT;
+    }
     *out = NULL;
     if (target != DPP_TARGET_INTERP && target != DPP_TARGET_CPU && target != DPP_TARGET_CUDA) {
         snprintf(err, err_size, "unknown target %d", (int)target);
+        return DPP_ERROR_ARGUMENT;
+    }
+    if (options && (options->threads < 0 || options->threads > DPP_MAX_THREADS)) {
+        snprintf(err, err_size, "dpp_options.threads must be from 0 (one per core) to %d, not %d", DPP_MAX_THREADS,
+                 options->threads);
+        return DPP_ERROR_ARGUMENT;
+    }
+    if (options && (options->check_ops < DPP_CHECK_OPS_WARN || options->check_ops > DPP_CHECK_OPS_OFF)) {
+        snprintf(err, err_size, "dpp_options.check_ops must be DPP_CHECK_OPS_WARN, _ERROR or _OFF, not %d",
+                 options->check_ops);
+        return DPP_ERROR_ARGUMENT;
+    }
+    if (options && options->step_budget < 0) {
+        snprintf(err, err_size, "dpp_options.step_budget must be 0 (no limit) or more, not %lld",
+                 (long long)options->step_budget);
         return DPP_ERROR_ARGUMENT;
     }
     if (target == DPP_TARGET_INTERP && options && options->pairwise) {
@@ -170,6 +195,31 @@ void dpp_reset_stats(dpp_context *c) { memset(&c->stats, 0, sizeof c->stats); }
 
 /* A program over a checked AST; with owned, the program frees the arena
  * and source when it is freed, else they are the caller's (dpp_compile_checked). */
+/* Each user operator tested for associativity and its neutral element on
+ * sampled values (compiler/check_ops.c), as dpp_options.check_ops asks. */
+static dpp_status check_operators(dpp_context *c, dpp_program *p)
+{
+    if (c->options.check_ops == DPP_CHECK_OPS_OFF)
+        return DPP_OK;
+    char *text = NULL;
+    size_t len = 0;
+    FILE *out = open_memstream(&text, &len);
+    if (!out)
+        return fail(c, DPP_ERROR_MEMORY, "out of memory");
+    int failed = check_ops(out, p->ast, p->source, false);
+    fclose(out);
+    if (failed && c->options.check_ops == DPP_CHECK_OPS_ERROR) {
+        set_message(c, text, "an operator failed its checks");
+        free(text);
+        return DPP_ERROR_PROGRAM;
+    }
+    if (failed)
+        p->warnings = text;
+    else
+        free(text);
+    return DPP_OK;
+}
+
 static dpp_status program_new(dpp_context *c, Source *source, Arena *arena, Program *ast, bool owned,
                               dpp_program **out)
 {
@@ -186,8 +236,19 @@ static dpp_status program_new(dpp_context *c, Source *source, Arena *arena, Prog
     p->ast = ast;
     p->owned = owned;
     p->entries = entries;
+    dpp_status st = check_operators(c, p);
+    if (st != DPP_OK) {
+        p->owned = false; /* the caller frees what it gave */
+        dpp_program_free(p);
+        return st;
+    }
     *out = p;
     return DPP_OK;
+}
+
+const char *dpp_program_warnings(const dpp_program *p)
+{
+    return p && p->warnings ? p->warnings : "";
 }
 
 dpp_status dpp_compile(dpp_context *c, const char *path, const char *text, size_t length, dpp_program **out)
@@ -367,6 +428,7 @@ void dpp_program_free(dpp_program *p)
             arena_free(p->entries[i].arena);
     }
     free(p->entries);
+    free(p->warnings);
     if (p->owned) {
         arena_free(p->arena);
         source_free(p->source);

@@ -73,7 +73,7 @@ typedef struct {
     int float64;           /* evaluate f32 in double: the interpreter rounds nothing; a compiled
                               target compiles the program with every f32 made f64 (f32 arguments
                               are widened, f32 results come back as f64) */
-    int threads;           /* CPU worker threads; 0 for one per core */
+    int threads;           /* CPU worker threads, at most DPP_MAX_THREADS; 0 for one per core */
     int64_t step_budget;   /* interpreter only: stop after this many evaluation steps; 0: no limit */
     int texture;           /* CUDA only: sample whole volumes with the texture unit's trilinear filter
                               (weights with 8 fraction bits: faster, less exact than the default) */
@@ -91,7 +91,15 @@ typedef struct {
                               512; 0: 256 */
     int cuda_backoff_ns;   /* CUDA only, for tuning: nanoseconds a scan's look-back sleeps before each
                               look at a tile whose state is not yet published, 0 to 10000; 0: it spins */
+    int check_ops;         /* each user operator is tested for associativity and its neutral element on
+                              sampled values when a program is compiled (as dppc --check-ops does):
+                              DPP_CHECK_OPS_WARN (0, the default) keeps what failed, with the operands
+                              and the operator's location, in dpp_program_warnings; _ERROR makes it a
+                              DPP_ERROR_PROGRAM; _OFF skips the test */
 } dpp_options;
+
+enum { DPP_CHECK_OPS_WARN = 0, DPP_CHECK_OPS_ERROR = 1, DPP_CHECK_OPS_OFF = 2 };
+#define DPP_MAX_THREADS 4096
 
 void dpp_options_default(dpp_options *options);
 
@@ -141,6 +149,10 @@ dpp_status dpp_compile_checked(dpp_context *context, const struct Source *source
  * have none (vectors, tuples, records). */
 int dpp_dtype_of_kind(int type_kind, dpp_dtype *out);
 void dpp_program_free(dpp_program *program);
+/* What compiling the program warned about (operators that failed the
+ * sampled checks of dpp_options.check_ops), "FILE:LINE:COL: warning: ..."
+ * lines, or "" when nothing; valid while the program lives. */
+const char *dpp_program_warnings(const dpp_program *program);
 /* The parameters of an entry point by name, so that a caller can bind its
  * arguments by name rather than by position: the count, with the first
  * min(count, max) names in names (each valid while the program lives), or

@@ -145,4 +145,27 @@ check("negative control: compensated summation compiled with -ffast-math exceeds
       f"{unsafe / U:.1f} u")
 print(f"hard sum (1 and 2^20 - 1 values of 0.75 u): reduce {plain / U:.1f} u, compensated {kahan / U:.2f} u, "
       f"compensated with -ffast-math {unsafe / U:.1f} u")
+# A long left fold: 2e6 values of 0.1.  Compensation without
+# renormalisation (kahan) loses hundreds of u in the interpreter's left
+# fold; the double-word operator's high part stays within 1 u there, in the
+# CPU's order and at every prefix of the CPU's scan.
+n = 2_000_000
+x = np.full(n, 0.1, np.float32)
+path = os.path.join(work, "tenths.npy")
+np.save(path, x)
+exact = math.fsum(x.astype(np.float64))
+errs = {}
+for target in ("interp", "cpu"):
+    errs[f"kahan {target}"] = abs(run("sum_kahan", [path], target) - exact) / exact
+    errs[f"dw {target}"] = abs(run("sum_dw", [path], target) - exact) / exact
+    check(f"2e6 x 0.1: double-word sum on {target} within 1 u", errs[f"dw {target}"] <= U,
+          f"{errs[f'dw {target}'] / U:.2f} u")
+prefix = np.cumsum(x.astype(np.float64))
+got = run("scan_dw", [path])
+errs["dw scan cpu"] = float(np.max(np.abs(got - prefix) / prefix))
+check("2e6 x 0.1: double-word scan on cpu within 1 u at every prefix", errs["dw scan cpu"] <= U,
+      f"{errs['dw scan cpu'] / U:.2f} u")
+check("negative control: compensation without renormalisation loses more than 100 u in a left fold",
+      errs["kahan interp"] > 100 * U, f"{errs['kahan interp'] / U:.1f} u")
+print("2e6 x 0.1: " + ", ".join(f"{k} {v / U:.2f} u" for k, v in errs.items()))
 finish()

@@ -79,6 +79,21 @@ for binding, says, status in (("W=u8", "declares no type alias 'W'", 1), ("V=u9"
     typed_checks += 1
     if r.returncode != status or says not in r.stderr:
         failures.append(f"--type {binding}: exit {r.returncode}, {r.stderr!r}")
+# operators are tested by every command: a warning by default, an error
+# with --op-checks=error, nothing with --op-checks=off
+bad = os.path.join(hostile, "bad_op.dpp")
+with open(bad, "w") as f:
+    f.write("op sub(a: f32, b: f32) -> f32 neutral 0.0 = a - b\nentry f(n: i32) -> f32 = "
+            "reduce(sub, map(|i| f32(i), iota(n)))\n")
+warning = f"{bad}:1:4: warning: operator 'sub' is not associative"
+for args, status, warned in ((["check", bad], 0, True), (["check", bad, "--op-checks=error"], 1, True),
+                             (["check", bad, "--op-checks=off"], 0, False),
+                             (["run", bad, "--entry", "f", "3", "--target=interp"], 0, True),
+                             (["--emit=ir", bad], 0, True), (["check", bad, "--op-checks=maybe"], 2, False)):
+    r = run(*args)
+    typed_checks += 1
+    if r.returncode != status or (warning in r.stderr) != warned or r.stderr.count("warning:") > 1:
+        failures.append(f"{args}: exit {r.returncode}, {r.stderr!r}")
 shutil.rmtree(hostile)
 for f in failures:
     print("FAIL", f)

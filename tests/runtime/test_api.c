@@ -201,6 +201,60 @@ static void test_small_stack(void **state)
     }
 }
 
+/* Operators are tested when a program compiles: a failure is a warning by
+ * default (kept with the program), an error or nothing as options say. */
+static void test_op_checks(void **state)
+{
+    (void)state;
+    static const char text[] = "op sub(a: f32, b: f32) -> f32 neutral 0.0 = a - b\n"
+                               "op add(a: f32, b: f32) -> f32 neutral 0.0 = a + b\n"
+                               "entry f(x: [n]f32) -> f32 = reduce(sub, x)\n";
+    static const char good[] = "op add(a: f32, b: f32) -> f32 neutral 0.0 = a + b\n"
+                               "entry f(x: [n]f32) -> f32 = reduce(add, x)\n";
+    for (int mode = DPP_CHECK_OPS_WARN; mode <= DPP_CHECK_OPS_OFF; mode++) {
+        dpp_options o;
+        dpp_options_default(&o);
+        o.check_ops = mode;
+        dpp_context *c = NULL;
+        char err[256];
+        assert_int_equal(dpp_context_create(DPP_TARGET_INTERP, &o, &c, err, sizeof err), DPP_OK);
+        dpp_program *p = NULL;
+        dpp_status st = dpp_compile(c, "ops.dpp", text, strlen(text), &p);
+        if (mode == DPP_CHECK_OPS_ERROR) {
+            assert_int_equal(st, DPP_ERROR_PROGRAM);
+            assert_null(p);
+            assert_non_null(strstr(dpp_last_error(c), "ops.dpp:1:4: warning: operator 'sub' is not associative"));
+        } else {
+            assert_int_equal(st, DPP_OK);
+            const char *w = dpp_program_warnings(p);
+            if (mode == DPP_CHECK_OPS_WARN) {
+                assert_non_null(strstr(w, "ops.dpp:1:4: warning: operator 'sub' is not associative"));
+                assert_null(strstr(w, "'add'"));
+            } else {
+                assert_string_equal(w, "");
+            }
+            dpp_program_free(p);
+        }
+        assert_int_equal(dpp_compile(c, "good.dpp", good, strlen(good), &p), DPP_OK);
+        assert_string_equal(dpp_program_warnings(p), "");
+        dpp_program_free(p);
+        dpp_context_destroy(c);
+    }
+    assert_string_equal(dpp_program_warnings(NULL), "");
+    dpp_options o;
+    dpp_options_default(&o);
+    o.check_ops = 7;
+    dpp_context *c = NULL;
+    char err[256];
+    assert_int_equal(dpp_context_create(DPP_TARGET_INTERP, &o, &c, err, sizeof err), DPP_ERROR_ARGUMENT);
+    assert_non_null(strstr(err, "check_ops"));
+    dpp_options_default(&o);
+    o.threads = 100000;
+    assert_int_equal(dpp_context_create(DPP_TARGET_CPU, &o, &c, err, sizeof err), DPP_ERROR_ARGUMENT);
+    assert_non_null(strstr(err, "threads"));
+    assert_int_equal(dpp_context_create(DPP_TARGET_CPU, NULL, NULL, err, sizeof err), DPP_ERROR_ARGUMENT);
+}
+
 static void test_tuple_results(void **state)
 {
     (void)state;
@@ -414,7 +468,7 @@ int main(int argc, char **argv)
     const struct CMUnitTest all[] = {
         cmocka_unit_test(test_saxpy_interp), cmocka_unit_test(test_saxpy_cpu),
         cmocka_unit_test(test_entry_params), cmocka_unit_test(test_type_bindings),
-        cmocka_unit_test(test_small_stack),
+        cmocka_unit_test(test_small_stack), cmocka_unit_test(test_op_checks),
         cmocka_unit_test(test_tuple_results), cmocka_unit_test(test_float64_cpu),
         cmocka_unit_test(test_errors), cmocka_unit_test(test_two_threads),
     };

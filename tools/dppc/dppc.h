@@ -34,6 +34,7 @@ typedef struct {
     const char *entry;      /* --entry: the one entry to show or run */
     const char *code;       /* --explain CODE */
     TypeBinding *types;     /* --type ALIAS=TYPE */
+    int op_checks;          /* --op-checks: DPP_CHECK_OPS_WARN, _ERROR or _OFF */
     int ntypes;
     /* --emit and --explain-fusion */
     View view;

@@ -221,10 +221,17 @@ static int dppc_main(int argc, char **argv)
             bool tokens_only = cmd.kind == CMD_EMIT && cmd.view == VIEW_TOKENS;
             bool ok = front_end(&c, cmd.file, !tokens_only, cmd.float64, &cmd);
             status = ok ? 0 : 1;
+            /* the operators' sampled checks, once, before anything is shown or run */
+            if (ok && !tokens_only && cmd.kind != CMD_CHECK_OPS && cmd.op_checks != DPP_CHECK_OPS_OFF &&
+                check_ops(stderr, c.program, c.source, false) && cmd.op_checks == DPP_CHECK_OPS_ERROR) {
+                fprintf(stderr, "dppc: error: an operator failed its checks (--op-checks=error)\n");
+                ok = false;
+                status = 1;
+            }
             if (tokens_only && c.source)
                 print_tokens(&c);
             else if (ok && cmd.kind == CMD_CHECK_OPS)
-                status = check_ops(stdout, c.program, c.source) ? 1 : 0;
+                status = check_ops(stdout, c.program, c.source, true) ? 1 : 0;
             else if (ok && cmd.kind == CMD_EMIT && cmd.view == VIEW_AST)
                 ast_print(stdout, c.source, c.program);
             else if (ok && cmd.kind == CMD_EMIT)

@@ -35,10 +35,15 @@ const char dppc_usage[] =
     "  --help                  show this text\n"
     "  --version               show the version and the available targets\n"
     "\n"
-    "option of every command that reads FILE:\n"
+    "options of every command that reads FILE:\n"
     "  --type ALIAS=TYPE       the program's `type ALIAS = ...` stands for TYPE (a\n"
     "                          scalar or vector type such as u8 or f32x3) instead\n"
     "                          of its declared type; repeatable\n"
+    "  --op-checks=warn|error|off\n"
+    "                          each user operator is tested for associativity and\n"
+    "                          its neutral element on sampled values, as --check-ops\n"
+    "                          does: a failure is a warning (the default), an error\n"
+    "                          (exit 1), or not tested\n"
     "\n"
     "options of --emit=ir, fused-ir, plan, c, cuda, ptx and --explain-fusion:\n"
     "  --entry NAME            only this entry point\n"
@@ -385,6 +390,14 @@ int options_parse(int argc, char **argv, Command *cmd)
     int kept = 2;
     cmd->types = calloc((size_t)argc, sizeof(TypeBinding));
     for (int i = 2; i < argc; i++) {
+        if (!strncmp(argv[i], "--op-checks=", 12)) {
+            const char *v = argv[i] + 12;
+            cmd->op_checks = !strcmp(v, "warn") ? DPP_CHECK_OPS_WARN : !strcmp(v, "error") ? DPP_CHECK_OPS_ERROR
+                             : !strcmp(v, "off") ? DPP_CHECK_OPS_OFF : -1;
+            if (cmd->op_checks < 0)
+                return usage_error("--op-checks takes warn, error or off, not '%s'", v);
+            continue;
+        }
         if (strcmp(argv[i], "--type") != 0) {
             argv[kept++] = argv[i];
             continue;

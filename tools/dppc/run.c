@@ -426,7 +426,9 @@ int run_entry(const Compilation *c, const Command *ro)
     dpp_context *ctx = NULL;
     dpp_program *prog = NULL;
     char err[1024];
-    if (!status && dpp_context_create(ro->target, &ro->options, &ctx, err, sizeof err) != DPP_OK) {
+    dpp_options options = ro->options;
+    options.check_ops = DPP_CHECK_OPS_OFF; /* dppc tested the operators itself, once */
+    if (!status && dpp_context_create(ro->target, &options, &ctx, err, sizeof err) != DPP_OK) {
         fprintf(stderr, "dppc: error: %s\n", err);
         status = 1;
     }
