@@ -24,6 +24,9 @@
 #define DPP_RENDERERS_DIR "renderers"
 #endif
 
+/* a transfer-function file is at most this long */
+#define TF_MAX_BYTES ((int64_t)16 << 20)
+
 static const char usage[] =
     "usage: dpprender [VOLUME] [OPTIONS]\n"
     "volume (one of):\n"
@@ -248,10 +251,16 @@ static int tf_load(const char *name, float *tf)
         tf_from_points(p, n, tf);
         return 0;
     }
-    FILE *f = fopen(name, "r");
-    if (!f)
+    /* a transfer function is a small regular file: not a device, a FIFO
+     * or a directory, and at most TF_MAX_BYTES */
+    char why[1024];
+    struct stat st;
+    if (stat(name, &st) != 0)
         return die("--tf %s: not a preset (gray, fire, mixing, mri) and cannot open it as a file: %s", name,
                    strerror(errno));
+    FILE *f = dpp_open_regular(name, TF_MAX_BYTES, NULL, why, sizeof why);
+    if (!f)
+        return die("--tf %s", why);
     TfPoint pts[1024];
     size_t name_len = strlen(name);
     if (name_len > 5 && !strcmp(name + name_len - 5, ".json")) {
@@ -310,6 +319,17 @@ static void make_parent(const char *path)
     }
 }
 
+typedef struct {
+    png_image image;
+    const unsigned char *rgb;
+} PngJob;
+
+static int png_to_stdio(FILE *f, void *ctx)
+{
+    PngJob *job = ctx;
+    return png_image_write_to_stdio(&job->image, f, 0, job->rgb, 0, NULL) ? 0 : -1;
+}
+
 /* img: [h][w][3] floats of the given dtype (float32, or float64 with --f64) */
 static int write_png(const char *path, const dpp_npy *img, int w, int h)
 {
@@ -322,16 +342,19 @@ static int write_png(const char *path, const dpp_npy *img, int w, int h)
         v = !(v > 0) ? 0 : v > 1 ? 1 : v;
         rgb[i] = (unsigned char)lrint(255 * pow(v, 1 / 2.2)); /* linear to display gamma */
     }
-    png_image image;
-    memset(&image, 0, sizeof image);
-    image.version = PNG_IMAGE_VERSION;
-    image.width = (png_uint_32)w;
-    image.height = (png_uint_32)h;
-    image.format = PNG_FORMAT_RGB;
-    int ok = png_image_write_to_file(&image, path, 0, rgb, 0, NULL);
+    PngJob job = {.rgb = rgb};
+    memset(&job.image, 0, sizeof job.image);
+    job.image.version = PNG_IMAGE_VERSION;
+    job.image.width = (png_uint_32)w;
+    job.image.height = (png_uint_32)h;
+    job.image.format = PNG_FORMAT_RGB;
+    /* whole or not at all: a failed write leaves a PNG already there as it
+     * was (libpng's own file writer removes it) */
+    char err[1024];
+    int status = dpp_write_atomic(path, png_to_stdio, &job, err, sizeof err);
     free(rgb);
-    if (!ok)
-        return die("%s: cannot write the PNG: %s", path, image.message);
+    if (status)
+        return die("%s%s%s", err, job.image.message[0] ? "; libpng: " : "", job.image.message);
     return 0;
 }
 

@@ -10,6 +10,10 @@
 #include <string.h>
 #include <zlib.h>
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #define MAX_BYTES ((size_t)1 << 36) /* 64 GiB: larger is not a volume we render */
 
 static int fail(char *err, size_t size, const char *path, const char *fmt, ...) __attribute__((format(printf, 4, 5)));
@@ -24,53 +28,80 @@ static int fail(char *err, size_t size, const char *path, const char *fmt, ...)
     return -1;
 }
 
-/* The whole file, through zlib when it is gzip-compressed. */
-static unsigned char *slurp(const char *path, size_t *size, char *err, size_t err_size)
+#define NIFTI_HEADER 348
+#define MAX_OFFSET ((size_t)1 << 24) /* 16 MiB of header extensions: more is not a volume */
+
+/* A regular file's descriptor, or -1 with the problem named: a directory,
+ * a device, a FIFO (opened without waiting for a writer) or a socket is
+ * refused before anything is read from it. */
+static int open_regular(const char *path, int64_t *file_size, char *err, size_t err_size)
 {
-    gzFile f = gzopen(path, "rb");
-    if (!f) {
-        fail(err, err_size, path, "cannot open: %s", strerror(errno ? errno : ENOENT));
+    int fd = open(path, O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+    if (fd < 0) {
+        fail(err, err_size, path, "cannot open: %s", strerror(errno));
+        return -1;
+    }
+    struct stat st;
+    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+        fail(err, err_size, path, "not a regular file (%s)", S_ISDIR(st.st_mode) ? "a directory"
+                                                           : S_ISFIFO(st.st_mode) ? "a pipe"
+                                                           : S_ISCHR(st.st_mode) || S_ISBLK(st.st_mode) ? "a device"
+                                                                                                        : "not a file");
+        close(fd);
+        return -1;
+    }
+    *file_size = (int64_t)st.st_size;
+    fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) & ~O_NONBLOCK);
+    return fd;
+}
+
+/* The same, read through zlib (gzip-compressed or not). */
+static gzFile open_regular_gz(const char *path, int64_t *file_size, char *err, size_t err_size)
+{
+    int fd = open_regular(path, file_size, err, err_size);
+    if (fd < 0)
         return NULL;
+    gzFile f = gzdopen(fd, "rb");
+    if (!f) {
+        close(fd);
+        fail(err, err_size, path, "out of memory opening it");
     }
-    size_t cap = 1 << 20, used = 0;
-    unsigned char *buf = malloc(cap);
-    for (;;) {
-        if (!buf) {
-            gzclose(f);
-            fail(err, err_size, path, "out of memory reading it");
-            return NULL;
+    return f;
+}
+
+/* zlib's message without the "<fd:N>: " that gzdopen's streams put first */
+static const char *zlib_message(gzFile f)
+{
+    int code;
+    const char *msg = gzerror(f, &code);
+    const char *colon = strncmp(msg, "<fd:", 4) == 0 ? strstr(msg, ">: ") : NULL;
+    return colon ? colon + 3 : msg;
+}
+
+/* Reads exactly size bytes (fewer only at the end of the data: *got says
+ * how many); -1 with zlib's message for damaged compressed data. */
+static int read_exactly(gzFile f, unsigned char *buf, size_t size, size_t *got, const char *path, char *err,
+                        size_t err_size)
+{
+    *got = 0;
+    while (*got < size) {
+        size_t want = size - *got > (1u << 30) ? (1u << 30) : size - *got;
+        int n = gzread(f, buf + *got, (unsigned)want);
+        if (n < 0) {
+            /* the message belongs to f: copied before f is closed */
+            fail(err, err_size, path, "damaged compressed data: %s", zlib_message(f));
+            return -1;
         }
-        if (used == cap) {
-            if (cap >= MAX_BYTES) {
-                free(buf);
-                gzclose(f);
-                fail(err, err_size, path, "larger than %zu bytes", (size_t)MAX_BYTES);
-                return NULL;
-            }
-            unsigned char *grown = realloc(buf, cap * 2);
-            if (!grown)
-                free(buf);
-            buf = grown;
-            cap *= 2;
-            continue;
-        }
-        size_t want = cap - used > (1u << 30) ? (1u << 30) : cap - used;
-        int got = gzread(f, buf + used, (unsigned)want);
-        if (got < 0) {
-            int code;
-            const char *msg = gzerror(f, &code);
-            free(buf);
-            gzclose(f);
-            fail(err, err_size, path, "damaged compressed data: %s", msg);
-            return NULL;
-        }
-        if (got == 0)
+        if (n == 0) {
+            int code = Z_OK;
+            gzerror(f, &code);
+            if (code != Z_OK) /* a stream cut short (no trailer) ends so */
+                return fail(err, err_size, path, "damaged compressed data: %s", zlib_message(f));
             break;
-        used += (size_t)got;
+        }
+        *got += (size_t)n;
     }
-    gzclose(f);
-    *size = used;
-    return buf;
+    return 0;
 }
 
 static uint16_t get16(const unsigned char *p, bool swap)
@@ -155,12 +186,18 @@ static void set_shape(dpp_npy *a, dpp_dtype t, int64_t nx, int64_t ny, int64_t n
 int volume_read_nifti(const char *path, Volume *out, char *err, size_t err_size)
 {
     memset(out, 0, sizeof *out);
-    size_t size = 0;
-    unsigned char *buf = slurp(path, &size, err, err_size);
-    if (!buf)
+    int64_t file_size = 0;
+    gzFile f = open_regular_gz(path, &file_size, err, err_size);
+    if (!f)
         return -1;
+    /* the header first; then exactly the voxels it states, never more */
+    unsigned char header[NIFTI_HEADER];
+    unsigned char *buf = header, *data = NULL;
+    size_t size = 0;
     int status = -1;
-    if (size < 348) {
+    if (read_exactly(f, header, sizeof header, &size, path, err, err_size))
+        goto done;
+    if (size < NIFTI_HEADER) {
         fail(err, err_size, path, "not a NIfTI-1 file: %zu bytes, shorter than its 348-byte header", size);
         goto done;
     }
@@ -213,8 +250,9 @@ int volume_read_nifti(const char *path, Volume *out, char *err, size_t err_size)
     for (int i = 1; i <= 3; i++)
         out->spacing[i - 1] = fabs(getf(buf + 76 + 4 * i, swap)) > 0 ? fabs(getf(buf + 76 + 4 * i, swap)) : 1.0;
     double offset = getf(buf + 108, swap);
-    if (!(offset >= 348 && offset <= (double)size)) {
-        fail(err, err_size, path, "the voxel data's offset %g is outside the file (%zu bytes)", offset, size);
+    if (!(offset >= NIFTI_HEADER && offset <= (double)MAX_OFFSET) || offset != floor(offset)) {
+        fail(err, err_size, path, "the voxel data's offset %g is not a byte position from 348 to %zu", offset,
+             (size_t)MAX_OFFSET);
         goto done;
     }
     out->slope = getf(buf + 112, swap);
@@ -225,15 +263,47 @@ int volume_read_nifti(const char *path, Volume *out, char *err, size_t err_size)
     }
     if (!isfinite(out->inter))
         out->inter = 0;
-    int64_t nx = dim[1], ny = dim[2], nz = dim[3], count = nx * ny * nz;
+    int64_t nx = dim[1], ny = dim[2], nz = dim[3], count = nx * ny * nz; /* each below 2^15: no overflow */
     size_t need = (size_t)count * bytes, at = (size_t)offset;
-    if (size - at < need) {
-        fail(err, err_size, path, "truncated: %lld x %lld x %lld voxels of %zu bytes need %zu bytes after offset %zu, "
-                                  "the file has %zu", (long long)nx, (long long)ny, (long long)nz, bytes, need, at,
-             size - at);
+    if (need > MAX_BYTES) {
+        fail(err, err_size, path, "%lld x %lld x %lld voxels of %zu bytes are %zu bytes, more than the %zu a volume "
+                                  "may have", (long long)nx, (long long)ny, (long long)nz, bytes, need,
+             (size_t)MAX_BYTES);
         goto done;
     }
-    unsigned char *src = buf + at;
+    /* an uncompressed file must hold them; a compressed one is inflated
+     * only as far as they go */
+    bool compressed = gzdirect(f) == 0;
+    if (!compressed && (uint64_t)file_size < at + need) {
+        fail(err, err_size, path, "truncated: %lld x %lld x %lld voxels of %zu bytes need %zu bytes after offset %zu, "
+                                  "the file has %lld", (long long)nx, (long long)ny, (long long)nz, bytes, need, at,
+             (long long)(file_size > (int64_t)at ? file_size - (int64_t)at : 0));
+        goto done;
+    }
+    data = malloc(at - NIFTI_HEADER + need + 1);
+    if (!data) {
+        fail(err, err_size, path, "out of memory for %zu bytes of voxels", need);
+        goto done;
+    }
+    /* one byte more than the voxels, so that zlib looks past them: a
+     * stream cut short is found where the data ends */
+    size_t got = 0;
+    if (read_exactly(f, data, at - NIFTI_HEADER + need + 1, &got, path, err, err_size))
+        goto done;
+    if (got < at - NIFTI_HEADER + need) {
+        fail(err, err_size, path, "truncated: %lld x %lld x %lld voxels of %zu bytes need %zu bytes after offset %zu, "
+                                  "the file has %zu", (long long)nx, (long long)ny, (long long)nz, bytes, need, at,
+             got > at - NIFTI_HEADER ? got - (at - NIFTI_HEADER) : 0);
+        goto done;
+    }
+    /* a compressed stream must also end well (its length and checksum),
+     * looked for in at most 64 KiB after the voxels */
+    unsigned char extra[4096];
+    for (size_t more = got > at - NIFTI_HEADER + need, seen = 0; compressed && more > 0 && seen < ((size_t)1 << 16);
+         seen += more)
+        if (read_exactly(f, extra, sizeof extra, &more, path, err, err_size))
+            goto done;
+    unsigned char *src = data + (at - NIFTI_HEADER);
     if (swap && bytes > 1)
         swap_bytes(src, (size_t)count, bytes);
     bool negative = false;
@@ -253,7 +323,7 @@ int volume_read_nifti(const char *path, Volume *out, char *err, size_t err_size)
     if (dt == DPP_U8 || (dt == DPP_U16 && bytes == 2)) {
         memcpy(out->data.data, src, need);
     } else {
-        float *f = out->data.data;
+        float *values = out->data.data;
         for (int64_t i = 0; i < count; i++) {
             const unsigned char *p = src + (size_t)i * bytes;
             double x;
@@ -265,12 +335,13 @@ int volume_read_nifti(const char *path, Volume *out, char *err, size_t err_size)
             case 16: { float v; memcpy(&v, p, 4); x = v; break; }
             default: { double v; memcpy(&v, p, 8); x = v; break; }
             }
-            f[i] = (float)x;
+            values[i] = (float)x;
         }
     }
     status = scan_range(path, out, err, err_size);
 done:
-    free(buf);
+    gzclose(f);
+    free(data);
     if (status)
         volume_free(out);
     return status;
@@ -295,16 +366,19 @@ int volume_read_raw(const char *path, const int dims[3], const char *type, bool 
         if (dims[i] <= 0)
             return fail(err, err_size, path, "--dims needs three positive extents");
     size_t es = dpp_dtype_size(dt), need = (size_t)dims[0] * (size_t)dims[1] * (size_t)dims[2] * es;
-    FILE *f = fopen(path, "rb");
-    if (!f)
+    int64_t have = 0;
+    int fd = open_regular(path, &have, err, err_size);
+    if (fd < 0)
+        return -1;
+    FILE *f = fdopen(fd, "rb");
+    if (!f) {
+        close(fd);
         return fail(err, err_size, path, "cannot open: %s", strerror(errno));
-    fseek(f, 0, SEEK_END);
-    long have = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    if (have < 0 || (size_t)have != need) {
+    }
+    if ((uint64_t)have != need) {
         fclose(f);
-        return fail(err, err_size, path, "%ld bytes, but %d x %d x %d voxels of %s need %zu", have, dims[0], dims[1],
-                    dims[2], type, need);
+        return fail(err, err_size, path, "%lld bytes, but %d x %d x %d voxels of %s need %zu", (long long)have,
+                    dims[0], dims[1], dims[2], type, need);
     }
     set_shape(&out->data, dt, dims[0], dims[1], dims[2]);
     out->data.data = malloc(need + 1);

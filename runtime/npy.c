@@ -145,9 +145,10 @@ static int parse_header(const char *path, const char *header, dpp_npy *out, char
 int dpp_npy_read(const char *path, dpp_npy *out, char *err, size_t n)
 {
     memset(out, 0, sizeof *out);
-    FILE *file = fopen(path, "rb");
+    int64_t file_size = 0;
+    FILE *file = dpp_open_regular(path, 0, &file_size, err, n);
     if (!file)
-        return failf(err, n, "%s: cannot open: %s", path, strerror(errno));
+        return -1;
     unsigned char pre[12];
     size_t got = fread(pre, 1, 10, file);
     int rc = -1;
@@ -191,6 +192,12 @@ int dpp_npy_read(const char *path, dpp_npy *out, char *err, size_t n)
     if (parse_header(path, header, out, err, n) != 0)
         goto out;
     size_t bytes = (size_t)out->count * dtypes[out->dtype].size;
+    int64_t after_header = file_size - (int64_t)ftell(file);
+    if (after_header < 0 || (uint64_t)after_header < bytes) {
+        failf(err, n, "%s: truncated: the header promises %zu bytes of data but the file holds %lld", path, bytes,
+              (long long)(after_header < 0 ? 0 : after_header));
+        goto out;
+    }
     out->data = malloc(bytes ? bytes : 1);
     if (!out->data) {
         failf(err, n, "%s: out of memory for %zu bytes of data", path, bytes);
@@ -217,8 +224,9 @@ out:
     return rc;
 }
 
-int dpp_npy_write(const char *path, const dpp_npy *a, char *err, size_t n)
+static int write_npy(FILE *f, void *ctx)
 {
+    const dpp_npy *a = ctx;
     char dict[512];
     int len = snprintf(dict, sizeof dict, "{'descr': '%c%s', 'fortran_order': False, 'shape': (",
                        dtypes[a->dtype].size == 1 ? '|' : '<', dtypes[a->dtype].code);
@@ -229,9 +237,6 @@ int dpp_npy_write(const char *path, const dpp_npy *a, char *err, size_t n)
     /* Pad with spaces so that the data starts on a 64-byte boundary. */
     int total = 10 + len + 1;
     int pad = (64 - total % 64) % 64;
-    FILE *f = fopen(path, "wb");
-    if (!f)
-        return failf(err, n, "%s: cannot create: %s", path, strerror(errno));
     unsigned header_len = (unsigned)(len + pad + 1);
     unsigned char pre[10] = {0x93, 'N', 'U', 'M', 'P', 'Y', 1, 0, (unsigned char)(header_len & 0xff),
                              (unsigned char)(header_len >> 8)};
@@ -240,9 +245,14 @@ int dpp_npy_write(const char *path, const dpp_npy *a, char *err, size_t n)
     for (int i = 0; i < pad && ok; i++)
         ok = fputc(' ', f) != EOF;
     ok = ok && fputc('\n', f) != EOF && (bytes == 0 || fwrite(a->data, 1, bytes, f) == bytes);
-    if (fclose(f) != 0)
-        ok = 0;
-    return ok ? 0 : failf(err, n, "%s: write failed: %s", path, strerror(errno));
+    return ok ? 0 : -1;
+}
+
+/* Written whole or not at all (dpp_write_atomic): a failure leaves a file
+ * already at path as it was. */
+int dpp_npy_write(const char *path, const dpp_npy *a, char *err, size_t n)
+{
+    return dpp_write_atomic(path, write_npy, (void *)a, err, n);
 }
 
 void dpp_npy_free(dpp_npy *a)

@@ -53,6 +53,19 @@ int dpp_npy_read(const char *path, dpp_npy *out, char *err, size_t err_size);
 int dpp_npy_write(const char *path, const dpp_npy *array, char *err, size_t err_size);
 void dpp_npy_free(dpp_npy *array);
 
+/* ---- files ---- */
+
+/* Opens a regular file to read: a directory, a device, a FIFO (not waited
+ * on) or a socket is refused before anything is read, as is a file over
+ * max_bytes (0: no limit).  *size (if not NULL) gets its length.  NULL
+ * with a message naming the file in err. */
+#include <stdio.h>
+FILE *dpp_open_regular(const char *path, int64_t max_bytes, int64_t *size, char *err, size_t err_size);
+/* Writes path through write(f, ctx) (0 on success) into a temporary in the
+ * same folder, flushed to disk, then renamed over path: a failure leaves
+ * an existing file as it was.  0, or -1 with a message in err. */
+int dpp_write_atomic(const char *path, int (*write)(FILE *f, void *ctx), void *ctx, char *err, size_t err_size);
+
 /* ---- contexts, programs, runs ---- */
 
 typedef enum { DPP_TARGET_INTERP, DPP_TARGET_CPU, DPP_TARGET_CUDA } dpp_target;

@@ -133,8 +133,33 @@ open(os.path.join(work, "bad.csv"), "w").write("0,0,0,0,0\n0.5,1,1\n")
 open(os.path.join(work, "bad.json"), "w").write('{"points": [[0, 0, 0, 0, 0], [0.5, 1, 1]]}')
 open(os.path.join(work, "broken.json"), "w").write('{"points": [[0, 0, 0, 0, 0],')
 open(os.path.join(work, "down.json"), "w").write('{"points": [[0.5, 0, 0, 0, 0], [0.2, 1, 1, 1, 1]]}')
+# hostile files: what is not a regular file is refused before it is read
+# (a FIFO with no writer must not block); compressed streams are inflated
+# only as far as the header's voxels, and a stream cut short is damaged
+os.mkfifo(os.path.join(work, "fifo.nii"))
+nifti(os.path.join(work, "full.nii.gz"), u8, 2, gz=True)
+packed = open(os.path.join(work, "full.nii.gz"), "rb").read()
+open(os.path.join(work, "notrailer.nii.gz"), "wb").write(packed[:-8])
+open(os.path.join(work, "corrupt.nii.gz"), "wb").write(packed[:10] + bytes(range(256)) * 4)
+plain = gzip.decompress(packed)
+with gzip.open(os.path.join(work, "bomb.nii.gz"), "wb", compresslevel=1) as bomb:
+    bomb.write(plain)
+    zeros = b"\0" * (64 << 20)
+    for _ in range(16):  # 1 GiB of zeros after the voxels, a few MB on disk
+        bomb.write(zeros)
+    del zeros
 cases = [
+    (["--volume", work], f"{work}: not a regular file (a directory)"),
+    (["--volume", "/dev/zero"], "/dev/zero: not a regular file (a device)"),
+    (["--volume", os.path.join(work, "fifo.nii")], "fifo.nii: not a regular file (a pipe)"),
+    (["--raw", os.path.join(work, "fifo.nii"), "--dims", "2,2,2", "--type", "u8"], "fifo.nii: not a regular file"),
+    (["--raw", work, "--dims", "2,2,2", "--type", "u8"], "not a regular file (a directory)"),
+    (["--volume", os.path.join(work, "notrailer.nii.gz")], "notrailer.nii.gz: damaged compressed data: unexpected end"),
+    (["--volume", os.path.join(work, "corrupt.nii.gz")], "corrupt.nii.gz: damaged compressed data"),
     (["--volume", os.path.join(work, "missing.nii")], "missing.nii: cannot open"),
+    (["--procedural", "16", "--tf", "/dev/zero"], "--tf /dev/zero: not a regular file (a device)"),
+    (["--procedural", "16", "--tf", os.path.join(work, "fifo.nii")], "not a regular file (a pipe)"),
+    (["--procedural", "16", "--tf", work], "not a regular file (a directory)"),
     (["--volume", os.path.join(work, "text.nii")], "text.nii: not a NIfTI-1 file"),
     (["--volume", os.path.join(work, "short.nii")], "short.nii: truncated"),
     (["--volume", os.path.join(work, "nan.nii")], "voxel (x 3, y 1, z 2) is NaN"),
@@ -171,5 +196,72 @@ for args, message in cases:
     r = run(*args)
     check(f"error {' '.join(args)[-60:]}", r.returncode == 1 and message in r.stderr and "dpprender: error:" in r.stderr,
           f"exit {r.returncode}: {r.stderr.strip()[:300]}")
+# A failed write (the file-size limit stands in for a full disk) leaves the
+# PNG and .npy that were there byte for byte; a device is written in place.
+import resource
+import signal
+
+
+def limited():
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (300, 300))
+
+
+png, npy = os.path.join(work, "kept.png"), os.path.join(work, "kept.npy")
+first = run("--procedural", "16", "-o", png, "--npy", npy)
+kept_png, kept_npy = open(png, "rb").read(), open(npy, "rb").read()
+r = subprocess.run([dpprender, "--target", "cpu", "--size", "40x30", "--procedural", "16", "-o", png],
+                   capture_output=True, text=True, timeout=300, preexec_fn=limited)
+check("a failed PNG write is an error", r.returncode == 1 and "as it was" in r.stderr, r.stderr[-300:])
+check("...and the PNG there is as it was", open(png, "rb").read() == kept_png)
+r = subprocess.run([dpprender, "--target", "cpu", "--size", "40x30", "--procedural", "16", "-o",
+                    os.path.join(work, "other.png"), "--npy", npy],
+                   capture_output=True, text=True, timeout=300, preexec_fn=limited)
+check("a failed .npy write is an error, the .npy there as it was", r.returncode == 1 and
+      open(npy, "rb").read() == kept_npy, r.stderr[-300:])
+check("no temporary is left behind", not [f for f in os.listdir(work) if f.startswith(".kept.")])
+r = run("--procedural", "16", "-o", "/dev/null")
+check("-o /dev/null writes into the device", r.returncode == 0 and os.path.stat.S_ISCHR(os.stat("/dev/null").st_mode),
+      r.stderr[-300:])
+
+# A failed write (the file-size limit stands in for a full disk) leaves the
+# PNG and .npy that were there byte for byte; a device is written in place.
+import resource
+import signal
+
+
+def limited():
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (300, 300))
+
+
+png, npy = os.path.join(work, "kept.png"), os.path.join(work, "kept.npy")
+first = run("--procedural", "16", "-o", png, "--npy", npy)
+kept_png, kept_npy = open(png, "rb").read(), open(npy, "rb").read()
+r = subprocess.run([dpprender, "--target", "cpu", "--size", "40x30", "--procedural", "16", "-o", png],
+                   capture_output=True, text=True, timeout=300, preexec_fn=limited)
+check("a failed PNG write is an error", r.returncode == 1 and "as it was" in r.stderr, r.stderr[-300:])
+check("...and the PNG there is as it was", open(png, "rb").read() == kept_png)
+r = subprocess.run([dpprender, "--target", "cpu", "--size", "40x30", "--procedural", "16", "-o",
+                    os.path.join(work, "other.png"), "--npy", npy],
+                   capture_output=True, text=True, timeout=300, preexec_fn=limited)
+check("a failed .npy write is an error, the .npy there as it was", r.returncode == 1 and
+      open(npy, "rb").read() == kept_npy, r.stderr[-300:])
+check("no temporary is left behind", not [f for f in os.listdir(work) if f.startswith(".kept.")])
+r = run("--procedural", "16", "-o", "/dev/null")
+check("-o /dev/null writes into the device", r.returncode == 0 and os.path.stat.S_ISCHR(os.stat("/dev/null").st_mode),
+      r.stderr[-300:])
+
+# 1 GiB of zeros after the voxels in a few MB of file: read no further
+# than the voxels, as the process's own peak memory shows (well below the
+# 1 GiB that inflating it all would hold, sanitizers included)
+child = subprocess.Popen([dpprender, "--target", "cpu", "--size", "24x18", "--volume",
+                          os.path.join(work, "bomb.nii.gz"), "-o", os.path.join(work, "bomb.png")],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+_, wait_status, usage = os.wait4(child.pid, 0)
+check("a compressed file longer than its voxels renders", os.waitstatus_to_exitcode(wait_status) == 0,
+      child.stderr.read().decode()[-300:])
+check("...inflating no more than the voxels (peak memory below 700 MB)", usage.ru_maxrss < 700 * 1024,
+      f"peak {usage.ru_maxrss // 1024} MB")
 
 finish()

@@ -84,7 +84,43 @@ for what, (args, fragment) in bad.items():
     if r.returncode != 1 or fragment not in r.stderr or path not in r.stderr:
         failures.append(f"{what}: exit {r.returncode}, stderr {r.stderr!r}")
 
+# a directory, a FIFO and a device are refused as .npy files before any read
+os.mkfifo(os.path.join(work, "fifo.npy"))
+hostile = {"directory": (work, "not a regular file (a directory)"),
+           "fifo": (os.path.join(work, "fifo.npy"), "not a regular file (a pipe)"),
+           "device": ("/dev/zero", "not a regular file (a device)")}
+for what, (path, fragment) in hostile.items():
+    r = run("--entry", "id_f32", path)
+    if r.returncode != 1 or fragment not in r.stderr:
+        failures.append(f"{what} as .npy: exit {r.returncode}, stderr {r.stderr!r}")
+
+# A failed write (the file-size limit stands in for a full disk) leaves the
+# file that was there byte for byte, and says so; a device is written in
+# place, never replaced by a file.
+import resource
+import signal
+
+
+def limited():
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (200, 200))
+
+
+out = os.path.join(work, "kept.npy")
+big = save("big.npy", np.arange(1000, dtype=np.float32))
+r = run("--entry", "id_f32", big, "-o", out)
+before = open(out, "rb").read() if r.returncode == 0 else b""
+r = subprocess.run([dppc, "run", program, "--entry", "id_f32", save("other.npy", np.ones(500, np.float32)), "-o", out],
+                   capture_output=True, text=True, timeout=60, preexec_fn=limited)
+if r.returncode != 1 or "as it was" not in r.stderr or open(out, "rb").read() != before or not before:
+    failures.append(f"a failed -o write: exit {r.returncode}, {r.stderr!r}, file kept: {open(out, 'rb').read() == before}")
+if [f for f in os.listdir(work) if f.startswith(".kept.npy.")]:
+    failures.append("a failed -o write left its temporary behind")
+r = run("--entry", "id_f32", big, "-o", "/dev/null")
+if r.returncode != 0 or not os.path.exists("/dev/null") or not os.path.stat.S_ISCHR(os.stat("/dev/null").st_mode):
+    failures.append(f"-o /dev/null: exit {r.returncode}, {r.stderr!r}")
+
 for f in failures:
     print("FAIL", f)
-print(f"{len(types) * 2 + 1 + len(bad) - len(failures)} passed, {len(failures)} failed")
+print(f"{len(types) * 2 + 1 + len(bad) + len(hostile) + 2 - len(failures)} passed, {len(failures)} failed")
 sys.exit(1 if failures else 0)
