@@ -12,7 +12,8 @@
 struct dpp_context {
     dpp_target target;
     dpp_options options;
-    char cache_dir[4096];
+    char cache_dir[4096];  /* "" when there is no cache */
+    char cache_note[4400]; /* dpp_context_cache's answer */
     Pool *pool;
     BufferCache *buffers;
     CudaTarget *cuda;
@@ -64,6 +65,8 @@ void dpp_options_default(dpp_options *o)
 {
     memset(o, 0, sizeof *o);
 }
+
+const char *dpp_context_cache(const dpp_context *c) { return c ? c->cache_note : ""; }
 
 const char *dpp_target_name(dpp_target t)
 {
@@ -135,6 +138,18 @@ dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp
     else
         cache_default_dir(c->cache_dir, sizeof c->cache_dir);
     c->options.cache_dir = NULL;
+    /* only a folder of this user's that no one else can write */
+    if (!c->cache_dir[0]) {
+        snprintf(c->cache_note, sizeof c->cache_note, "none");
+    } else if (target != DPP_TARGET_INTERP) {
+        char why[4200];
+        if (cache_dir_usable(c->cache_dir, why, sizeof why)) {
+            snprintf(c->cache_note, sizeof c->cache_note, "%s", c->cache_dir);
+        } else {
+            snprintf(c->cache_note, sizeof c->cache_note, "none (%s)", why);
+            c->cache_dir[0] = 0;
+        }
+    }
     snprintf(c->device, sizeof c->device, "%s", target == DPP_TARGET_INTERP ? "the reference interpreter" : "the CPU");
     if (target == DPP_TARGET_CUDA) {
         char why[1024];
@@ -755,6 +770,7 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
         c->stats.cache_hits += cs.cache.hits;
         c->stats.cache_misses += cs.cache.misses;
         c->stats.cache_rebuilt += cs.cache.rebuilt;
+        c->stats.cache_refused += cs.cache.refused;
         if (!en->cuda)
             return fail(c, DPP_ERROR_TARGET, "%s", err);
         en->cpu.ir = ir;
@@ -775,6 +791,7 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
     c->stats.cache_hits += js.cache.hits;
     c->stats.cache_misses += js.cache.misses;
     c->stats.cache_rebuilt += js.cache.rebuilt;
+    c->stats.cache_refused += js.cache.refused;
     if (!en->cpu.jit)
         return fail(c, DPP_ERROR_TARGET, "%s", err);
     en->cpu.ir = ir;

@@ -1,64 +1,73 @@
 /* cache.c: the on-disk cache of compiled kernels, shared by the CPU (object
- * code) and CUDA (cubin or PTX) targets.  An entry is a header (magic, the
- * 128-bit key, size, checksum) and the bytes; entries are written to a
- * temporary file and renamed, so a reader never sees half of one, and a
- * damaged entry is reported so that the caller rebuilds it. */
+ * code) and CUDA (cubin or PTX) targets.
+ *
+ * A cache runs what it holds, so it must hold only what this user put
+ * there.  The folder is the user's own: $DPP_CACHE_DIR, else
+ * $XDG_CACHE_HOME/dpp, else ~/.cache/dpp (the home folder from the
+ * password database when $HOME is unset; never a shared fixed path), made
+ * 0700, and used only when it is a folder owned by this user that no one
+ * else can write.  An entry is read only when it is a regular file (opened
+ * without following a symbolic link or waiting on a FIFO) owned by this
+ * user and writable by no one else.  Its name is the SHA-256 of everything
+ * that decides its bytes (the kernel source, options, target and toolchain
+ * versions); its header repeats that key and holds the SHA-256 of its
+ * bytes, checked on every read.  Entries are written 0600 to a temporary
+ * made by mkstemp in the folder, flushed to disk and renamed into place, so
+ * a reader never sees half of one and a planted link is never written
+ * through.  An entry that is damaged, or that its target then fails to
+ * load (cache_forget), is removed and rebuilt.
+ */
 #include "runtime.h"
 
 #include <errno.h>
+#include <fcntl.h>
+#include <pwd.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
-/* ---- hashing (FNV-1a, two seeds, for a 128-bit key) ---- */
+/* ---- keys ---- */
 
-uint64_t fnv_hash(uint64_t h, const void *data, size_t n)
+CacheKey cache_key_start(void)
 {
-    const unsigned char *p = data;
-    for (size_t i = 0; i < n; i++) {
-        h ^= p[i];
-        h *= 0x100000001b3ULL;
-    }
-    return h;
-}
-
-CacheKey cache_key_start(void) { return (CacheKey){0xcbf29ce484222325ULL, 0x84222325cbf29ce4ULL}; }
-
-CacheKey cache_key_add(CacheKey k, const char *s)
-{
-    size_t n = strlen(s) + 1; /* the NUL separates fields */
-    k.a = fnv_hash(k.a, s, n);
-    k.b = fnv_hash(k.b, s, n);
+    CacheKey k;
+    sha256_init(&k.sha);
     return k;
 }
 
-/* ---- the cache ---- */
+CacheKey cache_key_add(CacheKey k, const char *s)
+{
+    sha256_add(&k.sha, s, strlen(s) + 1); /* the NUL separates fields */
+    return k;
+}
 
-#define CACHE_MAGIC "DPPOBJ01" /* the entry format; every kind of entry shares it */
+static void key_digest(CacheKey k, unsigned char out[32]) { sha256_finish(&k.sha, out); }
+
+/* ---- the folder ---- */
+
+#define CACHE_MAGIC "DPPOBJ02" /* the entry format; every kind of entry shares it */
 
 typedef struct {
     char magic[8];
-    uint64_t key_a, key_b;
+    unsigned char key[32];
     uint64_t size;
-    uint64_t checksum;
+    unsigned char digest[32]; /* SHA-256 of the bytes that follow */
 } CacheHeader;
 
-static int mkdirs(const char *path)
+/* Makes the folder and the missing ones above it, 0700. */
+static void make_dirs(const char *path)
 {
     char tmp[4096];
     snprintf(tmp, sizeof tmp, "%s", path);
     for (char *p = tmp + 1; *p; p++)
         if (*p == '/') {
             *p = 0;
-            if (mkdir(tmp, 0755) && errno != EEXIST)
-                return -1;
+            mkdir(tmp, 0700);
             *p = '/';
         }
-    if (mkdir(tmp, 0755) && errno != EEXIST)
-        return -1;
-    return 0;
+    mkdir(tmp, 0700);
 }
 
 void cache_default_dir(char *out, size_t size)
@@ -66,84 +75,112 @@ void cache_default_dir(char *out, size_t size)
     const char *env = getenv("DPP_CACHE_DIR");
     const char *xdg = getenv("XDG_CACHE_HOME");
     const char *home = getenv("HOME");
+    if (!home || !*home) {
+        const struct passwd *pw = getpwuid(geteuid());
+        home = pw && pw->pw_dir && *pw->pw_dir ? pw->pw_dir : NULL;
+    }
     if (env && *env)
         snprintf(out, size, "%s", env);
-    else if (xdg && *xdg)
+    else if (xdg && xdg[0] == '/')
         snprintf(out, size, "%s/dpp", xdg);
-    else if (home && *home)
+    else if (home)
         snprintf(out, size, "%s/.cache/dpp", home);
     else
-        snprintf(out, size, "/tmp/dpp-cache");
+        snprintf(out, size, "%s", ""); /* no home: no cache, never a shared folder */
 }
 
-static char *cache_read(const char *path, CacheKey key, size_t *size, bool *damaged)
+bool cache_dir_usable(const char *dir, char *why, size_t why_size)
 {
-    *damaged = false;
-    FILE *f = fopen(path, "rb");
-    if (!f)
-        return NULL;
+    make_dirs(dir);
+    struct stat st;
+    if (stat(dir, &st) != 0) {
+        snprintf(why, why_size, "%s: cannot make the cache folder: %s", dir, strerror(errno));
+        return false;
+    }
+    if (!S_ISDIR(st.st_mode)) {
+        snprintf(why, why_size, "%s: not a folder", dir);
+        return false;
+    }
+    if (st.st_uid != geteuid()) {
+        snprintf(why, why_size, "%s: owned by user %u, not this user (%u); the kernel cache must be your own",
+                 dir, (unsigned)st.st_uid, (unsigned)geteuid());
+        return false;
+    }
+    if (st.st_mode & 022) {
+        snprintf(why, why_size, "%s: writable by %s; the kernel cache must be writable by you alone (chmod 700)",
+                 dir, st.st_mode & 002 ? "everyone" : "its group");
+        return false;
+    }
+    return true;
+}
+
+/* ---- entries ---- */
+
+static void entry_path(char *out, size_t size, const char *dir, const unsigned char key[32], const char *ext)
+{
+    int n = snprintf(out, size, "%s/", dir);
+    for (int i = 0; i < 32 && n > 0 && (size_t)n + 2 < size; i++)
+        n += snprintf(out + n, size - (size_t)n, "%02x", key[i]);
+    snprintf(out + n, size - (size_t)n, ".%s", ext);
+}
+
+typedef enum { ENTRY_NONE, ENTRY_OK, ENTRY_DAMAGED, ENTRY_REFUSED } EntryState;
+
+static EntryState cache_read(const char *path, const unsigned char key[32], char **out, size_t *size)
+{
+    int fd = open(path, O_RDONLY | O_NOFOLLOW | O_NONBLOCK | O_CLOEXEC);
+    if (fd < 0)
+        return errno == ENOENT ? ENTRY_NONE : ENTRY_REFUSED; /* ELOOP: a symbolic link */
+    struct stat st;
+    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || st.st_uid != geteuid() || (st.st_mode & 022)) {
+        close(fd);
+        return ENTRY_REFUSED;
+    }
+    FILE *f = fdopen(fd, "rb");
+    if (!f) {
+        close(fd);
+        return ENTRY_DAMAGED;
+    }
     CacheHeader h;
     char *data = NULL;
-    if (fread(&h, sizeof h, 1, f) != 1 || memcmp(h.magic, CACHE_MAGIC, 8) || h.key_a != key.a || h.key_b != key.b ||
-        h.size == 0 || h.size > ((uint64_t)1 << 32)) {
-        *damaged = true;
-        fclose(f);
-        return NULL;
-    }
-    data = malloc(h.size);
-    if (!data || fread(data, 1, h.size, f) != h.size || fnv_hash(0xcbf29ce484222325ULL, data, h.size) != h.checksum ||
-        fgetc(f) != EOF) {
-        *damaged = true;
-        free(data);
-        fclose(f);
-        return NULL;
+    EntryState state = ENTRY_DAMAGED;
+    if (fread(&h, sizeof h, 1, f) == 1 && !memcmp(h.magic, CACHE_MAGIC, 8) && !memcmp(h.key, key, 32) &&
+        h.size > 0 && h.size <= ((uint64_t)1 << 32) && h.size == (uint64_t)st.st_size - sizeof h &&
+        (data = malloc(h.size)) && fread(data, 1, h.size, f) == h.size && fgetc(f) == EOF) {
+        unsigned char digest[32];
+        sha256(data, h.size, digest);
+        if (!memcmp(digest, h.digest, 32))
+            state = ENTRY_OK;
     }
     fclose(f);
+    if (state != ENTRY_OK) {
+        free(data);
+        return state;
+    }
+    *out = data;
     *size = h.size;
-    return data;
-}
-
-static void cache_write(const char *dir, const char *path, CacheKey key, const char *data, size_t size)
-{
-    if (mkdirs(dir))
-        return; /* an unwritable cache is not an error: the next run compiles again */
-    char tmp[4300];
-    snprintf(tmp, sizeof tmp, "%s.%ld.tmp", path, (long)getpid());
-    FILE *f = fopen(tmp, "wb");
-    if (!f)
-        return;
-    CacheHeader h;
-    memcpy(h.magic, CACHE_MAGIC, 8);
-    h.key_a = key.a;
-    h.key_b = key.b;
-    h.size = size;
-    h.checksum = fnv_hash(0xcbf29ce484222325ULL, data, size);
-    bool ok = fwrite(&h, sizeof h, 1, f) == 1 && fwrite(data, 1, size, f) == size;
-    ok &= fflush(f) == 0 && fsync(fileno(f)) == 0;
-    ok &= fclose(f) == 0;
-    if (!ok || rename(tmp, path) != 0)
-        unlink(tmp);
-}
-
-static void entry_path(char *out, size_t size, const char *dir, CacheKey key, const char *ext)
-{
-    snprintf(out, size, "%s/%016llx%016llx.%s", dir, (unsigned long long)key.a, (unsigned long long)key.b, ext);
+    return ENTRY_OK;
 }
 
 char *cache_fetch(const char *dir, CacheKey key, const char *ext, size_t *size, CacheCounts *counts)
 {
-    char *data = NULL;
     if (dir && *dir) {
+        unsigned char k[32];
+        key_digest(key, k);
         char path[4200];
-        entry_path(path, sizeof path, dir, key, ext);
-        bool damaged;
-        data = cache_read(path, key, size, &damaged);
-        if (data) {
+        entry_path(path, sizeof path, dir, k, ext);
+        char *data = NULL;
+        EntryState state = cache_read(path, k, &data, size);
+        if (state == ENTRY_OK) {
             counts->hits++;
             return data;
         }
-        if (damaged)
+        if (state == ENTRY_DAMAGED) {
             counts->rebuilt++;
+            unlink(path);
+        }
+        if (state == ENTRY_REFUSED)
+            counts->refused++; /* not ours, open to others, or not a file: compiled afresh, replaced below */
     }
     counts->misses++;
     return NULL;
@@ -152,8 +189,40 @@ char *cache_fetch(const char *dir, CacheKey key, const char *ext, size_t *size, 
 void cache_store(const char *dir, CacheKey key, const char *ext, const char *data, size_t size)
 {
     if (!dir || !*dir)
+        return; /* an unwritable cache is not an error: the next run compiles again */
+    unsigned char k[32];
+    key_digest(key, k);
+    char path[4200], tmp[4300];
+    entry_path(path, sizeof path, dir, k, ext);
+    snprintf(tmp, sizeof tmp, "%s/.entry.XXXXXX", dir);
+    int fd = mkostemp(tmp, O_CLOEXEC); /* 0600, a new name: nothing planted is written through */
+    if (fd < 0)
         return;
+    FILE *f = fdopen(fd, "wb");
+    if (!f) {
+        close(fd);
+        unlink(tmp);
+        return;
+    }
+    CacheHeader h;
+    memcpy(h.magic, CACHE_MAGIC, 8);
+    memcpy(h.key, k, 32);
+    h.size = size;
+    sha256(data, size, h.digest);
+    bool ok = fwrite(&h, sizeof h, 1, f) == 1 && fwrite(data, 1, size, f) == size;
+    ok &= fflush(f) == 0 && fsync(fileno(f)) == 0;
+    ok &= fclose(f) == 0;
+    if (!ok || rename(tmp, path) != 0)
+        unlink(tmp);
+}
+
+void cache_forget(const char *dir, CacheKey key, const char *ext)
+{
+    if (!dir || !*dir)
+        return;
+    unsigned char k[32];
+    key_digest(key, k);
     char path[4200];
-    entry_path(path, sizeof path, dir, key, ext);
-    cache_write(dir, path, key, data, size);
+    entry_path(path, sizeof path, dir, k, ext);
+    unlink(path);
 }

@@ -270,6 +270,7 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, const char *code, const 
     const char *ext = e->arch[0] == 's' ? "cubin" : "ptx";
     size_t size = 0;
     char *image = cache_fetch(cache_dir, key, ext, &size, &st->cache);
+    bool cached = image != NULL;
     if (!image) {
         double t1 = runtime_now_ms();
         char log[16384];
@@ -287,6 +288,23 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, const char *code, const 
     CUresult r = cu.CtxSetCurrent(t->context);
     if (r == CUDA_SUCCESS)
         r = cu.ModuleLoadData(&e->module, image);
+    if (r != CUDA_SUCCESS && r != CUDA_ERROR_OUT_OF_MEMORY && cached) {
+        /* a cached image that does not load: removed, compiled again */
+        cache_forget(cache_dir, key, ext);
+        st->cache.rebuilt++;
+        free(image);
+        image = NULL;
+        char log[16384];
+        if (dpp_cuda_compile(code, ir->entry->name, e->arch, e->arch[0] == 's', &image, &size, log, sizeof log) !=
+            DPP_OK) {
+            map_log(code, log, source, err, err_size);
+            free(e);
+            return NULL;
+        }
+        st->nvrtc_runs++;
+        cache_store(cache_dir, key, ext, image, size);
+        r = cu.ModuleLoadData(&e->module, image);
+    }
     free(image);
     if (r != CUDA_SUCCESS) {
         snprintf(err, err_size, "cuModuleLoadData (%s) failed: %s", e->arch, cuda_error_text(r));

@@ -73,10 +73,27 @@ static void llvm_error(LLVMErrorRef e, const char *what, char *err, size_t size)
 
 /* ---- running clang through pipes ---- */
 
+/* $DPP_CLANG, else the clang this build found.  A name without a slash is
+ * looked up in the absolute folders of $PATH, as a shell would (never the
+ * working folder: posix_spawn would run ./clang-14 from it). */
 const char *jit_clang_path(void)
 {
     const char *env = getenv("DPP_CLANG");
-    return env && *env ? env : DPP_CLANG;
+    const char *name = env && *env ? env : DPP_CLANG;
+    if (strchr(name, '/'))
+        return name;
+    static __thread char found[4096];
+    const char *path = getenv("PATH");
+    for (const char *p = path ? path : "/usr/local/bin:/usr/bin:/bin"; *p;) {
+        size_t n = strcspn(p, ":");
+        if (n > 0 && p[0] == '/' && n + strlen(name) + 2 < sizeof found) {
+            snprintf(found, sizeof found, "%.*s/%s", (int)n, p, name);
+            if (access(found, X_OK) == 0)
+                return found;
+        }
+        p += n + (p[n] == ':');
+    }
+    return name; /* not found: the error names it */
 }
 
 /* Writes input to the child's stdin while reading its stdout and stderr,
@@ -84,11 +101,30 @@ const char *jit_clang_path(void)
 static int run_piped(char *const argv[], const char *input, size_t input_len, char **out, size_t *out_len,
                      char **errtext, char *err, size_t err_size)
 {
-    int in_pipe[2], out_pipe[2], err_pipe[2];
-    /* close-on-exec, so that a compiler another thread starts never holds these */
-    if (pipe2(in_pipe, O_CLOEXEC) || pipe2(out_pipe, O_CLOEXEC) || pipe2(err_pipe, O_CLOEXEC)) {
-        set_error(err, err_size, "cannot create pipes for %s: %s", argv[0], strerror(errno));
-        return -1;
+    int in_pipe[2] = {-1, -1}, out_pipe[2] = {-1, -1}, err_pipe[2] = {-1, -1};
+    /* close-on-exec, so that a compiler another thread starts never holds
+     * these; a loaded machine may be out of descriptors or processes for a
+     * moment, so pipes and the process are tried again, 1, 2, 4 ... 128 ms
+     * apart, before it is an error (one that says the compiler could not
+     * start, not that it failed) */
+    int tries = 0, rc = 0;
+    for (;; tries++) {
+        errno = 0;
+        if (!pipe2(in_pipe, O_CLOEXEC) && !pipe2(out_pipe, O_CLOEXEC) && !pipe2(err_pipe, O_CLOEXEC))
+            break;
+        int e = errno;
+        int *all[3] = {in_pipe, out_pipe, err_pipe};
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 2; j++)
+                if (all[i][j] >= 0) {
+                    close(all[i][j]);
+                    all[i][j] = -1;
+                }
+        if ((e != EMFILE && e != ENFILE && e != EAGAIN) || tries == 7) {
+            set_error(err, err_size, "cannot start the C compiler %s: no pipes (%s)", argv[0], strerror(e));
+            return -1;
+        }
+        nanosleep(&(struct timespec){0, 1000000L << tries}, NULL);
     }
     posix_spawn_file_actions_t fa;
     posix_spawn_file_actions_init(&fa);
@@ -99,7 +135,12 @@ static int run_piped(char *const argv[], const char *input, size_t input_len, ch
     for (int i = 0; i < 6; i++)
         posix_spawn_file_actions_addclose(&fa, fds[i]);
     pid_t pid;
-    int rc = posix_spawn(&pid, argv[0], &fa, NULL, argv, environ);
+    for (tries = 0;; tries++) {
+        rc = posix_spawn(&pid, argv[0], &fa, NULL, argv, environ);
+        if ((rc != EAGAIN && rc != ENOMEM) || tries == 7)
+            break;
+        nanosleep(&(struct timespec){0, 1000000L << tries}, NULL);
+    }
     posix_spawn_file_actions_destroy(&fa);
     close(in_pipe[0]);
     close(out_pipe[1]);
@@ -108,8 +149,8 @@ static int run_piped(char *const argv[], const char *input, size_t input_len, ch
         close(in_pipe[1]);
         close(out_pipe[0]);
         close(err_pipe[0]);
-        set_error(err, err_size, "cannot run the C compiler %s: %s (set DPP_CLANG to clang 14)", argv[0],
-                  strerror(rc));
+        set_error(err, err_size, "cannot start the C compiler %s: %s%s (set DPP_CLANG to clang 14)", argv[0],
+                  strerror(rc), rc == EAGAIN || rc == ENOMEM ? ", after 8 tries over 255 ms" : "");
         return -1;
     }
     /* A write to a compiler that already exited raises SIGPIPE: block it in
@@ -360,6 +401,7 @@ static CacheKey cache_key(const char *source, const char *options)
 }
 
 static JitModule *jit_link(char *object, size_t size, char *err, size_t err_size);
+static bool object_plausible(const char *object, size_t size);
 
 JitModule *jit_load(const char *source, const char *options, const char *cache_dir, JitStats *stats, char *err,
                     size_t err_size)
@@ -371,18 +413,64 @@ JitModule *jit_load(const char *source, const char *options, const char *cache_d
     pthread_mutex_unlock(&llvm_lock);
     size_t size = 0;
     char *object = cache_fetch(cache_dir, key, "o", &size, &stats->cache);
-    if (!object) {
-        object = compile_object(source, &size, stats, err, err_size);
-        if (!object)
-            return NULL;
-        cache_store(cache_dir, key, "o", object, size);
+    bool cached = object != NULL;
+    if (cached && !object_plausible(object, size)) {
+        /* its digest holds, but it is not this machine's object code */
+        free(object);
+        object = NULL;
+        cached = false;
+        cache_forget(cache_dir, key, "o");
+        stats->cache.hits--;
+        stats->cache.rebuilt++;
     }
-    pthread_mutex_lock(&llvm_lock);
-    JitModule *m = jit_link(object, size, err, err_size);
-    pthread_mutex_unlock(&llvm_lock);
-    if (m)
-        stats->load_ms += runtime_now_ms() - t0;
-    return m;
+    for (int attempt = 0;; attempt++) {
+        if (!object) {
+            object = compile_object(source, &size, stats, err, err_size);
+            if (!object)
+                return NULL;
+            cache_store(cache_dir, key, "o", object, size);
+        }
+        pthread_mutex_lock(&llvm_lock);
+        JitModule *m = jit_link(object, size, err, err_size); /* frees object */
+        pthread_mutex_unlock(&llvm_lock);
+        object = NULL;
+        if (m) {
+            stats->load_ms += runtime_now_ms() - t0;
+            return m;
+        }
+        if (!cached || attempt > 0)
+            return NULL;
+        /* a cached entry that does not load: removed, compiled again */
+        cache_forget(cache_dir, key, "o");
+        stats->cache.rebuilt++;
+        cached = false;
+    }
+}
+
+/* Whether bytes look like an ELF relocatable object for this machine, its
+ * section table inside them: what LLVM's loader may be given without
+ * crashing on a table that points outside the buffer. */
+static bool object_plausible(const char *object, size_t size)
+{
+    const unsigned char *p = (const unsigned char *)object;
+    if (size < 64 || memcmp(p, "\x7f" "ELF", 4) != 0 || p[4] != 2 /* 64-bit */ || p[5] != 1 /* little-endian */)
+        return false;
+    uint16_t type, machine, shentsize, shnum;
+    uint64_t shoff;
+    memcpy(&type, p + 16, 2);
+    memcpy(&machine, p + 18, 2);
+    memcpy(&shoff, p + 40, 8);
+    memcpy(&shentsize, p + 58, 2);
+    memcpy(&shnum, p + 60, 2);
+#if defined(__x86_64__)
+    const uint16_t host = 62;
+#elif defined(__aarch64__)
+    const uint16_t host = 183;
+#else
+    const uint16_t host = machine;
+#endif
+    return type == 1 /* ET_REL */ && machine == host && shentsize == 64 && shoff <= size &&
+           (uint64_t)shnum * 64 <= size - shoff;
 }
 
 /* Links object code into a new LLJIT instance; called with llvm_lock held. */

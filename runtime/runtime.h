@@ -40,24 +40,43 @@ void pool_for(Pool *pool, int64_t count, void (*fn)(void *ctx, int64_t i), void 
 
 /* ---- the kernel cache on disk (cache.c) ---- */
 
+/* SHA-256 (sha256.c) */
 typedef struct {
-    uint64_t a, b;
+    uint32_t h[8];
+    uint64_t bytes;
+    unsigned char block[64];
+    size_t used;
+} Sha256;
+void sha256_init(Sha256 *s);
+void sha256_add(Sha256 *s, const void *data, size_t n);
+void sha256_finish(Sha256 *s, unsigned char digest[32]);
+void sha256(const void *data, size_t n, unsigned char digest[32]);
+
+/* An entry's key: the SHA-256 of the fields that decide its bytes. */
+typedef struct {
+    Sha256 sha;
 } CacheKey;
-uint64_t fnv_hash(uint64_t h, const void *data, size_t n);
 CacheKey cache_key_start(void);
 CacheKey cache_key_add(CacheKey k, const char *field); /* fields are NUL-separated */
-/* $DPP_CACHE_DIR, else $XDG_CACHE_HOME/dpp, else ~/.cache/dpp */
+/* $DPP_CACHE_DIR, else $XDG_CACHE_HOME/dpp, else ~/.cache/dpp (the home
+ * folder from the password database when $HOME is unset), else "" (none) */
 void cache_default_dir(char *out, size_t size);
+/* Makes dir (0700) if it is missing; whether it is this user's folder and
+ * writable by no one else, else false with the reason in why. */
+bool cache_dir_usable(const char *dir, char *why, size_t why_size);
 typedef struct {
-    int hits, misses, rebuilt;
+    int hits, misses, rebuilt, refused;
 } CacheCounts;
 /* The bytes of the entry for key in dir (the file <key>.<ext>), counted as a
  * hit; or NULL, counted as a miss (and as rebuilt when an entry was there
- * but damaged or another key's), after which the caller compiles and stores.
- * dir NULL or "": no cache, always a miss. */
+ * but damaged or another key's, which is removed; as refused when it is not
+ * a regular file of this user's that only this user can write), after
+ * which the caller compiles and stores.  dir NULL or "": no cache. */
 char *cache_fetch(const char *dir, CacheKey key, const char *ext, size_t *size, CacheCounts *counts);
 /* best effort: an unwritable cache is not an error */
 void cache_store(const char *dir, CacheKey key, const char *ext, const char *data, size_t size);
+/* Removes the entry for key: a fetched entry that its target could not load. */
+void cache_forget(const char *dir, CacheKey key, const char *ext);
 
 /* ---- JIT ---- */
 

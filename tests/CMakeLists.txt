@@ -55,6 +55,10 @@ add_test(NAME compiler/fusion COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/
          $<TARGET_FILE:dppc>)
 add_test(NAME compiler/check_ops COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/check_ops.py
          $<TARGET_FILE:dppc> ${CMAKE_CURRENT_SOURCE_DIR}/compiler ${PROJECT_SOURCE_DIR}/dsl/examples)
+# the kernel cache on a shared machine: planted, open and linked entries
+# refused, a folder others can write unused, a bad entry rebuilt
+add_test(NAME runtime/cache_security COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime/cache_security.py
+         $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/dsl/examples)
 add_test(NAME runtime/cache_and_plan COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime/cache_and_plan.py
          $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/dsl/examples ${DPP_CLANG_EXECUTABLE})
 

@@ -96,7 +96,9 @@ typedef struct {
                               samples, a row of a segmented reduce) is folded as a cascade, the
                               pairwise sum in the same order (error bound log2(n) u for sums, not
                               n u), except a reduce that stops early at its absorbing element */
-    const char *cache_dir; /* NULL: $DPP_CACHE_DIR, $XDG_CACHE_HOME/dpp or ~/.cache/dpp; "": no cache */
+    const char *cache_dir; /* NULL: $DPP_CACHE_DIR, $XDG_CACHE_HOME/dpp or ~/.cache/dpp; "": no cache.
+                              Used only if it is a folder of this user's that no one else can write
+                              (made 0700 if missing); see dpp_context_cache */
     int cuda_items;        /* CUDA only, for tuning: the most items a thread takes in a tile of a scan or
                               reduce kernel, a multiple of 4 from 4 to 32 (fewer where shared memory
                               is short); 0: 16 */
@@ -129,6 +131,9 @@ const char *dpp_target_name(dpp_target target);
 /* What the context runs on, such as "NVIDIA H100 80GB HBM3 (sm_90, 132 SMs),
  * driver 13.0, NVRTC 13.0" or "the CPU". */
 const char *dpp_context_device(const dpp_context *context);
+/* The kernel cache's folder, or "none" and why it is not used (a folder
+ * another user owns, or that others can write). */
+const char *dpp_context_cache(const dpp_context *context);
 /* Gives back the buffers kept for reuse between runs (host or device). */
 void dpp_context_trim(dpp_context *context);
 
@@ -254,6 +259,7 @@ typedef struct {
     double nvrtc_ms;          /* CUDA: NVRTC's compile time */
     int nvrtc_runs;
     int cache_hits, cache_misses, cache_rebuilt;
+    int cache_refused;        /* entries not read: not a regular file of this user's, or writable by others */
     int64_t device_drop_bytes; /* CUDA: the most the GPU's free memory (cuMemGetInfo) fell in a run */
     int64_t device_launches;   /* CUDA: kernels launched on the GPU (none for an empty index space) */
     int64_t device_memsets;    /* CUDA: resets of tile state and counters before launches */

@@ -265,6 +265,10 @@ def run(p, tag, target):
         cmd.remove("wrong")
         env["DPP_WRONG_FUSION_FOR_TESTS"] = "1"
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    for _ in range(3):  # a machine too loaded to start clang is not a wrong result: run it again
+        if "cannot start the C compiler" not in r.stderr:
+            break
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
     if r.returncode != 0:
         return ("error", r.stderr.strip())
     lines = [l for l in r.stdout.splitlines() if not l.startswith("wrote ")]

@@ -326,6 +326,9 @@ static void print_stats(const Command *ro, const dpp_context *ctx, const dpp_sta
         fprintf(stderr, "dppc: %lld launches and %lld tile-state resets on the GPU; its free memory fell by at "
                         "most %lld bytes during the run\n",
                 (long long)s->device_launches, (long long)s->device_memsets, (long long)s->device_drop_bytes);
+    if (s->cache_refused || !strncmp(dpp_context_cache(ctx), "none (", 6))
+        fprintf(stderr, "dppc: kernel cache: %s; %d entr%s refused\n", dpp_context_cache(ctx), s->cache_refused,
+                s->cache_refused == 1 ? "y" : "ies");
     if (ro->target == DPP_TARGET_CUDA)
         fprintf(stderr, "dppc: compile %.1f ms (NVRTC %.1f ms in %d runs), ", s->compile_ms, s->nvrtc_ms, s->nvrtc_runs);
     else
