@@ -533,7 +533,23 @@ static int make_occupancy(dpp_context *ctx, dpp_program *prog, const Inputs *inp
     dpp_get_stats(ctx, &s);
     oc->ms = s.run_ms;
     oc->bricks = oc->grid.array.count;
-    const dpp_npy *g = &oc->grid.array; /* float32, or float64 with --f64 */
+    dpp_npy *g = &oc->grid.array; /* float32, or float64 with --f64 */
+    if (g->dtype == DPP_F64 && dpp_context_target(ctx) == DPP_TARGET_INTERP) {
+        /* the interpreter's float64 mode keeps the program's f32 types, so
+         * its renders take the grid as float32: narrowed, rounded away from
+         * zero, so that no occupied brick becomes empty */
+        float *narrow = malloc(sizeof(float) * (size_t)(g->count ? g->count : 1));
+        if (!narrow)
+            return die("out of memory for the occupancy grid");
+        for (int64_t i = 0; i < g->count; i++) {
+            double d = ((const double *)g->data)[i];
+            float f = (float)d;
+            narrow[i] = f < d ? nextafterf(f, INFINITY) : f;
+        }
+        free(g->data);
+        g->data = narrow;
+        g->dtype = DPP_F32;
+    }
     oc->occupied = 0;
     for (int64_t i = 0; i < oc->bricks; i++)
         oc->occupied += g->dtype == DPP_F64 ? ((const double *)g->data)[i] != 0 : ((const float *)g->data)[i] != 0;
@@ -555,12 +571,15 @@ static void normalize3(double *a)
         a[i] /= n;
 }
 
+/* an f32x3 argument: each component rounded to float32 (dpp_round_to),
+ * the same values for the float32 render and the float64 one that
+ * measures its error */
 static dpp_value vec3(const double *v)
 {
     dpp_value x = dpp_float(DPP_F32, v[0]);
     x.width = 3;
     for (int i = 0; i < 3; i++)
-        x.f[i] = (float)v[i];
+        x.f[i] = dpp_round_to(DPP_F32, v[i]);
     return x;
 }
 

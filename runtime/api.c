@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 struct dpp_context {
+    int refs;       /* the caller's (until dpp_context_destroy), and one a live program */
     dpp_target target;
     dpp_options options;
     char cache_dir[4096];  /* "" when there is no cache */
@@ -67,6 +68,8 @@ void dpp_options_default(dpp_options *o)
 }
 
 const char *dpp_context_cache(const dpp_context *c) { return c ? c->cache_note : ""; }
+
+dpp_target dpp_context_target(const dpp_context *c) { return c ? c->target : DPP_TARGET_INTERP; }
 
 const char *dpp_target_name(dpp_target t)
 {
@@ -130,6 +133,7 @@ dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp
         snprintf(err, err_size, "out of memory");
         return DPP_ERROR_MEMORY;
     }
+    c->refs = 1;
     c->target = target;
     if (options)
         c->options = *options;
@@ -182,9 +186,11 @@ dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp
     return DPP_OK;
 }
 
-void dpp_context_destroy(dpp_context *c)
+/* A context lives while its caller holds it or a program uses it: one
+ * destroyed before its programs goes when the last of them is freed. */
+static void context_release(dpp_context *c)
 {
-    if (!c)
+    if (--c->refs > 0)
         return;
     pool_free(c->pool);
     buffer_cache_free(c->buffers);
@@ -192,19 +198,35 @@ void dpp_context_destroy(dpp_context *c)
     free(c);
 }
 
+void dpp_context_destroy(dpp_context *c)
+{
+    if (c)
+        context_release(c);
+}
+
 const char *dpp_last_error(const dpp_context *c) { return c ? c->error : "no context"; }
 
-const char *dpp_context_device(const dpp_context *c) { return c->device; }
+const char *dpp_context_device(const dpp_context *c) { return c ? c->device : "no context"; }
 
 void dpp_context_trim(dpp_context *c)
 {
+    if (!c)
+        return;
     if (c->cuda)
         cuda_target_trim(c->cuda);
     buffer_cache_trim(c->buffers);
 }
 
-void dpp_get_stats(const dpp_context *c, dpp_stats *s) { *s = c->stats; }
-void dpp_reset_stats(dpp_context *c) { memset(&c->stats, 0, sizeof c->stats); }
+void dpp_get_stats(const dpp_context *c, dpp_stats *s)
+{
+    if (s)
+        *s = c ? c->stats : (dpp_stats){0};
+}
+void dpp_reset_stats(dpp_context *c)
+{
+    if (c)
+        memset(&c->stats, 0, sizeof c->stats);
+}
 
 /* ---- compiling ---- */
 
@@ -246,6 +268,7 @@ static dpp_status program_new(dpp_context *c, Source *source, Arena *arena, Prog
         return fail(c, DPP_ERROR_MEMORY, "out of memory");
     }
     p->ctx = c;
+    c->refs++; /* released by dpp_program_free */
     p->arena = arena;
     p->source = source;
     p->ast = ast;
@@ -448,7 +471,9 @@ void dpp_program_free(dpp_program *p)
         arena_free(p->arena);
         source_free(p->source);
     }
+    dpp_context *c = p->ctx;
     free(p);
+    context_release(c);
 }
 
 /* ---- values ---- */
@@ -461,11 +486,29 @@ dpp_value dpp_int(dpp_dtype dtype, int64_t v)
     return x;
 }
 
+/* v rounded to dtype's precision, so that a float32 scalar holds exactly
+ * the float the kernels receive, in a float32 run and in a float64 one
+ * alike.  The store through volatile is a rounding no optimiser may drop
+ * (GCC 12's SLP vectoriser dropped a plain (float) cast of doubles put
+ * back into doubles). */
+double dpp_round_to(dpp_dtype dtype, double v)
+{
+    if (dtype == DPP_F32) {
+        volatile float f = (float)v;
+        return f;
+    }
+    if (dtype == DPP_F16)
+        return f16_to_double(f16_from_double(v));
+    return v;
+}
+
 dpp_value dpp_float(dpp_dtype dtype, double v)
 {
     dpp_value x = {.kind = DPP_VALUE_SCALAR, .dtype = dtype, .width = 1};
-    x.f[0] = v;
-    x.i[0] = (int64_t)v;
+    x.f[0] = dpp_round_to(dtype, v);
+    /* the integer view, for a float given where an integer is wanted; 0 for
+     * what no int64 holds (a cast of those is undefined) */
+    x.i[0] = x.f[0] > -9.2e18 && x.f[0] < 9.2e18 ? (int64_t)x.f[0] : 0;
     return x;
 }
 
@@ -1305,12 +1348,71 @@ static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, 
     return job.status;
 }
 
+/* A value as the caller built it is whole: a known kind and dtype, an
+ * array's count the product of its non-negative extents, its data present;
+ * checked before anything reads it. */
+static dpp_status check_value(dpp_context *c, const dpp_value *v, const char *what, int index, int depth)
+{
+    if (depth > 16)
+        return fail(c, DPP_ERROR_ARGUMENT, "%s %d: tuples nested more than 16 deep", what, index);
+    switch (v->kind) {
+    case DPP_VALUE_SCALAR:
+        if ((unsigned)v->dtype >= DPP_DTYPE_COUNT || v->width < 1 || v->width > 4)
+            return fail(c, DPP_ERROR_ARGUMENT, "%s %d: a scalar of dtype %d and width %d", what, index, (int)v->dtype,
+                        v->width);
+        return DPP_OK;
+    case DPP_VALUE_ARRAY: {
+        const dpp_npy *a = &v->array;
+        if ((unsigned)a->dtype >= DPP_DTYPE_COUNT || a->ndim < 0 || a->ndim > DPP_NPY_MAX_DIMS)
+            return fail(c, DPP_ERROR_ARGUMENT, "%s %d: an array of dtype %d with %d dimensions", what, index,
+                        (int)a->dtype, a->ndim);
+        int64_t count = 1;
+        for (int d = 0; d < a->ndim; d++) {
+            if (a->shape[d] < 0)
+                return fail(c, DPP_ERROR_ARGUMENT, "%s %d: extent %d is %lld, below zero", what, index, d,
+                            (long long)a->shape[d]);
+            if (__builtin_mul_overflow(count, a->shape[d], &count))
+                return fail(c, DPP_ERROR_ARGUMENT, "%s %d: its extents' product overflows", what, index);
+        }
+        if (a->count != count)
+            return fail(c, DPP_ERROR_ARGUMENT, "%s %d: count is %lld, but its shape holds %lld elements", what, index,
+                        (long long)a->count, (long long)count);
+        if (count > 0 && !a->data)
+            return fail(c, DPP_ERROR_ARGUMENT, "%s %d: %lld elements and no data (NULL)", what, index,
+                        (long long)count);
+        return DPP_OK;
+    }
+    case DPP_VALUE_TUPLE:
+        if (v->count < 0 || (v->count > 0 && !v->items))
+            return fail(c, DPP_ERROR_ARGUMENT, "%s %d: a tuple of %d items at %p", what, index, v->count,
+                        (const void *)v->items);
+        for (int i = 0; i < v->count; i++) {
+            dpp_status st = check_value(c, &v->items[i], what, index, depth + 1);
+            if (st != DPP_OK)
+                return st;
+        }
+        return DPP_OK;
+    default:
+        return fail(c, DPP_ERROR_ARGUMENT, "%s %d: unknown value kind %d", what, index, (int)v->kind);
+    }
+}
+
 static dpp_status run_here(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
                            int ngiven, RunMode mode, dpp_value *result)
 {
     dpp_context *c = p->ctx;
     c->error[0] = 0;
     memset(result, 0, sizeof *result);
+    for (int i = 0; i < nargs; i++) {
+        dpp_status st = check_value(c, &args[i], "argument", i + 1, 0);
+        if (st != DPP_OK)
+            return st;
+    }
+    for (int i = 0; i < ngiven; i++) {
+        dpp_status st = check_value(c, &given[i], "output", i + 1, 0);
+        if (st != DPP_OK)
+            return st;
+    }
     const Decl *d = program_find(p->ast, entry);
     if (!d || d->kind != DECL_ENTRY) {
         size_t used = (size_t)snprintf(c->error, sizeof c->error, "%s has no entry point '%s'", p->source->path,

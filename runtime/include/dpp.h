@@ -124,10 +124,13 @@ typedef struct dpp_program dpp_program;
 /* On failure *out is NULL and the message is in err. */
 dpp_status dpp_context_create(dpp_target target, const dpp_options *options, dpp_context **out, char *err,
                               size_t err_size);
+/* The context goes once no program of it is left: destroying it first is
+ * allowed, and it is freed with its last program. */
 void dpp_context_destroy(dpp_context *context);
 /* The message of the last failed call on this context (or ""). */
 const char *dpp_last_error(const dpp_context *context);
 const char *dpp_target_name(dpp_target target);
+dpp_target dpp_context_target(const dpp_context *context);
 /* What the context runs on, such as "NVIDIA H100 80GB HBM3 (sm_90, 132 SMs),
  * driver 13.0, NVRTC 13.0" or "the CPU". */
 const char *dpp_context_device(const dpp_context *context);
@@ -196,6 +199,10 @@ struct dpp_value {
 };
 
 dpp_value dpp_int(dpp_dtype dtype, int64_t v);
+/* v rounded to the precision of dtype (float32 and float16; others as they
+ * are): what dpp_float stores, so that a float64 run (dpp_options.float64)
+ * of float32 inputs sees exactly the float32 run's values. */
+double dpp_round_to(dpp_dtype dtype, double v);
 dpp_value dpp_float(dpp_dtype dtype, double v);
 dpp_value dpp_array(const dpp_npy *array); /* borrows */
 void dpp_value_free(dpp_value *value);

@@ -55,6 +55,19 @@ img = image(["--procedural", "24"], "procedural")
 check("procedural: an image", img is not None and img.shape == (18, 24, 3) and np.isfinite(img).all() and np.ptp(img) > 0.01,
       "blank or wrong shape")
 
+# the float64 reference render sees the float32 render's camera, rounded to
+# float32 (dpp_round_to: no optimiser may drop the rounding), on both
+# targets: the CPU's --f64 image is the interpreter's float64 image, bit
+# for bit, and within float32's error of the float32 image
+f64_cpu = image(["--procedural", "24", "--f64"], "f64_cpu")
+f64_interp = image(["--procedural", "24", "--f64", "--target", "interp"], "f64_interp")
+f32_cpu = image(["--procedural", "24"], "f32_cpu")
+if f64_cpu is not None and f64_interp is not None and f32_cpu is not None:
+    check("--f64 on the CPU equals the interpreter's float64 render", np.array_equal(f64_cpu, f64_interp),
+          f"max difference {np.abs(f64_cpu - f64_interp).max():.3g}")
+    err = float(np.abs(f32_cpu.astype(np.float64) - f64_cpu).max())
+    check("the float32 render is within 1e-5 of the float64 one", 0 < err < 1e-5, f"{err:.3g}")
+
 z, y, x = np.meshgrid(np.arange(10), np.arange(9), np.arange(12), indexing="ij")
 u8 = (255 * np.clip(1 - ((x - 5.5) ** 2 + (y - 4) ** 2 + (z - 4.5) ** 2) / 30, 0, 1)).astype(np.uint8)
 nifti(os.path.join(work, "a.nii"), u8, 2)

@@ -255,6 +255,53 @@ static void test_op_checks(void **state)
     assert_int_equal(dpp_context_create(DPP_TARGET_CPU, NULL, NULL, err, sizeof err), DPP_ERROR_ARGUMENT);
 }
 
+/* Misuse of the API is an error with a message, never a crash or a read
+ * past an array; a context destroyed before its programs lives on until
+ * the last of them is freed (ASan checks the order). */
+static void test_api_misuse(void **state)
+{
+    (void)state;
+    for (int t = 0; t < 2; t++) {
+        dpp_context *c = context(t ? DPP_TARGET_CPU : DPP_TARGET_INTERP, 0);
+        dpp_program *p = compile(c);
+        dpp_npy x = array_f32(8, 1.0f), y = array_f32(8, 2.0f);
+        dpp_value args[3] = {dpp_float(DPP_F32, 1.0), dpp_array(&x), dpp_array(&y)}, r;
+        args[2].array.count = 1000; /* disagrees with its shape */
+        assert_int_equal(dpp_run(p, "saxpy", args, 3, &r), DPP_ERROR_ARGUMENT);
+        assert_non_null(strstr(dpp_last_error(c), "argument 3: count is 1000, but its shape holds 8"));
+        args[2].array.count = 8;
+        args[2].array.data = NULL;
+        assert_int_equal(dpp_run(p, "saxpy", args, 3, &r), DPP_ERROR_ARGUMENT);
+        assert_non_null(strstr(dpp_last_error(c), "no data"));
+        args[2].array.data = y.data;
+        args[1].array.shape[0] = -8;
+        assert_int_equal(dpp_run(p, "saxpy", args, 3, &r), DPP_ERROR_ARGUMENT);
+        assert_non_null(strstr(dpp_last_error(c), "below zero"));
+        args[1].array.shape[0] = 8;
+        args[0].width = 0;
+        assert_int_equal(dpp_run(p, "saxpy", args, 3, &r), DPP_ERROR_ARGUMENT);
+        args[0].width = 1;
+        assert_int_equal(dpp_run(NULL, "saxpy", args, 3, &r), DPP_ERROR_ARGUMENT);
+        assert_int_equal(dpp_run(p, NULL, args, 3, &r), DPP_ERROR_ARGUMENT);
+        assert_int_equal(dpp_run(p, "saxpy", NULL, 3, &r), DPP_ERROR_ARGUMENT);
+        assert_int_equal(dpp_run(p, "saxpy", args, 3, NULL), DPP_ERROR_ARGUMENT);
+        dpp_program *none = p;
+        assert_int_equal(dpp_compile(NULL, "x.dpp", "", 0, &none), DPP_ERROR_ARGUMENT);
+        assert_null(none);
+        assert_string_equal(dpp_last_error(NULL), "no context");
+        dpp_get_stats(NULL, NULL);
+        dpp_context_trim(NULL);
+        dpp_program_free(NULL);
+        dpp_context_destroy(c); /* before its program */
+        assert_int_equal(dpp_run(p, "saxpy", args, 3, &r), DPP_OK); /* which still runs */
+        assert_true(((float *)r.array.data)[7] == 8.0f + 9.0f);
+        dpp_value_free(&r);
+        dpp_program_free(p); /* and frees the context */
+        free(x.data);
+        free(y.data);
+    }
+}
+
 static void test_tuple_results(void **state)
 {
     (void)state;
@@ -468,7 +515,7 @@ int main(int argc, char **argv)
     const struct CMUnitTest all[] = {
         cmocka_unit_test(test_saxpy_interp), cmocka_unit_test(test_saxpy_cpu),
         cmocka_unit_test(test_entry_params), cmocka_unit_test(test_type_bindings),
-        cmocka_unit_test(test_small_stack), cmocka_unit_test(test_op_checks),
+        cmocka_unit_test(test_small_stack), cmocka_unit_test(test_op_checks), cmocka_unit_test(test_api_misuse),
         cmocka_unit_test(test_tuple_results), cmocka_unit_test(test_float64_cpu),
         cmocka_unit_test(test_errors), cmocka_unit_test(test_two_threads),
     };
