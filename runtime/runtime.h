@@ -250,4 +250,19 @@ dpp_status cuda_sync(CudaTarget *target, int64_t counts[2], char *err, size_t er
  * source is NULL). */
 bool cuda_pending(const CudaTarget *target, const Source *source);
 
+/* ---- values (values.c) ---- */
+
+/* Sets the context's message (dpp_last_error) and returns status. */
+dpp_status runtime_fail(dpp_context *c, dpp_status status, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+/* A tuple whose fields are all one scalar type lies in memory as an array
+ * of that type: the field type, with *count the fields; NULL otherwise. */
+const Type *uniform_tuple(const Type *t, int64_t *count);
+/* The entry's result of type t from the output buffers the plan left
+ * (outputs[*next] onwards), as the generated C laid them out. */
+bool build_result(const IrProgram *ir, const Type *t, void **outputs, int *next, const HostValue *hosts,
+                  dpp_value *v, bool *preset);
+/* An argument as the interpreter's value, and its result back. */
+dpp_status to_interp(dpp_context *c, Interp *I, const Type *t, const dpp_value *a, bool float64, Value *out);
+void from_interp(const Type *t, Value x, bool float64, dpp_value *v);
+
 #endif
