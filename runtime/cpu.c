@@ -184,7 +184,8 @@ static void cpu_release(void *ctx, void *p, size_t size)
 static dpp_status cpu_copy(void *ctx, void *dst, const void *src, size_t size, char *err, size_t err_size)
 {
     (void)ctx, (void)err, (void)err_size;
-    memcpy(dst, src, size);
+    if (size) /* an empty array may have no buffer at all */
+        memcpy(dst, src, size);
     return DPP_OK;
 }
 

@@ -256,7 +256,7 @@ static bool run_loop(Exec *X, const IrLoop *loop, const PlanStep *steps, int nst
     if (count <= 0)
         for (int s = 0; s < loop->nstate; s++) {
             int r = loop->result[s]->id;
-            if (X->base[r] != X->B[loop->init[s]->id]) {
+            if (X->base[r] != X->B[loop->init[s]->id] && X->bytes[r] > 0) {
                 dpp_status st = X->be->copy(X->be_ctx, X->base[r], X->B[loop->init[s]->id],
                                             (size_t)(loop->in_place[s] ? X->bytes[r] : X->bytes[r] / 2), X->err,
                                             X->err_size);
