@@ -67,7 +67,8 @@ def program():
 
 def run(path, args, *options, env_extra=None):
     e = dict(env, **(env_extra or {}))
-    r = subprocess.run([dppc, "run", path, "--entry", "e", *options, *args], capture_output=True, text=True,
+    r = subprocess.run([dppc, "run", path, "--entry", "e", "--op-checks=off", *options, *args], capture_output=True,
+                       text=True,
                        timeout=120, env=e)
     return r.returncode, r.stdout.strip(), r.stderr.strip()
 

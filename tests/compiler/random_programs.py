@@ -259,7 +259,9 @@ def run(p, tag, target):
     with open(src, "w") as f:
         f.write(p.text())
     out = os.path.join(work, f"{tag}_{target.replace(' ', '_').replace('-', '')}.npy")
-    cmd = [dppc, "run", src, "--entry", "main", *inputs(p, tag), "-o", out, *target.split()]
+    # the generator's operators are fixed and known to pass their checks
+    # (check_ops.py tests the checker): not sampled again for every program
+    cmd = [dppc, "run", src, "--entry", "main", *inputs(p, tag), "-o", out, "--op-checks=off", *target.split()]
     env = dict(os.environ)
     if "wrong" in target:
         cmd.remove("wrong")
