@@ -237,34 +237,6 @@ r = run("--procedural", "16", "-o", "/dev/null")
 check("-o /dev/null writes into the device", r.returncode == 0 and os.path.stat.S_ISCHR(os.stat("/dev/null").st_mode),
       r.stderr[-300:])
 
-# A failed write (the file-size limit stands in for a full disk) leaves the
-# PNG and .npy that were there byte for byte; a device is written in place.
-import resource
-import signal
-
-
-def limited():
-    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-    resource.setrlimit(resource.RLIMIT_FSIZE, (300, 300))
-
-
-png, npy = os.path.join(work, "kept.png"), os.path.join(work, "kept.npy")
-first = run("--procedural", "16", "-o", png, "--npy", npy)
-kept_png, kept_npy = open(png, "rb").read(), open(npy, "rb").read()
-r = subprocess.run([dpprender, "--target", "cpu", "--size", "40x30", "--procedural", "16", "-o", png],
-                   capture_output=True, text=True, timeout=300, preexec_fn=limited)
-check("a failed PNG write is an error", r.returncode == 1 and "as it was" in r.stderr, r.stderr[-300:])
-check("...and the PNG there is as it was", open(png, "rb").read() == kept_png)
-r = subprocess.run([dpprender, "--target", "cpu", "--size", "40x30", "--procedural", "16", "-o",
-                    os.path.join(work, "other.png"), "--npy", npy],
-                   capture_output=True, text=True, timeout=300, preexec_fn=limited)
-check("a failed .npy write is an error, the .npy there as it was", r.returncode == 1 and
-      open(npy, "rb").read() == kept_npy, r.stderr[-300:])
-check("no temporary is left behind", not [f for f in os.listdir(work) if f.startswith(".kept.")])
-r = run("--procedural", "16", "-o", "/dev/null")
-check("-o /dev/null writes into the device", r.returncode == 0 and os.path.stat.S_ISCHR(os.stat("/dev/null").st_mode),
-      r.stderr[-300:])
-
 # 1 GiB of zeros after the voxels in a few MB of file: read no further
 # than the voxels, as the process's own peak memory shows (well below the
 # 1 GiB that inflating it all would hold, sanitizers included)
