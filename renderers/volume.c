@@ -10,8 +10,6 @@
 #include <string.h>
 #include <zlib.h>
 
-#include <fcntl.h>
-#include <sys/stat.h>
 #include <unistd.h>
 
 #define MAX_BYTES ((size_t)1 << 36) /* 64 GiB: larger is not a volume we render */
@@ -31,40 +29,21 @@ static int fail(char *err, size_t size, const char *path, const char *fmt, ...)
 #define NIFTI_HEADER 348
 #define MAX_OFFSET ((size_t)1 << 24) /* 16 MiB of header extensions: more is not a volume */
 
-/* A regular file's descriptor, or -1 with the problem named: a directory,
- * a device, a FIFO (opened without waiting for a writer) or a socket is
- * refused before anything is read from it. */
-static int open_regular(const char *path, int64_t *file_size, char *err, size_t err_size)
-{
-    int fd = open(path, O_RDONLY | O_NONBLOCK | O_CLOEXEC);
-    if (fd < 0) {
-        fail(err, err_size, path, "cannot open: %s", strerror(errno));
-        return -1;
-    }
-    struct stat st;
-    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-        fail(err, err_size, path, "not a regular file (%s)", S_ISDIR(st.st_mode) ? "a directory"
-                                                           : S_ISFIFO(st.st_mode) ? "a pipe"
-                                                           : S_ISCHR(st.st_mode) || S_ISBLK(st.st_mode) ? "a device"
-                                                                                                        : "not a file");
-        close(fd);
-        return -1;
-    }
-    *file_size = (int64_t)st.st_size;
-    fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) & ~O_NONBLOCK);
-    return fd;
-}
-
-/* The same, read through zlib (gzip-compressed or not). */
+/* A regular file (dpp_open_regular: a directory, a device or a FIFO is
+ * refused before anything is read), read through zlib, gzip-compressed or
+ * not. */
 static gzFile open_regular_gz(const char *path, int64_t *file_size, char *err, size_t err_size)
 {
-    int fd = open_regular(path, file_size, err, err_size);
-    if (fd < 0)
+    FILE *file = dpp_open_regular(path, 0, file_size, err, err_size);
+    if (!file)
         return NULL;
-    gzFile f = gzdopen(fd, "rb");
+    int fd = dup(fileno(file)); /* zlib's own, closed by gzclose */
+    fclose(file);
+    gzFile f = fd >= 0 ? gzdopen(fd, "rb") : NULL;
     if (!f) {
-        close(fd);
-        fail(err, err_size, path, "out of memory opening it");
+        if (fd >= 0)
+            close(fd);
+        fail(err, err_size, path, "cannot open: %s", fd < 0 ? strerror(errno) : "out of memory");
     }
     return f;
 }
@@ -367,14 +346,9 @@ int volume_read_raw(const char *path, const int dims[3], const char *type, bool 
             return fail(err, err_size, path, "--dims needs three positive extents");
     size_t es = dpp_dtype_size(dt), need = (size_t)dims[0] * (size_t)dims[1] * (size_t)dims[2] * es;
     int64_t have = 0;
-    int fd = open_regular(path, &have, err, err_size);
-    if (fd < 0)
+    FILE *f = dpp_open_regular(path, 0, &have, err, err_size);
+    if (!f)
         return -1;
-    FILE *f = fdopen(fd, "rb");
-    if (!f) {
-        close(fd);
-        return fail(err, err_size, path, "cannot open: %s", strerror(errno));
-    }
     if ((uint64_t)have != need) {
         fclose(f);
         return fail(err, err_size, path, "%lld bytes, but %d x %d x %d voxels of %s need %zu", (long long)have,

@@ -17,6 +17,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <time.h>
 #include <unistd.h>
 
 FILE *dpp_open_regular(const char *path, int64_t max_bytes, int64_t *size, char *err, size_t err_size)
@@ -53,86 +54,90 @@ FILE *dpp_open_regular(const char *path, int64_t max_bytes, int64_t *size, char 
     return f;
 }
 
+/* Runs the writer on f, then flushes (and with sync, fsyncs) and closes f:
+ * 0, or the errno of the first step that failed (EIO when the writer
+ * failed without one). */
+static int write_through(FILE *f, int (*write)(FILE *f, void *ctx), void *ctx, bool sync)
+{
+    errno = 0;
+    int failed = write(f, ctx) != 0 ? (errno ? errno : EIO) : 0;
+    if (!failed && fflush(f) != 0)
+        failed = errno;
+    if (!failed && sync && fsync(fileno(f)) != 0 && errno != EINVAL) /* EINVAL: a file that cannot sync */
+        failed = errno;
+    if (fclose(f) != 0 && !failed)
+        failed = errno;
+    return failed;
+}
+
 /* A target that exists and is not a regular file (a device such as
  * /dev/null or /dev/stdout, a FIFO) is written in place: renaming over it
  * would replace the device node. */
 static int write_in_place(const char *path, int (*write)(FILE *f, void *ctx), void *ctx, char *err, size_t err_size)
 {
     FILE *f = fopen(path, "wb");
-    if (!f) {
-        snprintf(err, err_size, "%s: cannot write it: %s", path, strerror(errno));
-        return -1;
+    int failed = f ? write_through(f, write, ctx, false) : errno;
+    if (failed)
+        snprintf(err, err_size, "%s: cannot write it: %s", path, strerror(failed));
+    return failed ? -1 : 0;
+}
+
+/* A new file beside path, made with O_EXCL (so a link planted at its name
+ * is never followed) and mode 0666 less the umask, as any new file; its
+ * name in tmp. */
+static int create_temporary(const char *path, char *tmp, size_t size)
+{
+    static _Atomic unsigned counter;
+    const char *slash = strrchr(path, '/');
+    int dir = slash ? (int)(slash - path) + 1 : 0;
+    for (int attempt = 0; attempt < 100; attempt++) {
+        struct timespec now;
+        clock_gettime(CLOCK_REALTIME, &now);
+        snprintf(tmp, size, "%.*s.%s.%ld.%u.%lx", dir, path, path + dir, (long)getpid(), counter++,
+                 (unsigned long)now.tv_nsec);
+        int fd = open(tmp, O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+        if (fd >= 0 || errno != EEXIST)
+            return fd;
     }
-    int status = write(f, ctx);
-    int saved = errno;
-    if (fflush(f) != 0 && status == 0) {
-        status = -1;
-        saved = errno;
-    }
-    if (fclose(f) != 0 && status == 0) {
-        status = -1;
-        saved = errno;
-    }
-    if (status != 0)
-        snprintf(err, err_size, "%s: cannot write it: %s", path, saved ? strerror(saved) : "writing failed");
-    return status == 0 ? 0 : -1;
+    return -1;
 }
 
 int dpp_write_atomic(const char *path, int (*write)(FILE *f, void *ctx), void *ctx, char *err, size_t err_size)
 {
     struct stat target;
-    if (stat(path, &target) == 0 && !S_ISREG(target.st_mode)) {
-        if (S_ISDIR(target.st_mode)) {
-            snprintf(err, err_size, "%s: is a directory", path);
-            return -1;
-        }
-        return write_in_place(path, write, ctx, err, err_size);
+    bool exists = stat(path, &target) == 0;
+    if (exists && S_ISDIR(target.st_mode)) {
+        snprintf(err, err_size, "%s: is a directory", path);
+        return -1;
     }
+    if (exists && !S_ISREG(target.st_mode))
+        return write_in_place(path, write, ctx, err, err_size);
     /* the temporary: beside the target, so that rename replaces it in one step */
-    size_t n = strlen(path);
-    char *tmp = malloc(n + 16);
+    size_t size = strlen(path) + 64;
+    char *tmp = malloc(size);
     if (!tmp) {
         snprintf(err, err_size, "%s: out of memory", path);
         return -1;
     }
-    const char *slash = strrchr(path, '/');
-    size_t dir = slash ? (size_t)(slash - path) + 1 : 0;
-    snprintf(tmp, n + 16, "%.*s.%s.XXXXXX", (int)dir, path, path + dir);
-    int fd = mkostemp(tmp, O_CLOEXEC);
+    int fd = create_temporary(path, tmp, size);
     if (fd < 0) {
         snprintf(err, err_size, "%s: cannot write there: %s", path, strerror(errno));
         free(tmp);
         return -1;
     }
-    /* the mode a new file would get (mkostemp makes 0600) */
-    mode_t mask = umask(0);
-    umask(mask);
-    struct stat old;
-    fchmod(fd, stat(path, &old) == 0 && S_ISREG(old.st_mode) ? old.st_mode & 07777 : 0666 & ~mask);
+    if (exists)
+        fchmod(fd, target.st_mode & 07777); /* the file it replaces keeps its mode */
     FILE *f = fdopen(fd, "wb");
-    int status = f ? write(f, ctx) : -1;
-    int saved = errno;
-    if (f && fflush(f) != 0 && status == 0) {
-        status = -1;
-        saved = errno;
-    }
-    if (f && status == 0 && fsync(fileno(f)) != 0 && errno != EINVAL) {
-        status = -1;
-        saved = errno;
-    }
-    if (f ? fclose(f) != 0 && status == 0 : (close(fd), 1)) {
-        status = -1;
-        saved = errno;
-    }
-    if (status == 0 && rename(tmp, path) != 0) {
-        status = -1;
-        saved = errno;
-    }
-    if (status != 0) {
+    int failed = f ? write_through(f, write, ctx, true) : errno;
+    if (!f)
+        close(fd);
+    if (!failed && rename(tmp, path) != 0)
+        failed = errno;
+    if (failed) {
         unlink(tmp);
         snprintf(err, err_size, "%s: cannot write it: %s (a file there before is as it was)", path,
-                 saved ? strerror(saved) : "writing failed");
+                 strerror(failed));
     }
     free(tmp);
-    return status == 0 ? 0 : -1;
+    return failed ? -1 : 0;
 }
