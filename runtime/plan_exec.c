@@ -40,6 +40,14 @@ typedef struct {
 } Exec;
 
 
+/* The line and column of a place in the program, 0 and 0 when unknown. */
+static void locate(const Exec *X, Range range, int32_t *line, int32_t *col)
+{
+    *line = *col = 0;
+    if (X->source && range.begin >= 0 && range.begin < X->source->length)
+        source_position(X->source, range.begin, line, col);
+}
+
 /* never empty: a clamped read of an empty array reads valid memory */
 static size_t alloc_size(int64_t bytes) { return bytes < 64 ? 64 : (size_t)bytes; }
 
@@ -68,9 +76,8 @@ static bool allocate(Exec *X, int node)
     void *p = X->be->alloc(X->be_ctx, size);
     if (!p) {
         const IrNode *n = X->ir->nodes[node];
-        int32_t line = 0, col = 0;
-        if (X->source && n->range.begin >= 0 && n->range.begin < X->source->length)
-            source_position(X->source, n->range.begin, &line, &col);
+        int32_t line, col;
+        locate(X, n->range, &line, &col);
         static const char *const kinds[] = {"input", "map", "reduce", "scan", "exclusive scan", "array"};
         char what[160];
         if (n->name)
@@ -152,9 +159,8 @@ static bool check_extents(Exec *X, int loop)
         long long na = a.i[0] < 0 ? 0 : (long long)a.i[0], nb = b.i[0] < 0 ? 0 : (long long)b.i[0];
         if (!when.i[0] || na == nb)
             continue;
-        int32_t line = 0, col = 0;
-        if (X->source && k->range.begin >= 0 && k->range.begin < X->source->length)
-            source_position(X->source, k->range.begin, &line, &col);
+        int32_t line, col;
+        locate(X, k->range, &line, &col);
         snprintf(X->err, X->err_size, "%s:%d:%d: runtime error: map over arrays of different lengths: %lld and %lld",
                  X->source ? X->source->path : "program", line, col, na, nb);
         X->status = DPP_ERROR_RUN;
