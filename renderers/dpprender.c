@@ -1007,6 +1007,9 @@ int main(int argc, char **argv)
     o.float64 = float64;
     o.pairwise = pairwise;
     o.count_samples = sc.count_samples;
+    /* the renderers' operators are the project's own, tested once by
+     * tests/compiler/check_ops.py rather than sampled at every start */
+    o.check_ops = DPP_CHECK_OPS_OFF;
     dpp_context *ctx = NULL;
     char err[1024];
     dpp_target t = !target ? DPP_TARGET_CUDA : !strcmp(target, "cuda") ? DPP_TARGET_CUDA

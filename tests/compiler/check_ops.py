@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 dppc, here, examples = sys.argv[1], sys.argv[2], sys.argv[3]
+renderers = os.path.join(os.path.dirname(examples.rstrip("/")), "..", "renderers")
 failures = []
 
 r = subprocess.run([dppc, "--check-ops", os.path.join(here, "ops", "bad.dpp")], capture_output=True, text=True)
@@ -20,7 +21,12 @@ if "'pairs'" in out:
     failures.append(f"'pairs' is associative with a true neutral element, yet:\n{out}")
 if "4 operators checked" not in out or "3 failed" not in out:
     failures.append(f"summary line wrong:\n{out}")
-for path in sorted(glob.glob(os.path.join(examples, "*.dpp"))):
+# the examples' and the renderers' operators all pass (dpprender does not
+# sample its own at every start: this is where they are tested)
+shipped = sorted(glob.glob(os.path.join(examples, "*.dpp")) + glob.glob(os.path.join(renderers, "*.dpp")))
+if not any(p.endswith("render.dpp") for p in shipped):
+    failures.append(f"render.dpp not found under {renderers}")
+for path in shipped:
     r = subprocess.run([dppc, "--check-ops", path], capture_output=True, text=True)
     if r.returncode != 0 or "warning" in r.stdout:
         failures.append(f"{os.path.basename(path)}: {r.stdout}")
