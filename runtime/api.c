@@ -299,8 +299,18 @@ dpp_status dpp_compile(dpp_context *c, const char *path, const char *text, size_
 static dpp_status compile_typed(dpp_context *c, const char *path, const char *text, size_t length,
                                 const dpp_type_binding *types, int ntypes, dpp_program **out);
 
-/* A compilation or an interpreter's run, on the library's own stack
- * (runtime_on_stack: the passes recurse as deep as the program nests). */
+/* fn(job) on the library's own stack (runtime_on_stack: the compiler's
+ * passes and the interpreter recurse as deep as the program nests); the
+ * status fn left in *status, or an error when no thread could start. */
+static dpp_status on_stack(dpp_context *c, void (*fn)(void *), void *job, const dpp_status *status)
+{
+    if (!runtime_on_stack(fn, job))
+        return fail(c, DPP_ERROR_MEMORY, "cannot start a thread with %zu MB of stack to compile or interpret on",
+                    RUNTIME_STACK_BYTES >> 20);
+    return *status;
+}
+
+/* A compilation, run by on_stack. */
 typedef struct {
     dpp_context *c;
     const char *path, *text;
@@ -331,10 +341,7 @@ dpp_status dpp_compile_typed(dpp_context *c, const char *path, const char *text,
     if (!text && length)
         return fail(c, DPP_ERROR_ARGUMENT, "dpp_compile: no text (NULL) of %zu bytes", length);
     CompileJob job = {c, path, text ? text : "", length, types, ntypes, NULL, NULL, out, DPP_OK};
-    if (!runtime_on_stack(compile_job, &job))
-        return fail(c, DPP_ERROR_MEMORY, "cannot start the compiler's thread (%zu MB of stack)",
-                    RUNTIME_STACK_BYTES >> 20);
-    return job.status;
+    return on_stack(c, compile_job, &job, &job.status);
 }
 
 static dpp_status compile_typed(dpp_context *c, const char *path, const char *text, size_t length,
@@ -416,10 +423,7 @@ dpp_status dpp_compile_checked(dpp_context *c, const struct Source *source, cons
                                            "%s it", source->path, ast->promote_f32 ? "with" : "without",
                     promote ? "needs" : "does not want");
     CompileJob job = {.c = c, .source = source, .ast = ast, .out = out};
-    if (!runtime_on_stack(compile_checked_job, &job))
-        return fail(c, DPP_ERROR_MEMORY, "cannot start the compiler's thread (%zu MB of stack)",
-                    RUNTIME_STACK_BYTES >> 20);
-    return job.status;
+    return on_stack(c, compile_checked_job, &job, &job.status);
 }
 
 dpp_status dpp_compile_file(dpp_context *c, const char *path, dpp_program **out)
@@ -687,10 +691,7 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
         /* an entry's first run compiles it: lowering and emitting recurse
          * as deep as the program nests, on the library's stack */
         PrepareJob job = {p, en, DPP_OK};
-        dpp_status st = runtime_on_stack(prepare_job, &job)
-                            ? job.status
-                            : fail(c, DPP_ERROR_MEMORY, "cannot start the compiler's thread (%zu MB of stack)",
-                                   RUNTIME_STACK_BYTES >> 20);
+        dpp_status st = on_stack(c, prepare_job, &job, &job.status);
         if (st != DPP_OK) {
             en->failed = true;
             return st;
@@ -994,10 +995,7 @@ static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, 
         return run_here(p, entry, args, nargs, given, ngiven, mode, result);
     /* the interpreter recurses as deep as the program nests */
     RunJob job = {p, entry, args, nargs, given, ngiven, mode, result, DPP_OK};
-    if (!runtime_on_stack(run_job, &job))
-        return fail(c, DPP_ERROR_MEMORY, "cannot start the interpreter's thread (%zu MB of stack)",
-                    RUNTIME_STACK_BYTES >> 20);
-    return job.status;
+    return on_stack(c, run_job, &job, &job.status);
 }
 
 /* A value as the caller built it is whole: a known kind and dtype, an
