@@ -12,6 +12,7 @@
 
 #include <ctype.h>
 #include <errno.h>
+#include <float.h>
 #include <math.h>
 #include <png.h>
 #include <stdarg.h>
@@ -62,13 +63,17 @@ static const char usage[] =
     "                          f32 volume is widened): the reference for a render's error\n"
     "  --brick N               empty-space skipping over bricks of N^3 voxels (default 8)\n"
     "  --no-skip               take every sample inside the volume's box\n"
+    "  --max-samples N         the most samples a render may take (default 1e11)\n"
     "  --count-samples         count the volume samples taken (the counting kernels\n"
     "                          are a little slower: time without it)\n"
     "  --preclassify           sr on an RGBA volume classified first (four f32 a voxel),\n"
     "                          as the paper's PyTorch renderers did, to measure its cost\n"
     "output:\n"
     "  -o FILE.png             the image (default out/render.png)\n"
-    "  --npy FILE.npy          the linear image, float32 [h][w][3] (float64 with --f64)\n"
+    "  --npy FILE.npy          the linear image, float32 [h][w][3] (float64 with --f64);\n"
+    "                          named as the PNGs are with --frames or lists\n"
+    "  --allow-nonfinite       write an image that holds NaN or inf (otherwise an\n"
+    "                          error naming the first such pixel)\n"
     "  --repeat N              render N more times and print their median kernel time\n"
     "  --scene DIR             also write the render's inputs (volume, transfer\n"
     "                          function, occupancy grid, camera) for bench/gpu/marcher\n"
@@ -151,10 +156,16 @@ static void tf_from_points(const TfPoint *p, int n, float *tf)
 }
 
 /* Checks and appends one control point; 0, or an error naming where. */
+/* x is a finite number float32 can hold */
+static bool fits_f32(double x) { return isfinite(x) && fabs(x) <= FLT_MAX; }
+
 static int tf_point(const char *name, const char *where, const double *v, TfPoint *pts, int *n)
 {
     if (v[0] < 0 || v[0] > 1 || v[4] < 0)
         return die("%s:%s: expected value,r,g,b,kappa with value in [0, 1] and kappa >= 0", name, where);
+    for (int k = 1; k < 5; k++)
+        if (!fits_f32(v[k]))
+            return die("%s:%s: %g is beyond float32's range, in which the renderers compute", name, where, v[k]);
     if (*n && v[0] < pts[*n - 1].at)
         return die("%s:%s: values must not decrease", name, where);
     if (*n == 1024)
@@ -445,6 +456,8 @@ typedef struct {
     bool preclassify;
     int brick; /* empty-space skipping over bricks of brick^3 voxels; 0: none */
     bool count_samples;
+    bool allow_nonfinite;  /* --allow-nonfinite: write images that hold NaN or inf */
+    double max_samples;    /* --max-samples: the most samples a render may take */
     const char *scene_dir; /* --scene: where the render's inputs are written */
     int repeat;            /* --repeat: renders after the first, for a median kernel time */
 } Scene;
@@ -586,6 +599,57 @@ static dpp_value vec3(const double *v)
 /* the most samples a ray takes (a 4096^3 volume at the default step takes 14,189) */
 #define MAX_SAMPLES (1 << 24)
 
+/* the most samples a render takes unless --max-samples raises it: a
+ * 4096x4096 image of a 1024^3 volume at the default step takes 6e10 */
+#define DEFAULT_MAX_SAMPLES 1e11
+
+/* The camera, the sample step and the transfer function's kappa per world
+ * unit (tfk, already scaled) as the renderers receive them, in float32:
+ * a voxel spacing so small or so large that they leave float32's range
+ * would give NaN or blank images, so it is refused here. */
+static int check_camera(const Volume *vol, const double *eye, const double *right, const double *up, double step,
+                        const float *tf, double density, double vox)
+{
+    const double *sp = vol->spacing;
+    for (int i = 0; i < 3; i++)
+        if (!(sp[i] >= FLT_MIN && sp[i] <= FLT_MAX))
+            return die("the voxel spacing %g x %g x %g is outside float32's normal range (%g to %g), in which the "
+                       "renderers compute; rescale the volume's spacing",
+                       sp[0], sp[1], sp[2], FLT_MIN, FLT_MAX);
+    double worst = step;
+    for (int i = 0; i < 3; i++)
+        worst = fmax(worst, fmax(fabs(eye[i]), fmax(fabs(right[i]), fabs(up[i]))));
+    if (!(step >= FLT_MIN) || !fits_f32(worst))
+        return die("the voxel spacing %g x %g x %g puts the camera %g from the origin with a sample step of %g, "
+                   "beyond float32's range; rescale the volume's spacing",
+                   sp[0], sp[1], sp[2], worst, step);
+    double kmax = 0;
+    for (int i = 0; i < TF_SIZE; i++)
+        kmax = fmax(kmax, tf[4 * i + 3]);
+    double k = kmax * density / vox;
+    if (!fits_f32(k) || !fits_f32(k * step))
+        return die("the transfer function's kappa %g times --density %g over the voxel spacing %g is %g a world "
+                   "unit, beyond float32's range; lower --density or the transfer function's kappa",
+                   kmax, density, vox, k);
+    return 0;
+}
+
+/* A rendered image holds only finite numbers, or the render is an error
+ * naming the first pixel that does not (the image is [h][w][3]). */
+static int check_finite(const dpp_npy *img, const Scene *sc)
+{
+    for (int64_t i = 0; i < img->count; i++) {
+        double x = img->dtype == DPP_F64 ? ((const double *)img->data)[i] : ((const float *)img->data)[i];
+        if (!isfinite(x))
+            return die("pixel (%lld, %lld) of the %dx%d image is %s in %s: the render left float32's range or read "
+                       "a non-finite value; likely causes: the transfer function's colours or kappa, or --density %g, "
+                       "too large; --allow-nonfinite writes the image anyway",
+                       (long long)(i / 3 % sc->w), (long long)(i / 3 / sc->w), sc->w, sc->h, isnan(x) ? "NaN" : "inf",
+                       (const char *[]){"red", "green", "blue"}[i % 3], sc->density);
+    }
+    return 0;
+}
+
 /* --scene DIR: the inputs of a render as a hand-written renderer reads them
  * (bench/gpu/marcher.cu): the volume, the transfer function (r, g, b, kappa
  * per world unit) and the occupancy grid as .npy, the scalars in scene.txt,
@@ -678,6 +742,11 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
         return die("--step %g gives %.0f samples a ray across this volume, more than the %d a render takes", sc->step,
                    steps, MAX_SAMPLES);
     int nsamples = (int)steps;
+    double total = steps * sc->w * sc->h;
+    if (total > sc->max_samples)
+        return die("a %dx%d render at --step %g takes %.3g samples (%d a ray), more than --max-samples %.3g; "
+                   "raise --step or --max-samples",
+                   sc->w, sc->h, sc->step, total, nsamples, sc->max_samples);
     /* the transfer function's [0, 1] spans the range; kappa is per voxel of the smallest spacing */
     double lo = sc->have_range ? sc->range[0] : vol->lo, hi = sc->have_range ? sc->range[1] : vol->hi;
     double span = hi > lo ? hi - lo : 1;
@@ -690,6 +759,10 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     tfa.shape[0] = TF_SIZE;
     tfa.shape[1] = 4;
     double sp[3] = {vol->spacing[0], vol->spacing[1], vol->spacing[2]};
+    if (check_camera(vol, eye, right, up, step, tf, sc->density, vox)) {
+        free(tfk);
+        return 1;
+    }
     /* without skipping: one brick, occupied */
     float one = 1;
     dpp_npy whole = {.dtype = DPP_F32, .ndim = 3, .count = 1, .data = &one};
@@ -712,16 +785,20 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     set_input(&in, "nsamples", dpp_int(DPP_I32, nsamples));
     set_input(&in, "background", vec3(sc->background));
     set_input(&in, "tiles", dpp_int(DPP_I32, sc->tiles));
+    /* a brick larger than the volume is one brick over all of it */
+    int64_t largest = a->shape[0] > a->shape[1] ? a->shape[0] : a->shape[1];
+    largest = largest > a->shape[2] ? largest : a->shape[2];
+    int brick = sc->brick < largest ? sc->brick : (int)largest;
     if (sc->brick && !sc->preclassify) {
-        if (!oc->made && make_occupancy(ctx, prog, &in, sc->brick, oc)) {
+        if (!oc->made && make_occupancy(ctx, prog, &in, brick, oc)) {
             free(tfk);
             return 1;
         }
         if (!quiet)
             printf("dpprender: occupancy grid: %lld of %lld bricks of %d^3 voxels occupied, made in %.2f ms\n",
-                   (long long)oc->occupied, (long long)oc->bricks, sc->brick, oc->ms);
+                   (long long)oc->occupied, (long long)oc->bricks, brick, oc->ms);
         set_input(&in, "occ", dpp_array(&oc->grid.array));
-        set_input(&in, "brick", dpp_int(DPP_I32, sc->brick));
+        set_input(&in, "brick", dpp_int(DPP_I32, brick));
     }
     dpp_value args[MAX_INPUTS];
     int nargs = 0;
@@ -807,8 +884,8 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     if (!quiet && sc->count_samples)
         printf("dpprender: samples taken: %lld of %lld (%d a ray)\n", (long long)s.samples_evaluated,
                (long long)nsamples * sc->w * sc->h, nsamples);
-    int status = 0;
-    if (png)
+    int status = sc->allow_nonfinite ? 0 : check_finite(&r.array, sc);
+    if (png && !status)
         status = write_png(png, &r.array, sc->w, sc->h);
     if (!status && npy) {
         char err[512];
@@ -845,7 +922,8 @@ int main(int argc, char **argv)
     const char *methods[MAX_LIST] = {"sr"};
     int nmethods = 1, nsizes = 1, sizes[MAX_LIST][2] = {{512, 512}};
     Scene sc = {.method = "sr", .w = 512, .h = 512, .tiles = 4, .azimuth = 30, .elevation = 20, .distance = 1.6,
-                .fov = 30, .step = 0.5, .density = 1, .brick = 8};
+                .fov = 30, .step = 0.5, .density = 1, .brick = 8,
+                .max_samples = DEFAULT_MAX_SAMPLES};
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -907,8 +985,9 @@ int main(int argc, char **argv)
             up_axis = v[0] - 'x';
         } else if (!strcmp(a, "--background")) {
             NEED();
-            if (!parse_doubles(v, sc.background, 3))
-                return die("--background needs R,G,B, not '%s'", v);
+            if (!parse_doubles(v, sc.background, 3) || !fits_f32(sc.background[0]) || !fits_f32(sc.background[1]) ||
+                !fits_f32(sc.background[2]))
+                return die("--background needs R,G,B, numbers float32 can hold, not '%s'", v);
         } else if (!strcmp(a, "--range")) {
             NEED();
             if (!parse_doubles(v, sc.range, 2) || !(sc.range[1] > sc.range[0]))
@@ -948,6 +1027,13 @@ int main(int argc, char **argv)
                 return die("--brick needs a size from 1 to 1024 voxels, not '%s'", v);
         } else if (!strcmp(a, "--no-skip")) {
             sc.brick = 0;
+        } else if (!strcmp(a, "--max-samples")) {
+            NEED();
+            if (!parse_doubles(v, d, 1) || !(d[0] >= 1))
+                return die("--max-samples needs a number of samples of at least 1, not '%s'", v);
+            sc.max_samples = d[0];
+        } else if (!strcmp(a, "--allow-nonfinite")) {
+            sc.allow_nonfinite = true;
         } else if (!strcmp(a, "--count-samples")) {
             sc.count_samples = true;
         } else if (!strcmp(a, "--texture")) {
@@ -1070,6 +1156,10 @@ int main(int argc, char **argv)
             return oc.ctx ? 1 : die("%s", err);
         }
     }
+    /* with --frames or lists, FILE.npy becomes FILE_0000.npy ... as the PNGs do */
+    char npyname[4096];
+    const char *npydot = npy ? strrchr(npy, '.') : NULL;
+    int npystem = npy ? (int)(npydot ? (size_t)(npydot - npy) : strlen(npy)) : 0;
     if (frames) {
         /* an orbit: FILE_0000.png ... with a progress bar */
         const char *dot = strrchr(png, '.');
@@ -1077,14 +1167,18 @@ int main(int argc, char **argv)
         for (int f = 0; f < frames && !status; f++) {
             char name[4096];
             snprintf(name, sizeof name, "%.*s_%04d.png", (int)stem, png, f);
-            status = render_frame(ctx, prog, &vol, tf, &sc, &oc, sc.azimuth + 360.0 * f / frames, name, NULL, true);
+            if (npy)
+                snprintf(npyname, sizeof npyname, "%.*s_%04d.npy", npystem, npy, f);
+            status = render_frame(ctx, prog, &vol, tf, &sc, &oc, sc.azimuth + 360.0 * f / frames, name,
+                                  npy ? npyname : NULL, true);
             int done = 40 * (f + 1) / frames;
             fprintf(stderr, "\r[%.*s%*s] %d/%d", done, "########################################", 40 - done, "", f + 1,
                     frames);
         }
         fprintf(stderr, "\n");
         if (!status)
-            printf("dpprender: wrote %d frames, %.*s_0000.png ...\n", frames, (int)stem, png);
+            printf("dpprender: wrote %d frames, %.*s_0000.png%s%.*s%s ...\n", frames, (int)stem, png,
+                   npy ? " and " : "", npystem, npy ? npy : "", npy ? "_0000.npy" : "");
     } else if (nmethods * nsizes == 1) {
         status = render_frame(ctx, prog, &vol, tf, &sc, &oc, sc.azimuth, png, npy, false);
         if (!status)
@@ -1102,10 +1196,12 @@ int main(int argc, char **argv)
                 sc.h = sizes[i][1];
                 sc.method = methods[m];
                 snprintf(name, sizeof name, "%.*s_%s_%dx%d.png", (int)stem, png, sc.method, sc.w, sc.h);
-                if (render_frame(ctx, prog, &vol, tf, &sc, &oc, sc.azimuth, name, NULL, false))
+                if (npy)
+                    snprintf(npyname, sizeof npyname, "%.*s_%s_%dx%d.npy", npystem, npy, sc.method, sc.w, sc.h);
+                if (render_frame(ctx, prog, &vol, tf, &sc, &oc, sc.azimuth, name, npy ? npyname : NULL, false))
                     failed++;
                 else
-                    printf("dpprender: wrote %s\n", name);
+                    printf("dpprender: wrote %s%s%s\n", name, npy ? " and " : "", npy ? npyname : "");
             }
         }
         if (failed)

@@ -226,8 +226,14 @@ int volume_read_nifti(const char *path, Volume *out, char *err, size_t err_size)
         fail(err, err_size, path, "NIfTI datatype %d is not supported (u8, i8, i16, u16, i32, u32, f32, f64 are)", type);
         goto done;
     }
-    for (int i = 1; i <= 3; i++)
-        out->spacing[i - 1] = fabs(getf(buf + 76 + 4 * i, swap)) > 0 ? fabs(getf(buf + 76 + 4 * i, swap)) : 1.0;
+    for (int i = 1; i <= 3; i++) {
+        double d = getf(buf + 76 + 4 * i, swap);
+        if (!isfinite(d)) {
+            fail(err, err_size, path, "the voxel spacing pixdim[%d] is %g, not a finite number", i, d);
+            goto done;
+        }
+        out->spacing[i - 1] = fabs(d) > 0 ? fabs(d) : 1.0; /* 0: not given */
+    }
     double offset = getf(buf + 108, swap);
     if (!(offset >= NIFTI_HEADER && offset <= (double)MAX_OFFSET) || offset != floor(offset)) {
         fail(err, err_size, path, "the voxel data's offset %g is not a byte position from 348 to %zu", offset,

@@ -161,7 +161,33 @@ with gzip.open(os.path.join(work, "bomb.nii.gz"), "wb", compresslevel=1) as bomb
     for _ in range(16):  # 1 GiB of zeros after the voxels, a few MB on disk
         bomb.write(zeros)
     del zeros
+# numbers that would leave float32's range inside the renderers: refused
+# before rendering, or an image holding inf or NaN refused after it
+nifti(os.path.join(work, "tiny.nii"), u8, 2, spacing=(1e-40, 1e-40, 1e-40))
+nifti(os.path.join(work, "huge.nii"), u8, 2, spacing=(1e38, 1e38, 1e38))
+nifti(os.path.join(work, "infsp.nii"), u8, 2, spacing=(1, float("inf"), 1))
+open(os.path.join(work, "k300.csv"), "w").write("0,0,0,0,0\n1,1,1,1,1e300\n")
+open(os.path.join(work, "hot.csv"), "w").write("0,3.4e38,3.4e38,3.4e38,2\n1,3.4e38,3.4e38,3.4e38,2\n")
 cases = [
+    (["--volume", os.path.join(work, "a.nii"), "--density", "1e300"],
+     "kappa 0.2 times --density 1e+300 over the voxel spacing 1 is 2e+299 a world unit, beyond float32's range"),
+    (["--volume", os.path.join(work, "a.nii"), "--tf", os.path.join(work, "k300.csv")],
+     "k300.csv:2: 1e+300 is beyond float32's range"),
+    (["--volume", os.path.join(work, "tiny.nii")], "is outside float32's normal range"),
+    (["--volume", os.path.join(work, "huge.nii")], "puts the camera 1.94735e+39 from the origin"),
+    (["--volume", os.path.join(work, "infsp.nii")], "infsp.nii: the voxel spacing pixdim[2] is inf"),
+    (["--volume", os.path.join(work, "a.nii"), "--background", "1e300,0,0"], "--background needs R,G,B, numbers"),
+    (["--volume", os.path.join(work, "a.nii"), "--tf", os.path.join(work, "hot.csv")],
+     "pixel (7, 2) of the 24x18 image is inf in red"),
+    (["--volume", os.path.join(work, "a.nii"), "--tf", os.path.join(work, "hot.csv"), "--target", "interp"],
+     "pixel (7, 2) of the 24x18 image is inf in red"),
+    (["--volume", os.path.join(work, "a.nii"), "--tf", os.path.join(work, "hot.csv"), "--method", "over"],
+     "pixel (7, 2) of the 24x18 image is inf in red"),
+    (["--procedural", "16", "--size", "512x512", "--step", "1e-5"],
+     "a 512x512 render at --step 1e-05 takes 7.26e+11 samples (2771282 a ray), more than --max-samples 1e+11"),
+    (["--procedural", "16", "--max-samples", "1000"], "takes 2.42e+04 samples (56 a ray), more than --max-samples 1e+03"),
+    (["--procedural", "16", "--max-samples", "0.5"], "--max-samples needs a number of samples of at least 1"),
+    (["--procedural", "16", "--repeat"], "--repeat needs a value"),
     (["--volume", work], f"{work}: not a regular file (a directory)"),
     (["--volume", "/dev/zero"], "/dev/zero: not a regular file (a device)"),
     (["--volume", os.path.join(work, "fifo.nii")], "fifo.nii: not a regular file (a pipe)"),
@@ -209,6 +235,25 @@ for args, message in cases:
     r = run(*args)
     check(f"error {' '.join(args)[-60:]}", r.returncode == 1 and message in r.stderr and "dpprender: error:" in r.stderr,
           f"exit {r.returncode}: {r.stderr.strip()[:300]}")
+# --allow-nonfinite writes such an image; --npy follows the PNGs' names
+# with --frames and lists; a brick larger than the volume is one brick
+r = run("--volume", os.path.join(work, "a.nii"), "--tf", os.path.join(work, "hot.csv"), "--allow-nonfinite",
+        "-o", os.path.join(work, "hot.png"), "--npy", os.path.join(work, "hot.npy"))
+check("--allow-nonfinite writes an image holding inf", r.returncode == 0 and
+      np.isinf(np.load(os.path.join(work, "hot.npy"))).any(), r.stderr[-300:])
+r = run("--procedural", "16", "--frames", "2", "-o", os.path.join(work, "orbit.png"), "--npy",
+        os.path.join(work, "orbit.npy"))
+check("--npy with --frames writes FILE_0000.npy ...", r.returncode == 0 and
+      all(os.path.exists(os.path.join(work, f"orbit_{i:04d}.npy")) for i in range(2)), r.stderr[-300:])
+r = run("--procedural", "16", "--size", "8x8,4x4", "-o", os.path.join(work, "list.png"), "--npy",
+        os.path.join(work, "list.npy"))
+check("--npy with a list of sizes writes FILE_sr_WxH.npy", r.returncode == 0 and
+      np.load(os.path.join(work, "list_sr_4x4.npy")).shape == (4, 4, 3), r.stderr[-300:])
+whole = image(["--procedural", "16", "--brick", "16"], "brick 16")
+big = image(["--procedural", "16", "--brick", "1024"], "brick 1024")
+check("--brick 1024 on a 16^3 volume renders as one brick of 16", whole is not None and big is not None and
+      np.array_equal(whole, big))
+
 # A failed write (the file-size limit stands in for a full disk) leaves the
 # PNG and .npy that were there byte for byte; a device is written in place.
 import resource
