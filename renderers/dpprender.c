@@ -198,11 +198,14 @@ static int tf_json(const char *name, FILE *f, TfPoint *pts, int *n)
             break;
     }
     text[len] = 0;
-    cJSON *root = cJSON_ParseWithLength(text, len);
+    /* one JSON value, then only white space (a NUL byte inside ends the text early: refused too) */
+    const char *after = NULL;
+    cJSON *root = strlen(text) == len ? cJSON_ParseWithOpts(text, &after, 1) : NULL;
     int status = 0;
     if (!root) {
-        const char *at = cJSON_GetErrorPtr();
-        status = die("%s: not valid JSON (near byte %lld)", name, at ? (long long)(at - text) : -1LL);
+        const char *at = strlen(text) == len ? cJSON_GetErrorPtr() : text + strlen(text);
+        status = die("%s: not valid JSON, or text after its value (near byte %lld)", name,
+                     at ? (long long)(at - text) : -1LL);
     } else {
         const cJSON *points = cJSON_GetObjectItemCaseSensitive(root, "points");
         if (!cJSON_IsArray(points)) {

@@ -10,6 +10,7 @@
 
 #include <ctype.h>
 #include <errno.h>
+#include <stdbool.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -38,44 +39,29 @@ static int failf(char *err, size_t n, const char *fmt, ...)
     return -1;
 }
 
-/* Finds the value after 'key': in the header dict. */
-static const char *find_key(const char *header, const char *key)
+static void skip_spaces(const char **p)
 {
-    char quoted[32];
-    for (int q = 0; q < 2; q++) {
-        snprintf(quoted, sizeof quoted, q ? "\"%s\"" : "'%s'", key);
-        const char *p = strstr(header, quoted);
-        if (!p)
-            continue;
-        p += strlen(quoted);
-        while (*p == ' ')
-            p++;
-        if (*p != ':')
-            return NULL;
-        p++;
-        while (*p == ' ')
-            p++;
-        return p;
-    }
-    return NULL;
+    while (**p == ' ' || **p == '\t')
+        (*p)++;
 }
 
-static int parse_header(const char *path, const char *header, dpp_npy *out, char *err, size_t n)
+/* A quoted Python string of at most cap - 1 characters, without escapes. */
+static bool quoted(const char **p, char *out, size_t cap)
 {
-    const char *d = find_key(header, "descr");
-    if (!d)
-        return failf(err, n, "%s: malformed .npy header: no 'descr'", path);
-    if (*d == '[')
-        return failf(err, n, "%s: structured dtypes are not supported (descr is a list)", path);
-    if (*d != '\'' && *d != '"')
-        return failf(err, n, "%s: malformed .npy header: 'descr' is not a string", path);
-    char quote = *d++;
-    const char *end = strchr(d, quote);
-    if (!end || end - d > 16)
-        return failf(err, n, "%s: malformed .npy header: bad 'descr'", path);
-    char descr[20];
-    memcpy(descr, d, (size_t)(end - d));
-    descr[end - d] = 0;
+    char quote = **p;
+    if (quote != '\'' && quote != '"')
+        return false;
+    const char *end = strchr(*p + 1, quote);
+    if (!end || (size_t)(end - *p - 1) >= cap || memchr(*p + 1, '\\', (size_t)(end - *p - 1)))
+        return false;
+    memcpy(out, *p + 1, (size_t)(end - *p - 1));
+    out[end - *p - 1] = 0;
+    *p = end + 1;
+    return true;
+}
+
+static int parse_descr(const char *path, const char *descr, dpp_npy *out, char *err, size_t n)
+{
     char order = descr[0];
     const char *code = descr + 1;
     if (order != '<' && order != '>' && order != '|' && order != '=') {
@@ -93,23 +79,21 @@ static int parse_header(const char *path, const char *header, dpp_npy *out, char
         return failf(err, n, "%s: big-endian data ('%s') is not supported; save it little-endian, "
                              "for example with a.astype('<%s')", path, descr, code);
     out->dtype = (dpp_dtype)found;
+    return 0;
+}
 
-    const char *f = find_key(header, "fortran_order");
-    if (!f)
-        return failf(err, n, "%s: malformed .npy header: no 'fortran_order'", path);
-    int fortran = strncmp(f, "True", 4) == 0;
-    if (!fortran && strncmp(f, "False", 5) != 0)
-        return failf(err, n, "%s: malformed .npy header: 'fortran_order' is neither True nor False", path);
-
-    const char *s = find_key(header, "shape");
-    if (!s || *s != '(')
-        return failf(err, n, "%s: malformed .npy header: no 'shape' tuple", path);
-    s++;
+/* The shape tuple at *p: (), (n,) or (n, m, ...), a trailing comma allowed
+ * after more than one extent and required after one, as Python has it. */
+static int parse_shape(const char *path, const char **p, dpp_npy *out, char *err, size_t n)
+{
+    const char *s = *p;
+    if (*s++ != '(')
+        return failf(err, n, "%s: malformed .npy header: 'shape' is not a tuple", path);
     out->ndim = 0;
     out->count = 1;
+    bool comma = false;
     for (;;) {
-        while (*s == ' ')
-            s++;
+        skip_spaces(&s);
         if (*s == ')')
             break;
         if (!isdigit((unsigned char)*s))
@@ -126,13 +110,83 @@ static int parse_header(const char *path, const char *header, dpp_npy *out, char
             return failf(err, n, "%s: the array's element count is too large", path);
         out->count *= v;
         s = stop;
-        while (*s == ' ')
-            s++;
-        if (*s == ',')
+        skip_spaces(&s);
+        comma = *s == ',';
+        if (comma)
             s++;
         else if (*s != ')')
             return failf(err, n, "%s: malformed .npy header: bad 'shape'", path);
     }
+    if (out->ndim == 1 && !comma)
+        return failf(err, n, "%s: malformed .npy header: 'shape' (n) is a number, not a tuple (n,)", path);
+    *p = s + 1;
+    return 0;
+}
+
+/* The header: a dict of exactly 'descr', 'fortran_order' and 'shape', each
+ * once, in any order, then spaces and a newline; anything else (another
+ * key, a key twice, text after the dict) is refused, since NumPy itself
+ * would read some of it differently (a repeated key: the last one). */
+static int parse_header(const char *path, const char *header, dpp_npy *out, char *err, size_t n)
+{
+    static const char *const keys[3] = {"descr", "fortran_order", "shape"};
+    bool seen[3] = {false, false, false};
+    int fortran = 0;
+    const char *p = header;
+    skip_spaces(&p);
+    if (*p++ != '{')
+        return failf(err, n, "%s: malformed .npy header: not a dict", path);
+    for (;;) {
+        skip_spaces(&p);
+        if (*p == '}')
+            break;
+        char key[32];
+        if (!quoted(&p, key, sizeof key))
+            return failf(err, n, "%s: malformed .npy header: expected a quoted key at '%.20s'", path, p);
+        int k = 0;
+        while (k < 3 && strcmp(key, keys[k]))
+            k++;
+        if (k == 3)
+            return failf(err, n, "%s: malformed .npy header: unexpected key '%s' (a .npy header has 'descr', "
+                                 "'fortran_order' and 'shape')", path, key);
+        if (seen[k])
+            return failf(err, n, "%s: malformed .npy header: key '%s' appears twice", path, key);
+        seen[k] = true;
+        skip_spaces(&p);
+        if (*p++ != ':')
+            return failf(err, n, "%s: malformed .npy header: expected ':' after '%s'", path, key);
+        skip_spaces(&p);
+        if (k == 0) {
+            char descr[20];
+            if (*p == '[')
+                return failf(err, n, "%s: structured dtypes are not supported (descr is a list)", path);
+            if (!quoted(&p, descr, sizeof descr))
+                return failf(err, n, "%s: malformed .npy header: 'descr' is not a short string", path);
+            if (parse_descr(path, descr, out, err, n))
+                return -1;
+        } else if (k == 1) {
+            size_t len = !strncmp(p, "True", 4) ? 4 : !strncmp(p, "False", 5) ? 5 : 0;
+            if (!len || isalnum((unsigned char)p[len]) || p[len] == '_')
+                return failf(err, n, "%s: malformed .npy header: 'fortran_order' is neither True nor False", path);
+            fortran = len == 4;
+            p += len;
+        } else if (parse_shape(path, &p, out, err, n)) {
+            return -1;
+        }
+        skip_spaces(&p);
+        if (*p == ',')
+            p++;
+        else if (*p != '}')
+            return failf(err, n, "%s: malformed .npy header: expected ',' or '}' at '%.20s'", path, p);
+    }
+    p++;
+    while (*p == ' ' || *p == '\t' || *p == '\n')
+        p++;
+    if (*p)
+        return failf(err, n, "%s: malformed .npy header: text after the dict: '%.20s'", path, p);
+    for (int k = 0; k < 3; k++)
+        if (!seen[k])
+            return failf(err, n, "%s: malformed .npy header: no '%s'", path, keys[k]);
     int nontrivial = 0;
     for (int i = 0; i < out->ndim; i++)
         nontrivial += out->shape[i] > 1;

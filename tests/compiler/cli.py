@@ -40,6 +40,23 @@ if r.returncode != 1 or "takes 3 arguments" not in r.stderr:
 r = run("run", sys.argv[3], "--entry", "saxpy", "abc", "x.npy", "y.npy")
 if r.returncode != 1 or "must be a number" not in r.stderr:
     failures.append(f"bad scalar: {r.stderr!r}")
+# scalar arguments: a number beyond its type's range is an error, not inf;
+# integers are decimal (010 is ten) or hexadecimal after 0x, never octal
+import os
+import tempfile
+scalars = os.path.join(tempfile.mkdtemp(), "scalars.dpp")
+open(scalars, "w").write("entry f(x: f32) -> f32 = x\nentry h(x: f16) -> f16 = x\nentry i(n: i32) -> i32 = n\n")
+for entry, arg, want, code in [("f", "1e39", "1e39 is beyond f32's range", 1),
+                               ("f", "-1e39", "-1e39 is beyond f32's range", 1),
+                               ("f", "1e400", "1e400 is beyond f32's range", 1),
+                               ("h", "70000", "70000 is beyond f16's range", 1),
+                               ("f", "inf", "inf", 0), ("f", "-inf", "-inf", 0), ("f", "3.4e38", "3.39999995e+38", 0),
+                               ("i", "010", "10", 0), ("i", "0x10", "16", 0), ("i", "-0x10", "-16", 0),
+                               ("i", "08", "8", 0), ("i", "1e3", "must be an integer", 1)]:
+    r = run("run", scalars, "--target=interp", "--entry", entry, arg)
+    text = r.stdout.strip() if code == 0 else r.stderr
+    if r.returncode != code or (want != text if code == 0 else want not in text):
+        failures.append(f"scalar {entry} {arg}: exit {r.returncode}, {r.stdout!r} {r.stderr!r}")
 # dppc run reads and checks the file once and hands the checked program to
 # the runtime, whose own front end then never runs (on every target)
 import os

@@ -145,6 +145,7 @@ nifti(os.path.join(work, "inf.nii"), inf, 16)
 open(os.path.join(work, "bad.csv"), "w").write("0,0,0,0,0\n0.5,1,1\n")
 open(os.path.join(work, "bad.json"), "w").write('{"points": [[0, 0, 0, 0, 0], [0.5, 1, 1]]}')
 open(os.path.join(work, "broken.json"), "w").write('{"points": [[0, 0, 0, 0, 0],')
+open(os.path.join(work, "trailing.json"), "w").write('{"points": [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]]} {"x": 1}')
 open(os.path.join(work, "down.json"), "w").write('{"points": [[0.5, 0, 0, 0, 0], [0.2, 1, 1, 1, 1]]}')
 # hostile files: what is not a regular file is refused before it is read
 # (a FIFO with no writer must not block); compressed streams are inflated
@@ -216,6 +217,7 @@ cases = [
     (["--procedural", "16", "--tf", "nosuch"], "--tf nosuch: not a preset"),
     (["--procedural", "16", "--tf", os.path.join(work, "bad.json")], "bad.json:points[1]: expected [value, r, g, b, kappa]"),
     (["--procedural", "16", "--tf", os.path.join(work, "broken.json")], "broken.json: not valid JSON"),
+    (["--procedural", "16", "--tf", os.path.join(work, "trailing.json")], "trailing.json: not valid JSON, or text after"),
     (["--procedural", "16", "--tf", os.path.join(work, "down.json")], "down.json:points[1]: values must not decrease"),
     (["--procedural", "16", "--brick", "0"], "--brick needs a size"),
     (["--procedural", "16", "--method", "sr,xyz"], "--method is sr, tsr, aor or over"),

@@ -93,6 +93,17 @@ static void test_malformed_files(void **state)
         {"{'descr': [('a', '<f4')], 'fortran_order': False, 'shape': (4,), }\n", 1, "structured"},
         {"{'descr': '<f4', 'fortran_order': False, 'shape': (4,), }\n", 9, "version 9.0"},
         {"{'descr': '<f4', 'fortran_order': False, }\n", 1, "no 'shape'"},
+        /* NumPy reads a repeated key as its last value: refused, not guessed */
+        {"{'descr': '<f4', 'fortran_order': False, 'shape': (4,), 'shape': (2,), }\n", 1,
+         "key 'shape' appears twice"},
+        {"{'descr': '<f4', 'fortran_order': False, 'shape': (4,), 'extra': 1, }\n", 1, "unexpected key 'extra'"},
+        {"{'descr': '<f4', 'fortran_order': Falsey, 'shape': (4,), }\n", 1, "neither True nor False"},
+        {"{'descr': '<f4', 'fortran_order': False, 'shape': (4), }\n", 1, "is a number, not a tuple"},
+        {"{'descr': '<f4', 'fortran_order': False, 'shape': (4,), } x\n", 1, "text after the dict"},
+        {"{'descr': '<f4', 'fortran_order': False 'shape': (4,), }\n", 1, "expected ',' or '}'"},
+        {"{'descr': '<f4', 'fortran_order': False, 'shape': (1099511627776, 4), }\n", 1,
+         "element count is too large"},
+        {"{'descr': '<f4', 'fortran_order': False, 'shape': (1099511627776,), }\n", 1, "truncated"},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
         write_raw(cases[i].header, v, sizeof v, cases[i].major);

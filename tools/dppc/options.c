@@ -9,6 +9,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 
 const char dppc_usage[] =
     "usage: dppc <command> [options] FILE\n"
@@ -280,7 +281,9 @@ static int parse_run(int argc, char **argv, Command *cmd)
     int bad = 0;
     for (int i = 2; i < argc; i++) {
         const char *a = argv[i];
-        if (rest || a[0] != '-' || (a[1] >= '0' && a[1] <= '9') || a[1] == '.') {
+        /* an argument, or a negative number (-inf and -nan too) */
+        if (rest || a[0] != '-' || (a[1] >= '0' && a[1] <= '9') || a[1] == '.' || !strcasecmp(a + 1, "inf") ||
+            !strcasecmp(a + 1, "nan")) {
             if (!cmd->file)
                 cmd->file = a;
             else

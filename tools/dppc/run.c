@@ -8,6 +8,7 @@
 #include "dppc.h"
 
 #include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -42,9 +43,19 @@ static bool parse_scalar(const char *text, TypeKind k, Value *out, const char *n
             return false;
         }
         out->as.f = k == T_F32 ? (double)(float)v : k == T_F16 ? f16_to_double(f16_from_double(v)) : v;
+        /* a number too large for its type is an error, not inf ("inf" itself is taken) */
+        if (!isinf(out->as.f) || !strpbrk(text, "iI"))
+            if (isinf(out->as.f) || (errno == ERANGE && isinf(v))) {
+                fprintf(stderr, "dppc: error: argument '%s': %s is beyond %s's range\n", name, text,
+                        k == T_F32 ? "f32" : k == T_F16 ? "f16" : "f64");
+                return false;
+            }
         return true;
     }
-    long long v = strtoll(text, &end, 0);
+    /* decimal, or hexadecimal after 0x; never octal (010 is ten) */
+    const char *digits = text + (*text == '-' || *text == '+');
+    int base = digits[0] == '0' && (digits[1] == 'x' || digits[1] == 'X') ? 16 : 10;
+    long long v = strtoll(text, &end, base);
     long long lo = k == T_I32 ? INT32_MIN : k == T_I64 ? INT64_MIN : 0;
     long long hi = k == T_I32 ? INT32_MAX : k == T_U8 ? 255 : k == T_U16 ? 65535 : INT64_MAX;
     if (end == text || *end || errno || v < lo || v > hi) {
