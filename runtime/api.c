@@ -701,8 +701,16 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
     HostValue *hosts = calloc((size_t)ir->nhosts + 1, sizeof(HostValue));
     void **inputs = calloc((size_t)nargs + 1, sizeof(void *));
     void **outputs = calloc((size_t)ir->noutputs + 1, sizeof(void *));
-    if (!hosts || !inputs || !outputs)
-        abort();
+    bool *preset = calloc((size_t)ir->noutputs + 1, sizeof(bool));
+    int64_t *input_bytes = calloc((size_t)nargs + 1, sizeof(int64_t));
+    if (!hosts || !inputs || !outputs || !preset || !input_bytes) {
+        free(hosts);
+        free(inputs);
+        free(outputs);
+        free(preset);
+        free(input_bytes);
+        return fail(c, DPP_ERROR_MEMORY, "out of memory for a run's bookkeeping");
+    }
     for (int h = 0; h < ir->nhosts; h++) {
         const IrHost *host = &ir->hosts[h];
         if (host->kind == HOST_DIM) {
@@ -721,7 +729,6 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
     for (int i = 0; i < nargs; i++)
         if (args[i].kind == DPP_VALUE_ARRAY)
             inputs[i] = args[i].array.data;
-    bool *preset = calloc((size_t)ir->noutputs + 1, sizeof(bool));
     if (given || mode == RUN_QUEUED) {
         const char *fn = mode == RUN_QUEUED ? "dpp_run_async" : mode == RUN_DEVICE ? "dpp_run_device" : "dpp_run_into";
         int k = 0;
@@ -761,6 +768,7 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
             bad = fail(c, DPP_ERROR_ARGUMENT, "%s: %d arrays given, the result has %d", fn, ngiven, k);
         if (bad != DPP_OK) {
             free(preset);
+            free(input_bytes);
             free(hosts);
             free(inputs);
             free(outputs);
@@ -772,16 +780,12 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
     char err[1024] = "";
     dpp_status st;
     if (en->cuda) {
-        int64_t *input_bytes = calloc((size_t)nargs + 1, sizeof(int64_t));
-        if (!input_bytes)
-            abort();
         for (int i = 0; i < nargs; i++)
             input_bytes[i] = args[i].kind == DPP_VALUE_ARRAY
                                  ? args[i].array.count * (int64_t)dpp_dtype_size(args[i].array.dtype)
                                  : -1;
         st = cuda_execute(c->cuda, en->cuda, hosts, inputs, input_bytes, nargs, outputs, mode, &es,
                           p->source, err, sizeof err);
-        free(input_bytes);
         if (es.device_drop_bytes > c->stats.device_drop_bytes)
             c->stats.device_drop_bytes = es.device_drop_bytes;
         c->stats.device_launches += es.device_launches;
@@ -801,8 +805,12 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
     c->stats.runs++;
     if (st == DPP_OK && mode != RUN_QUEUED) {
         int next = 0;
-        if (!build_result(ir, en->decl->result_type, outputs, &next, hosts, result, preset))
-            st = fail(c, DPP_ERROR_UNSUPPORTED, "internal error: the results do not match the entry's type");
+        bool oom = false;
+        if (!build_result(ir, en->decl->result_type, outputs, &next, hosts, result, preset, &oom)) {
+            dpp_value_free(result);
+            st = oom ? fail(c, DPP_ERROR_MEMORY, "out of memory for the results")
+                     : fail(c, DPP_ERROR_UNSUPPORTED, "internal error: the results do not match the entry's type");
+        }
     } else {
         fail(c, st, "%s", err);
     }
@@ -810,6 +818,7 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
         if (!preset[o])
             free(outputs[o]);
     free(preset);
+    free(input_bytes);
     free(hosts);
     free(inputs);
     free(outputs);

@@ -292,25 +292,28 @@ static bool run_steps(Exec *X, const PlanStep *steps, int nsteps)
     return true;
 }
 
-void plan_order_init(const IrProgram *ir, PlanOrder *order)
-{
-    if (order->first)
-        return;
-    order->first = calloc((size_t)ir->nnodes + 1, sizeof(int));
-    order->last = calloc((size_t)ir->nnodes + 1, sizeof(int));
-    order->pos = calloc((size_t)ir->nkernels + 1, sizeof(int));
-    if (!order->first || !order->last || !order->pos)
-        abort();
-    ir_buffer_lifetimes(ir, order->first, order->last);
-    ir_kernel_order(ir, order->pos);
-}
-
 void plan_order_free(PlanOrder *order)
 {
     free(order->first);
     free(order->last);
     free(order->pos);
     *order = (PlanOrder){0};
+}
+
+bool plan_order_init(const IrProgram *ir, PlanOrder *order)
+{
+    if (order->first)
+        return true;
+    order->first = calloc((size_t)ir->nnodes + 1, sizeof(int));
+    order->last = calloc((size_t)ir->nnodes + 1, sizeof(int));
+    order->pos = calloc((size_t)ir->nkernels + 1, sizeof(int));
+    if (!order->first || !order->last || !order->pos) {
+        plan_order_free(order);
+        return false;
+    }
+    ir_buffer_lifetimes(ir, order->first, order->last);
+    ir_kernel_order(ir, order->pos);
+    return true;
 }
 
 dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend *be, void *be_ctx,
@@ -323,7 +326,7 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
     X.B = calloc((size_t)nn + 1, sizeof(void *));
     X.base = calloc((size_t)nn + 1, sizeof(void *));
     X.bytes = calloc((size_t)nn + 1, sizeof(int64_t));
-    plan_order_init(ir, order);
+    bool planned = plan_order_init(ir, order);
     X.first = order->first;
     X.last = order->last;
     X.pos = order->pos;
@@ -347,8 +350,16 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
         if (outputs[o] && !loop_result)
             X.preset[n->id] = outputs[o];
     }
-    if (!X.B || !X.base || !X.bytes || !X.pinned || !X.preset || !X.shares)
-        abort();
+    if (!planned || !X.B || !X.base || !X.bytes || !X.pinned || !X.preset || !X.shares) {
+        free(X.B);
+        free(X.base);
+        free(X.bytes);
+        free(X.pinned);
+        free(X.shares);
+        free(X.preset);
+        snprintf(err, err_size, "out of memory for the plan of %d buffers", nn);
+        return DPP_ERROR_MEMORY;
+    }
     for (int i = 0; i < nn; i++)
         X.bytes[i] = ir_buffer_bytes(ir, ir->nodes[i], hosts);
     for (int i = 0; i < nn; i++) {

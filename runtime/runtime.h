@@ -123,7 +123,7 @@ typedef struct {
     int *first, *last; /* per node */
     int *pos;          /* per kernel */
 } PlanOrder;
-void plan_order_init(const IrProgram *ir, PlanOrder *order);
+bool plan_order_init(const IrProgram *ir, PlanOrder *order); /* false: out of memory */
 void plan_order_free(PlanOrder *order);
 
 typedef struct {
@@ -258,9 +258,11 @@ dpp_status runtime_fail(dpp_context *c, dpp_status status, const char *fmt, ...)
  * of that type: the field type, with *count the fields; NULL otherwise. */
 const Type *uniform_tuple(const Type *t, int64_t *count);
 /* The entry's result of type t from the output buffers the plan left
- * (outputs[*next] onwards), as the generated C laid them out. */
+ * (outputs[*next] onwards), as the generated C laid them out.  false: the
+ * buffers do not match t, or (*oom set) memory ran out; what was built of
+ * *v is then for dpp_value_free. */
 bool build_result(const IrProgram *ir, const Type *t, void **outputs, int *next, const HostValue *hosts,
-                  dpp_value *v, bool *preset);
+                  dpp_value *v, bool *preset, bool *oom);
 /* An argument as the interpreter's value, and its result back. */
 dpp_status to_interp(dpp_context *c, Interp *I, const Type *t, const dpp_value *a, bool float64, Value *out);
 void from_interp(const Type *t, Value x, bool float64, dpp_value *v);

@@ -126,37 +126,46 @@ static void read_scalar(const Type *t, const char *p, dpp_value *v)
 }
 
 /* A scalar, vector, tuple or record value at p. */
-static void read_struct(const Type *t, const char *p, dpp_value *v)
+static bool read_struct(const Type *t, const char *p, dpp_value *v)
 {
     if (t->kind != T_TUPLE && t->kind != T_RECORD) {
         read_scalar(t, p, v);
-        return;
+        return true;
     }
     *v = (dpp_value){.kind = DPP_VALUE_TUPLE, .count = t->count};
-    v->items = calloc((size_t)t->count, sizeof(dpp_value));
+    if (!(v->items = calloc((size_t)t->count, sizeof(dpp_value)))) {
+        v->count = 0;
+        return false;
+    }
     size_t off = 0;
     for (int i = 0; i < t->count; i++) {
         off = align_up(off, ir_type_align(t->fields[i]));
-        read_struct(t->fields[i], p + off, &v->items[i]);
+        if (!read_struct(t->fields[i], p + off, &v->items[i]))
+            return false;
         off += ir_type_size(t->fields[i]);
     }
+    return true;
 }
 
 /* A struct-of-arrays view of an array of elements of type t stored with
  * stride bytes per element starting at offset. */
-static void read_array(const Type *t, const char *data, int64_t count, size_t stride, size_t offset, int rank,
+static bool read_array(const Type *t, const char *data, int64_t count, size_t stride, size_t offset, int rank,
                        const int64_t *shape, dpp_value *v)
 {
     if (t->kind == T_TUPLE || t->kind == T_RECORD) {
         *v = (dpp_value){.kind = DPP_VALUE_TUPLE, .count = t->count};
-        v->items = calloc((size_t)t->count, sizeof(dpp_value));
+        if (!(v->items = calloc((size_t)t->count, sizeof(dpp_value)))) {
+            v->count = 0;
+            return false;
+        }
         size_t off = 0;
         for (int i = 0; i < t->count; i++) {
             off = align_up(off, ir_type_align(t->fields[i]));
-            read_array(t->fields[i], data, count, stride, offset + off, rank, shape, &v->items[i]);
+            if (!read_array(t->fields[i], data, count, stride, offset + off, rank, shape, &v->items[i]))
+                return false;
             off += ir_type_size(t->fields[i]);
         }
-        return;
+        return true;
     }
     *v = (dpp_value){.kind = DPP_VALUE_ARRAY};
     const Type *s = t->kind == T_VEC ? type_scalar(t->base) : t;
@@ -171,32 +180,35 @@ static void read_array(const Type *t, const char *data, int64_t count, size_t st
     size_t es = ir_type_size(t);
     v->array.data = malloc(count * es > 0 ? (size_t)count * es : 1);
     if (!v->array.data)
-        abort();
+        return false;
     for (int64_t i = 0; i < count; i++)
         memcpy((char *)v->array.data + (size_t)i * es, data + (size_t)i * stride + offset, es);
+    return true;
 }
 
 bool build_result(const IrProgram *ir, const Type *t, void **outputs, int *next, const HostValue *hosts,
-                  dpp_value *v, bool *preset)
+                  dpp_value *v, bool *preset, bool *oom)
 {
+    *v = (dpp_value){0};
     if (*next >= ir->noutputs)
         return false;
     const IrNode *n = ir->outputs[*next];
     bool matches = t->kind == T_ARRAY ? n->naxes == t->rank : n->naxes == 0 && type_equal(t, n->elem);
     if (!matches && t->kind == T_TUPLE) {
         *v = (dpp_value){.kind = DPP_VALUE_TUPLE, .count = t->count};
-        v->items = calloc((size_t)t->count, sizeof(dpp_value));
+        if (!(v->items = calloc((size_t)t->count, sizeof(dpp_value)))) {
+            v->count = 0;
+            return !(*oom = true);
+        }
         for (int i = 0; i < t->count; i++)
-            if (!build_result(ir, t->fields[i], outputs, next, hosts, &v->items[i], preset))
+            if (!build_result(ir, t->fields[i], outputs, next, hosts, &v->items[i], preset, oom))
                 return false;
         return true;
     }
     (*next)++;
     const char *data = outputs[*next - 1];
-    if (t->kind != T_ARRAY) {
-        read_struct(t, data, v);
-        return true;
-    }
+    if (t->kind != T_ARRAY)
+        return read_struct(t, data, v) || !(*oom = true);
     int64_t shape[8], count = 1;
     for (int d = 0; d < n->naxes; d++) {
         shape[d] = ir_axis_extent(ir, n->axes[d], hosts);
@@ -211,8 +223,7 @@ bool build_result(const IrProgram *ir, const Type *t, void **outputs, int *next,
         v->array.count = count;
         return true;
     }
-    read_array(t->elem, data, count, ir_type_size(t->elem), 0, n->naxes, shape, v);
-    return true;
+    return read_array(t->elem, data, count, ir_type_size(t->elem), 0, n->naxes, shape, v) || !(*oom = true);
 }
 
 /* ---- the interpreter target ---- */
