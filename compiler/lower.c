@@ -377,8 +377,8 @@ IrExpr *lw_scalar(Lower *L, const Expr *e, Env *env)
 /* A rank-1 iota used as an array becomes a node whose element is its index. */
 LVal *lw_as_view(Lower *L, LVal *v, Range where)
 {
-    if (v->kind == LV_VIEW || L->failed)
-        return v;
+    if (!v || L->failed || v->kind == LV_VIEW)
+        return L->failed ? NULL : v;
     if (v->kind != LV_SPACE || v->count != 1) {
         lw_unsupported(L, where, "expected an array here");
         return NULL;
@@ -642,6 +642,11 @@ static LVal *lower_call(Lower *L, const Expr *e, Env *env)
         return lower_reduce_scan(L, e, env, b);
     case BUILTIN_REPLICATE:
         return lower_replicate(L, e, env);
+    case BUILTIN_SCATTER: case BUILTIN_REDUCE_BY_INDEX: case BUILTIN_FILTER: case BUILTIN_PARTITION:
+    case BUILTIN_SORT: case BUILTIN_SORT_BY_KEY:
+        lw_unsupported(L, e->range, "%s runs on the interpreter only so far (--target=interp); the compiled "
+                                    "targets do not support it yet", builtin_name(b));
+        return NULL;
     case BUILTIN_IOTA: {
         LVal *v = lv_new(L, LV_SPACE);
         v->count = n;

@@ -63,6 +63,9 @@ static const struct { const char *name; Builtin builtin; int min_args, max_args;
     {"dot", BUILTIN_DOT, 2, 2}, {"cross", BUILTIN_CROSS, 2, 2},
     {"length", BUILTIN_LENGTH, 1, 1}, {"normalize", BUILTIN_NORMALIZE, 1, 1},
     {"mix", BUILTIN_MIX, 3, 3},
+    {"scatter", BUILTIN_SCATTER, 3, 3}, {"reduce_by_index", BUILTIN_REDUCE_BY_INDEX, 4, 4},
+    {"filter", BUILTIN_FILTER, 2, 2}, {"partition", BUILTIN_PARTITION, 2, 2},
+    {"sort", BUILTIN_SORT, 1, 1}, {"sort_by_key", BUILTIN_SORT_BY_KEY, 2, 2},
 };
 
 const char *builtin_name(Builtin b)
@@ -259,6 +262,15 @@ static Type *resolve_type(Checker *c, TypeExpr *te, SizeMode mode, int param_ind
         }
         Size dims[3];
         for (int i = 0; i < te->rank; i++) {
+            if (te->dim_any[i]) {
+                if (mode == SIZES_INTRODUCE) {
+                    diag_error(c->diag, D_SIZE, te->dim_ranges[i],
+                               "a parameter's extent needs a name (such as [n]), not _");
+                    return TYPE_ERROR;
+                }
+                dims[i] = (Size){SIZE_ANY, 0, NULL};
+                continue;
+            }
             if (!te->dim_names[i]) {
                 dims[i] = (Size){SIZE_CONST, te->dim_values[i], NULL};
                 continue;
@@ -286,7 +298,8 @@ static Type *resolve_type(Checker *c, TypeExpr *te, SizeMode mode, int param_ind
                 diag_error(c->diag, D_UNKNOWN_NAME, te->dim_ranges[i],
                            "unknown size '%s'", te->dim_names[i]);
                 diag_note(c->diag, NO_RANGE,
-                          "a size in a result type or lambda must be a parameter's size or an i32 parameter");
+                          "a size in a result type or lambda must be a parameter's size or an i32 parameter, "
+                          "or _ for one known only when the program runs (a filter's result: [_]f32)");
                 return TYPE_ERROR;
             }
             dims[i] = (Size){SIZE_VAR, 0, b};
@@ -674,11 +687,10 @@ static Type *check_map(Checker *c, Expr *e)
     return set(e, type_array(c->arena, elem, rank, dims));
 }
 
-static Type *check_reduce_scan(Checker *c, Expr *e, Builtin b)
+/* The operator argument opx of what (reduce, scan, reduce_by_index): an
+ * 'op' declaration with a neutral element; NULL after a diagnostic. */
+static Decl *check_op_arg(Checker *c, Expr *opx, const char *what)
 {
-    Expr *opx = e->as.call.args[0];
-    const char *what = builtin_name(b);
-    Type *xs = check_array_arg(c, e->as.call.args[1], what);
     Decl *op = NULL;
     if (opx->kind == E_NAME) {
         Binding *local = lookup_local(c, opx->as.name.name);
@@ -686,10 +698,9 @@ static Type *check_reduce_scan(Checker *c, Expr *e, Builtin b)
         if (d && d->kind == DECL_OP)
             op = d;
         else if (!local && !d && find_builtin(opx->as.name.name) < 0) {
-            if (is_broken(c, opx->as.name.name))
-                return set(e, TYPE_ERROR);
-            diag_error(c->diag, D_UNKNOWN_NAME, opx->range, "unknown operator '%s'", opx->as.name.name);
-            return set(e, TYPE_ERROR);
+            if (!is_broken(c, opx->as.name.name))
+                diag_error(c->diag, D_UNKNOWN_NAME, opx->range, "unknown operator '%s'", opx->as.name.name);
+            return NULL;
         }
     }
     if (!op) {
@@ -699,7 +710,7 @@ static Type *check_reduce_scan(Checker *c, Expr *e, Builtin b)
                    "%s needs an operator with a neutral element, and this is not one", what);
         diag_note(c->diag, NO_RANGE,
                   "declare one: op add(a: f32, b: f32) -> f32 neutral 0.0 = a + b");
-        return set(e, TYPE_ERROR);
+        return NULL;
     }
     opx->as.name.decl = op;
     opx->type = func_type(c, NULL, op, 2, op->param_types, op->result_type);
@@ -707,9 +718,35 @@ static Type *check_reduce_scan(Checker *c, Expr *e, Builtin b)
         diag_error(c->diag, D_NO_NEUTRAL, opx->range, "operator '%s' has no neutral element, so %s cannot use it",
                    op->name, what);
         diag_note(c->diag, op->name_range, "add 'neutral <value>' to the declaration of '%s'", op->name);
-        return set(e, TYPE_ERROR);
+        return NULL;
     }
-    if (xs->kind == T_ERROR || !op->result_type || op->result_type->kind == T_ERROR)
+    if (!op->result_type || op->result_type->kind == T_ERROR)
+        return NULL;
+    CallEdge *edge = arena_alloc(c->arena, sizeof *edge);
+    *edge = (CallEdge){c->current, op, opx->range, c->edges};
+    c->edges = edge;
+    return op;
+}
+
+/* An argument of what that must be a rank-1 array; TYPE_ERROR after a diagnostic. */
+static Type *check_vector_arg(Checker *c, Expr *e, const char *what, const char *role)
+{
+    Type *t = check_array_arg(c, e, role);
+    if (t->kind == T_ERROR || t->rank == 1)
+        return t;
+    diag_error(c->diag, D_RANK, e->range, "%s works over rank-1 arrays, and %s has rank %d", what, role, t->rank);
+    diag_note(c->diag, NO_RANGE, "to apply %s to every row, map over the rows (map(|row| sort(row), xs) sorts each)",
+              what);
+    return TYPE_ERROR;
+}
+
+static Type *check_reduce_scan(Checker *c, Expr *e, Builtin b)
+{
+    Expr *opx = e->as.call.args[0];
+    const char *what = builtin_name(b);
+    Type *xs = check_array_arg(c, e->as.call.args[1], what);
+    Decl *op = check_op_arg(c, opx, what);
+    if (!op || xs->kind == T_ERROR)
         return set(e, TYPE_ERROR);
     if (xs->rank != 1) {
         diag_error(c->diag, D_RANK, e->as.call.args[1]->range,
@@ -724,12 +761,97 @@ static Type *check_reduce_scan(Checker *c, Expr *e, Builtin b)
                    tstr(c, op->result_type), tstr(c, xs->elem));
         return set(e, TYPE_ERROR);
     }
-    CallEdge *edge = arena_alloc(c->arena, sizeof *edge);
-    *edge = (CallEdge){c->current, op, opx->range, c->edges};
-    c->edges = edge;
     if (b == BUILTIN_REDUCE)
         return set(e, xs->elem);
     return set(e, type_array(c->arena, xs->elem, 1, xs->dims));
+}
+
+/* Two rank-1 arrays that one index runs over must agree in length. */
+static bool same_length(Checker *c, Expr *second, const Type *a, const Type *b, const char *what)
+{
+    if (size_same(&a->dims[0], &b->dims[0]))
+        return true;
+    diag_error(c->diag, D_SIZE, second->range, "%s's arrays differ in length: this one has %s elements, the other %s",
+               what, size_str(c, &b->dims[0]), size_str(c, &a->dims[0]));
+    return false;
+}
+
+static bool sortable(const Type *t) { return t->kind == T_BOOL || type_is_numeric(t) || t->kind == T_F16; }
+
+/* scatter, reduce_by_index, filter, partition, sort, sort_by_key */
+static Type *check_toolbox(Checker *c, Expr *e, Builtin b)
+{
+    Expr **args = e->as.call.args;
+    const char *what = builtin_name(b);
+    switch (b) {
+    case BUILTIN_SCATTER: case BUILTIN_REDUCE_BY_INDEX: {
+        bool hist = b == BUILTIN_REDUCE_BY_INDEX;
+        Type *dest = check_vector_arg(c, args[0], what, "the destination");
+        Decl *op = hist ? check_op_arg(c, args[1], what) : NULL;
+        Type *idx = check_vector_arg(c, args[1 + hist], what, "the indices");
+        Type *vals = check_vector_arg(c, args[2 + hist], what, "the values");
+        if (dest->kind == T_ERROR || idx->kind == T_ERROR || vals->kind == T_ERROR || (hist && !op))
+            return set(e, TYPE_ERROR);
+        if (!expect_type(c, args[1 + hist], idx->elem, TYPE_I32, "an index"))
+            return set(e, TYPE_ERROR);
+        if (!type_equal(vals->elem, dest->elem)) {
+            diag_error(c->diag, D_TYPE, args[2 + hist]->range, "the values are %s, but the destination holds %s",
+                       tstr(c, vals->elem), tstr(c, dest->elem));
+            return set(e, TYPE_ERROR);
+        }
+        if (hist && !type_equal(op->result_type, dest->elem)) {
+            diag_error(c->diag, D_TYPE, args[1]->range, "operator '%s' combines %s, but the destination holds %s",
+                       op->name, tstr(c, op->result_type), tstr(c, dest->elem));
+            return set(e, TYPE_ERROR);
+        }
+        if (!same_length(c, args[2 + hist], idx, vals, what))
+            return set(e, TYPE_ERROR);
+        return set(e, type_array(c->arena, dest->elem, 1, dest->dims));
+    }
+    case BUILTIN_FILTER: case BUILTIN_PARTITION: {
+        Type *xs = check_vector_arg(c, args[1], what, "its array");
+        if (xs->kind == T_ERROR) {
+            if (args[0]->kind == E_LAMBDA)
+                args[0]->type = TYPE_ERROR;
+            return set(e, TYPE_ERROR);
+        }
+        Type *elem = xs->elem;
+        Type *f = check_function_arg(c, args[0], 1, &elem, e->range);
+        if (f->kind == T_ERROR || f->elem->kind == T_ERROR)
+            return set(e, TYPE_ERROR);
+        if (f->elem->kind != T_BOOL) {
+            diag_error(c->diag, D_TYPE, args[0]->range, "%s's predicate must return bool, not %s", what,
+                       tstr(c, f->elem));
+            return set(e, TYPE_ERROR);
+        }
+        if (b == BUILTIN_FILTER) {
+            Size any = {SIZE_ANY, 0, NULL};
+            return set(e, type_array(c->arena, elem, 1, &any));
+        }
+        Type *fields[2] = {type_array(c->arena, elem, 1, xs->dims), TYPE_I32};
+        return set(e, type_tuple(c->arena, 2, fields));
+    }
+    case BUILTIN_SORT: case BUILTIN_SORT_BY_KEY: {
+        Type *keys = check_vector_arg(c, args[0], what, b == BUILTIN_SORT ? "its array" : "the keys");
+        Type *vals = b == BUILTIN_SORT_BY_KEY ? check_vector_arg(c, args[1], what, "the values") : NULL;
+        if (keys->kind == T_ERROR || (vals && vals->kind == T_ERROR))
+            return set(e, TYPE_ERROR);
+        if (!sortable(keys->elem)) {
+            diag_error(c->diag, D_TYPE, args[0]->range, "%s sorts bool, integer and float keys, not %s", what,
+                       tstr(c, keys->elem));
+            diag_note(c->diag, NO_RANGE, "to sort records or tuples, sort_by_key on one of their fields");
+            return set(e, TYPE_ERROR);
+        }
+        if (!vals)
+            return set(e, keys);
+        if (!same_length(c, args[1], keys, vals, what))
+            return set(e, TYPE_ERROR);
+        Type *fields[2] = {keys, vals};
+        return set(e, type_tuple(c->arena, 2, fields));
+    }
+    default:
+        return set(e, TYPE_ERROR);
+    }
 }
 
 static bool float_like(const Type *t)
@@ -828,6 +950,9 @@ static Type *check_builtin(Checker *c, Expr *e, int index, Type *hint)
         return check_map(c, e);
     case BUILTIN_REDUCE: case BUILTIN_SCAN: case BUILTIN_EXSCAN:
         return check_reduce_scan(c, e, b);
+    case BUILTIN_SCATTER: case BUILTIN_REDUCE_BY_INDEX: case BUILTIN_FILTER: case BUILTIN_PARTITION:
+    case BUILTIN_SORT: case BUILTIN_SORT_BY_KEY:
+        return check_toolbox(c, e, b);
     case BUILTIN_IOTA: {
         Size dims[3];
         for (int i = 0; i < n; i++) {

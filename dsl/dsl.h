@@ -242,6 +242,7 @@ struct TypeExpr {
     int rank;
     const char *dim_names[3]; /* NULL for a constant extent */
     int64_t dim_values[3];
+    bool dim_any[3];          /* [_]: an extent known only when the program runs */
     Range dim_ranges[3];
 };
 
@@ -275,6 +276,8 @@ typedef enum {
     BUILTIN_FLOOR, BUILTIN_CEIL, BUILTIN_ROUND, BUILTIN_TRUNC, BUILTIN_FMA,
     BUILTIN_ISNAN, BUILTIN_ISINF, BUILTIN_ISFINITE, BUILTIN_DOT, BUILTIN_CROSS,
     BUILTIN_LENGTH, BUILTIN_NORMALIZE, BUILTIN_MIX,
+    BUILTIN_SCATTER, BUILTIN_REDUCE_BY_INDEX, BUILTIN_FILTER, BUILTIN_PARTITION,
+    BUILTIN_SORT, BUILTIN_SORT_BY_KEY,
     BUILTIN_CONVERT, /* f32(x), i32(x), f32x3(a, b, c), Ray(o, d), ... */
     BUILTIN_COUNT
 } Builtin;

@@ -1033,6 +1033,208 @@ static Value eval_reduce_scan(Interp *I, const Expr *e, Builtin b)
     return array_value(out);
 }
 
+/* ---- scatter, histograms, filters and sorts ---- */
+
+/* A copy of the rank-1 array a (for scatter's result). */
+static Array *array_copy(Interp *I, Range where, const Array *a)
+{
+    Array *out = checked_array_new(I, where, a->elem, 1, a->shape);
+    if (out)
+        copy_elements(out, 0, a);
+    return out;
+}
+
+/* The keys' order: integers by value; floats by value with -0 before +0
+ * and every NaN after every number (NaNs equal to each other). */
+static int key_compare(const Array *a, int64_t i, int64_t j)
+{
+    Value x = element_get(a, i), y = element_get(a, j);
+    if (!kind_is_float(a->elem->kind))
+        return (x.as.i > y.as.i) - (x.as.i < y.as.i);
+    double p = x.as.f, q = y.as.f;
+    if (isnan(p) || isnan(q))
+        return isnan(p) - isnan(q);
+    if (p != q)
+        return p < q ? -1 : 1;
+    return p == 0 ? (signbit(q) != 0) - (signbit(p) != 0) : 0;
+}
+
+/* order[0..n) sorted stably by the keys (a merge sort: the positions of
+ * equal keys keep their order). */
+static bool stable_order(const Array *keys, int64_t *order, int64_t n)
+{
+    int64_t *tmp = malloc(sizeof(int64_t) * (size_t)(n ? n : 1));
+    if (!tmp)
+        return false;
+    for (int64_t i = 0; i < n; i++)
+        order[i] = i;
+    for (int64_t width = 1; width < n; width *= 2) {
+        for (int64_t lo = 0; lo < n; lo += 2 * width) {
+            int64_t mid = lo + width < n ? lo + width : n, hi = lo + 2 * width < n ? lo + 2 * width : n;
+            int64_t a = lo, b = mid, k = lo;
+            while (a < mid && b < hi)
+                tmp[k++] = key_compare(keys, order[b], order[a]) < 0 ? order[b++] : order[a++];
+            while (a < mid)
+                tmp[k++] = order[a++];
+            while (b < hi)
+                tmp[k++] = order[b++];
+        }
+        memcpy(order, tmp, sizeof(int64_t) * (size_t)n);
+    }
+    free(tmp);
+    return true;
+}
+
+/* The elements of src at order[0..n), as a new array. */
+static Array *gathered(Interp *I, Range where, const Array *src, const int64_t *order, int64_t n)
+{
+    Array *out = checked_array_new(I, where, src->elem, 1, &n);
+    for (int64_t i = 0; out && i < n; i++)
+        element_set(out, i, element_get(src, order[i]));
+    return out;
+}
+
+static Value eval_toolbox(Interp *I, const Expr *e, Builtin b)
+{
+    Expr *const *args = e->as.call.args;
+    Value r = NONE;
+    if (b == BUILTIN_SCATTER || b == BUILTIN_REDUCE_BY_INDEX) {
+        /* dest, then (reduce_by_index) the operator, indices and values */
+        bool hist = b == BUILTIN_REDUCE_BY_INDEX;
+        Value v[3];
+        v[0] = eval(I, args[0]);
+        if (I->failed)
+            return NONE;
+        v[1] = eval(I, args[1 + hist]);
+        if (I->failed) {
+            value_release(v[0]);
+            return NONE;
+        }
+        v[2] = eval(I, args[2 + hist]);
+        if (I->failed) {
+            release_all(v, 2);
+            return NONE;
+        }
+        const Array *dest = v[0].as.array, *idx = v[1].as.array, *vals = v[2].as.array;
+        const Decl *op = hist ? args[1]->type->function : NULL;
+        Array *out = NULL;
+        if (idx->count != vals->count)
+            fail(I, args[2 + hist]->range, "%s's indices and values differ in length: %lld and %lld",
+                 builtin_name(b), (long long)idx->count, (long long)vals->count);
+        else
+            out = array_copy(I, e->range, dest);
+        for (int64_t i = 0; out && i < idx->count && !I->failed; i++) {
+            int64_t j = element_get(idx, i).as.i;
+            if (j < 0 || j >= dest->count) {
+                if (I->options.debug)
+                    fail(I, args[1 + hist]->range,
+                         "%s: index %lld at position %lld is outside the destination's 0 to %lld",
+                         builtin_name(b), (long long)j, (long long)i, (long long)dest->count - 1);
+                continue; /* dropped */
+            }
+            Value x = element_get(vals, i);
+            if (hist) {
+                Value pair[2] = {element_get(out, j), x};
+                x = call_decl(I, op, pair, 2, e->range);
+                release_all(pair, 2);
+                if (I->failed)
+                    break;
+            }
+            element_set(out, j, x);
+        }
+        release_all(v, 3);
+        if (I->failed) {
+            if (out)
+                value_release(array_value(out));
+            return NONE;
+        }
+        return array_value(out);
+    }
+    if (b == BUILTIN_FILTER || b == BUILTIN_PARTITION) {
+        Value xs = eval(I, args[1]);
+        if (I->failed)
+            return NONE;
+        const Type *f = args[0]->type;
+        const Array *a = xs.as.array;
+        int64_t *order = malloc(sizeof(int64_t) * (size_t)(a->count ? a->count : 1));
+        if (!order) {
+            value_release(xs);
+            fail(I, e->range, "out of memory for %s of %lld elements", builtin_name(b), (long long)a->count);
+            return NONE;
+        }
+        /* the kept positions in order, then (partition) the others in order */
+        int64_t kept = 0, other = a->count;
+        for (int64_t i = 0; i < a->count && !I->failed; i++) {
+            Value x = element_get(a, i);
+            Value keep = apply(I, f, &x, 1, e->range);
+            value_release(x);
+            if (I->failed)
+                break;
+            if (keep.as.i)
+                order[kept++] = i;
+            else
+                order[--other] = i;
+        }
+        Array *out = NULL;
+        if (!I->failed) {
+            /* the others were placed from the end: put them back in order */
+            for (int64_t lo = kept, hi = a->count - 1; lo < hi; lo++, hi--) {
+                int64_t t = order[lo];
+                order[lo] = order[hi];
+                order[hi] = t;
+            }
+            out = gathered(I, e->range, a, order, b == BUILTIN_FILTER ? kept : a->count);
+        }
+        free(order);
+        value_release(xs);
+        if (!out)
+            return NONE;
+        if (b == BUILTIN_FILTER)
+            return array_value(out);
+        TupleValue *t = tuple_new(2);
+        t->items[0] = array_value(out);
+        t->items[1] = scalar_i(kept);
+        return tuple_value(t);
+    }
+    /* sort, sort_by_key */
+    Value keys = eval(I, args[0]);
+    if (I->failed)
+        return NONE;
+    Value vals = NONE;
+    if (b == BUILTIN_SORT_BY_KEY) {
+        vals = eval(I, args[1]);
+        if (I->failed) {
+            value_release(keys);
+            return NONE;
+        }
+    }
+    const Array *k = keys.as.array;
+    int64_t n = k->count;
+    int64_t *order = malloc(sizeof(int64_t) * (size_t)(n ? n : 1));
+    if (b == BUILTIN_SORT_BY_KEY && vals.as.array->count != n)
+        fail(I, args[1]->range, "sort_by_key's keys and values differ in length: %lld and %lld", (long long)n,
+             (long long)vals.as.array->count);
+    else if (!order || !stable_order(k, order, n))
+        fail(I, e->range, "out of memory for %s of %lld elements", builtin_name(b), (long long)n);
+    Array *sk = I->failed ? NULL : gathered(I, e->range, k, order, n);
+    Array *sv = sk && b == BUILTIN_SORT_BY_KEY ? gathered(I, e->range, vals.as.array, order, n) : NULL;
+    free(order);
+    value_release(keys);
+    value_release(vals);
+    if (I->failed) {
+        if (sk)
+            value_release(array_value(sk));
+        return NONE;
+    }
+    if (b == BUILTIN_SORT)
+        return array_value(sk);
+    TupleValue *t = tuple_new(2);
+    t->items[0] = array_value(sk);
+    t->items[1] = array_value(sv);
+    r = tuple_value(t);
+    return r;
+}
+
 static Value eval_call(Interp *I, const Expr *e)
 {
     Builtin b = e->as.call.builtin;
@@ -1041,6 +1243,8 @@ static Value eval_call(Interp *I, const Expr *e)
         return eval_map(I, e);
     if (b == BUILTIN_REDUCE || b == BUILTIN_SCAN || b == BUILTIN_EXSCAN)
         return eval_reduce_scan(I, e, b);
+    if (b >= BUILTIN_SCATTER && b <= BUILTIN_SORT_BY_KEY)
+        return eval_toolbox(I, e, b);
     Value v[64];
     eval_args(I, e->as.call.args, n, v);
     if (I->failed)

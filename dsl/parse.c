@@ -145,6 +145,8 @@ static TypeExpr *parse_type_inner(Parser *p)
             }
             if (dim->kind == TOK_IDENT) {
                 te->dim_names[te->rank] = token_text(p, dim);
+            } else if (dim->kind == TOK_UNDERSCORE) {
+                te->dim_any[te->rank] = true;
             } else if (dim->kind == TOK_INT) {
                 char *text = token_text(p, dim);
                 errno = 0;
@@ -156,7 +158,7 @@ static TypeExpr *parse_type_inner(Parser *p)
                 }
                 te->dim_values[te->rank] = v;
             } else {
-                syntax_error(p, "an array extent (a name or an integer)");
+                syntax_error(p, "an array extent (a name, an integer or _)");
                 return NULL;
             }
             te->dim_ranges[te->rank++] = dim->range;

@@ -39,6 +39,7 @@ endforeach()
 
 add_test(NAME examples COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/examples/check_examples.py
          $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/dsl/examples)
+add_test(NAME dsl/toolbox COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dsl/toolbox.py $<TARGET_FILE:dppc>)
 add_test(NAME dsl/malformed COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dsl/malformed.py
          $<TARGET_FILE:dppc>)
 add_test(NAME runtime/npy_cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime/npy_cli.py

@@ -169,6 +169,146 @@ def render_over():
     compare("render_over", got, want, rtol=1e-5, atol=1e-6)
 
 
+# ---- dsl/examples/toolbox: the interpreter only so far ----
+# On the interpreter each entry gives NumPy's answer at sizes 0, 1, odd and
+# large; a compiled target refuses the program with a located error.
+SIZES = [0, 1, 7, 1001, 1 << 20]
+
+
+def toolbox(program, entry, *args, outputs=1):
+    """The entry's array results (and its printed scalars) on the interpreter,
+    or None after checking that a compiled target refuses it as it should."""
+    global passed
+    path = os.path.join(examples, "toolbox", program + ".dpp")
+    outs = [os.path.join(work, f"{program}_{entry}_{i}.npy") for i in range(outputs)]
+    cmd = [dppc, "run", path, "--entry", entry, *map(str, args), *sum((["-o", o] for o in outs), []), *target]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    if target != TARGETS[0]:
+        if r.returncode == 1 and "runs on the interpreter only so far" in r.stderr and f"{program}.dpp:" in r.stderr:
+            passed += 1
+        else:
+            failures.append(f"{program} {entry} [{' '.join(target)}]: not refused as expected: {r.stderr[-300:]}")
+        return None
+    if r.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)}: {r.stderr}")
+    arrays = [np.load(o) for o in outs]
+    scalars = [float(line) for line in r.stdout.splitlines() if line.strip() and not line.startswith("wrote")]
+    return arrays, scalars
+
+
+def same(name, got, want):
+    """Bit for bit, NaNs included."""
+    global passed
+    want = np.asarray(want)
+    if got.dtype != want.dtype or got.shape != want.shape or got.tobytes() != want.tobytes():
+        failures.append(f"{name} [{' '.join(target)}]: got {got[:8]}... ({got.dtype}, {got.shape}), "
+                        f"expected {want[:8]}... ({want.dtype}, {want.shape})")
+    else:
+        passed += 1
+
+
+def total_order(x):
+    """The sort's order: -0 before +0, NaNs last, stable."""
+    key = np.where(np.isnan(x), np.inf, x).astype(np.float64)
+    nan = np.isnan(x)
+    neg_zero = (x == 0) & np.signbit(x)
+    return np.lexsort((np.arange(len(x)), ~neg_zero & (x == 0), key, nan))
+
+
+def histogram():
+    for n in SIZES:
+        x = rng.integers(-3, 40, n).astype(np.int32)  # some outside the 37 bins: dropped
+        got = toolbox("histogram", "counts", save("h.npy", x), 37)
+        if got:
+            inside = x[(x >= 0) & (x < 37)]
+            same(f"counts n={n}", got[0][0], np.bincount(inside, minlength=37).astype(np.int32))
+        v = rng.uniform(-1.5, 1.5, n).astype(np.float32)
+        w = rng.uniform(0, 1, n).astype(np.float32)
+        got = toolbox("histogram", "weighted", save("hv.npy", v), save("hw.npy", w), 10, -1.0, 1.0)
+        if got:
+            scale = np.float32(10) / np.float32(2.0)
+            b = np.minimum(np.floor((v - np.float32(-1.0)) * scale).astype(np.int64), 9)
+            keep = (v >= -1) & (v < 1)
+            want = np.zeros(10, np.float64)
+            np.add.at(want, b[keep], w[keep].astype(np.float64))
+            # a float32 sum of m terms, folded in order: within m u of the exact sum of nonnegative terms
+            m = np.bincount(b[keep], minlength=10).max() if keep.any() else 0
+            compare(f"weighted n={n}", got[0][0], want, rtol=1e-6 + m * 2.0 ** -24, atol=1e-7)
+
+
+def filter_():
+    for n in SIZES:
+        x = rng.standard_normal(n).astype(np.float32)
+        if n > 4:
+            x[:4] = [np.nan, -0.0, 0.0, np.inf]
+        got = toolbox("filter", "positive", save("f.npy", x))
+        if got:
+            same(f"positive n={n}", got[0][0], x[x > 0])
+        finite = rng.standard_normal(n).astype(np.float32)
+        got = toolbox("filter", "kept", save("ff.npy", finite), 0.5, outputs=0)
+        if got:
+            k = finite[finite > np.float32(0.5)]
+            ok = got[1][0] == len(k) and abs(got[1][1] - float(np.sum(k, dtype=np.float64))) <= 1e-4 * max(1, len(k))
+            if ok:
+                passed_one()
+            else:
+                failures.append(f"kept n={n}: {got[1]}, expected {len(k)}, {np.sum(k, dtype=np.float64)}")
+        xi = rng.integers(-50, 50, n).astype(np.int32)
+        got = toolbox("filter", "evens_first", save("fi.npy", xi))
+        if got:
+            even = xi % 2 == 0
+            same(f"evens_first n={n}", got[0][0], np.concatenate([xi[even], xi[~even]]).astype(np.int32))
+            if got[1] != [float(even.sum())]:
+                failures.append(f"evens_first split n={n}: {got[1]}, expected {even.sum()}")
+        z = np.where(rng.uniform(0, 1, n) < 0.3, rng.standard_normal(n), 0).astype(np.float32)
+        got = toolbox("filter", "nonzero", save("fz.npy", z))
+        if got:
+            same(f"nonzero n={n}", got[0][0], np.flatnonzero(z).astype(np.int32))
+
+
+def passed_one():
+    global passed
+    passed += 1
+
+
+def sort_():
+    for n in SIZES + [1 << 22]:
+        x = rng.standard_normal(n).astype(np.float32)
+        if n > 8:
+            x[:8] = [np.nan, -0.0, 0.0, np.inf, -np.inf, 0.0, -0.0, np.nan]
+        got = toolbox("sort", "sort_f32", save("s.npy", x))
+        if got:
+            same(f"sort_f32 n={n}", got[0][0], x[total_order(x)])
+        got = toolbox("sort", "argsort", save("s.npy", x))
+        if got:
+            same(f"argsort n={n}", got[0][0], total_order(x).astype(np.int32))
+        xi = rng.integers(-2 ** 31, 2 ** 31, n, dtype=np.int64).astype(np.int32)
+        got = toolbox("sort", "sort_i32", save("si.npy", xi))
+        if got:
+            same(f"sort_i32 n={n}", got[0][0], np.sort(xi))
+        k = rng.integers(0, 5, n).astype(np.int32)  # many equal keys: stability shows
+        v = np.arange(n, dtype=np.float32)
+        got = toolbox("sort", "by_key", save("k.npy", k), save("v.npy", v), outputs=2)
+        if got:
+            order = np.argsort(k, kind="stable")
+            same(f"by_key keys n={n}", got[0][0], k[order])
+            same(f"by_key values n={n}", got[0][1], v[order])
+    m = rng.standard_normal((13, 9)).astype(np.float32)
+    got = toolbox("sort", "sort_rows", save("m.npy", m))
+    if got:
+        same("sort_rows", got[0][0], np.sort(m, axis=1))
+
+
+def counting_sort():
+    for n in SIZES:
+        x = rng.integers(0, 12, n).astype(np.int32)
+        got = toolbox("counting_sort", "counting_sort", save("c.npy", x), 16)  # buckets 12 to 15 empty
+        if got:
+            same(f"counting_sort n={n}", got[0][0], np.sort(x))
+
+
+toolbox_checks = {"histogram": histogram, "filter": filter_, "sort": sort_, "counting_sort": counting_sort}
+
 checks = {"saxpy": saxpy, "prefix_sum": prefix_sum, "tuple_scan": tuple_scan,
           "segmented_reduce": segmented_reduce, "loop": loop, "render_sr": render_sr,
           "render_aor": render_aor, "render_over": render_over}
@@ -183,6 +323,15 @@ for target in TARGETS:
             checks[name]()
         except Exception as e:  # report and go on with the rest
             failures.append(f"{name} [{' '.join(target)}]: {e}")
+    for path in sorted(glob.glob(os.path.join(examples, "toolbox", "*.dpp"))):
+        name = os.path.basename(path)[:-4]
+        if name not in toolbox_checks:
+            failures.append(f"toolbox/{name}: example without an independent check")
+            continue
+        try:
+            toolbox_checks[name]()
+        except Exception as e:
+            failures.append(f"toolbox/{name} [{' '.join(target)}]: {e}")
 for f in failures:
     print("FAIL", f)
 print(f"{passed} passed, {len(failures)} failed")

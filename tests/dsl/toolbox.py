@@ -1,0 +1,120 @@
+"""scatter, reduce_by_index, filter, partition, sort and sort_by_key as the
+interpreter defines them (dsl/README.md): duplicate scatter indices (the
+highest position wins), indices outside the destination (dropped, or a
+located error with --debug), reduce_by_index folding in position order,
+empty and one-element inputs, every sortable type, [_] extents, sizes
+computed by the program; and the compiled targets' located refusal, never
+a crash (the data-dependent iota that once crashed every compiled target).
+
+usage: toolbox.py DPPC"""
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+dppc = sys.argv[1]
+work = tempfile.mkdtemp()
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from tally import check, finish  # noqa: E402
+
+program = os.path.join(work, "t.dpp")
+open(program, "w").write("""
+op addi(a: i32, b: i32) -> i32 neutral 0 = a + b
+op cat(a: i32, b: i32) -> i32 neutral 0 = a * 10 + b
+entry put(d: [m]i32, i: [n]i32, v: [n]i32) -> [m]i32 = scatter(d, i, v)
+entry hist(d: [m]i32, i: [n]i32, v: [n]i32) -> [m]i32 = reduce_by_index(d, addi, i, v)
+entry digits(d: [m]i32, i: [n]i32, v: [n]i32) -> [m]i32 = reduce_by_index(d, cat, i, v)
+entry pairs(i: [n]i32, v: [n]f32, m: i32) -> [m]i32 =
+    map(|p| p.0, scatter(replicate(m, (-1, 0.0)), i, map(|x, j| (j, x), v, iota(n))))
+entry keep(x: [n]i32) -> [_]i32 = filter(|v| v > 2, x)
+entry none(x: [n]i32) -> [_]i32 = filter(|v| false, x)
+entry split(x: [n]i32) -> ([n]i32, i32) = partition(|v| v > 2, x)
+entry by_key(k: [n]f32, v: [n](i32, f32)) -> ([n]f32, [n](i32, f32)) = sort_by_key(k, v)
+entry total(x: [n]i32) -> i32 { let m = reduce(addi, x); reduce(addi, map(|j| j, iota(m))) }
+entry sized(x: [n]i32) -> [_]i32 { let m = reduce(addi, x); map(|j| j * 2, iota(m)) }
+""")
+for t in ["u8", "u16", "i32", "i64", "f16", "f32", "f64", "bool"]:
+    open(program, "a").write(f"entry sort_{t}(x: [n]{t}) -> [n]{t} = sort(x)\n")
+
+
+def save(name, a):
+    path = os.path.join(work, name + ".npy")
+    np.save(path, a)
+    return path
+
+
+def run(entry, *args, outputs=1, extra=()):
+    outs = [os.path.join(work, f"{entry}_{i}.npy") for i in range(outputs)]
+    r = subprocess.run([dppc, "run", program, "--entry", entry, *args, *sum((["-o", o] for o in outs), []),
+                        "--target=interp", "--op-checks=off", *extra], capture_output=True, text=True, timeout=120)
+    if r.returncode != 0:
+        return r
+    return [np.load(o) for o in outs] if outputs else r.stdout
+
+
+i32 = lambda *v: np.array(v, np.int32)  # noqa: E731
+d = save("d", i32(0, 0, 0, 0))
+got = run("put", d, save("i", i32(1, 3, 1, 9, -1, 1, 0)), save("v", i32(10, 20, 30, 40, 50, 60, 70)))
+check("scatter: the highest position of a duplicate index wins; outside indices are dropped",
+      isinstance(got, list) and got[0].tolist() == [70, 60, 0, 20], got)
+r = run("put", d, save("i", i32(1, 3, 1, 9)), save("v", i32(10, 20, 30, 40)), extra=["--debug"])
+check("scatter --debug: an index outside the destination is a located error naming it and its position",
+      not isinstance(r, list) and r.returncode == 1 and "t.dpp:4:" in r.stderr and
+      "index 9 at position 3 is outside the destination's 0 to 3" in r.stderr, getattr(r, "stderr", r))
+got = run("hist", save("d", i32(5, 0, 0)), save("i", i32(0, 2, 2, 0, 7, 2)), save("v", i32(1, 2, 3, 4, 5, 6)))
+check("reduce_by_index adds to the destination", isinstance(got, list) and got[0].tolist() == [10, 0, 11], got)
+got = run("digits", save("d", i32(9, 0)), save("i", i32(0, 1, 0, 1, 0)), save("v", i32(1, 2, 3, 4, 5)))
+check("reduce_by_index folds in position order on the interpreter", isinstance(got, list) and
+      got[0].tolist() == [9135, 24], got)
+got = run("pairs", save("i", i32(2, 0, 2, 5)), save("v", np.zeros(4, np.float32)), "3")
+check("scatter of tuples: the highest position wins", isinstance(got, list) and got[0].tolist() == [1, -1, 2], got)
+got = run("pairs", save("i", i32()), save("v", np.zeros(0, np.float32)), "0")
+check("scatter of nothing into nothing", isinstance(got, list) and got[0].shape == (0,), got)
+for n, x in [(0, i32()), (1, i32(5)), (1, i32(1)), (6, i32(3, 1, 4, 1, 5, 9))]:
+    got = run("keep", save("x", x))
+    check(f"filter n={n}", isinstance(got, list) and got[0].tolist() == [v for v in x.tolist() if v > 2], got)
+    got = run("split", save("x", x), outputs=1)
+    want = [v for v in x.tolist() if v > 2] + [v for v in x.tolist() if v <= 2]
+    check(f"partition n={n}", isinstance(got, list) and got[0].tolist() == want, got)
+got = run("none", save("x", i32(1, 2, 3)))
+check("a filter that keeps nothing", isinstance(got, list) and got[0].shape == (0,), got)
+k = np.array([2, np.nan, 1, -0.0, 0.0, 1, np.nan, -np.inf], np.float32)
+v = np.arange(8)
+got = run("by_key", save("k", k), outputs=1)
+check("sort_by_key needs both arrays", not isinstance(got, list) and "takes 2 arguments" in got.stderr, got)
+rng = np.random.default_rng(3)
+for t, dtype in [("u8", np.uint8), ("u16", np.uint16), ("i32", np.int32), ("i64", np.int64), ("f16", np.float16),
+                 ("f32", np.float32), ("f64", np.float64), ("bool", np.bool_)]:
+    x = (rng.integers(0, 200, 301) - (0 if t in ("u8", "u16", "bool") else 100)).astype(dtype)
+    if t in ("f16", "f32", "f64"):
+        x[:4] = [np.nan, -0.0, 0.0, -np.inf]
+    got = run(f"sort_{t}", save("s", x))
+    want = np.sort(x, kind="stable")
+    if t in ("f16", "f32", "f64"):  # -0 before +0, as the total order has it
+        nz = np.flatnonzero(want == 0)
+        want[nz] = np.where(np.arange(len(nz)) < np.signbit(x[x == 0]).sum(), -0.0, 0.0).astype(dtype)
+    check(f"sort {t}", isinstance(got, list) and got[0].tobytes() == want.tobytes(),
+          got if not isinstance(got, list) else got[0][:10])
+got = run("total", save("x", i32(2, 3)), outputs=0)
+check("a size computed by the program (iota(m), m a reduce) on the interpreter",
+      isinstance(got, str) and got.strip() == str(sum(range(5))), got)
+got = run("sized", save("x", i32(1, 2)))
+check("an entry returning [_] of a computed size", isinstance(got, list) and got[0].tolist() == [0, 2, 4], got)
+# the compiled targets refuse what they cannot compile yet, with the location
+for target in ["cpu", "cuda"]:
+    for entry, what in [("total", "extent depends on an index or on computed data"),
+                        ("put", "scatter runs on the interpreter only so far"),
+                        ("keep", "filter runs on the interpreter only so far"),
+                        ("sort_f32", "sort runs on the interpreter only so far")]:
+        r = subprocess.run([dppc, "--emit=" + ("c" if target == "cpu" else "cuda"), program], capture_output=True,
+                           text=True, timeout=60)
+        check(f"--emit for {target}: {what}", r.returncode == 1 and what in r.stderr and "t.dpp:" in r.stderr,
+              r.stderr[-300:])
+r = subprocess.run([dppc, "run", program, "--entry", "total", save("x", i32(2, 3)), "--target=cpu"],
+                   capture_output=True, text=True, timeout=60)
+line = next(i + 1 for i, text in enumerate(open(program)) if text.startswith("entry total"))
+check("run --target=cpu of the computed size: a located error, not a signal",
+      r.returncode == 1 and f"t.dpp:{line}:" in r.stderr, r.stderr[-300:])
+finish()
