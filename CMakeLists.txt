@@ -1,11 +1,18 @@
 # dpp: a compiler and runtime for data-parallel pipelines.
 cmake_minimum_required(VERSION 3.25)
-project(dpp VERSION 0.1.0 LANGUAGES C)
+# the version is the public header's (DPP_VERSION_MAJOR ... in dpp.h)
+file(STRINGS runtime/include/dpp.h dpp_version_lines REGEX "^#define DPP_VERSION_(MAJOR|MINOR|PATCH) ")
+string(REGEX REPLACE ".*MAJOR ([0-9]+).*MINOR ([0-9]+).*PATCH ([0-9]+).*" "\\1.\\2.\\3" dpp_version
+       "${dpp_version_lines}")
+project(dpp VERSION ${dpp_version} LANGUAGES C)
+include(GNUInstallDirs)
 
 set(CMAKE_C_STANDARD 11)
 set(CMAKE_C_STANDARD_REQUIRED ON)
 set(CMAKE_C_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# the static archives go into libdpp.so as well
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE RelWithDebInfo)
 endif()
@@ -65,6 +72,8 @@ add_subdirectory(runtime)
 add_subdirectory(tools)
 add_subdirectory(renderers)
 add_subdirectory(bench)
+
+add_subdirectory(cmake)
 
 if(DPP_TESTS)
   enable_testing()

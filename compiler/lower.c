@@ -814,7 +814,7 @@ static bool literal_leaves(Lower *L, const Expr *e, Env *env, int depth, int ran
         (*out)[(*count)++] = lw_scalar(L, e, env);
         return !L->failed;
     }
-    if (e->kind != E_ARRAY_LIT) {
+    if (e->kind != E_ARRAY_LIT || depth >= 3) {
         lw_unsupported(L, e->range, "an array literal's rows must be array literals here");
         return false;
     }

@@ -5,7 +5,11 @@ find_package(PNG QUIET)
 if(ZLIB_FOUND AND PNG_FOUND)
   add_executable(dpprender dpprender.c volume.c)
   target_link_libraries(dpprender PRIVATE dpp_runtime ZLIB::ZLIB PNG::PNG m)
-  target_compile_definitions(dpprender PRIVATE DPP_RENDERERS_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+  # the renderers' programs: beside an installed dpprender, else in the source tree
+  target_compile_definitions(dpprender PRIVATE DPP_RENDERERS_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
+                             DPP_RENDERERS_INSTALLED="${CMAKE_INSTALL_DATADIR}/dpp/renderers")
+  install(TARGETS dpprender RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  install(FILES render.dpp procedural.dpp DESTINATION ${CMAKE_INSTALL_DATADIR}/dpp/renderers)
   # JSON transfer functions through cJSON (libcjson-dev), where it is found
   find_package(cJSON QUIET)
   if(cJSON_FOUND)

@@ -20,6 +20,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #ifndef DPP_RENDERERS_DIR
 #define DPP_RENDERERS_DIR "renderers"
@@ -395,10 +396,38 @@ static char *read_text(const char *path, size_t *len)
     return s;
 }
 
+/* Where render.dpp and procedural.dpp are: $DPP_RENDERERS, else
+ * PREFIX/share/dpp/renderers beside an installed dpprender (PREFIX/bin),
+ * else the source tree this dpprender was built from. */
 static const char *renderers_dir(void)
 {
     const char *env = getenv("DPP_RENDERERS");
-    return env && *env ? env : DPP_RENDERERS_DIR;
+    if (env && *env)
+        return env;
+#ifdef DPP_RENDERERS_INSTALLED
+    static char installed[4096];
+    char exe[4096];
+    ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
+    if (n > 0) {
+        exe[n] = 0;
+        char *slash = strrchr(exe, '/');
+        if (slash) {
+            *slash = 0; /* PREFIX/bin */
+            slash = strrchr(exe, '/');
+            if (slash) {
+                *slash = 0;
+                struct stat st;
+                char probe[sizeof installed + 32];
+                if (snprintf(installed, sizeof installed, "%s/%s", exe, DPP_RENDERERS_INSTALLED) <
+                        (int)sizeof installed &&
+                    snprintf(probe, sizeof probe, "%s/render.dpp", installed) < (int)sizeof probe &&
+                    stat(probe, &st) == 0)
+                    return installed;
+            }
+        }
+    }
+#endif
+    return DPP_RENDERERS_DIR;
 }
 
 static const char *dtype_voxel(dpp_dtype t)

@@ -18,3 +18,28 @@ if(DPP_HAVE_CPU)
   target_link_libraries(dpp_runtime PRIVATE LLVM)
   target_compile_definitions(dpp_runtime PRIVATE DPP_CLANG="${DPP_CLANG_EXECUTABLE}")
 endif()
+
+# libdpp.so: the runtime, the compiler and the front end linked in whole,
+# exporting the public API (dpp_*, dpp.h) and nothing else (dpp.map), so
+# that a program's own symbols and libraries cannot collide with dpp's.
+# LLVM stays a shared dependency: Debian's libLLVM-14.so versions its
+# symbols (LLVM_14), so a program that links another LLVM gets each
+# library's own functions.
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/dpp_shared.c "/* libdpp.so is the archives linked in whole */\n")
+add_library(dpp SHARED ${CMAKE_CURRENT_BINARY_DIR}/dpp_shared.c)
+add_dependencies(dpp dpp_runtime dpp_compiler dpp_dsl)
+target_link_options(dpp PRIVATE "LINKER:--whole-archive" $<TARGET_FILE:dpp_runtime> $<TARGET_FILE:dpp_compiler>
+                    $<TARGET_FILE:dpp_dsl> "LINKER:--no-whole-archive"
+                    "LINKER:--version-script=${CMAKE_CURRENT_SOURCE_DIR}/dpp.map" "LINKER:--no-undefined")
+set_property(TARGET dpp APPEND PROPERTY LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/dpp.map
+             $<TARGET_FILE:dpp_runtime> $<TARGET_FILE:dpp_compiler> $<TARGET_FILE:dpp_dsl>)
+target_link_libraries(dpp PRIVATE Threads::Threads m ${CMAKE_DL_LIBS})
+if(DPP_HAVE_CPU)
+  target_link_libraries(dpp PRIVATE LLVM)
+endif()
+target_include_directories(dpp PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+set_target_properties(dpp PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
+                      OUTPUT_NAME dpp)
+install(TARGETS dpp EXPORT dppTargets LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(FILES include/dpp.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -73,6 +73,8 @@ const char *dpp_context_cache(const dpp_context *c) { return c ? c->cache_note :
 
 dpp_target dpp_context_target(const dpp_context *c) { return c ? c->target : DPP_TARGET_INTERP; }
 
+const char *dpp_version(void) { return DPP_VERSION_STRING; }
+
 const char *dpp_target_name(dpp_target t)
 {
     return t == DPP_TARGET_INTERP ? "interp" : t == DPP_TARGET_CPU ? "cpu" : "cuda";

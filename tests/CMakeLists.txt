@@ -39,6 +39,14 @@ endforeach()
 
 add_test(NAME examples COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/examples/check_examples.py
          $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/dsl/examples)
+# cmake --install, then projects outside the tree against the installed dpp
+# (a sanitized libdpp.so needs the sanitizers in the program that loads it too)
+set(DPP_OUTSIDE_FLAGS "")
+if(DPP_SANITIZE)
+  set(DPP_OUTSIDE_FLAGS "-fsanitize=address,undefined")
+endif()
+add_test(NAME install/projects COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/check_install.sh ${PROJECT_BINARY_DIR}
+         ${PROJECT_SOURCE_DIR} "${DPP_OUTSIDE_FLAGS}")
 add_test(NAME dsl/toolbox COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dsl/toolbox.py $<TARGET_FILE:dppc>)
 add_test(NAME dsl/malformed COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dsl/malformed.py
          $<TARGET_FILE:dppc>)

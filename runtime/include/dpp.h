@@ -20,9 +20,19 @@
 #include <stddef.h>
 #include <stdint.h>
 
+/* The version of this header (CMakeLists.txt takes the project's version
+ * from these lines); dpp_version() gives the library's. */
+#define DPP_VERSION_MAJOR 0
+#define DPP_VERSION_MINOR 1
+#define DPP_VERSION_PATCH 0
+#define DPP_VERSION_STRING "0.1.0"
+
 #ifdef __cplusplus
 extern "C" {
 #endif
+
+/* "0.1.0": the version of the library the program runs with */
+const char *dpp_version(void);
 
 typedef enum {
     DPP_BOOL, DPP_U8, DPP_U16, DPP_F16, DPP_I32, DPP_I64, DPP_F32, DPP_F64,
