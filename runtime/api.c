@@ -459,6 +459,33 @@ int dpp_entry_params(const dpp_program *p, const char *entry, const char **names
     return d->param_count;
 }
 
+int dpp_entry_signature(const dpp_program *p, const char *entry, char *buf, size_t size)
+{
+    const Decl *d = p && entry ? program_find(p->ast, entry) : NULL;
+    if (!d || d->kind != DECL_ENTRY)
+        return -1;
+    char *text = NULL;
+    size_t len = 0;
+    FILE *f = open_memstream(&text, &len);
+    if (!f)
+        return -1;
+    for (int i = 0; i < d->param_count; i++) {
+        fprintf(f, "%s: ", d->params[i].name);
+        type_print(f, d->param_types[i]);
+        fputc('\n', f);
+    }
+    fputs("-> ", f);
+    type_print(f, d->result_type);
+    if (fclose(f) != 0) {
+        free(text);
+        return -1;
+    }
+    if (buf && size)
+        snprintf(buf, size, "%s", text);
+    free(text);
+    return (int)len;
+}
+
 void dpp_program_free(dpp_program *p)
 {
     if (!p)

@@ -47,6 +47,24 @@ if(DPP_SANITIZE)
 endif()
 add_test(NAME install/projects COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/check_install.sh ${PROJECT_BINARY_DIR}
          ${PROJECT_SOURCE_DIR} "${DPP_OUTSIDE_FLAGS}")
+# the Python binding (python/) over this build's libdpp.so, with pytest; a
+# sanitized library is loaded into Python with the sanitizers' runtimes first
+execute_process(COMMAND ${DPP_PYTHON} -c "import pytest" RESULT_VARIABLE dpp_no_pytest OUTPUT_QUIET ERROR_QUIET)
+if(dpp_no_pytest)
+  message(STATUS "dpp: the Python binding's tests are left out (needs pytest: python3-pytest)")
+else()
+  add_test(NAME python/binding COMMAND ${DPP_PYTHON} -m pytest -q -p no:cacheprovider
+           ${PROJECT_SOURCE_DIR}/python/tests)
+  set(dpp_python_env "DPP_LIBRARY=$<TARGET_FILE:dpp>;PYTHONPATH=${PROJECT_SOURCE_DIR}/python")
+  if(DPP_SANITIZE)
+    execute_process(COMMAND ${CMAKE_C_COMPILER} -print-file-name=libasan.so OUTPUT_VARIABLE dpp_asan
+                    OUTPUT_STRIP_TRAILING_WHITESPACE)
+    execute_process(COMMAND ${CMAKE_C_COMPILER} -print-file-name=libubsan.so OUTPUT_VARIABLE dpp_ubsan
+                    OUTPUT_STRIP_TRAILING_WHITESPACE)
+    # Python's own allocations are not dpp's leaks
+    list(APPEND dpp_python_env "LD_PRELOAD=${dpp_asan}:${dpp_ubsan}" "ASAN_OPTIONS=detect_leaks=0")
+  endif()
+endif()
 add_test(NAME dsl/toolbox COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dsl/toolbox.py $<TARGET_FILE:dppc>)
 add_test(NAME dsl/malformed COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dsl/malformed.py
          $<TARGET_FILE:dppc>)
@@ -172,6 +190,9 @@ add_test(NAME bench/accuracy_plot COMMAND ${DPP_PYTHON} ${PROJECT_SOURCE_DIR}/be
 get_property(dpp_all_tests DIRECTORY PROPERTY TESTS)
 set_tests_properties(${dpp_all_tests} PROPERTIES
                      ENVIRONMENT "DPP_CACHE_DIR=${CMAKE_BINARY_DIR}/kernel-cache")
+if(NOT dpp_no_pytest)
+  set_property(TEST python/binding APPEND PROPERTY ENVIRONMENT ${dpp_python_env})
+endif()
 if(DPP_HAVE_CUDA)
   set_tests_properties(runtime/null_driver PROPERTIES ENVIRONMENT
                        "DPP_CACHE_DIR=${CMAKE_BINARY_DIR}/kernel-cache;DPP_LIBCUDA=$<TARGET_FILE:null_cuda>")

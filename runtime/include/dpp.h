@@ -189,6 +189,11 @@ const char *dpp_program_warnings(const dpp_program *program);
  * min(count, max) names in names (each valid while the program lives), or
  * -1 when the program has no entry of that name. */
 int dpp_entry_params(const dpp_program *program, const char *entry, const char **names, int max);
+/* An entry point's signature as text, one parameter a line ("x: [n]f32")
+ * then the result ("-> [n]f32"), for bindings that convert arguments by
+ * their declared types: written into buf (cut at size), returning the
+ * text's full length, or -1 when the program has no entry of that name. */
+int dpp_entry_signature(const dpp_program *program, const char *entry, char *buf, size_t size);
 
 typedef enum { DPP_VALUE_SCALAR, DPP_VALUE_ARRAY, DPP_VALUE_TUPLE } dpp_value_kind;
 

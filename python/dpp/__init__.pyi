@@ -1,0 +1,34 @@
+from os import PathLike
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+__version__: str
+
+class Error(Exception):
+    status: Optional[str]
+
+class CompileError(Error):
+    diagnostics: Sequence[str]
+
+class RuntimeError(Error, __builtins__.RuntimeError): ...  # type: ignore[name-defined]
+
+class Entry:
+    name: str
+    params: Sequence[Tuple[str, str]]
+    result: str
+    def __call__(self, *args: Any) -> Any: ...
+
+class Program:
+    target: str
+    @property
+    def warnings(self) -> str: ...
+    def stats(self) -> Dict[str, Union[int, float]]: ...
+    def reset_stats(self) -> None: ...
+    def __getitem__(self, name: str) -> Entry: ...
+    def __getattr__(self, name: str) -> Entry: ...
+
+def compile(program: Union[str, bytes, PathLike], target: str = ..., *, name: Optional[str] = ...,
+            types: Optional[Mapping[str, str]] = ..., no_fuse: bool = ..., debug: bool = ..., float64: bool = ...,
+            threads: int = ..., pairwise: bool = ..., check_ops: str = ..., cache_dir: Optional[str] = ...,
+            step_budget: int = ...) -> Program: ...
