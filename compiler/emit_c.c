@@ -90,6 +90,14 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         bprintf(out, "            }\n");
         bappend(out, &lane_out);
         bprintf(out, "        }\n    }\n");
+    } else if (k->npar == 0 && k->strategy == STRAT_ELEMENTS) {
+        /* one element, so no loop: LLVM's loop passes (LICM) take time
+         * quadratic in the body of a loop whose whole body is invariant
+         * (20,000 lets: 33 s); do-while (0) keeps continue and break meaning
+         * what they mean in the loop */
+        bprintf(out, "    do {\n        const int64_t e = begin;\n        if (e >= end)\n            break;\n");
+        bappend(out, &root->body);
+        bprintf(out, "    } while (0);\n");
     } else {
         bprintf(out, "    for (int64_t e = begin; e < end; e++) {\n");
         bappend(out, &root->body);
