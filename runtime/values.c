@@ -238,7 +238,7 @@ dpp_status to_interp(dpp_context *c, Interp *I, const Type *t, const dpp_value *
         if (float64 && a->array.dtype == DPP_F32) {
             for (int64_t i = 0; i < a->array.count; i++)
                 ((double *)arr->data)[i] = ((const float *)a->array.data)[i];
-        } else {
+        } else if (a->array.count > 0) { /* an empty array's data may be NULL */
             memcpy(arr->data, a->array.data, (size_t)a->array.count * es);
         }
         out->kind = VAL_ARRAY;
