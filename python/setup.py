@@ -23,6 +23,11 @@ def version():
 class BuildWithLibrary(build_py):
     def run(self):
         super().run()
+        # the renderers' programs, for dpp.render
+        programs = os.path.join(self.build_lib, "dpp", "renderers")
+        os.makedirs(programs, exist_ok=True)
+        for name in ("render.dpp", "procedural.dpp"):
+            shutil.copyfile(os.path.join(root, "renderers", name), os.path.join(programs, name))
         if os.environ.get("DPP_LIBRARY"):
             return
         build = os.path.join(root, "build-python")

@@ -56,6 +56,9 @@ else()
   add_test(NAME python/binding COMMAND ${DPP_PYTHON} -m pytest -q -p no:cacheprovider
            ${PROJECT_SOURCE_DIR}/python/tests)
   set(dpp_python_env "DPP_LIBRARY=$<TARGET_FILE:dpp>;PYTHONPATH=${PROJECT_SOURCE_DIR}/python")
+  if(TARGET dpprender)
+    list(APPEND dpp_python_env "DPP_DPPRENDER=$<TARGET_FILE:dpprender>")
+  endif()
   if(DPP_SANITIZE)
     execute_process(COMMAND ${CMAKE_C_COMPILER} -print-file-name=libasan.so OUTPUT_VARIABLE dpp_asan
                     OUTPUT_STRIP_TRAILING_WHITESPACE)

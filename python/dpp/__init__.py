@@ -22,7 +22,8 @@ import numpy as np
 from ._lib import lib, Npy, Value, Options, Stats, STATUS, DTYPES, DTYPE_OF
 
 __version__ = lib.dpp_version().decode()
-__all__ = ["compile", "CompileError", "RuntimeError", "Program", "Error", "__version__"]
+__all__ = ["compile", "render", "transfer_function", "CompileError", "RuntimeError", "Program", "Error",
+           "__version__"]
 
 _builtin_runtime_error = RuntimeError
 
@@ -289,3 +290,6 @@ def compile(program, target="cpu", *, name=None, types=None, no_fuse=False, debu
         lib.dpp_context_destroy(ctx)
         raise (CompileError if st == 1 else Error)(message, STATUS.get(st))
     return Program(ctx, prog, target, keep)
+
+
+from .render import render, transfer_function  # noqa: E402 (it uses compile)

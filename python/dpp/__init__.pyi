@@ -32,3 +32,10 @@ def compile(program: Union[str, bytes, PathLike], target: str = ..., *, name: Op
             types: Optional[Mapping[str, str]] = ..., no_fuse: bool = ..., debug: bool = ..., float64: bool = ...,
             threads: int = ..., pairwise: bool = ..., check_ops: str = ..., cache_dir: Optional[str] = ...,
             step_budget: int = ...) -> Program: ...
+
+def transfer_function(tf: Any = ...) -> np.ndarray: ...
+def render(volume: Any, method: str = ..., size: Tuple[int, int] = ..., *, spacing: Sequence[float] = ...,
+           tf: Any = ..., value_range: Optional[Tuple[float, float]] = ..., azimuth: float = ...,
+           elevation: float = ..., distance: float = ..., fov: float = ..., up: str = ..., step: float = ...,
+           density: float = ..., background: Sequence[float] = ..., tiles: int = ..., brick: Optional[int] = ...,
+           target: str = ..., float64: bool = ...) -> np.ndarray: ...
