@@ -235,7 +235,22 @@ static bool check_one(FILE *out, const Program *program, const Source *source, c
         }
         double scale = fmax(1.0, fmax(fmax(magnitude(t, v[0]), magnitude(t, v[1])), magnitude(t, v[2])));
         scale = fmax(scale, fmax(magnitude(t, ab), magnitude(t, bc)));
-        if (!equal(t, l, r, scale)) {
+        /* reduce_by_index combines an index's values in any order on a parallel target */
+        Value ba = {0};
+        bool commutes = !op->used_unordered || (apply(I, op, v[1], v[0], &ba) && equal(t, ab, ba, scale));
+        if (!commutes) {
+            int32_t line, col;
+            source_position(source, op->unordered_use.begin, &line, &col);
+            char what[300];
+            snprintf(what, sizeof what, "is not commutative, but the reduce_by_index at %s:%d:%d combines its "
+                                        "values in any order on the compiled targets: op(a, b) differs from op(b, a)",
+                     source->path, line, col);
+            warn(out, source, op, what);
+            const char *names[] = {"a", "b", "op(a, b)", "op(b, a)"};
+            Value shown[] = {v[0], v[1], ab, ba};
+            print_values(out, t, names, shown, 4);
+            passed = false;
+        } else if (!equal(t, l, r, scale)) {
             char what[200];
             snprintf(what, sizeof what, "is not associative (within a relative tolerance of %g): "
                                         "op(op(a, b), c) differs from op(a, op(b, c))", CHECK_TOLERANCE);
@@ -251,7 +266,7 @@ static bool check_one(FILE *out, const Program *program, const Source *source, c
             print_values(out, t, names, shown, 6);
             passed = false;
         }
-        Value all[] = {v[0], v[1], v[2], ab, l, bc, r, ea, ae};
+        Value all[] = {v[0], v[1], v[2], ab, l, bc, r, ea, ae, ba};
         for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
             value_release(all[i]);
     }

@@ -799,6 +799,10 @@ static Type *check_toolbox(Checker *c, Expr *e, Builtin b)
                        tstr(c, vals->elem), tstr(c, dest->elem));
             return set(e, TYPE_ERROR);
         }
+        if (hist && !op->used_unordered) {
+            op->used_unordered = true;
+            op->unordered_use = e->range;
+        }
         if (hist && !type_equal(op->result_type, dest->elem)) {
             diag_error(c->diag, D_TYPE, args[1]->range, "operator '%s' combines %s, but the destination holds %s",
                        op->name, tstr(c, op->result_type), tstr(c, dest->elem));

@@ -362,6 +362,9 @@ struct Decl {
     int size_binding_count;
     int slot_count;          /* interpreter frame size */
     bool checked;            /* a constant's type is known */
+    Range unordered_use;     /* DECL_OP: a reduce_by_index that uses it (its values combine in any
+                                order there, so it must be commutative); NO_RANGE if none */
+    bool used_unordered;
 };
 
 /* The language's fixed capacities, each reported as a located error past

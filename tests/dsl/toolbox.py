@@ -102,6 +102,22 @@ check("a size computed by the program (iota(m), m a reduce) on the interpreter",
       isinstance(got, str) and got.strip() == str(sum(range(5))), got)
 got = run("sized", save("x", i32(1, 2)))
 check("an entry returning [_] of a computed size", isinstance(got, list) and got[0].tolist() == [0, 2, 4], got)
+# an operator that reduce_by_index uses must commute (its values combine in
+# any order on a parallel target): the operator checks say so, naming the call
+ops = os.path.join(work, "ops.dpp")
+open(ops, "w").write("op first(a: i32, b: i32) -> i32 neutral 0 = if a == 0 then b else a\n"
+                     "op addi(a: i32, b: i32) -> i32 neutral 0 = a + b\n"
+                     "entry h(d: [m]i32, i: [n]i32, v: [n]i32) -> [m]i32 = reduce_by_index(d, first, i, v)\n"
+                     "entry g(d: [m]i32, i: [n]i32, v: [n]i32) -> [m]i32 = reduce_by_index(d, addi, i, v)\n"
+                     "entry s(x: [n]i32) -> [n]i32 = scan(first, x)\n")
+r = subprocess.run([dppc, "check", ops], capture_output=True, text=True, timeout=60)
+check("check_ops: a reduce_by_index operator that does not commute is named with the call",
+      f"ops.dpp:1:4: warning: operator 'first' is not commutative, but the reduce_by_index at {ops}:3:" in r.stderr
+      and "'addi'" not in r.stderr, r.stderr)
+open(ops, "w").write("op first(a: i32, b: i32) -> i32 neutral 0 = if a == 0 then b else a\n"
+                     "entry s(x: [n]i32) -> [n]i32 = scan(first, x)\n")
+r = subprocess.run([dppc, "check", ops], capture_output=True, text=True, timeout=60)
+check("...and a scan may use it (it is associative; scans keep the order)", "warning" not in r.stderr, r.stderr)
 # the compiled targets refuse what they cannot compile yet, with the location
 for target in ["cpu", "cuda"]:
     for entry, what in [("total", "extent depends on an index or on computed data"),
