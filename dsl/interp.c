@@ -1094,10 +1094,18 @@ static Array *gathered(Interp *I, Range where, const Array *src, const int64_t *
     return out;
 }
 
+/* The tuple (a, b), taking both. */
+static Value pair_value(Value a, Value b)
+{
+    TupleValue *t = tuple_new(2);
+    t->items[0] = a;
+    t->items[1] = b;
+    return tuple_value(t);
+}
+
 static Value eval_toolbox(Interp *I, const Expr *e, Builtin b)
 {
     Expr *const *args = e->as.call.args;
-    Value r = NONE;
     if (b == BUILTIN_SCATTER || b == BUILTIN_REDUCE_BY_INDEX) {
         /* dest, then (reduce_by_index) the operator, indices and values */
         bool hist = b == BUILTIN_REDUCE_BY_INDEX;
@@ -1189,12 +1197,7 @@ static Value eval_toolbox(Interp *I, const Expr *e, Builtin b)
         value_release(xs);
         if (!out)
             return NONE;
-        if (b == BUILTIN_FILTER)
-            return array_value(out);
-        TupleValue *t = tuple_new(2);
-        t->items[0] = array_value(out);
-        t->items[1] = scalar_i(kept);
-        return tuple_value(t);
+        return b == BUILTIN_FILTER ? array_value(out) : pair_value(array_value(out), scalar_i(kept));
     }
     /* sort, sort_by_key */
     Value keys = eval(I, args[0]);
@@ -1226,13 +1229,7 @@ static Value eval_toolbox(Interp *I, const Expr *e, Builtin b)
             value_release(array_value(sk));
         return NONE;
     }
-    if (b == BUILTIN_SORT)
-        return array_value(sk);
-    TupleValue *t = tuple_new(2);
-    t->items[0] = array_value(sk);
-    t->items[1] = array_value(sv);
-    r = tuple_value(t);
-    return r;
+    return b == BUILTIN_SORT ? array_value(sk) : pair_value(array_value(sk), array_value(sv));
 }
 
 static Value eval_call(Interp *I, const Expr *e)

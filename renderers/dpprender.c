@@ -406,26 +406,24 @@ static const char *renderers_dir(void)
         return env;
 #ifdef DPP_RENDERERS_INSTALLED
     static char installed[4096];
-    char exe[4096];
+    char exe[4096], probe[sizeof installed + 32];
     ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
     if (n > 0) {
         exe[n] = 0;
-        char *slash = strrchr(exe, '/');
-        if (slash) {
-            *slash = 0; /* PREFIX/bin */
-            slash = strrchr(exe, '/');
-            if (slash) {
-                *slash = 0;
-                struct stat st;
-                char probe[sizeof installed + 32];
-                if (snprintf(installed, sizeof installed, "%s/%s", exe, DPP_RENDERERS_INSTALLED) <
-                        (int)sizeof installed &&
-                    snprintf(probe, sizeof probe, "%s/render.dpp", installed) < (int)sizeof probe &&
-                    stat(probe, &st) == 0)
-                    return installed;
+        /* PREFIX/bin/dpprender: cut the last two components */
+        for (int up = 0; up < 2; up++) {
+            char *slash = strrchr(exe, '/');
+            if (!slash) {
+                n = 0;
+                break;
             }
+            *slash = 0;
         }
     }
+    struct stat st;
+    if (n > 0 && snprintf(installed, sizeof installed, "%s/%s", exe, DPP_RENDERERS_INSTALLED) < (int)sizeof installed &&
+        snprintf(probe, sizeof probe, "%s/render.dpp", installed) < (int)sizeof probe && stat(probe, &st) == 0)
+        return installed;
 #endif
     return DPP_RENDERERS_DIR;
 }

@@ -316,6 +316,17 @@ bool plan_order_init(const IrProgram *ir, PlanOrder *order)
     return true;
 }
 
+/* The per-run tables of plan_execute (the plan order is the entry's own). */
+static void free_exec(Exec *X)
+{
+    free(X->B);
+    free(X->base);
+    free(X->bytes);
+    free(X->pinned);
+    free(X->shares);
+    free(X->preset);
+}
+
 dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend *be, void *be_ctx,
                         HostValue *hosts, void **inputs, void **outputs, ExecStats *stats, const Source *source,
                         char *err, size_t err_size)
@@ -351,12 +362,7 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
             X.preset[n->id] = outputs[o];
     }
     if (!planned || !X.B || !X.base || !X.bytes || !X.pinned || !X.preset || !X.shares) {
-        free(X.B);
-        free(X.base);
-        free(X.bytes);
-        free(X.pinned);
-        free(X.shares);
-        free(X.preset);
+        free_exec(&X);
         snprintf(err, err_size, "out of memory for the plan of %d buffers", nn);
         return DPP_ERROR_MEMORY;
     }
@@ -412,12 +418,7 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
     for (int i = 0; i < nn; i++)
         if (X.base[i])
             be->release(be_ctx, X.base[i], alloc_size(X.bytes[i]));
-    free(X.B);
-    free(X.base);
-    free(X.bytes);
-    free(X.pinned);
-    free(X.shares);
-    free(X.preset);
+    free_exec(&X);
     return ok ? DPP_OK : X.status;
 }
 

@@ -125,6 +125,15 @@ static void read_scalar(const Type *t, const char *p, dpp_value *v)
     }
 }
 
+/* *v as a tuple of count values, zeroed; false (and no items) when memory runs out. */
+static bool new_tuple(dpp_value *v, int count)
+{
+    *v = (dpp_value){.kind = DPP_VALUE_TUPLE, .count = count};
+    if (!(v->items = calloc((size_t)count, sizeof(dpp_value))))
+        v->count = 0;
+    return v->items != NULL;
+}
+
 /* A scalar, vector, tuple or record value at p. */
 static bool read_struct(const Type *t, const char *p, dpp_value *v)
 {
@@ -132,11 +141,8 @@ static bool read_struct(const Type *t, const char *p, dpp_value *v)
         read_scalar(t, p, v);
         return true;
     }
-    *v = (dpp_value){.kind = DPP_VALUE_TUPLE, .count = t->count};
-    if (!(v->items = calloc((size_t)t->count, sizeof(dpp_value)))) {
-        v->count = 0;
+    if (!new_tuple(v, t->count))
         return false;
-    }
     size_t off = 0;
     for (int i = 0; i < t->count; i++) {
         off = align_up(off, ir_type_align(t->fields[i]));
@@ -153,11 +159,8 @@ static bool read_array(const Type *t, const char *data, int64_t count, size_t st
                        const int64_t *shape, dpp_value *v)
 {
     if (t->kind == T_TUPLE || t->kind == T_RECORD) {
-        *v = (dpp_value){.kind = DPP_VALUE_TUPLE, .count = t->count};
-        if (!(v->items = calloc((size_t)t->count, sizeof(dpp_value)))) {
-            v->count = 0;
+        if (!new_tuple(v, t->count))
             return false;
-        }
         size_t off = 0;
         for (int i = 0; i < t->count; i++) {
             off = align_up(off, ir_type_align(t->fields[i]));
@@ -195,11 +198,8 @@ bool build_result(const IrProgram *ir, const Type *t, void **outputs, int *next,
     const IrNode *n = ir->outputs[*next];
     bool matches = t->kind == T_ARRAY ? n->naxes == t->rank : n->naxes == 0 && type_equal(t, n->elem);
     if (!matches && t->kind == T_TUPLE) {
-        *v = (dpp_value){.kind = DPP_VALUE_TUPLE, .count = t->count};
-        if (!(v->items = calloc((size_t)t->count, sizeof(dpp_value)))) {
-            v->count = 0;
+        if (!new_tuple(v, t->count))
             return !(*oom = true);
-        }
         for (int i = 0; i < t->count; i++)
             if (!build_result(ir, t->fields[i], outputs, next, hosts, &v->items[i], preset, oom))
                 return false;
