@@ -74,7 +74,14 @@ typedef enum {
     N_REDUCE, /* combines elem over (axes, red_axis) into axes */
     N_SCAN,   /* inclusive scan of elem along red_axis = the last axis */
     N_EXSCAN,
-    N_DEAD    /* replaced (loop-map interchange) */
+    N_DEAD,   /* replaced (loop-map interchange) */
+    /* reduce_by_index and scatter: over the index space of their indices and
+     * values (red_axis, the kernel's parallel axis), into an array of the
+     * destination's shape (axes: one axis of its own).  value is a tuple of
+     * three closed items: the index (i32) and the value at red_axis, and the
+     * destination's element at axes[0] (the start of the result) */
+    N_HIST,   /* combines with op */
+    N_SCATTER /* the value of the highest position wins */
 } IrNodeKind;
 
 struct IrNode {
@@ -174,7 +181,8 @@ typedef enum {
     STRAT_ELEMENTS,      /* a map: many elements per task */
     STRAT_SEGMENTS,      /* one segment per element: many per task, or one per task when long */
     STRAT_REDUCE,        /* one long segment reduced by the whole pool (partials per task) */
-    STRAT_SCAN           /* one long segment scanned by the whole pool (reduce, then scan) */
+    STRAT_SCAN,          /* one long segment scanned by the whole pool (reduce, then scan) */
+    STRAT_HIST           /* a reduce_by_index or scatter over the whole pool (k->hist) */
 } Strategy;
 
 /* A loop of the kernel's nest below the parallel element. */
@@ -195,6 +203,7 @@ struct IrKernel {
     int inner_axis;     /* STRAT_SEGMENTS: the segment axis, for the grain */
     bool early_exit;    /* a reduce in it stops at its absorbing element */
     IrNode *scan;       /* STRAT_SCAN: the scan over the whole pool */
+    IrNode *hist;       /* STRAT_HIST: its reduce_by_index or scatter */
     IrNode *split;      /* STRAT_SEGMENTS: a segmented reduce that the whole pool can share
                            per segment when segments are few and long (k<N>_part, k<N>_join) */
     int nloops;

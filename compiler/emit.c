@@ -180,6 +180,7 @@ static int needed_depth(Emit *E, const IrExpr *e, const int *chain, int n)
 #define HOIST_MAX_LETS 64
 
 static void provenance_at(Emit *E, Range range, const char *kind, const char *name);
+static void emit_hist_update(Emit *E, const IrNode *n);
 
 static void hoist_lets(Emit *E, const IrNode *n, int place)
 {
@@ -250,7 +251,7 @@ static void provenance_at(Emit *E, Range range, const char *kind, const char *na
 
 static void provenance(Emit *E, const IrNode *n)
 {
-    static const char *const kinds[] = {"input", "map", "reduce", "scan", "exscan", "dead"};
+    static const char *const kinds[] = {"input", "map", "reduce", "scan", "exscan", "dead", "reduce_by_index", "scatter"};
     provenance_at(E, n->range, kinds[n->kind], n->name);
 }
 
@@ -379,6 +380,9 @@ void emit_node(Emit *E, const IrNode *n)
             store(E, n, fmt(E, "x%d", n->id));
         break;
     }
+    case N_HIST: case N_SCATTER:
+        emit_hist_update(E, n);
+        break;
     default:
         break;
     }
@@ -398,6 +402,42 @@ void emit_mark_up_node(const IrNode *n, UpCtx *c)
 }
 
 static void mark_up_read(const IrExpr *r, void *ctx) { emit_mark_up_node(r->as.read.node, ctx); }
+
+void emit_mark_up_expr(const IrExpr *e, UpCtx *c) { ir_each_read(e, mark_up_read, c); }
+
+
+/* A reduce_by_index or scatter at one position: its index, then (in
+ * range) the update the phase makes; out of range it is dropped, or with
+ * --debug an error at the index's source. */
+static void emit_hist_update(Emit *E, const IrNode *n)
+{
+    IrExpr *const *it = n->value->as.make.items;
+    const char *m = emit_extent_var(E, n->axes[0]);
+    const char *T = emit_type_name(E, n->elem);
+    const char *at = emit_expr(E, it[0]);
+    line(E, "const int64_t h%d = (int64_t)%s;", n->id, at);
+    bool claim = n->kind == N_SCATTER && E->up;
+    const char *v = NULL;
+    if (!claim) {
+        v = emit_expr(E, it[1]);
+        line(E, "const %s x%d = %s;", T, n->id, v);
+    }
+    Range r = it[0]->range.begin >= 0 ? it[0]->range : n->range;
+    line(E, "if (h%d < 0 || h%d >= %s) {", n->id, n->id, m);
+    if (E->debug && (claim || n->kind == N_HIST))
+        line(E, "    if (DPP_CLAIM(&status[0], %d)) { status[1] = h%d; status[2] = %s; }", r.begin + 1, n->id, m);
+    line(E, "} else {");
+    const char *out = emit_buffer(E, n);
+    if (claim)
+        line(E, "    DPP_ATOMIC_MAX_I64(&((int64_t *)scratch)[h%d], e);", n->id);
+    else if (n->kind == N_SCATTER)
+        line(E, "    if (((const int64_t *)scratch)[h%d] == e) %s[h%d] = x%d;", n->id, out, n->id, n->id);
+    else if (E->hist_atomic)
+        line(E, "    DPP_ATOMIC_COMBINE(%s, &%s[h%d], x%d, %s);", T, out, n->id, n->id, emit_op_name(E, n->op));
+    else
+        line(E, "    part[h%d] = %s(part[h%d], x%d);", n->id, emit_op_name(E, n->op), n->id, n->id);
+    line(E, "}");
+}
 
 
 /* The prologue: host scalars, extents and buffer pointers the body uses. */

@@ -140,6 +140,11 @@ typedef struct {
     bool vec, vec_bad;
     bool vec_gathers; /* the body reads memory elsewhere than at e (gathers, samples) */
     bool *vec_load, *vec_store; /* per node id */
+    /* printing a STRAT_HIST kernel's phase over the positions: a
+     * reduce_by_index's values go into the chunk's partial histogram, or
+     * (hist_atomic) straight into the result by atomic updates; a scatter's
+     * up phase claims indices, its run phase writes the winners */
+    bool hist_atomic;
 } Emit;
 
 static inline const char *fmt(Emit *E, const char *f, ...) __attribute__((format(printf, 2, 3)));
@@ -206,6 +211,9 @@ void emit_node(Emit *E, const IrNode *n);
 void emit_close_loop(Emit *E);
 /* marks what the scan's up phase needs of node n and its producers */
 void emit_mark_up_node(const IrNode *n, UpCtx *c);
+/* marks what the nodes read in e, for the up phase */
+void emit_mark_up_expr(const IrExpr *e, UpCtx *c);
+
 /* host scalars, extents and buffer pointers the body uses */
 void emit_prologue(Emit *E, Buf *out);
 /* forgets what the last kernel used, before printing the next */

@@ -11,7 +11,7 @@ static const char *kernel_params =
     "(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, "
     "char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)";
 
-static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char *chunk_type)
+static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char *chunk_type, const char *name)
 {
     const IrProgram *ir = E->ir;
     Block *root = emit_begin_body(E, up, 1);
@@ -26,7 +26,15 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
      * chunk is cut into LANES contiguous pieces walked side by side: as
      * many independent chains of the operator, combined in order at the
      * end, so the order of a non-commutative operator is kept. */
-    bool lanes = up || k->strategy == STRAT_REDUCE;
+    bool lanes = (up || k->strategy == STRAT_REDUCE) && k->strategy != STRAT_HIST;
+    if (k->hist && k->hist->kind == N_HIST && !E->hist_atomic) {
+        /* this chunk's partial histogram, from the operator's neutral element */
+        const IrNode *h = k->hist;
+        const char *T = emit_type_name(E, h->elem), *m = emit_extent_var(E, h->axes[0]);
+        line(E, "%s *restrict part = (%s *)scratch + chunk * %s;", T, T, m);
+        line(E, "for (int64_t j = 0; j < %s; j++)", m);
+        line(E, "    part[j] = %s_neutral();", emit_op_name(E, h->op));
+    }
     for (int i = 0; i < k->nnodes; i++) {
         const IrNode *n = k->nodes[i];
         if (up && !E->in_up[i])
@@ -75,7 +83,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
             line(E, "chunks[chunk].total = s%d;", n->id);
     }
     line(E, "DPP_FLUSH_COUNTS();");
-    bprintf(out, "void %s_%s%s\n{\n", emit_kernel_name(E, k), up ? "up" : "run", kernel_params);
+    bprintf(out, "void %s_%s%s\n{\n", emit_kernel_name(E, k), name, kernel_params);
     emit_prologue(E, out);
     bappend(out, &pre);
     if (lanes) {
@@ -163,6 +171,65 @@ void emit_split(Emit *E, Buf *out, const IrKernel *k, int mode, const char *chun
     E->mode = 0;
 }
 
+/* A reduce_by_index's or scatter's phase over the result's elements
+ * [begin, end): init starts the result from the destination (and a
+ * scatter's claims from none), merge combines the destination's element
+ * with the chunks' partial histograms in chunk order (chunk: their count). */
+static void emit_bins_phase(Emit *E, Buf *out, const IrKernel *k, bool merge)
+{
+    const IrNode *n = k->hist;
+    Block *root = emit_begin_body(E, false, 2);
+    emit_reset_uses(E);
+    E->base_indent = 2;
+    const char *T = emit_type_name(E, n->elem), *m = emit_extent_var(E, n->axes[0]);
+    line(E, "const int64_t %s = e;", emit_axis_var(E, n->axes[0]));
+    const char *start = emit_expr(E, n->value->as.make.items[2]);
+    const char *res = emit_buffer(E, n);
+    if (merge) {
+        const char *opn = emit_op_name(E, n->op);
+        line(E, "%s acc = %s;", T, start);
+        line(E, "for (int64_t c = 0; c < chunk; c++)");
+        line(E, "    acc = %s(acc, parts[c * %s + e]);", opn, m);
+        line(E, "%s[e] = acc;", res);
+    } else {
+        line(E, "%s[e] = %s;", res, start);
+        if (n->kind == N_SCATTER)
+            line(E, "((int64_t *)scratch)[e] = -1;");
+    }
+    bprintf(out, "void %s_%s%s\n{\n", emit_kernel_name(E, k), merge ? "merge" : "init", kernel_params);
+    emit_prologue(E, out);
+    bprintf(out, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n");
+    if (merge)
+        bprintf(out, "    const %s *parts = (const %s *)scratch;\n", T, T);
+    bprintf(out, "    for (int64_t e = begin; e < end; e++) {\n");
+    bappend(out, &root->body);
+    bprintf(out, "    }\n    DPP_FLUSH_COUNTS();\n}\n\n");
+    bfree(&root->body);
+}
+
+/* The phases of a kernel with a reduce_by_index or scatter besides its run
+ * phase (kernel_abi.h): a scatter's claim (only what the index needs) and
+ * init; a reduce_by_index's init, merge and, for elements updated
+ * atomically, atomic. */
+static void emit_hist_phases(Emit *E, Buf *out, const IrKernel *k, const char *chunk_type, bool *in_up)
+{
+    const IrNode *n = k->hist;
+    emit_bins_phase(E, out, k, false);
+    if (n->kind == N_SCATTER) {
+        UpCtx up = {k, in_up};
+        in_up[emit_node_pos(k, n)] = true;
+        emit_mark_up_expr(n->value->as.make.items[0], &up);
+        emit_phase(E, out, k, true, chunk_type, "claim");
+        return;
+    }
+    emit_bins_phase(E, out, k, true);
+    if (abi_atomic_elem(n->elem)) {
+        E->hist_atomic = true;
+        emit_phase(E, out, k, false, chunk_type, "atomic");
+        E->hist_atomic = false;
+    }
+}
+
 void emit_kernel_c(Emit *E, Buf *out, const IrKernel *k)
 {
     const IrProgram *ir = E->ir;
@@ -191,7 +258,7 @@ void emit_kernel_c(Emit *E, Buf *out, const IrKernel *k)
     if (k->scan) {
         UpCtx up = {k, in_up};
         emit_mark_up_node(k->scan, &up);
-        emit_phase(E, out, k, true, chunk_type);
+        emit_phase(E, out, k, true, chunk_type, "up");
         const char *T = emit_type_name(E, k->scan->elem);
         const char *opn = emit_op_name(E, k->scan->op);
         /* carries for chunks [first, first + count), continuing from the chunk before */
@@ -202,7 +269,9 @@ void emit_kernel_c(Emit *E, Buf *out, const IrKernel *k)
         bprintf(out, "    for (int64_t c = first; c < first + count; c++) {\n        chunks[c].carry = carry;\n"
                      "        carry = %s(carry, chunks[c].total);\n    }\n}\n\n", opn);
     }
-    emit_phase(E, out, k, false, chunk_type);
+    if (k->hist)
+        emit_hist_phases(E, out, k, chunk_type, in_up);
+    emit_phase(E, out, k, false, chunk_type, "run");
     if (k->split) {
         emit_split(E, out, k, 1, chunk_type);
         emit_split(E, out, k, 2, chunk_type);

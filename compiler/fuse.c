@@ -54,6 +54,10 @@ static int iteration_axes(const IrNode *n, int *out)
     int count = n->naxes;
     if (n->kind == N_REDUCE)
         out[count++] = n->red_axis;
+    if (n->kind == N_HIST || n->kind == N_SCATTER) { /* over the positions, not the result */
+        out[0] = n->red_axis;
+        count = 1;
+    }
     return count;
 }
 
@@ -73,6 +77,21 @@ static bool parallel_reduce(const IrProgram *ir, const IrKernel *k, const IrNode
 static bool parallel_scan(const IrProgram *ir, const IrKernel *k, const IrNode *n)
 {
     return (n->kind == N_SCAN || n->kind == N_EXSCAN) && in_par(ir, k, n->red_axis);
+}
+
+static bool is_hist(const IrNode *n) { return n->kind == N_HIST || n->kind == N_SCATTER; }
+
+/* The kernel already holds work over its whole parallel space that ends in
+ * its own phase (a reduce over every element, a scan, a histogram or a
+ * scatter), which one kernel cannot combine with another such. */
+static bool whole_pool_work(const IrProgram *ir, const IrKernel *k, const IrNode *except)
+{
+    if (k->scan || k->hist)
+        return true;
+    for (int i = 0; i < k->nnodes; i++)
+        if (k->nodes[i] != except && parallel_reduce(ir, k, k->nodes[i]))
+            return true;
+    return false;
 }
 
 /* ---- reads ---- */
@@ -192,6 +211,11 @@ static void check_read(const IrExpr *r, void *ctx)
         fail(P, "it needs the complete result of the reduction %s over every element (a barrier)", x);
         return;
     }
+    if (is_hist(x)) {
+        fail(P, x->kind == N_HIST ? "it needs the complete histogram %s (a barrier)"
+                                  : "it needs the complete result of the scatter %s (a barrier)", x);
+        return;
+    }
     if (parallel_scan(F->ir, P->k, x) && parallel_scan(F->ir, P->k, P->n)) {
         fail(P, "it is a second scan over the whole array that depends on the scan %s", x);
         return;
@@ -292,6 +316,12 @@ static bool try_place(Fuse *F, IrKernel *k, IrNode *n, bool commit)
         snprintf(F->reason, sizeof F->reason, "the kernel already scans the whole array once");
         return false;
     }
+    if ((is_hist(n) && whole_pool_work(ir, k, n)) ||
+        (k->hist && (parallel_scan(ir, k, n) || parallel_reduce(ir, k, n)))) {
+        snprintf(F->reason, sizeof F->reason, "the kernel already %s over the whole array",
+                 k->hist ? "makes a histogram or scatter" : "reduces or scans");
+        return false;
+    }
     /* the path: reuse open loops over the same axes, then open new ones */
     const int *open = F->open + IR_MAX_AXES * k->id;
     int inner = nit - k->npar;
@@ -322,6 +352,8 @@ static bool try_place(Fuse *F, IrKernel *k, IrNode *n, bool commit)
     F->nopen[k->id] = inner;
     if (parallel_scan(ir, k, n))
         k->scan = n;
+    if (is_hist(n))
+        k->hist = n;
     return true;
 }
 
@@ -559,6 +591,10 @@ static void choose_strategy(IrProgram *ir, IrKernel *k)
         }
     if (k->scan)
         k->strategy = STRAT_SCAN;
+    if (k->hist) {
+        k->strategy = STRAT_HIST;
+        k->hist->materialised = true;
+    }
     for (int i = 0; i < k->nnodes; i++)
         if (can_stop_early(ir, k, i)) {
             k->nodes[i]->stops_early = true;

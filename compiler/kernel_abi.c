@@ -142,3 +142,9 @@ void abi_kernel_name(const IrProgram *ir, const IrKernel *k, const char *suffix,
     if (suffix && n > 0 && n < ABI_NAME_BYTES)
         snprintf(out + n, ABI_NAME_BYTES - (size_t)n, "_%s", suffix);
 }
+
+bool abi_atomic_elem(const Type *t)
+{
+    size_t size = ir_type_size(t);
+    return size == ir_type_align(t) && (size == 1 || size == 2 || size == 4 || size == 8);
+}

@@ -79,6 +79,21 @@ int abi_texture_slots(const IrProgram *ir, int *slot_of_node);
 #define ABI_NAME_BYTES 160
 void abi_kernel_name(const IrProgram *ir, const IrKernel *k, const char *suffix, char out[ABI_NAME_BYTES]);
 
+/* ---- reduce_by_index and scatter (STRAT_HIST) in the C dialect ----
+ *
+ * Besides NAME_run, over ranges of the positions, a kernel with a
+ * reduce_by_index or scatter has NAME_init over ranges of the result's
+ * elements (the result starts as the destination; a scatter's claims,
+ * int64_t per element in scratch, start at -1).  A scatter's NAME_claim
+ * records in scratch the highest position that writes each index, and its
+ * NAME_run writes the value of that position.  A reduce_by_index's
+ * NAME_run folds a chunk of positions into that chunk's partial histogram
+ * (scratch + chunk * elements), and NAME_merge (chunk: the number of
+ * partials) combines the destination with the partials in chunk order;
+ * or, for an element that abi_atomic_elem admits, NAME_atomic updates the
+ * result (started by NAME_init) with atomic compare-and-swap loops. */
+bool abi_atomic_elem(const Type *t);
+
 /* ---- CUDA launch shapes ---- */
 
 typedef enum { CUDA_ELEMENTS, CUDA_REDUCE, CUDA_SCAN } CudaShape;

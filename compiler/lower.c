@@ -538,6 +538,17 @@ static LVal *lower_map(Lower *L, const Expr *e, Env *env)
     return r;
 }
 
+void lw_add_op(Lower *L, const Decl *op)
+{
+    IrProgram *ir = L->ir;
+    int cap = ir->nops;
+    const Decl **grown = arena_alloc(L->arena, sizeof *grown * (size_t)(cap + 1));
+    if (cap)
+        memcpy(grown, ir->ops, sizeof *grown * (size_t)cap);
+    grown[ir->nops++] = op;
+    ir->ops = grown;
+}
+
 static LVal *lower_reduce_scan(Lower *L, const Expr *e, Env *env, Builtin b)
 {
     const Decl *op = e->as.call.args[0]->type->function;
@@ -571,15 +582,8 @@ static LVal *lower_reduce_scan(Lower *L, const Expr *e, Env *env, Builtin b)
         n->par[0] = axis;
     }
     n->value = lw_close_over(L, elem, 0);
-    if (ir_op_index(L->ir, op) < 0) {
-        IrProgram *ir = L->ir;
-        int cap = ir->nops;
-        const Decl **grown = arena_alloc(L->arena, sizeof *grown * (size_t)(cap + 1));
-        if (cap)
-            memcpy(grown, ir->ops, sizeof *grown * (size_t)cap);
-        grown[ir->nops++] = op;
-        ir->ops = grown;
-    }
+    if (ir_op_index(L->ir, op) < 0)
+        lw_add_op(L, op);
     ctx_index(L, idx);
     if (b == BUILTIN_REDUCE)
         return lv_expr(L, lw_read(L, n, L->nctx, idx, e->range));
@@ -621,6 +625,77 @@ static LVal *lower_replicate(Lower *L, const Expr *e, Env *env)
     return lv_view(L, n, L->nctx, idx);
 }
 
+/* The element of a rank-1 view at the index of axis (made to iterate it
+ * when it has none of its own: *axis < 0 on entry), aligned with the others
+ * of one call. */
+static IrExpr *toolbox_element(Lower *L, LVal *v, int *axis, Range where)
+{
+    IrExpr *idx[IR_MAX_AXES];
+    for (int k = 0; k < v->count; k++)
+        idx[k] = v->idx[k];
+    if (view_aligned(L, v)) {
+        int a = v->node->axes[v->count];
+        if (*axis < 0)
+            *axis = a;
+        else
+            lw_unify(L, *axis, a);
+    } else if (*axis < 0) {
+        *axis = lw_new_axis(L, lw_view_extent(L, v, 0));
+    }
+    idx[v->count] = lw_axis(L, *axis);
+    return lw_read(L, v->node, v->count + 1, idx, where);
+}
+
+/* reduce_by_index(dest, op, idx, vals) and scatter(dest, idx, vals): a node
+ * over the positions of idx and vals (its kernel's parallel axis) into an
+ * array of dest's length, whose value is (index, value, dest's element). */
+static LVal *lower_hist(Lower *L, const Expr *e, Env *env, Builtin b)
+{
+    bool hist = b == BUILTIN_REDUCE_BY_INDEX;
+    Expr *const *args = e->as.call.args;
+    if (L->nctx > 0) {
+        lw_unsupported(L, e->range, "%s inside a map runs on the interpreter only so far (--target=interp)",
+                       builtin_name(b));
+        return NULL;
+    }
+    LVal *dest = lw_as_view(L, lw_lower(L, args[0], env), args[0]->range);
+    LVal *idx = lw_as_view(L, lw_lower(L, args[1 + hist], env), args[1 + hist]->range);
+    LVal *vals = lw_as_view(L, lw_lower(L, args[2 + hist], env), args[2 + hist]->range);
+    if (L->failed)
+        return NULL;
+    lw_check_extents(L, lw_view_extent(L, idx, 0), lw_view_extent(L, vals, 0), args[2 + hist]->range);
+    int pos = -1;
+    IrExpr *at = toolbox_element(L, idx, &pos, args[1 + hist]->range);
+    IrExpr *val = toolbox_element(L, vals, &pos, args[2 + hist]->range);
+    /* the result's own axis, unified with nothing: reading dest there is a
+     * gather, so dest is in memory (or recomputed) when the result starts */
+    int out = lw_new_axis(L, lw_view_extent(L, dest, 0));
+    IrExpr *didx[IR_MAX_AXES];
+    for (int k = 0; k < dest->count; k++)
+        didx[k] = dest->idx[k];
+    didx[dest->count] = lw_axis(L, out);
+    IrExpr *start = lw_read(L, dest->node, dest->count + 1, didx, args[0]->range);
+    Type *elem = e->type->elem;
+    IrNode *n = lw_new_node(L, hist ? N_HIST : N_SCATTER, elem, e->range);
+    n->naxes = 1;
+    n->axes[0] = out;
+    n->red_axis = pos;
+    n->npar = 1;
+    n->par[0] = pos;
+    n->op = hist ? args[1]->type->function : NULL;
+    Type *fields[3] = {TYPE_I32, elem, elem};
+    IrExpr *make = lw_mk(L, X_MAKE, type_tuple(L->arena, 3, fields), e->range);
+    make->as.make.count = 3;
+    make->as.make.items = arena_alloc(L->arena, sizeof(IrExpr *) * 3);
+    make->as.make.items[0] = lw_close_over(L, at, 0);
+    make->as.make.items[1] = lw_close_over(L, val, 0);
+    make->as.make.items[2] = lw_close_over(L, start, 0);
+    n->value = make;
+    if (hist && ir_op_index(L->ir, n->op) < 0)
+        lw_add_op(L, n->op);
+    return lv_view(L, n, 0, NULL);
+}
+
 static LVal *lower_call(Lower *L, const Expr *e, Env *env)
 {
     if (L->exprs > LOWER_MAX_EXPRS && !L->failed) {
@@ -642,8 +717,9 @@ static LVal *lower_call(Lower *L, const Expr *e, Env *env)
         return lower_reduce_scan(L, e, env, b);
     case BUILTIN_REPLICATE:
         return lower_replicate(L, e, env);
-    case BUILTIN_SCATTER: case BUILTIN_REDUCE_BY_INDEX: case BUILTIN_FILTER: case BUILTIN_PARTITION:
-    case BUILTIN_SORT: case BUILTIN_SORT_BY_KEY:
+    case BUILTIN_SCATTER: case BUILTIN_REDUCE_BY_INDEX:
+        return lower_hist(L, e, env, b);
+    case BUILTIN_FILTER: case BUILTIN_PARTITION: case BUILTIN_SORT: case BUILTIN_SORT_BY_KEY:
         lw_unsupported(L, e->range, "%s runs on the interpreter only so far (--target=interp); the compiled "
                                     "targets do not support it yet", builtin_name(b));
         return NULL;

@@ -113,5 +113,7 @@ IrNode *lw_as_node(Lower *L, LVal *v, Range where); /* a value as a node over ex
 /* Operators as functions of two variables, with neutral and absorbing
  * elements (lower_ops.c). */
 void lw_ops(Lower *L);
+/* Adds an operator to ir->ops (it must not be there yet). */
+void lw_add_op(Lower *L, const Decl *op);
 
 #endif

@@ -143,6 +143,8 @@ static const char *kind_name(IrNodeKind k)
     case N_REDUCE: return "reduce";
     case N_SCAN: return "scan";
     case N_EXSCAN: return "exscan";
+    case N_HIST: return "reduce_by_index";
+    case N_SCATTER: return "scatter";
     default: return "dead";
     }
 }
@@ -169,8 +171,9 @@ static void print_node(FILE *out, const IrProgram *ir, const IrNode *n, const So
     }
     fputs("] ", out);
     type_print(out, n->elem);
-    if (n->kind == N_REDUCE || n->kind == N_SCAN || n->kind == N_EXSCAN) {
-        fputs(" along ", out);
+    if (n->kind == N_REDUCE || n->kind == N_SCAN || n->kind == N_EXSCAN || n->kind == N_HIST ||
+        n->kind == N_SCATTER) {
+        fputs(n->kind == N_HIST || n->kind == N_SCATTER ? " from " : " along ", out);
         print_axis(out, ir, n->red_axis);
     }
     if (n->name)
@@ -199,6 +202,11 @@ static const char *strategy_text(const IrProgram *ir, const IrKernel *k)
                                 "one per task when long";
     case STRAT_REDUCE: return "reduce: the whole pool over one segment, partial results per task combined in order";
     case STRAT_SCAN: return "scan: the whole pool over one segment, reduce then scan, carries between tasks in order";
+    case STRAT_HIST:
+        return k->hist && k->hist->kind == N_SCATTER
+                   ? "scatter: the whole pool over the positions, each index claimed by its highest position, then written"
+                   : "histogram: the whole pool over the values, into a partial histogram per task combined in "
+                     "order (atomic updates of the result when bins are many)";
     }
     return "?";
 }

@@ -690,8 +690,19 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
             abi_kernel_name(ir, ik, "join", name);
             ck->join = (KernelJoin)jit_lookup(en->cpu.jit, name, err, sizeof err);
         }
+        bool hist_ok = true;
+        if (ik->hist) {
+            const char *phases[3] = {"init", ik->hist->kind == N_SCATTER ? "claim" : "merge", "atomic"};
+            KernelRun *slots[3] = {&ck->init, ik->hist->kind == N_SCATTER ? &ck->claim : &ck->merge, &ck->atomic};
+            bool atomic = ik->hist->kind == N_HIST && abi_atomic_elem(ik->hist->elem);
+            for (int ph = 0; ph < 2 + atomic; ph++) {
+                abi_kernel_name(ir, ik, phases[ph], name);
+                *slots[ph] = (KernelRun)jit_lookup(en->cpu.jit, name, err, sizeof err);
+                hist_ok &= *slots[ph] != NULL;
+            }
+        }
         if (!ck->run || !ck->finish || !ck->scratch || (ir->kernels[k]->scan && (!ck->up || !ck->mid)) ||
-            (ir->kernels[k]->split && (!ck->part || !ck->join)))
+            (ir->kernels[k]->split && (!ck->part || !ck->join)) || !hist_ok)
             return fail(c, DPP_ERROR_TARGET, "%s", err);
     }
     c->stats.compile_ms += runtime_now_ms() - t0;

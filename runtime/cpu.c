@@ -32,6 +32,25 @@ static void run_chunk(void *ctx, int64_t c)
     l->fn(begin, end, c, l->hosts, l->B, l->scratch, l->status, l->counts);
 }
 
+/* A reduce_by_index's merge over chunks of the result: its chunk argument
+ * is the number of partial histograms. */
+typedef struct {
+    KernelRun fn;
+    int64_t n, grain, parts;
+    const HostValue *hosts;
+    void *const *B;
+    char *scratch;
+    int64_t *status;
+    int64_t *counts;
+} MergeLaunch;
+
+static void run_merge(void *ctx, int64_t c)
+{
+    MergeLaunch *l = ctx;
+    int64_t begin = c * l->grain;
+    int64_t end = begin + l->grain < l->n ? begin + l->grain : l->n;
+    l->fn(begin, end, l->parts, l->hosts, l->B, l->scratch, l->status, l->counts);
+}
 
 /* Chunk size from the sizes alone. */
 static int64_t grain_for(const IrProgram *ir, const IrKernel *k, int64_t n, const HostValue *hosts)
@@ -112,6 +131,70 @@ typedef struct {
     BufferCache *cache;
 } CpuBackend;
 
+/* reduce_by_index and scatter (kernel_abi.h).  Partial histograms, one per
+ * chunk of positions, are combined in chunk order; their count depends on
+ * the sizes alone, so a sum of floats rounds the same on every machine.
+ * They take at most HIST_PARTIAL_BYTES; an element updated atomically
+ * (1, 2, 4 or 8 bytes) is, instead, when fewer than HIST_MIN_PARTIALS would
+ * fit, and the order of those updates varies from run to run. */
+#define HIST_PARTIAL_BYTES ((int64_t)32 << 20)
+#define HIST_MIN_PARTIALS 8
+#define HIST_MAX_PARTIALS 64
+#define HIST_POSITIONS_PER_PARTIAL 65536
+
+static int64_t chunks_of(int64_t n, int64_t grain) { return n > 0 ? (n + grain - 1) / grain : 0; }
+
+static dpp_status launch_hist(Pool *pool, CpuKernel *ck, const IrProgram *ir, const IrKernel *k, const LaunchArgs *a,
+                              int64_t n, char *err, size_t err_size)
+{
+    const IrNode *h = k->hist;
+    int64_t m = ir_axis_extent(ir, h->axes[0], a->hosts);
+    int64_t size = h->kind == N_SCATTER ? 8 : (int64_t)ir_type_size(h->elem);
+    int64_t parts = 1;
+    bool atomic = false;
+    if (h->kind == N_HIST) {
+        parts = n / HIST_POSITIONS_PER_PARTIAL;
+        parts = parts < 1 ? 1 : parts > HIST_MAX_PARTIALS ? HIST_MAX_PARTIALS : parts;
+        int64_t fit = m > 0 ? HIST_PARTIAL_BYTES / (m * size) : parts;
+        if (fit < HIST_MIN_PARTIALS && parts > fit && ck->atomic)
+            atomic = true;
+        else if (parts > fit)
+            parts = fit < 1 ? 1 : fit;
+    }
+    int64_t scratch_bytes = h->kind == N_SCATTER ? m * size : atomic ? 0 : ir_saturating_mul(parts, ir_saturating_mul(m, size));
+    char *scratch = scratch_bytes > 0 ? malloc((size_t)scratch_bytes) : NULL;
+    if (scratch_bytes > 0 && !scratch) {
+        snprintf(err, err_size, "out of memory for the %lld bytes of a %s's partial results", (long long)scratch_bytes,
+                 h->kind == N_SCATTER ? "scatter" : "reduce_by_index");
+        return DPP_ERROR_MEMORY;
+    }
+    int64_t bins_grain = m / 256 > 4096 ? m / 256 : 4096;
+    int64_t grain = n / 256 > 4096 ? n / 256 : 4096;
+    Launch bins = {ck->init, m, bins_grain, 0, a->hosts, a->B, scratch, a->status, a->counts};
+    Launch pos = {ck->run, n, grain, 0, a->hosts, a->B, scratch, a->status, a->counts};
+    if (h->kind == N_SCATTER) {
+        pool_for(pool, chunks_of(m, bins_grain), run_chunk, &bins);
+        pos.fn = ck->claim;
+        pool_for(pool, chunks_of(n, grain), run_chunk, &pos);
+        pos.fn = ck->run;
+        pool_for(pool, chunks_of(n, grain), run_chunk, &pos);
+    } else if (atomic) {
+        pool_for(pool, chunks_of(m, bins_grain), run_chunk, &bins);
+        pos.fn = ck->atomic;
+        pool_for(pool, chunks_of(n, grain), run_chunk, &pos);
+    } else {
+        pos.grain = n > 0 ? (n + parts - 1) / parts : 1;
+        parts = chunks_of(n, pos.grain);
+        pool_for(pool, parts, run_chunk, &pos);
+        MergeLaunch ml = {ck->merge, m, bins_grain, parts, a->hosts, a->B, scratch, a->status, a->counts};
+        pool_for(pool, chunks_of(m, bins_grain), run_merge, &ml);
+    }
+    free(scratch);
+    return DPP_OK;
+}
+
+
+
 static dpp_status cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size);
 
 /* An index out of range (status[0] is where, plus one) becomes a located error. */
@@ -126,6 +209,8 @@ static dpp_status cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, 
     const HostValue *hosts = a->hosts;
     int64_t *status = a->status, *counts = a->counts;
     int64_t n = ir_kernel_extent(ir, k, hosts);
+    if (k->strategy == STRAT_HIST)
+        return launch_hist(cb->pool, ck, ir, k, a, n, err, err_size);
     int64_t grain = grain_for(ir, k, n, hosts);
     int64_t nchunks = n > 0 ? (n + grain - 1) / grain : 0;
     int64_t scratch_size = ck->scratch();

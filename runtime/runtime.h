@@ -116,6 +116,9 @@ typedef struct {
     KernelScratch scratch;
     KernelPart part; /* segments split over the pool */
     KernelJoin join;
+    /* a reduce_by_index's or scatter's phases (kernel_abi.h); atomic only
+     * for elements of 1, 2, 4 or 8 bytes */
+    KernelRun init, merge, claim, atomic;
 } CpuKernel;
 
 /* The plan's kernel order and buffer lifetimes, which no size changes. */

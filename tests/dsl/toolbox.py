@@ -45,33 +45,66 @@ def save(name, a):
     return path
 
 
-def run(entry, *args, outputs=1, extra=()):
+def run(entry, *args, outputs=1, extra=(), target="interp"):
     outs = [os.path.join(work, f"{entry}_{i}.npy") for i in range(outputs)]
     r = subprocess.run([dppc, "run", program, "--entry", entry, *args, *sum((["-o", o] for o in outs), []),
-                        "--target=interp", "--op-checks=off", *extra], capture_output=True, text=True, timeout=120)
+                        "--target=" + target, "--op-checks=off", *extra], capture_output=True, text=True, timeout=120)
     if r.returncode != 0:
         return r
     return [np.load(o) for o in outs] if outputs else r.stdout
 
 
 i32 = lambda *v: np.array(v, np.int32)  # noqa: E731
-d = save("d", i32(0, 0, 0, 0))
-got = run("put", d, save("i", i32(1, 3, 1, 9, -1, 1, 0)), save("v", i32(10, 20, 30, 40, 50, 60, 70)))
-check("scatter: the highest position of a duplicate index wins; outside indices are dropped",
-      isinstance(got, list) and got[0].tolist() == [70, 60, 0, 20], got)
-r = run("put", d, save("i", i32(1, 3, 1, 9)), save("v", i32(10, 20, 30, 40)), extra=["--debug"])
-check("scatter --debug: an index outside the destination is a located error naming it and its position",
-      not isinstance(r, list) and r.returncode == 1 and "t.dpp:4:" in r.stderr and
-      "index 9 at position 3 is outside the destination's 0 to 3" in r.stderr, getattr(r, "stderr", r))
-got = run("hist", save("d", i32(5, 0, 0)), save("i", i32(0, 2, 2, 0, 7, 2)), save("v", i32(1, 2, 3, 4, 5, 6)))
-check("reduce_by_index adds to the destination", isinstance(got, list) and got[0].tolist() == [10, 0, 11], got)
+# scatter and reduce_by_index run on the interpreter and the CPU target alike
+for tg in ["interp", "cpu"]:
+    d = save("d", i32(0, 0, 0, 0))
+    got = run("put", d, save("i", i32(1, 3, 1, 9, -1, 1, 0)), save("v", i32(10, 20, 30, 40, 50, 60, 70)), target=tg)
+    check(f"scatter [{tg}]: the highest position of a duplicate index wins; outside indices are dropped",
+          isinstance(got, list) and got[0].tolist() == [70, 60, 0, 20], got)
+    r = run("put", d, save("i", i32(1, 3, 1, 9)), save("v", i32(10, 20, 30, 40)), extra=["--debug"], target=tg)
+    message = "index 9 at position 3 is outside the destination's 0 to 3" if tg == "interp" else \
+        "index 9 is out of range for extent 4"
+    check(f"scatter --debug [{tg}]: an index outside the destination is a located error naming it",
+          not isinstance(r, list) and r.returncode == 1 and "t.dpp:4:" in r.stderr and message in r.stderr,
+          getattr(r, "stderr", r))
+    got = run("hist", save("d", i32(5, 0, 0)), save("i", i32(0, 2, 2, 0, 7, 2)), save("v", i32(1, 2, 3, 4, 5, 6)),
+              target=tg)
+    check(f"reduce_by_index [{tg}] adds to the destination", isinstance(got, list) and got[0].tolist() == [10, 0, 11],
+          got)
+    r = run("hist", save("d", i32(5, 0, 0)), save("i", i32(0, -2)), save("v", i32(1, 2)), extra=["--debug"], target=tg)
+    check(f"reduce_by_index --debug [{tg}]: an index outside the destination is a located error",
+          not isinstance(r, list) and r.returncode == 1 and "t.dpp:5:" in r.stderr and "index -2" in r.stderr,
+          getattr(r, "stderr", r))
+    got = run("pairs", save("i", i32(2, 0, 2, 5)), save("v", np.zeros(4, np.float32)), "3", target=tg)
+    check(f"scatter of tuples [{tg}]: the highest position wins", isinstance(got, list) and
+          got[0].tolist() == [1, -1, 2], got)
+    got = run("pairs", save("i", i32()), save("v", np.zeros(0, np.float32)), "0", target=tg)
+    check(f"scatter of nothing into nothing [{tg}]", isinstance(got, list) and got[0].shape == (0,), got)
+    got = run("hist", save("d", i32()), save("i", i32(0, 1)), save("v", i32(1, 2)), target=tg)
+    check(f"reduce_by_index into nothing [{tg}]: every index dropped", isinstance(got, list) and
+          got[0].shape == (0,), got)
 got = run("digits", save("d", i32(9, 0)), save("i", i32(0, 1, 0, 1, 0)), save("v", i32(1, 2, 3, 4, 5)))
 check("reduce_by_index folds in position order on the interpreter", isinstance(got, list) and
       got[0].tolist() == [9135, 24], got)
-got = run("pairs", save("i", i32(2, 0, 2, 5)), save("v", np.zeros(4, np.float32)), "3")
-check("scatter of tuples: the highest position wins", isinstance(got, list) and got[0].tolist() == [1, -1, 2], got)
-got = run("pairs", save("i", i32()), save("v", np.zeros(0, np.float32)), "0")
-check("scatter of nothing into nothing", isinstance(got, list) and got[0].shape == (0,), got)
+# at sizes where the CPU target splits the positions over its threads: many
+# duplicates per index (scatter keeps the last, as NumPy's assignment does),
+# few bins (partial histograms per chunk) and many (atomic updates)
+rng = np.random.default_rng(5)
+for n, m in [(65535, 7), (65537, 1000), (1 << 20, 3), (300001, 3 << 20)]:
+    i = rng.integers(-2, m + 2, n).astype(np.int32)
+    v = rng.integers(-1000, 1000, n).astype(np.int32)
+    dest = rng.integers(0, 9, m).astype(np.int32)
+    inside = (i >= 0) & (i < m)
+    want = dest.copy()
+    want[i[inside]] = v[inside]
+    got = run("put", save("d", dest), save("i", i), save("v", v), target="cpu")
+    check(f"scatter n={n} m={m} [cpu]: the last write of each index, as NumPy's", isinstance(got, list) and
+          np.array_equal(got[0], want), got if not isinstance(got, list) else got[0][:8])
+    want = dest.astype(np.int64)
+    np.add.at(want, i[inside], v[inside])
+    got = run("hist", save("d", dest), save("i", i), save("v", v), target="cpu")
+    check(f"reduce_by_index n={n} m={m} [cpu]: numpy.add.at's sums", isinstance(got, list) and
+          np.array_equal(got[0], want.astype(np.int32)), got if not isinstance(got, list) else got[0][:8])
 for n, x in [(0, i32()), (1, i32(5)), (1, i32(1)), (6, i32(3, 1, 4, 1, 5, 9))]:
     got = run("keep", save("x", x))
     check(f"filter n={n}", isinstance(got, list) and got[0].tolist() == [v for v in x.tolist() if v > 2], got)
@@ -120,8 +153,12 @@ r = subprocess.run([dppc, "check", ops], capture_output=True, text=True, timeout
 check("...and a scan may use it (it is associative; scans keep the order)", "warning" not in r.stderr, r.stderr)
 # the compiled targets refuse what they cannot compile yet, with the location
 for target in ["cpu", "cuda"]:
+    if target == "cuda":
+        what = "scatter runs on the interpreter and the CPU target only so far"
+        r = subprocess.run([dppc, "--emit=cuda", program, "--entry", "put"], capture_output=True, text=True, timeout=60)
+        check(f"--emit=cuda: {what}", r.returncode == 1 and what in r.stderr and "t.dpp:4:" in r.stderr,
+              r.stderr[-300:])
     for entry, what in [("total", "extent depends on an index or on computed data"),
-                        ("put", "scatter runs on the interpreter only so far"),
                         ("keep", "filter runs on the interpreter only so far"),
                         ("sort_f32", "sort runs on the interpreter only so far")]:
         r = subprocess.run([dppc, "--emit=" + ("c" if target == "cpu" else "cuda"), program], capture_output=True,

@@ -169,22 +169,28 @@ def render_over():
     compare("render_over", got, want, rtol=1e-5, atol=1e-6)
 
 
-# ---- dsl/examples/toolbox: the interpreter only so far ----
+# ---- dsl/examples/toolbox ----
 # On the interpreter each entry gives NumPy's answer at sizes 0, 1, odd and
-# large; a compiled target refuses the program with a located error.
+# large.  The CPU target runs the entries whose constructs it compiles
+# (reduce_by_index and scatter so far) and must give the same answers; for
+# the others, and on CUDA for all of them so far, a compiled target must
+# refuse the program with a located error.
 SIZES = [0, 1, 7, 1001, 1 << 20]
+CPU_TOOLBOX = {("histogram", "counts"), ("histogram", "weighted"), ("counting_sort", "counting_sort")}
+REFUSALS = ("runs on the interpreter only so far", "the CUDA target does not support it yet")
 
 
 def toolbox(program, entry, *args, outputs=1):
-    """The entry's array results (and its printed scalars) on the interpreter,
+    """The entry's array results (and its printed scalars) on this target,
     or None after checking that a compiled target refuses it as it should."""
     global passed
     path = os.path.join(examples, "toolbox", program + ".dpp")
     outs = [os.path.join(work, f"{program}_{entry}_{i}.npy") for i in range(outputs)]
     cmd = [dppc, "run", path, "--entry", entry, *map(str, args), *sum((["-o", o] for o in outs), []), *target]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    if target != TARGETS[0]:
-        if r.returncode == 1 and "runs on the interpreter only so far" in r.stderr and f"{program}.dpp:" in r.stderr:
+    runs = target == TARGETS[0] or (COMPILED == "--target=cpu" and (program, entry) in CPU_TOOLBOX)
+    if not runs:
+        if r.returncode == 1 and any(m in r.stderr for m in REFUSALS) and f"{program}.dpp:" in r.stderr:
             passed += 1
         else:
             failures.append(f"{program} {entry} [{' '.join(target)}]: not refused as expected: {r.stderr[-300:]}")
