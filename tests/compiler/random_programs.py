@@ -49,6 +49,7 @@ dppc, count, seed = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 expect_mismatch = "--expect-mismatch" in sys.argv
 ptx_only = "--ptx" in sys.argv
 float64 = "--f64" in sys.argv
+on_cuda = ptx_only or os.environ.get("DPP_TEST_TARGET") == "cuda"
 work = tempfile.mkdtemp()
 
 OPS = """
@@ -167,7 +168,9 @@ class Gen:
         r, T = self.rng, self.ty
         choice = r.choice(["map1", "map2", "gather", "scan", "exscan", "reduce", "tuple_reduce", "rows_reduce",
                            "rows_scan", "rows_map", "loop_elementwise", "loop_stencil", "scalar_loop", "replicate",
-                           "ordered", "reduce_of_scan", "normalize"])
+                           "ordered", "reduce_of_scan", "normalize", "hist", "scatter"])
+        if choice in ("hist", "scatter") and on_cuda:
+            choice = "map1"  # the CUDA target does not compile them yet
         if choice == "ordered" and T != "f32":
             choice = "reduce"
         if choice == "tuple_reduce" and T != "f32":
@@ -185,6 +188,15 @@ class Gen:
             return self.add("array", "n", f"map(|i| {body}, iota(n))", [a], "gather")
         if choice in ("scan", "exscan"):
             return self.add("array", "n", f"{choice}({self.red_op()}, {a})", [a], choice)
+        if choice in ("hist", "scatter"):
+            # indices from the data, some outside 0 .. n-1 (dropped), many repeated
+            ix = "(abs(e) % (n + 2)) - 1" if T == "i32" else "(i32(abs(e) * 7.0) % (n + 2)) - 1"
+            idx = f"map(|e| {ix}, {r.choice(xs)})"
+            vals = f"map(|e| {self.elem(['e'])}, {r.choice(xs)})"
+            if choice == "hist":
+                return self.add("array", "n", f"reduce_by_index({a}, {self.red_op()}, {idx}, {vals})", [a],
+                                "reduce_by_index")
+            return self.add("array", "n", f"scatter({a}, {idx}, {vals})", [a], "scatter")
         if choice == "reduce":
             return self.add("scalar", None, f"reduce({self.red_op()}, map(|e| {self.elem(['e'])}, {a}))", [a],
                             "reduce")
