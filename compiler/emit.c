@@ -417,17 +417,34 @@ static void emit_hist_update(Emit *E, const IrNode *n)
     const char *at = emit_expr(E, it[0]);
     line(E, "const int64_t h%d = (int64_t)%s;", n->id, at);
     bool claim = n->kind == N_SCATTER && E->up;
+    Range r = it[0]->range.begin >= 0 ? it[0]->range : n->range;
+    const char *out = emit_buffer(E, n);
+    if (E->hist_own) {
+        /* this task's range of the result, in position order: the value
+         * only for the positions it owns */
+        line(E, "if (h%d < 0 || h%d >= %s) {", n->id, n->id, m);
+        if (E->debug)
+            line(E, "    if (chunk == 0 && DPP_CLAIM(&status[0], %d)) { status[1] = h%d; status[2] = %s; }",
+                 r.begin + 1, n->id, m);
+        line(E, "} else if (h%d >= own_lo && h%d < own_hi) {", n->id, n->id);
+        E->indent++;
+        int mark = E->nscope;
+        const char *v = emit_expr(E, it[1]);
+        line(E, "%s[h%d] = %s;", out, n->id, v);
+        E->nscope = mark;
+        E->indent--;
+        line(E, "}");
+        return;
+    }
     const char *v = NULL;
     if (!claim) {
         v = emit_expr(E, it[1]);
         line(E, "const %s x%d = %s;", T, n->id, v);
     }
-    Range r = it[0]->range.begin >= 0 ? it[0]->range : n->range;
     line(E, "if (h%d < 0 || h%d >= %s) {", n->id, n->id, m);
     if (E->debug && (claim || n->kind == N_HIST))
         line(E, "    if (DPP_CLAIM(&status[0], %d)) { status[1] = h%d; status[2] = %s; }", r.begin + 1, n->id, m);
     line(E, "} else {");
-    const char *out = emit_buffer(E, n);
     if (claim)
         line(E, "    DPP_ATOMIC_MAX_I64(&((int64_t *)scratch)[h%d], e);", n->id);
     else if (n->kind == N_SCATTER)

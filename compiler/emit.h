@@ -145,6 +145,9 @@ typedef struct {
      * (hist_atomic) straight into the result by atomic updates; a scatter's
      * up phase claims indices, its run phase writes the winners */
     bool hist_atomic;
+    /* a scatter's own phase: the task (chunk) writes the result's elements
+     * [own_lo, own_hi) from every position, in order */
+    bool hist_own;
 } Emit;
 
 static inline const char *fmt(Emit *E, const char *f, ...) __attribute__((format(printf, 2, 3)));

@@ -27,6 +27,8 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
      * many independent chains of the operator, combined in order at the
      * end, so the order of a non-commutative operator is kept. */
     bool lanes = (up || k->strategy == STRAT_REDUCE) && k->strategy != STRAT_HIST;
+    if (E->hist_own)
+        line(E, "const int64_t own_lo = ((const int64_t *)scratch)[2 * chunk], own_hi = ((const int64_t *)scratch)[2 * chunk + 1];");
     if (k->hist && k->hist->kind == N_HIST && !E->hist_atomic) {
         /* this chunk's partial histogram, from the operator's neutral element */
         const IrNode *h = k->hist;
@@ -193,8 +195,6 @@ static void emit_bins_phase(Emit *E, Buf *out, const IrKernel *k, bool merge)
         line(E, "%s[e] = acc;", res);
     } else {
         line(E, "%s[e] = %s;", res, start);
-        if (n->kind == N_SCATTER)
-            line(E, "((int64_t *)scratch)[e] = -1;");
     }
     bprintf(out, "void %s_%s%s\n{\n", emit_kernel_name(E, k), merge ? "merge" : "init", kernel_params);
     emit_prologue(E, out);
@@ -220,6 +220,16 @@ static void emit_hist_phases(Emit *E, Buf *out, const IrKernel *k, const char *c
         in_up[emit_node_pos(k, n)] = true;
         emit_mark_up_expr(n->value->as.make.items[0], &up);
         emit_phase(E, out, k, true, chunk_type, "claim");
+        /* owner-computes, when no other value of the kernel is stored (each
+         * task computes the kernel's values at every position) */
+        bool alone = true;
+        for (int i = 0; i < k->nnodes; i++)
+            alone &= k->nodes[i] == n || !k->nodes[i]->materialised;
+        if (alone) {
+            E->hist_own = true;
+            emit_phase(E, out, k, false, chunk_type, "own");
+            E->hist_own = false;
+        }
         return;
     }
     emit_bins_phase(E, out, k, true);

@@ -83,10 +83,13 @@ void abi_kernel_name(const IrProgram *ir, const IrKernel *k, const char *suffix,
  *
  * Besides NAME_run, over ranges of the positions, a kernel with a
  * reduce_by_index or scatter has NAME_init over ranges of the result's
- * elements (the result starts as the destination; a scatter's claims,
- * int64_t per element in scratch, start at -1).  A scatter's NAME_claim
- * records in scratch the highest position that writes each index, and its
- * NAME_run writes the value of that position.  A reduce_by_index's
+ * elements (the result starts as the destination).  A scatter's
+ * NAME_claim records in scratch (int64_t per element of the result, set to
+ * -1 by the runtime) the highest position that writes each index, and its
+ * NAME_run writes the value of that position; or, where the kernel stores
+ * nothing else, NAME_own(0, positions, t) writes the result's elements
+ * [scratch[2t], scratch[2t + 1]) (int64_t) from every position in order,
+ * so that the last write wins with no atomics.  A reduce_by_index's
  * NAME_run folds a chunk of positions into that chunk's partial histogram
  * (scratch + chunk * elements), and NAME_merge (chunk: the number of
  * partials) combines the destination with the partials in chunk order;

@@ -701,6 +701,11 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
                 hist_ok &= *slots[ph] != NULL;
             }
         }
+        if (ik->hist && ik->hist->kind == N_SCATTER) { /* optional */
+            char none[8];
+            abi_kernel_name(ir, ik, "own", name);
+            ck->own = (KernelRun)jit_lookup(en->cpu.jit, name, none, sizeof none);
+        }
         if (!ck->run || !ck->finish || !ck->scratch || (ir->kernels[k]->scan && (!ck->up || !ck->mid)) ||
             (ir->kernels[k]->split && (!ck->part || !ck->join)) || !hist_ok)
             return fail(c, DPP_ERROR_TARGET, "%s", err);

@@ -141,6 +141,23 @@ typedef struct {
 #define HIST_MIN_PARTIALS 8
 #define HIST_MAX_PARTIALS 64
 #define HIST_POSITIONS_PER_PARTIAL 65536
+#define SCATTER_MAX_OWNERS 8
+
+typedef struct {
+    KernelRun fn;
+    int64_t n;
+    const HostValue *hosts;
+    void *const *B;
+    char *scratch;
+    int64_t *status;
+    int64_t *counts;
+} OwnLaunch;
+
+static void run_own(void *ctx, int64_t t)
+{
+    OwnLaunch *l = ctx;
+    l->fn(0, l->n, t, l->hosts, l->B, l->scratch, l->status, l->counts);
+}
 
 static int64_t chunks_of(int64_t n, int64_t grain) { return n > 0 ? (n + grain - 1) / grain : 0; }
 
@@ -161,7 +178,13 @@ static dpp_status launch_hist(Pool *pool, CpuKernel *ck, const IrProgram *ir, co
         else if (parts > fit)
             parts = fit < 1 ? 1 : fit;
     }
-    int64_t scratch_bytes = h->kind == N_SCATTER ? m * size : atomic ? 0 : ir_saturating_mul(parts, ir_saturating_mul(m, size));
+    /* a scatter: owner-computes reads every position once per task, so only
+     * for small pools; otherwise claims, 8 bytes per element of the result */
+    int64_t owners = pool_size(pool);
+    bool own = h->kind == N_SCATTER && ck->own && owners <= SCATTER_MAX_OWNERS;
+    int64_t scratch_bytes = own ? 2 * owners * (int64_t)sizeof(int64_t)
+                            : h->kind == N_SCATTER ? m * size
+                            : atomic ? 0 : ir_saturating_mul(parts, ir_saturating_mul(m, size));
     char *scratch = scratch_bytes > 0 ? malloc((size_t)scratch_bytes) : NULL;
     if (scratch_bytes > 0 && !scratch) {
         snprintf(err, err_size, "out of memory for the %lld bytes of a %s's partial results", (long long)scratch_bytes,
@@ -172,8 +195,20 @@ static dpp_status launch_hist(Pool *pool, CpuKernel *ck, const IrProgram *ir, co
     int64_t grain = n / 256 > 4096 ? n / 256 : 4096;
     Launch bins = {ck->init, m, bins_grain, 0, a->hosts, a->B, scratch, a->status, a->counts};
     Launch pos = {ck->run, n, grain, 0, a->hosts, a->B, scratch, a->status, a->counts};
-    if (h->kind == N_SCATTER) {
+    if (h->kind == N_SCATTER && own) {
+        /* owner-computes: task t writes its range of the result from every
+         * position in order, so the last write wins without atomics */
         pool_for(pool, chunks_of(m, bins_grain), run_chunk, &bins);
+        int64_t *bounds = (int64_t *)scratch;
+        for (int64_t t = 0; t < owners; t++) {
+            bounds[2 * t] = m * t / owners;
+            bounds[2 * t + 1] = m * (t + 1) / owners;
+        }
+        OwnLaunch ol = {ck->own, n, a->hosts, a->B, scratch, a->status, a->counts};
+        pool_for(pool, owners, run_own, &ol);
+    } else if (h->kind == N_SCATTER) {
+        pool_for(pool, chunks_of(m, bins_grain), run_chunk, &bins);
+        memset(scratch, 0xff, (size_t)(m * size)); /* no claims: -1 */
         pos.fn = ck->claim;
         pool_for(pool, chunks_of(n, grain), run_chunk, &pos);
         pos.fn = ck->run;

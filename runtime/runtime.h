@@ -119,6 +119,7 @@ typedef struct {
     /* a reduce_by_index's or scatter's phases (kernel_abi.h); atomic only
      * for elements of 1, 2, 4 or 8 bytes */
     KernelRun init, merge, claim, atomic;
+    KernelRun own; /* a scatter's owner-computes pass, when the kernel stores nothing else */
 } CpuKernel;
 
 /* The plan's kernel order and buffer lifetimes, which no size changes. */

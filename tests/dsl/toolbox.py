@@ -61,12 +61,14 @@ for tg in ["interp", "cpu"]:
     got = run("put", d, save("i", i32(1, 3, 1, 9, -1, 1, 0)), save("v", i32(10, 20, 30, 40, 50, 60, 70)), target=tg)
     check(f"scatter [{tg}]: the highest position of a duplicate index wins; outside indices are dropped",
           isinstance(got, list) and got[0].tolist() == [70, 60, 0, 20], got)
-    r = run("put", d, save("i", i32(1, 3, 1, 9)), save("v", i32(10, 20, 30, 40)), extra=["--debug"], target=tg)
-    message = "index 9 at position 3 is outside the destination's 0 to 3" if tg == "interp" else \
-        "index 9 is out of range for extent 4"
-    check(f"scatter --debug [{tg}]: an index outside the destination is a located error naming it",
-          not isinstance(r, list) and r.returncode == 1 and "t.dpp:4:" in r.stderr and message in r.stderr,
-          getattr(r, "stderr", r))
+    for threads in ["2", "12"]:  # owner-computes, claims
+        r = run("put", d, save("i", i32(1, 3, 1, 9)), save("v", i32(10, 20, 30, 40)),
+                extra=["--debug", "--threads", threads], target=tg)
+        message = "index 9 at position 3 is outside the destination's 0 to 3" if tg == "interp" else \
+            "index 9 is out of range for extent 4"
+        check(f"scatter --debug [{tg}, {threads} threads]: an index outside the destination is a located error",
+              not isinstance(r, list) and r.returncode == 1 and "t.dpp:4:" in r.stderr and message in r.stderr,
+              getattr(r, "stderr", r))
     got = run("hist", save("d", i32(5, 0, 0)), save("i", i32(0, 2, 2, 0, 7, 2)), save("v", i32(1, 2, 3, 4, 5, 6)),
               target=tg)
     check(f"reduce_by_index [{tg}] adds to the destination", isinstance(got, list) and got[0].tolist() == [10, 0, 11],
@@ -97,9 +99,12 @@ for n, m in [(65535, 7), (65537, 1000), (1 << 20, 3), (300001, 3 << 20)]:
     inside = (i >= 0) & (i < m)
     want = dest.copy()
     want[i[inside]] = v[inside]
-    got = run("put", save("d", dest), save("i", i), save("v", v), target="cpu")
-    check(f"scatter n={n} m={m} [cpu]: the last write of each index, as NumPy's", isinstance(got, list) and
-          np.array_equal(got[0], want), got if not isinstance(got, list) else got[0][:8])
+    # with few threads each owns a range of the result; with more than 8,
+    # positions claim their indices
+    for threads in ["2", "12"]:
+        got = run("put", save("d", dest), save("i", i), save("v", v), target="cpu", extra=["--threads", threads])
+        check(f"scatter n={n} m={m} [cpu, {threads} threads]: the last write of each index, as NumPy's",
+              isinstance(got, list) and np.array_equal(got[0], want), got if not isinstance(got, list) else got[0][:8])
     want = dest.astype(np.int64)
     np.add.at(want, i[inside], v[inside])
     got = run("hist", save("d", dest), save("i", i), save("v", v), target="cpu")
