@@ -81,7 +81,11 @@ typedef enum {
      * three closed items: the index (i32) and the value at red_axis, and the
      * destination's element at axes[0] (the start of the result) */
     N_HIST,   /* combines with op */
-    N_SCATTER /* the value of the highest position wins */
+    N_SCATTER, /* the value of the highest position wins */
+    /* sort and sort_by_key: the kernel computes the elements at their
+     * positions (axes, the kernel's parallel axis), then the runtime sorts
+     * them by their key (the element, or its first field), stably */
+    N_SORT
 } IrNodeKind;
 
 struct IrNode {
@@ -182,7 +186,8 @@ typedef enum {
     STRAT_SEGMENTS,      /* one segment per element: many per task, or one per task when long */
     STRAT_REDUCE,        /* one long segment reduced by the whole pool (partials per task) */
     STRAT_SCAN,          /* one long segment scanned by the whole pool (reduce, then scan) */
-    STRAT_HIST           /* a reduce_by_index or scatter over the whole pool (k->hist) */
+    STRAT_HIST,          /* a reduce_by_index or scatter over the whole pool (k->hist) */
+    STRAT_SORT           /* elements computed, then sorted by the runtime (k->hist) */
 } Strategy;
 
 /* A loop of the kernel's nest below the parallel element. */
@@ -203,7 +208,7 @@ struct IrKernel {
     int inner_axis;     /* STRAT_SEGMENTS: the segment axis, for the grain */
     bool early_exit;    /* a reduce in it stops at its absorbing element */
     IrNode *scan;       /* STRAT_SCAN: the scan over the whole pool */
-    IrNode *hist;       /* STRAT_HIST: its reduce_by_index or scatter */
+    IrNode *hist;       /* STRAT_HIST, STRAT_SORT: its reduce_by_index, scatter or sort */
     IrNode *split;      /* STRAT_SEGMENTS: a segmented reduce that the whole pool can share
                            per segment when segments are few and long (k<N>_part, k<N>_join) */
     int nloops;

@@ -251,7 +251,7 @@ static void provenance_at(Emit *E, Range range, const char *kind, const char *na
 
 static void provenance(Emit *E, const IrNode *n)
 {
-    static const char *const kinds[] = {"input", "map", "reduce", "scan", "exscan", "dead", "reduce_by_index", "scatter"};
+    static const char *const kinds[] = {"input", "map", "reduce", "scan", "exscan", "dead", "reduce_by_index", "scatter", "sort"};
     provenance_at(E, n->range, kinds[n->kind], n->name);
 }
 
@@ -383,6 +383,12 @@ void emit_node(Emit *E, const IrNode *n)
     case N_HIST: case N_SCATTER:
         emit_hist_update(E, n);
         break;
+    case N_SORT: { /* the element at its position; the runtime sorts them after */
+        const char *v = emit_expr(E, n->value);
+        line(E, "const %s x%d = %s;", emit_type_name(E, n->elem), n->id, v);
+        store(E, n, fmt(E, "x%d", n->id));
+        break;
+    }
     default:
         break;
     }

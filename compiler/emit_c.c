@@ -279,7 +279,7 @@ void emit_kernel_c(Emit *E, Buf *out, const IrKernel *k)
         bprintf(out, "    for (int64_t c = first; c < first + count; c++) {\n        chunks[c].carry = carry;\n"
                      "        carry = %s(carry, chunks[c].total);\n    }\n}\n\n", opn);
     }
-    if (k->hist)
+    if (k->strategy == STRAT_HIST)
         emit_hist_phases(E, out, k, chunk_type, in_up);
     emit_phase(E, out, k, false, chunk_type, "run");
     if (k->split) {

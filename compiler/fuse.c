@@ -79,7 +79,7 @@ static bool parallel_scan(const IrProgram *ir, const IrKernel *k, const IrNode *
     return (n->kind == N_SCAN || n->kind == N_EXSCAN) && in_par(ir, k, n->red_axis);
 }
 
-static bool is_hist(const IrNode *n) { return n->kind == N_HIST || n->kind == N_SCATTER; }
+static bool is_hist(const IrNode *n) { return n->kind == N_HIST || n->kind == N_SCATTER || n->kind == N_SORT; }
 
 /* The kernel already holds work over its whole parallel space that ends in
  * its own phase (a reduce over every element, a scan, a histogram or a
@@ -212,8 +212,9 @@ static void check_read(const IrExpr *r, void *ctx)
         return;
     }
     if (is_hist(x)) {
-        fail(P, x->kind == N_HIST ? "it needs the complete histogram %s (a barrier)"
-                                  : "it needs the complete result of the scatter %s (a barrier)", x);
+        fail(P, x->kind == N_HIST      ? "it needs the complete histogram %s (a barrier)"
+                : x->kind == N_SORT ? "it needs the sorted array %s (a barrier)"
+                                    : "it needs the complete result of the scatter %s (a barrier)", x);
         return;
     }
     if (parallel_scan(F->ir, P->k, x) && parallel_scan(F->ir, P->k, P->n)) {
@@ -319,7 +320,7 @@ static bool try_place(Fuse *F, IrKernel *k, IrNode *n, bool commit)
     if ((is_hist(n) && whole_pool_work(ir, k, n)) ||
         (k->hist && (parallel_scan(ir, k, n) || parallel_reduce(ir, k, n)))) {
         snprintf(F->reason, sizeof F->reason, "the kernel already %s over the whole array",
-                 k->hist ? "makes a histogram or scatter" : "reduces or scans");
+                 k->hist ? "makes a histogram, a scatter or a sort" : "reduces or scans");
         return false;
     }
     /* the path: reuse open loops over the same axes, then open new ones */
@@ -592,7 +593,7 @@ static void choose_strategy(IrProgram *ir, IrKernel *k)
     if (k->scan)
         k->strategy = STRAT_SCAN;
     if (k->hist) {
-        k->strategy = STRAT_HIST;
+        k->strategy = k->hist->kind == N_SORT ? STRAT_SORT : STRAT_HIST;
         k->hist->materialised = true;
     }
     for (int i = 0; i < k->nnodes; i++)

@@ -696,6 +696,74 @@ static LVal *lower_hist(Lower *L, const Expr *e, Env *env, Builtin b)
     return lv_view(L, n, 0, NULL);
 }
 
+/* sort(xs): a node over the positions of xs whose elements the runtime
+ * sorts once the kernel has computed them.  sort_by_key(keys, vals): the
+ * sorted node holds (key, position) pairs; the sorted keys are their first
+ * field, the values a gather of vals at their second. */
+static LVal *lower_sort(Lower *L, const Expr *e, Env *env, Builtin b)
+{
+    Expr *const *args = e->as.call.args;
+    if (L->nctx > 0) {
+        lw_unsupported(L, e->range, "%s inside a map (a segmented sort) runs on the interpreter only so far "
+                                    "(--target=interp)", builtin_name(b));
+        return NULL;
+    }
+    LVal *keys = lw_as_view(L, lw_lower(L, args[0], env), args[0]->range);
+    LVal *vals = b == BUILTIN_SORT_BY_KEY ? lw_as_view(L, lw_lower(L, args[1], env), args[1]->range) : NULL;
+    if (L->failed)
+        return NULL;
+    int pos = -1;
+    IrExpr *key = toolbox_element(L, keys, &pos, args[0]->range);
+    Type *K = key->type;
+    IrNode *n = lw_new_node(L, N_SORT, K, e->range);
+    n->naxes = 1;
+    n->axes[0] = pos;
+    n->npar = 1;
+    n->par[0] = pos;
+    if (!vals) {
+        n->value = lw_close_over(L, key, 0);
+        return lv_view(L, n, 0, NULL);
+    }
+    lw_check_extents(L, lw_view_extent(L, keys, 0), lw_view_extent(L, vals, 0), args[1]->range);
+    Type *fields[2] = {K, TYPE_I32};
+    n->elem = type_tuple(L->arena, 2, fields);
+    IrExpr *make = lw_mk(L, X_MAKE, n->elem, e->range);
+    make->as.make.count = 2;
+    make->as.make.items = arena_alloc(L->arena, sizeof(IrExpr *) * 2);
+    make->as.make.items[0] = key;
+    make->as.make.items[1] = lw_axis(L, pos);
+    n->value = lw_close_over(L, make, 0);
+    /* the results, over an axis of their own */
+    int out = lw_new_axis(L, lw_view_extent(L, keys, 0));
+    IrExpr *at[1] = {lw_axis(L, out)};
+    IrExpr *pair = lw_read(L, n, 1, at, e->range);
+    IrExpr *k = lw_mk(L, X_GET, K, e->range);
+    k->as.get.base = pair;
+    k->as.get.index = 0;
+    IrNode *ks = lw_new_node(L, N_MAP, K, e->range);
+    ks->naxes = 1;
+    ks->axes[0] = out;
+    ks->value = lw_close_over(L, k, 0);
+    IrExpr *p = lw_mk(L, X_GET, TYPE_I32, e->range);
+    p->as.get.base = lw_read(L, n, 1, at, e->range);
+    p->as.get.index = 1;
+    IrExpr *vidx[IR_MAX_AXES];
+    for (int i = 0; i < vals->count; i++)
+        vidx[i] = vals->idx[i];
+    vidx[vals->count] = p;
+    IrExpr *v = lw_read(L, vals->node, vals->count + 1, vidx, args[1]->range);
+    IrNode *vs = lw_new_node(L, N_MAP, v->type, e->range);
+    vs->naxes = 1;
+    vs->axes[0] = out;
+    vs->value = lw_close_over(L, v, 0);
+    LVal *t = lv_new(L, LV_TUPLE);
+    t->count = 2;
+    t->items = arena_alloc(L->arena, sizeof(LVal *) * 2);
+    t->items[0] = lv_view(L, ks, 0, NULL);
+    t->items[1] = lv_view(L, vs, 0, NULL);
+    return t;
+}
+
 static LVal *lower_call(Lower *L, const Expr *e, Env *env)
 {
     if (L->exprs > LOWER_MAX_EXPRS && !L->failed) {
@@ -719,7 +787,9 @@ static LVal *lower_call(Lower *L, const Expr *e, Env *env)
         return lower_replicate(L, e, env);
     case BUILTIN_SCATTER: case BUILTIN_REDUCE_BY_INDEX:
         return lower_hist(L, e, env, b);
-    case BUILTIN_FILTER: case BUILTIN_PARTITION: case BUILTIN_SORT: case BUILTIN_SORT_BY_KEY:
+    case BUILTIN_SORT: case BUILTIN_SORT_BY_KEY:
+        return lower_sort(L, e, env, b);
+    case BUILTIN_FILTER: case BUILTIN_PARTITION:
         lw_unsupported(L, e->range, "%s runs on the interpreter only so far (--target=interp); the compiled "
                                     "targets do not support it yet", builtin_name(b));
         return NULL;

@@ -145,6 +145,7 @@ static const char *kind_name(IrNodeKind k)
     case N_EXSCAN: return "exscan";
     case N_HIST: return "reduce_by_index";
     case N_SCATTER: return "scatter";
+    case N_SORT: return "sort";
     default: return "dead";
     }
 }
@@ -202,6 +203,7 @@ static const char *strategy_text(const IrProgram *ir, const IrKernel *k)
                                 "one per task when long";
     case STRAT_REDUCE: return "reduce: the whole pool over one segment, partial results per task combined in order";
     case STRAT_SCAN: return "scan: the whole pool over one segment, reduce then scan, carries between tasks in order";
+    case STRAT_SORT: return "sort: the elements computed over the whole pool, then a stable radix sort by key over it";
     case STRAT_HIST:
         return k->hist && k->hist->kind == N_SCATTER
                    ? "scatter: the whole pool over the positions, each index claimed by its highest position, then written"

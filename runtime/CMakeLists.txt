@@ -2,7 +2,7 @@
 # thread pool, the plan executor both targets share, the CPU target (Clang +
 # LLVM + ORC JIT) and the CUDA target (NVRTC and the driver API, opened at
 # run time), and the kernel cache.
-set(DPP_RUNTIME_SOURCES npy.c files.c sha256.c api.c values.c stack.c pool.c plan_exec.c cpu.c cache.c cuda_lib.c cuda.c)
+set(DPP_RUNTIME_SOURCES npy.c files.c sha256.c api.c values.c stack.c pool.c plan_exec.c cpu.c sort.c cache.c cuda_lib.c cuda.c)
 if(DPP_HAVE_CPU)
   list(APPEND DPP_RUNTIME_SOURCES jit.c)
 else()

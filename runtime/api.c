@@ -691,7 +691,7 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
             ck->join = (KernelJoin)jit_lookup(en->cpu.jit, name, err, sizeof err);
         }
         bool hist_ok = true;
-        if (ik->hist) {
+        if (ik->strategy == STRAT_HIST) {
             const char *phases[3] = {"init", ik->hist->kind == N_SCATTER ? "claim" : "merge", "atomic"};
             KernelRun *slots[3] = {&ck->init, ik->hist->kind == N_SCATTER ? &ck->claim : &ck->merge, &ck->atomic};
             bool atomic = ik->hist->kind == N_HIST && abi_atomic_elem(ik->hist->elem);

@@ -279,6 +279,14 @@ static dpp_status cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, 
     } else {
         pool_for(cb->pool, nchunks, run_chunk, &l);
     }
+    if (k->strategy == STRAT_SORT && !status[0]) {
+        const IrNode *sn = k->hist;
+        const Type *key = sn->elem->kind == T_TUPLE ? sn->elem->fields[0] : sn->elem;
+        if (!runtime_sort(cb->pool, a->B[sn->id], n, ir_type_size(sn->elem), key->kind, err, err_size)) {
+            free(scratch);
+            return DPP_ERROR_MEMORY;
+        }
+    }
     if (whole)
         ck->finish(nchunks, a->B, scratch); /* with no chunks it stores the neutral element */
     free(scratch);

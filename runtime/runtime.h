@@ -38,6 +38,11 @@ int pool_size(const Pool *pool); /* workers + the caller */
  * all are done.  Not reentrant. */
 void pool_for(Pool *pool, int64_t count, void (*fn)(void *ctx, int64_t i), void *ctx);
 
+/* Sorts n elements of size bytes, each with its key (of the given kind: bool,
+ * an integer or a float) at offset 0, stably in the language's order
+ * (sort.c); false (err set) when its scratch does not fit. */
+bool runtime_sort(Pool *pool, void *data, int64_t n, size_t size, TypeKind kind, char *err, size_t err_size);
+
 /* ---- the kernel cache on disk (cache.c) ---- */
 
 /* SHA-256 (sha256.c) */

@@ -1,5 +1,6 @@
 """CPU benchmark of the toolbox against NumPy: reduce_by_index as a
-histogram (np.bincount) and scatter (fancy assignment), each checked
+histogram (np.bincount), scatter (fancy assignment) and the sorts (np.sort,
+np.argsort), each checked
 against NumPy's answer (integer results: exactly; float sums: against a
 float64 reference) before it is timed.
 
@@ -24,6 +25,7 @@ ap = argparse.ArgumentParser()
 ap.add_argument("--log2", type=int, default=26)
 ap.add_argument("--runs", type=int, default=11)
 ap.add_argument("--threads", type=int, default=0)
+ap.add_argument("--sort-log2", type=int, default=24)
 a = ap.parse_args()
 n = 1 << a.log2
 
@@ -35,6 +37,9 @@ entry counts(x: [n]i32, bins: i32) -> [bins]i32 =
 entry weighted(x: [n]i32, w: [n]f32, bins: i32) -> [bins]f32 =
     reduce_by_index(replicate(bins, 0.0), addf, x, w)
 entry put(d: [m]f32, i: [n]i32, v: [n]f32) -> [m]f32 = scatter(d, i, v)
+entry sort_f32(x: [n]f32) -> [n]f32 = sort(x)
+entry sort_i32(x: [n]i32) -> [n]i32 = sort(x)
+entry by_key(k: [n]f32, v: [n]i32) -> ([n]f32, [n]i32) = sort_by_key(k, v)
 """
 options = {"threads": a.threads} if a.threads else {}
 prog = dpp.compile(SOURCE, target="cpu", **options)
@@ -88,12 +93,34 @@ assert np.array_equal(prog.put(dest, i, v), numpy_scatter()), "scatter differs f
 rows.append((f"scatter into 2^20 (last write wins)", median_ms(lambda: prog.put(dest, i, v)),
              "out = d.copy(); out[i] = v", median_ms(numpy_scatter), "exact"))
 
+ns = 1 << a.sort_log2
+xf = rng.standard_normal(ns).astype(np.float32)
+assert prog.sort_f32(xf).tobytes() == np.sort(xf).tobytes(), "sort differs from np.sort"
+rows.append((f"sort of 2^{a.sort_log2} f32 (stable radix)", median_ms(lambda: prog.sort_f32(xf)), "np.sort(x)",
+             median_ms(lambda: np.sort(xf)), "exact"))
+xi = rng.integers(-2 ** 31, 2 ** 31, ns, dtype=np.int64).astype(np.int32)
+assert np.array_equal(prog.sort_i32(xi), np.sort(xi)), "sort differs from np.sort"
+rows.append((f"sort of 2^{a.sort_log2} i32", median_ms(lambda: prog.sort_i32(xi)), "np.sort(x)",
+             median_ms(lambda: np.sort(xi)), "exact"))
+vi = np.arange(ns, dtype=np.int32)
+ks, vs = prog.by_key(xf, vi)
+order = np.argsort(xf, kind="stable")
+assert np.array_equal(ks, xf[order]) and np.array_equal(vs, vi[order]), "sort_by_key differs from NumPy's"
+
+
+def numpy_by_key():
+    o = np.argsort(xf, kind="stable")
+    return xf[o], vi[o]
+
+
+rows.append((f"sort_by_key of 2^{a.sort_log2} (f32 keys, i32 values)", median_ms(lambda: prog.by_key(xf, vi)),
+             "o = np.argsort(k, kind='stable'); k[o], v[o]", median_ms(numpy_by_key), "exact"))
 cpu = platform.processor() or "unknown CPU"
 try:
     cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
 except (OSError, StopIteration):
     pass
-print(f"# CPU toolbox: reduce_by_index and scatter against NumPy, 2^{a.log2} values\n")
+print(f"# CPU toolbox: reduce_by_index, scatter and sorts against NumPy, 2^{a.log2} values (sorts 2^{a.sort_log2})\n")
 print(f"{cpu}, {os.cpu_count()} logical cores; NumPy {np.__version__}; dpp {dpp.__version__}; "
       f"median of {a.runs} calls after a warm-up, wall time of the call (ms).\n")
 print("| dpp (CPU target) | ms | NumPy | ms | NumPy / dpp | dpp's error |")

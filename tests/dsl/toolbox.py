@@ -128,13 +128,39 @@ for t, dtype in [("u8", np.uint8), ("u16", np.uint16), ("i32", np.int32), ("i64"
     x = (rng.integers(0, 200, 301) - (0 if t in ("u8", "u16", "bool") else 100)).astype(dtype)
     if t in ("f16", "f32", "f64"):
         x[:4] = [np.nan, -0.0, 0.0, -np.inf]
-    got = run(f"sort_{t}", save("s", x))
     want = np.sort(x, kind="stable")
     if t in ("f16", "f32", "f64"):  # -0 before +0, as the total order has it
         nz = np.flatnonzero(want == 0)
         want[nz] = np.where(np.arange(len(nz)) < np.signbit(x[x == 0]).sum(), -0.0, 0.0).astype(dtype)
-    check(f"sort {t}", isinstance(got, list) and got[0].tobytes() == want.tobytes(),
-          got if not isinstance(got, list) else got[0][:10])
+    for tg in ["interp", "cpu"]:
+        got = run(f"sort_{t}", save("s", x), target=tg)
+        check(f"sort {t} [{tg}]", isinstance(got, list) and got[0].tobytes() == want.tobytes(),
+              got if not isinstance(got, list) else got[0][:10])
+# the CPU's radix sort at its chunk boundaries and past them, every key type,
+# with NaNs of both signs and payloads (kept as they were, after every
+# number), against the interpreter bit for bit
+for t, dtype in [("u8", np.uint8), ("u16", np.uint16), ("i32", np.int32), ("i64", np.int64), ("f16", np.float16),
+                 ("f32", np.float32), ("f64", np.float64), ("bool", np.bool_)]:
+    for n in [32767, 32768, 65537, 300001]:
+        if t in ("f16", "f32", "f64"):
+            x = rng.standard_normal(n).astype(dtype)
+            bits = x.view({2: np.uint16, 4: np.uint32, 8: np.uint64}[x.itemsize])
+            # NaNs of either sign, with payloads (f16: the quiet NaN, whose payload the
+            # interpreter keeps; it stores f16 through float, which makes any NaN that one)
+            if x.itemsize == 2:
+                bits[::97] = (bits[::97] & np.uint16(0x8000)) | np.uint16(0x7e00)
+            else:
+                bits[::97] |= bits.dtype.type({4: 0x7fffffff, 8: 0x7fffffffffffffff}[x.itemsize])
+            x[::89] = 0.0
+            x[::83] = -0.0
+        else:
+            x = rng.integers(0, 2 if t == "bool" else 256 if t == "u8" else 40000, n).astype(dtype)
+            if t in ("i32", "i64"):
+                x = (x - 20000) * (1 if t == "i32" else 1 << 40)
+        ref = run(f"sort_{t}", save("s", x))
+        got = run(f"sort_{t}", save("s", x), target="cpu")
+        check(f"sort {t} n={n} [cpu]: the interpreter's bytes", isinstance(got, list) and isinstance(ref, list) and
+              got[0].tobytes() == ref[0].tobytes(), got if not isinstance(got, list) else got[0][:6])
 got = run("total", save("x", i32(2, 3)), outputs=0)
 check("a size computed by the program (iota(m), m a reduce) on the interpreter",
       isinstance(got, str) and got.strip() == str(sum(range(5))), got)
@@ -165,7 +191,8 @@ for target in ["cpu", "cuda"]:
               r.stderr[-300:])
     for entry, what in [("total", "extent depends on an index or on computed data"),
                         ("keep", "filter runs on the interpreter only so far"),
-                        ("sort_f32", "sort runs on the interpreter only so far")]:
+                        ] + ([("sort_f32", "sort runs on the interpreter and the CPU target only so far")]
+                             if target == "cuda" else []):
         r = subprocess.run([dppc, "--emit=" + ("c" if target == "cpu" else "cuda"), program], capture_output=True,
                            text=True, timeout=60)
         check(f"--emit for {target}: {what}", r.returncode == 1 and what in r.stderr and "t.dpp:" in r.stderr,
