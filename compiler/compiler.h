@@ -85,7 +85,12 @@ typedef enum {
     /* sort and sort_by_key: the kernel computes the elements at their
      * positions (axes, the kernel's parallel axis), then the runtime sorts
      * them by their key (the element, or its first field), stably */
-    N_SORT
+    N_SORT,
+    /* filter and partition: over the positions (red_axis, the kernel's
+     * parallel axis) into axes[0]; value is (keep, element).  The number
+     * kept is host slot count_host (HOST_DATA), set once its kernel ran;
+     * a filter's result holds that many, a partition's all, the kept first */
+    N_FILTER
 } IrNodeKind;
 
 struct IrNode {
@@ -101,6 +106,8 @@ struct IrNode {
                          at the top, whose own axes are its parallel ones */
     int par[IR_MAX_AXES];
     int param;        /* N_INPUT: entry parameter, or -1 for loop state */
+    int count_host;   /* N_FILTER: the host slot of the number kept */
+    bool partition;   /* N_FILTER: the others follow the kept */
     int loop;         /* host loop it belongs to, -1 at the top */
     Range range;      /* the source it comes from */
     const char *name; /* the let it was bound to, if any */
@@ -116,12 +123,17 @@ typedef struct {
     int parent;     /* union-find: axes unified by a zip are one */
 } IrAxis;
 
-typedef enum { HOST_PARAM, HOST_DIM, HOST_LOOP } HostKind;
+/* HOST_DATA: a size the program computes (the number a filter keeps),
+ * known once the kernel of node has run; until then it holds its bound (a
+ * host expression), by which the buffers it sizes are allocated. */
+typedef enum { HOST_PARAM, HOST_DIM, HOST_LOOP, HOST_DATA } HostKind;
 typedef struct {
     HostKind kind;
     const char *name;
     Type *type;
     int param, dim; /* HOST_PARAM, HOST_DIM */
+    IrNode *node;   /* HOST_DATA */
+    IrExpr *bound;  /* HOST_DATA */
 } IrHost;
 
 typedef struct {
@@ -187,7 +199,8 @@ typedef enum {
     STRAT_REDUCE,        /* one long segment reduced by the whole pool (partials per task) */
     STRAT_SCAN,          /* one long segment scanned by the whole pool (reduce, then scan) */
     STRAT_HIST,          /* a reduce_by_index or scatter over the whole pool (k->hist) */
-    STRAT_SORT           /* elements computed, then sorted by the runtime (k->hist) */
+    STRAT_SORT,          /* elements computed, then sorted by the runtime (k->hist) */
+    STRAT_FILTER         /* a filter or partition: count per chunk, offsets, then write (k->hist) */
 } Strategy;
 
 /* A loop of the kernel's nest below the parallel element. */
@@ -328,6 +341,13 @@ typedef struct {
     int64_t i[4]; /* integers and bools; vectors use one entry per component */
     double f[4];  /* floats */
 } HostValue;
+
+/* Puts each HOST_DATA slot at its bound (evaluated from the slots before
+ * it), as the runtime does before a run and the plan does for its sizes. */
+void ir_init_data_hosts(const IrProgram *ir, HostValue *hosts);
+/* Whether e's value depends on a HOST_DATA slot; *node (if given) gets the
+ * node of the last such slot in order. */
+bool ir_uses_data_host(const IrProgram *ir, const IrExpr *e, const IrNode **node);
 
 /* Bytes of a node's buffer in a run: 0 where it has none; a double-buffered
  * loop result holds two values. */

@@ -251,7 +251,7 @@ static void provenance_at(Emit *E, Range range, const char *kind, const char *na
 
 static void provenance(Emit *E, const IrNode *n)
 {
-    static const char *const kinds[] = {"input", "map", "reduce", "scan", "exscan", "dead", "reduce_by_index", "scatter", "sort"};
+    static const char *const kinds[] = {"input", "map", "reduce", "scan", "exscan", "dead", "reduce_by_index", "scatter", "sort", "filter"};
     provenance_at(E, n->range, kinds[n->kind], n->name);
 }
 
@@ -383,6 +383,23 @@ void emit_node(Emit *E, const IrNode *n)
     case N_HIST: case N_SCATTER:
         emit_hist_update(E, n);
         break;
+    case N_FILTER: { /* count what the chunk keeps (up), or write it at the chunk's offset */
+        IrExpr *const *it = n->value->as.make.items;
+        const char *keep = emit_expr(E, it[0]);
+        if (E->up) {
+            line(E, "if (%s) kept++;", keep);
+            break;
+        }
+        const char *T = emit_type_name(E, n->elem);
+        line(E, "const dpp_bool k%d = %s;", n->id, keep);
+        const char *v = emit_expr(E, it[1]);
+        line(E, "const %s x%d = %s;", T, n->id, v);
+        const char *out = emit_buffer(E, n);
+        line(E, "if (k%d) %s[off_kept++] = x%d;", n->id, out, n->id);
+        if (n->partition)
+            line(E, "else %s[total_kept + off_other++] = x%d;", out, n->id);
+        break;
+    }
     case N_SORT: { /* the element at its position; the runtime sorts them after */
         const char *v = emit_expr(E, n->value);
         line(E, "const %s x%d = %s;", emit_type_name(E, n->elem), n->id, v);

@@ -27,6 +27,13 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
      * many independent chains of the operator, combined in order at the
      * end, so the order of a non-commutative operator is kept. */
     bool lanes = (up || k->strategy == STRAT_REDUCE) && k->strategy != STRAT_HIST;
+    if (k->strategy == STRAT_FILTER && up)
+        line(E, "int64_t kept = 0;");
+    if (k->strategy == STRAT_FILTER && !up) {
+        line(E, "int64_t off_kept = chunks[chunk].offset, off_other = begin - off_kept;");
+        line(E, "const int64_t total_kept = chunks[chunk].total;");
+        line(E, "(void)off_other, (void)total_kept;");
+    }
     if (E->hist_own)
         line(E, "const int64_t own_lo = ((const int64_t *)scratch)[2 * chunk], own_hi = ((const int64_t *)scratch)[2 * chunk + 1];");
     if (k->hist && k->hist->kind == N_HIST && !E->hist_atomic) {
@@ -84,6 +91,8 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         if (up && n == k->scan)
             line(E, "chunks[chunk].total = s%d;", n->id);
     }
+    if (k->strategy == STRAT_FILTER && up)
+        line(E, "chunks[chunk].kept = kept;");
     line(E, "DPP_FLUSH_COUNTS();");
     bprintf(out, "void %s_%s%s\n{\n", emit_kernel_name(E, k), name, kernel_params);
     emit_prologue(E, out);
@@ -247,7 +256,10 @@ void emit_kernel_c(Emit *E, Buf *out, const IrKernel *k)
     /* per-chunk scratch: partial reductions, the scan's total and carry */
     const char *chunk_type = fmt(E, "k%d_chunk", k->id);
     Buf chunk = {0};
-    bprintf(&chunk, "typedef struct {\n    char unused;\n");
+    bprintf(&chunk, "typedef struct {\n");
+    if (k->strategy == STRAT_FILTER) /* first, where the runtime reads and writes them (kernel_abi.h) */
+        bprintf(&chunk, "    int64_t kept, offset, total;\n");
+    bprintf(&chunk, "    char unused;\n");
     for (int i = 0; i < k->nnodes; i++) {
         const IrNode *n = k->nodes[i];
         if (n->kind == N_REDUCE && abi_parallel_axis(ir, k, n->red_axis))
@@ -281,6 +293,12 @@ void emit_kernel_c(Emit *E, Buf *out, const IrKernel *k)
     }
     if (k->strategy == STRAT_HIST)
         emit_hist_phases(E, out, k, chunk_type, in_up);
+    if (k->strategy == STRAT_FILTER) {
+        UpCtx up = {k, in_up};
+        in_up[emit_node_pos(k, k->hist)] = true;
+        emit_mark_up_expr(k->hist->value->as.make.items[0], &up);
+        emit_phase(E, out, k, true, chunk_type, "count");
+    }
     emit_phase(E, out, k, false, chunk_type, "run");
     if (k->split) {
         emit_split(E, out, k, 1, chunk_type);

@@ -54,7 +54,7 @@ static int iteration_axes(const IrNode *n, int *out)
     int count = n->naxes;
     if (n->kind == N_REDUCE)
         out[count++] = n->red_axis;
-    if (n->kind == N_HIST || n->kind == N_SCATTER) { /* over the positions, not the result */
+    if (n->kind == N_HIST || n->kind == N_SCATTER || n->kind == N_FILTER) { /* over the positions, not the result */
         out[0] = n->red_axis;
         count = 1;
     }
@@ -79,7 +79,25 @@ static bool parallel_scan(const IrProgram *ir, const IrKernel *k, const IrNode *
     return (n->kind == N_SCAN || n->kind == N_EXSCAN) && in_par(ir, k, n->red_axis);
 }
 
-static bool is_hist(const IrNode *n) { return n->kind == N_HIST || n->kind == N_SCATTER || n->kind == N_SORT; }
+static bool is_hist(const IrNode *n)
+{
+    return n->kind == N_HIST || n->kind == N_SCATTER || n->kind == N_SORT || n->kind == N_FILTER;
+}
+
+/* The latest node whose number kept (a HOST_DATA slot) n depends on: in its
+ * value or in the extents it iterates; NULL for none. */
+static const IrNode *data_producer(const IrProgram *ir, const IrNode *n)
+{
+    const IrNode *latest = NULL, *p;
+    if (ir_uses_data_host(ir, n->value, &p) && (!latest || p->id > latest->id))
+        latest = p;
+    int it[IR_MAX_AXES + 1];
+    int count = iteration_axes(n, it);
+    for (int i = 0; i < count; i++)
+        if (ir_uses_data_host(ir, ir->axes[ir_find(ir, it[i])].extent, &p) && (!latest || p->id > latest->id))
+            latest = p;
+    return latest;
+}
 
 /* The kernel already holds work over its whole parallel space that ends in
  * its own phase (a reduce over every element, a scan, a histogram or a
@@ -109,11 +127,16 @@ static void measure(const IrExpr *e, void *ctx)
 {
     Measure *m = ctx;
     switch (e->kind) {
-    case X_READ: /* its indices are not counted */
+    case X_READ: { /* its indices are not counted, but what they read is */
         m->size++;
         if (e->as.read.node->kind != N_INPUT && !e->as.read.node->inlined)
             m->reads = true;
+        Measure inner = {0, false};
+        for (int i = 0; i < e->as.read.count; i++)
+            measure(e->as.read.idx[i], &inner);
+        m->reads |= inner.reads;
         return;
+    }
     case X_SAMPLE: case X_LOOKUP: case X_LOOP: case X_OPCALL:
         m->size += 100;
         m->reads = true;
@@ -214,6 +237,7 @@ static void check_read(const IrExpr *r, void *ctx)
     if (is_hist(x)) {
         fail(P, x->kind == N_HIST      ? "it needs the complete histogram %s (a barrier)"
                 : x->kind == N_SORT ? "it needs the sorted array %s (a barrier)"
+                : x->kind == N_FILTER ? "it needs the complete result of the filter %s (a barrier)"
                                     : "it needs the complete result of the scatter %s (a barrier)", x);
         return;
     }
@@ -293,6 +317,12 @@ static bool try_place(Fuse *F, IrKernel *k, IrNode *n, bool commit)
     int nit = iteration_axes(n, it);
     if (n->loop != k->loop) {
         snprintf(F->reason, sizeof F->reason, "it runs in a different loop");
+        return false;
+    }
+    const IrNode *counted = data_producer(ir, n);
+    if (counted && counted->kernel == k->id) {
+        snprintf(F->reason, sizeof F->reason, "it needs the number of elements the filter %s%s%s keeps, known only "
+                 "after its kernel", counted->name ? "'" : "", counted->name ? counted->name : "", counted->name ? "'" : "");
         return false;
     }
     P.trunc = F->nopen[k->id];
@@ -593,7 +623,7 @@ static void choose_strategy(IrProgram *ir, IrKernel *k)
     if (k->scan)
         k->strategy = STRAT_SCAN;
     if (k->hist) {
-        k->strategy = k->hist->kind == N_SORT ? STRAT_SORT : STRAT_HIST;
+        k->strategy = k->hist->kind == N_SORT ? STRAT_SORT : k->hist->kind == N_FILTER ? STRAT_FILTER : STRAT_HIST;
         k->hist->materialised = true;
     }
     for (int i = 0; i < k->nnodes; i++)
@@ -766,6 +796,9 @@ void ir_fuse(IrProgram *ir)
         char why[300] = "";
         if (!options.no_fuse) {
             int maxk = max_producer_kernel(n->value);
+            const IrNode *counted = data_producer(ir, n);
+            if (counted && counted->kernel > maxk)
+                maxk = counted->kernel; /* after the kernel that counts */
             if (maxk >= 0) {
                 IrKernel *k = ir->kernels[maxk];
                 if (join(F, k, n))

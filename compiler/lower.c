@@ -110,7 +110,8 @@ bool lw_same_extent(const IrProgram *ir, const IrExpr *a, const IrExpr *b)
         /* extents of parameters that name the same size: the runtime
          * checks that the arrays agree before the entry runs */
         const IrHost *x = &ir->hosts[a->as.host], *y = &ir->hosts[b->as.host];
-        return a->as.host == b->as.host || (x->kind != HOST_LOOP && y->kind != HOST_LOOP &&
+        return a->as.host == b->as.host || (x->kind != HOST_LOOP && y->kind != HOST_LOOP && x->kind != HOST_DATA &&
+                                            y->kind != HOST_DATA &&
                                             strcmp(x->name, y->name) == 0 && strncmp(x->name, "len(", 4) != 0);
     }
     if (a->kind == X_CONST)
@@ -122,6 +123,11 @@ void lw_check_extents(Lower *L, IrExpr *first, IrExpr *other, Range where)
 {
     if (lw_same_extent(L->ir, first, other))
         return;
+    if (ir_uses_data_host(L->ir, first, NULL) || ir_uses_data_host(L->ir, other, NULL)) {
+        lw_unsupported(L, where, "this zips arrays whose lengths are known only when the program runs (a "
+                                 "filter's result), which the compiled targets cannot check yet");
+        return;
+    }
     IrProgram *ir = L->ir;
     GROW(ir->checks, ir->nchecks, ir->checks_cap);
     ir->checks[ir->nchecks++] = (IrExtentCheck){first, other, where, L->loop, NULL};
@@ -131,7 +137,7 @@ int lw_new_host(Lower *L, HostKind kind, const char *name, Type *type, int param
 {
     IrProgram *ir = L->ir;
     GROW(ir->hosts, ir->nhosts, ir->hosts_cap);
-    ir->hosts[ir->nhosts] = (IrHost){kind, name, type, param, dim};
+    ir->hosts[ir->nhosts] = (IrHost){kind, name, type, param, dim, NULL, NULL};
     return ir->nhosts++;
 }
 
@@ -764,6 +770,72 @@ static LVal *lower_sort(Lower *L, const Expr *e, Env *env, Builtin b)
     return t;
 }
 
+/* filter(pred, xs) and partition(pred, xs): a node over the positions of
+ * xs into an array whose length (filter) is the number kept, a host slot
+ * set when the node's kernel has run; until then the buffers it sizes are
+ * sized by its bound, len(xs).  partition's split point is that slot. */
+static LVal *lower_filter(Lower *L, const Expr *e, Env *env, Builtin b)
+{
+    Expr *const *args = e->as.call.args;
+    bool partition = b == BUILTIN_PARTITION;
+    if (L->nctx > 0) {
+        lw_unsupported(L, e->range, "%s inside a map runs on the interpreter only so far (--target=interp)",
+                       builtin_name(b));
+        return NULL;
+    }
+    LVal *f = lw_lower(L, args[0], env);
+    LVal *xs = lw_as_view(L, lw_lower(L, args[1], env), args[1]->range);
+    if (L->failed)
+        return NULL;
+    int pos = -1;
+    IrExpr *x = toolbox_element(L, xs, &pos, args[1]->range);
+    int saved_nctx = L->nctx, saved_npar = L->npar;
+    if (!push_axes(L, 1, &pos, e->range))
+        return NULL;
+    if (L->npar == 0) {
+        L->npar = 1;
+        L->par[0] = pos;
+    }
+    LVal *arg = lv_expr(L, x);
+    LVal *keep = apply(L, f, &arg, 1, e->range);
+    L->nctx = saved_nctx;
+    L->npar = saved_npar;
+    if (L->failed)
+        return NULL;
+    if (keep->kind != LV_EXPR) {
+        lw_unsupported(L, args[0]->range, "%s's predicate must give a bool", builtin_name(b));
+        return NULL;
+    }
+    IrExpr *bound = lw_view_extent(L, xs, 0);
+    int h = lw_new_host(L, HOST_DATA, partition ? "split" : "kept", TYPE_I32, -1, -1);
+    L->ir->hosts[h].bound = bound;
+    int out = lw_new_axis(L, partition ? bound : lw_host(L, h));
+    IrNode *n = lw_new_node(L, N_FILTER, x->type, e->range);
+    n->naxes = 1;
+    n->axes[0] = out;
+    n->red_axis = pos;
+    n->npar = 1;
+    n->par[0] = pos;
+    n->count_host = h;
+    n->partition = partition;
+    L->ir->hosts[h].node = n;
+    Type *fields[2] = {TYPE_BOOL, x->type};
+    IrExpr *make = lw_mk(L, X_MAKE, type_tuple(L->arena, 2, fields), e->range);
+    make->as.make.count = 2;
+    make->as.make.items = arena_alloc(L->arena, sizeof(IrExpr *) * 2);
+    make->as.make.items[0] = lw_close_over(L, keep->expr, 0);
+    make->as.make.items[1] = lw_close_over(L, x, 0);
+    n->value = make;
+    if (!partition)
+        return lv_view(L, n, 0, NULL);
+    LVal *t = lv_new(L, LV_TUPLE);
+    t->count = 2;
+    t->items = arena_alloc(L->arena, sizeof(LVal *) * 2);
+    t->items[0] = lv_view(L, n, 0, NULL);
+    t->items[1] = lv_expr(L, lw_host(L, h));
+    return t;
+}
+
 static LVal *lower_call(Lower *L, const Expr *e, Env *env)
 {
     if (L->exprs > LOWER_MAX_EXPRS && !L->failed) {
@@ -790,9 +862,7 @@ static LVal *lower_call(Lower *L, const Expr *e, Env *env)
     case BUILTIN_SORT: case BUILTIN_SORT_BY_KEY:
         return lower_sort(L, e, env, b);
     case BUILTIN_FILTER: case BUILTIN_PARTITION:
-        lw_unsupported(L, e->range, "%s runs on the interpreter only so far (--target=interp); the compiled "
-                                    "targets do not support it yet", builtin_name(b));
-        return NULL;
+        return lower_filter(L, e, env, b);
     case BUILTIN_IOTA: {
         LVal *v = lv_new(L, LV_SPACE);
         v->count = n;

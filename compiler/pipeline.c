@@ -27,11 +27,15 @@ bool compile_entry(Arena *arena, const Program *program, const Decl *entry, cons
         return true;
     if (dialect == DIALECT_CUDA && last == STAGE_EMIT)
         for (int i = 0; i < ir->nnodes; i++)
-            if (ir->nodes[i]->kind == N_HIST || ir->nodes[i]->kind == N_SCATTER || ir->nodes[i]->kind == N_SORT) {
+            if (ir->nodes[i]->kind == N_HIST || ir->nodes[i]->kind == N_SCATTER || ir->nodes[i]->kind == N_SORT ||
+                ir->nodes[i]->kind == N_FILTER) {
                 IrNodeKind kind = ir->nodes[i]->kind;
                 diag_error(diag, D_TYPE, ir->nodes[i]->range, "%s runs on the interpreter and the CPU target only "
                            "so far; the CUDA target does not support it yet",
-                           kind == N_HIST ? "reduce_by_index" : kind == N_SCATTER ? "scatter" : "sort");
+                           kind == N_HIST      ? "reduce_by_index"
+                           : kind == N_SCATTER ? "scatter"
+                           : kind == N_SORT    ? "sort"
+                           : ir->nodes[i]->partition ? "partition" : "filter");
                 diag_note(diag, NO_RANGE, "dppc run --target=cpu (or --target=interp) runs this program");
                 return false;
             }

@@ -424,5 +424,56 @@ void ir_print_plan(FILE *out, const IrProgram *ir, const Source *source, const H
     fprintf(out, "inputs %s bytes, outputs %s bytes, intermediates %s bytes\n", ir_bytes_text(s.input_bytes, t1),
             ir_bytes_text(s.output_bytes, t2), ir_bytes_text(s.intermediate_bytes, t3));
     fprintf(out, "peak %s bytes\n", ir_bytes_text(s.peak_bytes, t1));
-    (void)source;
+    for (int h = 0; h < ir->nhosts; h++) {
+        const IrHost *host = &ir->hosts[h];
+        if (host->kind != HOST_DATA)
+            continue;
+        int32_t line = 0, col = 0;
+        if (source && host->node->range.begin >= 0)
+            source_position(source, host->node->range.begin, &line, &col);
+        fprintf(out, "the number the %s at line %d keeps is known when its kernel k%d has run; every size above that "
+                     "depends on it is its bound, %" PRId64 ", and so are the buffers the runtime allocates\n",
+                host->node->partition ? "partition" : "filter", line, host->node->kernel, hosts[h].i[0]);
+    }
+}
+
+void ir_init_data_hosts(const IrProgram *ir, HostValue *hosts)
+{
+    for (int h = 0; h < ir->nhosts; h++) {
+        if (ir->hosts[h].kind != HOST_DATA)
+            continue;
+        HostValue v;
+        memset(&v, 0, sizeof v);
+        if (!ir_host_eval(ir, ir->hosts[h].bound, hosts, &v))
+            v.i[0] = 0;
+        hosts[h] = (HostValue){.i = {v.i[0]}, .f = {(double)v.i[0]}};
+    }
+}
+
+typedef struct {
+    const IrProgram *ir;
+    const IrNode *node;
+    bool found;
+} DataUse;
+
+static void data_use(const IrExpr *e, void *ctx)
+{
+    DataUse *u = ctx;
+    if (e->kind == X_HOST && u->ir->hosts[e->as.host].kind == HOST_DATA) {
+        const IrNode *n = u->ir->hosts[e->as.host].node;
+        if (!u->node || n->id > u->node->id)
+            u->node = n;
+        u->found = true;
+    }
+    ir_each_child(e, data_use, ctx);
+}
+
+bool ir_uses_data_host(const IrProgram *ir, const IrExpr *e, const IrNode **node)
+{
+    DataUse u = {ir, NULL, false};
+    if (e)
+        data_use(e, &u);
+    if (node)
+        *node = u.node;
+    return u.found;
 }

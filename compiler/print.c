@@ -146,6 +146,7 @@ static const char *kind_name(IrNodeKind k)
     case N_HIST: return "reduce_by_index";
     case N_SCATTER: return "scatter";
     case N_SORT: return "sort";
+    case N_FILTER: return "filter";
     default: return "dead";
     }
 }
@@ -173,8 +174,8 @@ static void print_node(FILE *out, const IrProgram *ir, const IrNode *n, const So
     fputs("] ", out);
     type_print(out, n->elem);
     if (n->kind == N_REDUCE || n->kind == N_SCAN || n->kind == N_EXSCAN || n->kind == N_HIST ||
-        n->kind == N_SCATTER) {
-        fputs(n->kind == N_HIST || n->kind == N_SCATTER ? " from " : " along ", out);
+        n->kind == N_SCATTER || n->kind == N_FILTER) {
+        fputs(n->kind == N_HIST || n->kind == N_SCATTER || n->kind == N_FILTER ? " from " : " along ", out);
         print_axis(out, ir, n->red_axis);
     }
     if (n->name)
@@ -203,6 +204,7 @@ static const char *strategy_text(const IrProgram *ir, const IrKernel *k)
                                 "one per task when long";
     case STRAT_REDUCE: return "reduce: the whole pool over one segment, partial results per task combined in order";
     case STRAT_SCAN: return "scan: the whole pool over one segment, reduce then scan, carries between tasks in order";
+    case STRAT_FILTER: return "filter: the whole pool counts what each chunk keeps, then each chunk writes at its offset";
     case STRAT_SORT: return "sort: the elements computed over the whole pool, then a stable radix sort by key over it";
     case STRAT_HIST:
         return k->hist && k->hist->kind == N_SCATTER

@@ -701,6 +701,11 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
                 hist_ok &= *slots[ph] != NULL;
             }
         }
+        if (ik->strategy == STRAT_FILTER) {
+            abi_kernel_name(ir, ik, "count", name);
+            ck->count = (KernelRun)jit_lookup(en->cpu.jit, name, err, sizeof err);
+            hist_ok &= ck->count != NULL;
+        }
         if (ik->hist && ik->hist->kind == N_SCATTER) { /* optional */
             char none[8];
             abi_kernel_name(ir, ik, "own", name);
@@ -797,6 +802,14 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
             }
             for (int d = 0; d < n->naxes; d++)
                 count *= ir_axis_extent(ir, n->axes[d], hosts);
+            bool computed = false;
+            for (int d = 0; d < n->naxes; d++)
+                computed |= ir_uses_data_host(ir, ir->axes[ir_find(ir, n->axes[d])].extent, NULL);
+            if (computed) {
+                bad = fail(c, DPP_ERROR_ARGUMENT, "%s: part %d of the result has a length the program computes (a "
+                                                  "filter's), known only after the run; use dpp_run", fn, o + 1);
+                break;
+            }
             if (k >= ngiven)
                 bad = fail(c, DPP_ERROR_ARGUMENT, "%s: the result has more arrays than the %d given", fn, ngiven);
             else if (!dpp_dtype_of_kind(el->kind, &want) || given[k].kind != DPP_VALUE_ARRAY || given[k].array.dtype != want ||

@@ -102,7 +102,7 @@ static void run_part(void *ctx, int64_t c)
     l->fn(l->row, begin, end, c, l->hosts, l->B, l->scratch, l->status, l->counts);
 }
 
-static bool launch_split(Pool *pool, CpuKernel *ck, const LaunchArgs *a, int64_t rows, int64_t inner, char *err,
+static bool launch_split(Pool *pool, CpuKernel *ck, LaunchArgs *a, int64_t rows, int64_t inner, char *err,
                          size_t err_size)
 {
     int64_t grain = (inner + 255) / 256;
@@ -161,7 +161,7 @@ static void run_own(void *ctx, int64_t t)
 
 static int64_t chunks_of(int64_t n, int64_t grain) { return n > 0 ? (n + grain - 1) / grain : 0; }
 
-static dpp_status launch_hist(Pool *pool, CpuKernel *ck, const IrProgram *ir, const IrKernel *k, const LaunchArgs *a,
+static dpp_status launch_hist(Pool *pool, CpuKernel *ck, const IrProgram *ir, const IrKernel *k, LaunchArgs *a,
                               int64_t n, char *err, size_t err_size)
 {
     const IrNode *h = k->hist;
@@ -230,12 +230,12 @@ static dpp_status launch_hist(Pool *pool, CpuKernel *ck, const IrProgram *ir, co
 
 
 
-static dpp_status cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size);
+static dpp_status cpu_launch(void *ctx, const IrKernel *k, LaunchArgs *a, char *err, size_t err_size);
 
 /* An index out of range (status[0] is where, plus one) becomes a located error. */
 
 
-static dpp_status cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size)
+static dpp_status cpu_launch(void *ctx, const IrKernel *k, LaunchArgs *a, char *err, size_t err_size)
 {
     CpuBackend *cb = ctx;
     CpuEntry *E = cb->entry;
@@ -257,6 +257,25 @@ static dpp_status cpu_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, 
         return DPP_ERROR_MEMORY;
     }
     Launch l = {ck->run, n, grain, 0, hosts, a->B, scratch, status, counts};
+    if (k->strategy == STRAT_FILTER) {
+        /* count per chunk, each chunk's offset, then each chunk writes there */
+        Launch cl = l;
+        cl.fn = ck->count;
+        pool_for(cb->pool, nchunks, run_chunk, &cl);
+        int64_t total = 0;
+        for (int64_t c = 0; c < nchunks; c++) {
+            int64_t *rec = (int64_t *)(scratch + c * scratch_size);
+            rec[1] = total;
+            total += rec[0];
+        }
+        for (int64_t c = 0; c < nchunks; c++)
+            ((int64_t *)(scratch + c * scratch_size))[2] = total;
+        if (!status[0])
+            pool_for(cb->pool, nchunks, run_chunk, &l);
+        a->kept = total;
+        free(scratch);
+        return DPP_OK;
+    }
     int64_t inner = k->strategy == STRAT_SEGMENTS ? ir_axis_extent(ir, k->inner_axis, hosts) : 0;
     if (ck->part && n > 0 && n <= SPLIT_MAX_SEGMENTS && inner >= SPLIT_MIN_LENGTH) {
         if (!launch_split(cb->pool, ck, a, n, inner, err, err_size)) {

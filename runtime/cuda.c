@@ -476,7 +476,7 @@ static void texture_free(Texture *x)
 
 /* Makes (or remakes) the textures whose volumes are ready and whose
  * texture is missing or stale; DPP_ERROR_MEMORY when one does not fit. */
-static dpp_status update_textures(CudaRun *R, const LaunchArgs *a, char *err, size_t err_size)
+static dpp_status update_textures(CudaRun *R, LaunchArgs *a, char *err, size_t err_size)
 {
     const IrProgram *ir = R->e->ir;
     for (int i = 0; i < ir->nnodes; i++) {
@@ -598,7 +598,7 @@ static CUresult clear_words(KeptWords *k, ExecStats *stats)
 /* gridDim.x's limit */
 #define CUDA_GRID_MAX 0x7fffffffLL
 
-static dpp_status cuda_launch(void *ctx, const IrKernel *k, const LaunchArgs *a, char *err, size_t err_size)
+static dpp_status cuda_launch(void *ctx, const IrKernel *k, LaunchArgs *a, char *err, size_t err_size)
 {
     CudaRun *R = ctx;
     CudaTarget *t = R->t;

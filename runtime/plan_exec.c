@@ -173,13 +173,15 @@ static bool launch(Exec *X, const IrKernel *k)
 {
     int64_t status[3] = {0, 0, 0};
     int64_t counts[2] = {0, 0};
-    LaunchArgs a = {X->hosts, X->B, X->in_use, status, counts, X->stats};
+    LaunchArgs a = {X->hosts, X->B, X->in_use, status, counts, X->stats, 0};
     double t0 = runtime_now_ms();
     dpp_status st = X->be->launch(X->be_ctx, k, &a, X->err, X->err_size);
     if (st != DPP_OK) {
         X->status = st;
         return false;
     }
+    if (k->strategy == STRAT_FILTER) /* the size it computed, for the kernels after it */
+        X->hosts[k->hist->count_host] = (HostValue){.i = {a.kept}, .f = {(double)a.kept}};
     if (!X->be->finish)
         X->stats->kernel_ms += runtime_now_ms() - t0;
     X->stats->kernels_launched++;
@@ -366,6 +368,9 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
         snprintf(err, err_size, "out of memory for the plan of %d buffers", nn);
         return DPP_ERROR_MEMORY;
     }
+    /* sizes the program computes are at their bounds until computed: the
+     * buffers they size are allocated for the most they can hold */
+    ir_init_data_hosts(ir, hosts);
     for (int i = 0; i < nn; i++)
         X.bytes[i] = ir_buffer_bytes(ir, ir->nodes[i], hosts);
     for (int i = 0; i < nn; i++) {

@@ -125,6 +125,7 @@ typedef struct {
      * for elements of 1, 2, 4 or 8 bytes */
     KernelRun init, merge, claim, atomic;
     KernelRun own; /* a scatter's owner-computes pass, when the kernel stores nothing else */
+    KernelRun count; /* a filter's count per chunk */
 } CpuKernel;
 
 /* The plan's kernel order and buffer lifetimes, which no size changes. */
@@ -173,6 +174,7 @@ typedef struct {
     int64_t *status;    /* [3]: where an index was out of range, the index, the extent */
     int64_t *counts;    /* [2]: elements evaluated by reductions that may stop early, volume samples taken */
     ExecStats *stats;
+    int64_t kept;       /* out: a filter's kernel (STRAT_FILTER), the number it kept */
 } LaunchArgs;
 
 /* A target's memory and launches, for the plan executor. */
@@ -184,7 +186,7 @@ typedef struct {
     dpp_status (*copy)(void *ctx, void *dst, const void *src, size_t size, char *err, size_t err_size);
     /* DPP_OK, or the failure's status (DPP_ERROR_MEMORY when something does
      * not fit) with the message in err */
-    dpp_status (*launch)(void *ctx, const IrKernel *k, const LaunchArgs *args, char *err, size_t err_size);
+    dpp_status (*launch)(void *ctx, const IrKernel *k, LaunchArgs *args, char *err, size_t err_size);
     /* appends what memory the target has free, for out-of-memory errors; may be NULL */
     void (*describe_memory)(void *ctx, char *out, size_t size);
     /* NULL for a target whose launches finish before they return; else called

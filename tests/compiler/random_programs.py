@@ -168,8 +168,8 @@ class Gen:
         r, T = self.rng, self.ty
         choice = r.choice(["map1", "map2", "gather", "scan", "exscan", "reduce", "tuple_reduce", "rows_reduce",
                            "rows_scan", "rows_map", "loop_elementwise", "loop_stencil", "scalar_loop", "replicate",
-                           "ordered", "reduce_of_scan", "normalize", "hist", "scatter"])
-        if choice in ("hist", "scatter") and on_cuda:
+                           "ordered", "reduce_of_scan", "normalize", "hist", "scatter", "filter", "sort", "sort_by_key"])
+        if choice in ("hist", "scatter", "filter", "sort", "sort_by_key") and on_cuda:
             choice = "map1"  # the CUDA target does not compile them yet
         if choice == "ordered" and T != "f32":
             choice = "reduce"
@@ -197,6 +197,18 @@ class Gen:
                 return self.add("array", "n", f"reduce_by_index({a}, {self.red_op()}, {idx}, {vals})", [a],
                                 "reduce_by_index")
             return self.add("array", "n", f"scatter({a}, {idx}, {vals})", [a], "scatter")
+        if choice == "sort":
+            return self.add("array", "n", f"sort(map(|e| {self.elem(['e'])}, {a}))", [a], "sort")
+        if choice == "sort_by_key":
+            b = r.choice(xs)
+            return self.add("array", "n", f"sort_by_key(map(|e| {self.elem(['e'])}, {a}), {b}).{r.randint(0, 1)}",
+                            [a, b], "sort_by_key")
+        if choice == "filter":
+            # a size the program computes: the kept elements' reduce, or their number
+            kept = f"filter(|e| {self.elem(['e'])} > {self.lit()}, {a})"
+            if r.random() < 0.3:
+                return self.add("scalar", None, f"{'f32' if T == 'f32' else 'i32'}(len({kept}))", [a], "filter")
+            return self.add("scalar", None, f"reduce({self.red_op()}, {kept})", [a], "filter")
         if choice == "reduce":
             return self.add("scalar", None, f"reduce({self.red_op()}, map(|e| {self.elem(['e'])}, {a}))", [a],
                             "reduce")

@@ -110,14 +110,26 @@ for n, m in [(65535, 7), (65537, 1000), (1 << 20, 3), (300001, 3 << 20)]:
     got = run("hist", save("d", dest), save("i", i), save("v", v), target="cpu")
     check(f"reduce_by_index n={n} m={m} [cpu]: numpy.add.at's sums", isinstance(got, list) and
           np.array_equal(got[0], want.astype(np.int32)), got if not isinstance(got, list) else got[0][:8])
-for n, x in [(0, i32()), (1, i32(5)), (1, i32(1)), (6, i32(3, 1, 4, 1, 5, 9))]:
-    got = run("keep", save("x", x))
-    check(f"filter n={n}", isinstance(got, list) and got[0].tolist() == [v for v in x.tolist() if v > 2], got)
-    got = run("split", save("x", x), outputs=1)
-    want = [v for v in x.tolist() if v > 2] + [v for v in x.tolist() if v <= 2]
-    check(f"partition n={n}", isinstance(got, list) and got[0].tolist() == want, got)
-got = run("none", save("x", i32(1, 2, 3)))
-check("a filter that keeps nothing", isinstance(got, list) and got[0].shape == (0,), got)
+for tg in ["interp", "cpu"]:
+    for n, x in [(0, i32()), (1, i32(5)), (1, i32(1)), (6, i32(3, 1, 4, 1, 5, 9))]:
+        got = run("keep", save("x", x), target=tg)
+        check(f"filter n={n} [{tg}]", isinstance(got, list) and got[0].tolist() == [v for v in x.tolist() if v > 2],
+              got)
+        got = run("split", save("x", x), outputs=1, target=tg)
+        want = [v for v in x.tolist() if v > 2] + [v for v in x.tolist() if v <= 2]
+        check(f"partition n={n} [{tg}]", isinstance(got, list) and got[0].tolist() == want, got)
+    got = run("none", save("x", i32(1, 2, 3)), target=tg)
+    check(f"a filter that keeps nothing [{tg}]", isinstance(got, list) and got[0].shape == (0,), got)
+# the CPU's chunks: around the element grain (4096), kept all, none, about half
+rng = np.random.default_rng(11)
+for n in [4095, 4096, 4097, 1 << 20 | 3]:
+    for keep in [0.0, 0.5, 1.0]:
+        x = (rng.uniform(0, 1, n) < keep).astype(np.int32) * 3 + rng.integers(0, 2, n).astype(np.int32)
+        got = run("keep", save("x", x), target="cpu")
+        check(f"filter n={n} keep={keep} [cpu]", isinstance(got, list) and np.array_equal(got[0], x[x > 2]), got)
+        got = run("split", save("x", x), outputs=1, target="cpu")
+        want = np.concatenate([x[x > 2], x[x <= 2]])
+        check(f"partition n={n} keep={keep} [cpu]", isinstance(got, list) and np.array_equal(got[0], want), got)
 k = np.array([2, np.nan, 1, -0.0, 0.0, 1, np.nan, -np.inf], np.float32)
 v = np.arange(8)
 got = run("by_key", save("k", k), outputs=1)
@@ -189,10 +201,9 @@ for target in ["cpu", "cuda"]:
         r = subprocess.run([dppc, "--emit=cuda", program, "--entry", "put"], capture_output=True, text=True, timeout=60)
         check(f"--emit=cuda: {what}", r.returncode == 1 and what in r.stderr and "t.dpp:4:" in r.stderr,
               r.stderr[-300:])
-    for entry, what in [("total", "extent depends on an index or on computed data"),
-                        ("keep", "filter runs on the interpreter only so far"),
-                        ] + ([("sort_f32", "sort runs on the interpreter and the CPU target only so far")]
-                             if target == "cuda" else []):
+    for entry, what in [("total", "extent depends on an index or on computed data")] + (
+            [("keep", "filter runs on the interpreter and the CPU target only so far"),
+             ("sort_f32", "sort runs on the interpreter and the CPU target only so far")] if target == "cuda" else []):
         r = subprocess.run([dppc, "--emit=" + ("c" if target == "cpu" else "cuda"), program], capture_output=True,
                            text=True, timeout=60)
         check(f"--emit for {target}: {what}", r.returncode == 1 and what in r.stderr and "t.dpp:" in r.stderr,

@@ -96,8 +96,8 @@ static bool plan_hosts(const IrProgram *ir, const SizeOption *opts, int nopts, H
             if (s->kind == SIZE_VAR)
                 name = s->var->name;
         }
-        if (host->kind == HOST_LOOP)
-            continue;
+        if (host->kind == HOST_LOOP || host->kind == HOST_DATA)
+            continue; /* a loop's index; a size the program computes: its bound, below */
         bool found = false;
         for (int i = 0; i < nopts; i++)
             if (!strcmp(opts[i].name, name)) {
@@ -110,6 +110,7 @@ static bool plan_hosts(const IrProgram *ir, const SizeOption *opts, int nopts, H
             ok = false;
         }
     }
+    ir_init_data_hosts(ir, hosts);
     return ok;
 }
 
