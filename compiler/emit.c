@@ -385,6 +385,8 @@ void emit_node(Emit *E, const IrNode *n)
         break;
     case N_FILTER: { /* count what the chunk keeps (up), or write it at the chunk's offset */
         IrExpr *const *it = n->value->as.make.items;
+        if (!E->up && !n->materialised)
+            break; /* only its count is needed */
         const char *keep = emit_expr(E, it[0]);
         if (E->up) {
             line(E, "if (%s) kept++;", keep);

@@ -607,6 +607,33 @@ static bool can_stop_early(const IrProgram *ir, const IrKernel *k, int pos)
     return c.ok;
 }
 
+static void find_filter_read(const IrExpr *e, void *ctx)
+{
+    const IrNode **target = ctx;
+    if (e->as.read.node == *target)
+        *target = NULL;
+}
+
+/* Whether anything reads a filter's result or returns it. */
+static bool filter_read(const IrProgram *ir, const IrNode *f)
+{
+    for (int o = 0; o < ir->noutputs; o++)
+        if (ir->outputs[o] == f)
+            return true;
+    for (int l = 0; l < ir->nloops; l++)
+        for (int s = 0; s < ir->loops[l]->nstate; s++)
+            if (ir->loops[l]->init[s] == f || ir->loops[l]->result[s] == f)
+                return true;
+    for (int i = 0; i < ir->nnodes; i++) {
+        const IrNode *probe = f;
+        if (ir->nodes[i]->kind != N_DEAD && ir->nodes[i]->value && ir->nodes[i] != f)
+            ir_each_read(ir->nodes[i]->value, find_filter_read, &probe);
+        if (!probe)
+            return true;
+    }
+    return false;
+}
+
 static void choose_strategy(IrProgram *ir, IrKernel *k)
 {
     k->strategy = STRAT_ELEMENTS;
@@ -624,7 +651,9 @@ static void choose_strategy(IrProgram *ir, IrKernel *k)
         k->strategy = STRAT_SCAN;
     if (k->hist) {
         k->strategy = k->hist->kind == N_SORT ? STRAT_SORT : k->hist->kind == N_FILTER ? STRAT_FILTER : STRAT_HIST;
-        k->hist->materialised = true;
+        /* a filter that only its count is needed of (len, a reduce of it
+         * made a reduce over the positions) counts and writes nothing */
+        k->hist->materialised = k->hist->kind != N_FILTER || filter_read(ir, k->hist);
     }
     for (int i = 0; i < k->nnodes; i++)
         if (can_stop_early(ir, k, i)) {

@@ -555,12 +555,40 @@ void lw_add_op(Lower *L, const Decl *op)
     ir->ops = grown;
 }
 
+/* reduce(op, filter(p, xs)): a reduce over the positions of xs of each
+ * kept element and op's neutral element for the others, so that the
+ * filter's result is not needed in memory (nor, when nothing else reads
+ * it, at all) and the maps feeding xs fuse into the reduce. */
+static LVal *reduce_of_filter(Lower *L, const Expr *e, const Decl *op, IrNode *f)
+{
+    LVal *neutral = lw_lower(L, op->neutral, NULL);
+    if (L->failed || neutral->kind != LV_EXPR)
+        return NULL;
+    IrExpr *const *it = f->value->as.make.items;
+    IrExpr *pick = lw_mk(L, X_IF, f->elem, e->range);
+    pick->as.if_.cond = it[0];
+    pick->as.if_.then_ = it[1];
+    pick->as.if_.else_ = neutral->expr;
+    IrNode *n = lw_new_node(L, N_REDUCE, f->elem, e->range);
+    n->op = op;
+    n->red_axis = f->red_axis;
+    n->naxes = 0;
+    n->npar = 1;
+    n->par[0] = f->red_axis;
+    n->value = lw_close_over(L, pick, 0);
+    if (ir_op_index(L->ir, op) < 0)
+        lw_add_op(L, op);
+    return lv_expr(L, lw_read(L, n, 0, NULL, e->range));
+}
+
 static LVal *lower_reduce_scan(Lower *L, const Expr *e, Env *env, Builtin b)
 {
     const Decl *op = e->as.call.args[0]->type->function;
     LVal *xs = lw_as_view(L, lw_lower(L, e->as.call.args[1], env), e->as.call.args[1]->range);
     if (L->failed)
         return NULL;
+    if (b == BUILTIN_REDUCE && L->nctx == 0 && xs->count == 0 && xs->node->kind == N_FILTER && !xs->node->partition)
+        return reduce_of_filter(L, e, op, xs->node);
     if (L->nctx + 1 > IR_MAX_AXES) {
         lw_unsupported(L, e->range, "maps nested more than %d axes deep are not supported", IR_MAX_AXES);
         return NULL;

@@ -270,7 +270,12 @@ static dpp_status cpu_launch(void *ctx, const IrKernel *k, LaunchArgs *a, char *
         }
         for (int64_t c = 0; c < nchunks; c++)
             ((int64_t *)(scratch + c * scratch_size))[2] = total;
-        if (!status[0])
+        /* the write phase, unless nothing in the kernel is stored (only the
+         * filter's count is needed) */
+        bool stores = false;
+        for (int i = 0; i < k->nnodes; i++)
+            stores |= k->nodes[i]->materialised;
+        if (!status[0] && stores)
             pool_for(cb->pool, nchunks, run_chunk, &l);
         a->kept = total;
         free(scratch);
