@@ -397,9 +397,16 @@ void emit_node(Emit *E, const IrNode *n)
         const char *v = emit_expr(E, it[1]);
         line(E, "const %s x%d = %s;", T, n->id, v);
         const char *out = emit_buffer(E, n);
-        line(E, "if (k%d) %s[off_kept++] = x%d;", n->id, out, n->id);
-        if (n->partition)
-            line(E, "else %s[total_kept + off_other++] = x%d;", out, n->id);
+        /* one store at a chosen place and no branch: a predicate that keeps
+         * half at random would mispredict every other element */
+        if (n->partition) {
+            line(E, "%s[k%d ? off_kept : total_kept + off_other] = x%d;", out, n->id, n->id);
+            line(E, "off_other += !k%d;", n->id);
+        } else {
+            line(E, "%s sink%d;", T, n->id);
+            line(E, "*(k%d ? &%s[off_kept] : &sink%d) = x%d;", n->id, out, n->id, n->id);
+        }
+        line(E, "off_kept += k%d;", n->id);
         break;
     }
     case N_SORT: { /* the element at its position; the runtime sorts them after */

@@ -401,7 +401,11 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
         int64_t size = ir_node_bytes(ir, ir->outputs[o], hosts);
         if (X.preset[id])
             continue; /* written in place */
-        if (!outputs[o] && X.B[id] && X.B[id] == X.base[id] && X.bytes[id] == size) {
+        /* a length the program computed: the buffer of its bound holds it */
+        bool computed = false;
+        for (int d = 0; d < ir->outputs[o]->naxes; d++)
+            computed |= ir_uses_data_host(ir, ir->axes[ir_find(ir, ir->outputs[o]->axes[d])].extent, NULL);
+        if (!outputs[o] && X.B[id] && X.B[id] == X.base[id] && (X.bytes[id] == size || (computed && X.bytes[id] > size))) {
             outputs[o] = X.base[id]; /* hand the buffer over */
             X.base[id] = NULL;
             continue;

@@ -1,6 +1,6 @@
 """CPU benchmark of the toolbox against NumPy: reduce_by_index as a
 histogram (np.bincount), scatter (fancy assignment) and the sorts (np.sort,
-np.argsort), each checked
+np.argsort) and filter (boolean masks), each checked
 against NumPy's answer (integer results: exactly; float sums: against a
 float64 reference) before it is timed.
 
@@ -40,6 +40,8 @@ entry put(d: [m]f32, i: [n]i32, v: [n]f32) -> [m]f32 = scatter(d, i, v)
 entry sort_f32(x: [n]f32) -> [n]f32 = sort(x)
 entry sort_i32(x: [n]i32) -> [n]i32 = sort(x)
 entry by_key(k: [n]f32, v: [n]i32) -> ([n]f32, [n]i32) = sort_by_key(k, v)
+entry keep(x: [n]f32, t: f32) -> [_]f32 = filter(|v| v > t, x)
+entry kept_sum(x: [n]f32, t: f32) -> f32 = reduce(addf, filter(|v| v > t, x))
 """
 options = {"threads": a.threads} if a.threads else {}
 prog = dpp.compile(SOURCE, target="cpu", **options)
@@ -93,6 +95,17 @@ assert np.array_equal(prog.put(dest, i, v), numpy_scatter()), "scatter differs f
 rows.append((f"scatter into 2^20 (last write wins)", median_ms(lambda: prog.put(dest, i, v)),
              "out = d.copy(); out[i] = v", median_ms(numpy_scatter), "exact"))
 
+xu = rng.uniform(0, 1, n).astype(np.float32)
+for frac in (0.5, 0.01):
+    t = np.float32(1 - frac)
+    assert np.array_equal(prog.keep(xu, t), xu[xu > t]), "filter differs from NumPy's mask"
+    rows.append((f"filter, {frac:.0%} kept", median_ms(lambda: prog.keep(xu, t)), "x[x > t]",
+                 median_ms(lambda: xu[xu > t]), "exact"))
+t = np.float32(0.5)
+ref = float(np.sum(xu[xu > t], dtype=np.float64))
+got = prog.kept_sum(xu, t)
+rows.append(("sum of the kept (filter into reduce: no intermediate)", median_ms(lambda: prog.kept_sum(xu, t)),
+             "x[x > t].sum()", median_ms(lambda: xu[xu > t].sum()), f"rel {abs(got - ref) / ref:.1e}"))
 ns = 1 << a.sort_log2
 xf = rng.standard_normal(ns).astype(np.float32)
 assert prog.sort_f32(xf).tobytes() == np.sort(xf).tobytes(), "sort differs from np.sort"
