@@ -208,7 +208,8 @@ static dpp_status launch_hist(Pool *pool, CpuKernel *ck, const IrProgram *ir, co
         pool_for(pool, owners, run_own, &ol);
     } else if (h->kind == N_SCATTER) {
         pool_for(pool, chunks_of(m, bins_grain), run_chunk, &bins);
-        memset(scratch, 0xff, (size_t)(m * size)); /* no claims: -1 */
+        if (scratch)
+            memset(scratch, 0xff, (size_t)(m * size)); /* no claims: -1 */
         pos.fn = ck->claim;
         pool_for(pool, chunks_of(n, grain), run_chunk, &pos);
         pos.fn = ck->run;
