@@ -737,9 +737,13 @@ static LVal *lower_hist(Lower *L, const Expr *e, Env *env, Builtin b)
 static LVal *lower_sort(Lower *L, const Expr *e, Env *env, Builtin b)
 {
     Expr *const *args = e->as.call.args;
-    if (L->nctx > 0) {
-        lw_unsupported(L, e->range, "%s inside a map (a segmented sort) runs on the interpreter only so far "
-                                    "(--target=interp)", builtin_name(b));
+    if (L->nctx > 0 && b == BUILTIN_SORT_BY_KEY) {
+        lw_unsupported(L, e->range, "%s inside a map runs on the interpreter only so far (--target=interp)",
+                       builtin_name(b));
+        return NULL;
+    }
+    if (L->nctx + 1 > IR_MAX_AXES) {
+        lw_unsupported(L, e->range, "maps nested more than %d axes deep are not supported", IR_MAX_AXES);
         return NULL;
     }
     LVal *keys = lw_as_view(L, lw_lower(L, args[0], env), args[0]->range);
@@ -750,6 +754,17 @@ static LVal *lower_sort(Lower *L, const Expr *e, Env *env, Builtin b)
     IrExpr *key = toolbox_element(L, keys, &pos, args[0]->range);
     Type *K = key->type;
     IrNode *n = lw_new_node(L, N_SORT, K, e->range);
+    if (L->nctx > 0) {
+        /* a segmented sort: each row of the enclosing maps' elements is
+         * sorted on its own, the rows one after another in the buffer */
+        n->naxes = L->nctx + 1;
+        memcpy(n->axes, L->ctx, sizeof(int) * (size_t)L->nctx);
+        n->axes[L->nctx] = pos;
+        n->value = lw_close_over(L, key, 0);
+        IrExpr *idx[IR_MAX_AXES];
+        ctx_index(L, idx);
+        return lv_view(L, n, L->nctx, idx);
+    }
     n->naxes = 1;
     n->axes[0] = pos;
     n->npar = 1;

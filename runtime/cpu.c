@@ -307,7 +307,12 @@ static dpp_status cpu_launch(void *ctx, const IrKernel *k, LaunchArgs *a, char *
     if (k->strategy == STRAT_SORT && !status[0]) {
         const IrNode *sn = k->hist;
         const Type *key = sn->elem->kind == T_TUPLE ? sn->elem->fields[0] : sn->elem;
-        if (!runtime_sort(cb->pool, a->B[sn->id], n, ir_type_size(sn->elem), key->kind, err, err_size)) {
+        /* one array over the whole pool, or (a segmented sort) each of the
+         * kernel's elements' rows */
+        int64_t len = ir_axis_extent(ir, sn->axes[sn->naxes - 1], hosts), rows = 1;
+        for (int d = 0; d < sn->naxes - 1; d++)
+            rows = ir_saturating_mul(rows, ir_axis_extent(ir, sn->axes[d], hosts));
+        if (!runtime_sort_rows(cb->pool, a->B[sn->id], rows, len, ir_type_size(sn->elem), key->kind, err, err_size)) {
             free(scratch);
             return DPP_ERROR_MEMORY;
         }

@@ -42,6 +42,10 @@ void pool_for(Pool *pool, int64_t count, void (*fn)(void *ctx, int64_t i), void 
  * an integer or a float) at offset 0, stably in the language's order
  * (sort.c); false (err set) when its scratch does not fit. */
 bool runtime_sort(Pool *pool, void *data, int64_t n, size_t size, TypeKind kind, char *err, size_t err_size);
+/* The same for each of rows consecutive rows of len elements (a segmented
+ * sort), rows spread over the pool. */
+bool runtime_sort_rows(Pool *pool, void *data, int64_t rows, int64_t len, size_t size, TypeKind kind, char *err,
+                       size_t err_size);
 
 /* ---- the kernel cache on disk (cache.c) ---- */
 

@@ -122,28 +122,33 @@ static void move_chunk(void *ctx, int64_t c)
     }
 }
 
-bool runtime_sort(Pool *pool, void *data, int64_t n, size_t size, TypeKind kind, char *err, size_t err_size)
+/* pool_for, or (no pool) the same calls in order on this thread */
+static void each_chunk(Pool *pool, int64_t count, void (*fn)(void *ctx, int64_t i), void *ctx)
+{
+    if (pool) {
+        pool_for(pool, count, fn, ctx);
+        return;
+    }
+    for (int64_t i = 0; i < count; i++)
+        fn(ctx, i);
+}
+
+/* The radix sort of one array, over the pool or (pool NULL) on this thread;
+ * tmp holds n elements. */
+static bool radix_sort(Pool *pool, void *data, void *tmp, int64_t n, size_t size, TypeKind kind)
 {
     int width = key_bytes(kind);
-    if (n < 2 || width == 0)
-        return true;
     int64_t chunks = n / SORT_MIN_CHUNK;
     chunks = chunks < 1 ? 1 : chunks > SORT_MAX_CHUNKS ? SORT_MAX_CHUNKS : chunks;
     int64_t grain = (n + chunks - 1) / chunks;
     chunks = (n + grain - 1) / grain;
-    unsigned char *tmp = malloc((size_t)n * size);
     int64_t(*counts)[256] = malloc(sizeof *counts * (size_t)chunks);
-    if (!tmp || !counts) {
-        free(tmp);
-        free(counts);
-        snprintf(err, err_size, "out of memory for a sort of %lld elements (%lld bytes of scratch)", (long long)n,
-                 (long long)(n * (int64_t)size));
+    if (!counts)
         return false;
-    }
     Pass P = {data, tmp, n, grain, size, kind, 0, counts};
     for (int digit = 0; digit < width; digit++) {
         P.shift = 8 * digit;
-        pool_for(pool, chunks, count_chunk, &P);
+        each_chunk(pool, chunks, count_chunk, &P);
         int64_t total[256] = {0};
         for (int64_t c = 0; c < chunks; c++)
             for (int d = 0; d < 256; d++)
@@ -160,14 +165,89 @@ bool runtime_sort(Pool *pool, void *data, int64_t n, size_t size, TypeKind kind,
                 counts[c][d] = at;
                 at += count;
             }
-        pool_for(pool, chunks, move_chunk, &P);
+        each_chunk(pool, chunks, move_chunk, &P);
         const unsigned char *s = P.src;
         P.src = P.dst;
         P.dst = (unsigned char *)s;
     }
     if (P.src != data)
         memcpy(data, P.src, (size_t)n * size);
-    free(tmp);
     free(counts);
     return true;
+}
+
+/* Rows this short are sorted by insertion (stable), without scratch. */
+#define SORT_INSERTION_MAX 32
+
+static void insertion_sort(unsigned char *row, int64_t n, size_t size, TypeKind kind)
+{
+    unsigned char held[64];
+    for (int64_t i = 1; i < n; i++) {
+        memcpy(held, row + (size_t)i * size, size);
+        uint64_t key = ordered_key(held, kind);
+        int64_t j = i;
+        while (j > 0 && ordered_key(row + (size_t)(j - 1) * size, kind) > key) {
+            memcpy(row + (size_t)j * size, row + (size_t)(j - 1) * size, size);
+            j--;
+        }
+        memcpy(row + (size_t)j * size, held, size);
+    }
+}
+
+bool runtime_sort(Pool *pool, void *data, int64_t n, size_t size, TypeKind kind, char *err, size_t err_size)
+{
+    if (n < 2 || key_bytes(kind) == 0)
+        return true;
+    void *tmp = malloc((size_t)n * size);
+    if (!tmp || !radix_sort(pool, data, tmp, n, size, kind)) {
+        free(tmp);
+        snprintf(err, err_size, "out of memory for a sort of %lld elements (%lld bytes of scratch)", (long long)n,
+                 (long long)(n * (int64_t)size));
+        return false;
+    }
+    free(tmp);
+    return true;
+}
+
+typedef struct {
+    unsigned char *data;
+    int64_t rows, len, per_task;
+    size_t size;
+    TypeKind kind;
+    bool failed;
+} Rows;
+
+static void sort_rows_task(void *ctx, int64_t t)
+{
+    Rows *R = ctx;
+    int64_t first = t * R->per_task, last = first + R->per_task < R->rows ? first + R->per_task : R->rows;
+    void *tmp = R->len > SORT_INSERTION_MAX ? malloc((size_t)R->len * R->size) : NULL;
+    if (R->len > SORT_INSERTION_MAX && !tmp) {
+        R->failed = true; /* every task writes true or nothing */
+        return;
+    }
+    for (int64_t r = first; r < last; r++) {
+        unsigned char *row = R->data + (size_t)(r * R->len) * R->size;
+        if (R->len <= SORT_INSERTION_MAX)
+            insertion_sort(row, R->len, R->size, R->kind);
+        else if (!radix_sort(NULL, row, tmp, R->len, R->size, R->kind))
+            R->failed = true;
+    }
+    free(tmp);
+}
+
+bool runtime_sort_rows(Pool *pool, void *data, int64_t rows, int64_t len, size_t size, TypeKind kind, char *err,
+                       size_t err_size)
+{
+    if (rows <= 0 || len < 2 || key_bytes(kind) == 0)
+        return true;
+    if (rows == 1)
+        return runtime_sort(pool, data, len, size, kind, err, err_size);
+    /* about 64K elements a task */
+    int64_t per_task = len >= 65536 ? 1 : 65536 / len;
+    Rows R = {data, rows, len, per_task, size, kind, false};
+    pool_for(pool, (rows + per_task - 1) / per_task, sort_rows_task, &R);
+    if (R.failed)
+        snprintf(err, err_size, "out of memory for a sort of rows of %lld elements", (long long)len);
+    return !R.failed;
 }

@@ -168,8 +168,8 @@ class Gen:
         r, T = self.rng, self.ty
         choice = r.choice(["map1", "map2", "gather", "scan", "exscan", "reduce", "tuple_reduce", "rows_reduce",
                            "rows_scan", "rows_map", "loop_elementwise", "loop_stencil", "scalar_loop", "replicate",
-                           "ordered", "reduce_of_scan", "normalize", "hist", "scatter", "filter", "sort", "sort_by_key"])
-        if choice in ("hist", "scatter", "filter", "sort", "sort_by_key") and on_cuda:
+                           "ordered", "reduce_of_scan", "normalize", "hist", "scatter", "filter", "sort", "sort_by_key", "rows_sort"])
+        if choice in ("hist", "scatter", "filter", "sort", "sort_by_key", "rows_sort") and on_cuda:
             choice = "map1"  # the CUDA target does not compile them yet
         if choice == "ordered" and T != "f32":
             choice = "reduce"
@@ -229,6 +229,9 @@ class Gen:
         if choice == "rows_reduce":
             return self.add("array", "r", f"map(|row| reduce({self.red_op()}, map(|e| {self.elem(['e'])}, row)), {mm})",
                             [mm], "segmented_reduce")
+        if choice == "rows_sort":
+            return self.add("array", "rc", f"map(|row| sort(map(|e| {self.elem(['e'])}, row)), {mm})", [mm],
+                            "segmented_sort")
         if choice == "rows_scan":
             return self.add("array", "rc", f"map(|row| scan({self.red_op()}, row), {mm})", [mm], "segmented_scan")
         if choice == "rows_map":

@@ -34,6 +34,8 @@ entry split(x: [n]i32) -> ([n]i32, i32) = partition(|v| v > 2, x)
 entry by_key(k: [n]f32, v: [n](i32, f32)) -> ([n]f32, [n](i32, f32)) = sort_by_key(k, v)
 entry total(x: [n]i32) -> i32 { let m = reduce(addi, x); reduce(addi, map(|j| j, iota(m))) }
 entry sized(x: [n]i32) -> [_]i32 { let m = reduce(addi, x); map(|j| j * 2, iota(m)) }
+entry sort_rows(m: [r][c]f32) -> [r][c]f32 = map(|row| sort(row), m)
+entry sort_planes(v: [d][h][w]i32) -> [d][h][w]i32 = map(|p| map(|row| sort(row), p), v)
 """)
 for t in ["u8", "u16", "i32", "i64", "f16", "f32", "f64", "bool"]:
     open(program, "a").write(f"entry sort_{t}(x: [n]{t}) -> [n]{t} = sort(x)\n")
@@ -173,6 +175,17 @@ for t, dtype in [("u8", np.uint8), ("u16", np.uint16), ("i32", np.int32), ("i64"
         got = run(f"sort_{t}", save("s", x), target="cpu")
         check(f"sort {t} n={n} [cpu]: the interpreter's bytes", isinstance(got, list) and isinstance(ref, list) and
               got[0].tobytes() == ref[0].tobytes(), got if not isinstance(got, list) else got[0][:6])
+# segmented sorts on the CPU: rows sorted by insertion (up to 32), by radix
+# (33 and more, one task per row when long), many and few rows
+for shape in [(5000, 7), (37, 32), (37, 33), (3, 70000), (1, 100000), (0, 5), (4, 0)]:
+    m = rng.standard_normal(shape).astype(np.float32)
+    got = run("sort_rows", save("m", m), target="cpu")
+    check(f"segmented sort {shape} [cpu]", isinstance(got, list) and np.array_equal(got[0], np.sort(m, axis=1)),
+          got if not isinstance(got, list) else got[0][:2])
+v = rng.integers(-50, 50, (3, 5, 40)).astype(np.int32)
+got = run("sort_planes", save("v", v), target="cpu")
+check("segmented sort of a volume's rows [cpu]", isinstance(got, list) and np.array_equal(got[0], np.sort(v, axis=2)),
+      got)
 got = run("total", save("x", i32(2, 3)), outputs=0)
 check("a size computed by the program (iota(m), m a reduce) on the interpreter",
       isinstance(got, str) and got.strip() == str(sum(range(5))), got)

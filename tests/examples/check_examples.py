@@ -172,12 +172,12 @@ def render_over():
 # ---- dsl/examples/toolbox ----
 # On the interpreter each entry gives NumPy's answer at sizes 0, 1, odd and
 # large.  The CPU target runs the entries whose constructs it compiles
-# (all but the segmented sort so far) and must give the same answers; for
+# (all of them so far) and must give the same answers; for
 # the others, and on CUDA for all of them so far, a compiled target must
 # refuse the program with a located error.
 SIZES = [0, 1, 7, 1001, 1 << 20]
 CPU_TOOLBOX = {("histogram", "counts"), ("histogram", "weighted"), ("counting_sort", "counting_sort"),
-               ("sort", "sort_f32"), ("sort", "argsort"), ("sort", "sort_i32"), ("sort", "by_key"),
+               ("sort", "sort_f32"), ("sort", "argsort"), ("sort", "sort_i32"), ("sort", "by_key"), ("sort", "sort_rows"),
                ("filter", "positive"), ("filter", "kept"), ("filter", "evens_first"), ("filter", "nonzero")}
 REFUSALS = ("runs on the interpreter only so far", "the CUDA target does not support it yet")
 
