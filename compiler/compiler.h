@@ -174,6 +174,8 @@ typedef struct {
      * and of integer & | ^, taken in either order): its partial results
      * may then be combined in any order, not only left to right */
     bool commutative;
+    /* op(a, b) is a + b, which a GPU updates with its atomic add */
+    bool adds;
 } IrOp;
 
 typedef struct {

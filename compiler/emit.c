@@ -394,6 +394,14 @@ void emit_node(Emit *E, const IrNode *n)
         }
         const char *T = emit_type_name(E, n->elem);
         line(E, "const dpp_bool k%d = %s;", n->id, keep);
+        if (E->filter_stage) {
+            line(E, "keep_f%d[slot] = k%d;", n->id, n->id);
+            if (n->materialised) {
+                const char *x = emit_expr(E, it[1]);
+                line(E, "stage_f%d[DPP_PAD(slot)] = %s;", n->id, x);
+            }
+            break;
+        }
         const char *v = emit_expr(E, it[1]);
         line(E, "const %s x%d = %s;", T, n->id, v);
         const char *out = emit_buffer(E, n);
@@ -438,6 +446,21 @@ static void mark_up_read(const IrExpr *r, void *ctx) { emit_mark_up_node(r->as.r
 void emit_mark_up_expr(const IrExpr *e, UpCtx *c) { ir_each_read(e, mark_up_read, c); }
 
 
+/* CUDA: the statement that combines v into *at atomically with a
+ * reduce_by_index's operator: the GPU's atomic add for an addition of a
+ * type it adds, else a compare-and-swap loop. */
+const char *emit_atomic_update(Emit *E, const IrNode *n, const char *at, const char *v)
+{
+    int oi = ir_op_index(E->ir, n->op);
+    bool adds = oi >= 0 && E->ir->opinfo[oi].adds;
+    TypeKind tk = n->elem->kind;
+    if (adds && (tk == T_I32 || tk == T_F32 || tk == T_F64))
+        return fmt(E, "atomicAdd(%s, %s);", at, v);
+    if (adds && tk == T_I64)
+        return fmt(E, "atomicAdd((unsigned long long *)(%s), (unsigned long long)(%s));", at, v);
+    return fmt(E, "dpp_atomic_combine<%s, %s>(%s, %s);", emit_type_name(E, n->elem), emit_op_name(E, n->op), at, v);
+}
+
 /* A reduce_by_index or scatter at one position: its index, then (in
  * range) the update the phase makes; out of range it is dropped, or with
  * --debug an error at the index's source. */
@@ -481,6 +504,9 @@ static void emit_hist_update(Emit *E, const IrNode *n)
         line(E, "    DPP_ATOMIC_MAX_I64(&((int64_t *)scratch)[h%d], e);", n->id);
     else if (n->kind == N_SCATTER)
         line(E, "    if (((const int64_t *)scratch)[h%d] == e) %s[h%d] = x%d;", n->id, out, n->id, n->id);
+    else if (E->hist_atomic && E->dialect == DIALECT_CUDA)
+        line(E, "    %s", emit_atomic_update(E, n, fmt(E, "&%s[h%d]", E->hist_bins ? fmt(E, "bins%d", n->id) : out, n->id),
+                                           fmt(E, "x%d", n->id)));
     else if (E->hist_atomic)
         line(E, "    DPP_ATOMIC_COMBINE(%s, &%s[h%d], x%d, %s);", T, out, n->id, n->id, emit_op_name(E, n->op));
     else

@@ -148,6 +148,12 @@ typedef struct {
     /* a scatter's own phase: the task (chunk) writes the result's elements
      * [own_lo, own_hi) from every position, in order */
     bool hist_own;
+    /* CUDA: a reduce_by_index's atomic updates go into bins<id> (the
+     * block's histogram in shared memory or the result) */
+    bool hist_bins;
+    /* CUDA: a filter's keep and value go into its tile's stage
+     * (keep_f<id>[slot], stage_f<id>[slot]) */
+    bool filter_stage;
 } Emit;
 
 static inline const char *fmt(Emit *E, const char *f, ...) __attribute__((format(printf, 2, 3)));
@@ -185,6 +191,9 @@ typedef struct {
     const IrKernel *k;
     bool *in_up;
 } UpCtx;
+
+/* emit.c: a CUDA atomic update of *at by v with reduce_by_index n's operator */
+const char *emit_atomic_update(Emit *E, const IrNode *n, const char *at, const char *v);
 
 /* emit_expr.c: types, names, variables in scope, expressions, node values */
 const char *emit_scalar_name(TypeKind k);

@@ -467,6 +467,213 @@ static void emit_rows_cuda(Emit *E, Buf *out, const IrKernel *k)
     bfree(&fold_block);
 }
 
+/* ---- the toolbox's kernels (kernel_abi.h) ---- */
+
+/* The kernel NAME_suffix (NAME when suffix is NULL) around code, with the
+ * prologue of what its text used. */
+static void cuda_wrap(Emit *E, Buf *out, const IrKernel *k, const char *suffix, const Buf *code)
+{
+    bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_THREADS) %s%s%s%s\n{\n", emit_kernel_name(E, k),
+            suffix ? "_" : "", suffix ? suffix : "", cuda_params);
+    bprintf(out, "    (void)per_block; (void)status; (void)scratch; (void)flags; (void)states; (void)epoch;\n");
+    emit_prologue(E, out);
+    bprintf(out, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n");
+    bappend(out, code);
+    bprintf(out, "    DPP_FLUSH_COUNTS();\n}\n\n");
+}
+
+/* A reduce_by_index's or scatter's NAME_init over the result's elements:
+ * the destination's element (and, for a scatter, no claim yet). */
+static void cuda_hist_init(Emit *E, Buf *out, const IrKernel *k)
+{
+    const IrNode *n = k->hist;
+    emit_reset_uses(E);
+    Block *root = emit_begin_body(E, false, 2);
+    E->base_indent = 2;
+    line(E, "const int64_t %s = e;", emit_axis_var(E, n->axes[0]));
+    const char *start = emit_expr(E, n->value->as.make.items[2]);
+    line(E, "%s[e] = %s;", emit_buffer(E, n), start);
+    if (n->kind == N_SCATTER)
+        line(E, "((int64_t *)scratch)[e] = -1;");
+    Buf code = {0};
+    VecBody none = {0};
+    cuda_elements_loop(E, &code, &root->body, &none);
+    bfree(&root->body);
+    cuda_wrap(E, out, k, "init", &code);
+    bfree(&code);
+}
+
+/* A reduce_by_index's or scatter's kernels: NAME_init, a scatter's
+ * NAME_claim, and NAME over the positions, whose reduce_by_index updates
+ * a histogram of the block's own in shared memory when per_block != 0. */
+static void cuda_hist_kernels(Emit *E, Buf *out, const IrKernel *k)
+{
+    const IrNode *n = k->hist;
+    cuda_hist_init(E, out, k);
+    VecBody none = {0};
+    if (n->kind == N_SCATTER) {
+        UpCtx up = {k, E->in_up};
+        E->in_up[emit_node_pos(k, n)] = true;
+        emit_mark_up_expr(n->value->as.make.items[0], &up);
+        emit_reset_uses(E);
+        Buf body = {0}, code = {0};
+        cuda_body(E, k, true, &body, 2);
+        cuda_elements_loop(E, &code, &body, &none);
+        cuda_wrap(E, out, k, "claim", &code);
+        bfree(&body);
+        bfree(&code);
+    }
+    emit_reset_uses(E);
+    Buf body = {0}, code = {0};
+    E->hist_atomic = n->kind == N_HIST;
+    E->hist_bins = n->kind == N_HIST;
+    cuda_body(E, k, false, &body, 2);
+    E->hist_atomic = E->hist_bins = false;
+    if (n->kind == N_HIST) {
+        const char *T = emit_type_name(E, n->elem), *m = emit_extent_var(E, n->axes[0]);
+        const char *res = emit_buffer(E, n);
+        bprintf(&code, "    extern __shared__ unsigned long long dpp_dynamic_shared[];\n"
+                       "    %s *bins%d = per_block ? (%s *)dpp_dynamic_shared : %s;\n"
+                       "    if (per_block) {\n"
+                       "        for (int64_t j = threadIdx.x; j < %s; j += blockDim.x)\n"
+                       "            bins%d[j] = %s_neutral();\n"
+                       "        __syncthreads();\n    }\n",
+                T, n->id, T, res, m, n->id, emit_op_name(E, n->op));
+        cuda_elements_loop(E, &code, &body, &none);
+        bprintf(&code, "    if (per_block) {\n        __syncthreads();\n"
+                       "        for (int64_t j = threadIdx.x; j < %s; j += blockDim.x)\n            %s\n    }\n",
+                m, emit_atomic_update(E, n, fmt(E, "&%s[j]", res), fmt(E, "bins%d[j]", n->id)));
+    } else {
+        cuda_elements_loop(E, &code, &body, &none);
+    }
+    cuda_wrap(E, out, k, NULL, &code);
+    bfree(&body);
+    bfree(&code);
+}
+
+/* A filter's or partition's kernel: one block a tile, taken in order; the
+ * keeps and values staged (striped), each thread counts its own items
+ * (blocked), the block scans the counts and the tile's total is carried by
+ * decoupled look-back; the tile is compacted in place in shared memory
+ * (the kept, then for a partition the others, each in order) and written
+ * out.  A partition's NAME_count first adds the number kept into the word
+ * after the tile states, where the others begin. */
+static void cuda_filter_kernels(Emit *E, Buf *out, const IrKernel *k, const CudaKernelInfo *info)
+{
+    const IrNode *f = k->hist;
+    const int id = f->id;
+    bool stores = f->materialised;
+    const char *T = emit_type_name(E, f->elem);
+    VecBody none = {0};
+    if (f->partition) {
+        UpCtx up = {k, E->in_up};
+        E->in_up[emit_node_pos(k, f)] = true;
+        emit_mark_up_expr(f->value->as.make.items[0], &up);
+        emit_reset_uses(E);
+        Buf body = {0}, code = {0};
+        cuda_body(E, k, true, &body, 2);
+        bprintf(&code, "    long long kept = 0;\n    __shared__ long long warp_c[DPP_WARPS + 1];\n");
+        cuda_elements_loop(E, &code, &body, &none);
+        bprintf(&code, "    kept = dpp_block_reduce<long long, dpp_add_i64>(kept, warp_c, 0);\n"
+                       "    if (threadIdx.x == 0 && kept)\n"
+                       "        atomicAdd((unsigned long long *)(scratch + 16 * (size_t)per_block), (unsigned long long)kept);\n");
+        cuda_wrap(E, out, k, "count", &code);
+        bfree(&body);
+        bfree(&code);
+    }
+    emit_reset_uses(E);
+    Buf body = {0}, code = {0};
+    E->filter_stage = true;
+    cuda_body(E, k, false, &body, 4);
+    E->filter_stage = false;
+    if (stores)
+        bprintf(&code, "    __shared__ %s stage_f%d[DPP_PAD(DPP_THREADS * DPP_ITEMS)];\n", T, id);
+    bprintf(&code, "    __shared__ dpp_bool keep_f%d[DPP_THREADS * DPP_ITEMS];\n"
+                   "    __shared__ long long warp_f%d[DPP_WARPS + 1];\n"
+                   "    __shared__ long long prefix_f%d, kept_f%d;\n", id, id, id, id);
+    bprintf(&code, "    long long *total_kept = (long long *)(scratch + 16 * (size_t)gridDim.x);\n"
+                   "    __shared__ long long tile_id;\n"
+                   "    if (threadIdx.x == 0) {\n        tile_id = atomicAdd(&flags[0], 1u);\n"
+                   "        if (tile_id == gridDim.x - 1)\n"
+                   "            flags[0] = 0; /* the last tile handed out: ready for the next launch */\n    }\n"
+                   "    __syncthreads();\n"
+                   "    const int64_t tile = (int64_t)tile_id * (DPP_THREADS * DPP_ITEMS);\n"
+                   "    const int64_t hi = tile + DPP_THREADS * DPP_ITEMS < total ? tile + DPP_THREADS * DPP_ITEMS : total;\n"
+                   "    const int count = (int)(hi - tile);\n"
+                   "    /* the keeps and values, staged */\n    {\n");
+    cuda_tile_loop(E, &code, &body, NULL);
+    bprintf(&code, "    }\n    __syncthreads();\n");
+    bprintf(&code, "    long long c = 0;\n"
+                   "#pragma unroll\n    for (int i = 0; i < DPP_ITEMS; i++) {\n"
+                   "        const int idx = (int)threadIdx.x * DPP_ITEMS + i;\n"
+                   "        if (idx < count)\n            c += keep_f%d[idx];\n    }\n"
+                   "    long long aggregate;\n"
+                   "    const long long before = dpp_block_exclusive_scan<long long, dpp_add_i64>(c, 0, warp_f%d, &aggregate);\n"
+                   "    {\n        dpp_slot<long long> *agg = (dpp_slot<long long> *)scratch, *inc = agg + gridDim.x;\n"
+                   "        if (threadIdx.x < 32) {\n"
+                   "            const long long p = dpp_look_back<long long, dpp_add_i64>(agg, inc, states, epoch, tile_id, aggregate, 0);\n"
+                   "            if (threadIdx.x == 0) {\n                prefix_f%d = p;\n                kept_f%d = aggregate;\n"
+                   "            }\n        }\n    }\n    __syncthreads();\n"
+                   "    const long long prefix = prefix_f%d, kept = kept_f%d;\n"
+                   "    if (tile_id == gridDim.x - 1 && threadIdx.x == 0)\n        *total_kept = prefix + kept;\n",
+            id, id, id, id, id, id);
+    if (stores) {
+        const char *res = emit_buffer(E, f);
+        bprintf(&code, "    %s v[DPP_ITEMS];\n"
+                       "#pragma unroll\n    for (int i = 0; i < DPP_ITEMS; i++) {\n"
+                       "        const int idx = (int)threadIdx.x * DPP_ITEMS + i;\n"
+                       "        if (idx < count)\n            v[i] = stage_f%d[DPP_PAD(idx)];\n    }\n"
+                       "    __syncthreads();\n"
+                       "    long long pos = before;\n"
+                       "#pragma unroll\n    for (int i = 0; i < DPP_ITEMS; i++) {\n"
+                       "        const int idx = (int)threadIdx.x * DPP_ITEMS + i;\n"
+                       "        if (idx < count) {\n            const dpp_bool kk = keep_f%d[idx];\n",
+                T, id, id);
+        if (f->partition)
+            bprintf(&code, "            stage_f%d[DPP_PAD(kk ? pos : kept + (idx - pos))] = v[i];\n", id);
+        else
+            bprintf(&code, "            if (kk)\n                stage_f%d[DPP_PAD(pos)] = v[i];\n", id);
+        bprintf(&code, "            pos += kk;\n        }\n    }\n    __syncthreads();\n");
+        if (f->partition)
+            bprintf(&code, "    const long long others = *(volatile long long *)total_kept + (tile - prefix);\n"
+                           "    for (int j = threadIdx.x; j < count; j += DPP_THREADS)\n"
+                           "        %s[j < kept ? prefix + j : others + (j - kept)] = stage_f%d[DPP_PAD(j)];\n",
+                    res, id);
+        else
+            bprintf(&code, "    for (int j = threadIdx.x; j < kept; j += DPP_THREADS)\n"
+                           "        %s[prefix + j] = stage_f%d[DPP_PAD(j)];\n",
+                    res, id);
+    } else {
+        bprintf(&code, "    (void)before;\n");
+    }
+    bprintf(out, "#undef DPP_ITEMS\n#define DPP_ITEMS %d\n", info->items);
+    cuda_wrap(E, out, k, NULL, &code);
+    bfree(&body);
+    bfree(&code);
+}
+
+/* A sort's passes: the radix sort of prims.cuh for the element's type and
+ * its key's (kernel_abi.h). */
+static void cuda_sort_kernels(Emit *E, Buf *out, const IrKernel *k, const CudaKernelInfo *info)
+{
+    const IrNode *n = k->hist;
+    const Type *key = n->elem->kind == T_TUPLE ? n->elem->fields[0] : n->elem;
+    const char *T = emit_type_name(E, n->elem), *K = info->key_bytes == 8 ? "unsigned long long" : "unsigned";
+    const char *name = emit_kernel_name(E, k);
+    static const char *const keys[] = {[T_BOOL] = "bool", [T_U8] = "u8", [T_U16] = "u16", [T_I32] = "i32",
+                                       [T_I64] = "i64", [T_F16] = "f16", [T_F32] = "f32", [T_F64] = "f64"};
+    const char *fn = fmt(E, "dpp_key_%s", key->kind < sizeof keys / sizeof *keys && keys[key->kind] ? keys[key->kind] : "i32");
+    bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_SORT_THREADS) %s_sort_hist(const %s *in, long long n, "
+                 "unsigned long long *hist)\n{\n    dpp_sort_hist<%s, %s, %s, %d>(in, n, hist);\n}\n\n",
+            name, T, T, K, fn, info->key_bytes);
+    for (int wide = 0; wide < 2; wide++)
+        bprintf(out, "extern \"C\" __global__ void __launch_bounds__(DPP_SORT_THREADS) %s_sort_pass%s(const %s *in, %s *out, "
+                     "long long n, int shift, const unsigned long long *start, %s *tile_state, unsigned *ticket)\n{\n"
+                     "    dpp_sort_pass<%s, %s, %s, %d, %s>(in, out, n, shift, start, tile_state, ticket);\n}\n\n",
+                name, wide ? "64" : "", T, T, wide ? "unsigned long long" : "unsigned", T, K, fn, info->sort_items,
+                wide ? "unsigned long long" : "unsigned");
+}
+
 void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
 {
     E->k = k;
@@ -477,8 +684,16 @@ void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
     bool *in_up = arena_alloc(E->ir->arena, sizeof(bool) * (size_t)(k->nnodes ? k->nnodes : 1));
     memset(in_up, 0, sizeof(bool) * (size_t)(k->nnodes ? k->nnodes : 1));
     E->in_up = in_up;
+    if (info.shape == CUDA_HIST) {
+        cuda_hist_kernels(E, out, k);
+        return;
+    }
+    if (info.shape == CUDA_FILTER) {
+        cuda_filter_kernels(E, out, k, &info);
+        return;
+    }
     Buf code = {0};
-    if (info.shape == CUDA_ELEMENTS) {
+    if (info.shape == CUDA_ELEMENTS || info.shape == CUDA_SORT) {
         Buf body = {0};
         cuda_body(E, k, false, &body, 2);
         /* one element a thread where four would spread a warp's reads over
@@ -603,5 +818,7 @@ void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
     bfree(&code);
     if (k->split)
         emit_rows_cuda(E, out, k);
+    if (info.shape == CUDA_SORT)
+        cuda_sort_kernels(E, out, k, &info);
 }
 

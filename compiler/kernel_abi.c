@@ -12,6 +12,9 @@
 /* the most items a thread takes in a tile unless ir->options.cuda.items
  * says otherwise: 16 four-byte values, four 16-byte vector moves */
 #define CUDA_ITEMS 16
+/* a sort pass's block (one thread a digit) and the bytes of its tile */
+#define CUDA_SORT_THREADS 256
+#define CUDA_SORT_TILE_BYTES 16384
 /* a staged tile is padded by one word in every 32 (DPP_PAD in prims.cuh:
  * no shared-memory bank conflicts), so it takes 33/32 of its values' bytes */
 #define STAGE_PADDED(bytes) ((bytes) * 33 / 32 + 1)
@@ -52,6 +55,32 @@ void cuda_kernel_info(const IrProgram *ir, const IrKernel *k, CudaKernelInfo *in
         info->split = true;
         info->items = items < 1 ? 1 : items > CUDA_ITEMS ? CUDA_ITEMS : items;
         info->chunk_bytes = (int64_t)ir_type_size(k->split->elem) + 16;
+    }
+    if (k->strategy == STRAT_HIST) {
+        info->shape = CUDA_HIST;
+        return;
+    }
+    if (k->strategy == STRAT_SORT) {
+        const Type *elem = k->hist->elem;
+        const Type *key = elem->kind == T_TUPLE ? elem->fields[0] : elem;
+        info->shape = CUDA_SORT;
+        info->key_bytes = (int)ir_type_size(key);
+        info->sort_threads = CUDA_SORT_THREADS;
+        /* 4096 elements a tile for 4-byte ones, so that the tile and its
+         * ranks stay in registers and one block's shared memory */
+        int items = (int)(CUDA_SORT_TILE_BYTES / ((size_t)CUDA_SORT_THREADS * ir_type_size(elem)));
+        info->sort_items = items < 1 ? 1 : items > 16 ? 16 : items;
+        return;
+    }
+    if (k->strategy == STRAT_FILTER) {
+        /* the value and its keep staged, two 8-byte slots a tile */
+        info->shape = CUDA_FILTER;
+        size_t staged = (k->hist->materialised ? ir_type_size(k->hist->elem) : 0) + 1;
+        info->slot_bytes = 16;
+        int items = (int)(CUDA_STAGE_BYTES / STAGE_PADDED(staged * (size_t)threads));
+        int most = ir->options.cuda.items ? ir->options.cuda.items : CUDA_ITEMS;
+        info->items = items < 1 ? 1 : items > most ? most : items;
+        return;
     }
     if (k->strategy != STRAT_REDUCE && k->strategy != STRAT_SCAN)
         return;

@@ -99,7 +99,39 @@ bool abi_atomic_elem(const Type *t);
 
 /* ---- CUDA launch shapes ---- */
 
-typedef enum { CUDA_ELEMENTS, CUDA_REDUCE, CUDA_SCAN } CudaShape;
+/* The toolbox's kernels in the CUDA dialect:
+ *   hist:   a reduce_by_index or scatter.  NAME_init, elements over the
+ *           result's [0, total), starts it from the destination (and a
+ *           scatter's claims, int64_t per element of the result in
+ *           scratch, from -1); NAME_claim (a scatter), elements over the
+ *           positions, records the highest position writing each index;
+ *           NAME, elements over the positions, writes a scatter's winners
+ *           or updates a reduce_by_index's result atomically, through a
+ *           histogram of its own in dynamic shared memory when launched
+ *           with per_block != 0 (the result's elements fit there; merged
+ *           into the result at the end by atomic updates).
+ *   filter: NAME, one block per tile taken in order, keeps and values
+ *           staged, the tile's count scanned and carried by decoupled
+ *           look-back (states, scratch: 2 * 8 bytes per tile), the kept
+ *           (a partition: then the others) compacted in shared memory and
+ *           written out; the last tile stores the number kept at
+ *           scratch + 16 * tiles (int64_t).  A partition first runs
+ *           NAME_count (elements over the positions), which adds the
+ *           number kept into that word, read by NAME as the others' start.
+ *   sort:   NAME fills the node's buffer, as an elementwise kernel; then
+ *           NAME_sort_hist(const T *in, long long n, unsigned *hist)
+ *           counts every pass's 8-bit digit into hist[pass * 256 + digit]
+ *           and NAME_sort_pass(const T *in, T *out, long long n, int shift,
+ *           const unsigned long long *start, unsigned *tile_state,
+ *           unsigned *ticket) (and NAME_sort_pass64, tile states of 8
+ *           bytes, for 2^30 elements and more) moves the elements stably
+ *           by the digit at shift, onesweep style: tiles of
+ *           sort_threads * sort_items taken in order from *ticket (0 at a
+ *           launch, put back to 0 by it), each digit's count carried
+ *           between tiles by decoupled look-back in tile_state
+ *           (tiles * 256 words, 0 at a launch), start[digit] the digit's
+ *           first place. */
+typedef enum { CUDA_ELEMENTS, CUDA_REDUCE, CUDA_SCAN, CUDA_HIST, CUDA_FILTER, CUDA_SORT } CudaShape;
 typedef struct {
     CudaShape shape;
     int threads;        /* per block */
@@ -111,6 +143,8 @@ typedef struct {
      * blocks) besides NAME (a thread per row) */
     bool split;
     int64_t chunk_bytes;
+    /* a sort: its passes' tiles, and the bytes of its key */
+    int sort_threads, sort_items, key_bytes;
 } CudaKernelInfo;
 /* The one place a CUDA kernel's shape is decided; the CUDA dialect prints
  * the kernel for it and the runtime launches it so. */

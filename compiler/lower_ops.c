@@ -94,6 +94,11 @@ void lw_ops(Lower *L)
         op->body = lw_close_over(L, lw_scalar(L, d->body, env), first);
         op->neutral = lw_close_over(L, constant(L, d->neutral), 0);
         op->commutative = swapped_equal(op->body, op->body, op->a, op->b);
+        const IrExpr *x = op->body;
+        op->adds = x->kind == X_BINARY && x->as.op.op == TOK_PLUS && x->as.op.a->kind == X_VAR &&
+                   x->as.op.b->kind == X_VAR &&
+                   ((x->as.op.a->as.var == op->a && x->as.op.b->as.var == op->b) ||
+                    (x->as.op.a->as.var == op->b && x->as.op.b->as.var == op->a));
         const Expr *ab = d->absorbing;
         if (ab) {
             op->tolerance = d->tolerance ? const_value(constant(L, d->tolerance)) : 0.0;

@@ -25,20 +25,23 @@ bool compile_entry(Arena *arena, const Program *program, const Decl *entry, cons
     out->ir = ir;
     if (last == STAGE_LOWER)
         return true;
+    /* what the CUDA dialect does not print yet: a sort inside a map (a
+     * segmented sort) and a reduce_by_index whose element no atomic
+     * update holds (a tuple, say) */
     if (dialect == DIALECT_CUDA && last == STAGE_EMIT)
-        for (int i = 0; i < ir->nnodes; i++)
-            if (ir->nodes[i]->kind == N_HIST || ir->nodes[i]->kind == N_SCATTER || ir->nodes[i]->kind == N_SORT ||
-                ir->nodes[i]->kind == N_FILTER) {
-                IrNodeKind kind = ir->nodes[i]->kind;
-                diag_error(diag, D_TYPE, ir->nodes[i]->range, "%s runs on the interpreter and the CPU target only "
-                           "so far; the CUDA target does not support it yet",
-                           kind == N_HIST      ? "reduce_by_index"
-                           : kind == N_SCATTER ? "scatter"
-                           : kind == N_SORT    ? "sort"
-                           : ir->nodes[i]->partition ? "partition" : "filter");
+        for (int i = 0; i < ir->nnodes; i++) {
+            const IrNode *n = ir->nodes[i];
+            const char *what = n->kind == N_SORT && n->naxes > 1 ? "a sort inside a map (a segmented sort)"
+                               : n->kind == N_HIST && !abi_atomic_elem(n->elem)
+                                   ? "a reduce_by_index whose element is not a single number"
+                                   : NULL;
+            if (what) {
+                diag_error(diag, D_TYPE, n->range, "%s runs on the interpreter and the CPU target only so far; the "
+                           "CUDA target does not support it yet", what);
                 diag_note(diag, NO_RANGE, "dppc run --target=cpu (or --target=interp) runs this program");
                 return false;
             }
+        }
     ir_fuse(ir);
     if (last == STAGE_FUSE)
         return true;

@@ -800,16 +800,20 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
                                                      "dpp_run_device", o + 1);
                 break;
             }
-            for (int d = 0; d < n->naxes; d++)
-                count *= ir_axis_extent(ir, n->axes[d], hosts);
             bool computed = false;
             for (int d = 0; d < n->naxes; d++)
                 computed |= ir_uses_data_host(ir, ir->axes[ir_find(ir, n->axes[d])].extent, NULL);
-            if (computed) {
+            if (computed && mode != RUN_DEVICE && mode != RUN_QUEUED) {
                 bad = fail(c, DPP_ERROR_ARGUMENT, "%s: part %d of the result has a length the program computes (a "
                                                   "filter's), known only after the run; use dpp_run", fn, o + 1);
                 break;
             }
+            /* on the device, such a part is given at its bound's length
+             * (the computed sizes are at their bounds until the run) */
+            if (computed)
+                ir_init_data_hosts(ir, hosts);
+            for (int d = 0; d < n->naxes; d++)
+                count *= ir_axis_extent(ir, n->axes[d], hosts);
             if (k >= ngiven)
                 bad = fail(c, DPP_ERROR_ARGUMENT, "%s: the result has more arrays than the %d given", fn, ngiven);
             else if (!dpp_dtype_of_kind(el->kind, &want) || given[k].kind != DPP_VALUE_ARRAY || given[k].array.dtype != want ||

@@ -61,6 +61,10 @@ struct CudaEntry {
     CUmodule module;
     CUfunction *fn;
     CUfunction *fn_warp, *fn_rows; /* segments shared by a warp, by blocks */
+    /* the toolbox's other kernels (kernel_abi.h): a reduce_by_index's or
+     * scatter's _init and _claim, a partition's _count, a sort's
+     * _sort_hist, _sort_pass and _sort_pass64 */
+    CUfunction (*fn_extra)[3];
     int *resident, *resident_rows; /* blocks of fn and fn_rows an SM holds at once */
     CudaKernelInfo *info;
     PlanOrder order;
@@ -314,11 +318,15 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, const char *code, const 
     e->fn = calloc((size_t)ir->nkernels + 1, sizeof(CUfunction));
     e->fn_warp = calloc((size_t)ir->nkernels + 1, sizeof(CUfunction));
     e->fn_rows = calloc((size_t)ir->nkernels + 1, sizeof(CUfunction));
+    e->fn_extra = calloc((size_t)ir->nkernels + 1, sizeof *e->fn_extra);
     e->info = calloc((size_t)ir->nkernels + 1, sizeof(CudaKernelInfo));
     e->resident = calloc((size_t)ir->nkernels + 1, sizeof(int));
     e->resident_rows = calloc((size_t)ir->nkernels + 1, sizeof(int));
-    if (!e->fn || !e->fn_warp || !e->fn_rows || !e->info || !e->resident || !e->resident_rows)
-        abort();
+    if (!e->fn || !e->fn_warp || !e->fn_rows || !e->fn_extra || !e->info || !e->resident || !e->resident_rows) {
+        snprintf(err, err_size, "out of memory loading entry '%s'", ir->entry->name);
+        cuda_entry_free(e);
+        return NULL;
+    }
     for (int k = 0; k < ir->nkernels; k++) {
         char name[ABI_NAME_BYTES];
         abi_kernel_name(ir, ir->kernels[k], NULL, name);
@@ -329,6 +337,29 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, const char *code, const 
             return NULL;
         }
         cuda_kernel_info(ir, ir->kernels[k], &e->info[k]);
+        const IrNode *h = ir->kernels[k]->hist;
+        const char *extra[3] = {NULL, NULL, NULL};
+        if (e->info[k].shape == CUDA_HIST) {
+            extra[0] = "init";
+            extra[1] = h->kind == N_SCATTER ? "claim" : NULL;
+        } else if (e->info[k].shape == CUDA_FILTER && h->partition) {
+            extra[0] = "count";
+        } else if (e->info[k].shape == CUDA_SORT) {
+            extra[0] = "sort_hist";
+            extra[1] = "sort_pass";
+            extra[2] = "sort_pass64";
+        }
+        for (int x = 0; x < 3; x++) {
+            if (!extra[x])
+                continue;
+            abi_kernel_name(ir, ir->kernels[k], extra[x], name);
+            r = cu.ModuleGetFunction(&e->fn_extra[k][x], e->module, name);
+            if (r != CUDA_SUCCESS) {
+                snprintf(err, err_size, "kernel %s is missing from the module: %s", name, cuda_error_text(r));
+                cuda_entry_free(e);
+                return NULL;
+            }
+        }
         if (e->info[k].split) {
             abi_kernel_name(ir, ir->kernels[k], "rows_warp", name);
             r = cu.ModuleGetFunction(&e->fn_warp[k], e->module, name);
@@ -381,6 +412,7 @@ void cuda_entry_free(CudaEntry *e)
     free(e->fn);
     free(e->fn_warp);
     free(e->fn_rows);
+    free(e->fn_extra);
     free(e->info);
     free(e->resident);
     free(e->resident_rows);
@@ -598,6 +630,333 @@ static CUresult clear_words(KeptWords *k, ExecStats *stats)
 /* gridDim.x's limit */
 #define CUDA_GRID_MAX 0x7fffffffLL
 
+/* The kernel's record of host scalars and buffers, passed by value, laid
+ * out as kernel_abi.h states and the generated dpp_args declares. */
+static dpp_status make_args(CudaRun *R, LaunchArgs *a, char **out, char *err, size_t err_size)
+{
+    const IrProgram *ir = R->e->ir;
+    char *args = calloc(1, R->e->args_size);
+    if (!args) {
+        snprintf(err, err_size, "out of memory");
+        return DPP_ERROR_MEMORY;
+    }
+    _Static_assert(sizeof(void *) == ABI_POINTER_BYTES && sizeof(CUtexObject) == ABI_POINTER_BYTES,
+                   "dpp_args holds buffer pointers and texture objects of ABI_POINTER_BYTES");
+    for (int h = 0; h < ir->nhosts; h++)
+        memcpy(args + ABI_HOST_SLOT_BYTES * (size_t)h, &a->hosts[h], ABI_HOST_SLOT_BYTES);
+    for (int i = 0; i < ir->nnodes; i++)
+        memcpy(args + abi_buffers_offset(ir) + ABI_POINTER_BYTES * (size_t)i, &a->B[i], ABI_POINTER_BYTES);
+    if (R->e->ntex) {
+        dpp_status st = update_textures(R, a, err, err_size);
+        if (st != DPP_OK) {
+            free(args);
+            return st;
+        }
+        for (int s = 0; s < R->e->ntex; s++)
+            memcpy(args + abi_textures_offset(ir) + ABI_POINTER_BYTES * (size_t)s, &R->tex[s].tex, ABI_POINTER_BYTES);
+    }
+    *out = args;
+    return DPP_OK;
+}
+
+/* What kernel k wrote: textures made from it are stale. */
+static void mark_produced(CudaRun *R, const IrKernel *k)
+{
+    for (int i = 0; i < k->nnodes && R->e->ntex; i++) {
+        int id = k->nodes[i]->id;
+        R->produced[id] = true;
+        if (R->e->tex_slot[id] >= 0)
+            R->tex[R->e->tex_slot[id]].valid = false;
+    }
+}
+
+/* ---- the toolbox's launches (kernel_abi.h) ---- */
+
+/* a reduce_by_index's histogram goes in each block's shared memory up to this */
+#define CUDA_HIST_SHARED_MAX 49152
+/* a sort's digit-counting kernel: blocks an SM */
+#define CUDA_SORT_HIST_BLOCKS_PER_SM 4
+
+/* One toolbox launch: its kernel, the standard parameters, and the
+ * device memory it holds for the peak.  Sets *what for an error. */
+typedef struct {
+    CudaRun *R;
+    LaunchArgs *a;
+    char *args;
+    const IrKernel *k;
+    int64_t held;   /* temporary device bytes held now */
+    char *err;
+    size_t err_size;
+} Toolbox;
+
+static bool tb_fail(Toolbox *T, const char *what, CUresult r)
+{
+    snprintf(T->err, T->err_size, "%s for kernel k%d of entry '%s' failed: %s", what, T->k->id,
+             T->R->e->ir->entry->name, cuda_error_text(r));
+    return false;
+}
+
+static void *tb_alloc(Toolbox *T, size_t size, const char *what, bool *ok)
+{
+    if (!*ok || size == 0)
+        return NULL;
+    void *p = cuda_alloc(T->R, size);
+    if (!p) {
+        snprintf(T->err, T->err_size, "out of memory: %zu bytes of %s, with %lld bytes in use", size, what,
+                 (long long)(T->a->in_use + T->held));
+        size_t used = strlen(T->err);
+        cuda_describe_memory(T->R, T->err + used, T->err_size - used);
+        *ok = false;
+        return NULL;
+    }
+    T->held += (int64_t)size;
+    int64_t peak = T->a->in_use + T->R->tex_bytes + T->held;
+    if (peak > T->a->stats->peak_bytes)
+        T->a->stats->peak_bytes = peak;
+    return p;
+}
+
+static bool tb_launch(Toolbox *T, CUfunction fn, long long blocks, unsigned shared, long long total,
+                      long long per_block, CUdeviceptr scratch, CUdeviceptr flags, CUdeviceptr states)
+{
+    CudaTarget *t = T->R->t;
+    const CudaKernelInfo *info = &T->R->e->info[T->k->id];
+    if (blocks < 1)
+        return true;
+    if (blocks > CUDA_GRID_MAX) {
+        snprintf(T->err, T->err_size, "%lld elements are too many for one launch of kernel k%d", total, T->k->id);
+        return false;
+    }
+    CUdeviceptr status = t->status, counts = t->status + 3 * sizeof(long long);
+    unsigned epoch = t->epoch;
+    void *params[] = {T->args, &total, &per_block, &status, &counts, &scratch, &flags, &states, &epoch};
+    CUresult r = cu.LaunchKernel(fn, (unsigned)blocks, 1, 1, (unsigned)info->threads, 1, 1, shared, NULL, params, NULL);
+    if (r != CUDA_SUCCESS)
+        return tb_fail(T, "launching", r);
+    T->a->stats->device_launches++;
+    return true;
+}
+
+/* blocks for a grid-stride loop over count elements */
+static long long tb_grid(const CudaTarget *t, const CudaKernelInfo *info, long long count)
+{
+    long long want = (count + info->threads - 1) / info->threads, most = (long long)t->sm_count * CUDA_ELEMENT_BLOCKS_PER_SM;
+    return want < most ? want : most;
+}
+
+/* A reduce_by_index or scatter: the result from the destination, a
+ * scatter's claims, then the positions. */
+static bool tb_hist(Toolbox *T, long long n)
+{
+    CudaRun *R = T->R;
+    const IrProgram *ir = R->e->ir;
+    const IrKernel *k = T->k;
+    const CudaKernelInfo *info = &R->e->info[k->id];
+    const IrNode *h = k->hist;
+    long long m = (long long)ir_axis_extent(ir, h->axes[0], T->a->hosts);
+    bool ok = true;
+    CUdeviceptr claims = 0;
+    if (h->kind == N_SCATTER)
+        claims = (CUdeviceptr)tb_alloc(T, (size_t)m * 8, "a scatter's claims", &ok);
+    if (!ok)
+        return false;
+    ok = tb_launch(T, R->e->fn_extra[k->id][0], tb_grid(R->t, info, m), 0, m, 0, claims, 0, 0);
+    if (ok && h->kind == N_SCATTER) {
+        ok = tb_launch(T, R->e->fn_extra[k->id][1], tb_grid(R->t, info, n), 0, n, 0, claims, 0, 0) &&
+             tb_launch(T, R->e->fn[k->id], tb_grid(R->t, info, n), 0, n, 0, claims, 0, 0);
+    } else if (ok) {
+        /* the block's own histogram in shared memory when it fits there:
+         * as many blocks as the SMs hold with it */
+        size_t bytes = (size_t)m * ir_type_size(h->elem);
+        bool shared = m > 0 && bytes <= CUDA_HIST_SHARED_MAX;
+        long long blocks = tb_grid(R->t, info, n);
+        int resident = 0;
+        if (shared) {
+            bytes = (bytes + 7) / 8 * 8;
+            CUresult r = cu.OccupancyMaxActiveBlocksPerMultiprocessor(&resident, R->e->fn[k->id], info->threads, bytes);
+            if (r != CUDA_SUCCESS)
+                return tb_fail(T, "cuOccupancyMaxActiveBlocksPerMultiprocessor", r);
+            shared = resident > 0;
+            long long most = (long long)R->t->sm_count * resident;
+            if (shared && blocks > most)
+                blocks = most;
+        }
+        ok = tb_launch(T, R->e->fn[k->id], blocks, shared ? (unsigned)bytes : 0, n, shared ? 1 : 0, 0, 0, 0);
+    }
+    if (claims)
+        cuda_release(R, (void *)claims, (size_t)m * 8);
+    return ok;
+}
+
+/* A filter or partition: one pass with decoupled look-back (a partition's
+ * count first), then the number kept, which the plan needs now. */
+static bool tb_filter(Toolbox *T, long long n)
+{
+    CudaRun *R = T->R;
+    CudaTarget *t = R->t;
+    const IrKernel *k = T->k;
+    const CudaKernelInfo *info = &R->e->info[k->id];
+    T->a->kept = 0;
+    if (n == 0)
+        return true;
+    long long tile = (long long)info->threads * info->items, tiles = (n + tile - 1) / tile;
+    if (tiles > CUDA_GRID_MAX) {
+        snprintf(T->err, T->err_size, "a filter of %lld elements is too long for one launch", n);
+        return false;
+    }
+    size_t scratch_size = 16 * (size_t)tiles + 16;
+    bool ok = true;
+    CUdeviceptr scratch = (CUdeviceptr)tb_alloc(T, scratch_size, "a filter's tile states", &ok);
+    if (ok && (!keep_words(R, &t->counters, 2) || !keep_words(R, &t->states, 2 * (size_t)tiles))) {
+        snprintf(T->err, T->err_size, "out of memory for a filter's tile states");
+        ok = false;
+    }
+    if (!ok) {
+        if (scratch)
+            cuda_release(R, (void *)scratch, scratch_size);
+        return false;
+    }
+    if (++t->epoch >= 1u << 30)
+        t->states.zeroed = false;
+    CUresult r = clear_words(&t->counters, T->a->stats);
+    if (r == CUDA_SUCCESS && !t->states.zeroed) {
+        r = clear_words(&t->states, T->a->stats);
+        t->epoch = 1;
+    }
+    CUdeviceptr word = scratch + 16 * (size_t)tiles;
+    if (r == CUDA_SUCCESS)
+        r = cu.MemsetD32Async(word, 0, 2, NULL);
+    if (r != CUDA_SUCCESS)
+        ok = tb_fail(T, "clearing the tile states", r);
+    if (ok && k->hist->partition)
+        ok = tb_launch(T, R->e->fn_extra[k->id][0], tb_grid(t, info, n), 0, n, tiles, scratch, 0, 0);
+    if (ok)
+        ok = tb_launch(T, R->e->fn[k->id], tiles, 0, n, 0, scratch, t->counters.p, t->states.p);
+    long long kept = 0;
+    if (ok && (r = cu.MemcpyDtoH(&kept, word, sizeof kept)) != CUDA_SUCCESS)
+        ok = tb_fail(T, "reading the number kept", r);
+    cuda_release(R, (void *)scratch, scratch_size);
+    if (ok && (kept < 0 || kept > n)) {
+        snprintf(T->err, T->err_size, "kernel k%d of entry '%s' kept %lld of %lld elements", k->id,
+                 R->e->ir->entry->name, kept, n);
+        ok = false;
+    }
+    T->a->kept = kept;
+    return ok;
+}
+
+/* A sort: the elements computed into the node's buffer, every digit
+ * counted, then a stable pass per 8-bit digit (passes whose digit every
+ * element shares skipped), through a second buffer of the same size. */
+static bool tb_sort(Toolbox *T, long long n)
+{
+    CudaRun *R = T->R;
+    CudaTarget *t = R->t;
+    const IrKernel *k = T->k;
+    const CudaKernelInfo *info = &R->e->info[k->id];
+    const IrNode *sn = k->hist;
+    if (n == 0)
+        return true;
+    if (!tb_launch(T, R->e->fn[k->id], tb_grid(t, info, n), 0, n, 0, 0, 0, 0))
+        return false;
+    if (n == 1)
+        return true;
+    size_t size = ir_type_size(sn->elem), passes = (size_t)info->key_bytes;
+    long long tile = (long long)info->sort_threads * info->sort_items, tiles = (n + tile - 1) / tile;
+    bool wide = n >= (1LL << 30); /* a tile state's count takes 30 bits in a 4-byte word */
+    size_t state_bytes = (size_t)tiles * 256 * (wide ? 8 : 4), hist_bytes = passes * 256 * 8;
+    bool ok = true;
+    CUdeviceptr hist = (CUdeviceptr)tb_alloc(T, 2 * hist_bytes, "a sort's digit counts", &ok);
+    CUdeviceptr other = (CUdeviceptr)tb_alloc(T, (size_t)n * size, "a sort's second buffer", &ok);
+    CUdeviceptr state = (CUdeviceptr)tb_alloc(T, state_bytes, "a sort's tile states", &ok);
+    if (ok && !keep_words(R, &t->counters, 2)) {
+        snprintf(T->err, T->err_size, "out of memory for a sort's ticket");
+        ok = false;
+    }
+    CUresult r = CUDA_SUCCESS;
+    if (ok && ((r = clear_words(&t->counters, T->a->stats)) != CUDA_SUCCESS ||
+               (r = cu.MemsetD32Async(hist, 0, hist_bytes / 4, NULL)) != CUDA_SUCCESS))
+        ok = tb_fail(T, "clearing a sort's digit counts", r);
+    if (ok) {
+        long long blocks = (n + 255) / 256, most = (long long)t->sm_count * CUDA_SORT_HIST_BLOCKS_PER_SM;
+        CUdeviceptr in = (CUdeviceptr)T->a->B[sn->id];
+        void *params[] = {&in, &n, &hist};
+        r = cu.LaunchKernel(R->e->fn_extra[k->id][0], (unsigned)(blocks < most ? blocks : most), 1, 1,
+                            (unsigned)info->sort_threads, 1, 1, 0, NULL, params, NULL);
+        if (r != CUDA_SUCCESS)
+            ok = tb_fail(T, "launching the digit counts", r);
+        else
+            T->a->stats->device_launches++;
+    }
+    unsigned long long counts[8 * 256], starts[8 * 256];
+    bool skip[8] = {false};
+    if (ok && (r = cu.MemcpyDtoH(counts, hist, hist_bytes)) != CUDA_SUCCESS)
+        ok = tb_fail(T, "reading a sort's digit counts", r);
+    for (size_t p = 0; ok && p < passes; p++) {
+        unsigned long long sum = 0;
+        for (int d = 0; d < 256; d++) {
+            starts[p * 256 + d] = sum;
+            sum += counts[p * 256 + d];
+            skip[p] |= counts[p * 256 + d] == (unsigned long long)n;
+        }
+        if (sum != (unsigned long long)n) {
+            snprintf(T->err, T->err_size, "kernel k%d of entry '%s': a sort counted %llu of %lld elements", k->id,
+                     R->e->ir->entry->name, sum, n);
+            ok = false;
+        }
+    }
+    if (ok && (r = cu.MemcpyHtoD(hist + hist_bytes, starts, hist_bytes)) != CUDA_SUCCESS)
+        ok = tb_fail(T, "copying a sort's digit starts", r);
+    CUdeviceptr from = (CUdeviceptr)T->a->B[sn->id], to = other;
+    for (size_t p = 0; ok && p < passes; p++) {
+        if (skip[p])
+            continue;
+        if ((r = cu.MemsetD32Async(state, 0, state_bytes / 4, NULL)) != CUDA_SUCCESS) {
+            ok = tb_fail(T, "clearing a sort's tile states", r);
+            break;
+        }
+        int shift = 8 * (int)p;
+        CUdeviceptr start = hist + hist_bytes + p * 256 * 8, ticket = t->counters.p;
+        void *params[] = {&from, &to, &n, &shift, &start, &state, &ticket};
+        r = cu.LaunchKernel(R->e->fn_extra[k->id][wide ? 2 : 1], (unsigned)tiles, 1, 1, (unsigned)info->sort_threads,
+                            1, 1, 0, NULL, params, NULL);
+        if (r != CUDA_SUCCESS) {
+            ok = tb_fail(T, "launching a sort pass", r);
+            break;
+        }
+        T->a->stats->device_launches++;
+        CUdeviceptr swap = from;
+        from = to;
+        to = swap;
+    }
+    if (ok && from != (CUdeviceptr)T->a->B[sn->id] &&
+        (r = cu.MemcpyDtoD((CUdeviceptr)T->a->B[sn->id], from, (size_t)n * size)) != CUDA_SUCCESS)
+        ok = tb_fail(T, "copying the sorted elements", r);
+    if (hist)
+        cuda_release(R, (void *)hist, 2 * hist_bytes);
+    if (other)
+        cuda_release(R, (void *)other, (size_t)n * size);
+    if (state)
+        cuda_release(R, (void *)state, state_bytes);
+    return ok;
+}
+
+static dpp_status cuda_launch_toolbox(CudaRun *R, const IrKernel *k, LaunchArgs *a, char *err, size_t err_size)
+{
+    const CudaKernelInfo *info = &R->e->info[k->id];
+    long long n = (long long)ir_kernel_extent(R->e->ir, k, a->hosts);
+    Toolbox T = {R, a, NULL, k, 0, err, err_size};
+    dpp_status st = make_args(R, a, &T.args, err, err_size);
+    if (st != DPP_OK)
+        return st;
+    bool ok = info->shape == CUDA_HIST ? tb_hist(&T, n) : info->shape == CUDA_FILTER ? tb_filter(&T, n) : tb_sort(&T, n);
+    free(T.args);
+    if (!ok)
+        return strstr(err, "out of memory") ? DPP_ERROR_MEMORY : DPP_ERROR_TARGET;
+    mark_produced(R, k);
+    return DPP_OK;
+}
+
 static dpp_status cuda_launch(void *ctx, const IrKernel *k, LaunchArgs *a, char *err, size_t err_size)
 {
     CudaRun *R = ctx;
@@ -612,6 +971,8 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, LaunchArgs *a, char 
     CUfunction fn = R->e->fn[k->id];
     size_t scratch_size = 0;
     bool staged = info->shape != CUDA_ELEMENTS;
+    if (info->shape == CUDA_HIST || info->shape == CUDA_FILTER || info->shape == CUDA_SORT)
+        return cuda_launch_toolbox(R, k, a, err, err_size);
     switch (info->shape) {
     case CUDA_ELEMENTS: {
         if (total == 0)
@@ -668,6 +1029,8 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, LaunchArgs *a, char 
         blocks = (unsigned)(nb < 1 ? 1 : nb);
         break;
     }
+    case CUDA_HIST: case CUDA_FILTER: case CUDA_SORT:
+        break; /* cuda_launch_toolbox */
     case CUDA_SCAN: {
         long long tiles = (total + tile - 1) / tile;
         if (tiles > CUDA_GRID_MAX) {
@@ -679,28 +1042,10 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, LaunchArgs *a, char 
         break;
     }
     }
-    /* the kernel's record of host scalars and buffers, passed by value */
-    char *args = calloc(1, R->e->args_size);
-    if (!args) {
-        snprintf(err, err_size, "out of memory");
-        return DPP_ERROR_MEMORY;
-    }
-    /* laid out as kernel_abi.h states and the generated dpp_args declares */
-    _Static_assert(sizeof(void *) == ABI_POINTER_BYTES && sizeof(CUtexObject) == ABI_POINTER_BYTES,
-                   "dpp_args holds buffer pointers and texture objects of ABI_POINTER_BYTES");
-    for (int h = 0; h < ir->nhosts; h++)
-        memcpy(args + ABI_HOST_SLOT_BYTES * (size_t)h, &a->hosts[h], ABI_HOST_SLOT_BYTES);
-    for (int i = 0; i < ir->nnodes; i++)
-        memcpy(args + abi_buffers_offset(ir) + ABI_POINTER_BYTES * (size_t)i, &a->B[i], ABI_POINTER_BYTES);
-    if (R->e->ntex) {
-        dpp_status st = update_textures(R, a, err, err_size);
-        if (st != DPP_OK) {
-            free(args);
-            return st;
-        }
-        for (int s = 0; s < R->e->ntex; s++)
-            memcpy(args + abi_textures_offset(ir) + ABI_POINTER_BYTES * (size_t)s, &R->tex[s].tex, ABI_POINTER_BYTES);
-    }
+    char *args = NULL;
+    dpp_status st = make_args(R, a, &args, err, err_size);
+    if (st != DPP_OK)
+        return st;
     /* scratch: partials or tile state, and the flags, counted in the peak */
     if (info->shape != CUDA_ELEMENTS)
         scratch_size = (size_t)info->slot_bytes * blocks;
@@ -756,13 +1101,7 @@ static dpp_status cuda_launch(void *ctx, const IrKernel *k, LaunchArgs *a, char 
                  cuda_error_text(r));
         return DPP_ERROR_TARGET;
     }
-    /* what this kernel wrote: textures made from it are stale */
-    for (int i = 0; i < k->nnodes && R->e->ntex; i++) {
-        int id = k->nodes[i]->id;
-        R->produced[id] = true;
-        if (R->e->tex_slot[id] >= 0)
-            R->tex[R->e->tex_slot[id]].valid = false;
-    }
+    mark_produced(R, k);
     return DPP_OK;
 }
 

@@ -43,6 +43,7 @@ static __device__ __forceinline__ void dpp_count_warp(long long *p, long long n)
     if (evaluated) DPP_COUNT(counts, evaluated); \
     if (DPP_COUNT_SAMPLES) dpp_count_warp(counts + 1, sampled); } while (0)
 #define DPP_CLAIM(p, v) (atomicCAS((unsigned long long *)(p), 0ull, (unsigned long long)(v)) == 0ull)
+#define DPP_ATOMIC_MAX_I64(p, v) atomicMax((long long *)(p), (long long)(v))
 typedef bool dpp_bool;
 DPP_FN float dpp_u32_as_f32(uint32_t u) { return __uint_as_float(u); }
 DPP_FN uint64_t dpp_f64_as_u64(double x) { return (uint64_t)__double_as_longlong(x); }

@@ -283,3 +283,237 @@ __device__ T dpp_look_back(dpp_slot<T> *agg, dpp_slot<T> *inc, unsigned *flags, 
         return dpp_look_back_split<T, OP>(agg, inc, flags, epoch, tile, aggregate, neutral);
 }
 
+
+/* ---- the toolbox: atomic updates (reduce_by_index), the radix sort ---- */
+
+/* *p = OP(*p, v) atomically, by a compare-and-swap loop on the word that
+ * holds it (the aligned 4-byte word for 1 and 2 bytes); in shared or
+ * global memory. */
+template <typename T, T (*OP)(T, T)> __device__ __forceinline__ void dpp_atomic_combine(T *p, T v)
+{
+    static_assert(sizeof(T) == 1 || sizeof(T) == 2 || sizeof(T) == 4 || sizeof(T) == 8, "an atomic element");
+    if constexpr (sizeof(T) == 8) {
+        unsigned long long *w = (unsigned long long *)p, old = *(volatile unsigned long long *)w, seen;
+        do {
+            seen = old;
+            T o;
+            memcpy(&o, &seen, 8);
+            const T n = OP(o, v);
+            unsigned long long bits;
+            memcpy(&bits, &n, 8);
+            old = atomicCAS(w, seen, bits);
+        } while (old != seen);
+    } else if constexpr (sizeof(T) == 4) {
+        unsigned *w = (unsigned *)p, old = *(volatile unsigned *)w, seen;
+        do {
+            seen = old;
+            T o;
+            memcpy(&o, &seen, 4);
+            const T n = OP(o, v);
+            unsigned bits;
+            memcpy(&bits, &n, 4);
+            old = atomicCAS(w, seen, bits);
+        } while (old != seen);
+    } else {
+        unsigned *w = (unsigned *)((size_t)p & ~(size_t)3);
+        const int shift = (int)((size_t)p & 3) * 8;
+        const unsigned mask = (sizeof(T) == 1 ? 0xffu : 0xffffu) << shift;
+        unsigned old = *(volatile unsigned *)w, seen;
+        do {
+            seen = old;
+            const unsigned bits = (seen & mask) >> shift;
+            T o;
+            memcpy(&o, &bits, sizeof(T));
+            const T n = OP(o, v);
+            unsigned nbits = 0;
+            memcpy(&nbits, &n, sizeof(T));
+            old = atomicCAS(w, seen, (seen & ~mask) | (nbits << shift & mask));
+        } while (old != seen);
+    }
+}
+
+DPP_FN long long dpp_add_i64(long long a, long long b) { return a + b; }
+
+/* A sort key's bits as an unsigned integer in the language's order (as
+ * runtime/sort.c maps them): integers by value, false before true, floats
+ * in IEEE total order with -0 before +0 and every NaN after every number,
+ * NaNs equal among themselves. */
+DPP_FN unsigned dpp_key_bool(const void *p) { return *(const unsigned char *)p != 0; }
+DPP_FN unsigned dpp_key_u8(const void *p) { return *(const unsigned char *)p; }
+DPP_FN unsigned dpp_key_u16(const void *p)
+{
+    unsigned short v;
+    memcpy(&v, p, 2);
+    return v;
+}
+DPP_FN unsigned dpp_key_i32(const void *p)
+{
+    unsigned v;
+    memcpy(&v, p, 4);
+    return v ^ 0x80000000u;
+}
+DPP_FN unsigned long long dpp_key_i64(const void *p)
+{
+    unsigned long long v;
+    memcpy(&v, p, 8);
+    return v ^ 0x8000000000000000ull;
+}
+DPP_FN unsigned dpp_key_f16(const void *p)
+{
+    unsigned short v;
+    memcpy(&v, p, 2);
+    if ((v & 0x7fffu) > 0x7c00u)
+        return 0xffffu;
+    return v & 0x8000u ? (unsigned short)~v : (unsigned)(v | 0x8000u);
+}
+DPP_FN unsigned dpp_key_f32(const void *p)
+{
+    unsigned v;
+    memcpy(&v, p, 4);
+    if ((v & 0x7fffffffu) > 0x7f800000u)
+        return 0xffffffffu;
+    return v & 0x80000000u ? ~v : v | 0x80000000u;
+}
+DPP_FN unsigned long long dpp_key_f64(const void *p)
+{
+    unsigned long long v;
+    memcpy(&v, p, 8);
+    if ((v & 0x7fffffffffffffffull) > 0x7ff0000000000000ull)
+        return ~0ull;
+    return v & 0x8000000000000000ull ? ~v : v | 0x8000000000000000ull;
+}
+
+/* Every pass's digit counted at once: hist[pass * 256 + digit]. */
+#define DPP_SORT_THREADS 256
+template <typename T, typename K, K (*KEY)(const void *), int PASSES>
+__device__ void dpp_sort_hist(const T *in, long long n, unsigned long long *hist)
+{
+    __shared__ unsigned h[PASSES * 256];
+    for (int j = threadIdx.x; j < PASSES * 256; j += DPP_SORT_THREADS)
+        h[j] = 0;
+    __syncthreads();
+    const long long stride = (long long)gridDim.x * DPP_SORT_THREADS;
+    for (long long i = (long long)blockIdx.x * DPP_SORT_THREADS + threadIdx.x; i < n; i += stride) {
+        const K k = KEY(&in[i]);
+#pragma unroll
+        for (int p = 0; p < PASSES; p++)
+            atomicAdd(&h[p * 256 + (unsigned)(k >> (8 * p) & 255u)], 1u);
+    }
+    __syncthreads();
+    for (int j = threadIdx.x; j < PASSES * 256; j += DPP_SORT_THREADS)
+        if (h[j])
+            atomicAdd(&hist[j], (unsigned long long)h[j]);
+}
+
+/* One pass of the LSD radix sort: the elements of in moved to out, stably
+ * by their digit at shift, start[digit] being where the digit's elements
+ * begin.  One block a tile (tickets in order), one thread a digit.  Each
+ * warp ranks its part of the tile (contiguous, its lanes striped over it)
+ * in order by matching digits across lanes; the warps' counts give each
+ * element its place among the tile's elements of its digit.  The tile's
+ * count of each digit is published in tile_state[tile * 256 + digit]
+ * (flag bits: 1 its own count, 2 with every tile's before it) and each
+ * digit's thread looks back over the tiles before for theirs (decoupled
+ * look-back, as the onesweep sort of Adinets and Merrill 2022).  The tile
+ * is then put in digit order in shared memory and written out, each
+ * digit's run to its place. */
+template <typename T, typename K, K (*KEY)(const void *), int ITEMS, typename W>
+__device__ void dpp_sort_pass(const T *in, T *out, long long n, int shift, const unsigned long long *start,
+                              W *tile_state, unsigned *ticket)
+{
+    constexpr int THREADS = DPP_SORT_THREADS, WARPS = THREADS / 32, TILE = THREADS * ITEMS;
+    constexpr W OWN = (W)1 << (sizeof(W) * 8 - 2), ALL = (W)2 << (sizeof(W) * 8 - 2), VALUE = OWN - 1;
+    __shared__ unsigned counts[WARPS][256];
+    __shared__ unsigned tile_start[256];
+    __shared__ long long place[256];
+    __shared__ unsigned warp_sum[WARPS];
+    __shared__ unsigned tile_sh;
+    __shared__ T stage[TILE];
+    const int warp = threadIdx.x >> 5, lane = threadIdx.x & 31;
+    if (threadIdx.x == 0) {
+        tile_sh = atomicAdd(ticket, 1u);
+        if (tile_sh == gridDim.x - 1)
+            *ticket = 0; /* the last tile handed out: ready for the next launch */
+    }
+    for (int j = threadIdx.x; j < WARPS * 256; j += THREADS)
+        (&counts[0][0])[j] = 0;
+    __syncthreads();
+    const long long tile = tile_sh, first = tile * TILE;
+    T x[ITEMS];
+    unsigned d[ITEMS], r[ITEMS];
+#pragma unroll
+    for (int i = 0; i < ITEMS; i++) {
+        const long long at = first + warp * 32 * ITEMS + i * 32 + lane;
+        d[i] = 256u + lane; /* past the end: a digit of its own, counted nowhere */
+        if (at < n) {
+            x[i] = in[at];
+            d[i] = (unsigned)(KEY(&x[i]) >> shift & 255u);
+        }
+    }
+#pragma unroll
+    for (int i = 0; i < ITEMS; i++) {
+        const unsigned peers = __match_any_sync(0xffffffffu, d[i]);
+        const int leader = __ffs(peers) - 1;
+        unsigned before = 0;
+        if (lane == leader && d[i] < 256u) {
+            before = counts[warp][d[i]];
+            counts[warp][d[i]] = before + __popc(peers);
+        }
+        before = __shfl_sync(0xffffffffu, before, leader);
+        r[i] = before + __popc(peers & ((1u << lane) - 1u));
+        __syncwarp();
+    }
+    __syncthreads();
+    /* thread dg: digit dg's count in the tile, the warps' starts within it */
+    const int dg = threadIdx.x;
+    unsigned total = 0;
+    for (int w = 0; w < WARPS; w++) {
+        const unsigned c = counts[w][dg];
+        counts[w][dg] = total;
+        total += c;
+    }
+    W *mine = tile_state + tile * 256 + dg;
+    long long prefix = 0;
+    if (tile == 0) {
+        *(volatile W *)mine = ALL | (W)total;
+    } else {
+        *(volatile W *)mine = OWN | (W)total;
+        for (long long p = tile - 1;; p--) {
+            W w;
+            while ((w = *(volatile W *)&tile_state[p * 256 + dg]) == 0) {
+            }
+            prefix += (long long)(w & VALUE);
+            if (w & ALL)
+                break;
+        }
+        *(volatile W *)mine = ALL | (W)(prefix + total);
+    }
+    /* the digits' starts within the tile: an exclusive scan over digits */
+    unsigned v = total;
+#pragma unroll
+    for (int o = 1; o < 32; o <<= 1) {
+        const unsigned y = __shfl_up_sync(0xffffffffu, v, o);
+        if (lane >= o)
+            v += y;
+    }
+    if (lane == 31)
+        warp_sum[warp] = v;
+    __syncthreads();
+    unsigned before = 0;
+    for (int w = 0; w < warp; w++)
+        before += warp_sum[w];
+    const unsigned own_start = before + v - total;
+    tile_start[dg] = own_start;
+    place[dg] = (long long)start[dg] + prefix - (long long)own_start;
+    __syncthreads();
+#pragma unroll
+    for (int i = 0; i < ITEMS; i++)
+        if (d[i] < 256u)
+            stage[tile_start[d[i]] + counts[warp][d[i]] + r[i]] = x[i];
+    __syncthreads();
+    const int count = (int)(n - first < TILE ? n - first : TILE);
+    for (int j = threadIdx.x; j < count; j += THREADS) {
+        const T y = stage[j];
+        out[place[(unsigned)(KEY(&y) >> shift & 255u)] + j] = y;
+    }
+}

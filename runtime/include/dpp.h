@@ -239,7 +239,10 @@ dpp_status dpp_run_into(dpp_program *program, const char *entry, const dpp_value
  * and every output's data is a device pointer (CUdeviceptr, as from
  * cudaMalloc in this process's primary context), used in place; nothing is
  * copied between host and device but scalar results.  For benchmarks and
- * for pipelines whose data stays on the GPU. */
+ * for pipelines whose data stays on the GPU.  A part of the result whose
+ * length the program computes (a filter's) is given at its bound's length
+ * (the filter's input's) and holds the result at its start; the program
+ * returns the length too (len) where the caller needs it. */
 dpp_status dpp_run_device(dpp_program *program, const char *entry, const dpp_value *args, int nargs,
                           dpp_value *outputs, int noutputs, dpp_value *result);
 

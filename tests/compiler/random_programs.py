@@ -169,8 +169,8 @@ class Gen:
         choice = r.choice(["map1", "map2", "gather", "scan", "exscan", "reduce", "tuple_reduce", "rows_reduce",
                            "rows_scan", "rows_map", "loop_elementwise", "loop_stencil", "scalar_loop", "replicate",
                            "ordered", "reduce_of_scan", "normalize", "hist", "scatter", "filter", "sort", "sort_by_key", "rows_sort"])
-        if choice in ("hist", "scatter", "filter", "sort", "sort_by_key", "rows_sort") and on_cuda:
-            choice = "map1"  # the CUDA target does not compile them yet
+        if choice == "rows_sort" and on_cuda:
+            choice = "sort"  # the CUDA target does not compile a segmented sort yet
         if choice == "ordered" and T != "f32":
             choice = "reduce"
         if choice == "tuple_reduce" and T != "f32":

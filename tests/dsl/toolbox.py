@@ -210,15 +210,21 @@ check("...and a scan may use it (it is associative; scans keep the order)", "war
 # the compiled targets refuse what they cannot compile yet, with the location
 for target in ["cpu", "cuda"]:
     if target == "cuda":
-        what = "scatter runs on the interpreter and the CPU target only so far"
-        r = subprocess.run([dppc, "--emit=cuda", program, "--entry", "put"], capture_output=True, text=True, timeout=60)
-        check(f"--emit=cuda: {what}", r.returncode == 1 and what in r.stderr and "t.dpp:4:" in r.stderr,
+        # the CUDA dialect prints scatters, filters and sorts (their kernels and phases) ...
+        for entry, phase in [("put", "_claim("), ("keep", "_L"), ("sort_f32", "_sort_pass64(")]:
+            r = subprocess.run([dppc, "--emit=cuda", program, "--entry", entry], capture_output=True, text=True,
+                               timeout=60)
+            check(f"--emit=cuda --entry {entry}", r.returncode == 0 and phase in r.stdout, r.stderr[-300:])
+        # ... but not a segmented sort yet: refused where it is
+        what = "a sort inside a map (a segmented sort) runs on the interpreter and the CPU target only so far"
+        line = next(i + 1 for i, text in enumerate(open(program)) if text.startswith("entry sort_planes"))
+        r = subprocess.run([dppc, "--emit=cuda", program, "--entry", "sort_planes"], capture_output=True, text=True,
+                           timeout=60)
+        check(f"--emit=cuda: {what}", r.returncode == 1 and what in r.stderr and f"t.dpp:{line}:" in r.stderr,
               r.stderr[-300:])
-    for entry, what in [("total", "extent depends on an index or on computed data")] + (
-            [("keep", "filter runs on the interpreter and the CPU target only so far"),
-             ("sort_f32", "sort runs on the interpreter and the CPU target only so far")] if target == "cuda" else []):
-        r = subprocess.run([dppc, "--emit=" + ("c" if target == "cpu" else "cuda"), program], capture_output=True,
-                           text=True, timeout=60)
+    for entry, what in [("total", "extent depends on an index or on computed data")]:
+        r = subprocess.run([dppc, "--emit=" + ("c" if target == "cpu" else "cuda"), program, "--entry", entry],
+                           capture_output=True, text=True, timeout=60)
         check(f"--emit for {target}: {what}", r.returncode == 1 and what in r.stderr and "t.dpp:" in r.stderr,
               r.stderr[-300:])
 r = subprocess.run([dppc, "run", program, "--entry", "total", save("x", i32(2, 3)), "--target=cpu"],

@@ -172,13 +172,14 @@ def render_over():
 # ---- dsl/examples/toolbox ----
 # On the interpreter each entry gives NumPy's answer at sizes 0, 1, odd and
 # large.  The CPU target runs the entries whose constructs it compiles
-# (all of them so far) and must give the same answers; for
-# the others, and on CUDA for all of them so far, a compiled target must
-# refuse the program with a located error.
+# (all of them so far) and CUDA all but the segmented sort, and each must
+# give the same answers; for the others a compiled target must refuse the
+# program with a located error.
 SIZES = [0, 1, 7, 1001, 1 << 20]
 CPU_TOOLBOX = {("histogram", "counts"), ("histogram", "weighted"), ("counting_sort", "counting_sort"),
                ("sort", "sort_f32"), ("sort", "argsort"), ("sort", "sort_i32"), ("sort", "by_key"), ("sort", "sort_rows"),
                ("filter", "positive"), ("filter", "kept"), ("filter", "evens_first"), ("filter", "nonzero")}
+CUDA_TOOLBOX = CPU_TOOLBOX - {("sort", "sort_rows")}
 REFUSALS = ("runs on the interpreter only so far", "the CUDA target does not support it yet")
 
 
@@ -190,7 +191,8 @@ def toolbox(program, entry, *args, outputs=1):
     outs = [os.path.join(work, f"{program}_{entry}_{i}.npy") for i in range(outputs)]
     cmd = [dppc, "run", path, "--entry", entry, *map(str, args), *sum((["-o", o] for o in outs), []), *target]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    runs = target == TARGETS[0] or (COMPILED == "--target=cpu" and (program, entry) in CPU_TOOLBOX)
+    runs = (target == TARGETS[0] or (COMPILED == "--target=cpu" and (program, entry) in CPU_TOOLBOX) or
+            (COMPILED == "--target=cuda" and (program, entry) in CUDA_TOOLBOX))
     if not runs:
         if r.returncode == 1 and any(m in r.stderr for m in REFUSALS) and f"{program}.dpp:" in r.stderr:
             passed += 1

@@ -35,6 +35,7 @@ def dppc_run(*args, env=None):
 
 
 programs = sorted(glob.glob(os.path.join(root, "dsl/examples/*.dpp")) +
+                  glob.glob(os.path.join(root, "dsl/examples/toolbox/*.dpp")) +
                   glob.glob(os.path.join(root, "tests/golden/run/*.dpp")) +
                   glob.glob(os.path.join(root, "bench/cpu/*.dpp")) +
                   glob.glob(os.path.join(root, "bench/gpu/*.dpp")) +
@@ -51,6 +52,10 @@ for path in programs:
             for arch in ("sm_90", "compute_90"):
                 r = dppc_run("--emit=ptx", path, "--entry", entry, f"--arch={arch}", *extra)
                 name = f"{os.path.relpath(path, root)}:{entry} {' '.join(extra)} {arch}"
+                if r.returncode == 1 and "the CUDA target does not support it yet" in r.stderr:
+                    # refused, located (what only the CPU compiles so far)
+                    check(name + " refused", re.search(r"\.dpp:\d+:\d+: error", r.stderr) is not None, r.stderr[-500:])
+                    continue
                 ok = r.returncode == 0 and ".target sm_90" in r.stdout
                 found = len(re.findall(r"^\.visible \.entry \w+_L\d+_k\d+\(", r.stdout, re.M))
                 check(name, ok and found == kernels and kernels > 0,
