@@ -640,12 +640,12 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, Diag *diag)
     E->var_depth = calloc((size_t)ir->nvars + 1, sizeof(int));
     if (!E->emitted || !E->recomputed || !E->uses_buffer || !E->vec_load || !E->vec_store || !E->let_value || !E->var_depth ||
         !E->uses_host || !E->uses_extent)
-        abort();
+        dsl_out_of_memory();
     int ntex = 0;
     if (dialect == DIALECT_CUDA && ir->options.texture) {
         E->tex_slot = calloc((size_t)ir->nnodes + 1, sizeof(int));
         if (!E->tex_slot)
-            abort();
+            dsl_out_of_memory();
         ntex = abi_texture_slots(ir, E->tex_slot);
     }
     Buf ops = {0}, kernels = {0};

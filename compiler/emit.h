@@ -47,7 +47,7 @@ static inline void bvprintf(Buf *b, const char *fmt, va_list ap)
             cap *= 2;
         char *grown = realloc(b->data, cap);
         if (!grown)
-            abort();
+            dsl_out_of_memory();
         b->data = grown;
         b->cap = cap;
     }

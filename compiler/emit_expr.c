@@ -137,7 +137,7 @@ void emit_define_var(Emit *E, int var)
         E->scope_cap = E->scope_cap ? 2 * E->scope_cap : 64;
         int *grown = realloc(E->scope, sizeof(int) * (size_t)E->scope_cap);
         if (!grown)
-            abort();
+            dsl_out_of_memory();
         E->scope = grown;
     }
     E->scope[E->nscope++] = var;

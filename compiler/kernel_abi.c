@@ -143,7 +143,7 @@ size_t abi_args_size(const IrProgram *ir)
     if (ir->options.texture) {
         int *slot = calloc((size_t)ir->nnodes + 1, sizeof(int));
         if (!slot)
-            abort();
+            dsl_out_of_memory();
         size += ABI_POINTER_BYTES * (size_t)abi_texture_slots(ir, slot);
         free(slot);
     }

@@ -1728,7 +1728,7 @@ static void check_recursion(Checker *c)
     int *stack = calloc((size_t)n, sizeof(int));
     CallEdge **iter = calloc((size_t)n, sizeof(CallEdge *));
     if (!state || !stack || !iter)
-        abort();
+        dsl_out_of_memory();
     for (int root = 0; root < n; root++) {
         if (state[root])
             continue;

@@ -10,6 +10,7 @@
 #ifndef DPP_DSL_H
 #define DPP_DSL_H
 
+#include <setjmp.h>
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
@@ -20,7 +21,15 @@
 typedef struct Arena Arena;
 Arena *arena_new(void);
 void arena_free(Arena *arena);
-void *arena_alloc(Arena *arena, size_t size); /* zeroed; aborts on OOM */
+void *arena_alloc(Arena *arena, size_t size); /* zeroed; dsl_out_of_memory when none is left */
+
+/* Out of memory where the front end, the compiler or the interpreter has no
+ * error path (an arena's chunk, a source's line table, a value): a jump
+ * to the innermost recovery point of this thread (the library's calls set
+ * one with dsl_oom_swap and setjmp, and return DPP_ERROR_MEMORY), or, with
+ * none (the command-line tools), a message on stderr and abort. */
+jmp_buf *dsl_oom_swap(jmp_buf *target); /* sets the recovery point; returns the one before */
+_Noreturn void dsl_out_of_memory(void);
 char *arena_strndup(Arena *arena, const char *s, size_t n);
 
 /* ---- source and diagnostics ------------------------------------------ */

@@ -92,7 +92,7 @@ static TupleValue *tuple_new(int count)
 {
     TupleValue *t = calloc(1, sizeof *t + sizeof(Value) * (size_t)count);
     if (!t)
-        abort();
+        dsl_out_of_memory();
     t->refcount = 1;
     t->count = count;
     return t;
@@ -191,7 +191,7 @@ Array *array_new(Interp *I, Type *elem, int rank, const int64_t *shape)
 {
     Array *a = calloc(1, sizeof *a);
     if (!a)
-        abort();
+        dsl_out_of_memory();
     a->refcount = 1;
     a->elem = elem;
     a->rank = rank;
@@ -330,7 +330,7 @@ static Value outer_get(Array *a, int64_t i)
         return element_get(a, i);
     Array *row = calloc(1, sizeof *row);
     if (!row)
-        abort();
+        dsl_out_of_memory();
     int64_t per = row_count(a);
     *row = *a;
     row->refcount = 1;
@@ -1523,7 +1523,7 @@ Interp *interp_new(const Program *program, const Source *source, InterpOptions o
 {
     Interp *I = calloc(1, sizeof *I);
     if (!I)
-        abort();
+        dsl_out_of_memory();
     I->program = program;
     I->source = source;
     I->options = options;
@@ -1532,11 +1532,11 @@ Interp *interp_new(const Program *program, const Source *source, InterpOptions o
     I->constants = calloc((size_t)n + 1, sizeof(Value));
     I->constant_ready = calloc((size_t)n + 1, sizeof(bool));
     if (!I->frames || !I->constants || !I->constant_ready)
-        abort();
+        dsl_out_of_memory();
     for (int i = 0; i < n; i++) {
         I->frames[i] = calloc((size_t)program->decls[i]->slot_count + 1, sizeof(Value));
         if (!I->frames[i])
-            abort();
+            dsl_out_of_memory();
     }
     return I;
 }

@@ -326,7 +326,7 @@ static int parse_list(Parser *p, TokenKind close, const char *close_text, Expr *
                 capacity = capacity ? capacity * 2 : 4;
                 Expr **bigger = realloc(items, sizeof(Expr *) * (size_t)capacity);
                 if (!bigger)
-                    abort();
+                    dsl_out_of_memory();
                 items = bigger;
             }
             items[count++] = e;
@@ -406,7 +406,7 @@ static Expr *parse_block(Parser *p)
             Pattern **pp = realloc(patterns, sizeof(Pattern *) * (size_t)capacity);
             Expr **vv = realloc(values, sizeof(Expr *) * (size_t)capacity);
             if (!pp || !vv)
-                abort();
+                dsl_out_of_memory();
             patterns = pp;
             values = vv;
         }
@@ -884,7 +884,7 @@ Program *parse_program(Arena *arena, const Source *source, const TokenList *toke
             if ((!d || p.panic) && name->kind == TOK_IDENT) {
                 const char **bigger = realloc(broken, sizeof(char *) * (size_t)(broken_count + 1));
                 if (!bigger)
-                    abort();
+                    dsl_out_of_memory();
                 broken = bigger;
                 broken[broken_count++] = token_text(&p, name);
             }
@@ -893,7 +893,7 @@ Program *parse_program(Arena *arena, const Source *source, const TokenList *toke
                     capacity = capacity ? capacity * 2 : 16;
                     Decl **bigger = realloc(decls, sizeof(Decl *) * (size_t)capacity);
                     if (!bigger)
-                        abort();
+                        dsl_out_of_memory();
                     decls = bigger;
                 }
                 d->index = count;

@@ -17,7 +17,7 @@ static Source *source_finish(const char *path, char *text, size_t length)
 {
     Source *source = calloc(1, sizeof *source);
     if (!source)
-        abort();
+        dsl_out_of_memory();
     source->path = strdup(path);
     source->text = text;
     source->length = (int32_t)length;
@@ -26,7 +26,7 @@ static Source *source_finish(const char *path, char *text, size_t length)
         lines += text[i] == '\n';
     source->line_starts = malloc(sizeof(int32_t) * (size_t)lines);
     if (!source->path || !source->line_starts)
-        abort();
+        dsl_out_of_memory();
     source->line_starts[0] = 0;
     int32_t line = 1;
     for (size_t i = 0; i < length; i++)
@@ -42,7 +42,7 @@ Source *source_from_memory(const char *path, const char *data, size_t length)
         return NULL;
     char *text = malloc(length + 1);
     if (!text)
-        abort();
+        dsl_out_of_memory();
     if (length)
         memcpy(text, data, length);
     text[length] = 0;
@@ -68,7 +68,7 @@ Source *source_load(const char *path, FILE *err)
     size_t capacity = 4096, length = 0;
     char *text = malloc(capacity + 1);
     if (!text)
-        abort();
+        dsl_out_of_memory();
     for (;;) {
         if (length == capacity) {
             if (capacity >= SOURCE_MAX_BYTES) {
@@ -81,7 +81,7 @@ Source *source_load(const char *path, FILE *err)
             capacity *= 2;
             char *bigger = realloc(text, capacity + 1);
             if (!bigger)
-                abort();
+                dsl_out_of_memory();
             text = bigger;
         }
         size_t got = fread(text + length, 1, capacity - length, f);

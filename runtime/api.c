@@ -304,11 +304,36 @@ static dpp_status compile_typed(dpp_context *c, const char *path, const char *te
 /* fn(job) on the library's own stack (runtime_on_stack: the compiler's
  * passes and the interpreter recurse as deep as the program nests); the
  * status fn left in *status, or an error when no thread could start. */
+typedef struct {
+    void (*fn)(void *);
+    void *job;
+    bool out_of_memory;
+} GuardedJob;
+
+/* fn(job) with a recovery point for memory the front end, the compiler or
+ * the interpreter could not get (dsl_out_of_memory): what it had built is
+ * left to leak rather than the process aborted.  No lock is held where
+ * they allocate, and the thread ends after it. */
+static void guarded_job(void *arg)
+{
+    GuardedJob *g = arg;
+    jmp_buf here;
+    jmp_buf *before = dsl_oom_swap(&here);
+    if (setjmp(here) == 0)
+        g->fn(g->job);
+    else
+        g->out_of_memory = true;
+    dsl_oom_swap(before);
+}
+
 static dpp_status on_stack(dpp_context *c, void (*fn)(void *), void *job, const dpp_status *status)
 {
-    if (!runtime_on_stack(fn, job))
+    GuardedJob g = {fn, job, false};
+    if (!runtime_on_stack(guarded_job, &g))
         return fail(c, DPP_ERROR_MEMORY, "cannot start a thread with %zu MB of stack to compile or interpret on",
                     RUNTIME_STACK_BYTES >> 20);
+    if (g.out_of_memory)
+        return fail(c, DPP_ERROR_MEMORY, "out of memory in the compiler or the interpreter");
     return *status;
 }
 
@@ -428,6 +453,18 @@ dpp_status dpp_compile_checked(dpp_context *c, const struct Source *source, cons
     return on_stack(c, compile_checked_job, &job, &job.status);
 }
 
+typedef struct {
+    const char *path;
+    FILE *err;
+    Source *source;
+} LoadJob;
+
+static void load_job(void *arg)
+{
+    LoadJob *j = arg;
+    j->source = source_load(j->path, j->err);
+}
+
 dpp_status dpp_compile_file(dpp_context *c, const char *path, dpp_program **out)
 {
     *out = NULL;
@@ -436,8 +473,15 @@ dpp_status dpp_compile_file(dpp_context *c, const char *path, dpp_program **out)
     FILE *err = open_memstream(&msg, &len);
     if (!err)
         return fail(c, DPP_ERROR_MEMORY, "out of memory");
-    Source *s = source_load(path, err);
+    LoadJob job = {path, err, NULL};
+    GuardedJob g = {load_job, &job, false};
+    guarded_job(&g); /* on this thread: reading needs no deep stack */
+    Source *s = job.source;
     fclose(err);
+    if (g.out_of_memory) {
+        free(msg);
+        return fail(c, DPP_ERROR_MEMORY, "out of memory reading %s", path);
+    }
     if (!s) {
         set_message(c, msg, "cannot read the program");
         free(msg);

@@ -395,8 +395,11 @@ CudaEntry *cuda_entry_new(CudaTarget *t, IrProgram *ir, const char *code, const 
     }
     if (ir->options.texture) {
         e->tex_slot = calloc((size_t)ir->nnodes + 1, sizeof(int));
-        if (!e->tex_slot)
-            abort();
+        if (!e->tex_slot) {
+            snprintf(err, err_size, "out of memory loading entry '%s'", ir->entry->name);
+            cuda_entry_free(e);
+            return NULL;
+        }
         e->ntex = abi_texture_slots(ir, e->tex_slot);
     }
     st->load_ms += runtime_now_ms() - t0;
@@ -1217,15 +1220,20 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
     CudaRun R = {.t = t, .e = e, .async = mode == RUN_QUEUED, .source = source};
     R.tex = calloc((size_t)e->ntex + 1, sizeof(Texture));
     R.produced = calloc((size_t)ir->nnodes + 1, sizeof(bool));
-    if (!R.tex || !R.produced)
-        abort();
     static const ExecBackend be = {cuda_alloc, cuda_release, cuda_copy, cuda_launch, cuda_describe_memory,
                                    cuda_finish};
     void **dev_in = calloc((size_t)ninputs + 1, sizeof(void *));
     void **dev_out = calloc((size_t)ir->noutputs + 1, sizeof(void *));
     bool *given = calloc((size_t)ir->noutputs + 1, sizeof(bool));
-    if (!dev_in || !dev_out || !given)
-        abort();
+    if (!R.tex || !R.produced || !dev_in || !dev_out || !given) {
+        free(R.tex);
+        free(R.produced);
+        free(dev_in);
+        free(dev_out);
+        free(given);
+        snprintf(err, err_size, "out of memory for a run's bookkeeping");
+        return DPP_ERROR_MEMORY;
+    }
     for (int o = 0; o < ir->noutputs; o++)
         if (mode != RUN_HOST && outputs[o]) {
             dev_out[o] = outputs[o]; /* the caller's device memory, written in place */
@@ -1274,8 +1282,11 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
             continue;
         int64_t size = ir_node_bytes(ir, ir->outputs[o], hosts);
         outputs[o] = malloc(size > 0 ? (size_t)size : 1);
-        if (!outputs[o])
-            abort();
+        if (!outputs[o]) {
+            snprintf(err, err_size, "out of memory: %lld bytes for result %d", (long long)size, o + 1);
+            st = DPP_ERROR_MEMORY;
+            break;
+        }
         if (size > 0 && dev_out[o]) {
             CUresult r = cu.MemcpyDtoH(outputs[o], (CUdeviceptr)dev_out[o], (size_t)size);
             if (r != CUDA_SUCCESS) {

@@ -163,7 +163,7 @@ static int run_piped(char *const argv[], const char *input, size_t input_len, ch
     size_t written = 0, cap[2] = {0, 0}, len[2] = {0, 0};
     char *buf[2] = {NULL, NULL};
     int rfd[2] = {out_pipe[0], err_pipe[0]};
-    bool open_r[2] = {true, true};
+    bool open_r[2] = {true, true}, starved = false;
     int wfd = in_pipe[1];
     fcntl(wfd, F_SETFL, O_NONBLOCK);
     while (open_r[0] || open_r[1] || wfd >= 0) {
@@ -203,8 +203,12 @@ static int run_piped(char *const argv[], const char *input, size_t input_len, ch
             if (len[i] + 65536 > cap[i]) {
                 cap[i] = cap[i] ? 2 * cap[i] : 1 << 20;
                 char *g = realloc(buf[i], cap[i]);
-                if (!g)
-                    abort();
+                if (!g) { /* out of memory: stop reading; the compiler gets EPIPE */
+                    starved = true;
+                    close(rfd[i]);
+                    open_r[i] = false;
+                    continue;
+                }
                 buf[i] = g;
             }
             ssize_t r = read(rfd[i], buf[i] + len[i], cap[i] - len[i] - 1);
@@ -223,6 +227,12 @@ static int run_piped(char *const argv[], const char *input, size_t input_len, ch
     int status = 0;
     while (waitpid(pid, &status, 0) < 0 && errno == EINTR)
         ;
+    if (starved) {
+        free(buf[0]);
+        free(buf[1]);
+        set_error(err, err_size, "out of memory for the output of the C compiler %s", argv[0]);
+        return -1;
+    }
     if (buf[1])
         buf[1][len[1]] = 0;
     *out = buf[0];
@@ -352,9 +362,10 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
         } else {
             *size = LLVMGetBufferSize(obj);
             result = malloc(*size);
-            if (!result)
-                abort();
-            memcpy(result, LLVMGetBufferStart(obj), *size);
+            if (result)
+                memcpy(result, LLVMGetBufferStart(obj), *size);
+            else
+                set_error(err, err_size, "out of memory for %zu bytes of object code", *size);
             LLVMDisposeMemoryBuffer(obj);
         }
     }
@@ -501,8 +512,11 @@ static JitModule *jit_link(char *object, size_t size, char *err, size_t err_size
         return NULL;
     }
     JitModule *m = calloc(1, sizeof *m);
-    if (!m)
-        abort();
+    if (!m) {
+        LLVMOrcDisposeLLJIT(jit);
+        set_error(err, err_size, "out of memory loading the kernels");
+        return NULL;
+    }
     m->jit = jit;
     return m;
 }

@@ -30,6 +30,11 @@ dpp_unit_test(test_interp dsl/test_interp.c)
 set_tests_properties(unit/test_interp PROPERTIES LABELS accuracy)
 dpp_unit_test(test_npy runtime/test_npy.c)
 dpp_unit_test(test_api runtime/test_api.c)
+if(DPP_TEST_HOOKS)
+  dpp_unit_test(test_oom runtime/test_oom.c)
+  # a failed compilation leaves what it had allocated
+  set_tests_properties(unit/test_oom PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
+endif()
 
 file(GLOB golden_programs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/golden/*/*.dpp)
 foreach(program ${golden_programs})

@@ -217,13 +217,20 @@ static void bench_sorts(int64_t n, bool check_only)
     double ms = check_only ? 0 : median_ms(sort_f);
     if (check_only)
         sort_f(), dpp_sync(ctx);
+    // the reference: the host's stable sort in the language's order for the
+    // hard keys; CUB's (the same order without NaNs and -0) for the timed ones
     std::vector<float> want = kf;
-    std::stable_sort(want.begin(), want.end(), [](float a, float b) { return f32_key(a) < f32_key(b); });
+    if (check_only) {
+        std::stable_sort(want.begin(), want.end(), [](float a, float b) { return f32_key(a) < f32_key(b); });
+    } else {
+        cub::DeviceRadixSort::SortKeys(tmp, tb, (float *)dkf, (float *)cub_k, (int)n);
+        want = download<float>(cub_k, n);
+    }
     bool ok = same_bits(download<float>(out_k, n).data(), want.data(), fb);
     if (check_only) {
         verdict("sort_f32", n, ok, "against a host stable sort in IEEE total order, NaNs last");
     } else {
-        emit("sort", "dpp", "f32", n, ms, ok ? 0 : 1, dpp_peak_mb(sort_f), ok ? "equal to the host's" : "DIFFERS");
+        emit("sort", "dpp", "f32", n, ms, ok ? 0 : 1, dpp_peak_mb(sort_f), ok ? "equal to CUB" : "DIFFERS FROM CUB");
         ms = median_ms([&] { cub::DeviceRadixSort::SortKeys(tmp, tb, (float *)dkf, (float *)cub_k, (int)n); });
         emit("sort", "cub", "f32", n, ms, 0, (2.0 * fb + (double)tb) / 1e6, "DeviceRadixSort::SortKeys");
     }
@@ -251,14 +258,19 @@ static void bench_sorts(int64_t n, bool check_only)
     if (check_only)
         pairs(), dpp_sync(ctx);
     std::vector<int> want_v(vi);
-    std::stable_sort(want_v.begin(), want_v.end(),
-                     [&](int a, int b) { return f32_key(kf[(size_t)a]) < f32_key(kf[(size_t)b]); });
+    if (check_only) {
+        std::stable_sort(want_v.begin(), want_v.end(),
+                         [&](int a, int b) { return f32_key(kf[(size_t)a]) < f32_key(kf[(size_t)b]); });
+    } else {
+        cub::DeviceRadixSort::SortPairs(tmp, tb, (float *)dkf, (float *)cub_k, (int *)dvi, (int *)cub_v, (int)n);
+        want_v = download<int>(cub_v, n);
+    }
     ok = same_bits(download<int>(out_v, n).data(), want_v.data(), fb) &&
          same_bits(download<float>(out_k, n).data(), want.data(), fb);
     if (check_only) {
         verdict("sort_pairs", n, ok, "against a host stable sort");
     } else {
-        emit("sort_pairs", "dpp", "f32,i32", n, ms, ok ? 0 : 1, dpp_peak_mb(pairs), ok ? "equal to the host's" : "DIFFERS");
+        emit("sort_pairs", "dpp", "f32,i32", n, ms, ok ? 0 : 1, dpp_peak_mb(pairs), ok ? "equal to CUB" : "DIFFERS FROM CUB");
         ms = median_ms([&] {
             cub::DeviceRadixSort::SortPairs(tmp, tb, (float *)dkf, (float *)cub_k, (int *)dvi, (int *)cub_v, (int)n);
         });

@@ -32,13 +32,13 @@ if [ -x $build/toolbox ]; then
   timeout 60 $build/toolbox bench/gpu/toolbox.dpp --check >"$log/check.csv" 2>&1
   note "toolbox checks: $(grep -c ',ok,' "$log/check.csv") ok, $(grep -c WRONG "$log/check.csv") wrong; $(grep -v '^check' "$log/check.csv" | tail -2 | tr '\n' ' ')"
 fi
-timeout 100 python3 tests/examples/check_examples.py "$dppc" dsl/examples >"$log/examples.log" 2>&1
-note "examples on cuda: $(tail -1 "$log/examples.log")"
-timeout 80 python3 tests/compiler/random_programs.py "$dppc" "$count" 2026 >"$log/random.log" 2>&1
-note "random programs ($count, seed 2026, interpreter vs cuda): $(tail -1 "$log/random.log")"
 if [ -x $build/toolbox ]; then
   timeout 170 $build/toolbox bench/gpu/toolbox.dpp --sizes "$sizes" --runs 10 >"$log/toolbox.csv" 2>&1
   note "benchmarks: $(grep -c ',dpp,' "$log/toolbox.csv") dpp rows, $(grep -c ',cub,' "$log/toolbox.csv") CUB rows"
 fi
+timeout 100 python3 tests/examples/check_examples.py "$dppc" dsl/examples >"$log/examples.log" 2>&1
+note "examples on cuda: $(tail -1 "$log/examples.log")"
+timeout 80 python3 tests/compiler/random_programs.py "$dppc" "$count" 2026 >"$log/random.log" 2>&1
+note "random programs ($count, seed 2026, interpreter vs cuda): $(tail -1 "$log/random.log")"
 timeout 100 python3 bench/gpu/toolbox_torch.py --sizes "$sizes" --runs 10 >"$log/torch.csv" 2>&1
 note "pytorch: $(grep -c ',torch' "$log/torch.csv") rows; $(head -1 "$log/torch.csv")"

@@ -8,7 +8,10 @@
  * AST: dpp_compile_checked), then run its entry points with values:
  * scalars, host arrays in NumPy layout, and tuples of them.  Every function reports failure by its status and a
  * message (dpp_last_error); the library never exits the process and never
- * prints on its own.
+ * prints on its own.  Memory that runs out is DPP_ERROR_MEMORY: on the
+ * device or for arrays, with nothing left behind; inside the compiler or
+ * the interpreter, with what that call had built left allocated (it
+ * cannot be freed piece by piece), the context still usable.
  *
  * Thread safety: contexts are independent.  Different threads may use
  * different contexts at the same time; one context (and its programs) is
