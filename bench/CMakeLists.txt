@@ -7,6 +7,12 @@ if(DPP_HAVE_CPU AND OpenMP_C_FOUND)
   # the hand-written baseline gets the best flags a user would give it
   set_source_files_properties(cpu/handwritten.c PROPERTIES COMPILE_OPTIONS "-O3;-march=native")
 endif()
+if(OpenMP_C_FOUND)
+  # the toolbox's operations by hand (bench/cpu/toolbox.py loads it)
+  add_library(toolbox_omp SHARED cpu/toolbox_omp.c)
+  target_link_libraries(toolbox_omp PRIVATE OpenMP::OpenMP_C)
+  target_compile_options(toolbox_omp PRIVATE -O3 -march=native)
+endif()
 
 # The runtime's host work per CUDA call, on a machine without a GPU: a
 # driver that does nothing, and the program that times calls through it.

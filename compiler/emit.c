@@ -446,6 +446,15 @@ static void mark_up_read(const IrExpr *r, void *ctx) { emit_mark_up_node(r->as.r
 void emit_mark_up_expr(const IrExpr *e, UpCtx *c) { ir_each_read(e, mark_up_read, c); }
 
 
+/* reduce_by_index n's operator adds integers (the C dialect's atomic
+ * fetch-and-add, wrapping as the language's integers do) */
+static bool op_adds_integers(Emit *E, const IrNode *n)
+{
+    int oi = ir_op_index(E->ir, n->op);
+    TypeKind tk = n->elem->kind;
+    return oi >= 0 && E->ir->opinfo[oi].adds && (tk == T_I32 || tk == T_I64 || tk == T_U8 || tk == T_U16);
+}
+
 /* CUDA: the statement that combines v into *at atomically with a
  * reduce_by_index's operator: the GPU's atomic add for an addition of a
  * type it adds, else a compare-and-swap loop. */
@@ -507,6 +516,8 @@ static void emit_hist_update(Emit *E, const IrNode *n)
     else if (E->hist_atomic && E->dialect == DIALECT_CUDA)
         line(E, "    %s", emit_atomic_update(E, n, fmt(E, "&%s[h%d]", E->hist_bins ? fmt(E, "bins%d", n->id) : out, n->id),
                                            fmt(E, "x%d", n->id)));
+    else if (E->hist_atomic && op_adds_integers(E, n))
+        line(E, "    __atomic_fetch_add(&%s[h%d], x%d, __ATOMIC_RELAXED);", out, n->id, n->id);
     else if (E->hist_atomic)
         line(E, "    DPP_ATOMIC_COMBINE(%s, &%s[h%d], x%d, %s);", T, out, n->id, n->id, emit_op_name(E, n->op));
     else

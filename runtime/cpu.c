@@ -172,6 +172,14 @@ static dpp_status launch_hist(Pool *pool, CpuKernel *ck, const IrProgram *ir, co
     if (h->kind == N_HIST) {
         parts = n / HIST_POSITIONS_PER_PARTIAL;
         parts = parts < 1 ? 1 : parts > HIST_MAX_PARTIALS ? HIST_MAX_PARTIALS : parts;
+        /* starting and merging the partials costs parts * m: at most an
+         * eighth of the positions' work, unless that leaves fewer than
+         * HIST_MIN_PARTIALS (then as many as that, or atomics) */
+        int64_t cheap = m > 0 ? n / (8 * m) : parts;
+        if (cheap < HIST_MIN_PARTIALS)
+            cheap = HIST_MIN_PARTIALS;
+        if (parts > cheap)
+            parts = cheap;
         int64_t fit = m > 0 ? HIST_PARTIAL_BYTES / (m * size) : parts;
         if (fit < HIST_MIN_PARTIALS && parts > fit && ck->atomic)
             atomic = true;

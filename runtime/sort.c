@@ -23,7 +23,7 @@
 #define SORT_MIN_CHUNK 32768
 
 /* The key in the language's order, as an unsigned integer of its width. */
-static inline uint64_t ordered_key(const unsigned char *p, TypeKind kind)
+static inline __attribute__((always_inline)) uint64_t ordered_key(const unsigned char *p, TypeKind kind)
 {
     switch (kind) {
     case T_BOOL: return p[0] != 0;
@@ -89,36 +89,65 @@ typedef struct {
     int64_t (*counts)[256]; /* per chunk: its digits' counts, then their starts */
 } Pass;
 
-static void count_chunk(void *ctx, int64_t c)
-{
-    Pass *P = ctx;
-    int64_t *count = P->counts[c];
-    memset(count, 0, sizeof P->counts[c]);
-    int64_t begin = c * P->grain, end = begin + P->grain < P->n ? begin + P->grain : P->n;
-    for (int64_t i = begin; i < end; i++)
-        count[(ordered_key(P->src + (size_t)i * P->size, P->kind) >> P->shift) & 255]++;
-}
-
-/* the element copy with a size the compiler knows, for the usual sizes */
-#define MOVE_CHUNK(SIZE)                                                                                   \
+/* A pass's two steps, made for each key kind so that the key's mapping
+ * is inlined without a switch per element: count_K counts a chunk's
+ * digits, move_K moves its elements to their places (the copy with a
+ * size the compiler knows, for the usual sizes). */
+#define MOVE_CHUNK(KIND, SIZE)                                                                             \
     for (int64_t i = begin; i < end; i++) {                                                                \
         const unsigned char *from = P->src + (size_t)i * (SIZE);                                           \
-        int64_t to = start[(ordered_key(from, P->kind) >> P->shift) & 255]++;                              \
+        int64_t to = start[(ordered_key(from, KIND) >> shift) & 255]++;                                    \
         memcpy(P->dst + (size_t)to * (SIZE), from, (SIZE));                                                \
     }
+#define PASS_STEPS(NAME, KIND)                                                                             \
+    static void count_##NAME(void *ctx, int64_t c)                                                         \
+    {                                                                                                      \
+        Pass *P = ctx;                                                                                     \
+        int64_t *count = P->counts[c];                                                                     \
+        const int shift = P->shift;                                                                        \
+        const size_t size = P->size;                                                                       \
+        memset(count, 0, sizeof P->counts[c]);                                                             \
+        int64_t begin = c * P->grain, end = begin + P->grain < P->n ? begin + P->grain : P->n;             \
+        for (int64_t i = begin; i < end; i++)                                                              \
+            count[(ordered_key(P->src + (size_t)i * size, KIND) >> shift) & 255]++;                        \
+    }                                                                                                      \
+    static void move_##NAME(void *ctx, int64_t c)                                                          \
+    {                                                                                                      \
+        Pass *P = ctx;                                                                                     \
+        int64_t *start = P->counts[c];                                                                     \
+        const int shift = P->shift;                                                                        \
+        int64_t begin = c * P->grain, end = begin + P->grain < P->n ? begin + P->grain : P->n;             \
+        switch (P->size) {                                                                                 \
+        case 1: MOVE_CHUNK(KIND, 1) break;                                                                 \
+        case 2: MOVE_CHUNK(KIND, 2) break;                                                                 \
+        case 4: MOVE_CHUNK(KIND, 4) break;                                                                 \
+        case 8: MOVE_CHUNK(KIND, 8) break;                                                                 \
+        case 16: MOVE_CHUNK(KIND, 16) break;                                                               \
+        default: MOVE_CHUNK(KIND, P->size) break;                                                          \
+        }                                                                                                  \
+    }
+PASS_STEPS(bool, T_BOOL)
+PASS_STEPS(u8, T_U8)
+PASS_STEPS(u16, T_U16)
+PASS_STEPS(i32, T_I32)
+PASS_STEPS(i64, T_I64)
+PASS_STEPS(f16, T_F16)
+PASS_STEPS(f32, T_F32)
+PASS_STEPS(f64, T_F64)
 
-static void move_chunk(void *ctx, int64_t c)
+typedef void (*ChunkStep)(void *ctx, int64_t c);
+
+static void steps_of(TypeKind kind, ChunkStep *count, ChunkStep *move)
 {
-    Pass *P = ctx;
-    int64_t *start = P->counts[c];
-    int64_t begin = c * P->grain, end = begin + P->grain < P->n ? begin + P->grain : P->n;
-    switch (P->size) {
-    case 1: MOVE_CHUNK(1) break;
-    case 2: MOVE_CHUNK(2) break;
-    case 4: MOVE_CHUNK(4) break;
-    case 8: MOVE_CHUNK(8) break;
-    case 16: MOVE_CHUNK(16) break;
-    default: MOVE_CHUNK(P->size) break;
+    switch (kind) {
+    case T_BOOL: *count = count_bool, *move = move_bool; break;
+    case T_U8: *count = count_u8, *move = move_u8; break;
+    case T_U16: *count = count_u16, *move = move_u16; break;
+    case T_I32: *count = count_i32, *move = move_i32; break;
+    case T_I64: *count = count_i64, *move = move_i64; break;
+    case T_F16: *count = count_f16, *move = move_f16; break;
+    case T_F32: *count = count_f32, *move = move_f32; break;
+    default: *count = count_f64, *move = move_f64; break;
     }
 }
 
@@ -138,7 +167,12 @@ static void each_chunk(Pool *pool, int64_t count, void (*fn)(void *ctx, int64_t 
 static bool radix_sort(Pool *pool, void *data, void *tmp, int64_t n, size_t size, TypeKind kind)
 {
     int width = key_bytes(kind);
-    int64_t chunks = n / SORT_MIN_CHUNK;
+    /* a chunk a thread: each chunk moves its elements to 256 places at
+     * once, and more chunks mean more places written at a time (the
+     * result is the same for any chunking: the sort is stable) */
+    int64_t chunks = n / SORT_MIN_CHUNK, threads = pool ? pool_size(pool) : 1;
+    if (chunks > threads)
+        chunks = threads;
     chunks = chunks < 1 ? 1 : chunks > SORT_MAX_CHUNKS ? SORT_MAX_CHUNKS : chunks;
     int64_t grain = (n + chunks - 1) / chunks;
     chunks = (n + grain - 1) / grain;
@@ -146,9 +180,11 @@ static bool radix_sort(Pool *pool, void *data, void *tmp, int64_t n, size_t size
     if (!counts)
         return false;
     Pass P = {data, tmp, n, grain, size, kind, 0, counts};
+    ChunkStep count_step, move_step;
+    steps_of(kind, &count_step, &move_step);
     for (int digit = 0; digit < width; digit++) {
         P.shift = 8 * digit;
-        each_chunk(pool, chunks, count_chunk, &P);
+        each_chunk(pool, chunks, count_step, &P);
         int64_t total[256] = {0};
         for (int64_t c = 0; c < chunks; c++)
             for (int d = 0; d < 256; d++)
@@ -165,7 +201,7 @@ static bool radix_sort(Pool *pool, void *data, void *tmp, int64_t n, size_t size
                 counts[c][d] = at;
                 at += count;
             }
-        each_chunk(pool, chunks, move_chunk, &P);
+        each_chunk(pool, chunks, move_step, &P);
         const unsigned char *s = P.src;
         P.src = P.dst;
         P.dst = (unsigned char *)s;

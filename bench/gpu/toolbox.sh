@@ -19,26 +19,26 @@ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader >"
 note "commit $(git rev-parse HEAD 2>/dev/null || echo unknown); $(date -u +%F); $(cat "$log/gpu.txt")"
 build=build-gpu
 { cmake -S . -B $build -DCMAKE_BUILD_TYPE=Release -DDPP_TESTS=OFF -DCMAKE_DISABLE_FIND_PACKAGE_LLVM=ON \
-        -DDPP_LEXER_C="$lexer" && timeout 150 cmake --build $build -j"$(nproc)"; } >"$log/build.log" 2>&1 ||
+        -DDPP_LEXER_C="$lexer" && timeout 120 cmake --build $build -j"$(nproc)"; } >"$log/build.log" 2>&1 ||
     { note "build failed: $(tail -5 "$log/build.log")"; exit 1; }
 nvcc=${NVCC:-$(command -v nvcc || echo /usr/local/cuda/bin/nvcc)}
-timeout 90 "$nvcc" -O3 -arch=sm_90 -std=c++17 -Iruntime/include bench/gpu/toolbox.cu -o $build/toolbox \
+timeout 70 "$nvcc" -O3 -arch=sm_90 -std=c++17 -Iruntime/include bench/gpu/toolbox.cu -o $build/toolbox \
     $build/runtime/libdpp_runtime.a $build/compiler/libdpp_compiler.a $build/dsl/libdpp_dsl.a -ldl -lpthread -lm \
     >>"$log/build.log" 2>&1 || note "toolbox.cu did not build: $(tail -5 "$log/build.log")"
 dppc=$PWD/$build/tools/dppc/dppc
 export DPP_CACHE_DIR=$PWD/$build/kernel-cache DPP_TEST_TARGET=cuda
 note "built: $("$dppc" --version | tail -1)"
 if [ -x $build/toolbox ]; then
-  timeout 60 $build/toolbox bench/gpu/toolbox.dpp --check >"$log/check.csv" 2>&1
+  timeout 40 $build/toolbox bench/gpu/toolbox.dpp --check >"$log/check.csv" 2>&1
   note "toolbox checks: $(grep -c ',ok,' "$log/check.csv") ok, $(grep -c WRONG "$log/check.csv") wrong; $(grep -v '^check' "$log/check.csv" | tail -2 | tr '\n' ' ')"
 fi
 if [ -x $build/toolbox ]; then
-  timeout 170 $build/toolbox bench/gpu/toolbox.dpp --sizes "$sizes" --runs 10 >"$log/toolbox.csv" 2>&1
+  timeout 100 $build/toolbox bench/gpu/toolbox.dpp --sizes "$sizes" --runs 10 >"$log/toolbox.csv" 2>&1
   note "benchmarks: $(grep -c ',dpp,' "$log/toolbox.csv") dpp rows, $(grep -c ',cub,' "$log/toolbox.csv") CUB rows"
 fi
-timeout 100 python3 tests/examples/check_examples.py "$dppc" dsl/examples >"$log/examples.log" 2>&1
+timeout 60 python3 tests/examples/check_examples.py "$dppc" dsl/examples >"$log/examples.log" 2>&1
 note "examples on cuda: $(tail -1 "$log/examples.log")"
-timeout 80 python3 tests/compiler/random_programs.py "$dppc" "$count" 2026 >"$log/random.log" 2>&1
+timeout 40 python3 tests/compiler/random_programs.py "$dppc" "$count" 2026 >"$log/random.log" 2>&1
 note "random programs ($count, seed 2026, interpreter vs cuda): $(tail -1 "$log/random.log")"
-timeout 100 python3 bench/gpu/toolbox_torch.py --sizes "$sizes" --runs 10 >"$log/torch.csv" 2>&1
+timeout 50 python3 bench/gpu/toolbox_torch.py --sizes "$sizes" --runs 10 >"$log/torch.csv" 2>&1
 note "pytorch: $(grep -c ',torch' "$log/torch.csv") rows; $(head -1 "$log/torch.csv")"
