@@ -84,6 +84,18 @@ static bool is_hist(const IrNode *n)
     return n->kind == N_HIST || n->kind == N_SCATTER || n->kind == N_SORT || n->kind == N_FILTER;
 }
 
+/* A scalar whose value is an extent (a HOST_DATA slot's node other than a
+ * filter): the runtime reads it back once its kernel has run. */
+static bool sizes_extent(const IrProgram *ir, const IrNode *n)
+{
+    if (n->kind == N_FILTER)
+        return false;
+    for (int h = 0; h < ir->nhosts; h++)
+        if (ir->hosts[h].kind == HOST_DATA && ir->hosts[h].node == n)
+            return true;
+    return false;
+}
+
 /* The latest node whose number kept (a HOST_DATA slot) n depends on: in its
  * value or in the extents it iterates; NULL for none. */
 static const IrNode *data_producer(const IrProgram *ir, const IrNode *n)
@@ -812,6 +824,7 @@ void ir_fuse(IrProgram *ir)
             for (int l = 0; l < ir->nloops; l++)
                 for (int s = 0; s < ir->loops[l]->nstate; s++)
                     keep |= ir->loops[l]->init[s] == n || ir->loops[l]->result[s] == n;
+            keep |= sizes_extent(ir, n);
             if (!keep && !sampled[n->id] && ir_cheap_map(n))
                 n->inlined = true;
         }
@@ -852,6 +865,9 @@ void ir_fuse(IrProgram *ir)
     }
     for (int i = 0; i < ir->noutputs; i++)
         ir->outputs[i]->materialised = true;
+    for (int i = 0; i < ir->nnodes; i++)
+        if (sizes_extent(ir, ir->nodes[i]))
+            ir->nodes[i]->materialised = true; /* read back by the runtime */
     mark_loop_nodes(ir);
     if (options.no_fuse)
         for (int i = 0; i < ir->nnodes; i++)

@@ -78,10 +78,97 @@ IrExpr *lw_var(Lower *L, int var)
 
 static bool depends_on_index(const IrExpr *e);
 
+/* The HOST_DATA slot that holds scalar node n's value once its kernel has
+ * run (one slot a node, so that extents made from it are one extent). */
+static int scalar_host(Lower *L, IrNode *n, const char *name)
+{
+    IrProgram *ir = L->ir;
+    for (int h = 0; h < ir->nhosts; h++)
+        if (ir->hosts[h].kind == HOST_DATA && ir->hosts[h].node == n)
+            return h;
+    int h = lw_new_host(L, HOST_DATA, n->name ? n->name : name ? name : "size", n->elem, -1, -1);
+    ir->hosts[h].node = n;
+    return h;
+}
+
+/* An extent computed by the program: each read of a top-level integer
+ * scalar node becomes its HOST_DATA slot, known once the node's kernel has
+ * run (fusion puts what it sizes in later kernels). */
+static IrExpr *data_extent_named(Lower *L, IrExpr *e, const char *name);
+
+static IrExpr *data_extent(Lower *L, IrExpr *e) { return data_extent_named(L, e, NULL); }
+
+/* name: the variable e defines, for the slot's name */
+static IrExpr *data_extent_named(Lower *L, IrExpr *e, const char *name)
+{
+    IrExpr *c = NULL;
+    switch (e->kind) {
+    case X_READ: {
+        IrNode *n = e->as.read.node;
+        if (e->as.read.count == 0 && !e->as.read.arg && n->naxes == 0 && n->kind != N_INPUT && n->loop < 0 &&
+            (n->elem->kind == T_I32 || n->elem->kind == T_I64 || n->elem->kind == T_U8 || n->elem->kind == T_U16))
+            return lw_host(L, scalar_host(L, n, name));
+        return e;
+    }
+    case X_VAR: {
+        /* a variable defined from a computed scalar is replaced by its
+         * definition, rewritten (the host evaluates variables by their
+         * definitions) */
+        IrExpr *def = L->ir->vars[e->as.var].def;
+        IrExpr *d = def ? data_extent_named(L, def, L->ir->vars[e->as.var].name) : def;
+        return d != def ? d : e;
+    }
+    case X_LET: {
+        IrExpr *b = data_extent(L, e->as.let.body), *v = data_extent(L, e->as.let.value); /* the body names the slot */
+        if (v == e->as.let.value && b == e->as.let.body)
+            return e;
+        return v != e->as.let.value ? b : e; /* the variable's uses were replaced */
+    }
+    case X_UNARY: case X_BINARY: {
+        IrExpr *a = data_extent(L, e->as.op.a), *b = e->kind == X_BINARY ? data_extent(L, e->as.op.b) : NULL;
+        if (a == e->as.op.a && b == e->as.op.b)
+            return e;
+        c = lw_mk(L, e->kind, e->type, e->range);
+        *c = *e;
+        c->as.op.a = a;
+        c->as.op.b = b;
+        return c;
+    }
+    case X_IF: {
+        IrExpr *x = data_extent(L, e->as.if_.cond), *y = data_extent(L, e->as.if_.then_),
+               *z = data_extent(L, e->as.if_.else_);
+        if (x == e->as.if_.cond && y == e->as.if_.then_ && z == e->as.if_.else_)
+            return e;
+        c = lw_mk(L, X_IF, e->type, e->range);
+        *c = *e;
+        c->as.if_.cond = x;
+        c->as.if_.then_ = y;
+        c->as.if_.else_ = z;
+        return c;
+    }
+    case X_MATH: case X_CONVERT: {
+        IrExpr *args[3] = {NULL, NULL, NULL};
+        bool same = true;
+        for (int i = 0; i < e->as.math.count; i++) {
+            args[i] = data_extent(L, e->as.math.args[i]);
+            same &= args[i] == e->as.math.args[i];
+        }
+        if (same)
+            return e;
+        c = lw_mk(L, e->kind, e->type, e->range);
+        *c = *e;
+        for (int i = 0; i < e->as.math.count; i++)
+            c->as.math.args[i] = args[i];
+        return c;
+    }
+    default: return e;
+    }
+}
+
 int lw_new_axis(Lower *L, IrExpr *extent)
 {
     IrProgram *ir = L->ir;
-    extent = lw_close_over(L, extent, 0);
+    extent = data_extent(L, lw_close_over(L, extent, 0));
     if (depends_on_index(extent))
         lw_unsupported(L, L->where, "an array whose extent depends on an index or on computed data (irregular "
                                  "nesting) is not supported by the compiled backends yet");
@@ -116,6 +203,22 @@ bool lw_same_extent(const IrProgram *ir, const IrExpr *a, const IrExpr *b)
     }
     if (a->kind == X_CONST)
         return a->as.c.i == b->as.c.i;
+    /* the same arithmetic on the same extents (m * 2 - 1 twice, m computed) */
+    if (!type_equal(a->type, b->type))
+        return false;
+    if (a->kind == X_BINARY)
+        return a->as.op.op == b->as.op.op && lw_same_extent(ir, a->as.op.a, b->as.op.a) &&
+               lw_same_extent(ir, a->as.op.b, b->as.op.b);
+    if (a->kind == X_UNARY)
+        return a->as.op.op == b->as.op.op && lw_same_extent(ir, a->as.op.a, b->as.op.a);
+    if (a->kind == X_CONVERT || a->kind == X_MATH) {
+        if (a->as.math.fn != b->as.math.fn || a->as.math.count != b->as.math.count)
+            return false;
+        for (int i = 0; i < a->as.math.count; i++)
+            if (!lw_same_extent(ir, a->as.math.args[i], b->as.math.args[i]))
+                return false;
+        return true;
+    }
     return false;
 }
 

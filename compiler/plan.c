@@ -431,9 +431,14 @@ void ir_print_plan(FILE *out, const IrProgram *ir, const Source *source, const H
         int32_t line = 0, col = 0;
         if (source && host->node->range.begin >= 0)
             source_position(source, host->node->range.begin, &line, &col);
-        fprintf(out, "the number the %s at line %d keeps is known when its kernel k%d has run; every size above that "
-                     "depends on it is its bound, %" PRId64 ", and so are the buffers the runtime allocates\n",
-                host->node->partition ? "partition" : "filter", line, host->node->kernel, hosts[h].i[0]);
+        if (host->node->kind != N_FILTER)
+            fprintf(out, "the size computed at line %d (%s) is known when its kernel k%d has run; every size above that "
+                         "depends on it is 0 here, and the runtime allocates the buffers it sizes once it is known\n",
+                    line, host->name, host->node->kernel);
+        else
+            fprintf(out, "the number the %s at line %d keeps is known when its kernel k%d has run; every size above "
+                         "that depends on it is its bound, %" PRId64 ", and so are the buffers the runtime allocates\n",
+                    host->node->partition ? "partition" : "filter", line, host->node->kernel, hosts[h].i[0]);
     }
 }
 
@@ -444,7 +449,8 @@ void ir_init_data_hosts(const IrProgram *ir, HostValue *hosts)
             continue;
         HostValue v;
         memset(&v, 0, sizeof v);
-        if (!ir_host_eval(ir, ir->hosts[h].bound, hosts, &v))
+        /* a computed scalar has no bound: 0 until it is read back */
+        if (!ir->hosts[h].bound || !ir_host_eval(ir, ir->hosts[h].bound, hosts, &v))
             v.i[0] = 0;
         hosts[h] = (HostValue){.i = {v.i[0]}, .f = {(double)v.i[0]}};
     }

@@ -358,7 +358,7 @@ static dpp_status cpu_copy(void *ctx, void *dst, const void *src, size_t size, c
 dpp_status cpu_execute(CpuEntry *entry, Pool *pool, BufferCache *cache, HostValue *hosts, void **inputs,
                        void **outputs, ExecStats *stats, const Source *source, char *err, size_t err_size)
 {
-    static const ExecBackend be = {cpu_alloc, cpu_release, cpu_copy, cpu_launch, NULL, NULL};
+    static const ExecBackend be = {cpu_alloc, cpu_release, cpu_copy, cpu_launch, NULL, NULL, NULL};
     CpuBackend cb = {entry, pool, cache};
     return plan_execute(entry->ir, &entry->order, &be, &cb, hosts, inputs, outputs, stats, source, err, err_size);
 }

@@ -492,6 +492,17 @@ static dpp_status cuda_copy(void *ctx, void *dst, const void *src, size_t size, 
     return DPP_ERROR_TARGET;
 }
 
+static dpp_status cuda_fetch(void *ctx, void *dst, const void *src, size_t size, char *err, size_t err_size)
+{
+    CudaRun *R = ctx;
+    CUresult r = cu.MemcpyDtoH(dst, (CUdeviceptr)src, size);
+    if (r == CUDA_SUCCESS)
+        return DPP_OK;
+    snprintf(err, err_size, "reading a computed size of entry '%s' from the GPU failed: %s", R->e->ir->entry->name,
+             cuda_error_text(r));
+    return DPP_ERROR_TARGET;
+}
+
 static void cuda_describe_memory(void *ctx, char *out, size_t size)
 {
     CudaRun *R = ctx;
@@ -1220,8 +1231,8 @@ dpp_status cuda_execute(CudaTarget *t, CudaEntry *e, HostValue *hosts, void **in
     CudaRun R = {.t = t, .e = e, .async = mode == RUN_QUEUED, .source = source};
     R.tex = calloc((size_t)e->ntex + 1, sizeof(Texture));
     R.produced = calloc((size_t)ir->nnodes + 1, sizeof(bool));
-    static const ExecBackend be = {cuda_alloc, cuda_release, cuda_copy, cuda_launch, cuda_describe_memory,
-                                   cuda_finish};
+    static const ExecBackend be = {cuda_alloc, cuda_release, cuda_copy, cuda_launch, cuda_describe_memory, cuda_finish,
+                                   cuda_fetch};
     void **dev_in = calloc((size_t)ninputs + 1, sizeof(void *));
     void **dev_out = calloc((size_t)ir->noutputs + 1, sizeof(void *));
     bool *given = calloc((size_t)ir->noutputs + 1, sizeof(bool));

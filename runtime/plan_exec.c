@@ -169,6 +169,65 @@ static bool check_extents(Exec *X, int loop)
     return true;
 }
 
+/* The most elements an extent the program computes may have. */
+#define COMPUTED_EXTENT_MAX ((int64_t)1 << 40)
+
+/* After kernel k: the sizes the program computed there (scalar nodes whose
+ * values are extents, HOST_DATA) read back, checked, and the buffers not
+ * yet allocated sized by them. */
+static bool read_sizes(Exec *X, const IrKernel *k)
+{
+    const IrProgram *ir = X->ir;
+    bool changed = k->strategy == STRAT_FILTER;
+    for (int h = 0; h < ir->nhosts; h++) {
+        const IrHost *host = &ir->hosts[h];
+        if (host->kind != HOST_DATA || host->node->kind == N_FILTER || host->node->kernel != k->id)
+            continue;
+        const IrNode *n = host->node;
+        size_t size = ir_type_size(n->elem);
+        unsigned char bits[8] = {0};
+        dpp_status st = X->be->fetch ? X->be->fetch(X->be_ctx, bits, X->B[n->id], size, X->err, X->err_size) : DPP_OK;
+        if (!X->be->fetch)
+            memcpy(bits, X->B[n->id], size);
+        if (st != DPP_OK) {
+            X->status = st;
+            return false;
+        }
+        int64_t v = 0;
+        switch (n->elem->kind) {
+        case T_I32: { int32_t x; memcpy(&x, bits, 4); v = x; break; }
+        case T_I64: memcpy(&v, bits, 8); break;
+        case T_U16: { uint16_t x; memcpy(&x, bits, 2); v = x; break; }
+        default: v = bits[0]; break;
+        }
+        X->hosts[h] = (HostValue){.i = {v}, .f = {(double)v}};
+        changed = true;
+    }
+    if (!changed)
+        return true;
+    /* every extent made from them: checked, then the sizes of what is to come */
+    for (int a = 0; a < ir->naxes; a++) {
+        if (ir_find(ir, a) != a || !ir_uses_data_host(ir, ir->axes[a].extent, NULL))
+            continue;
+        HostValue v;
+        if (!ir_host_eval(ir, ir->axes[a].extent, X->hosts, &v) || v.i[0] <= COMPUTED_EXTENT_MAX)
+            continue;
+        const IrNode *from = NULL;
+        ir_uses_data_host(ir, ir->axes[a].extent, &from);
+        int32_t line, col;
+        locate(X, from->range, &line, &col);
+        snprintf(X->err, X->err_size, "%s:%d:%d: runtime error: an array's length computed from this value is %lld, "
+                 "more than the %lld elements an array may have", X->source ? X->source->path : "program", line, col,
+                 (long long)v.i[0], (long long)COMPUTED_EXTENT_MAX);
+        X->status = DPP_ERROR_RUN;
+        return false;
+    }
+    for (int i = 0; i < ir->nnodes; i++)
+        if (!X->B[i] && !X->preset[i])
+            X->bytes[i] = ir_buffer_bytes(ir, ir->nodes[i], X->hosts);
+    return true;
+}
+
 static bool launch(Exec *X, const IrKernel *k)
 {
     int64_t status[3] = {0, 0, 0};
@@ -182,6 +241,8 @@ static bool launch(Exec *X, const IrKernel *k)
     }
     if (k->strategy == STRAT_FILTER) /* the size it computed, for the kernels after it */
         X->hosts[k->hist->count_host] = (HostValue){.i = {a.kept}, .f = {(double)a.kept}};
+    if (!read_sizes(X, k))
+        return false;
     if (!X->be->finish)
         X->stats->kernel_ms += runtime_now_ms() - t0;
     X->stats->kernels_launched++;

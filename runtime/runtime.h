@@ -198,6 +198,10 @@ typedef struct {
      * and early-exit count the launches accumulated, and adds the kernels' time
      * to stats->kernel_ms; false (with err, if not NULL) on a failure */
     bool (*finish)(void *ctx, int64_t *status, int64_t *counts, ExecStats *stats, char *err, size_t err_size);
+    /* copies size bytes of the target's memory at src to the host (a
+     * computed size, read back once its kernel has run); NULL where the
+     * target's memory is the host's */
+    dpp_status (*fetch)(void *ctx, void *dst, const void *src, size_t size, char *err, size_t err_size);
 } ExecBackend;
 
 /* The message of an index out of range that a run's status words report

@@ -34,6 +34,11 @@ entry split(x: [n]i32) -> ([n]i32, i32) = partition(|v| v > 2, x)
 entry by_key(k: [n]f32, v: [n](i32, f32)) -> ([n]f32, [n](i32, f32)) = sort_by_key(k, v)
 entry total(x: [n]i32) -> i32 { let m = reduce(addi, x); reduce(addi, map(|j| j, iota(m))) }
 entry sized(x: [n]i32) -> [_]i32 { let m = reduce(addi, x); map(|j| j * 2, iota(m)) }
+entry twice(x: [n]i32, v: f32) -> [_]f32 {
+    let m = reduce(addi, x) * 2 - 1;
+    map(|a, b| a + b, replicate(m, v), map(|j| f32(j), iota(m)))
+}
+entry ragged(x: [n]i32) -> [n]i32 = map(|k| reduce(addi, iota(k)), x)
 entry sort_rows(m: [r][c]f32) -> [r][c]f32 = map(|row| sort(row), m)
 entry sort_planes(v: [d][h][w]i32) -> [d][h][w]i32 = map(|p| map(|row| sort(row), p), v)
 """)
@@ -186,11 +191,25 @@ v = rng.integers(-50, 50, (3, 5, 40)).astype(np.int32)
 got = run("sort_planes", save("v", v), target="cpu")
 check("segmented sort of a volume's rows [cpu]", isinstance(got, list) and np.array_equal(got[0], np.sort(v, axis=2)),
       got)
-got = run("total", save("x", i32(2, 3)), outputs=0)
-check("a size computed by the program (iota(m), m a reduce) on the interpreter",
-      isinstance(got, str) and got.strip() == str(sum(range(5))), got)
-got = run("sized", save("x", i32(1, 2)))
-check("an entry returning [_] of a computed size", isinstance(got, list) and got[0].tolist() == [0, 2, 4], got)
+# sizes the program computes (iota(m), replicate(m, v), m from a reduce):
+# on every target, including 0 and a negative m (an empty axis, as a
+# negative extent is everywhere), fused and not
+for target in ["interp", "cpu"]:
+    for extra in ([], ["--no-fuse"]) if target == "cpu" else ([],):
+        tag = f"[{target}{' ' + extra[0] if extra else ''}]"
+        got = run("total", save("x", i32(2, 3)), outputs=0, target=target, extra=extra)
+        check(f"a size computed by the program (iota(m), m a reduce) {tag}",
+              isinstance(got, str) and got.strip() == str(sum(range(5))), got)
+        for xs, want in [((1, 2), [0, 2, 4]), ((0,), []), ((3, -4), [])]:
+            got = run("sized", save("x", i32(*xs)), target=target, extra=extra)
+            check(f"an entry returning [_] of a computed size {sum(xs)} {tag}",
+                  isinstance(got, list) and got[0].tolist() == want, got)
+        got = run("twice", save("x", i32(2, 1)), "0.5", target=target, extra=extra)
+        check(f"two arrays of one computed size zipped {tag}",
+              isinstance(got, list) and got[0].tolist() == [0.5 + j for j in range(5)], got)
+        big = run("sized", save("x", np.full(600, 2 ** 31 - 1, dtype=np.int32)), target=target, extra=extra)
+        check(f"a computed size that wraps below 0 is an empty array {tag}",
+              isinstance(big, list) and big[0].size == 0, big)
 # an operator that reduce_by_index uses must commute (its values combine in
 # any order on a parallel target): the operator checks say so, naming the call
 ops = os.path.join(work, "ops.dpp")
@@ -222,14 +241,14 @@ for target in ["cpu", "cuda"]:
                            timeout=60)
         check(f"--emit=cuda: {what}", r.returncode == 1 and what in r.stderr and f"t.dpp:{line}:" in r.stderr,
               r.stderr[-300:])
-    for entry, what in [("total", "extent depends on an index or on computed data")]:
+    for entry, what in [("ragged", "extent depends on an index or on computed data")]:
         r = subprocess.run([dppc, "--emit=" + ("c" if target == "cpu" else "cuda"), program, "--entry", entry],
                            capture_output=True, text=True, timeout=60)
         check(f"--emit for {target}: {what}", r.returncode == 1 and what in r.stderr and "t.dpp:" in r.stderr,
               r.stderr[-300:])
-r = subprocess.run([dppc, "run", program, "--entry", "total", save("x", i32(2, 3)), "--target=cpu"],
+r = subprocess.run([dppc, "run", program, "--entry", "ragged", save("x", i32(2, 3)), "--target=cpu"],
                    capture_output=True, text=True, timeout=60)
-line = next(i + 1 for i, text in enumerate(open(program)) if text.startswith("entry total"))
-check("run --target=cpu of the computed size: a located error, not a signal",
+line = next(i + 1 for i, text in enumerate(open(program)) if text.startswith("entry ragged"))
+check("run --target=cpu of an extent that depends on an element: a located error, not a signal",
       r.returncode == 1 and f"t.dpp:{line}:" in r.stderr, r.stderr[-300:])
 finish()
