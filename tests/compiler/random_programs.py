@@ -168,7 +168,8 @@ class Gen:
         r, T = self.rng, self.ty
         choice = r.choice(["map1", "map2", "gather", "scan", "exscan", "reduce", "tuple_reduce", "rows_reduce",
                            "rows_scan", "rows_map", "loop_elementwise", "loop_stencil", "scalar_loop", "replicate",
-                           "ordered", "reduce_of_scan", "normalize", "hist", "scatter", "filter", "sort", "sort_by_key", "rows_sort"])
+                           "ordered", "reduce_of_scan", "normalize", "hist", "scatter", "filter", "sort", "sort_by_key", "rows_sort",
+                           "computed_size"])
         if choice == "rows_sort" and on_cuda:
             choice = "sort"  # the CUDA target does not compile a segmented sort yet
         if choice == "ordered" and T != "f32":
@@ -199,6 +200,13 @@ class Gen:
             return self.add("array", "n", f"scatter({a}, {idx}, {vals})", [a], "scatter")
         if choice == "sort":
             return self.add("array", "n", f"sort(map(|e| {self.elem(['e'])}, {a}))", [a], "sort")
+        if choice == "computed_size":
+            # an extent the program computes: the reduce of a map over iota(m), m a reduce of the data
+            digit = "abs(e)" if T == "i32" else "i32(abs(e) * 3.0)"
+            m = f"reduce(addi, map(|e| {digit} % 5, {a}))"
+            val = "j" if T == "i32" else "f32(j) * 0.25"
+            return self.add("scalar", None, f"reduce({self.red_op()}, map(|j| {val}, iota({m})))", [a],
+                            "computed_size")
         if choice == "sort_by_key":
             b = r.choice(xs)
             return self.add("array", "n", f"sort_by_key(map(|e| {self.elem(['e'])}, {a}), {b}).{r.randint(0, 1)}",
