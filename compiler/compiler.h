@@ -265,7 +265,9 @@ typedef struct {
 /* Two extents that a zip makes one axis, which must agree when the entry
  * runs (map(f, x, y) over arrays of different lengths is an error, as the
  * interpreter reports it).  The runtime evaluates them on the host before
- * the kernels of the loop they belong to (-1: the entry) run. */
+ * the kernels of the loop they belong to (-1: the entry) run, or, for
+ * lengths the program computes (HOST_DATA), as soon as the kernels that
+ * compute them have run (before any kernel that reads the zip). */
 typedef struct {
     IrExpr *first, *other; /* the first array's extent, and another's */
     Range range;           /* the other array's argument */

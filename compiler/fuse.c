@@ -98,17 +98,36 @@ static bool sizes_extent(const IrProgram *ir, const IrNode *n)
 
 /* The latest node whose number kept (a HOST_DATA slot) n depends on: in its
  * value or in the extents it iterates; NULL for none. */
+typedef struct {
+    const IrProgram *ir;
+    const IrNode *latest;
+} Producer;
+
+/* the node of each HOST_DATA slot e reads (through variables' definitions
+ * too): the one in the latest kernel */
+static void later_producer(const IrExpr *e, void *ctx)
+{
+    Producer *P = ctx;
+    if (e->kind == X_HOST && P->ir->hosts[e->as.host].kind == HOST_DATA) {
+        const IrNode *p = P->ir->hosts[e->as.host].node;
+        if (!P->latest || p->kernel > P->latest->kernel)
+            P->latest = p;
+    }
+    if (e->kind == X_VAR && P->ir->vars[e->as.var].def)
+        later_producer(P->ir->vars[e->as.var].def, ctx);
+    ir_each_child(e, later_producer, ctx);
+}
+
 static const IrNode *data_producer(const IrProgram *ir, const IrNode *n)
 {
-    const IrNode *latest = NULL, *p;
-    if (ir_uses_data_host(ir, n->value, &p) && (!latest || p->id > latest->id))
-        latest = p;
+    Producer P = {ir, NULL};
+    if (n->value)
+        later_producer(n->value, &P);
     int it[IR_MAX_AXES + 1];
     int count = iteration_axes(n, it);
     for (int i = 0; i < count; i++)
-        if (ir_uses_data_host(ir, ir->axes[ir_find(ir, it[i])].extent, &p) && (!latest || p->id > latest->id))
-            latest = p;
-    return latest;
+        later_producer(ir->axes[ir_find(ir, it[i])].extent, &P);
+    return P.latest;
 }
 
 /* The kernel already holds work over its whole parallel space that ends in

@@ -226,9 +226,9 @@ void lw_check_extents(Lower *L, IrExpr *first, IrExpr *other, Range where)
 {
     if (lw_same_extent(L->ir, first, other))
         return;
-    if (ir_uses_data_host(L->ir, first, NULL) || ir_uses_data_host(L->ir, other, NULL)) {
+    if ((ir_uses_data_host(L->ir, first, NULL) || ir_uses_data_host(L->ir, other, NULL)) && L->loop >= 0) {
         lw_unsupported(L, where, "this zips arrays whose lengths are known only when the program runs (a "
-                                 "filter's result), which the compiled targets cannot check yet");
+                                 "filter's result) inside a loop, which the compiled targets cannot check yet");
         return;
     }
     IrProgram *ir = L->ir;

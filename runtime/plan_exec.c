@@ -31,6 +31,8 @@ typedef struct {
                           initial value in the in-place result's), or -1 */
     int current_loop;  /* the innermost host loop running, -1 at the top */
     void **preset;     /* per node: a caller's buffer for an output, or NULL */
+    bool *computed;    /* per host slot: a HOST_DATA slot whose kernel has run */
+    bool *checked;     /* per extent check: made */
     ExecStats *stats;
     int64_t in_use;
     const Source *source;
@@ -140,13 +142,39 @@ static bool check_status(Exec *X, const int64_t *status)
 
 /* The extents each zip in the loop (-1: the entry) made one axis agree, as
  * the interpreter requires: checked on the host before its kernels run. */
+/* Whether every HOST_DATA slot e reads has been computed. */
+typedef struct {
+    const Exec *X;
+    bool known;
+} KnownCtx;
+
+static void known_hosts(const IrExpr *e, void *ctx)
+{
+    KnownCtx *c = ctx;
+    if (e->kind == X_HOST && c->X->ir->hosts[e->as.host].kind == HOST_DATA && !c->X->computed[e->as.host])
+        c->known = false;
+    if (e->kind == X_VAR && c->X->ir->vars[e->as.var].def)
+        known_hosts(c->X->ir->vars[e->as.var].def, ctx);
+    ir_each_child(e, known_hosts, ctx);
+}
+
 static bool check_extents(Exec *X, int loop)
 {
     const IrProgram *ir = X->ir;
     for (int c = 0; c < ir->nchecks; c++) {
         const IrExtentCheck *k = &ir->checks[c];
-        if (k->loop != loop)
+        if (k->loop != loop || X->checked[c])
             continue;
+        /* lengths the program computes: once they are known (read_sizes) */
+        KnownCtx kc = {X, true};
+        known_hosts(k->first, &kc);
+        known_hosts(k->other, &kc);
+        if (k->when)
+            known_hosts(k->when, &kc);
+        if (!kc.known)
+            continue;
+        if (loop < 0)
+            X->checked[c] = true;
         HostValue a, b, when = {.i = {1}};
         if ((k->when && !ir_host_eval(ir, k->when, X->hosts, &when)) || !ir_host_eval(ir, k->first, X->hosts, &a) ||
             !ir_host_eval(ir, k->other, X->hosts, &b)) {
@@ -201,10 +229,16 @@ static bool read_sizes(Exec *X, const IrKernel *k)
         default: v = bits[0]; break;
         }
         X->hosts[h] = (HostValue){.i = {v}, .f = {(double)v}};
+        X->computed[h] = true;
         changed = true;
     }
+    if (k->strategy == STRAT_FILTER)
+        X->computed[k->hist->count_host] = true;
     if (!changed)
         return true;
+    /* the zips of lengths now known */
+    if (!check_extents(X, -1))
+        return false;
     /* every extent made from them: checked, then the sizes of what is to come */
     for (int a = 0; a < ir->naxes; a++) {
         if (ir_find(ir, a) != a || !ir_uses_data_host(ir, ir->axes[a].extent, NULL))
@@ -388,6 +422,8 @@ static void free_exec(Exec *X)
     free(X->pinned);
     free(X->shares);
     free(X->preset);
+    free(X->computed);
+    free(X->checked);
 }
 
 dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend *be, void *be_ctx,
@@ -413,6 +449,8 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
             if (ir->loops[l]->init_shared && ir->loops[l]->init_shared[s])
                 X.shares[ir->loops[l]->init[s]->id] = ir->loops[l]->result[s]->id;
     X.preset = calloc((size_t)nn + 1, sizeof(void *));
+    X.computed = calloc((size_t)ir->nhosts + 1, sizeof(bool));
+    X.checked = calloc((size_t)ir->nchecks + 1, sizeof(bool));
     /* outputs the caller gave memory for (loop results excepted: they are
      * double buffered) */
     for (int o = 0; o < ir->noutputs; o++) {
@@ -424,7 +462,7 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
         if (outputs[o] && !loop_result)
             X.preset[n->id] = outputs[o];
     }
-    if (!planned || !X.B || !X.base || !X.bytes || !X.pinned || !X.preset || !X.shares) {
+    if (!planned || !X.B || !X.base || !X.bytes || !X.pinned || !X.preset || !X.shares || !X.computed || !X.checked) {
         free_exec(&X);
         snprintf(err, err_size, "out of memory for the plan of %d buffers", nn);
         return DPP_ERROR_MEMORY;

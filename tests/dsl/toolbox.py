@@ -39,6 +39,11 @@ entry twice(x: [n]i32, v: f32) -> [_]f32 {
     map(|a, b| a + b, replicate(m, v), map(|j| f32(j), iota(m)))
 }
 entry ragged(x: [n]i32) -> [n]i32 = map(|k| reduce(addi, iota(k)), x)
+entry zipkept(x: [n]i32, y: [n]i32) -> [_]i32 {
+    let a = filter(|v| v > 0, x);
+    let b = filter(|v| v > 0, y);
+    map(|p, q| p * 10 + q, a, b)
+}
 entry sort_rows(m: [r][c]f32) -> [r][c]f32 = map(|row| sort(row), m)
 entry sort_planes(v: [d][h][w]i32) -> [d][h][w]i32 = map(|p| map(|row| sort(row), p), v)
 """)
@@ -207,6 +212,15 @@ for target in ["interp", "cpu"]:
         got = run("twice", save("x", i32(2, 1)), "0.5", target=target, extra=extra)
         check(f"two arrays of one computed size zipped {tag}",
               isinstance(got, list) and got[0].tolist() == [0.5 + j for j in range(5)], got)
+        # two filters' results zipped: checked once both have run
+        got = run("zipkept", save("x", i32(0, 1, 2)), save("y", i32(3, -1, 4)), target=target, extra=extra)
+        check(f"a zip of two filters' results of one length {tag}",
+              isinstance(got, list) and got[0].tolist() == [13, 24], got)
+        r = run("zipkept", save("x", i32(0, 1, 2)), save("y", i32(1, 2, 3)), target=target, extra=extra)
+        line = next(i + 1 for i, text in enumerate(open(program)) if "map(|p, q| p * 10 + q" in text)
+        check(f"a zip of two filters' results of different lengths: a located error {tag}",
+              not isinstance(r, list) and r.returncode == 1 and f"t.dpp:{line}:" in r.stderr and
+              "different lengths: 2 and 3" in r.stderr, r if isinstance(r, list) else r.stderr[-300:])
         big = run("sized", save("x", np.full(600, 2 ** 31 - 1, dtype=np.int32)), target=target, extra=extra)
         check(f"a computed size that wraps below 0 is an empty array {tag}",
               isinstance(big, list) and big[0].size == 0, big)
