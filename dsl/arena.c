@@ -81,7 +81,8 @@ void *arena_alloc(Arena *arena, size_t size)
     Chunk *c = arena->chunks;
     if (!c || c->capacity - c->used < size) {
 #ifdef DPP_TEST_HOOKS
-        const size_t least = 1024; /* small chunks: many places for one to fail */
+        /* while a failure is armed, small chunks: many places for one to fail */
+        const size_t least = __atomic_load_n(&chunks_before_failure, __ATOMIC_SEQ_CST) >= 0 ? 1024 : 65536;
 #else
         const size_t least = 65536;
 #endif

@@ -32,8 +32,6 @@ dpp_unit_test(test_npy runtime/test_npy.c)
 dpp_unit_test(test_api runtime/test_api.c)
 if(DPP_TEST_HOOKS)
   dpp_unit_test(test_oom runtime/test_oom.c)
-  # a failed compilation leaves what it had allocated
-  set_tests_properties(unit/test_oom PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
 endif()
 
 file(GLOB golden_programs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/golden/*/*.dpp)
@@ -198,6 +196,10 @@ add_test(NAME bench/accuracy_plot COMMAND ${DPP_PYTHON} ${PROJECT_SOURCE_DIR}/be
 get_property(dpp_all_tests DIRECTORY PROPERTY TESTS)
 set_tests_properties(${dpp_all_tests} PROPERTIES
                      ENVIRONMENT "DPP_CACHE_DIR=${CMAKE_BINARY_DIR}/kernel-cache")
+if(DPP_TEST_HOOKS)
+  # a failed compilation leaves what it had allocated
+  set_property(TEST unit/test_oom APPEND PROPERTY ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
+endif()
 if(NOT dpp_no_pytest)
   set_property(TEST python/binding APPEND PROPERTY ENVIRONMENT ${dpp_python_env})
 endif()
