@@ -656,7 +656,9 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
     const dpp_options *o = &c->options;
     CompileOptions co = {
         .no_fuse = o->no_fuse != 0,
-        .wrong_barrier_fusion = getenv("DPP_WRONG_FUSION_FOR_TESTS") != NULL,
+#ifdef DPP_TEST_HOOKS
+        .wrong_barrier_fusion = getenv("DPP_WRONG_FUSION_FOR_TESTS") != NULL, /* the tests' negative control */
+#endif
         .debug = o->debug != 0,
         .texture = o->texture != 0,
         .count_samples = o->count_samples != 0,

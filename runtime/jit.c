@@ -275,12 +275,16 @@ static const char *const clang_flags[] = {"-x", "c", "-std=c11", "-O3", "-Xclang
                                           "-march=native", "-fno-math-errno", "-ffp-contract=off", "-w",
                                           "-emit-llvm", "-c", "-o", "-", "-"};
 
-/* For the accuracy tests' negative controls only: kernels compiled with
+/* For the accuracy tests' negative controls only (DPP_TEST_HOOKS builds): kernels compiled with
  * -ffast-math, which lets the optimiser reassociate floating-point
  * arithmetic (and so undo compensated summation). */
 static const char *unsafe_math_flag(void)
 {
+#ifdef DPP_TEST_HOOKS /* a build option: a user's environment cannot turn it on */
     return getenv("DPP_UNSAFE_MATH_FOR_TESTS") ? "-ffast-math" : NULL;
+#else
+    return NULL;
+#endif
 }
 
 /* C source -> object file bytes. */

@@ -160,8 +160,10 @@ add_test(NAME compiler/random_programs COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOU
 # 300 of them in float64: the interpreter's float64 mode against the CPU with every f32 made f64
 add_test(NAME compiler/random_programs_f64 COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py
          $<TARGET_FILE:dppc> 300 2028 --f64)
-add_test(NAME compiler/random_catches_wrong_fusion COMMAND ${DPP_PYTHON}
-         ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> 200 2027 --expect-mismatch)
+if(DPP_TEST_HOOKS) # the deliberately wrong fusion is a test hook
+  add_test(NAME compiler/random_catches_wrong_fusion COMMAND ${DPP_PYTHON}
+           ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> 200 2027 --expect-mismatch)
+endif()
 
 # Zipped arrays of different run-time lengths: every compiled run (CPU fused
 # and --no-fuse; CUDA through the do-nothing driver, for the runs that must
@@ -181,8 +183,11 @@ add_test(NAME limits/programs COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/
 
 # Accuracy: hard numerical cases against closed forms and exact counts, each
 # with its stated bound and a negative control (ctest -L accuracy).
+if(DPP_TEST_HOOKS)
+  set(dpp_sums_hooks --hooks) # its negative control compiles with -ffast-math, a test hook
+endif()
 add_test(NAME accuracy/sums COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/accuracy/sums.py
-         $<TARGET_FILE:dppc> ${CMAKE_CURRENT_SOURCE_DIR}/accuracy/sums.dpp)
+         $<TARGET_FILE:dppc> ${CMAKE_CURRENT_SOURCE_DIR}/accuracy/sums.dpp ${dpp_sums_hooks})
 add_test(NAME accuracy/renderers COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/accuracy/renderers.py
          $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/renderers/render.dpp)
 set_tests_properties(accuracy/sums accuracy/renderers PROPERTIES LABELS accuracy)

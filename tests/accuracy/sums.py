@@ -34,6 +34,7 @@ import tempfile
 import numpy as np
 
 dppc, program = sys.argv[1], sys.argv[2]
+hooks = "--hooks" in sys.argv[3:]  # a build with DPP_TEST_HOOKS: the -ffast-math negative control
 work = tempfile.mkdtemp()
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 from tally import check, finish  # noqa: E402
@@ -138,13 +139,17 @@ np.save(path, x)
 exact = math.fsum(x.astype(np.float64))
 plain = abs(run("sum_reduce", [path]) - exact) / exact
 kahan = abs(run("sum_kahan", [path]) - exact) / exact
-unsafe = abs(run("sum_kahan", [path], "cpu", {"DPP_UNSAFE_MATH_FOR_TESTS": "1"}) - exact) / exact
 check("hard sum: compensated within 4 u", kahan <= 4 * U, f"{kahan / U:.2f} u")
 check("hard sum: the plain reduce exceeds 4 u (the case is hard)", plain > 4 * U, f"{plain / U:.1f} u")
-check("negative control: compensated summation compiled with -ffast-math exceeds 4 u", unsafe > 4 * U,
-      f"{unsafe / U:.1f} u")
-print(f"hard sum (1 and 2^20 - 1 values of 0.75 u): reduce {plain / U:.1f} u, compensated {kahan / U:.2f} u, "
-      f"compensated with -ffast-math {unsafe / U:.1f} u")
+if hooks:
+    unsafe = abs(run("sum_kahan", [path], "cpu", {"DPP_UNSAFE_MATH_FOR_TESTS": "1"}) - exact) / exact
+    check("negative control: compensated summation compiled with -ffast-math exceeds 4 u", unsafe > 4 * U,
+          f"{unsafe / U:.1f} u")
+    print(f"hard sum (1 and 2^20 - 1 values of 0.75 u): reduce {plain / U:.1f} u, compensated {kahan / U:.2f} u, "
+          f"compensated with -ffast-math {unsafe / U:.1f} u")
+else:
+    print(f"hard sum (1 and 2^20 - 1 values of 0.75 u): reduce {plain / U:.1f} u, compensated {kahan / U:.2f} u "
+          "(the -ffast-math negative control needs a DPP_TEST_HOOKS build)")
 # A long left fold: 2e6 values of 0.1.  Compensation without
 # renormalisation (kahan) loses hundreds of u in the interpreter's left
 # fold; the double-word operator's high part stays within 1 u there, in the
