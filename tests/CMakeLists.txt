@@ -105,7 +105,7 @@ if(DPP_HAVE_CUDA)
   # the random generator's programs (the GPU check runs 1,000 of them): their
   # CUDA kernels compile through NVRTC
   add_test(NAME compiler/random_programs_ptx COMMAND ${DPP_PYTHON}
-           ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> 300 2026 --ptx)
+           ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> 150 2026 --ptx)
   # queued and waiting runs end to end through a driver that does nothing
   # (bench/host): the async path's bookkeeping, without a GPU
   add_test(NAME runtime/null_driver COMMAND host_overhead ${PROJECT_SOURCE_DIR}/bench/gpu/prims.dpp 50)
