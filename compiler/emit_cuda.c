@@ -194,6 +194,19 @@ static void cuda_elements_loop(Emit *E, Buf *out, const Buf *body, const VecBody
 static const char cuda_tile_count[] =
     "        const int count = (int)(hi - tile < DPP_THREADS * DPP_ITEMS ? hi - tile : DPP_THREADS * DPP_ITEMS);\n";
 
+/* A single-pass kernel's tile: its ticket taken in order from flags[0]
+ * (put back to 0 by the last), its first element tile, its end hi and
+ * count, the number of its elements that exist (a scan's, a filter's). */
+static const char cuda_tile_ticket[] =
+    "    __shared__ long long tile_id;\n"
+    "    if (threadIdx.x == 0) {\n        tile_id = atomicAdd(&flags[0], 1u);\n"
+    "        if (tile_id == gridDim.x - 1)\n"
+    "            flags[0] = 0; /* the last tile handed out: ready for the next launch */\n    }\n"
+    "    __syncthreads();\n"
+    "    const int64_t tile = (int64_t)tile_id * (DPP_THREADS * DPP_ITEMS);\n"
+    "    const int64_t hi = tile + DPP_THREADS * DPP_ITEMS < total ? tile + DPP_THREADS * DPP_ITEMS : total;\n"
+    "    const int count = (int)(hi - tile);\n";
+
 /* The shared memory and the block's accumulator of one staged reduce. */
 static void cuda_staged_decl(Emit *E, Buf *out, const IrNode *n)
 {
@@ -591,16 +604,8 @@ static void cuda_filter_kernels(Emit *E, Buf *out, const IrKernel *k, const Cuda
     bprintf(&code, "    __shared__ dpp_bool keep_f%d[DPP_THREADS * DPP_ITEMS];\n"
                    "    __shared__ long long warp_f%d[DPP_WARPS + 1];\n"
                    "    __shared__ long long prefix_f%d, kept_f%d;\n", id, id, id, id);
-    bprintf(&code, "    long long *total_kept = (long long *)(scratch + 16 * (size_t)gridDim.x);\n"
-                   "    __shared__ long long tile_id;\n"
-                   "    if (threadIdx.x == 0) {\n        tile_id = atomicAdd(&flags[0], 1u);\n"
-                   "        if (tile_id == gridDim.x - 1)\n"
-                   "            flags[0] = 0; /* the last tile handed out: ready for the next launch */\n    }\n"
-                   "    __syncthreads();\n"
-                   "    const int64_t tile = (int64_t)tile_id * (DPP_THREADS * DPP_ITEMS);\n"
-                   "    const int64_t hi = tile + DPP_THREADS * DPP_ITEMS < total ? tile + DPP_THREADS * DPP_ITEMS : total;\n"
-                   "    const int count = (int)(hi - tile);\n"
-                   "    /* the keeps and values, staged */\n    {\n");
+    bprintf(&code, "    long long *total_kept = (long long *)(scratch + 16 * (size_t)gridDim.x);\n%s"
+                   "    /* the keeps and values, staged */\n    {\n", cuda_tile_ticket);
     cuda_tile_loop(E, &code, &body, NULL);
     bprintf(&code, "    }\n    __syncthreads();\n");
     bprintf(&code, "    long long c = 0;\n"
@@ -766,15 +771,7 @@ void emit_kernel_cuda(Emit *E, Buf *out, const IrKernel *k)
         cuda_vec_body(E, k, false, &runv, 4, info.items);
         bprintf(&code, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n");
         cuda_stage_decls(E, &code, k);
-        bprintf(&code, "    __shared__ long long tile_id;\n"
-                       "    if (threadIdx.x == 0) {\n        tile_id = atomicAdd(&flags[0], 1u);\n"
-                       "        if (tile_id == gridDim.x - 1)\n"
-                       "            flags[0] = 0; /* the last tile handed out: ready for the next launch */\n    }\n"
-                       "    __syncthreads();\n"
-                       "    const int64_t tile = (int64_t)tile_id * (DPP_THREADS * DPP_ITEMS);\n"
-                       "    const int64_t hi = tile + DPP_THREADS * DPP_ITEMS < total ? tile + DPP_THREADS * DPP_ITEMS : total;\n"
-                       "    const int count = (int)(hi - tile);\n"
-                       "    /* up: the scan's inputs, staged */\n    {\n");
+        bprintf(&code, "%s    /* up: the scan's inputs, staged */\n    {\n", cuda_tile_ticket);
         cuda_tile_loop(E, &code, &upb, &upv);
         bprintf(&code, "    }\n    __syncthreads();\n");
         bprintf(&code, "    {\n        /* each thread scans its own items, the block its threads' totals */\n"
