@@ -258,6 +258,9 @@ typedef struct {
     /* a reduce folded by one thread along its axis (a ray's samples, a row)
      * is a cascade, the pairwise sum in order, unless it stops early */
     bool pairwise;
+    /* C: every element of a map on its own, never in packets of SIMD lanes
+     * (emit_packet.c), for comparison */
+    bool no_packets;
     /* CUDA: the kernels' shape, for tuning on a GPU */
     CudaTuning cuda;
 } CompileOptions;

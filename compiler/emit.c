@@ -16,6 +16,43 @@
 
 static Block *top(Emit *E) { return &E->blocks[E->depth]; }
 
+/* bits of a and b the same, leaf by leaf (floats compared as bits: NaN to
+ * itself, -0 not to +0) */
+static const char *same_bits(Emit *E, const Type *t, const char *a, const char *b, const char *path)
+{
+    if (t->kind == T_VEC) {
+        const char *all = NULL;
+        for (int i = 0; i < t->width; i++) {
+            const char *p = fmt(E, "%s.v[%d]", path, i);
+            const char *one = t->base == T_F32   ? fmt(E, "dpp_same_f32(%s%s, %s%s)", a, p, b, p)
+                              : t->base == T_F64 ? fmt(E, "dpp_same_f64(%s%s, %s%s)", a, p, b, p)
+                                                 : fmt(E, "(%s%s == %s%s)", a, p, b, p);
+            all = all ? fmt(E, "%s & %s", all, one) : one;
+        }
+        return all ? all : "1";
+    }
+    if (t->kind == T_TUPLE || t->kind == T_RECORD) {
+        const char *all = NULL;
+        for (int i = 0; i < t->count; i++) {
+            const char *one = same_bits(E, t->fields[i], a, b, fmt(E, "%s.f%d", path, i));
+            all = all ? fmt(E, "%s & %s", all, one) : one;
+        }
+        return all ? all : "1";
+    }
+    if (t->kind == T_F32)
+        return fmt(E, "dpp_same_f32(%s%s, %s%s)", a, path, b, path);
+    if (t->kind == T_F64)
+        return fmt(E, "dpp_same_f64(%s%s, %s%s)", a, path, b, path);
+    return fmt(E, "(%s%s == %s%s)", a, path, b, path);
+}
+
+/* The accumulators of kernel loop `loop`: its reduces' and scans' states. */
+static bool loop_accumulator(const IrKernel *k, int i, int loop)
+{
+    const IrNode *n = k->nodes[i];
+    return k->place[i] == loop && (n->kind == N_REDUCE || n->kind == N_SCAN || n->kind == N_EXSCAN) && n != k->scan;
+}
+
 static void open_loop(Emit *E, int loop)
 {
     E->depth++;
@@ -23,6 +60,32 @@ static void open_loop(Emit *E, int loop)
     *b = (Block){.loop = loop, .scope_mark = E->nscope, .early_reduce = -1};
     E->cur = &b->body;
     E->indent = E->base_indent + E->depth;
+    /* a loop its guard may end (emit_bounds.c): the guard and the
+     * accumulators as the iteration starts, for the test at its end */
+    LoopGuard g;
+    if (E->mode != 0 || E->up || E->noverride || !emit_loop_guard(E, loop, &g))
+        return;
+    const IrExpr *saved[LOOP_GUARD_MAX_LETS];
+    for (int i = 0; i < g.nlets; i++) {
+        saved[i] = E->let_value[g.let_vars[i]];
+        E->let_value[g.let_vars[i]] = g.let_values[i];
+    }
+    line(E, "/* the loop ends once its guard is false and an iteration changes nothing */");
+    const char *gv = emit_expr(E, g.guard);
+    const char *pre = "1";
+    for (int i = 0; i < g.npre; i++)
+        pre = fmt(E, "%s & (%s %s 0)", pre, emit_expr(E, g.pre[i]), g.pre_strict[i] ? ">" : ">=");
+    for (int i = 0; i < g.nlets; i++)
+        E->let_value[g.let_vars[i]] = saved[i];
+    line(E, "const dpp_bool g%d_on = %s, g%d_mono = %s;", loop, gv, loop, pre);
+    const IrKernel *k = E->k;
+    for (int i = 0; i < k->nnodes; i++)
+        if (loop_accumulator(k, i, loop)) {
+            const IrNode *n = k->nodes[i];
+            char c = n->kind == N_REDUCE ? 'r' : 's';
+            line(E, "const %s %c%d_was = %c%d;", emit_type_name(E, n->elem), c, n->id, c, n->id);
+        }
+    b->guarded = true;
 }
 
 void emit_close_loop(Emit *E)
@@ -30,12 +93,44 @@ void emit_close_loop(Emit *E)
     Block *b = top(E);
     const IrProgram *ir = E->ir;
     int axis = E->k->loops[b->loop].axis;
-    if (b->early_reduce >= 0) {
+    /* in packets, a loop at the element level ends a lane's work by its
+     * flag (pk_done<N>[pk]) and the packet's when every lane's is set */
+    bool packet_loop = E->packet && E->depth == 1;
+    if (E->packet && (E->depth != 1 || E->npacket_loops >= (int)(sizeof E->packet_loops / sizeof E->packet_loops[0])))
+        E->packet_bad = true;
+    if (b->early_reduce >= 0 || b->guarded) {
         E->cur = &b->body;
-        const IrNode *r = ir->nodes[b->early_reduce];
-        line(E, "evaluated++;");
-        line(E, "if (%s_absorbed(r%d))", emit_op_name(E, r->op), r->id);
-        line(E, "    break;");
+        const char *ends = NULL;
+        if (b->early_reduce >= 0) {
+            const IrNode *r = ir->nodes[b->early_reduce];
+            ends = fmt(E, "%s_absorbed(r%d)", emit_op_name(E, r->op), r->id);
+        }
+        if (b->guarded) {
+            const IrKernel *k = E->k;
+            const char *tail = fmt(E, "!g%d_on & g%d_mono", b->loop, b->loop);
+            for (int i = 0; i < k->nnodes; i++)
+                if (loop_accumulator(k, i, b->loop)) {
+                    const IrNode *n = k->nodes[i];
+                    char c = n->kind == N_REDUCE ? 'r' : 's';
+                    tail = fmt(E, "%s & %s", tail,
+                               same_bits(E, n->elem, fmt(E, "%c%d", c, n->id), fmt(E, "%c%d_was", c, n->id), ""));
+                }
+            line(E, "const dpp_bool g%d_tail = %s;", b->loop, tail);
+            ends = ends ? fmt(E, "%s | g%d_tail", ends, b->loop) : fmt(E, "g%d_tail", b->loop);
+        }
+        if (packet_loop && !E->packet_bad) {
+            /* a lane already done computes on, and what it computes is dropped */
+            if (b->early_reduce >= 0)
+                line(E, "evaluated += pk_real & !pk_was_done;");
+            line(E, "const int32_t pk_now_done = pk_was_done | (%s);", ends);
+            line(E, "pk_done%d[pk] = pk_now_done;", E->npacket_loops);
+            line(E, "pk_live |= !pk_now_done;");
+        } else {
+            if (b->early_reduce >= 0)
+                line(E, "evaluated++;");
+            line(E, "if (%s)", ends);
+            line(E, "    break;");
+        }
     }
     E->nscope = b->scope_mark;
     E->depth--;
@@ -44,12 +139,19 @@ void emit_close_loop(Emit *E)
     E->indent = E->base_indent + E->depth;
     bappend(E->cur, &b->decls);
     const char *a = emit_axis_var(E, axis), *n = emit_extent_var(E, axis);
+    size_t loop_begin = E->cur->len;
     if (E->mode == 1)
         line(E, "for (int64_t %s = begin; %s < end; %s++) {", a, a, a);
     else
         line(E, "for (int64_t %s = 0; %s < %s; %s++) {", a, a, n, a);
     bappend(E->cur, &b->body);
     line(E, "}");
+    if (packet_loop && !E->packet_bad) {
+        int i = E->npacket_loops++;
+        E->packet_loops[i].begin = loop_begin;
+        E->packet_loops[i].end = E->cur->len;
+        E->packet_loops[i].early = b->early_reduce >= 0 || b->guarded;
+    }
     bappend(E->cur, &b->post);
     bfree(&b->decls);
     bfree(&b->body);
@@ -670,7 +772,8 @@ char *emit_kernels(const IrProgram *ir, Dialect dialect, Diag *diag)
     Buf out = {0};
     bprintf(&out, "/* generated by dppc from entry '%s': %d kernel%s */\n", ir->entry->name, ir->nkernels,
             ir->nkernels == 1 ? "" : "s");
-    bprintf(&out, "%s%s", dialect == DIALECT_CUDA ? prelude_header_cuda : prelude_header_c, prelude_common);
+    bprintf(&out, "%s%s%s", dialect == DIALECT_CUDA ? prelude_header_cuda : prelude_header_c, prelude_common,
+            dialect == DIALECT_CUDA ? "" : prelude_packet_c);
     bprintf(&out, "#define DPP_COUNT_SAMPLES %d\n", ir->options.count_samples ? 1 : 0);
     bappend(&out, &E->types);
     if (dialect == DIALECT_CUDA) {

@@ -76,6 +76,23 @@ static inline void bfree(Buf *b)
     *b = (Buf){0};
 }
 
+/* A loop's guard (emit_bounds.c): a comparison of a value non-decreasing
+ * in the loop's index with an invariant, under which, once false, an
+ * iteration computes the same whatever the index; the lets it is read
+ * under; invariants that must be >= 0 (> 0 where strict) for it to be
+ * monotone, checked when the loop runs. */
+#define LOOP_GUARD_MAX_PRE 4
+#define LOOP_GUARD_MAX_LETS 32
+typedef struct {
+    const IrExpr *guard;
+    const IrExpr *pre[LOOP_GUARD_MAX_PRE];
+    bool pre_strict[LOOP_GUARD_MAX_PRE];
+    int npre;
+    int nlets;
+    int let_vars[LOOP_GUARD_MAX_LETS];
+    const IrExpr *let_values[LOOP_GUARD_MAX_LETS];
+} LoopGuard;
+
 /* A C block being built: a loop of the nest, or an if branch. */
 typedef struct {
     Buf decls; /* before the loop opens (accumulators) */
@@ -84,6 +101,7 @@ typedef struct {
     int loop;  /* kernel loop, or -1 */
     int scope_mark;
     int early_reduce; /* node id of a reduce that may stop this loop early, or -1 */
+    bool guarded;     /* the loop ends where its guard (emit_loop_guard) says its tail does nothing */
 } Block;
 
 typedef struct {
@@ -94,6 +112,7 @@ typedef struct {
     int ntypes;
     const char **type_keys;
     const char **type_names;
+    const Type **type_defs; /* the tuple type each of type_names names */
     /* the kernel being printed */
     const IrKernel *k;
     bool up;           /* printing the scan's up phase */
@@ -154,6 +173,19 @@ typedef struct {
     /* CUDA: a filter's keep and value go into its tile's stage
      * (keep_f<id>[slot], stage_f<id>[slot]) */
     bool filter_stage;
+    /* C: printing a run phase whose elements go in packets of DPP_PACKET
+     * SIMD lanes (emit_packet.c): gathers, samples and lookups in their
+     * branch-free forms; each loop closed at the element level is recorded
+     * (where its text lies in the element's body, whether a reduce may stop
+     * it early), and packet_bad when the body has what packets cannot take */
+    bool packet, packet_bad, packet_declined;
+    const char *pk_pred; /* in packets: where the code being printed would run in a single element
+                            (the conditions of the ifs around it), or NULL: always */
+    int npacket_loops;
+    struct {
+        size_t begin, end;
+        int early;
+    } packet_loops[64];
 } Emit;
 
 static inline const char *fmt(Emit *E, const char *f, ...) __attribute__((format(printf, 2, 3)));
@@ -234,6 +266,14 @@ void emit_decode_parallel(Emit *E, const IrKernel *k);
 void emit_nodes(Emit *E, const IrKernel *k, bool up);
 Block *emit_begin_body(Emit *E, bool up, int indent);
 
+/* emit_packet.c: whether kernel k's run phase may go in packets, and the
+ * element loop of that phase in packets from the element body printed with
+ * E->packet (false, and nothing printed, where it cannot) */
+bool emit_packet_eligible(Emit *E, const IrKernel *k);
+bool emit_packet_loop(Emit *E, Buf *out, const Buf *body);
+/* emit_bounds.c: whether kernel loop `loop` of E->k has a guard that ends
+ * it early (the loop's tail then does nothing, which the run checks) */
+bool emit_loop_guard(Emit *E, int loop, LoopGuard *out);
 /* the C dialect (emit_c.c) */
 void emit_kernel_c(Emit *E, Buf *out, const IrKernel *k);
 /* a segmented reduce's k<N>_part (mode 1) or k<N>_join (mode 2), both dialects */

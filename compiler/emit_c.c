@@ -14,6 +14,12 @@ static const char *kernel_params =
 static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char *chunk_type, const char *name)
 {
     const IrProgram *ir = E->ir;
+    /* the run phase of a map with sequential work per element, in packets
+     * of SIMD lanes where the body allows (emit_packet.c) */
+    bool packet = !up && E->mode == 0 && !E->packet_declined && emit_packet_eligible(E, k);
+    E->packet = packet;
+    E->packet_bad = false;
+    E->npacket_loops = 0;
     Block *root = emit_begin_body(E, up, 1);
     emit_reset_uses(E);
     Buf pre = {0}, post = {0};
@@ -94,6 +100,22 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     if (k->strategy == STRAT_FILTER && up)
         line(E, "chunks[chunk].kept = kept;");
     line(E, "DPP_FLUSH_COUNTS();");
+    Buf packets = {0};
+    if (packet && !emit_packet_loop(E, &packets, &root->body)) {
+        /* declined: the phase again, one element at a time */
+        bfree(&packets);
+        bfree(&lane_in);
+        bfree(&lane_out);
+        bfree(&pre);
+        bfree(&post);
+        bfree(&root->body);
+        E->packet = false;
+        E->packet_declined = true;
+        emit_phase(E, out, k, up, chunk_type, name);
+        E->packet_declined = false;
+        return;
+    }
+    E->packet = false;
     bprintf(out, "void %s_%s%s\n{\n", emit_kernel_name(E, k), name, kernel_params);
     emit_prologue(E, out);
     bappend(out, &pre);
@@ -109,6 +131,8 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         bprintf(out, "            }\n");
         bappend(out, &lane_out);
         bprintf(out, "        }\n    }\n");
+    } else if (packet) {
+        bappend(out, &packets);
     } else if (k->npar == 0 && k->strategy == STRAT_ELEMENTS) {
         /* one element, so no loop: LLVM's loop passes (LICM) take time
          * quadratic in the body of a loop whose whole body is invariant
@@ -122,6 +146,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         bappend(out, &root->body);
         bprintf(out, "    }\n");
     }
+    bfree(&packets);
     bfree(&lane_in);
     bfree(&lane_out);
     bappend(out, &post);

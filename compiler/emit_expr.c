@@ -61,14 +61,18 @@ const char *emit_type_name(Emit *E, const Type *t)
     const char *name = fmt(E, "dpp_t%d", E->ntypes);
     const char **keys = arena_alloc(E->ir->arena, sizeof(char *) * (size_t)(E->ntypes + 1));
     const char **names = arena_alloc(E->ir->arena, sizeof(char *) * (size_t)(E->ntypes + 1));
+    const Type **defs = arena_alloc(E->ir->arena, sizeof(Type *) * (size_t)(E->ntypes + 1));
     if (E->ntypes) {
         memcpy(keys, E->type_keys, sizeof(char *) * (size_t)E->ntypes);
         memcpy(names, E->type_names, sizeof(char *) * (size_t)E->ntypes);
+        memcpy(defs, E->type_defs, sizeof(Type *) * (size_t)E->ntypes);
     }
     keys[E->ntypes] = key;
     names[E->ntypes] = name;
+    defs[E->ntypes] = t;
     E->type_keys = keys;
     E->type_names = names;
+    E->type_defs = defs;
     E->ntypes++;
     bprintf(&E->types, "typedef struct { ");
     for (int i = 0; i < t->count; i++)
@@ -209,8 +213,8 @@ static const char *arith(Emit *E, TokenKind op, TypeKind k, const char *a, const
     case TOK_PLUS: return fmt(E, "((%s)((%s)%s + (%s)%s))", T, U, a, U, b);
     case TOK_MINUS: return fmt(E, "((%s)((%s)%s - (%s)%s))", T, U, a, U, b);
     case TOK_STAR: return fmt(E, "((%s)((%s)%s * (%s)%s))", T, U, a, U, b);
-    case TOK_SLASH: return fmt(E, "dpp_div_%s(%s, %s)", s, a, b);
-    case TOK_PERCENT: return fmt(E, "dpp_mod_%s(%s, %s)", s, a, b);
+    case TOK_SLASH: return fmt(E, "dpp_div%s_%s(%s, %s)", E->packet ? "_pk" : "", s, a, b);
+    case TOK_PERCENT: return fmt(E, "dpp_mod%s_%s(%s, %s)", E->packet ? "_pk" : "", s, a, b);
     case TOK_AMP: return fmt(E, "((%s)(%s & %s))", T, a, b);
     case TOK_PIPE: return fmt(E, "((%s)(%s | %s))", T, a, b);
     case TOK_CARET: return fmt(E, "((%s)(%s ^ %s))", T, a, b);
@@ -240,6 +244,27 @@ static const char *binary(Emit *E, const IrExpr *e)
 {
     TokenKind op = e->as.op.op;
     const IrExpr *l = e->as.op.a, *r = e->as.op.b;
+    if ((op == TOK_ANDAND || op == TOK_OROR) && E->packet) {
+        /* in packets, no branch: the right operand is computed always (every
+         * read is in bounds), what it records as an error only where the
+         * scalar code would have computed it */
+        const char *a = emit_expr(E, l);
+        const char *res = fmt(E, "t%d", E->tmp++);
+        line(E, "dpp_bool %s = %s;", res, a);
+        line(E, "{");
+        E->indent++;
+        int mark = E->nscope;
+        const char *outer = E->pk_pred;
+        const char *when = fmt(E, "%s%s", op == TOK_ANDAND ? "" : "!", res);
+        E->pk_pred = outer ? fmt(E, "(%s && %s)", outer, when) : when;
+        const char *b = emit_expr(E, r);
+        E->pk_pred = outer;
+        line(E, "%s = (dpp_bool)(%s %s %s);", res, res, op == TOK_ANDAND ? "&" : "|", b);
+        E->nscope = mark;
+        E->indent--;
+        line(E, "}");
+        return res;
+    }
     if (op == TOK_ANDAND || op == TOK_OROR) {
         /* short circuit: the right operand's statements run only when needed */
         const char *a = emit_expr(E, l);
@@ -316,7 +341,10 @@ static const char *math_scalar(Emit *E, Builtin b, TypeKind k, const char **v)
     case BUILTIN_MIN: return fmt(E, "fmin%s(%s, %s)", sfx, v[0], v[1]);
     case BUILTIN_MAX: return fmt(E, "fmax%s(%s, %s)", sfx, v[0], v[1]);
     case BUILTIN_CLAMP: return fmt(E, "fmin%s(fmax%s(%s, %s), %s)", sfx, sfx, v[0], v[1], v[2]);
-    case BUILTIN_EXP: return fmt(E, "exp%s(%s)", sfx, v[0]);
+    case BUILTIN_EXP:
+        if (f && E->dialect == DIALECT_C) /* inline, no call: prelude/header_c.h */
+            return fmt(E, "dpp_expf(%s)", v[0]);
+        return fmt(E, "exp%s(%s)", sfx, v[0]);
     case BUILTIN_EXP2: return fmt(E, "exp2%s(%s)", sfx, v[0]);
     case BUILTIN_EXPM1: return fmt(E, "expm1%s(%s)", sfx, v[0]);
     case BUILTIN_LOG: return fmt(E, "log%s(%s)", sfx, v[0]);
@@ -486,9 +514,14 @@ static const char *index_exprs(Emit *E, const IrExpr *r, const char **idx, bool 
         const IrExpr *ix = r->as.read.idx[d];
         Range at = ix->range.begin >= 0 ? ix->range : r->range;
         int32_t where = at.begin >= 0 ? at.begin + 1 : 1;
-        idx[d] = temp(E, type_scalar(T_I64),
-                      fmt(E, "dpp_index((int64_t)%s, %s, status, %d, %d)", i, emit_extent_var(E, n->axes[d]), where,
-                          E->debug ? 1 : 0));
+        if (E->packet) /* branch-free; the lane's first error is kept in pk_w, pk_i, pk_n */
+            idx[d] = temp(E, type_scalar(T_I64),
+                          fmt(E, "dpp_index_pk((int64_t)%s, %s, %d, %s, &pk_w, &pk_i, &pk_n)", i,
+                              emit_extent_var(E, n->axes[d]), where, E->pk_pred ? E->pk_pred : "1"));
+        else
+            idx[d] = temp(E, type_scalar(T_I64),
+                          fmt(E, "dpp_index((int64_t)%s, %s, status, %d, %d)", i, emit_extent_var(E, n->axes[d]),
+                              where, E->debug ? 1 : 0));
     }
     return NULL;
 }
@@ -677,7 +710,7 @@ static const char *sample(Emit *E, const IrExpr *r)
     const char *base = fmt(E, "(%s + (%s) * %s)", emit_buffer(E, n), count ? lin : "0", size);
     const char *at = emit_expr(E, r->as.read.arg);
     if (r->kind == X_SAMPLE && E->ir->options.count_samples)
-        return fmt(E, "(sampled++, %s)", sample_call(E, r, n, base, at, count, rest));
+        return fmt(E, "(%s, %s)", E->packet ? "sampled += pk_real" : "sampled++", sample_call(E, r, n, base, at, count, rest));
     return sample_call(E, r, n, base, at, count, rest);
 }
 
@@ -694,12 +727,13 @@ static const char *sample_call(Emit *E, const IrExpr *r, const IrNode *n, const 
     }
     /* the sample's type (f32 or f64) is the precision of its weights */
     if (r->kind == X_SAMPLE && rest == 3)
-        return fmt(E, "dpp_sample%s_%s(%s, %s, %s, %s, %s)", r->type->kind == T_F64 ? "64" : "",
+        return fmt(E, "dpp_sample%s%s_%s(%s, %s, %s, %s, %s)", E->packet ? "_pk" : "", r->type->kind == T_F64 ? "64" : "",
                    short_name(n->elem->kind), base, emit_extent_var(E, n->axes[count]),
                    emit_extent_var(E, n->axes[count + 1]), emit_extent_var(E, n->axes[count + 2]), at);
     const Type *t = n->elem;
     const char *which = t->kind == T_VEC ? fmt(E, "%sx%d", short_name(t->base), t->width) : short_name(t->kind);
-    return fmt(E, "dpp_lookup_%s(%s, %s, %s)", which, base, emit_extent_var(E, n->axes[count]), at);
+    return fmt(E, "dpp_lookup%s_%s(%s, %s, %s)", E->packet ? "_pk" : "", which, base, emit_extent_var(E, n->axes[count]),
+               at);
 }
 
 const char *emit_op_name(Emit *E, const Decl *op)
@@ -727,6 +761,55 @@ static const char *expr_text(Emit *E, const IrExpr *e);
  * bracketed, until the brackets are EMIT_MAX_NESTING deep: then the value
  * becomes a temporary, so that the generated code's nesting never follows
  * the program's depth (clang stops at 256). */
+/* dst = c ? dst : src, leaf by leaf (path: the leaf reached so far) */
+static void select_leaves(Emit *E, const Type *t, const char *dst, const char *c, const char *src, const char *path)
+{
+    if (t->kind == T_VEC) {
+        for (int i = 0; i < t->width; i++)
+            line(E, "%s%s.v[%d] = %s ? %s%s.v[%d] : %s%s.v[%d];", dst, path, i, c, dst, path, i, src, path, i);
+    } else if (t->kind == T_TUPLE || t->kind == T_RECORD) {
+        for (int i = 0; i < t->count; i++)
+            select_leaves(E, t->fields[i], dst, c, src, fmt(E, "%s.f%d", path, i));
+    } else {
+        line(E, "%s%s = %s ? %s%s : %s%s;", dst, path, c, dst, path, src, path);
+    }
+}
+
+/* In packets, an if without a branch: both sides computed (every read is
+ * in bounds), the errors each records only where the condition takes it,
+ * the result chosen leaf by leaf (a select of scalars, which vectorises;
+ * a struct chosen whole would be a branch again). */
+static const char *packet_if(Emit *E, const IrExpr *e)
+{
+    const char *c = emit_expr(E, e->as.if_.cond);
+    const char *cv = fmt(E, "t%d", E->tmp++);
+    line(E, "const dpp_bool %s = %s;", cv, c);
+    const char *res = fmt(E, "t%d", E->tmp++);
+    const char *T = emit_type_name(E, e->type);
+    line(E, "%s %s;", T, res);
+    const char *outer = E->pk_pred;
+    for (int side = 0; side < 2; side++) {
+        line(E, "{");
+        E->indent++;
+        int mark = E->nscope;
+        const char *when = side == 0 ? cv : fmt(E, "!%s", cv);
+        E->pk_pred = outer ? fmt(E, "(%s && %s)", outer, when) : when;
+        const char *v = emit_expr(E, side == 0 ? e->as.if_.then_ : e->as.if_.else_);
+        if (side == 0) {
+            line(E, "%s = %s;", res, v);
+        } else {
+            const char *other = fmt(E, "t%d", E->tmp++);
+            line(E, "const %s %s = %s;", T, other, v);
+            select_leaves(E, e->type, res, cv, other, "");
+        }
+        E->pk_pred = outer;
+        E->nscope = mark;
+        E->indent--;
+        line(E, "}");
+    }
+    return res;
+}
+
 const char *emit_expr(Emit *E, const IrExpr *e)
 {
     const char *text = expr_text(E, e);
@@ -762,6 +845,8 @@ static const char *expr_text(Emit *E, const IrExpr *e)
     case X_UNARY: return unary(E, e);
     case X_BINARY: return binary(E, e);
     case X_IF: {
+        if (E->packet)
+            return packet_if(E, e);
         const char *c = emit_expr(E, e->as.if_.cond);
         const char *res = fmt(E, "t%d", E->tmp++);
         line(E, "%s %s;", emit_type_name(E, e->type), res);

@@ -7,6 +7,7 @@
 extern const char prelude_header_c[];    /* prelude/header_c.h */
 extern const char prelude_header_cuda[]; /* prelude/header_cuda.cuh */
 extern const char prelude_common[];      /* prelude/common.h */
+extern const char prelude_packet_c[];    /* prelude/packet_c.h */
 extern const char prelude_prims_cuda[];  /* prelude/prims.cuh */
 
 #endif

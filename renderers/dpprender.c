@@ -60,6 +60,7 @@ static const char usage[] =
     "                          renders; the occupancy grid is still made fused)\n"
     "  --texture               cuda: sample with the texture unit's filter\n"
     "  --pairwise              each ray's sums folded pairwise (error log2(n) u, not n u)\n"
+    "  --no-packets            cpu: each ray on its own, not 8 side by side in SIMD lanes\n"
     "  --f64                   the renderer compiled in float64 (every f32 a double; an\n"
     "                          f32 volume is widened): the reference for a render's error\n"
     "  --brick N               empty-space skipping over bricks of N^3 voxels (default 8)\n"
@@ -946,7 +947,8 @@ int main(int argc, char **argv)
     const char *volume = NULL, *raw = NULL, *type = NULL, *tfname = NULL, *target = NULL;
     const char *png = "out/render.png", *npy = NULL;
     int dims[3] = {0, 0, 0}, proc = 0, frames = 0;
-    bool big_endian = false, no_fuse = false, texture = false, float64 = false, pairwise = false, have_dims = false;
+    bool big_endian = false, no_fuse = false, texture = false, float64 = false, pairwise = false, have_dims = false,
+         no_packets = false;
     int up_axis = -1;
     enum { MAX_LIST = 16 };
     const char *methods[MAX_LIST] = {"sr"};
@@ -1072,6 +1074,8 @@ int main(int argc, char **argv)
             float64 = true;
         } else if (!strcmp(a, "--pairwise")) {
             pairwise = true;
+        } else if (!strcmp(a, "--no-packets")) {
+            no_packets = true;
         } else if (!strcmp(a, "--preclassify")) {
             sc.preclassify = true;
         } else if (!strcmp(a, "-o")) {
@@ -1122,6 +1126,7 @@ int main(int argc, char **argv)
     o.texture = texture;
     o.float64 = float64;
     o.pairwise = pairwise;
+    o.no_packets = no_packets;
     o.count_samples = sc.count_samples;
     /* the renderers' operators are the project's own, tested once by
      * tests/compiler/check_ops.py rather than sampled at every start */

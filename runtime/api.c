@@ -663,6 +663,7 @@ static dpp_status prepare_compiled(dpp_program *p, Entry *en)
         .texture = o->texture != 0,
         .count_samples = o->count_samples != 0,
         .pairwise = o->pairwise != 0,
+        .no_packets = o->no_packets != 0,
         .cuda = {.items = o->cuda_items, .threads = o->cuda_threads, .backoff_ns = o->cuda_backoff_ns},
     };
     CompiledEntry compiled;

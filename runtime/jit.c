@@ -268,6 +268,22 @@ static LLVMTargetMachineRef host_machine(char *err, size_t err_size)
     return tm;
 }
 
+/* The optimiser's remarks and warnings (a loop over a packet's lanes that
+ * it did not vectorise: slower, not wrong) are not printed: the library
+ * never prints.  Its errors come back through LLVMRunPasses. */
+static void quiet_diagnostics(LLVMDiagnosticInfoRef info, void *ctx)
+{
+    (void)info;
+    (void)ctx;
+}
+
+/* LLVM's O3, after a first inlining and scalar replacement whose small
+ * vectors (a struct of floats copied whole becomes <2 x float> pieces, a
+ * phi of them where branches assign it) are split into scalars again: the
+ * loop vectoriser gives up on a loop with vector-typed values, and a
+ * packet's loop over its lanes (compiler/emit_packet.c) has them */
+static const char opt_pipeline[] = "cgscc(inline),function(sroa,scalarizer),default<O3>";
+
 /* Clang makes unoptimised IR (but without optnone, so that our O3 applies)
  * for the host CPU; floating-point contraction is off because the language
  * rounds every operation. */
@@ -323,6 +339,7 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
     pthread_mutex_lock(&llvm_lock);
     char *result = NULL;
     LLVMContextRef ctx = LLVMContextCreate();
+    LLVMContextSetDiagnosticHandler(ctx, quiet_diagnostics, NULL);
     LLVMMemoryBufferRef mb = LLVMCreateMemoryBufferWithMemoryRangeCopy(bitcode, bitcode_len, "dpp");
     free(bitcode);
     LLVMModuleRef mod = NULL;
@@ -352,7 +369,7 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
     LLVMPassBuilderOptionsSetSLPVectorization(opts, 1);
     LLVMPassBuilderOptionsSetLoopUnrolling(opts, 1);
     LLVMPassBuilderOptionsSetLoopInterleaving(opts, 1);
-    LLVMErrorRef e = LLVMRunPasses(mod, "default<O3>", tm, opts);
+    LLVMErrorRef e = LLVMRunPasses(mod, opt_pipeline, tm, opts);
     LLVMDisposePassBuilderOptions(opts);
     stats->opt_runs++;
     if (e) {
@@ -388,7 +405,7 @@ static CacheKey cache_key(const char *source, const char *options)
     k = cache_key_add(k, options);
     for (size_t i = 0; i < sizeof clang_flags / sizeof clang_flags[0]; i++)
         k = cache_key_add(k, clang_flags[i]);
-    k = cache_key_add(k, "default<O3>");
+    k = cache_key_add(k, opt_pipeline);
     if (unsafe_math_flag())
         k = cache_key_add(k, unsafe_math_flag());
     char *triple = LLVMGetDefaultTargetTriple();

@@ -176,6 +176,13 @@ else()
            $<TARGET_FILE:dppc> 40 2026)
 endif()
 
+# The CPU dialect's packets of SIMD lanes and loop guards: the same bits as
+# single elements, the interpreter's results, and the renderers' lane loops
+# vectorised (LLVM's remarks, from clang and opt run as the JIT runs them)
+find_program(DPP_OPT_EXECUTABLE NAMES opt-14 opt HINTS ${LLVM_TOOLS_BINARY_DIR})
+add_test(NAME compiler/packets COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/packets.py
+         $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR} ${DPP_CLANG_EXECUTABLE} ${DPP_OPT_EXECUTABLE})
+
 # A program at each of the compiler's fixed capacities and one past it
 # (tests/limits/make.py wrote them): a located error past a limit, the
 # right value at it, on every target.

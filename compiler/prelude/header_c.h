@@ -38,4 +38,34 @@
 typedef _Bool dpp_bool;
 static inline float dpp_u32_as_f32(uint32_t u) { float f; __builtin_memcpy(&f, &u, 4); return f; }
 static inline uint64_t dpp_f64_as_u64(double x) { uint64_t u; __builtin_memcpy(&u, &x, 8); return u; }
+static inline uint32_t dpp_f32_as_u32(float f) { uint32_t u; __builtin_memcpy(&u, &f, 4); return u; }
+/* the same bits (a loop's accumulators unchanged by an iteration) */
+static inline int dpp_same_f32(float a, float b) { return dpp_f32_as_u32(a) == dpp_f32_as_u32(b); }
+static inline int dpp_same_f64(double a, double b) { return dpp_f64_as_u64(a) == dpp_f64_as_u64(b); }
+
+/* exp(x) in float with no library call and no branch, so that a loop over
+ * SIMD lanes vectorises around it (a call to expf spills every live vector
+ * register): x = n ln2 + r, |r| <= ln2/2, with ln2 in two parts (Cody and
+ * Waite), e^r by a degree-6 polynomial (Cephes' expf coefficients), then
+ * scaled by 2^n in two steps so that subnormal results round once.  At
+ * most 1 ulp from the correctly rounded exp (tests/compiler/test_expf.c
+ * checks every float); exp(NaN) is NaN, exp(x) is inf above 88.72284 and 0
+ * below -103.97208, as expf's. */
+static inline float dpp_expf(float x)
+{
+    const float xc = fminf(fmaxf(x, -104.0f), 89.0f);
+    const float n = floorf(xc * 1.44269504088896341f + 0.5f);
+    const float r = (xc - n * 0.693359375f) - n * -2.12194440e-4f;
+    float p = 1.9875691500e-4f;
+    p = p * r + 1.3981999507e-3f;
+    p = p * r + 8.3334519073e-3f;
+    p = p * r + 4.1665795894e-2f;
+    p = p * r + 1.6666665459e-1f;
+    p = p * r + 5.0000001201e-1f;
+    const float y = p * (r * r) + r + 1.0f;
+    const int32_t ni = (int32_t)n, n1 = ni / 2, n2 = ni - n1;
+    const float s1 = dpp_u32_as_f32((uint32_t)(n1 + 127) << 23), s2 = dpp_u32_as_f32((uint32_t)(n2 + 127) << 23);
+    const float e = y * s1 * s2;
+    return x != x ? x : e;
+}
 

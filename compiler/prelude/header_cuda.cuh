@@ -47,4 +47,7 @@ static __device__ __forceinline__ void dpp_count_warp(long long *p, long long n)
 typedef bool dpp_bool;
 DPP_FN float dpp_u32_as_f32(uint32_t u) { return __uint_as_float(u); }
 DPP_FN uint64_t dpp_f64_as_u64(double x) { return (uint64_t)__double_as_longlong(x); }
+/* the same bits (a loop's accumulators unchanged by an iteration) */
+DPP_FN int dpp_same_f32(float a, float b) { return __float_as_uint(a) == __float_as_uint(b); }
+DPP_FN int dpp_same_f64(double a, double b) { return __double_as_longlong(a) == __double_as_longlong(b); }
 

@@ -66,7 +66,7 @@ class Options(ctypes.Structure):
     _fields_ = [("no_fuse", c_int), ("debug", c_int), ("float64", c_int), ("threads", c_int),
                 ("step_budget", c_int64), ("texture", c_int), ("count_samples", c_int), ("pairwise", c_int),
                 ("cache_dir", c_char_p), ("cuda_items", c_int), ("cuda_threads", c_int),
-                ("cuda_backoff_ns", c_int), ("check_ops", c_int)]
+                ("cuda_backoff_ns", c_int), ("check_ops", c_int), ("no_packets", c_int)]
 
 
 class Stats(ctypes.Structure):

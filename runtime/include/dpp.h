@@ -124,6 +124,9 @@ typedef struct {
                               DPP_CHECK_OPS_WARN (0, the default) keeps what failed, with the operands
                               and the operator's location, in dpp_program_warnings; _ERROR makes it a
                               DPP_ERROR_PROGRAM; _OFF skips the test */
+    int no_packets;        /* CPU only: every element of a map computed on its own; by default a map whose
+                              elements loop (a ray's samples) computes 8 of them side by side in SIMD
+                              lanes, to the same bits */
 } dpp_options;
 
 enum { DPP_CHECK_OPS_WARN = 0, DPP_CHECK_OPS_ERROR = 1, DPP_CHECK_OPS_OFF = 2 };

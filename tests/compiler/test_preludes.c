@@ -67,11 +67,16 @@ static void c_preludes_compile(void **state)
     assert_int_equal(clang_syntax(header), 0);
     char *both = joined(header, common, "", "");
     assert_int_equal(clang_syntax(both), 0);
+    char *packet = read_prelude("packet_c.h");
+    char *all = joined(header, common, packet, "");
+    assert_int_equal(clang_syntax(all), 0);
     char *broken = joined(header, common, "DPP_FN int broken(void { return 0; }\n", "");
     assert_int_not_equal(clang_syntax(broken), 0); /* the control: the compiler does reject */
     free(header);
     free(common);
+    free(packet);
     free(both);
+    free(all);
     free(broken);
 }
 

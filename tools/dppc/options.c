@@ -53,6 +53,7 @@ const char dppc_usage[] =
     "  --f64                   the program with every f32 made f64 (as run --f64\n"
     "                          compiles it)\n"
     "  --pairwise              one thread's reduces folded pairwise (as run --pairwise)\n"
+    "  --no-packets            c: every element on its own (as run --no-packets)\n"
     "  --cuda-items=N          cuda, ptx: the most items a thread takes in a scan or\n"
     "                          reduce kernel's tile (4 to 32, a multiple of 4;\n"
     "                          default 16), for tuning\n"
@@ -76,6 +77,9 @@ const char dppc_usage[] =
     "                          (a ray's samples, a row) is summed pairwise, in\n"
     "                          order: error log2(n) u, not n u (not one that stops\n"
     "                          early at its absorbing element)\n"
+    "  --no-packets            cpu: every element of a map on its own; by default a\n"
+    "                          map whose elements loop (a ray's samples) computes\n"
+    "                          8 side by side in SIMD lanes, to the same bits\n"
     "  --count-samples         cpu, cuda: count the volume samples taken (shown by\n"
     "                          --stats; the counting kernels are a little slower)\n"
     "  --repeat N              run the entry N more times and print their median\n"
@@ -247,6 +251,8 @@ static int parse_emit(int argc, char **argv, Command *cmd)
             cmd->float64 = true;
         } else if (!front_only && !strcmp(a, "--pairwise")) {
             cmd->compile.pairwise = true;
+        } else if (!front_only && !strcmp(a, "--no-packets")) {
+            cmd->compile.no_packets = true;
         } else if (view == VIEW_PTX && !strncmp(a, "--arch=", 7) && a[7]) {
             cmd->arch = a + 7;
         } else if (cuda && !strcmp(a, "--texture")) {
@@ -329,6 +335,8 @@ static int parse_run(int argc, char **argv, Command *cmd)
             o->texture = 1;
         } else if (!strcmp(a, "--pairwise")) {
             o->pairwise = 1;
+        } else if (!strcmp(a, "--no-packets")) {
+            o->no_packets = 1;
         } else if (!strcmp(a, "--count-samples")) {
             o->count_samples = 1;
         } else if (!strcmp(a, "--repeat") && i + 1 < argc) {

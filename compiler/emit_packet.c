@@ -1,0 +1,378 @@
+/* emit_packet.c: the C dialect's element loop in packets of SIMD lanes.
+ *
+ * A map whose element does sequential work (a ray's samples: a loop of the
+ * kernel's nest, a scan or a reduce along an inner axis) is printed as one
+ * element at a time (emit.c), which LLVM cannot vectorise: it vectorises
+ * innermost loops only, and the innermost loop here is the element's own.
+ * In packets, DPP_PACKET consecutive elements go side by side: the element's
+ * body is cut where its loops open and close, into straight runs and loops
+ * at the element level, and each piece becomes a loop over the lanes,
+ *
+ *     for (e0 = begin; e0 < end; e0 += DPP_PACKET) {
+ *         for (pk = 0; pk < DPP_PACKET; pk++) { the ray's set-up }
+ *         for (k = 0; k < n; k++)
+ *             for (pk = 0; pk < DPP_PACKET; pk++) { sample k of lane pk }
+ *         for (pk = 0; pk < DPP_PACKET; pk++) { the ray's result }
+ *     }
+ *
+ * whose innermost loop, over the lanes, LLVM vectorises (the prelude's
+ * packet_c.h gives the branch-free gathers, samples and lookups that make
+ * it vectorisable).  What one piece computes and a later one reads (the
+ * ray's direction, an accumulator) lives in lane arrays, one per scalar
+ * leaf of its type (so a lane's loads and stores are contiguous).  A reduce
+ * that stops at its absorbing element sets its lane's flag instead of
+ * leaving the loop, and the loop ends once every lane's flag is set.
+ * Lanes past the range's end repeat its last element (the same value
+ * stored to the same place).  Each lane does the operations a single
+ * element does, in the same order, so the results are the same bits.
+ *
+ * The pieces are cut from the printed text of the element's body: at the
+ * element level every statement is one line at the body's indent, a
+ * declaration being "[const ]TYPE NAME[ = VALUE];".  Anything else at that
+ * level (a loop inside an expression, a declaration of another form) makes
+ * emit_packet_loop decline, and the phase is printed an element at a time.
+ */
+#include "emit.h"
+
+#include <ctype.h>
+
+/* A loop over the lanes: vectorised DPP_PACKET (8) wide, and not
+ * unrolled first (LLVM unrolls a loop of 8 whole before it would vectorise
+ * it, and then tries the loop around it instead) */
+static const char lanes_pragma[] = "_Pragma(\"clang loop vectorize(enable) vectorize_width(8) unroll(disable)\")";
+
+/* the element level's indent in the run phase (emit_c.c) */
+#define PK_INDENT 8
+
+/* (a kernel with a split segment, k->split, takes packets in its run phase:
+ * the split's own phases are printed apart) */
+bool emit_packet_eligible(Emit *E, const IrKernel *k)
+{
+    /* (counted samples would count those of both sides of an if) */
+    if (E->dialect != DIALECT_C || E->debug || E->ir->options.no_packets || E->ir->options.count_samples || (k->strategy != STRAT_ELEMENTS && k->strategy != STRAT_SEGMENTS) ||
+        k->npar < 1 || k->hist || k->scan || k->nloops < 1)
+        return false;
+    for (int l = 0; l < k->nloops; l++)
+        if (k->loops[l].parent >= 0)
+            return false; /* the lanes' loop would not be innermost */
+    return true;
+}
+
+/* ---- the element body's text ---- */
+
+typedef struct {
+    const char *name;  /* the variable */
+    const char *type;  /* its C type */
+    bool is_const;
+    int piece;         /* the piece that declares it */
+} PkVar;
+
+typedef struct {
+    size_t begin, end; /* its text in the body */
+    int loop;          /* its index in E->packet_loops, or -1 for a straight run */
+} PkPiece;
+
+static bool ident_char(char c) { return isalnum((unsigned char)c) || c == '_'; }
+
+/* whether the identifier `name` occurs in text[begin, end) */
+static bool mentions(const char *text, size_t begin, size_t end, const char *name)
+{
+    size_t n = strlen(name);
+    for (size_t i = begin; i + n <= end; i++)
+        if (text[i] == name[0] && !strncmp(text + i, name, n) && (i == begin || !ident_char(text[i - 1])) &&
+            (i + n == end || !ident_char(text[i + n])))
+            return true;
+    return false;
+}
+
+/* The C type name's scalar leaves: their paths (".v[1]", ".f0.v[2]") and
+ * scalar types, appended from *count; false for a name it does not know. */
+#define PK_MAX_LEAVES 64
+static bool leaves(Emit *E, const char *type, const char *prefix, const char **paths, const char **types, int *count)
+{
+    static const char *const scalars[] = {"float", "double", "int32_t", "int64_t", "uint8_t", "uint16_t",
+                                          "uint32_t", "dpp_bool", "dpp_f16"};
+    for (size_t i = 0; i < sizeof scalars / sizeof scalars[0]; i++)
+        if (!strcmp(type, scalars[i])) {
+            if (*count >= PK_MAX_LEAVES)
+                return false;
+            paths[*count] = prefix;
+            types[(*count)++] = scalars[i];
+            return true;
+        }
+    static const struct { const char *s, *c; } bases[] = {
+        {"f32", "float"}, {"f64", "double"}, {"i32", "int32_t"}, {"i64", "int64_t"},
+        {"u8", "uint8_t"}, {"u16", "uint16_t"}, {"bool", "dpp_bool"}};
+    const char *x = strrchr(type, 'x');
+    int width = x && x[1] >= '2' && x[1] <= '4' && !x[2] ? x[1] - '0' : 0;
+    char base[8] = "";
+    if (width && !strncmp(type, "dpp_", 4) && x - type - 4 > 0 && x - type - 4 < (int)sizeof base)
+        memcpy(base, type + 4, (size_t)(x - type - 4));
+    if (base[0]) {
+        for (size_t b = 0; b < sizeof bases / sizeof bases[0]; b++)
+            if (!strcmp(base, bases[b].s)) {
+                for (int i = 0; i < width; i++)
+                    if (!leaves(E, bases[b].c, fmt(E, "%s.v[%d]", prefix, i), paths, types, count))
+                        return false;
+                return true;
+            }
+        return false;
+    }
+    for (int t = 0; t < E->ntypes; t++)
+        if (!strcmp(type, E->type_names[t])) {
+            const Type *tt = E->type_defs[t];
+            for (int f = 0; f < tt->count; f++)
+                if (!leaves(E, emit_type_name(E, tt->fields[f]), fmt(E, "%s.f%d", prefix, f), paths, types, count))
+                    return false;
+            return true;
+        }
+    return false;
+}
+
+/* Parses a line of the element level as a declaration; false if it is not
+ * one (a statement).  *bad when it looks like a declaration of another form. */
+static bool declaration(Emit *E, const char *s, size_t len, PkVar *v, bool *bad)
+{
+    size_t i = 0;
+    bool is_const = false;
+    if (len > 6 && !strncmp(s, "const ", 6)) {
+        is_const = true;
+        i = 6;
+    }
+    size_t t0 = i;
+    while (i < len && ident_char(s[i]))
+        i++;
+    if (i == t0 || i >= len || s[i] != ' ')
+        return false;
+    const char *type = arena_strndup(E->ir->arena, s + t0, i - t0);
+    static const char *const keywords[] = {"return", "if", "else", "for", "while", "do", "goto", "break", "continue"};
+    for (size_t k = 0; k < sizeof keywords / sizeof keywords[0]; k++)
+        if (!strcmp(type, keywords[k]))
+            return false;
+    size_t n0 = ++i;
+    while (i < len && ident_char(s[i]))
+        i++;
+    if (i == n0)
+        return false; /* "x = ...", "x++": a statement */
+    const char *paths[PK_MAX_LEAVES], *types[PK_MAX_LEAVES];
+    int count = 0;
+    if (!leaves(E, type, "", paths, types, &count)) {
+        *bad = true; /* an unknown type, or not a declaration at all: decline */
+        return false;
+    }
+    bool ends = (i < len && s[i] == ';' && i + 1 == len) || (i + 3 <= len && !strncmp(s + i, " = ", 3) && s[len - 1] == ';');
+    if (!ends) {
+        *bad = true; /* several names, an array: not a form the packets take */
+        return false;
+    }
+    *v = (PkVar){.name = arena_strndup(E->ir->arena, s + n0, i - n0), .type = type, .is_const = is_const};
+    return true;
+}
+
+/* ---- printing ---- */
+
+static void pk_load(Emit *E, Buf *out, const PkVar *v, const char *indent)
+{
+    const char *paths[PK_MAX_LEAVES], *types[PK_MAX_LEAVES];
+    int count = 0;
+    leaves(E, v->type, "", paths, types, &count);
+    if (count == 1 && !paths[0][0]) {
+        bprintf(out, "%s%s %s = pk_%s_0[pk];\n", indent, v->type, v->name, v->name);
+        return;
+    }
+    bprintf(out, "%s%s %s;\n", indent, v->type, v->name);
+    for (int i = 0; i < count; i++)
+        bprintf(out, "%s%s%s = pk_%s_%d[pk];\n", indent, v->name, paths[i], v->name, i);
+}
+
+/* the lane's value of v into its lane arrays; unchanged where `keep` (a
+ * lane whose loop is done) */
+static void pk_store(Emit *E, Buf *out, const PkVar *v, const char *indent, const char *keep)
+{
+    const char *paths[PK_MAX_LEAVES], *types[PK_MAX_LEAVES];
+    int count = 0;
+    leaves(E, v->type, "", paths, types, &count);
+    /* (the old value into a local first: clang prints `c ? a[i] : x` as a
+     * branch, which LLVM makes a conditional store, and then moves what
+     * computes x, the lane's loads among them, under that branch) */
+    for (int i = 0; i < count; i++)
+        if (keep)
+            bprintf(out, "%s{ const %s pk_old = pk_%s_%d[pk]; pk_%s_%d[pk] = %s ? pk_old : %s%s; }\n", indent, types[i],
+                    v->name, i, v->name, i, keep, v->name, paths[i]);
+        else
+            bprintf(out, "%spk_%s_%d[pk] = %s%s;\n", indent, v->name, i, v->name, paths[i]);
+}
+
+/* text, each line indented by `more` spaces */
+static void indented(Buf *out, const char *text, size_t begin, size_t end, int more)
+{
+    size_t i = begin;
+    while (i < end) {
+        size_t j = i;
+        while (j < end && text[j] != '\n')
+            j++;
+        if (j > i)
+            bprintf(out, "%*s%.*s\n", more, "", (int)(j - i), text + i);
+        else
+            bprintf(out, "\n");
+        i = j + 1;
+    }
+}
+
+bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
+{
+    if (E->packet_bad || E->npacket_loops == 0 || !body->data)
+        return false;
+    const char *text = body->data;
+    size_t len = body->len;
+    /* the pieces: straight runs between the element-level loops */
+    PkPiece pieces[2 * 64 + 1];
+    int np = 0;
+    size_t at = 0;
+    for (int l = 0; l < E->npacket_loops; l++) {
+        if (E->packet_loops[l].begin < at)
+            return false;
+        pieces[np++] = (PkPiece){at, E->packet_loops[l].begin, -1};
+        pieces[np++] = (PkPiece){E->packet_loops[l].begin, E->packet_loops[l].end, l};
+        at = E->packet_loops[l].end;
+    }
+    pieces[np++] = (PkPiece){at, len, -1};
+    /* the declarations at the element level, and nothing the lanes cannot take */
+    PkVar *vars = NULL;
+    int nvars = 0, cap = 0;
+    for (int p = 0; p < np; p++) {
+        const PkPiece *pc = &pieces[p];
+        size_t i = pc->begin;
+        if (pc->loop >= 0) {
+            /* a loop's own text: its first line opens it, and nothing inside
+             * it may be a loop or leave one */
+            size_t first = i;
+            while (first < pc->end && text[first] != '\n')
+                first++;
+            if (mentions(text, first, pc->end, "for") || mentions(text, first, pc->end, "while") ||
+                mentions(text, first, pc->end, "break") || mentions(text, first, pc->end, "goto") ||
+                mentions(text, first, pc->end, "continue"))
+                return false;
+            continue;
+        }
+        if (mentions(text, pc->begin, pc->end, "for") || mentions(text, pc->begin, pc->end, "while") ||
+            mentions(text, pc->begin, pc->end, "break") || mentions(text, pc->begin, pc->end, "goto") ||
+            mentions(text, pc->begin, pc->end, "continue") || mentions(text, pc->begin, pc->end, "return"))
+            return false;
+        while (i < pc->end) {
+            size_t j = i;
+            while (j < pc->end && text[j] != '\n')
+                j++;
+            size_t sp = 0;
+            while (i + sp < j && text[i + sp] == ' ')
+                sp++;
+            if (sp == PK_INDENT) {
+                PkVar v;
+                bool bad = false;
+                if (declaration(E, text + i + sp, j - i - sp, &v, &bad)) {
+                    v.piece = p;
+                    if (nvars == cap) {
+                        cap = cap ? 2 * cap : 32;
+                        PkVar *grown = arena_alloc(E->ir->arena, sizeof(PkVar) * (size_t)cap);
+                        if (nvars)
+                            memcpy(grown, vars, sizeof(PkVar) * (size_t)nvars);
+                        vars = grown;
+                    }
+                    vars[nvars++] = v;
+                } else if (bad) {
+                    return false;
+                }
+            } else if (sp < PK_INDENT && j > i) {
+                return false; /* not the body's shape */
+            }
+            i = j + 1;
+        }
+    }
+    /* which pieces each variable is read in, after the one declaring it */
+    bool *live_in = arena_alloc(E->ir->arena, sizeof(bool) * (size_t)(nvars ? nvars : 1) * (size_t)np);
+    memset(live_in, 0, sizeof(bool) * (size_t)(nvars ? nvars : 1) * (size_t)np);
+    bool *crosses = arena_alloc(E->ir->arena, sizeof(bool) * (size_t)(nvars ? nvars : 1));
+    memset(crosses, 0, sizeof(bool) * (size_t)(nvars ? nvars : 1));
+    for (int v = 0; v < nvars; v++)
+        for (int p = vars[v].piece + 1; p < np; p++)
+            if (mentions(text, pieces[p].begin, pieces[p].end, vars[v].name))
+                live_in[v * np + p] = crosses[v] = true;
+    bool errors = strstr(text, "dpp_index_pk(") != NULL;
+
+    bprintf(out, "    for (int64_t e0 = begin; e0 < end; e0 += DPP_PACKET) {\n");
+    bprintf(out, "        const int64_t pk_last = end - 1;\n");
+    for (int v = 0; v < nvars; v++) {
+        if (!crosses[v])
+            continue;
+        const char *paths[PK_MAX_LEAVES], *types[PK_MAX_LEAVES];
+        int count = 0;
+        leaves(E, vars[v].type, "", paths, types, &count);
+        for (int i = 0; i < count; i++)
+            bprintf(out, "        %s pk_%s_%d[DPP_PACKET];\n", types[i], vars[v].name, i);
+    }
+    if (errors)
+        bprintf(out, "        int64_t pk_ew[DPP_PACKET] = {0}, pk_ei[DPP_PACKET] = {0}, pk_en[DPP_PACKET] = {0};\n");
+    for (int p = 0; p < np; p++) {
+        const PkPiece *pc = &pieces[p];
+        const char *ind = pc->loop >= 0 ? "                " : "            ";
+        size_t inner = pc->begin, close = pc->end;
+        if (pc->loop >= 0) {
+            /* the loop's first line, then the lanes inside it */
+            while (inner < pc->end && text[inner] != '\n')
+                inner++;
+            inner++;
+            /* its last line is the closing brace */
+            close = pc->end - 1;
+            while (close > inner && text[close - 1] != '\n')
+                close--;
+            if (E->packet_loops[pc->loop].early) {
+                bprintf(out, "        int32_t pk_done%d[DPP_PACKET];\n", pc->loop);
+                bprintf(out, "        for (int pk = 0; pk < DPP_PACKET; pk++)\n            pk_done%d[pk] = 0;\n", pc->loop);
+            }
+            bprintf(out, "%.*s", (int)(inner - pc->begin), text + pc->begin);
+            if (E->packet_loops[pc->loop].early)
+                bprintf(out, "            int32_t pk_live = 0;\n");
+            bprintf(out, "            %s\n            for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
+            if (E->packet_loops[pc->loop].early)
+                bprintf(out, "%sconst int32_t pk_was_done = pk_done%d[pk];\n", ind, pc->loop);
+        } else {
+            if (pc->end == pc->begin)
+                continue;
+            bprintf(out, "        %s\n        for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
+        }
+        /* pk_real: not a repeat of the last element (what counters count) */
+        bprintf(out, "%sconst int pk_real = e0 + pk <= pk_last;\n", ind);
+        bprintf(out, "%sconst int64_t e = pk_real ? e0 + pk : pk_last;\n%s(void)e;\n", ind, ind);
+        if (errors)
+            bprintf(out, "%sint64_t pk_w = 0, pk_i = 0, pk_n = 0;\n", ind);
+        for (int v = 0; v < nvars; v++)
+            if (live_in[v * np + p])
+                pk_load(E, out, &vars[v], ind);
+        indented(out, text, inner, close, 4);
+        /* what later pieces read: declared here, or updated here */
+        for (int v = 0; v < nvars; v++)
+            if (crosses[v] && (vars[v].piece == p || (live_in[v * np + p] && !vars[v].is_const)))
+                pk_store(E, out, &vars[v], ind,
+                         pc->loop >= 0 && E->packet_loops[pc->loop].early ? "pk_was_done" : NULL);
+        if (errors) /* the lane's first error, with no branch (as above) */
+            bprintf(out, "%s{\n%s    const int64_t ew = pk_ew[pk], ei = pk_ei[pk], en = pk_en[pk];\n"
+                         "%s    const int first = (pk_w != 0) & (ew == 0);\n"
+                         "%s    pk_ew[pk] = first ? pk_w : ew;\n%s    pk_ei[pk] = first ? pk_i : ei;\n"
+                         "%s    pk_en[pk] = first ? pk_n : en;\n%s}\n", ind, ind, ind, ind, ind, ind, ind);
+        if (pc->loop >= 0) {
+            bprintf(out, "            }\n");
+            if (E->packet_loops[pc->loop].early)
+                bprintf(out, "            if (!pk_live)\n                break;\n");
+            bprintf(out, "        }\n");
+        } else {
+            bprintf(out, "        }\n");
+        }
+    }
+    if (errors) {
+        bprintf(out, "        for (int pk = 0; pk < DPP_PACKET; pk++)\n");
+        bprintf(out, "            if (pk_ew[pk] && DPP_CLAIM(&status[0], pk_ew[pk])) {\n");
+        bprintf(out, "                status[1] = pk_ei[pk];\n                status[2] = pk_en[pk];\n            }\n");
+    }
+    bprintf(out, "    }\n");
+    return true;
+}

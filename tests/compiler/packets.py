@@ -1,0 +1,215 @@
+"""The CPU dialect's packets of SIMD lanes and loop guards (compiler/
+emit_packet.c, compiler/emit_bounds.c), against elements one at a time and
+the interpreter.
+
+Packets compute each element with the operations a single element uses, in
+the same order, so a map in packets (the default) and with --no-packets give
+the same bits; a loop that a guard ends early ends only where its remaining
+iterations change nothing, so both give the interpreter's result too (up to
+exp, which the C dialect computes inline to within 1 ulp).  The programs
+are what packets and guards must get right: lanes past the end of a range
+(lengths around multiples of 8), a reduce that stops at its absorbing
+element, guards whose tail does change something (an else branch that reads
+the index, a step that is negative or NaN, signed zeros), reads that are
+errors only where the element would have made them (an empty array read in
+a branch not taken, and in one taken), integer division by 0 and -1,
+lookups in tables of 0, 1 and 2 entries holding inf, NaN and -0, samples
+outside the volume, and a loop inside the element (which packets decline).
+
+Then "check the IR, not the hope": the renderers' sr and over kernels are
+compiled as the JIT compiles them (clang, then opt with the JIT's pass
+pipeline, read from runtime/jit.c) and LLVM's remarks must say that the loop
+over each packet's lanes inside the sample loop was vectorised, 8 wide.
+
+usage: packets.py DPPC SOURCE_DIR [CLANG OPT]
+"""
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+dppc, source = sys.argv[1], sys.argv[2]
+clang = sys.argv[3] if len(sys.argv) > 3 else shutil.which("clang-14") or shutil.which("clang")
+opt = sys.argv[4] if len(sys.argv) > 4 else shutil.which("opt-14") or shutil.which("opt")
+work = tempfile.mkdtemp()
+env = dict(os.environ, DPP_CACHE_DIR=os.path.join(work, "cache"))
+failures, checks = [], 0
+
+OPS = """op add(a: f32, b: f32) -> f32 neutral 0.0 = a + b
+op addi(a: i32, b: i32) -> i32 neutral 0 = a + b
+op mul(a: f32, b: f32) -> f32 neutral 1.0 = a * b
+op over(front: (f32, f32), back: (f32, f32)) -> (f32, f32) neutral (0.0, 1.0) absorbing (_, 0.0) within 1e-4
+    = (front.0 + front.1 * back.0, front.1 * back.1)
+"""
+
+# (name, entry source, arguments: name -> array or scalar text)
+CASES = [
+    ("reduce per element", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| reduce(add, map(|j| a * f32(j) + 0.25, "
+     "iota(k))), x)", {"k": "37"}),
+    ("scan and reduce", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| { let s = exscan(mul, map(|j| 0.99 - a * "
+     "f32(j) * 0.001, iota(k))); reduce(add, map(|t| t * a, s)) }, x)", {"k": "50"}),
+    ("absorbing", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| reduce(over, map(|j| (a, 1.0 - a * 0.1), "
+     "iota(k))).0, x)", {"k": "200"}),
+    ("guarded", "entry e(x: [n]f32, k: i32, step: f32) -> [n]f32 = map(|a| reduce(add, map(|j| { "
+     "let t = a + (f32(j) + 0.5) * step; if t < 3.0 then t * t else 0.0 }, iota(k))), x)",
+     {"k": "300", "step": "0.05"}),
+    ("guarded, negative step", "entry e(x: [n]f32, k: i32, step: f32) -> [n]f32 = map(|a| reduce(add, map(|j| { "
+     "let t = a + (f32(j) + 0.5) * step; if t < 0.5 then t else 0.0 }, iota(k))), x)",
+     {"k": "300", "step": "-0.05"}),
+    ("guarded, NaN step", "entry e(x: [n]f32, k: i32, step: f32) -> [n]f32 = map(|a| reduce(add, map(|j| { "
+     "let t = a + (f32(j) + 0.5) * step; if t < 3.0 then t else 1.0 }, iota(k))), x)",
+     {"k": "40", "step": "nan"}),
+    ("guarded, the else branch reads the index", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| reduce(add, "
+     "map(|j| { let t = a + f32(j) * 0.1; if t < 2.0 then t else f32(j) * 0.001 }, iota(k))), x)", {"k": "120"}),
+    ("guarded, the tail turns -0 into +0", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| reduce(add, "
+     "map(|j| if f32(j) < a * 10.0 then -0.0 else 0.0, iota(k))), x)", {"k": "30"}),
+    ("guarded, the tail adds NaN", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| reduce(add, "
+     "map(|j| if f32(j) < 4.0 then a else 0.0 / 0.0, iota(k))), x)", {"k": "30"}),
+    ("guarded and absorbing", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| { let r = reduce(over, map(|j| { "
+     "let t = f32(j) * 0.25; if t < a * 20.0 then (a, 0.9) else (0.0, 1.0) }, iota(k))); r.0 + r.1 }, x)",
+     {"k": "400"}),
+    ("an empty array read where the element does not read it",
+     "entry e(x: [n]f32, y: [m]f32, k: i32) -> [n]f32 = map(|a| reduce(add, map(|j| if m > 0 then y[j] else "
+     "a, iota(k))), x)", {"y": np.zeros(0, np.float32), "k": "9"}),
+    ("an empty array read where the element reads it",
+     "entry e(x: [n]f32, y: [m]f32, k: i32) -> [n]f32 = map(|a| reduce(add, map(|j| if a > 0.5 then y[j] else "
+     "a, iota(k))), x)", {"y": np.zeros(0, np.float32), "k": "9"}),
+    ("integer division", "entry e(x: [n]i32, k: i32) -> [n]i32 = map(|a| reduce(addi, map(|j| a / (j - 2) + "
+     "a % (j - 2) + (-2147483647 - 1) / (j - 1), iota(k))), x)", {"k": "6"}),
+    ("lookups", "entry e(x: [n]f32, t0: [a0]f32, t1: [a1]f32, t2: [a2]f32, k: i32) -> [n]f32 = map(|a| "
+     "reduce(add, map(|j| { let s = a * f32(j) * 0.3 - 0.2; lookup(t0, s) + lookup(t1, s) + lookup(t2, s) }, "
+     "iota(k))), x)", {"t0": np.zeros(0, np.float32), "t1": np.array([-0.0], np.float32),
+                       "t2": np.array([np.inf, 2.0], np.float32), "k": "7"}),
+    ("lookups of one NaN", "entry e(x: [n]f32, t1: [a1]f32, k: i32) -> [n]f32 = map(|a| reduce(add, map(|j| "
+     "lookup(t1, a * f32(j)), iota(k))), x)", {"t1": np.array([np.nan], np.float32), "k": "3"}),
+    ("samples in and outside the volume", "entry e(x: [n]f32, v: [d][d][d]f32, k: i32) -> [n]f32 = map(|a| "
+     "reduce(add, map(|j| sample(v, f32x3(a * 9.0 - 2.0, f32(j) * 0.7 - 1.0, a)), iota(k))), x)",
+     {"v": np.arange(125, dtype=np.float32).reshape(5, 5, 5) * 0.5, "k": "11"}),
+    ("a loop inside the element", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| reduce(add, map(|j| "
+     "loop (s = a) for i < 3 do s * 0.5 + f32(i), iota(k))), x)", {"k": "5"}),
+    ("exp", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| reduce(add, map(|j| exp(a * f32(j) - 40.0), "
+     "iota(k))), x)", {"k": "90"}),
+]
+
+
+# what the C must hold for each case: packets, and a loop its guard ends
+# (so that the cases keep exercising them as the compiler changes)
+EXPECT = {"a loop inside the element": (False, False), "guarded": (True, True),
+          "guarded, negative step": (True, True), "guarded, NaN step": (True, True),
+          "guarded, the else branch reads the index": (True, False),
+          "guarded, the tail turns -0 into +0": (True, True), "guarded, the tail adds NaN": (True, True),
+          "guarded and absorbing": (True, True)}
+
+
+def save(name, value):
+    path = os.path.join(work, name + ".npy")
+    np.save(path, value)
+    return path
+
+
+def run(path, args, *options):
+    out = os.path.join(work, "out.npy")
+    if os.path.exists(out):
+        os.remove(out)
+    r = subprocess.run([dppc, "run", path, "--entry", "e", "--op-checks=off", *options, *args, "-o", out],
+                       capture_output=True, text=True, timeout=300, env=env)
+    value = np.load(out) if r.returncode == 0 and os.path.exists(out) else None
+    return r.returncode, value, r.stderr.strip()
+
+
+def same_bits(a, b):
+    return a is not None and b is not None and a.shape == b.shape and a.dtype == b.dtype and \
+        a.tobytes() == b.tobytes()
+
+
+rng = np.random.default_rng(2026)
+for name, entry, extra in CASES:
+    path = os.path.join(work, f"case{checks}.dpp")
+    with open(path, "w") as f:
+        f.write(OPS + entry + "\n")
+    integer = "[n]i32" in entry
+    c = subprocess.run([dppc, "--emit=c", path], capture_output=True, text=True, timeout=120).stdout
+    held = ("e0 += DPP_PACKET" in c, "_tail" in c)
+    if held != EXPECT.get(name, (True, held[1])):
+        failures.append(f"{name}: packets, guard = {held} in the C, not {EXPECT.get(name, (True, held[1]))}")
+    for n in (0, 1, 7, 8, 9, 17, 64):
+        x = rng.integers(-100, 100, n).astype(np.int32) if integer else rng.random(n).astype(np.float32)
+        args = [save("x", x)]
+        for key, value in extra.items():
+            args.append(save(key, value) if isinstance(value, np.ndarray) else value)
+        ref = run(path, args, "--target=interp")
+        packets = run(path, args, "--target=cpu")
+        single = run(path, args, "--target=cpu", "--no-packets")
+        checks += 1
+        where = f"{name} (n={n})"
+        if packets[0] != single[0] or (packets[0] == 0 and not same_bits(packets[1], single[1])):
+            failures.append(f"{where}: packets and single elements differ: {packets} / {single}")
+            continue
+        if ref[0] != packets[0]:
+            failures.append(f"{where}: interpreter exit {ref[0]} ({ref[2][-300:]}), cpu {packets[0]} "
+                            f"({packets[2][-300:]})")
+            continue
+        if ref[0] != 0:
+            # the same located error (the first line names the program's position)
+            if ref[2].splitlines()[:1] != packets[2].splitlines()[:1]:
+                failures.append(f"{where}: errors differ: {ref[2][-300:]} / {packets[2][-300:]}")
+            continue
+        a, b = ref[1], packets[1]
+        if "absorbing" in name:
+            # the interpreter folds every element; the compiled targets stop
+            # once the transmittance is within the operator's 1e-4 of 0
+            ok = np.allclose(a, b, rtol=2e-4, atol=0, equal_nan=True)
+        elif integer or "exp" not in entry:
+            numbers = ~np.isnan(a) if a.dtype.kind == "f" else np.ones(a.shape, bool)
+            ok = same_bits(a, b) or (a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True) and
+                                     np.array_equal(np.signbit(a[numbers]), np.signbit(b[numbers])))
+        else:
+            ok = np.allclose(a, b, rtol=4e-7 * 90, atol=0, equal_nan=True)
+        if not ok:
+            failures.append(f"{where}: the interpreter's {a[:8]} and the cpu's {b[:8]}")
+
+# the IR: the lane loops of the renderers' sample loops are vectorised
+if clang and opt:
+    jit = open(os.path.join(source, "runtime", "jit.c")).read()
+    pipeline = re.search(r'opt_pipeline\[\] = "([^"]+)"', jit).group(1)
+    flags = re.search(r"clang_flags\[\] = \{(.*?)\};", jit, re.S).group(1)
+    cflags = [f for f in re.findall(r'"([^"]+)"', flags)
+              if f not in ("-x", "c", "-Xclang", "-disable-llvm-passes", "-emit-llvm", "-c", "-o", "-")]
+    for entry in ("sr", "over"):
+        checks += 1
+        c = subprocess.run([dppc, "--emit=c", os.path.join(source, "renderers", "render.dpp"), "--entry", entry],
+                           capture_output=True, text=True, timeout=120)
+        cpath = os.path.join(work, entry + ".c")
+        with open(cpath, "w") as f:
+            f.write(c.stdout)
+        ll = os.path.join(work, entry + ".ll")
+        r = subprocess.run([clang, "-x", "c", *cflags, "-Xclang", "-disable-llvm-passes", "-gline-tables-only",
+                            "-S", "-emit-llvm", cpath, "-o", ll], capture_output=True, text=True, timeout=300)
+        if r.returncode != 0:
+            failures.append(f"{entry}: clang: {r.stderr[-500:]}")
+            continue
+        r = subprocess.run([opt, f"-passes={pipeline}", "-pass-remarks=loop-vectorize",
+                            "-pass-remarks-missed=loop-vectorize", ll, "-o", os.devnull],
+                           capture_output=True, text=True, timeout=300)
+        lines = c.stdout.splitlines()
+        # the lane loops inside the sample loop (a9's)
+        inner = [i + 1 for i, text in enumerate(lines) if "for (int pk = 0; pk < DPP_PACKET; pk++)" in text and
+                 i > 0 and lines[i - 1].strip().startswith("_Pragma") and text.startswith(" " * 12)]
+        if not inner:
+            failures.append(f"{entry}: no packet loop inside a sample loop in the C")
+            continue
+        for line in inner:
+            said = [m for m in r.stderr.splitlines() if f"{entry}.c:{line - 1}:" in m or f"{entry}.c:{line}:" in m]
+            if not any("vectorized loop (vectorization width: 8" in m for m in said):
+                failures.append(f"{entry}: the lanes' loop at line {line} is not vectorised: {said}")
+else:
+    print("packets: no clang or opt to read LLVM's remarks with; the IR check is skipped")
+
+for f in failures:
+    print("FAIL", f)
+print(f"{checks} checks, {len(failures)} failures")
+sys.exit(1 if failures else 0)
