@@ -47,10 +47,11 @@ static inline int dpp_same_f64(double a, double b) { return dpp_f64_as_u64(a) ==
  * SIMD lanes vectorises around it (a call to expf spills every live vector
  * register): x = n ln2 + r, |r| <= ln2/2, with ln2 in two parts (Cody and
  * Waite), e^r by a degree-6 polynomial (Cephes' expf coefficients), then
- * scaled by 2^n in two steps so that subnormal results round once.  At
- * most 1 ulp from the correctly rounded exp (tests/compiler/test_expf.c
- * checks every float); exp(NaN) is NaN, exp(x) is inf above 88.72284 and 0
- * below -103.97208, as expf's. */
+ * scaled by 2^n in two steps so that subnormal results round once.
+ * Within 1 ulp of the correctly rounded exp (0.99 at worst over every
+ * float; tests/compiler/test_expf.c checks a sample of the whole range and
+ * every float past |x| = 87); exp(NaN) is NaN, exp(x) is inf above
+ * 88.72284 and 0 below -103.97208, as expf's. */
 static inline float dpp_expf(float x)
 {
     const float xc = fminf(fmaxf(x, -104.0f), 89.0f);
