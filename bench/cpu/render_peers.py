@@ -1,0 +1,210 @@
+#!/usr/bin/env python3
+"""The CPU renders against Halide, on the scenes `dpprender --scene` writes.
+
+For each scene (the procedural volume at 128^3 and 256^3, and a NIfTI
+volume such as the MRI head), 512x512: dpp's sr, over and aor, each with
+every sample in the box (--no-skip, the samples Halide takes) and with
+empty-space skipping, packets on and off; and Halide (Debian's
+python3-halide) rendering the same emission-absorption model from the
+same inputs, 16 rays in vector lanes, rows over the threads, every slot of
+every ray guarded by t < t_far as dpp's programs are.  Each image is
+compared with dpp's float64 sr render of the scene (relative L2); every
+time is the median of the repeats.  One JSON object a measurement on
+stdout (bench, tool, method, fused, target, device, n, img, samples, ms,
+peak_bytes, rel_l2, date, commit, and the options).
+
+usage: render_peers.py DPPRENDER [--threads N] [--repeat N] [--nifti FILE] [--sizes 128,256]
+"""
+import argparse
+import datetime
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ap = argparse.ArgumentParser()
+ap.add_argument("dpprender")
+ap.add_argument("--threads", type=int, default=2)
+ap.add_argument("--repeat", type=int, default=5)
+ap.add_argument("--nifti", default="/usr/share/mricron/templates/ch2better.nii.gz")
+ap.add_argument("--sizes", default="128,256")
+ap.add_argument("--no-halide", action="store_true")
+args = ap.parse_args()
+work = tempfile.mkdtemp()
+os.environ["HL_NUM_THREADS"] = str(args.threads)  # Halide's thread pool, in this process
+env = dict(os.environ, DPP_THREADS=str(args.threads))
+root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+commit = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
+                        text=True).stdout.strip()
+cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")),
+           platform.processor())
+date = datetime.date.today().isoformat()
+
+
+def emit(**fields):
+    fields.update(bench="render", target="cpu", device=cpu, img="512x512", date=date, commit=commit,
+                  threads=args.threads)
+    print(json.dumps(fields), flush=True)
+
+
+def dpprender(volume, *options):
+    """dpprender's median kernel time, its image and its log"""
+    out = os.path.join(work, "img.npy")
+    cmd = [args.dpprender, *volume, "--target", "cpu", "--size", "512x512", "--npy", out,
+           "-o", os.path.join(work, "img.png"), *options]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=1800)
+    if r.returncode != 0:
+        sys.exit(f"{' '.join(cmd)}: {r.stderr}")
+    log = r.stdout + r.stderr
+    ms = re.search(r"kernels ([0-9.]+) ms, the median", log)
+    peak = re.search(r"peak ([0-9]+) bytes", log)
+    peak = int(peak.group(1)) if peak else None
+    samples = re.search(r"early termination: ([0-9]+) of", log)
+    return (float(ms.group(1)) if ms else None, np.load(out), peak, int(samples.group(1)) if samples else None,
+            r.stderr)
+
+
+def rel_l2(a, ref):
+    return float(np.linalg.norm(a.astype(np.float64) - ref) / np.linalg.norm(ref))
+
+
+def read_scene(folder):
+    s = {}
+    for line in open(os.path.join(folder, "scene.txt")):
+        k, *v = line.split()
+        s[k] = [float(x) for x in v] if len(v) > 1 else float(v[0])
+    vol = np.load(os.path.join(folder, "volume.npy"))
+    tf = np.load(os.path.join(folder, "tf.npy")).astype(np.float32)
+    return s, vol, tf
+
+
+def halide_sr(folder):
+    """The sr model in Halide: front to back, L += T g, T *= 1 - alpha, every
+    slot guarded by t < t_far; vectorised 16 rays wide, rows in parallel."""
+    import halide as hl
+    s, vol, tf = read_scene(folder)
+    nz, ny, nx = vol.shape
+    f32 = hl.Float(32)
+    vb = hl.Buffer(np.ascontiguousarray(vol.transpose(2, 1, 0)).astype(np.float32) if vol.dtype != np.float32
+                   else np.ascontiguousarray(vol.transpose(2, 1, 0)))
+    tb = hl.Buffer(np.ascontiguousarray(tf))  # tb[i, c] = tf[i][c]
+    ntf = tf.shape[0]
+    x, y, c = hl.Var("x"), hl.Var("y"), hl.Var("c")
+    w, h, step, ns = int(s["w"]), int(s["h"]), float(s["step"]), int(s["nsamples"])
+    eye, right, up, fwd, sp = s["eye"], s["right"], s["up"], s["fwd"], s["spacing"]
+    vscale, voff = float(s["vscale"]), float(s["voff"])
+
+    def fc(v):
+        return hl.f32(v)
+
+    u = ((hl.f32(x) + fc(0.5)) / fc(w)) * fc(2.0) - fc(1.0)
+    v = fc(1.0) - ((hl.f32(y) + fc(0.5)) / fc(h)) * fc(2.0)
+    d = [fc(fwd[i]) + u * fc(right[i]) + v * fc(up[i]) for i in range(3)]
+    norm = hl.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    direction = hl.Func("direction")
+    direction[x, y, c] = hl.mux(c, [d[0] / norm, d[1] / norm, d[2] / norm])
+    dirs = [direction[x, y, i] for i in range(3)]
+    n = [nx, ny, nz]
+    near, far = [], []
+    for i in range(3):
+        lo = fc(-0.5 * sp[i]) if False else fc(-0.5) * fc(sp[i])
+        hi = (fc(n[i]) - fc(0.5)) * fc(sp[i])
+        a = (lo - fc(eye[i])) / dirs[i]
+        b = (hi - fc(eye[i])) / dirs[i]
+        near.append(hl.min(a, b))
+        far.append(hl.max(a, b))
+    span = hl.Func("span")
+    span[x, y, c] = hl.mux(c, [hl.max(hl.max(hl.max(near[0], near[1]), near[2]), fc(0.0)),
+                               hl.min(hl.min(far[0], far[1]), far[2])])
+    k = hl.Var("k")
+    t = span[x, y, 0] + (hl.f32(k) + fc(0.5)) * fc(step)
+    p = [(fc(eye[i]) + t * dirs[i]) / fc(sp[i]) for i in range(3)]
+    inbox = (t < span[x, y, 1])
+    idx0, idx1, wts = [], [], []
+    for i in range(3):
+        inbox = inbox & (p[i] >= fc(-0.5)) & (p[i] <= fc(n[i] - 0.5))
+        cc = hl.min(hl.max(p[i], fc(0.0)), fc(n[i] - 1))
+        f = hl.floor(cc)
+        i0 = hl.i32(f)
+        idx0.append(i0)
+        idx1.append(hl.min(i0 + 1, n[i] - 1))
+        wts.append(cc - f)
+
+    def at(a, b, cc_):
+        return vb[hl.clamp(a, 0, nx - 1), hl.clamp(b, 0, ny - 1), hl.clamp(cc_, 0, nz - 1)]
+
+    X0, X1, Y0, Y1, Z0, Z1 = idx0[0], idx1[0], idx0[1], idx1[1], idx0[2], idx1[2]
+    c00 = at(X0, Y0, Z0) + wts[0] * (at(X1, Y0, Z0) - at(X0, Y0, Z0))
+    c01 = at(X0, Y1, Z0) + wts[0] * (at(X1, Y1, Z0) - at(X0, Y1, Z0))
+    c10 = at(X0, Y0, Z1) + wts[0] * (at(X1, Y0, Z1) - at(X0, Y0, Z1))
+    c11 = at(X0, Y1, Z1) + wts[0] * (at(X1, Y1, Z1) - at(X0, Y1, Z1))
+    c0 = c00 + wts[1] * (c01 - c00)
+    c1 = c10 + wts[1] * (c11 - c10)
+    sample = c0 + wts[2] * (c1 - c0)
+    sv = sample * fc(vscale) + fc(voff)
+    pos = hl.min(hl.max(sv, fc(0.0)), fc(1.0)) * fc(ntf - 1)
+    pf = hl.floor(pos)
+    j0 = hl.clamp(hl.i32(pf), 0, ntf - 1)
+    j1 = hl.min(j0 + 1, ntf - 1)
+    wt = pos - pf
+    col = [tb[j0, k] + wt * (tb[j1, k] - tb[j0, k]) for k in range(4)]
+    kd = col[3] * fc(step)
+    alpha = fc(1.0) - hl.exp(-kd)
+    # sample k of the ray, classified once (the accumulator's four parts read it)
+    cls = hl.Func("cls")
+    g = [hl.select(inbox, col[i] * kd, fc(0.0)) for i in range(3)] + [hl.select(inbox, fc(1.0) - alpha, fc(1.0))]
+    cls[x, y, k] = hl.Tuple(g)
+    r = hl.RDom([(0, ns)])
+    acc = hl.Func("acc")
+    acc[x, y] = hl.Tuple([fc(0.0), fc(0.0), fc(0.0), fc(1.0)])
+    L = [acc[x, y][i] for i in range(4)]
+    q = cls[x, y, r.x]
+    acc[x, y] = hl.Tuple([L[i] + q[i] * L[3] for i in range(3)] + [L[3] * q[3]])
+    bg = s["background"]
+    out = hl.Func("out")
+    out[x, y, c] = hl.mux(c, [acc[x, y][i] + fc(bg[i]) * acc[x, y][3] for i in range(3)])
+    xo, xi = hl.Var("xo"), hl.Var("xi")
+    # the rays' set-up once per pixel, in memory (3 + 2 floats a pixel)
+    direction.compute_root().bound(c, 0, 3).reorder(c, x, y).vectorize(x, 16).parallel(y)
+    span.compute_root().bound(c, 0, 2).reorder(c, x, y).vectorize(x, 16).parallel(y)
+    acc.compute_at(out, y).vectorize(x, 16)
+    acc.update().split(x, xo, xi, 16).reorder(xi, r.x, xo, y).vectorize(xi)
+    cls.compute_at(acc, r.x).vectorize(x)
+    out.bound(c, 0, 3).reorder(c, x, y).parallel(y)
+    target = hl.get_host_target()
+    out.compile_jit(target)
+    buf = hl.Buffer(f32, [w, h, 3])
+    out.realize(buf)  # warm
+    times = []
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        out.realize(buf)
+        times.append((time.perf_counter() - t0) * 1e3)
+    img = np.array(buf).transpose(1, 0, 2)  # [x][y][c] -> [y][x][c]
+    return float(np.median(times)), img, ns * w * h
+
+
+scenes = [(f"procedural {n}", ["--procedural", str(n)]) for n in map(int, args.sizes.split(","))]
+if args.nifti and os.path.exists(args.nifti):
+    scenes.append(("mri head", ["--volume", args.nifti]))
+for name, volume in scenes:
+    folder = os.path.join(work, name.replace(" ", "_"))
+    _, ref, _, _, _ = dpprender(volume, "--method", "sr", "--f64", "--scene", folder)
+    ref = ref.astype(np.float64)
+    for method in ("sr", "over", "aor"):
+        for skip in (False, True):
+            for packets in (True, False):
+                opts = ["--method", method] + ([] if skip else ["--no-skip"]) + ([] if packets else ["--no-packets"])
+                ms, img, peak, samples, _ = dpprender(volume, *opts, "--repeat", str(args.repeat))
+                emit(tool="dpp", scene=name, method=method, fused=True, skip=skip, packets=packets,
+                     n=name.split()[-1], samples=samples, ms=ms, peak_bytes=peak, rel_l2=rel_l2(img, ref))
+    if not args.no_halide:
+        ms, img, slots = halide_sr(folder)
+        emit(tool="halide", scene=name, method="sr", fused=True, skip=False, packets=None, n=name.split()[-1],
+             samples=slots, ms=ms, peak_bytes=None, rel_l2=rel_l2(img, ref))
