@@ -33,6 +33,17 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
      * many independent chains of the operator, combined in order at the
      * end, so the order of a non-commutative operator is kept. */
     bool lanes = (up || k->strategy == STRAT_REDUCE) && k->strategy != STRAT_HIST;
+    /* When every accumulator's operator commutes (a sum, a max), the lanes
+     * take consecutive elements instead (lane j: begin + 8 i + j): a map
+     * stored beside the reduce writes one contiguous stream, and the loop
+     * over the lanes vectorises, the lanes' accumulators one vector; the
+     * order of a non-commutative operator needs the contiguous pieces. */
+    bool interleaved = lanes && !up && k->strategy == STRAT_REDUCE;
+    for (int i = 0; interleaved && i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (n->kind == N_REDUCE && abi_parallel_axis(ir, k, n->red_axis) && !abi_commutative_op(ir, n->op))
+            interleaved = false;
+    }
     if (k->strategy == STRAT_FILTER && up)
         line(E, "int64_t kept = 0;");
     if (k->strategy == STRAT_FILTER && !up) {
@@ -119,7 +130,27 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     bprintf(out, "void %s_%s%s\n{\n", emit_kernel_name(E, k), name, kernel_params);
     emit_prologue(E, out);
     bappend(out, &pre);
-    if (lanes) {
+    if (interleaved) {
+        /* whole groups of DPP_LANES (8) elements, a vector each; then the
+         * rest, one element a lane */
+        bprintf(out, "    const int64_t full = begin + (end - begin) / DPP_LANES * DPP_LANES;\n");
+        for (int rest = 0; rest < 2; rest++) {
+            if (rest)
+                bprintf(out, "    for (int64_t e0 = full; e0 < end; e0 += DPP_LANES) {\n"
+                             "        for (int j = 0; j < (int)(end - e0); j++) {\n");
+            else
+                bprintf(out, "    for (int64_t e0 = begin; e0 < full; e0 += DPP_LANES) {\n"
+                             "        _Pragma(\"clang loop vectorize(enable) vectorize_width(8) unroll(disable)\")\n"
+                             "        for (int j = 0; j < DPP_LANES; j++) {\n");
+            bprintf(out, "            const int64_t e = e0 + j;\n");
+            bappend(out, &lane_in);
+            bprintf(out, "            {\n");
+            bappend(out, &root->body);
+            bprintf(out, "            }\n");
+            bappend(out, &lane_out);
+            bprintf(out, "        }\n    }\n");
+        }
+    } else if (lanes) {
         bprintf(out, "    const int64_t sub = (end - begin + DPP_LANES - 1) / DPP_LANES;\n");
         bprintf(out, "    for (int64_t i = 0; i < sub; i++) {\n");
         bprintf(out, "        for (int j = 0; j < DPP_LANES; j++) {\n");

@@ -197,8 +197,8 @@ int main(int argc, char **argv)
         dpp_npy ya = xa;
         ya.data = y;
         double *times = calloc((size_t)runs, sizeof(double));
-        for (int pi = 0; pi < 4; pi++) {
-            const char *names[] = {"saxpy", "sum", "prefix_sum", "map_scan_map"};
+        for (int pi = 0; pi < 5; pi++) {
+            const char *names[] = {"saxpy", "sum", "prefix_sum", "map_scan_map", "softmax"};
             const char *name = names[pi];
             double ref_scalar = 0;
             if (pi == 0)
@@ -207,7 +207,15 @@ int main(int argc, char **argv)
             else if (pi == 1)
                 for (int64_t i = 0; i < n; i++)
                     ref_scalar += (double)x[i];
-            else {
+            else if (pi == 4) {
+                double m = -INFINITY, sum = 0;
+                for (int64_t i = 0; i < n; i++)
+                    m = fmax(m, (double)x[i]);
+                for (int64_t i = 0; i < n; i++)
+                    sum += ref[i] = exp((double)x[i] - m);
+                for (int64_t i = 0; i < n; i++)
+                    ref[i] /= sum;
+            } else {
                 double run = 0;
                 for (int64_t i = 0; i < n; i++) {
                     run += pi == 2 ? (double)x[i] : (double)x[i] * (double)x[i];
@@ -227,8 +235,8 @@ int main(int argc, char **argv)
                 printf("%lld,%s,dpp --no-fuse,%.4f,%.4f,%.1f,%lld,%lld,%.3e\n", (long long)n, name, u.call_ms,
                        u.kernel_ms, u.compile_ms, (long long)u.launches, (long long)u.peak, u.error);
             }
-            if (!do_hand)
-                continue;
+            if (!do_hand || pi == 4)
+                continue; /* (no hand-written softmax: it is there for fused against --no-fuse) */
             float s = 0;
             for (int k = 0; k <= runs; k++) {
                 double t0 = now_ms();
