@@ -150,6 +150,10 @@ static bool declaration(Emit *E, const char *s, size_t len, PkVar *v, bool *bad)
         if (!strcmp(type, keywords[k]))
             return false;
     size_t n0 = ++i;
+    if (n0 < len && s[n0] == '*') {
+        *bad = true; /* a pointer: not a value the lanes can carry */
+        return false;
+    }
     while (i < len && ident_char(s[i]))
         i++;
     if (i == n0)
