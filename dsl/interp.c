@@ -845,6 +845,12 @@ static double sample_volume(Interp *I, const Array *vol, const double *p, TypeKi
 static Value lookup_table(Interp *I, const Array *tab, double x, TypeKind k)
 {
     int64_t n = tab->shape[0];
+    if (n == 0) { /* an empty table reads 0, as the compiled targets' do */
+        Value z;
+        memset(&z, 0, sizeof z);
+        z.kind = tab->components > 1 ? VAL_VEC : VAL_SCALAR;
+        return z;
+    }
     Value r = element_get(tab, 0);
     if (n <= 1)
         return r;
