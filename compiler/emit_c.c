@@ -11,6 +11,18 @@ static const char *kernel_params =
     "(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, "
     "char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)";
 
+/* one element of a lane: its accumulators in, the element, out; then the
+ * lane's and the element loop's closing braces */
+static void lane_body(Buf *out, const Buf *in, const Buf *body, const Buf *lane_out)
+{
+    bappend(out, in);
+    bprintf(out, "            {\n");
+    bappend(out, body);
+    bprintf(out, "            }\n");
+    bappend(out, lane_out);
+    bprintf(out, "        }\n    }\n");
+}
+
 static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char *chunk_type, const char *name)
 {
     const IrProgram *ir = E->ir;
@@ -143,12 +155,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
                              "        _Pragma(\"clang loop vectorize(enable) vectorize_width(8) unroll(disable)\")\n"
                              "        for (int j = 0; j < DPP_LANES; j++) {\n");
             bprintf(out, "            const int64_t e = e0 + j;\n");
-            bappend(out, &lane_in);
-            bprintf(out, "            {\n");
-            bappend(out, &root->body);
-            bprintf(out, "            }\n");
-            bappend(out, &lane_out);
-            bprintf(out, "        }\n    }\n");
+            lane_body(out, &lane_in, &root->body, &lane_out);
         }
     } else if (lanes) {
         bprintf(out, "    const int64_t sub = (end - begin + DPP_LANES - 1) / DPP_LANES;\n");
@@ -156,12 +163,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         bprintf(out, "        for (int j = 0; j < DPP_LANES; j++) {\n");
         bprintf(out, "            const int64_t e = begin + j * sub + i;\n");
         bprintf(out, "            if (e >= end)\n                continue;\n");
-        bappend(out, &lane_in);
-        bprintf(out, "            {\n");
-        bappend(out, &root->body);
-        bprintf(out, "            }\n");
-        bappend(out, &lane_out);
-        bprintf(out, "        }\n    }\n");
+        lane_body(out, &lane_in, &root->body, &lane_out);
     } else if (packet) {
         bappend(out, &packets);
     } else if (k->npar == 0 && k->strategy == STRAT_ELEMENTS) {

@@ -104,8 +104,6 @@ DPP_FN R name(const T *v, int64_t nz, int64_t ny, int64_t nx, P p) \
 DPP_SAMPLES_PK(f32, float, DPP_LOAD) DPP_SAMPLES_PK(f64, double, DPP_LOAD) DPP_SAMPLES_PK(u8, uint8_t, DPP_LOAD)
 DPP_SAMPLES_PK(u16, uint16_t, DPP_LOAD) DPP_SAMPLES_PK(f16, dpp_f16, DPP_LOAD_H)
 
-/* dpp_lookup_* without its early return: a table of one entry reads it, of
- * none a zero */
 /* dpp_lookup_pos_* with a 32-bit index (tables have fewer than 2^31 entries) */
 #define DPP_LOOKUP_POS_PK(E, R, S) \
 DPP_FN R dpp_lookup_pos_pk_##E(int64_t n, R x, int64_t *i0, int64_t *i1) \
@@ -119,6 +117,8 @@ DPP_FN R dpp_lookup_pos_pk_##E(int64_t n, R x, int64_t *i0, int64_t *i1) \
     return pos - f; \
 }
 DPP_LOOKUP_POS_PK(f32, float, f) DPP_LOOKUP_POS_PK(f64, double, )
+/* dpp_lookup_* without its early return: a table of one entry reads it, of
+ * none a zero */
 #define DPP_LOOKUP_PK(E, R, S) \
 DPP_FN R dpp_lookup_pk_##E(const R *tab, int64_t n, R x) \
 { \
