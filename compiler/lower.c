@@ -1248,6 +1248,23 @@ static LVal *lower_array_literal(Lower *L, const Expr *e, Env *env)
     return lv_view(L, node, L->nctx, idx);
 }
 
+/* A const's value depends on no lambda's parameters, so it is lowered
+ * outside the maps around its use: a table `const T: [256]i32 = [...]`
+ * read in a map is one array of 256 elements, not a row of it per element
+ * of the map. */
+static LVal *lower_const(Lower *L, const Decl *d)
+{
+    int saved_nctx = L->nctx, saved_npar = L->npar, saved_scalar_loops = L->scalar_loops;
+    L->nctx = 0;
+    L->npar = 0;
+    L->scalar_loops = 0;
+    LVal *v = lw_lower(L, d->body, NULL);
+    L->nctx = saved_nctx;
+    L->npar = saved_npar;
+    L->scalar_loops = saved_scalar_loops;
+    return v;
+}
+
 LVal *lw_lower(Lower *L, const Expr *e, Env *env)
 {
     if (L->failed)
@@ -1283,7 +1300,7 @@ LVal *lw_lower(Lower *L, const Expr *e, Env *env)
         }
         const Decl *d = e->as.name.decl;
         if (d && d->kind == DECL_CONST)
-            return lw_lower(L, d->body, NULL);
+            return lower_const(L, d);
         LVal *f = lv_new(L, LV_FUNC);
         f->fn = d;
         if (!d)

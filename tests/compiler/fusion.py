@@ -7,6 +7,7 @@ in the manner of Futhark's `-- structure` tests:
   // structure: kernels=N        the kernels fusion makes
   // temporaries: N at NAME=V... the arrays --emit=plan still puts in memory
                                  besides inputs and outputs, at those sizes
+  // peak: BYTES                 the fused plan's peak at those sizes
   // strategy: TEXT              text --emit=fused-ir must print
   // explain: TEXT               a line --explain-fusion must give (repeatable;
                                  without one, no boundary may be reported)
@@ -89,7 +90,7 @@ def agree(outs, tol):
 
 
 def case(name, path, entry, args, kernels, temporaries=0, strategy=None, explain=(), tol=None,
-         plan_sizes=(), early=None, split=None):
+         plan_sizes=(), early=None, split=None, peak=None):
     global passed
     try:
         fused = sh("--emit=fused-ir", path, "--entry", entry).stdout
@@ -109,6 +110,9 @@ def case(name, path, entry, args, kernels, temporaries=0, strategy=None, explain
             temps = len(re.findall(r"^n\d+ +temporary", plan, re.M))
             if temps != temporaries:
                 raise AssertionError(f"{temps} temporaries in the plan, expected {temporaries}\n{plan}")
+            got_peak = int(re.search(r"^fused: .* peak (\d+) bytes", plan, re.M).group(1))
+            if peak is not None and got_peak != peak:
+                raise AssertionError(f"fused peak {got_peak} bytes, expected {peak}\n{plan}")
         why = sh("--explain-fusion", path, "--entry", entry).stdout
         for text in explain:
             if text not in why:
@@ -206,7 +210,8 @@ for file in cases:
     case(name, path, entry, args, int(numbers(keys["structure"][0])["kernels"]), temporaries=temporaries,
          strategy=keys.get("strategy", [None])[0], explain=keys.get("explain", []), tol=tol, plan_sizes=plan_sizes,
          early=int(keys["early"][0]) if "early" in keys else None,
-         split=int(keys["split"][0]) if "split" in keys else None)
+         split=int(keys["split"][0]) if "split" in keys else None,
+         peak=int(keys["peak"][0]) if "peak" in keys else None)
 if len(cases) < 25:
     failures.append(f"only {len(cases)} cases found in {here}")
 
