@@ -694,6 +694,11 @@ void emit_decode_parallel(Emit *E, const IrKernel *k)
 {
     if (k->npar == 0)
         return;
+    if (E->odometer) {
+        for (int d = 0; d < k->npar; d++)
+            line(E, "const int64_t %s = o_%s;", emit_axis_var(E, k->par[d]), emit_axis_var(E, k->par[d]));
+        return;
+    }
     line(E, "int64_t rest = e;");
     for (int d = k->npar - 1; d >= 0; d--) {
         const char *a = emit_axis_var(E, k->par[d]);

@@ -179,6 +179,10 @@ typedef struct {
      * (where its text lies in the element's body, whether a reduce may stop
      * it early), and packet_bad when the body has what packets cannot take */
     bool packet, packet_bad, packet_declined;
+    /* C dialect, one element at a time over several parallel axes: the
+     * element's coordinates come from an odometer the loop advances, not
+     * from divisions of e (emit_decode_parallel, emit_phase) */
+    bool odometer;
     const char *pk_pred; /* in packets: where the code being printed would run in a single element
                             (the conditions of the ifs around it), or NULL: always */
     int npacket_loops;

@@ -30,6 +30,8 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
      * of SIMD lanes where the body allows (emit_packet.c) */
     bool packet = !up && E->mode == 0 && !E->packet_declined && emit_packet_eligible(E, k);
     E->packet = packet;
+    bool lanes = (up || k->strategy == STRAT_REDUCE) && k->strategy != STRAT_HIST;
+    E->odometer = !lanes && !packet && k->npar > 1;
     E->packet_bad = false;
     E->npacket_loops = 0;
     Block *root = emit_begin_body(E, up, 1);
@@ -44,7 +46,6 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
      * chunk is cut into LANES contiguous pieces walked side by side: as
      * many independent chains of the operator, combined in order at the
      * end, so the order of a non-commutative operator is kept. */
-    bool lanes = (up || k->strategy == STRAT_REDUCE) && k->strategy != STRAT_HIST;
     /* When every accumulator's operator commutes (a sum, a max), the lanes
      * take consecutive elements instead (lane j: begin + 8 i + j): a map
      * stored beside the reduce writes one contiguous stream, and the loop
@@ -122,6 +123,8 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     }
     if (k->strategy == STRAT_FILTER && up)
         line(E, "chunks[chunk].kept = kept;");
+    if (k->strategy == STRAT_FILTER && !up) /* for the runtime's compaction of a one-pass filter */
+        line(E, "chunks[chunk].kept = off_kept - chunks[chunk].offset;");
     line(E, "DPP_FLUSH_COUNTS();");
     Buf packets = {0};
     if (packet && !emit_packet_loop(E, &packets, &root->body)) {
@@ -174,11 +177,39 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         bprintf(out, "    do {\n        const int64_t e = begin;\n        if (e >= end)\n            break;\n");
         bappend(out, &root->body);
         bprintf(out, "    } while (0);\n");
+    } else if (E->odometer) {
+        /* the coordinates of begin, then advanced one element at a time (a
+         * carry from the last axis up): no division per element */
+        for (int d = 0; d < k->npar; d++)
+            bprintf(out, "    int64_t o_%s = 0;\n", emit_axis_var(E, k->par[d]));
+        bprintf(out, "    if (begin < end) {\n        int64_t rest = begin;\n");
+        for (int d = k->npar - 1; d >= 0; d--) {
+            const char *a = emit_axis_var(E, k->par[d]), *n = emit_extent_var(E, k->par[d]);
+            if (d == 0)
+                bprintf(out, "        o_%s = rest;\n", a);
+            else
+                bprintf(out, "        o_%s = rest %% %s;\n        rest /= %s;\n", a, n, n);
+        }
+        bprintf(out, "    }\n    for (int64_t e = begin; e < end; e++) {\n");
+        bappend(out, &root->body);
+        Buf carry = {0};
+        for (int d = k->npar - 1; d >= 1; d--) {
+            const char *a = emit_axis_var(E, k->par[d]);
+            bprintf(&carry, "%*sif (++o_%s == %s) {\n%*so_%s = 0;\n", 8 + 4 * (k->npar - 1 - d), "", a,
+                    emit_extent_var(E, k->par[d]), 12 + 4 * (k->npar - 1 - d), "", a);
+        }
+        bprintf(&carry, "%*s++o_%s;\n", 8 + 4 * (k->npar - 1), "", emit_axis_var(E, k->par[0]));
+        for (int d = 1; d < k->npar; d++)
+            bprintf(&carry, "%*s}\n", 8 + 4 * (k->npar - 1 - d), "");
+        bappend(out, &carry);
+        bfree(&carry);
+        bprintf(out, "    }\n");
     } else {
         bprintf(out, "    for (int64_t e = begin; e < end; e++) {\n");
         bappend(out, &root->body);
         bprintf(out, "    }\n");
     }
+    E->odometer = false;
     bfree(&packets);
     bfree(&lane_in);
     bfree(&lane_out);
