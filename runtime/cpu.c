@@ -266,6 +266,30 @@ static dpp_status cpu_launch(void *ctx, const IrKernel *k, LaunchArgs *a, char *
         return DPP_ERROR_MEMORY;
     }
     Launch l = {ck->run, n, grain, 0, hosts, a->B, scratch, status, counts};
+    if (k->strategy == STRAT_FILTER && k->hist->materialised && !k->hist->partition) {
+        /* one pass: each chunk writes what it keeps from its own first
+         * position on (never past its last: the result is sized by the
+         * positions), then the chunks' runs move down to their offsets, in
+         * chunk order (a run's destination ends before the next run
+         * starts); the predicate is evaluated once, not once to count and
+         * again to write */
+        const int64_t esize = ir_type_size(k->hist->elem);
+        char *out = a->B[k->hist->id];
+        for (int64_t c = 0; c < nchunks; c++)
+            ((int64_t *)(scratch + c * scratch_size))[1] = c * grain;
+        pool_for(cb->pool, nchunks, run_chunk, &l);
+        int64_t total = 0;
+        for (int64_t c = 0; c < nchunks && !status[0]; c++) {
+            int64_t *rec = (int64_t *)(scratch + c * scratch_size);
+            if (total != c * grain && rec[0] > 0)
+                memmove(out + total * esize, out + c * grain * esize, (size_t)(rec[0] * esize));
+            rec[1] = total;
+            total += rec[0];
+        }
+        a->kept = total;
+        free(scratch);
+        return DPP_OK;
+    }
     if (k->strategy == STRAT_FILTER) {
         /* count per chunk, each chunk's offset, then each chunk writes there */
         Launch cl = l;

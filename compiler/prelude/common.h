@@ -67,15 +67,17 @@ DPP_FN dpp_f16 dpp_f2h(double x)
  * empty array, an index out of range records where it happened */
 DPP_FN int64_t dpp_index(int64_t i, int64_t n, int64_t *status, int64_t where, int debug)
 {
-    if (i >= 0 && i < n) return i;
-    if (debug || n == 0) {
+    /* the clamp without a branch, and the test for an error on the extent
+     * alone where it can only be an empty array (an invariant of the loop
+     * around, which LLVM then hoists) */
+    if (debug ? !(i >= 0 && i < n) : n == 0) {
         if (DPP_CLAIM(&status[0], where)) {
             status[1] = i;
             status[2] = n;
         }
         return 0;
     }
-    return i < 0 ? 0 : n - 1;
+    return i < 0 ? 0 : i >= n ? n - 1 : i;
 }
 
 /* trilinear sampling, voxel centres at integer coordinates: inside the box
