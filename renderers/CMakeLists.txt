@@ -3,7 +3,7 @@
 find_package(ZLIB QUIET)
 find_package(PNG QUIET)
 if(ZLIB_FOUND AND PNG_FOUND)
-  add_executable(dpprender dpprender.c volume.c)
+  add_executable(dpprender dpprender.c volume.c programs.c)
   target_link_libraries(dpprender PRIVATE dpp_runtime ZLIB::ZLIB PNG::PNG m)
   # the renderers' programs: beside an installed dpprender, else in the source tree
   target_compile_definitions(dpprender PRIVATE DPP_RENDERERS_DIR="${CMAKE_CURRENT_SOURCE_DIR}"

@@ -8,6 +8,7 @@
  * option or file and the problem.
  */
 #include "dpp.h"
+#include "programs.h"
 #include "volume.h"
 
 #include <ctype.h>
@@ -322,19 +323,6 @@ static int tf_load(const char *name, float *tf)
 
 /* ---- output ---- */
 
-/* Makes the folders above path that are missing (as mkdir -p); a failure
- * shows when the file is written. */
-static void make_parent(const char *path)
-{
-    char dir[4096];
-    snprintf(dir, sizeof dir, "%s", path);
-    for (char *p = dir + 1; (p = strchr(p, '/')); p++) {
-        *p = 0;
-        mkdir(dir, 0755);
-        *p = '/';
-    }
-}
-
 typedef struct {
     png_image image;
     const unsigned char *rgb;
@@ -349,7 +337,7 @@ static int png_to_stdio(FILE *f, void *ctx)
 /* img: [h][w][3] floats of the given dtype (float32, or float64 with --f64) */
 static int write_png(const char *path, const dpp_npy *img, int w, int h)
 {
-    make_parent(path);
+    programs_make_parent(path);
     unsigned char *rgb = malloc((size_t)w * (size_t)h * 3);
     if (!rgb)
         return die("out of memory for the PNG");
@@ -376,104 +364,28 @@ static int write_png(const char *path, const dpp_npy *img, int w, int h)
 
 /* ---- programs ---- */
 
-static char *read_text(const char *path, size_t *len)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f)
-        return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *s = n >= 0 ? malloc((size_t)n + 1) : NULL;
-    if (s && fread(s, 1, (size_t)n, f) != (size_t)n) {
-        free(s);
-        s = NULL;
-    }
-    fclose(f);
-    if (s) {
-        s[n] = 0;
-        *len = (size_t)n;
-    }
-    return s;
-}
-
 /* Where render.dpp and procedural.dpp are: $DPP_RENDERERS, else
  * PREFIX/share/dpp/renderers beside an installed dpprender (PREFIX/bin),
  * else the source tree this dpprender was built from. */
 static const char *renderers_dir(void)
 {
-    const char *env = getenv("DPP_RENDERERS");
-    if (env && *env)
-        return env;
-#ifdef DPP_RENDERERS_INSTALLED
-    static char installed[4096];
-    char exe[4096], probe[sizeof installed + 32];
-    ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
-    if (n > 0) {
-        exe[n] = 0;
-        /* PREFIX/bin/dpprender: cut the last two components */
-        for (int up = 0; up < 2; up++) {
-            char *slash = strrchr(exe, '/');
-            if (!slash) {
-                n = 0;
-                break;
-            }
-            *slash = 0;
-        }
-    }
-    struct stat st;
-    if (n > 0 && snprintf(installed, sizeof installed, "%s/%s", exe, DPP_RENDERERS_INSTALLED) < (int)sizeof installed &&
-        snprintf(probe, sizeof probe, "%s/render.dpp", installed) < (int)sizeof probe && stat(probe, &st) == 0)
-        return installed;
-#endif
-    return DPP_RENDERERS_DIR;
-}
-
-static const char *dtype_voxel(dpp_dtype t)
-{
-    return t == DPP_U8 ? "u8" : t == DPP_U16 ? "u16" : t == DPP_F16 ? "f16" : "f32";
+    return programs_dir("DPP_RENDERERS", DPP_RENDERERS_INSTALLED, DPP_RENDERERS_DIR, "render.dpp");
 }
 
 /* render.dpp compiled with its Voxel alias bound to the volume's type */
 static dpp_program *compile_renderer(dpp_context *ctx, dpp_dtype voxel)
 {
-    char path[4096];
-    snprintf(path, sizeof path, "%s/render.dpp", renderers_dir());
-    size_t len;
-    char *text = read_text(path, &len);
-    if (!text) {
-        die("cannot read %s (set DPP_RENDERERS to the renderers folder)", path);
-        return NULL;
-    }
-    dpp_type_binding voxel_type = {"Voxel", dtype_voxel(voxel)};
-    dpp_program *prog = NULL;
-    if (dpp_compile_typed(ctx, path, text, len, &voxel_type, 1, &prog) != DPP_OK)
-        die("%s", dpp_last_error(ctx));
-    free(text);
+    char err[4096];
+    dpp_program *prog = program_compile(ctx, renderers_dir(), "render.dpp", program_voxel_type(voxel), err, sizeof err);
+    if (!prog)
+        die("%s%s", err, strncmp(err, "cannot read", 11) ? "" : " (set DPP_RENDERERS to the renderers folder)");
     return prog;
 }
 
 static int procedural(dpp_context *ctx, int n, Volume *v)
 {
-    char path[4096];
-    snprintf(path, sizeof path, "%s/procedural.dpp", renderers_dir());
-    dpp_program *prog = NULL;
-    if (dpp_compile_file(ctx, path, &prog) != DPP_OK)
-        return die("%s", dpp_last_error(ctx));
-    dpp_value arg = dpp_int(DPP_I32, n), r;
-    if (dpp_run(prog, "mixing", &arg, 1, &r) != DPP_OK) {
-        int status = die("the procedural volume: %s", dpp_last_error(ctx));
-        dpp_program_free(prog);
-        return status;
-    }
-    dpp_program_free(prog);
-    memset(v, 0, sizeof *v);
-    v->data = r.array; /* the result owns its data; the volume takes it */
-    v->spacing[0] = v->spacing[1] = v->spacing[2] = 1;
-    v->slope = 1;
-    v->lo = 0;
-    v->hi = 255;
-    return 0;
+    char err[4096];
+    return volume_procedural(ctx, renderers_dir(), n, v, err, sizeof err) ? die("%s", err) : 0;
 }
 
 typedef struct {
@@ -692,7 +604,7 @@ static int write_scene(const char *dir, const Inputs *in)
     char path[4096], err[512];
     for (int i = 0; i < 3; i++) {
         snprintf(path, sizeof path, "%s/%s", dir, names[i]);
-        make_parent(path);
+        programs_make_parent(path);
         if (dpp_npy_write(path, &input(in, arrays[i])->array, err, sizeof err))
             return die("%s", err);
     }
@@ -920,7 +832,7 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
         status = write_png(png, &r.array, sc->w, sc->h);
     if (!status && npy) {
         char err[512];
-        make_parent(npy);
+        programs_make_parent(npy);
         if (dpp_npy_write(npy, &r.array, err, sizeof err))
             status = die("%s", err);
     }
@@ -1176,7 +1088,7 @@ int main(int argc, char **argv)
     }
     printf("dpprender: volume %lld x %lld x %lld %s, spacing %g x %g x %g, values %g to %g\n",
            (long long)vol.data.shape[2], (long long)vol.data.shape[1], (long long)vol.data.shape[0],
-           dtype_voxel(vol.data.dtype), vol.spacing[0], vol.spacing[1], vol.spacing[2], vol.lo, vol.hi);
+           program_voxel_type(vol.data.dtype), vol.spacing[0], vol.spacing[1], vol.spacing[2], vol.lo, vol.hi);
     Occupancy oc = {0};
     if (no_fuse && sc.brick && !sc.preclassify) {
         dpp_options go = o;

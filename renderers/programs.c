@@ -1,0 +1,126 @@
+/* programs.c: finding and compiling the tools' .dpp programs (programs.h). */
+#include "programs.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+const char *programs_dir(const char *env_var, const char *installed, const char *source_dir, const char *probe)
+{
+    const char *env = getenv(env_var);
+    if (env && *env)
+        return env;
+    /* one answer per installed folder name (two tools' folders at most) */
+    static struct {
+        const char *key;
+        char dir[4096];
+    } found[4];
+    char exe[4096], dir[4096], probe_path[4096 + 256];
+    ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
+    if (n > 0) {
+        exe[n] = 0;
+        /* PREFIX/bin/TOOL: cut the last two components */
+        for (int up = 0; up < 2 && n > 0; up++) {
+            char *slash = strrchr(exe, '/');
+            if (!slash)
+                n = 0;
+            else
+                *slash = 0;
+        }
+    }
+    struct stat st;
+    if (n > 0 && snprintf(dir, sizeof dir, "%s/%s", exe, installed) < (int)sizeof dir &&
+        snprintf(probe_path, sizeof probe_path, "%s/%s", dir, probe) < (int)sizeof probe_path &&
+        stat(probe_path, &st) == 0) {
+        for (size_t i = 0; i < sizeof found / sizeof found[0]; i++)
+            if (!found[i].key || !strcmp(found[i].key, installed)) {
+                found[i].key = installed;
+                memcpy(found[i].dir, dir, sizeof dir);
+                return found[i].dir;
+            }
+    }
+    return source_dir;
+}
+
+static char *read_text(const char *path, size_t *len)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    char *s = NULL;
+    long n = fseek(f, 0, SEEK_END) == 0 ? ftell(f) : -1;
+    if (n >= 0 && fseek(f, 0, SEEK_SET) == 0)
+        s = malloc((size_t)n + 1);
+    if (s && fread(s, 1, (size_t)n, f) != (size_t)n) {
+        free(s);
+        s = NULL;
+    }
+    fclose(f);
+    if (s) {
+        s[n] = 0;
+        *len = (size_t)n;
+    }
+    return s;
+}
+
+dpp_program *program_compile(dpp_context *ctx, const char *dir, const char *name, const char *voxel, char *err,
+                             size_t err_size)
+{
+    char path[4096];
+    snprintf(path, sizeof path, "%s/%s", dir, name);
+    size_t len;
+    char *text = read_text(path, &len);
+    if (!text) {
+        snprintf(err, err_size, "cannot read %s", path);
+        return NULL;
+    }
+    dpp_type_binding voxel_type = {"Voxel", voxel};
+    dpp_program *prog = NULL;
+    if (dpp_compile_typed(ctx, path, text, len, &voxel_type, 1, &prog) != DPP_OK)
+        snprintf(err, err_size, "%s", dpp_last_error(ctx));
+    free(text);
+    return prog;
+}
+
+const char *program_voxel_type(dpp_dtype t)
+{
+    return t == DPP_U8 ? "u8" : t == DPP_U16 ? "u16" : t == DPP_F16 ? "f16" : "f32";
+}
+
+int volume_procedural(dpp_context *ctx, const char *renderers_dir, int n, Volume *v, char *err, size_t err_size)
+{
+    char path[4096];
+    snprintf(path, sizeof path, "%s/procedural.dpp", renderers_dir);
+    dpp_program *prog = NULL;
+    if (dpp_compile_file(ctx, path, &prog) != DPP_OK) {
+        snprintf(err, err_size, "%s", dpp_last_error(ctx));
+        return -1;
+    }
+    dpp_value arg = dpp_int(DPP_I32, n), r;
+    if (dpp_run(prog, "mixing", &arg, 1, &r) != DPP_OK) {
+        snprintf(err, err_size, "the procedural volume: %s", dpp_last_error(ctx));
+        dpp_program_free(prog);
+        return -1;
+    }
+    dpp_program_free(prog);
+    memset(v, 0, sizeof *v);
+    v->data = r.array; /* the result owns its data; the volume takes it */
+    v->spacing[0] = v->spacing[1] = v->spacing[2] = 1;
+    v->slope = 1;
+    v->lo = 0;
+    v->hi = 255;
+    return 0;
+}
+
+void programs_make_parent(const char *path)
+{
+    char dir[4096];
+    snprintf(dir, sizeof dir, "%s", path);
+    for (char *p = dir + 1; (p = strchr(p, '/')); p++) {
+        *p = 0;
+        mkdir(dir, 0755);
+        *p = '/';
+    }
+}
