@@ -75,6 +75,7 @@ add_subdirectory(compiler)
 add_subdirectory(runtime)
 add_subdirectory(tools)
 add_subdirectory(renderers)
+add_subdirectory(meshes)
 add_subdirectory(bench)
 
 add_subdirectory(cmake)

@@ -157,6 +157,12 @@ if(TARGET dpprender)
            $<TARGET_FILE:dpprender> $<TARGET_FILE:marcher_host>)
 endif()
 
+# dppiso's surfaces against VTK's flying edges (python3-vtk9)
+if(TARGET dppiso)
+  add_test(NAME meshes/isosurface COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/meshes/check_isosurface.py
+           $<TARGET_FILE:dppiso> ${PROJECT_SOURCE_DIR})
+endif()
+
 # 1,000 random pipelines: interpreter against the CPU, fused and unfused;
 # then the same generator against a deliberately wrong fusion rule.
 add_test(NAME compiler/random_programs COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py
