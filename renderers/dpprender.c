@@ -46,7 +46,9 @@ static const char usage[] =
     "  --up x|y|z              the volume axis that is up on screen (default: z for\n"
     "                          NIfTI volumes, superior in RAS; y otherwise)\n"
     "rendering:\n"
-    "  --method sr|tsr|aor|over[,...]  the renderer (default sr)\n"
+    "  --method sr|tsr|aor|over|surface[,...]  the renderer (default sr); surface: the\n"
+    "                          isosurface at --value, ray-marched and shaded\n"
+    "  --value V               surface: the iso value, in the volume's physical units\n"
     "  --tiles N               tsr: image tiles rendered in turn (default 4)\n"
     "  --step S                sample spacing in voxels (default 0.5)\n"
     "  --tf PRESET|FILE.csv|FILE.json  transfer function: gray, fire, mixing, mri, a CSV\n"
@@ -397,6 +399,8 @@ typedef struct {
     double range[2];
     bool have_range;
     bool preclassify;
+    bool have_iso;
+    double iso; /* --value: the surface method's iso value, in physical units */
     int brick; /* empty-space skipping over bricks of brick^3 voxels; 0: none */
     bool count_samples;
     bool allow_nonfinite;  /* --allow-nonfinite: write images that hold NaN or inf */
@@ -727,12 +731,23 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     set_input(&in, "step", dpp_float(DPP_F32, step));
     set_input(&in, "nsamples", dpp_int(DPP_I32, nsamples));
     set_input(&in, "background", vec3(sc->background));
+    if (!strcmp(sc->method, "surface")) {
+        if (!sc->have_iso)
+            return die("--method surface needs --value V, the iso value");
+        if (vol->slope < 0)
+            return die("--method surface: scl_slope %g is negative (the inside would be the values below the value); "
+                       "not supported", vol->slope);
+        double stored = (sc->iso - vol->inter) / vol->slope;
+        if (!fits_f32(stored))
+            return die("--value %g is %g in the volume's stored units, beyond float32", sc->iso, stored);
+        set_input(&in, "iso", dpp_float(DPP_F32, stored));
+    }
     set_input(&in, "tiles", dpp_int(DPP_I32, sc->tiles));
     /* a brick larger than the volume is one brick over all of it */
     int64_t largest = a->shape[0] > a->shape[1] ? a->shape[0] : a->shape[1];
     largest = largest > a->shape[2] ? largest : a->shape[2];
     int brick = sc->brick < largest ? sc->brick : (int)largest;
-    if (sc->brick && !sc->preclassify) {
+    if (sc->brick && !sc->preclassify && strcmp(sc->method, "surface")) {
         if (!oc->made && make_occupancy(ctx, prog, &in, brick, oc)) {
             free(tfk);
             return 1;
@@ -945,13 +960,13 @@ int main(int argc, char **argv)
             nmethods = 0;
             for (const char *p = v; *p && nmethods < MAX_LIST; nmethods++) {
                 size_t len = strcspn(p, ",");
-                static const char *const known[] = {"sr", "tsr", "aor", "over"};
+                static const char *const known[] = {"sr", "tsr", "aor", "over", "surface"};
                 methods[nmethods] = NULL;
-                for (int k = 0; k < 4; k++)
+                for (int k = 0; k < 5; k++)
                     if (strlen(known[k]) == len && !strncmp(p, known[k], len))
                         methods[nmethods] = known[k];
                 if (!methods[nmethods])
-                    return die("--method is sr, tsr, aor or over (or a list such as sr,over), not '%s'", v);
+                    return die("--method is sr, tsr, aor, over or surface (or a list such as sr,over), not '%s'", v);
                 p += len + (p[len] == ',');
             }
         } else if (!strcmp(a, "--tiles")) {
@@ -988,6 +1003,13 @@ int main(int argc, char **argv)
             pairwise = true;
         } else if (!strcmp(a, "--no-packets")) {
             no_packets = true;
+        } else if (!strcmp(a, "--value")) {
+            NEED();
+            char *end;
+            sc.iso = strtod(v, &end);
+            if (!*v || *end || !isfinite(sc.iso))
+                return die("--value needs a finite number, not '%s'", v);
+            sc.have_iso = true;
         } else if (!strcmp(a, "--preclassify")) {
             sc.preclassify = true;
         } else if (!strcmp(a, "-o")) {

@@ -149,6 +149,8 @@ add_test(NAME renderers/check_skipping COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOU
 if(TARGET dpprender)
   add_test(NAME renderers/dpprender_cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/dpprender_cli.py
            $<TARGET_FILE:dpprender>)
+  add_test(NAME renderers/check_surface COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/check_surface.py
+           $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/renderers/render.dpp $<TARGET_FILE:dpprender>)
   add_test(NAME renderers/golden_image COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/golden_image.py
            $<TARGET_FILE:dpprender> ${CMAKE_CURRENT_SOURCE_DIR}/renderers/golden/ch2better_96.npy)
   # the hand-written ray marcher, the GPU render benchmark's baseline,
