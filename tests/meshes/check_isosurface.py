@@ -12,7 +12,9 @@ smooth random f32 field, small integers at an integer value (every tie
 `value == iso` decided as VTK decides it, `>=`), a ball wholly inside (a
 closed surface), the MRI head at 100.5 (world units, spacing 0.5 mm) and
 100 (voxel units, with ties), u16 and f16 raw files, a value outside the
-range (an empty mesh); the interpreter against VTK on a small one; the
+range (an empty mesh), planes along each axis, a slab and a volume crossed
+only at its last x (the row spans' edge cases); the interpreter against VTK
+on a small one; the
 case table against VTK's (meshes/mc_cases.py --check); and bad input.
 Normals under anisotropic spacing are not compared: dpp's gradient is in
 world units, VTK's in index units.
@@ -159,6 +161,14 @@ ball = 100.0 * np.sqrt((x - 11.3) ** 2 + (y - 8.1) ** 2 + (z - 9.2) ** 2)
 raw_case("closed_ball_u16", np.minimum(ball, 65535).astype(np.uint16), 600, "u16", closed=True)
 raw_case("smooth_f16", (smooth * 10).astype(np.float16), 1.5, "f16")
 raw_case("outside_the_range", smooth.astype(np.float32), 100.0, "f32")
+# planes across the rows (every row of points all above or all below: no
+# x-crossing in any row, so only the rows' differing states find them)
+raw_case("plane_z", z.astype(np.float32), 7.5, "f32")
+raw_case("plane_y", y.astype(np.float32), 3.25, "f32")
+raw_case("plane_x", x.astype(np.float32), 11.5, "f32")
+# a thin slab seen by few rows, and a volume crossed only at its far x end
+raw_case("slab", (np.abs(z - 9) < 0.5).astype(np.uint8) * 200, 100, "u8")
+raw_case("far_end", (x == 22).astype(np.uint8) * 200, 100, "u8")
 
 
 def mri_head():
