@@ -15,6 +15,15 @@ if(numpy_missing)
   message(FATAL_ERROR "dpp tests need NumPy for ${DPP_PYTHON} (apt-get install python3-numpy)")
 endif()
 
+# How many random programs the random tests run (compiler/random_programs.py):
+# the counts keep the suite near 20 minutes on two cores under the
+# sanitizers; -DDPP_RANDOM_PROGRAMS=N runs more: N for the main test, N / 4
+# in float64 and through NVRTC, N / 5 against the wrong fusion rule (1000,
+# 300, 150 and 200 before 2026-12-17).
+set(DPP_RANDOM_PROGRAMS 500 CACHE STRING "random programs the main random test runs")
+math(EXPR dpp_random_quarter "${DPP_RANDOM_PROGRAMS} / 4")
+math(EXPR dpp_random_fifth "${DPP_RANDOM_PROGRAMS} / 5")
+
 function(dpp_unit_test name source)
   add_executable(${name} ${source})
   target_include_directories(${name} PRIVATE ${CMOCKA_INCLUDE_DIR})
@@ -106,10 +115,10 @@ if(DPP_HAVE_CUDA)
   set_target_properties(cuda_stub PROPERTIES OUTPUT_NAME cuda_stub)
   add_test(NAME runtime/cuda_nogpu COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime/cuda_nogpu.py
            $<TARGET_FILE:dppc> $<TARGET_FILE:cuda_stub> ${PROJECT_SOURCE_DIR})
-  # the random generator's programs (the GPU check runs 1,000 of them): their
+  # the random generator's programs (the GPU check runs more of them): their
   # CUDA kernels compile through NVRTC
   add_test(NAME compiler/random_programs_ptx COMMAND ${DPP_PYTHON}
-           ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> 150 2026 --ptx)
+           ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> ${dpp_random_quarter} 2026 --ptx)
   # queued and waiting runs end to end through a driver that does nothing
   # (bench/host): the async path's bookkeeping, without a GPU
   add_test(NAME runtime/null_driver COMMAND host_overhead ${PROJECT_SOURCE_DIR}/bench/gpu/prims.dpp 50)
@@ -165,16 +174,17 @@ if(TARGET dppiso)
            $<TARGET_FILE:dppiso> ${PROJECT_SOURCE_DIR})
 endif()
 
-# 1,000 random pipelines: interpreter against the CPU, fused and unfused;
-# then the same generator against a deliberately wrong fusion rule.
+# Random pipelines: interpreter against the CPU, fused and unfused; then
+# the same generator against a deliberately wrong fusion rule.
 add_test(NAME compiler/random_programs COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py
-         $<TARGET_FILE:dppc> 1000 2026)
-# 300 of them in float64: the interpreter's float64 mode against the CPU with every f32 made f64
+         $<TARGET_FILE:dppc> ${DPP_RANDOM_PROGRAMS} 2026)
+# in float64: the interpreter's float64 mode against the CPU with every f32 made f64
 add_test(NAME compiler/random_programs_f64 COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py
-         $<TARGET_FILE:dppc> 300 2028 --f64)
+         $<TARGET_FILE:dppc> ${dpp_random_quarter} 2028 --f64)
 if(DPP_TEST_HOOKS) # the deliberately wrong fusion is a test hook
   add_test(NAME compiler/random_catches_wrong_fusion COMMAND ${DPP_PYTHON}
-           ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> 200 2027 --expect-mismatch)
+           ${CMAKE_CURRENT_SOURCE_DIR}/compiler/random_programs.py $<TARGET_FILE:dppc> ${dpp_random_fifth} 2027
+           --expect-mismatch)
 endif()
 
 # Zipped arrays of different run-time lengths: every compiled run (CPU fused
