@@ -57,19 +57,6 @@ static int die(const char *fmt, ...)
     return 1;
 }
 
-/* A whole number from lo to hi, the whole of s. */
-static bool parse_int(const char *s, long lo, long hi, int *out)
-{
-    char *end;
-    if (!s || !*s || *s == ' ' || *s == '+')
-        return false;
-    long v = strtol(s, &end, 10);
-    if (*end || v < lo || v > hi)
-        return false;
-    *out = (int)v;
-    return true;
-}
-
 typedef struct {
     const float *pos, *normal; /* [n][3] */
     const int32_t *tris;       /* [m][3] */
@@ -115,9 +102,10 @@ static int compare_doubles(const void *a, const void *b)
 
 int main(int argc, char **argv)
 {
-    const char *volume = NULL, *raw = NULL, *type = NULL, *target = NULL, *ply = "out/surface.ply";
-    int dims[3] = {0, 0, 0}, proc = 0, threads = 0, repeat = 0;
-    bool big_endian = false, have_dims = false, have_value = false, voxel_units = false, no_write = false;
+    VolumeSource src = {0};
+    const char *target = NULL, *ply = "out/surface.ply";
+    int threads = 0, repeat = 0;
+    bool have_value = false, voxel_units = false, no_write = false;
     double value = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -128,42 +116,18 @@ int main(int argc, char **argv)
             return die("%s needs a value", a);                                                                    \
         i++;                                                                                                      \
     } while (0)
+        char verr[256];
+        int taken = volume_option(argc, argv, &i, &src, verr, sizeof verr);
+        if (taken < 0)
+            return die("%s", verr);
+        if (taken)
+            continue;
         if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
             fputs(usage, stdout);
             return 0;
-        } else if (!strcmp(a, "--volume")) {
-            NEED();
-            volume = v;
-        } else if (!strcmp(a, "--raw")) {
-            NEED();
-            raw = v;
-        } else if (!strcmp(a, "--dims")) {
-            NEED();
-            char buf[64];
-            snprintf(buf, sizeof buf, "%s", v);
-            char *y = strchr(buf, ','), *z = y ? strchr(y + 1, ',') : NULL;
-            if (y)
-                *y++ = 0;
-            if (z)
-                *z++ = 0;
-            if (strlen(v) >= sizeof buf || !z || !parse_int(buf, 1, 65536, &dims[0]) ||
-                !parse_int(y, 1, 65536, &dims[1]) || !parse_int(z, 1, 65536, &dims[2]))
-                return die("--dims needs X,Y,Z with whole numbers from 1 to 65536, not '%s'", v);
-            have_dims = true;
-        } else if (!strcmp(a, "--type")) {
-            NEED();
-            type = v;
-        } else if (!strcmp(a, "--big-endian")) {
-            big_endian = true;
-        } else if (!strcmp(a, "--procedural")) {
-            NEED();
-            if (!parse_int(v, 2, 4096, &proc))
-                return die("--procedural needs a size from 2 to 4096, not '%s'", v);
         } else if (!strcmp(a, "--value")) {
             NEED();
-            char *end;
-            value = strtod(v, &end);
-            if (!*v || *end || !isfinite(value))
+            if (!parse_doubles(v, &value, 1))
                 return die("--value needs a finite number, not '%s'", v);
             have_value = true;
         } else if (!strcmp(a, "--target")) {
@@ -173,11 +137,11 @@ int main(int argc, char **argv)
             target = v;
         } else if (!strcmp(a, "--threads")) {
             NEED();
-            if (!parse_int(v, 1, DPP_MAX_THREADS, &threads))
+            if (!parse_count(v, 1, DPP_MAX_THREADS, &threads))
                 return die("--threads needs a number from 1 to %d, not '%s'", DPP_MAX_THREADS, v);
         } else if (!strcmp(a, "--repeat")) {
             NEED();
-            if (!parse_int(v, 0, 1000, &repeat))
+            if (!parse_count(v, 0, 1000, &repeat))
                 return die("--repeat needs a number from 0 to 1000, not '%s'", v);
         } else if (!strcmp(a, "-o")) {
             NEED();
@@ -190,11 +154,12 @@ int main(int argc, char **argv)
             return die("unknown option '%s' (dppiso --help lists them)", a);
         }
     }
-    if (!!volume + !!raw + !!proc != 1)
+    char verr[256];
+    if (volume_source_check(&src, verr, sizeof verr))
+        return die("%s", verr);
+    if (!src.nifti && !src.raw && !src.procedural)
         return die("give one volume: --volume, --raw or --procedural");
-    if (raw && (!have_dims || !type))
-        return die("--raw needs --dims X,Y,Z and --type u8|u16|f16|f32");
-    if (!raw && (have_dims || type || big_endian))
+    if (!src.raw && (src.have_dims || src.type || src.big_endian))
         return die("--dims, --type and --big-endian describe a --raw file");
     if (!have_value)
         return die("--value V is required (the iso value)");
@@ -220,14 +185,12 @@ int main(int argc, char **argv)
     const char *renderers = programs_dir("DPP_RENDERERS", DPP_RENDERERS_INSTALLED, DPP_RENDERERS_DIR, "render.dpp");
     const char *meshes = programs_dir("DPP_MESHES", DPP_MESHES_INSTALLED, DPP_MESHES_DIR, "isosurface.dpp");
     Volume vol;
-    int status = proc     ? (volume_procedural(ctx, renderers, proc, &vol, err, sizeof err) ? die("%s", err) : 0)
-                 : volume ? (volume_read_nifti(volume, &vol, err, sizeof err) ? die("%s", err) : 0)
-                          : (volume_read_raw(raw, dims, type, big_endian, &vol, err, sizeof err) ? die("%s", err) : 0);
+    int status = volume_source_load(ctx, renderers, &src, &vol, err, sizeof err) ? die("%s", err) : 0;
     if (status) {
         dpp_context_destroy(ctx);
         return status;
     }
-    const char *source = proc ? "the procedural volume" : volume ? volume : raw;
+    const char *source = src.procedural ? "the procedural volume" : src.nifti ? src.nifti : src.raw;
     int64_t nz = vol.data.shape[0], ny = vol.data.shape[1], nx = vol.data.shape[2];
     if (nx < 2 || ny < 2 || nz < 2)
         status = die("%s: %lld x %lld x %lld voxels: an isosurface needs at least 2 along each axis", source,

@@ -96,45 +96,6 @@ static int die(const char *fmt, ...)
     return 1;
 }
 
-/* A whole number from lo to hi at *s (digits only, no sign or spaces);
- * advances *s past it. */
-static bool parse_whole(const char **s, long lo, long hi, int *out)
-{
-    if (!isdigit((unsigned char)**s))
-        return false;
-    char *end;
-    errno = 0;
-    long n = strtol(*s, &end, 10);
-    if (errno || n < lo || n > hi)
-        return false;
-    *out = (int)n;
-    *s = end;
-    return true;
-}
-
-/* The whole option value s as a number from lo to hi. */
-static bool parse_count(const char *s, long lo, long hi, int *out) { return parse_whole(&s, lo, hi, out) && !*s; }
-
-static bool parse_doubles(const char *s, double *out, int n)
-{
-    char *end;
-    for (int i = 0; i < n; i++) {
-        out[i] = strtod(s, &end);
-        if (end == s || !isfinite(out[i]))
-            return false;
-        s = end;
-        if (i + 1 < n) {
-            if (*s != ',')
-                return false;
-            s++;
-        }
-    }
-    return *s == 0;
-}
-
-/* the most voxels a raw volume's axis may have */
-#define MAX_DIM 65536
-
 /* ---- transfer functions: 256 entries of (r, g, b, kappa per voxel) ---- */
 
 #define TF_SIZE 256
@@ -382,12 +343,6 @@ static dpp_program *compile_renderer(dpp_context *ctx, dpp_dtype voxel)
     if (!prog)
         die("%s%s", err, strncmp(err, "cannot read", 11) ? "" : " (set DPP_RENDERERS to the renderers folder)");
     return prog;
-}
-
-static int procedural(dpp_context *ctx, int n, Volume *v)
-{
-    char err[4096];
-    return volume_procedural(ctx, renderers_dir(), n, v, err, sizeof err) ? die("%s", err) : 0;
 }
 
 typedef struct {
@@ -871,10 +826,11 @@ static double *number_option(const char *name, Scene *sc)
 
 int main(int argc, char **argv)
 {
-    const char *volume = NULL, *raw = NULL, *type = NULL, *tfname = NULL, *target = NULL;
+    VolumeSource src = {0};
+    const char *tfname = NULL, *target = NULL;
     const char *png = "out/render.png", *npy = NULL;
-    int dims[3] = {0, 0, 0}, proc = 0, frames = 0;
-    bool big_endian = false, no_fuse = false, texture = false, float64 = false, pairwise = false, have_dims = false,
+    int frames = 0;
+    bool no_fuse = false, texture = false, float64 = false, pairwise = false,
          no_packets = false;
     int up_axis = -1;
     enum { MAX_LIST = 16 };
@@ -893,35 +849,15 @@ int main(int argc, char **argv)
             return die("%s needs a value", a);                                                                    \
         i++;                                                                                                      \
     } while (0)
+        char verr[256];
+        int taken = volume_option(argc, argv, &i, &src, verr, sizeof verr);
+        if (taken < 0)
+            return die("%s", verr);
+        if (taken)
+            continue;
         if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
             fputs(usage, stdout);
             return 0;
-        } else if (!strcmp(a, "--volume")) {
-            NEED();
-            volume = v;
-        } else if (!strcmp(a, "--raw")) {
-            NEED();
-            raw = v;
-        } else if (!strcmp(a, "--dims")) {
-            NEED();
-            double xyz[3];
-            bool ok = parse_doubles(v, xyz, 3);
-            for (int k = 0; k < 3 && ok; k++) {
-                ok = xyz[k] >= 1 && xyz[k] <= MAX_DIM && xyz[k] == floor(xyz[k]);
-                dims[k] = ok ? (int)xyz[k] : 0;
-            }
-            if (!ok)
-                return die("--dims needs X,Y,Z with whole numbers from 1 to %d, not '%s'", MAX_DIM, v);
-            have_dims = true;
-        } else if (!strcmp(a, "--type")) {
-            NEED();
-            type = v;
-        } else if (!strcmp(a, "--big-endian")) {
-            big_endian = true;
-        } else if (!strcmp(a, "--procedural")) {
-            NEED();
-            if (!parse_count(v, 2, 4096, &proc))
-                return die("--procedural needs a size from 2 to 4096, not '%s'", v);
         } else if (!strcmp(a, "--size")) {
             NEED();
             nsizes = 0;
@@ -1005,9 +941,7 @@ int main(int argc, char **argv)
             no_packets = true;
         } else if (!strcmp(a, "--value")) {
             NEED();
-            char *end;
-            sc.iso = strtod(v, &end);
-            if (!*v || *end || !isfinite(sc.iso))
+            if (!parse_doubles(v, &sc.iso, 1))
                 return die("--value needs a finite number, not '%s'", v);
             sc.have_iso = true;
         } else if (!strcmp(a, "--preclassify")) {
@@ -1033,10 +967,9 @@ int main(int argc, char **argv)
             return die("unknown option '%s' (dpprender --help lists them)", a);
         }
     }
-    if (!!volume + !!raw + !!proc > 1)
-        return die("give one volume: --volume, --raw or --procedural");
-    if (raw && (!have_dims || !type))
-        return die("--raw needs --dims X,Y,Z and --type u8|u16|f16|f32");
+    char verr[256];
+    if (volume_source_check(&src, verr, sizeof verr))
+        return die("%s", verr);
     if (!(sc.step > 0) || sc.step > 1e4)
         return die("--step needs a positive number of voxels");
     if (!(sc.fov > 0 && sc.fov < 180))
@@ -1047,12 +980,12 @@ int main(int argc, char **argv)
         return die("--density must not be negative");
     if (float64 && texture)
         return die("--f64 and --texture do not go together (the texture unit filters in float)");
-    if (!volume && !raw && !proc)
-        proc = 128;
+    if (!src.nifti && !src.raw && !src.procedural)
+        src.procedural = 128;
     sc.w = sizes[0][0];
     sc.h = sizes[0][1];
     sc.method = methods[0];
-    sc.up_axis = up_axis >= 0 ? up_axis : volume ? 2 : 1;
+    sc.up_axis = up_axis >= 0 ? up_axis : src.nifti ? 2 : 1;
     /* the target: a GPU when one is usable */
     dpp_options o;
     dpp_options_default(&o);
@@ -1078,26 +1011,23 @@ int main(int argc, char **argv)
     }
     Volume vol;
     int status = 0;
-    if (proc && float64) {
+    if (src.procedural && float64) {
         /* the same u8 volume as without --f64: made in float32 */
         dpp_context *gen = NULL;
         dpp_options go = o;
         go.float64 = 0;
         status = dpp_context_create(t, &go, &gen, err, sizeof err) != DPP_OK ? die("%s", err)
-                 : procedural(gen, proc, &vol);
+                 : volume_source_load(gen, renderers_dir(), &src, &vol, err, sizeof err) ? die("%s", err) : 0;
         dpp_context_destroy(gen);
-    } else if (proc)
-        status = procedural(ctx, proc, &vol);
-    else if (volume)
-        status = volume_read_nifti(volume, &vol, err, sizeof err) ? die("%s", err) : 0;
-    else
-        status = volume_read_raw(raw, dims, type, big_endian, &vol, err, sizeof err) ? die("%s", err) : 0;
+    } else {
+        status = volume_source_load(ctx, renderers_dir(), &src, &vol, err, sizeof err) ? die("%s", err) : 0;
+    }
     if (status) {
         dpp_context_destroy(ctx);
         return status;
     }
     float tf[4 * TF_SIZE];
-    if (tf_load(tfname ? tfname : proc ? "mixing" : "gray", tf)) {
+    if (tf_load(tfname ? tfname : src.procedural ? "mixing" : "gray", tf)) {
         volume_free(&vol);
         dpp_context_destroy(ctx);
         return 1;

@@ -1,6 +1,9 @@
-/* programs.c: finding and compiling the tools' .dpp programs (programs.h). */
+/* programs.c: what the host tools share (programs.h). */
 #include "programs.h"
 
+#include <ctype.h>
+#include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -123,4 +126,104 @@ void programs_make_parent(const char *path)
         mkdir(dir, 0755);
         *p = '/';
     }
+}
+
+bool parse_whole(const char **s, long lo, long hi, int *out)
+{
+    if (!isdigit((unsigned char)**s))
+        return false;
+    char *end;
+    errno = 0;
+    long n = strtol(*s, &end, 10);
+    if (errno || n < lo || n > hi)
+        return false;
+    *out = (int)n;
+    *s = end;
+    return true;
+}
+
+bool parse_count(const char *s, long lo, long hi, int *out) { return parse_whole(&s, lo, hi, out) && !*s; }
+
+bool parse_doubles(const char *s, double *out, int n)
+{
+    char *end;
+    for (int i = 0; i < n; i++) {
+        out[i] = strtod(s, &end);
+        if (end == s || !isfinite(out[i]))
+            return false;
+        s = end;
+        if (i + 1 < n) {
+            if (*s != ',')
+                return false;
+            s++;
+        }
+    }
+    return *s == 0;
+}
+
+/* the most voxels a raw volume's axis may have */
+#define MAX_DIM 65536
+
+int volume_option(int argc, char **argv, int *i, VolumeSource *src, char *err, size_t err_size)
+{
+    const char *a = argv[*i];
+    bool takes_value = !strcmp(a, "--volume") || !strcmp(a, "--raw") || !strcmp(a, "--dims") ||
+                       !strcmp(a, "--type") || !strcmp(a, "--procedural");
+    if (!takes_value && strcmp(a, "--big-endian"))
+        return 0;
+    if (!takes_value) {
+        src->big_endian = true;
+        return 1;
+    }
+    if (*i + 1 >= argc) {
+        snprintf(err, err_size, "%s needs a value", a);
+        return -1;
+    }
+    const char *v = argv[++*i];
+    if (!strcmp(a, "--volume")) {
+        src->nifti = v;
+    } else if (!strcmp(a, "--raw")) {
+        src->raw = v;
+    } else if (!strcmp(a, "--type")) {
+        src->type = v;
+    } else if (!strcmp(a, "--dims")) {
+        double xyz[3];
+        bool ok = parse_doubles(v, xyz, 3);
+        for (int k = 0; k < 3 && ok; k++) {
+            ok = xyz[k] >= 1 && xyz[k] <= MAX_DIM && xyz[k] == floor(xyz[k]);
+            src->dims[k] = ok ? (int)xyz[k] : 0;
+        }
+        if (!ok) {
+            snprintf(err, err_size, "--dims needs X,Y,Z with whole numbers from 1 to %d, not '%s'", MAX_DIM, v);
+            return -1;
+        }
+        src->have_dims = true;
+    } else if (!parse_count(v, 2, 4096, &src->procedural)) {
+        snprintf(err, err_size, "--procedural needs a size from 2 to 4096, not '%s'", v);
+        return -1;
+    }
+    return 1;
+}
+
+int volume_source_check(const VolumeSource *src, char *err, size_t err_size)
+{
+    if (!!src->nifti + !!src->raw + !!src->procedural > 1) {
+        snprintf(err, err_size, "give one volume: --volume, --raw or --procedural");
+        return -1;
+    }
+    if (src->raw && (!src->have_dims || !src->type)) {
+        snprintf(err, err_size, "--raw needs --dims X,Y,Z and --type u8|u16|f16|f32");
+        return -1;
+    }
+    return 0;
+}
+
+int volume_source_load(dpp_context *ctx, const char *renderers_dir, const VolumeSource *src, Volume *v, char *err,
+                       size_t err_size)
+{
+    if (src->procedural)
+        return volume_procedural(ctx, renderers_dir, src->procedural, v, err, err_size);
+    if (src->nifti)
+        return volume_read_nifti(src->nifti, v, err, err_size);
+    return volume_read_raw(src->raw, src->dims, src->type, src->big_endian, v, err, err_size);
 }
