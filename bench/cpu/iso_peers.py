@@ -15,11 +15,8 @@ max_vertex_err (against VTK's flying edges, voxels), threads, date, commit.
 
 usage: iso_peers.py DPPISO [--threads N] [--repeat N] [--nifti FILE] [--sizes 128,256]
 """
-import argparse
-import datetime
 import json
 import os
-import platform
 import re
 import statistics
 import subprocess
@@ -33,25 +30,18 @@ from vtkmodules.vtkCommonDataModel import vtkImageData
 from vtkmodules.vtkFiltersCore import vtkFlyingEdges3D, vtkMarchingCubes
 from vtkmodules.vtkIOImage import vtkNIFTIImageReader
 
-ap = argparse.ArgumentParser()
-ap.add_argument("dppiso")
-ap.add_argument("--threads", type=int, default=2)
-ap.add_argument("--repeat", type=int, default=5)
-ap.add_argument("--nifti", default="/usr/share/mricron/templates/ch2better.nii.gz")
-ap.add_argument("--sizes", default="128,256")
+import peers  # bench/cpu/peers.py, beside this file
+
+ap = peers.arguments("dppiso")
 args = ap.parse_args()
 work = tempfile.mkdtemp()
-root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-commit = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
-                        text=True).stdout.strip()
-cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")),
-           platform.processor())
-date = datetime.date.today().isoformat()
+facts = peers.facts()
 vtkSMPTools.Initialize(args.threads)
 
 
 def emit(**fields):
-    fields.update(bench="isosurface", target="cpu", device=cpu, threads=args.threads, date=date, commit=commit)
+    fields.update(facts)
+    fields.update(bench="isosurface", target="cpu", threads=args.threads)
     print(json.dumps(fields), flush=True)
 
 

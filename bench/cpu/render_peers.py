@@ -15,11 +15,8 @@ peak_bytes, rel_l2, date, commit, and the options).
 
 usage: render_peers.py DPPRENDER [--threads N] [--repeat N] [--nifti FILE] [--sizes 128,256]
 """
-import argparse
-import datetime
 import json
 import os
-import platform
 import re
 import subprocess
 import sys
@@ -28,28 +25,20 @@ import time
 
 import numpy as np
 
-ap = argparse.ArgumentParser()
-ap.add_argument("dpprender")
-ap.add_argument("--threads", type=int, default=2)
-ap.add_argument("--repeat", type=int, default=5)
-ap.add_argument("--nifti", default="/usr/share/mricron/templates/ch2better.nii.gz")
-ap.add_argument("--sizes", default="128,256")
+import peers  # bench/cpu/peers.py, beside this file
+
+ap = peers.arguments("dpprender")
 ap.add_argument("--no-halide", action="store_true")
 args = ap.parse_args()
 work = tempfile.mkdtemp()
 os.environ["HL_NUM_THREADS"] = str(args.threads)  # Halide's thread pool, in this process
 env = dict(os.environ, DPP_THREADS=str(args.threads))
-root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-commit = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
-                        text=True).stdout.strip()
-cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")),
-           platform.processor())
-date = datetime.date.today().isoformat()
+facts = peers.facts()
 
 
 def emit(**fields):
-    fields.update(bench="render", target="cpu", device=cpu, img="512x512", date=date, commit=commit,
-                  threads=args.threads)
+    fields.update(facts)
+    fields.update(bench="render", target="cpu", img="512x512", threads=args.threads)
     print(json.dumps(fields), flush=True)
 
 
