@@ -30,6 +30,7 @@ target = os.environ.get("DPP_TEST_TARGET", "cpu")
 work = tempfile.mkdtemp()
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 from tally import check, finish  # noqa: E402
+from marcher import pixel_dir  # noqa: E402
 
 nz, ny, nx = 8, 9, 10
 vol = np.broadcast_to(np.arange(nx, dtype=np.float32), (nz, ny, nx)).copy()
@@ -37,13 +38,20 @@ np.save(os.path.join(work, "vol.npy"), vol)
 tf = np.array([[0.9, 0.8, 0.7, 1.0]], np.float32)
 np.save(os.path.join(work, "tf.npy"), tf)
 W, H, step = 24, 20, 0.25
+
+
+def camera(fwd):
+    """(fwd, right, up) of a camera looking along fwd, z up, 30 degrees of
+    vertical field of view (right and up scaled as dpprender scales them)"""
+    fwd = fwd / np.linalg.norm(fwd)
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    right = right / np.linalg.norm(right) * np.tan(np.radians(15)) * W / H
+    up = np.cross(right, fwd)
+    return fwd, right, up / np.linalg.norm(up) * np.tan(np.radians(15))
+
+
 eye = np.array([-12.0, 4.1, 3.2])
-fwd = np.array([1.0, 0.05, -0.03])
-fwd /= np.linalg.norm(fwd)
-right = np.cross(fwd, [0.0, 0.0, 1.0])
-right = right / np.linalg.norm(right) * np.tan(np.radians(15)) * W / H
-up = np.cross(right, fwd)
-up = up / np.linalg.norm(up) * np.tan(np.radians(15))
+fwd, right, up = camera(np.array([1.0, 0.05, -0.03]))
 background = np.array([0.1, 0.2, 0.3])
 
 
@@ -69,10 +77,7 @@ def expected(iso):
     img = np.full((H, W, 3), np.nan)
     for py in range(H):
         for px in range(W):
-            u = (px + 0.5) / W * 2 - 1
-            v = 1 - (py + 0.5) / H * 2
-            d = fwd + u * right + v * up
-            d = (d / np.linalg.norm(d)).astype(np.float32).astype(np.float64)
+            d = pixel_dir(px, py, W, H, right, up, fwd).astype(np.float32).astype(np.float64)
             t = (iso - eye[0]) / d[0]
             p = eye + t * d
             if 0.5 < p[1] < ny - 1.5 and 0.5 < p[2] < nz - 1.5:
@@ -101,21 +106,14 @@ centre = np.array([7.3, 7.6, 7.4])  # (x, y, z)
 np.save(os.path.join(work, "vol.npy"),
         (10 - np.sqrt((x - centre[0]) ** 2 + (y - centre[1]) ** 2 + (z - centre[2]) ** 2)).astype(np.float32))
 eye = centre + np.array([-30.0, 2.0, 1.5])
-fwd = (centre - eye) / np.linalg.norm(centre - eye)
-right = np.cross(fwd, [0.0, 0.0, 1.0])
-right = right / np.linalg.norm(right) * np.tan(np.radians(15)) * W / H
-up = np.cross(right, fwd)
-up = up / np.linalg.norm(up) * np.tan(np.radians(15))
+fwd, right, up = camera(centre - eye)
 
 
 def ray_miss_distance():
     dist = np.zeros((H, W))
     for py in range(H):
         for px in range(W):
-            u = (px + 0.5) / W * 2 - 1
-            v = 1 - (py + 0.5) / H * 2
-            d = fwd + u * right + v * up
-            d /= np.linalg.norm(d)
+            d = pixel_dir(px, py, W, H, right, up, fwd)
             c = centre - eye
             dist[py, px] = np.linalg.norm(c - np.dot(c, d) * d)
     return dist

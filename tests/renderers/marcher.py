@@ -55,6 +55,14 @@ def lookup(tf, s):
     return tf[i0] + (pos - i0) * (tf[i1] - tf[i0])
 
 
+def pixel_dir(px, py, w, h, right, up, fwd):
+    """the unit direction of pixel (py, px)'s ray, as render.dpp's ray_dir"""
+    u = (px + 0.5) / w * 2 - 1
+    v = 1 - (py + 0.5) / h * 2
+    d = fwd + u * right + v * up
+    return d / np.linalg.norm(d)
+
+
 def render(vol, tf, vscale, voff, spacing, eye, right, up, fwd, w, h, step, nsamples, background, border=0.5):
     """border: the box reaches this far past the outer voxel centres, in
     voxels: 0.5 is the sampler's own border; 0 clips at the centres (which
@@ -68,10 +76,7 @@ def render(vol, tf, vscale, voff, spacing, eye, right, up, fwd, w, h, step, nsam
     with np.errstate(divide="ignore", invalid="ignore"):
         for py in range(h):
             for px in range(w):
-                u = (px + 0.5) / w * 2 - 1
-                v = 1 - (py + 0.5) / h * 2
-                d = fwd + u * right + v * up
-                d /= np.linalg.norm(d)
+                d = pixel_dir(px, py, w, h, right, up, fwd)
                 a, b = (lo - eye) / d, (hi - eye) / d
                 near, far = np.fmin(a, b), np.fmax(a, b)
                 t0, t1 = max(np.nanmax(near), 0.0), np.nanmin(far)
