@@ -94,10 +94,20 @@ static int write_ply(FILE *f, void *ctx)
     return ferror(f) ? -1 : 0;
 }
 
-static int compare_doubles(const void *a, const void *b)
+/* One extraction: its result in *r, its run and kernel milliseconds and
+ * kernel launches; 1 with the error printed if it fails. */
+static int extract(dpp_context *ctx, dpp_program *prog, dpp_value *args, const char *source, dpp_value *r,
+                   double *ms, double *kernel_ms, int64_t *launches)
 {
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
+    dpp_stats s0, s1;
+    dpp_get_stats(ctx, &s0);
+    if (dpp_run(prog, "isosurface", args, 3, r) != DPP_OK)
+        return die("%s: %s", source, dpp_last_error(ctx));
+    dpp_get_stats(ctx, &s1);
+    *ms = s1.run_ms - s0.run_ms;
+    *kernel_ms = s1.kernel_ms - s0.kernel_ms;
+    *launches = s1.kernels_launched - s0.kernels_launched;
+    return 0;
 }
 
 int main(int argc, char **argv)
@@ -218,17 +228,17 @@ int main(int argc, char **argv)
     for (int c = 0; c < 3; c++)
         sp.f[c] = dpp_round_to(DPP_F32, spacing[c]);
     dpp_value args[3] = {dpp_array(&vol.data), dpp_float(DPP_F64, stored), sp};
-    dpp_stats s0, s1;
-    dpp_get_stats(ctx, &s0);
     dpp_value r;
-    if (dpp_run(prog, "isosurface", args, 3, &r) != DPP_OK) {
-        status = die("%s: %s", source, dpp_last_error(ctx));
+    double ms, kernel_ms;
+    int64_t launches;
+    if (extract(ctx, prog, args, source, &r, &ms, &kernel_ms, &launches)) {
         dpp_program_free(prog);
         volume_free(&vol);
         dpp_context_destroy(ctx);
-        return status;
+        return 1;
     }
-    dpp_get_stats(ctx, &s1);
+    dpp_stats st;
+    dpp_get_stats(ctx, &st);
     const dpp_npy *pos = &r.items[0].array, *nrm = &r.items[1].array, *tri = &r.items[2].array;
     int64_t nverts = pos->count / 3, ntris = tri->count / 3;
     int64_t input = vol.data.count * (int64_t)dpp_dtype_size(vol.data.dtype);
@@ -237,32 +247,24 @@ int main(int argc, char **argv)
            (long long)nz, program_voxel_type(vol.data.dtype), value, stored);
     printf("dppiso: %lld vertices, %lld triangles on %s: %.2f ms (kernels %.2f ms, compile %.0f ms), %lld kernel "
            "launches, peak %lld bytes (volume + mesh: %lld bytes)\n",
-           (long long)nverts, (long long)ntris, dpp_context_device(ctx), s1.run_ms - s0.run_ms,
-           s1.kernel_ms - s0.kernel_ms, s1.compile_ms, (long long)(s1.kernels_launched - s0.kernels_launched),
-           (long long)s1.peak_bytes, (long long)(input + mesh_bytes));
+           (long long)nverts, (long long)ntris, dpp_context_device(ctx), ms, kernel_ms, st.compile_ms,
+           (long long)launches, (long long)st.peak_bytes, (long long)(input + mesh_bytes));
     if (repeat > 0) {
-        double *ms = malloc(sizeof(double) * (size_t)repeat), *kms = malloc(sizeof(double) * (size_t)repeat);
-        for (int k = 0; ms && kms && k < repeat && !status; k++) {
+        double *runs = malloc(sizeof(double) * (size_t)repeat), *kms = malloc(sizeof(double) * (size_t)repeat);
+        for (int k = 0; runs && kms && k < repeat && !status; k++) {
             dpp_value again;
-            dpp_get_stats(ctx, &s0);
-            if (dpp_run(prog, "isosurface", args, 3, &again) != DPP_OK) {
-                status = die("%s: %s", source, dpp_last_error(ctx));
-                break;
-            }
-            dpp_get_stats(ctx, &s1);
-            ms[k] = s1.run_ms - s0.run_ms;
-            kms[k] = s1.kernel_ms - s0.kernel_ms;
-            dpp_value_free(&again);
+            status = extract(ctx, prog, args, source, &again, &runs[k], &kms[k], &launches);
+            if (!status)
+                dpp_value_free(&again);
         }
-        if (ms && kms && !status) {
-            qsort(ms, (size_t)repeat, sizeof *ms, compare_doubles);
-            qsort(kms, (size_t)repeat, sizeof *kms, compare_doubles);
-            printf("dppiso: %d more runs: median %.2f ms (kernels %.2f ms), fastest %.2f ms\n", repeat,
-                   ms[repeat / 2], kms[repeat / 2], ms[0]);
+        if (runs && kms && !status) {
+            double run_median = median_of(runs, repeat), kernel_median = median_of(kms, repeat);
+            printf("dppiso: %d more runs: median %.2f ms (kernels %.2f ms), fastest %.2f ms\n", repeat, run_median,
+                   kernel_median, runs[0]);
         } else if (!status) {
             status = die("out of memory for the timings");
         }
-        free(ms);
+        free(runs);
         free(kms);
     }
     if (!status && !no_write) {

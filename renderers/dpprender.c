@@ -589,18 +589,6 @@ static int write_scene(const char *dir, const Inputs *in)
     return 0;
 }
 
-static int compare_doubles(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
-static double median(double *v, int n)
-{
-    qsort(v, (size_t)n, sizeof *v, compare_doubles);
-    return n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
-}
-
 static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, const float *tf, const Scene *sc,
                         Occupancy *oc, double azimuth, const char *png, const char *npy, bool quiet)
 {
@@ -788,7 +776,7 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
         printf("\n");
         if (ntimes)
             printf("dpprender: %s: kernels %.3f ms, the median of %d more renders\n", sc->method,
-                   median(times, ntimes), ntimes);
+                   median_of(times, ntimes), ntimes);
     }
     free(times);
     if (!quiet && !strcmp(sc->method, "over") && !sc->preclassify)

@@ -161,6 +161,18 @@ bool parse_doubles(const char *s, double *out, int n)
     return *s == 0;
 }
 
+static int compare_doubles(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+double median_of(double *v, int n)
+{
+    qsort(v, (size_t)n, sizeof *v, compare_doubles);
+    return n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
+}
+
 /* the most voxels a raw volume's axis may have */
 #define MAX_DIM 65536
 

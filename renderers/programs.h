@@ -37,6 +37,10 @@ bool parse_count(const char *s, long lo, long hi, int *out);
 /* n finite numbers separated by commas, the whole of s. */
 bool parse_doubles(const char *s, double *out, int n);
 
+/* The median of v[0 .. n) (n > 0), sorting v in place (v[0] is then the
+ * least): of an even count, the mean of the middle two. */
+double median_of(double *v, int n);
+
 /* The volume a command line names: --volume FILE (NIfTI-1), --raw FILE
  * --dims X,Y,Z --type T [--big-endian], or --procedural N. */
 typedef struct {
