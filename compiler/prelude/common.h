@@ -68,8 +68,8 @@ DPP_FN dpp_f16 dpp_f2h(double x)
 DPP_FN int64_t dpp_index(int64_t i, int64_t n, int64_t *status, int64_t where, int debug)
 {
     /* the clamp without a branch, and the test for an error on the extent
-     * alone where it can only be an empty array (an invariant of the loop
-     * around, which LLVM then hoists) */
+     * alone where it can only be an empty array (invariant in the loop
+     * around, though LLVM does not hoist it out of a large loop body) */
     if (debug ? !(i >= 0 && i < n) : n == 0) {
         if (DPP_CLAIM(&status[0], where)) {
             status[1] = i;
