@@ -283,7 +283,6 @@ static dpp_status cpu_launch(void *ctx, const IrKernel *k, LaunchArgs *a, char *
             int64_t *rec = (int64_t *)(scratch + c * scratch_size);
             if (total != c * grain && rec[0] > 0)
                 memmove(out + total * esize, out + c * grain * esize, (size_t)(rec[0] * esize));
-            rec[1] = total;
             total += rec[0];
         }
         a->kept = total;
