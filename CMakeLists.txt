@@ -22,6 +22,7 @@ option(DPP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer"
 option(DPP_REQUIRE_CUDA "Fail configuration when the CUDA Toolkit is missing" OFF)
 option(DPP_TESTS "Build the tests (needs cmocka)" ON)
 option(DPP_TEST_HOOKS "Build the hooks the failure tests use (an allocation made to fail)" OFF)
+option(DPP_MPI "Build dpprender-mpi, the renderers over MPI ranks (needs an MPI: libopenmpi-dev)" OFF)
 if(DPP_TEST_HOOKS)
   add_compile_definitions(DPP_TEST_HOOKS)
 endif()

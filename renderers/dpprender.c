@@ -10,6 +10,11 @@
 #include "dpp.h"
 #include "programs.h"
 #include "volume.h"
+#ifdef DPP_MPI
+#include "bricks.h"
+
+#include <sys/resource.h>
+#endif
 
 #include <ctype.h>
 #include <errno.h>
@@ -84,12 +89,40 @@ static const char usage[] =
     "                          function, occupancy grid, camera) for bench/gpu/marcher\n"
     "  --frames N              an orbit of N frames, FILE_0000.png ...\n";
 
+#ifdef DPP_MPI
+/* dpprender-mpi: the ranks, the bricks and this rank's */
+static struct {
+    MPI_Comm comm;
+    int rank, size, local_rank;
+    bool all_speak; /* false while every rank parses the same options: rank 0 alone reports their errors */
+    BrickTree tree;
+} mpi;
+static const char *const tool = "dpprender-mpi";
+#else
+static const char *const tool = "dpprender";
+#endif
+
+/* the process that prints what one process prints */
+#ifdef DPP_MPI
+#define LEAD (mpi.rank == 0)
+#else
+#define LEAD 1
+#endif
+
 static int die(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 static int die(const char *fmt, ...)
 {
     va_list ap;
     va_start(ap, fmt);
-    fprintf(stderr, "dpprender: error: ");
+#ifdef DPP_MPI
+    if (!mpi.all_speak && mpi.rank != 0) {
+        va_end(ap);
+        return 1;
+    }
+    fprintf(stderr, "%s: rank %d: error: ", tool, mpi.rank);
+#else
+    fprintf(stderr, "%s: error: ", tool);
+#endif
     vfprintf(stderr, fmt, ap);
     fprintf(stderr, "\n");
     va_end(ap);
@@ -362,6 +395,8 @@ typedef struct {
     double max_samples;    /* --max-samples: the most samples a render may take */
     const char *scene_dir; /* --scene: where the render's inputs are written */
     int repeat;            /* --repeat: renders after the first, for a median kernel time */
+    bool have_eye;         /* --eye: the eye here (voxel coordinates x, y, z), looking the orbit's way */
+    double eye[3];
 } Scene;
 
 /* The occupancy grid of a volume and transfer function (render.dpp's
@@ -378,7 +413,7 @@ typedef struct {
 
 /* A render's inputs by the names render.dpp gives its parameters; each
  * entry's arguments are gathered from them in that entry's own order. */
-#define MAX_INPUTS 24 /* more than any entry of render.dpp takes */
+#define MAX_INPUTS 32 /* more than any entry of render.dpp takes */
 typedef struct {
     int count;
     const char *names[MAX_INPUTS];
@@ -589,11 +624,136 @@ static int write_scene(const char *dir, const Inputs *in)
     return 0;
 }
 
+#ifdef DPP_MPI
+/* the most memory this process has held, in bytes (Linux: ru_maxrss in KiB) */
+static int64_t peak_rss(void)
+{
+    struct rusage u;
+    return getrusage(RUSAGE_SELF, &u) ? -1 : (int64_t)u.ru_maxrss * 1024;
+}
+
+/* dpprender-mpi's frame: this rank's brick rendered by render.dpp's
+ * partial entry (the inputs in, with the camera's), the partial images
+ * composited in visibility order, and rank 0 writing the image. */
+static int render_bricks(dpp_context *ctx, dpp_program *prog, const Volume *vol, const Scene *sc, Inputs *in,
+                         const double *eye, double step, const char *png, const char *npy, bool quiet)
+{
+    const BrickBox *b = &mpi.tree.boxes[mpi.rank];
+    double own_lo[3], own_hi[3], box0[3], box1[3], origin[3], len = 0;
+    for (int i = 0; i < 3; i++) {
+        int a = 2 - i; /* x, y, z here; z, y, x in the tree */
+        double sp = vol->spacing[i], lo = (double)b->lo[a], hi = (double)b->hi[a], n = (double)vol->full[a];
+        own_lo[i] = b->lo[a] == 0 ? -1e30 : lo;
+        own_hi[i] = b->hi[a] == vol->full[a] ? 1e30 : hi;
+        box0[i] = (b->lo[a] == 0 ? -0.5 : lo) * sp - step;
+        box1[i] = (b->hi[a] == vol->full[a] ? n - 0.5 : hi) * sp + step;
+        origin[i] = (double)vol->origin[a];
+        len += (box1[i] - box0[i]) * (box1[i] - box0[i]);
+    }
+    int nsamples = (int)input(in, "nsamples")->i[0];
+    double local = ceil(sqrt(len) / step) + 4;
+    set_input(in, "gnx", dpp_int(DPP_I32, vol->full[2]));
+    set_input(in, "gny", dpp_int(DPP_I32, vol->full[1]));
+    set_input(in, "gnz", dpp_int(DPP_I32, vol->full[0]));
+    set_input(in, "origin", vec3(origin));
+    set_input(in, "own_lo", vec3(own_lo));
+    set_input(in, "own_hi", vec3(own_hi));
+    set_input(in, "box0", vec3(box0));
+    set_input(in, "box1", vec3(box1));
+    set_input(in, "nlocal", dpp_int(DPP_I32, local < nsamples + 4 ? local : nsamples + 4));
+    dpp_value args[MAX_INPUTS], r = {0};
+    int nargs = 0, failed = gather(prog, "partial", in, args, &nargs);
+    dpp_reset_stats(ctx);
+    double t0 = MPI_Wtime();
+    if (!failed && dpp_run(prog, "partial", args, nargs, &r) != DPP_OK)
+        failed = die("%s", dpp_last_error(ctx));
+    double t1 = MPI_Wtime();
+    dpp_stats s;
+    dpp_get_stats(ctx, &s);
+    if (bricks_agree(mpi.comm, failed, tool, "the render")) {
+        dpp_value_free(&r);
+        return 1;
+    }
+    /* the order from the eye as the renderer places samples: eye / spacing in float32 */
+    float eye_voxel[3];
+    for (int i = 0; i < 3; i++)
+        eye_voxel[i] = (float)eye[i] / (float)vol->spacing[i];
+    int *order = malloc(sizeof(int) * (size_t)mpi.size);
+    float bg[3] = {(float)sc->background[0], (float)sc->background[1], (float)sc->background[2]};
+    dpp_npy img = {.dtype = DPP_F32, .ndim = 3, .count = (int64_t)sc->w * sc->h * 3};
+    img.shape[0] = sc->h;
+    img.shape[1] = sc->w;
+    img.shape[2] = 3;
+    img.data = mpi.rank == 0 ? malloc(sizeof(float) * (size_t)img.count) : NULL;
+    char err[512] = "";
+    failed = !order || (mpi.rank == 0 && !img.data);
+    if (failed)
+        die("out of memory for the image");
+    /* compositing, timed from when every rank has rendered */
+    MPI_Barrier(mpi.comm);
+    double t2 = MPI_Wtime();
+    if (!failed) {
+        bricks_order(&mpi.tree, eye_voxel, order);
+        if (bricks_composite(mpi.comm, r.array.data, sc->w, sc->h, order, bg, img.data, err, sizeof err))
+            failed = die("%s", err);
+    }
+    double t3 = MPI_Wtime();
+    dpp_value_free(&r);
+    free(order);
+    /* per rank: render ms, waiting ms, compositing ms, the runtime's peak
+     * bytes (the brick, the occupancy grid and the partial image), the
+     * process's peak memory, the brick's bytes */
+    double mine[6] = {1e3 * (t1 - t0), 1e3 * (t2 - t1), 1e3 * (t3 - t2), (double)s.peak_bytes, (double)peak_rss(),
+                      (double)(vol->data.count * (int64_t)dpp_dtype_size(vol->data.dtype))};
+    double *all = mpi.rank == 0 ? malloc(sizeof mine * (size_t)mpi.size) : NULL;
+    MPI_Gather(mine, 6, MPI_DOUBLE, all, 6, MPI_DOUBLE, 0, mpi.comm);
+    if (bricks_agree(mpi.comm, failed, tool, "compositing")) {
+        free(all);
+        free(img.data);
+        return 1;
+    }
+    int status = 0;
+    if (mpi.rank == 0) {
+        if (!quiet && all) {
+            int64_t whole = vol->full[0] * vol->full[1] * vol->full[2] * (int64_t)dpp_dtype_size(vol->data.dtype);
+            printf("%s: %d ranks, %dx%d, %d samples a ray; the volume is %lld bytes, a partial image %lld\n", tool,
+                   mpi.size, sc->w, sc->h, nsamples, (long long)whole, (long long)sc->w * sc->h * 16);
+            for (int k = 0; k < mpi.size; k++) {
+                const double *q = all + 6 * k;
+                const BrickBox *bk = &mpi.tree.boxes[k];
+                printf("%s: rank %d: brick x %lld-%lld y %lld-%lld z %lld-%lld (%.0f bytes with ghosts): render "
+                       "%.2f ms, wait %.2f ms, composite %.2f ms; peak %.0f bytes in the runtime, %.0f in the "
+                       "process\n",
+                       tool, k, (long long)bk->lo[2], (long long)bk->hi[2], (long long)bk->lo[1], (long long)bk->hi[1],
+                       (long long)bk->lo[0], (long long)bk->hi[0], q[5], q[0], q[1], q[2], q[3], q[4]);
+            }
+        }
+        status = sc->allow_nonfinite ? 0 : check_finite(&img, sc);
+        if (png && !status)
+            status = write_png(png, &img, sc->w, sc->h);
+        if (!status && npy) {
+            programs_make_parent(npy);
+            if (dpp_npy_write(npy, &img, err, sizeof err))
+                status = die("%s", err);
+        }
+    }
+    free(all);
+    free(img.data);
+    MPI_Bcast(&status, 1, MPI_INT, 0, mpi.comm);
+    return status;
+}
+#endif
+
 static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, const float *tf, const Scene *sc,
                         Occupancy *oc, double azimuth, const char *png, const char *npy, bool quiet)
 {
+#ifdef DPP_MPI
+    bool lead_quiet = quiet; /* rank 0 prints the table of ranks */
+    quiet = quiet || !LEAD;
+#endif
     const dpp_npy *a = &vol->data;
-    double n[3] = {(double)a->shape[2], (double)a->shape[1], (double)a->shape[0]};
+    /* the camera sees the whole volume (of which a brick may be all this process has) */
+    double n[3] = {(double)vol->full[2], (double)vol->full[1], (double)vol->full[0]};
     double centre[3], size[3];
     for (int i = 0; i < 3; i++) {
         centre[i] = (n[i] - 1) / 2 * vol->spacing[i];
@@ -613,8 +773,12 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     }
     double eye[3];
     for (int i = 0; i < 3; i++)
-        eye[i] = centre[i] + sc->distance * diag * offset[i];
-    double fwd[3] = {centre[0] - eye[0], centre[1] - eye[1], centre[2] - eye[2]};
+        eye[i] = sc->have_eye ? sc->eye[i] * vol->spacing[i] : centre[i] + sc->distance * diag * offset[i];
+    /* towards the centre, or with --eye the orbit's direction there */
+    double fwd[3] = {-offset[0], -offset[1], -offset[2]};
+    if (!sc->have_eye)
+        for (int i = 0; i < 3; i++)
+            fwd[i] = centre[i] - eye[i];
     normalize3(fwd);
     double world_up[3] = {0, 0, 0}, right[3], up[3];
     world_up[c] = 1;
@@ -691,7 +855,11 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     largest = largest > a->shape[2] ? largest : a->shape[2];
     int brick = sc->brick < largest ? sc->brick : (int)largest;
     if (sc->brick && !sc->preclassify && strcmp(sc->method, "surface")) {
-        if (!oc->made && make_occupancy(ctx, prog, &in, brick, oc)) {
+        int occ_failed = !oc->made && make_occupancy(ctx, prog, &in, brick, oc);
+#ifdef DPP_MPI
+        occ_failed = bricks_agree(mpi.comm, occ_failed, tool, "the occupancy grid");
+#endif
+        if (occ_failed) {
             free(tfk);
             return 1;
         }
@@ -701,6 +869,11 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
         set_input(&in, "occ", dpp_array(&oc->grid.array));
         set_input(&in, "brick", dpp_int(DPP_I32, brick));
     }
+#ifdef DPP_MPI
+    int bricked = render_bricks(ctx, prog, vol, sc, &in, eye, step, png, npy, lead_quiet);
+    free(tfk);
+    return bricked;
+#endif
     dpp_value args[MAX_INPUTS];
     int nargs = 0;
     if (gather(prog, sc->preclassify ? "preclassify" : sc->method, &in, args, &nargs) ||
@@ -812,8 +985,43 @@ static double *number_option(const char *name, Scene *sc)
     return NULL;
 }
 
-int main(int argc, char **argv)
+#ifdef DPP_MPI
+/* FNV-1a of the arguments, each with its terminating NUL */
+static uint64_t options_hash(int argc, char **argv)
 {
+    uint64_t h = 14695981039346656037ull;
+    for (int i = 1; i < argc; i++)
+        for (const char *c = argv[i];; c++) {
+            h = (h ^ (unsigned char)*c) * 1099511628211ull;
+            if (!*c)
+                break;
+        }
+    return h;
+}
+
+/* every rank was given rank 0's options, or every rank stops */
+static int same_options(int argc, char **argv)
+{
+    uint64_t mine = options_hash(argc, argv), first = mine;
+    MPI_Bcast(&first, 1, MPI_UINT64_T, 0, mpi.comm);
+    int differ = mine != first;
+    if (differ) {
+        fprintf(stderr, "%s: rank %d: error: its options differ from rank 0's (every rank must get the same); its are:",
+                tool, mpi.rank);
+        for (int i = 1; i < argc; i++)
+            fprintf(stderr, " %s", argv[i]);
+        fprintf(stderr, "\n");
+    }
+    return bricks_agree(mpi.comm, differ, tool, "the options check");
+}
+#endif
+
+static int dpprender_main(int argc, char **argv)
+{
+#ifdef DPP_MPI
+    if (same_options(argc, argv))
+        return 1;
+#endif
     VolumeSource src = {0};
     const char *tfname = NULL, *target = NULL;
     const char *png = "out/render.png", *npy = NULL;
@@ -824,6 +1032,7 @@ int main(int argc, char **argv)
     enum { MAX_LIST = 16 };
     const char *methods[MAX_LIST] = {"sr"};
     int nmethods = 1, nsizes = 1, sizes[MAX_LIST][2] = {{512, 512}};
+    bool method_given = false;
     Scene sc = {.method = "sr", .w = 512, .h = 512, .tiles = 4, .azimuth = 30, .elevation = 20, .distance = 1.6,
                 .fov = 30, .step = 0.5, .density = 1, .brick = 8,
                 .max_samples = DEFAULT_MAX_SAMPLES};
@@ -861,6 +1070,11 @@ int main(int argc, char **argv)
             if (!parse_doubles(v, d, 1))
                 return die("%s needs a number, not '%s'", a, v);
             *number_option(a, &sc) = d[0];
+        } else if (!strcmp(a, "--eye")) {
+            NEED();
+            if (!parse_doubles(v, sc.eye, 3))
+                return die("--eye needs X,Y,Z, a position in voxel coordinates, not '%s'", v);
+            sc.have_eye = true;
         } else if (!strcmp(a, "--up")) {
             NEED();
             if (strlen(v) != 1 || !strchr("xyz", v[0]))
@@ -882,6 +1096,7 @@ int main(int argc, char **argv)
         } else if (!strcmp(a, "--method")) {
             NEED();
             nmethods = 0;
+            method_given = true;
             for (const char *p = v; *p && nmethods < MAX_LIST; nmethods++) {
                 size_t len = strcspn(p, ",");
                 static const char *const known[] = {"sr", "tsr", "aor", "over", "surface"};
@@ -962,7 +1177,7 @@ int main(int argc, char **argv)
         return die("--step needs a positive number of voxels");
     if (!(sc.fov > 0 && sc.fov < 180))
         return die("--fov needs an angle between 0 and 180 degrees");
-    if (!(sc.distance > 0.5))
+    if (!(sc.distance > 0.5) && !sc.have_eye)
         return die("--distance must be more than 0.5 diagonals (outside the volume)");
     if (!(sc.density >= 0))
         return die("--density must not be negative");
@@ -974,6 +1189,28 @@ int main(int argc, char **argv)
     sc.h = sizes[0][1];
     sc.method = methods[0];
     sc.up_axis = up_axis >= 0 ? up_axis : src.nifti ? 2 : 1;
+#ifdef DPP_MPI
+    /* the bricks are rendered with the over operator, image and frames alone */
+    if (nmethods > 1 || nsizes > 1)
+        return die("one --method and one --size a run");
+    if (method_given && strcmp(sc.method, "over"))
+        return die("--method %s: the bricks are composited with the over operator (--method over, the default: "
+                   "the same image as sr, tsr and aor)", sc.method);
+    sc.method = "over";
+    if (float64 || sc.preclassify || sc.scene_dir || sc.repeat)
+        return die("--%s is for one process (dpprender)",
+                   float64 ? "f64" : sc.preclassify ? "preclassify" : sc.scene_dir ? "scene" : "repeat");
+    mpi.all_speak = true;
+    /* a GPU each by local rank, unless DPP_CUDA_DEVICE says which */
+    int gpus = !target || !strcmp(target, "cuda") ? dpp_cuda_device_count() : 0;
+    if (gpus > 0 && !getenv("DPP_CUDA_DEVICE")) {
+        char ordinal[32];
+        snprintf(ordinal, sizeof ordinal, "%d", mpi.local_rank % gpus);
+        setenv("DPP_CUDA_DEVICE", ordinal, 1);
+    }
+#else
+    (void)method_given;
+#endif
     /* the target: a GPU when one is usable */
     dpp_options o;
     dpp_options_default(&o);
@@ -990,15 +1227,29 @@ int main(int argc, char **argv)
     char err[1024];
     dpp_target t = !target ? DPP_TARGET_CUDA : !strcmp(target, "cuda") ? DPP_TARGET_CUDA
                    : !strcmp(target, "cpu") ? DPP_TARGET_CPU : DPP_TARGET_INTERP;
+    int status = 0;
     if (dpp_context_create(t, &o, &ctx, err, sizeof err) != DPP_OK) {
-        if (target)
-            return die("%s", err);
-        if (dpp_context_create(DPP_TARGET_CPU, &o, &ctx, err, sizeof err) != DPP_OK)
-            return die("%s", err);
+        if (target || dpp_context_create(DPP_TARGET_CPU, &o, &ctx, err, sizeof err) != DPP_OK)
+            status = die("%s", err);
         t = DPP_TARGET_CPU;
     }
-    Volume vol;
-    int status = 0;
+    Volume vol = {0};
+#ifdef DPP_MPI
+    if (bricks_agree(mpi.comm, status, tool, "making the target's context")) {
+        dpp_context_destroy(ctx);
+        return 1;
+    }
+    int64_t full[3];
+    status = bricks_dims(&src, full, err, sizeof err) || bricks_split(full, mpi.size, &mpi.tree, err, sizeof err)
+                 ? die("%s", err)
+             : bricks_read(mpi.comm, ctx, renderers_dir(), &src, &mpi.tree, mpi.rank, &vol, err, sizeof err)
+                 ? (err[0] ? die("%s", err) : 1)
+                 : 0;
+    if (bricks_agree(mpi.comm, status, tool, "reading the bricks"))
+        status = 1;
+#else
+    if (status)
+        return 1;
     if (src.procedural && float64) {
         /* the same u8 volume as without --f64: made in float32 */
         dpp_context *gen = NULL;
@@ -1010,25 +1261,28 @@ int main(int argc, char **argv)
     } else {
         status = volume_source_load(ctx, renderers_dir(), &src, &vol, err, sizeof err) ? die("%s", err) : 0;
     }
+#endif
     if (status) {
         dpp_context_destroy(ctx);
         return status;
     }
     float tf[4 * TF_SIZE];
-    if (tf_load(tfname ? tfname : src.procedural ? "mixing" : "gray", tf)) {
+    dpp_program *prog = NULL;
+    status = tf_load(tfname ? tfname : src.procedural ? "mixing" : "gray", tf) ||
+             !(prog = compile_renderer(ctx, vol.data.dtype));
+#ifdef DPP_MPI
+    status = bricks_agree(mpi.comm, status, tool, "the transfer function or the renderer's program");
+#endif
+    if (status) {
+        dpp_program_free(prog);
         volume_free(&vol);
         dpp_context_destroy(ctx);
         return 1;
     }
-    dpp_program *prog = compile_renderer(ctx, vol.data.dtype);
-    if (!prog) {
-        volume_free(&vol);
-        dpp_context_destroy(ctx);
-        return 1;
-    }
-    printf("dpprender: volume %lld x %lld x %lld %s, spacing %g x %g x %g, values %g to %g\n",
-           (long long)vol.data.shape[2], (long long)vol.data.shape[1], (long long)vol.data.shape[0],
-           program_voxel_type(vol.data.dtype), vol.spacing[0], vol.spacing[1], vol.spacing[2], vol.lo, vol.hi);
+    if (LEAD)
+        printf("%s: volume %lld x %lld x %lld %s, spacing %g x %g x %g, values %g to %g\n", tool,
+               (long long)vol.full[2], (long long)vol.full[1], (long long)vol.full[0],
+               program_voxel_type(vol.data.dtype), vol.spacing[0], vol.spacing[1], vol.spacing[2], vol.lo, vol.hi);
     Occupancy oc = {0};
     if (no_fuse && sc.brick && !sc.preclassify) {
         dpp_options go = o;
@@ -1059,17 +1313,19 @@ int main(int argc, char **argv)
             status = render_frame(ctx, prog, &vol, tf, &sc, &oc, sc.azimuth + 360.0 * f / frames, name,
                                   npy ? npyname : NULL, true);
             int done = 40 * (f + 1) / frames;
-            fprintf(stderr, "\r[%.*s%*s] %d/%d", done, "########################################", 40 - done, "", f + 1,
+            if (LEAD)
+                fprintf(stderr, "\r[%.*s%*s] %d/%d", done, "########################################", 40 - done, "", f + 1,
                     frames);
         }
-        fprintf(stderr, "\n");
-        if (!status)
-            printf("dpprender: wrote %d frames, %.*s_0000.png%s%.*s%s ...\n", frames, (int)stem, png,
+        if (LEAD)
+            fprintf(stderr, "\n");
+        if (!status && LEAD)
+            printf("%s: wrote %d frames, %.*s_0000.png%s%.*s%s ...\n", tool, frames, (int)stem, png,
                    npy ? " and " : "", npystem, npy ? npy : "", npy ? "_0000.npy" : "");
     } else if (nmethods * nsizes == 1) {
         status = render_frame(ctx, prog, &vol, tf, &sc, &oc, sc.azimuth, png, npy, false);
-        if (!status)
-            printf("dpprender: wrote %s%s%s\n", png, npy ? " and " : "", npy ? npy : "");
+        if (!status && LEAD)
+            printf("%s: wrote %s%s%s\n", tool, png, npy ? " and " : "", npy ? npy : "");
     } else {
         /* every method at every size, in one context: a render that fails
          * (out of memory, say) is reported and the next one still runs */
@@ -1101,5 +1357,27 @@ int main(int argc, char **argv)
     dpp_program_free(prog);
     volume_free(&vol);
     dpp_context_destroy(ctx);
+#ifdef DPP_MPI
+    bricks_free(&mpi.tree);
+#endif
     return status;
+}
+
+int main(int argc, char **argv)
+{
+#ifdef DPP_MPI
+    MPI_Init(&argc, &argv);
+    mpi.comm = MPI_COMM_WORLD;
+    MPI_Comm_rank(mpi.comm, &mpi.rank);
+    MPI_Comm_size(mpi.comm, &mpi.size);
+    MPI_Comm local;
+    MPI_Comm_split_type(mpi.comm, MPI_COMM_TYPE_SHARED, mpi.rank, MPI_INFO_NULL, &local);
+    MPI_Comm_rank(local, &mpi.local_rank);
+    MPI_Comm_free(&local);
+    int status = dpprender_main(argc, argv);
+    MPI_Finalize();
+    return status;
+#else
+    return dpprender_main(argc, argv);
+#endif
 }

@@ -92,7 +92,8 @@ const char *program_voxel_type(dpp_dtype t)
     return t == DPP_U8 ? "u8" : t == DPP_U16 ? "u16" : t == DPP_F16 ? "f16" : "f32";
 }
 
-int volume_procedural(dpp_context *ctx, const char *renderers_dir, int n, Volume *v, char *err, size_t err_size)
+int volume_procedural_brick(dpp_context *ctx, const char *renderers_dir, int n, const int64_t *origin,
+                            const int64_t *shape, Volume *v, char *err, size_t err_size)
 {
     char path[4096];
     snprintf(path, sizeof path, "%s/procedural.dpp", renderers_dir);
@@ -101,20 +102,33 @@ int volume_procedural(dpp_context *ctx, const char *renderers_dir, int n, Volume
         snprintf(err, err_size, "%s", dpp_last_error(ctx));
         return -1;
     }
-    dpp_value arg = dpp_int(DPP_I32, n), r;
-    if (dpp_run(prog, "mixing", &arg, 1, &r) != DPP_OK) {
+    bool whole = !origin;
+    dpp_value args[7] = {dpp_int(DPP_I32, n)}, r;
+    for (int i = 0; i < 3 && !whole; i++) {
+        args[1 + i] = dpp_int(DPP_I32, origin[i]);
+        args[4 + i] = dpp_int(DPP_I32, shape[i]);
+    }
+    if (dpp_run(prog, whole ? "mixing" : "mixing_brick", args, whole ? 1 : 7, &r) != DPP_OK) {
         snprintf(err, err_size, "the procedural volume: %s", dpp_last_error(ctx));
         dpp_program_free(prog);
         return -1;
     }
     dpp_program_free(prog);
     memset(v, 0, sizeof *v);
+    volume_shape(v, NULL, DPP_U8, r.array.shape[2], r.array.shape[1], r.array.shape[0]);
     v->data = r.array; /* the result owns its data; the volume takes it */
-    v->spacing[0] = v->spacing[1] = v->spacing[2] = 1;
-    v->slope = 1;
+    for (int i = 0; i < 3; i++) {
+        v->full[i] = n;
+        v->origin[i] = whole ? 0 : origin[i];
+    }
     v->lo = 0;
     v->hi = 255;
     return 0;
+}
+
+int volume_procedural(dpp_context *ctx, const char *renderers_dir, int n, Volume *v, char *err, size_t err_size)
+{
+    return volume_procedural_brick(ctx, renderers_dir, n, NULL, NULL, v, err, err_size);
 }
 
 void programs_make_parent(const char *path)

@@ -27,6 +27,10 @@ const char *program_voxel_type(dpp_dtype t);
 
 /* procedural.dpp's mixing layer of n^3 u8 voxels, made on the context's
  * target: 0, or -1 with the reason in err. */
+/* the bricks' form (dpprender-mpi): shape[0..2] (z, y, x) voxels of the
+ * n^3 volume from origin[0..2] on, made by procedural.dpp's mixing_brick */
+int volume_procedural_brick(dpp_context *ctx, const char *renderers_dir, int n, const int64_t *origin,
+                            const int64_t *shape, Volume *v, char *err, size_t err_size);
 int volume_procedural(dpp_context *ctx, const char *renderers_dir, int n, Volume *v, char *err, size_t err_size);
 
 /* A whole number from lo to hi at *s (digits only, no sign or spaces);

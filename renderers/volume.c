@@ -32,7 +32,7 @@ static int fail(char *err, size_t size, const char *path, const char *fmt, ...)
 /* A regular file (dpp_open_regular: a directory, a device or a FIFO is
  * refused before anything is read), read through zlib, gzip-compressed or
  * not. */
-static gzFile open_regular_gz(const char *path, int64_t *file_size, char *err, size_t err_size)
+gzFile volume_open(const char *path, int64_t *file_size, char *err, size_t err_size)
 {
     FILE *file = dpp_open_regular(path, 0, file_size, err, err_size);
     if (!file)
@@ -59,7 +59,7 @@ static const char *zlib_message(gzFile f)
 
 /* Reads exactly size bytes (fewer only at the end of the data: *got says
  * how many); -1 with zlib's message for damaged compressed data. */
-static int read_exactly(gzFile f, unsigned char *buf, size_t size, size_t *got, const char *path, char *err,
+int volume_read_bytes(gzFile f, unsigned char *buf, size_t size, size_t *got, const char *path, char *err,
                         size_t err_size)
 {
     *got = 0;
@@ -115,8 +115,7 @@ static void swap_bytes(unsigned char *p, size_t count, size_t size)
         }
 }
 
-/* Checks every voxel is finite and finds the range. */
-static int scan_range(const char *path, Volume *v, char *err, size_t err_size)
+int volume_scan(const char *path, Volume *v, char *err, size_t err_size)
 {
     const dpp_npy *a = &v->data;
     double lo = INFINITY, hi = -INFINITY;
@@ -138,7 +137,8 @@ static int scan_range(const char *path, Volume *v, char *err, size_t err_size)
         }
         if (!isfinite(x))
             return fail(err, err_size, path, "voxel (x %lld, y %lld, z %lld) is %s; dpp renders finite volumes only",
-                        (long long)(i % nx), (long long)(i / nx % ny), (long long)(i / (nx * ny)),
+                        (long long)(i % nx + v->origin[2]), (long long)(i / nx % ny + v->origin[1]),
+                        (long long)(i / (nx * ny) + v->origin[0]),
                         isnan(x) ? "NaN" : "infinite");
         lo = x < lo ? x : lo;
         hi = x > hi ? x : hi;
@@ -151,8 +151,9 @@ static int scan_range(const char *path, Volume *v, char *err, size_t err_size)
     return 0;
 }
 
-static void set_shape(dpp_npy *a, dpp_dtype t, int64_t nx, int64_t ny, int64_t nz)
+void volume_shape(Volume *v, const VolumeHeader *h, dpp_dtype t, int64_t nx, int64_t ny, int64_t nz)
 {
+    dpp_npy *a = &v->data;
     memset(a, 0, sizeof *a);
     a->dtype = t;
     a->ndim = 3;
@@ -160,111 +161,221 @@ static void set_shape(dpp_npy *a, dpp_dtype t, int64_t nx, int64_t ny, int64_t n
     a->shape[1] = ny;
     a->shape[2] = nx;
     a->count = nx * ny * nz;
+    for (int i = 0; i < 3; i++) {
+        v->full[i] = h ? h->dims[2 - i] : a->shape[i];
+        v->origin[i] = 0;
+        v->spacing[i] = h ? h->spacing[i] : 1;
+    }
+    v->slope = h ? h->slope : 1;
+    v->inter = h ? h->inter : 0;
+}
+
+/* The header in buf (NIFTI_HEADER bytes) of a file of file_size bytes
+ * (its voxels there too unless compressed); 0, or -1 with the message. */
+static int parse_header(const char *path, const unsigned char *buf, int64_t file_size, bool compressed,
+                        VolumeHeader *h, char *err, size_t err_size)
+{
+    memset(h, 0, sizeof *h);
+    h->compressed = compressed;
+    bool swap = false;
+    if (get32(buf, false) != 348) {
+        swap = true;
+        if (get32(buf, true) != 348)
+            return fail(err, err_size, path, "not a NIfTI-1 file (the header size field is not 348)");
+    }
+    h->swap = swap;
+    if (memcmp(buf + 344, "n+1", 4) != 0) {
+        if (memcmp(buf + 344, "ni1", 4) == 0)
+            return fail(err, err_size, path, "a NIfTI header with separate image data (.hdr/.img) is not supported; "
+                                             "convert it to a single .nii");
+        return fail(err, err_size, path, "not a NIfTI-1 file (no 'n+1' magic)");
+    }
+    int ndim = (int16_t)get16(buf + 40, swap);
+    int64_t dim[8];
+    for (int i = 0; i < 8; i++)
+        dim[i] = (int16_t)get16(buf + 40 + 2 * i, swap);
+    if (ndim < 3 || ndim > 7)
+        return fail(err, err_size, path, "has %d dimensions; a volume has 3", ndim);
+    for (int i = 4; i <= ndim; i++)
+        if (dim[i] != 1)
+            return fail(err, err_size, path, "has %d dimensions (dimension %d is %lld); only 3-D volumes render", ndim,
+                        i, (long long)dim[i]);
+    for (int i = 1; i <= 3; i++)
+        if (dim[i] <= 0)
+            return fail(err, err_size, path, "dimension %d has extent %lld", i, (long long)dim[i]);
+    h->type = (int16_t)get16(buf + 70, swap);
+    switch (h->type) {
+    case 2: case 256: h->bytes = 1; break;
+    case 4: case 512: h->bytes = 2; break;
+    case 8: case 16: case 768: h->bytes = 4; break;
+    case 64: h->bytes = 8; break;
+    default:
+        return fail(err, err_size, path, "NIfTI datatype %d is not supported (u8, i8, i16, u16, i32, u32, f32, f64 are)",
+                    h->type);
+    }
+    for (int i = 1; i <= 3; i++) {
+        double d = getf(buf + 76 + 4 * i, swap);
+        if (!isfinite(d))
+            return fail(err, err_size, path, "the voxel spacing pixdim[%d] is %g, not a finite number", i, d);
+        h->spacing[i - 1] = fabs(d) > 0 ? fabs(d) : 1.0; /* 0: not given */
+    }
+    double offset = getf(buf + 108, swap);
+    if (!(offset >= NIFTI_HEADER && offset <= (double)MAX_OFFSET) || offset != floor(offset))
+        return fail(err, err_size, path, "the voxel data's offset %g is not a byte position from 348 to %zu", offset,
+                    (size_t)MAX_OFFSET);
+    h->offset = (int64_t)offset;
+    h->slope = getf(buf + 112, swap);
+    h->inter = getf(buf + 116, swap);
+    if (!isfinite(h->slope) || h->slope == 0) {
+        h->slope = 1; /* the standard: a zero slope means no scaling */
+        h->inter = 0;
+    }
+    if (!isfinite(h->inter))
+        h->inter = 0;
+    int64_t nx = dim[1], ny = dim[2], nz = dim[3]; /* each below 2^15: no overflow */
+    h->dims[0] = nx, h->dims[1] = ny, h->dims[2] = nz;
+    size_t need = (size_t)(nx * ny * nz) * h->bytes, at = (size_t)offset;
+    if (need > MAX_BYTES)
+        return fail(err, err_size, path, "%lld x %lld x %lld voxels of %zu bytes are %zu bytes, more than the %zu a "
+                                         "volume may have", (long long)nx, (long long)ny, (long long)nz, h->bytes,
+                    need, (size_t)MAX_BYTES);
+    /* an uncompressed file must hold them; a compressed one is inflated
+     * only as far as they go */
+    if (!compressed && (uint64_t)file_size < at + need)
+        return fail(err, err_size, path, "truncated: %lld x %lld x %lld voxels of %zu bytes need %zu bytes after offset "
+                                         "%zu, the file has %lld", (long long)nx, (long long)ny, (long long)nz,
+                    h->bytes, need, at, (long long)(file_size > (int64_t)at ? file_size - (int64_t)at : 0));
+    return 0;
+}
+
+int volume_header_nifti(const char *path, VolumeHeader *h, char *err, size_t err_size)
+{
+    int64_t file_size = 0;
+    gzFile f = volume_open(path, &file_size, err, err_size);
+    if (!f)
+        return -1;
+    unsigned char header[NIFTI_HEADER];
+    size_t size = 0;
+    int status = volume_read_bytes(f, header, sizeof header, &size, path, err, err_size);
+    if (!status && size < NIFTI_HEADER)
+        status = fail(err, err_size, path, "not a NIfTI-1 file: %zu bytes, shorter than its 348-byte header", size);
+    if (!status)
+        status = parse_header(path, header, file_size, gzdirect(f) == 0, h, err, err_size);
+    gzclose(f);
+    return status;
+}
+
+int volume_header_raw(const char *path, const int dims[3], const char *type, bool big_endian, VolumeHeader *h,
+                      char *err, size_t err_size)
+{
+    memset(h, 0, sizeof *h);
+    static const struct {
+        const char *name;
+        int code;
+        size_t bytes;
+    } types[] = {{"u8", 2, 1}, {"u16", 512, 2}, {"f16", VOLUME_F16, 2}, {"f32", 16, 4}};
+    for (size_t i = 0; i < sizeof types / sizeof types[0]; i++)
+        if (!strcmp(type, types[i].name))
+            h->type = types[i].code, h->bytes = types[i].bytes;
+    if (!h->type)
+        return fail(err, err_size, path, "unknown voxel type '%s' (u8, u16, f16 or f32)", type);
+    for (int i = 0; i < 3; i++)
+        if (dims[i] <= 0)
+            return fail(err, err_size, path, "--dims needs three positive extents");
+    size_t need = (size_t)dims[0] * (size_t)dims[1] * (size_t)dims[2] * h->bytes;
+    int64_t have = 0;
+    FILE *f = dpp_open_regular(path, 0, &have, err, err_size);
+    if (!f)
+        return -1;
+    fclose(f);
+    if ((uint64_t)have != need)
+        return fail(err, err_size, path, "%lld bytes, but %d x %d x %d voxels of %s need %zu", (long long)have,
+                    dims[0], dims[1], dims[2], type, need);
+    for (int i = 0; i < 3; i++)
+        h->dims[i] = dims[i], h->spacing[i] = 1;
+    h->slope = 1;
+    h->swap = big_endian && h->bytes > 1;
+    return 0;
+}
+
+bool volume_has_negative(const VolumeHeader *h, const unsigned char *src, int64_t count)
+{
+    if (h->type == 4)
+        for (int64_t i = 0; i < count; i++) {
+            int16_t v;
+            memcpy(&v, src + 2 * (size_t)i, 2);
+            if (v < 0)
+                return true;
+        }
+    return false;
+}
+
+dpp_dtype volume_dtype(const VolumeHeader *h, bool negative)
+{
+    switch (h->type) {
+    case 2: return DPP_U8;
+    case 512: return DPP_U16;
+    case 4: return negative ? DPP_F32 : DPP_U16;
+    case VOLUME_F16: return DPP_F16;
+    default: return DPP_F32;
+    }
+}
+
+int volume_convert(const VolumeHeader *h, dpp_dtype dt, unsigned char *src, int64_t count, dpp_npy *out, char *err,
+                   size_t err_size)
+{
+    if (h->swap && h->bytes > 1)
+        swap_bytes(src, (size_t)count, h->bytes);
+    out->data = malloc((size_t)count * dpp_dtype_size(dt) + 1);
+    if (!out->data) {
+        snprintf(err, err_size, "out of memory for %lld voxels", (long long)count);
+        return -1;
+    }
+    if (dpp_dtype_size(dt) == h->bytes && (dt != DPP_F32 || h->type == 16)) {
+        memcpy(out->data, src, (size_t)count * h->bytes);
+        return 0;
+    }
+    float *values = out->data;
+    for (int64_t i = 0; i < count; i++) {
+        const unsigned char *p = src + (size_t)i * h->bytes;
+        double x;
+        switch (h->type) {
+        case 256: x = (int8_t)p[0]; break;
+        case 4: { int16_t v; memcpy(&v, p, 2); x = v; break; }
+        case 8: { int32_t v; memcpy(&v, p, 4); x = v; break; }
+        case 768: { uint32_t v; memcpy(&v, p, 4); x = v; break; }
+        case 16: { float v; memcpy(&v, p, 4); x = v; break; }
+        default: { double v; memcpy(&v, p, 8); x = v; break; }
+        }
+        values[i] = (float)x;
+    }
+    return 0;
 }
 
 int volume_read_nifti(const char *path, Volume *out, char *err, size_t err_size)
 {
     memset(out, 0, sizeof *out);
     int64_t file_size = 0;
-    gzFile f = open_regular_gz(path, &file_size, err, err_size);
+    gzFile f = volume_open(path, &file_size, err, err_size);
     if (!f)
         return -1;
     /* the header first; then exactly the voxels it states, never more */
     unsigned char header[NIFTI_HEADER];
-    unsigned char *buf = header, *data = NULL;
+    unsigned char *data = NULL;
     size_t size = 0;
     int status = -1;
-    if (read_exactly(f, header, sizeof header, &size, path, err, err_size))
+    VolumeHeader h;
+    bool compressed = gzdirect(f) == 0;
+    if (volume_read_bytes(f, header, sizeof header, &size, path, err, err_size))
         goto done;
     if (size < NIFTI_HEADER) {
         fail(err, err_size, path, "not a NIfTI-1 file: %zu bytes, shorter than its 348-byte header", size);
         goto done;
     }
-    bool swap = false;
-    if (get32(buf, false) != 348) {
-        swap = true;
-        if (get32(buf, true) != 348) {
-            fail(err, err_size, path, "not a NIfTI-1 file (the header size field is not 348)");
-            goto done;
-        }
-    }
-    if (memcmp(buf + 344, "n+1", 4) != 0) {
-        if (memcmp(buf + 344, "ni1", 4) == 0)
-            fail(err, err_size, path, "a NIfTI header with separate image data (.hdr/.img) is not supported; "
-                                      "convert it to a single .nii");
-        else
-            fail(err, err_size, path, "not a NIfTI-1 file (no 'n+1' magic)");
+    if (parse_header(path, header, file_size, compressed, &h, err, err_size))
         goto done;
-    }
-    int ndim = (int16_t)get16(buf + 40, swap);
-    int64_t dim[8];
-    for (int i = 0; i < 8; i++)
-        dim[i] = (int16_t)get16(buf + 40 + 2 * i, swap);
-    if (ndim < 3 || ndim > 7) {
-        fail(err, err_size, path, "has %d dimensions; a volume has 3", ndim);
-        goto done;
-    }
-    for (int i = 4; i <= ndim; i++)
-        if (dim[i] != 1) {
-            fail(err, err_size, path, "has %d dimensions (dimension %d is %lld); only 3-D volumes render", ndim, i,
-                 (long long)dim[i]);
-            goto done;
-        }
-    for (int i = 1; i <= 3; i++)
-        if (dim[i] <= 0) {
-            fail(err, err_size, path, "dimension %d has extent %lld", i, (long long)dim[i]);
-            goto done;
-        }
-    int type = (int16_t)get16(buf + 70, swap);
-    size_t bytes;
-    switch (type) {
-    case 2: case 256: bytes = 1; break;
-    case 4: case 512: bytes = 2; break;
-    case 8: case 16: case 768: bytes = 4; break;
-    case 64: bytes = 8; break;
-    default:
-        fail(err, err_size, path, "NIfTI datatype %d is not supported (u8, i8, i16, u16, i32, u32, f32, f64 are)", type);
-        goto done;
-    }
-    for (int i = 1; i <= 3; i++) {
-        double d = getf(buf + 76 + 4 * i, swap);
-        if (!isfinite(d)) {
-            fail(err, err_size, path, "the voxel spacing pixdim[%d] is %g, not a finite number", i, d);
-            goto done;
-        }
-        out->spacing[i - 1] = fabs(d) > 0 ? fabs(d) : 1.0; /* 0: not given */
-    }
-    double offset = getf(buf + 108, swap);
-    if (!(offset >= NIFTI_HEADER && offset <= (double)MAX_OFFSET) || offset != floor(offset)) {
-        fail(err, err_size, path, "the voxel data's offset %g is not a byte position from 348 to %zu", offset,
-             (size_t)MAX_OFFSET);
-        goto done;
-    }
-    out->slope = getf(buf + 112, swap);
-    out->inter = getf(buf + 116, swap);
-    if (!isfinite(out->slope) || out->slope == 0) {
-        out->slope = 1; /* the standard: a zero slope means no scaling */
-        out->inter = 0;
-    }
-    if (!isfinite(out->inter))
-        out->inter = 0;
-    int64_t nx = dim[1], ny = dim[2], nz = dim[3], count = nx * ny * nz; /* each below 2^15: no overflow */
-    size_t need = (size_t)count * bytes, at = (size_t)offset;
-    if (need > MAX_BYTES) {
-        fail(err, err_size, path, "%lld x %lld x %lld voxels of %zu bytes are %zu bytes, more than the %zu a volume "
-                                  "may have", (long long)nx, (long long)ny, (long long)nz, bytes, need,
-             (size_t)MAX_BYTES);
-        goto done;
-    }
-    /* an uncompressed file must hold them; a compressed one is inflated
-     * only as far as they go */
-    bool compressed = gzdirect(f) == 0;
-    if (!compressed && (uint64_t)file_size < at + need) {
-        fail(err, err_size, path, "truncated: %lld x %lld x %lld voxels of %zu bytes need %zu bytes after offset %zu, "
-                                  "the file has %lld", (long long)nx, (long long)ny, (long long)nz, bytes, need, at,
-             (long long)(file_size > (int64_t)at ? file_size - (int64_t)at : 0));
-        goto done;
-    }
+    int64_t nx = h.dims[0], ny = h.dims[1], nz = h.dims[2], count = nx * ny * nz;
+    size_t need = (size_t)count * h.bytes, at = (size_t)h.offset;
     data = malloc(at - NIFTI_HEADER + need + 1);
     if (!data) {
         fail(err, err_size, path, "out of memory for %zu bytes of voxels", need);
@@ -273,11 +384,11 @@ int volume_read_nifti(const char *path, Volume *out, char *err, size_t err_size)
     /* one byte more than the voxels, so that zlib looks past them: a
      * stream cut short is found where the data ends */
     size_t got = 0;
-    if (read_exactly(f, data, at - NIFTI_HEADER + need + 1, &got, path, err, err_size))
+    if (volume_read_bytes(f, data, at - NIFTI_HEADER + need + 1, &got, path, err, err_size))
         goto done;
     if (got < at - NIFTI_HEADER + need) {
         fail(err, err_size, path, "truncated: %lld x %lld x %lld voxels of %zu bytes need %zu bytes after offset %zu, "
-                                  "the file has %zu", (long long)nx, (long long)ny, (long long)nz, bytes, need, at,
+                                  "the file has %zu", (long long)nx, (long long)ny, (long long)nz, h.bytes, need, at,
              got > at - NIFTI_HEADER ? got - (at - NIFTI_HEADER) : 0);
         goto done;
     }
@@ -286,44 +397,19 @@ int volume_read_nifti(const char *path, Volume *out, char *err, size_t err_size)
     unsigned char extra[4096];
     for (size_t more = got > at - NIFTI_HEADER + need, seen = 0; compressed && more > 0 && seen < ((size_t)1 << 16);
          seen += more)
-        if (read_exactly(f, extra, sizeof extra, &more, path, err, err_size))
+        if (volume_read_bytes(f, extra, sizeof extra, &more, path, err, err_size))
             goto done;
     unsigned char *src = data + (at - NIFTI_HEADER);
-    if (swap && bytes > 1)
-        swap_bytes(src, (size_t)count, bytes);
-    bool negative = false;
-    if (type == 4)
-        for (int64_t i = 0; i < count && !negative; i++) {
-            int16_t v;
-            memcpy(&v, src + 2 * (size_t)i, 2);
-            negative = v < 0;
-        }
-    dpp_dtype dt = type == 2 ? DPP_U8 : type == 512 || (type == 4 && !negative) ? DPP_U16 : DPP_F32;
-    set_shape(&out->data, dt, nx, ny, nz);
-    out->data.data = malloc((size_t)count * dpp_dtype_size(dt) + 1);
-    if (!out->data.data) {
-        fail(err, err_size, path, "out of memory for %lld voxels", (long long)count);
+    if (h.swap && h.bytes == 2) /* the sign test reads the voxels in order */
+        swap_bytes(src, (size_t)count, 2), h.swap = false;
+    dpp_dtype dt = volume_dtype(&h, volume_has_negative(&h, src, count));
+    volume_shape(out, &h, dt, nx, ny, nz);
+    char why[256];
+    if (volume_convert(&h, dt, src, count, &out->data, why, sizeof why)) {
+        fail(err, err_size, path, "%s", why);
         goto done;
     }
-    if (dt == DPP_U8 || (dt == DPP_U16 && bytes == 2)) {
-        memcpy(out->data.data, src, need);
-    } else {
-        float *values = out->data.data;
-        for (int64_t i = 0; i < count; i++) {
-            const unsigned char *p = src + (size_t)i * bytes;
-            double x;
-            switch (type) {
-            case 256: x = (int8_t)p[0]; break;
-            case 4: { int16_t v; memcpy(&v, p, 2); x = v; break; }
-            case 8: { int32_t v; memcpy(&v, p, 4); x = v; break; }
-            case 768: { uint32_t v; memcpy(&v, p, 4); x = v; break; }
-            case 16: { float v; memcpy(&v, p, 4); x = v; break; }
-            default: { double v; memcpy(&v, p, 8); x = v; break; }
-            }
-            values[i] = (float)x;
-        }
-    }
-    status = scan_range(path, out, err, err_size);
+    status = volume_scan(path, out, err, err_size);
 done:
     gzclose(f);
     free(data);
@@ -336,47 +422,30 @@ int volume_read_raw(const char *path, const int dims[3], const char *type, bool 
                     size_t err_size)
 {
     memset(out, 0, sizeof *out);
-    dpp_dtype dt;
-    if (!strcmp(type, "u8"))
-        dt = DPP_U8;
-    else if (!strcmp(type, "u16"))
-        dt = DPP_U16;
-    else if (!strcmp(type, "f16"))
-        dt = DPP_F16;
-    else if (!strcmp(type, "f32"))
-        dt = DPP_F32;
-    else
-        return fail(err, err_size, path, "unknown voxel type '%s' (u8, u16, f16 or f32)", type);
-    for (int i = 0; i < 3; i++)
-        if (dims[i] <= 0)
-            return fail(err, err_size, path, "--dims needs three positive extents");
-    size_t es = dpp_dtype_size(dt), need = (size_t)dims[0] * (size_t)dims[1] * (size_t)dims[2] * es;
-    int64_t have = 0;
-    FILE *f = dpp_open_regular(path, 0, &have, err, err_size);
+    VolumeHeader h;
+    if (volume_header_raw(path, dims, type, big_endian, &h, err, err_size))
+        return -1;
+    int64_t count = h.dims[0] * h.dims[1] * h.dims[2];
+    size_t need = (size_t)count * h.bytes;
+    FILE *f = dpp_open_regular(path, 0, NULL, err, err_size);
     if (!f)
         return -1;
-    if ((uint64_t)have != need) {
+    unsigned char *data = malloc(need + 1);
+    if (!data || fread(data, 1, need, f) != need) {
         fclose(f);
-        return fail(err, err_size, path, "%lld bytes, but %d x %d x %d voxels of %s need %zu", (long long)have,
-                    dims[0], dims[1], dims[2], type, need);
-    }
-    set_shape(&out->data, dt, dims[0], dims[1], dims[2]);
-    out->data.data = malloc(need + 1);
-    if (!out->data.data || fread(out->data.data, 1, need, f) != need) {
-        fclose(f);
-        volume_free(out);
+        free(data);
         return fail(err, err_size, path, "cannot read %zu bytes", need);
     }
     fclose(f);
-    if (big_endian && es > 1)
-        swap_bytes(out->data.data, (size_t)out->data.count, es);
-    out->spacing[0] = out->spacing[1] = out->spacing[2] = 1;
-    out->slope = 1;
-    if (scan_range(path, out, err, err_size)) {
+    dpp_dtype dt = volume_dtype(&h, false);
+    volume_shape(out, &h, dt, h.dims[0], h.dims[1], h.dims[2]);
+    char why[256];
+    int status = volume_convert(&h, dt, data, count, &out->data, why, sizeof why) ? fail(err, err_size, path, "%s", why)
+                 : volume_scan(path, out, err, err_size);
+    free(data);
+    if (status)
         volume_free(out);
-        return -1;
-    }
-    return 0;
+    return status;
 }
 
 void volume_free(Volume *v)

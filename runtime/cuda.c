@@ -99,6 +99,15 @@ static void device_dispose(void *p, size_t size, void *ctx)
     cu.MemFree((CUdeviceptr)p);
 }
 
+int dpp_cuda_device_count(void)
+{
+    char err[256];
+    int count = 0;
+    if (!cuda_driver_load(err, sizeof err) || cu.DeviceGetCount(&count) != CUDA_SUCCESS)
+        return 0;
+    return count;
+}
+
 CudaTarget *cuda_target_new(char *err, size_t err_size)
 {
     if (!cuda_driver_load(err, err_size))

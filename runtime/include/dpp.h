@@ -150,6 +150,9 @@ dpp_target dpp_context_target(const dpp_context *context);
 /* What the context runs on, such as "NVIDIA H100 80GB HBM3 (sm_90, 132 SMs),
  * driver 13.0, NVRTC 13.0" or "the CPU". */
 const char *dpp_context_device(const dpp_context *context);
+/* The GPUs the CUDA driver reports (0 without a driver or a GPU); a context
+ * for DPP_TARGET_CUDA uses GPU $DPP_CUDA_DEVICE of them (default 0). */
+int dpp_cuda_device_count(void);
 /* The kernel cache's folder, or "none" and why it is not used (a folder
  * another user owns, or that others can write). */
 const char *dpp_context_cache(const dpp_context *context);
