@@ -127,6 +127,7 @@ static int read_mpi_io(MPI_Comm comm, const char *path, const VolumeHeader *h, c
     int sub[3] = {(int)count[0], (int)count[1], (int)count[2]};
     int at[3] = {(int)start[0], (int)start[1], (int)start[2]};
     MPI_Type_contiguous((int)h->bytes, MPI_BYTE, &voxel);
+    MPI_Type_commit(&voxel);
     MPI_Type_create_subarray(3, sizes, sub, at, MPI_ORDER_C, voxel, &brick);
     MPI_Type_commit(&brick);
     /* the brick read a z plane of it at a time (a count that fits an int) */

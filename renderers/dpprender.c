@@ -26,6 +26,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <time.h>
 #include <unistd.h>
 
 #ifndef DPP_RENDERERS_DIR
@@ -64,6 +65,7 @@ static const char usage[] =
     "  --density K             scales every kappa (default 1)\n"
     "  --background R,G,B      (default 0,0,0)\n"
     "  --target cpu|cuda|interp  (default cuda when a GPU is usable, else cpu)\n"
+    "  --threads N             cpu: worker threads (default one per core)\n"
     "  --no-fuse               one kernel per operation, every array in memory (the\n"
     "                          renders; the occupancy grid is still made fused)\n"
     "  --texture               cuda: sample with the texture unit's filter\n"
@@ -87,7 +89,16 @@ static const char usage[] =
     "  --repeat N              render N more times and print their median kernel time\n"
     "  --scene DIR             also write the render's inputs (volume, transfer\n"
     "                          function, occupancy grid, camera) for bench/gpu/marcher\n"
-    "  --frames N              an orbit of N frames, FILE_0000.png ...\n";
+    "  --frames N              an orbit of N frames, FILE_0000.png ...\n"
+    "  --eye X,Y,Z             the eye at this voxel position (inside the volume or\n"
+    "                          out), looking the way the orbit's eye at --azimuth and\n"
+    "                          --elevation looks\n"
+#ifdef DPP_MPI
+    "over MPI ranks (mpirun -n N dpprender-mpi ...): every rank is given the same\n"
+    "options; each renders a brick of the volume (reading only its brick), and the\n"
+    "partial images are composited in visibility order on rank 0 (--method over)\n"
+#endif
+    ;
 
 #ifdef DPP_MPI
 /* dpprender-mpi: the ranks, the bricks and this rank's */
@@ -639,7 +650,7 @@ static int render_bricks(dpp_context *ctx, dpp_program *prog, const Volume *vol,
                          const double *eye, double step, const char *png, const char *npy, bool quiet)
 {
     const BrickBox *b = &mpi.tree.boxes[mpi.rank];
-    double own_lo[3], own_hi[3], box0[3], box1[3], origin[3], len = 0;
+    double own_lo[3], own_hi[3], box0[3], box1[3], origin[3];
     for (int i = 0; i < 3; i++) {
         int a = 2 - i; /* x, y, z here; z, y, x in the tree */
         double sp = vol->spacing[i], lo = (double)b->lo[a], hi = (double)b->hi[a], n = (double)vol->full[a];
@@ -648,10 +659,8 @@ static int render_bricks(dpp_context *ctx, dpp_program *prog, const Volume *vol,
         box0[i] = (b->lo[a] == 0 ? -0.5 : lo) * sp - step;
         box1[i] = (b->hi[a] == vol->full[a] ? n - 0.5 : hi) * sp + step;
         origin[i] = (double)vol->origin[a];
-        len += (box1[i] - box0[i]) * (box1[i] - box0[i]);
     }
     int nsamples = (int)input(in, "nsamples")->i[0];
-    double local = ceil(sqrt(len) / step) + 4;
     set_input(in, "gnx", dpp_int(DPP_I32, vol->full[2]));
     set_input(in, "gny", dpp_int(DPP_I32, vol->full[1]));
     set_input(in, "gnz", dpp_int(DPP_I32, vol->full[0]));
@@ -660,14 +669,30 @@ static int render_bricks(dpp_context *ctx, dpp_program *prog, const Volume *vol,
     set_input(in, "own_hi", vec3(own_hi));
     set_input(in, "box0", vec3(box0));
     set_input(in, "box1", vec3(box1));
-    set_input(in, "nlocal", dpp_int(DPP_I32, local < nsamples + 4 ? local : nsamples + 4));
     dpp_value args[MAX_INPUTS], r = {0};
     int nargs = 0, failed = gather(prog, "partial", in, args, &nargs);
+    /* the render, and with --repeat that many more for the median time
+     * (wall and this process's CPU time: with more ranks than cores the
+     * CPU time is what a rank on a core of its own would take) */
+    double *wall = calloc((size_t)sc->repeat + 1, sizeof(double)), *cpu = calloc((size_t)sc->repeat + 1, sizeof(double));
+    int runs = 0;
     dpp_reset_stats(ctx);
-    double t0 = MPI_Wtime();
-    if (!failed && dpp_run(prog, "partial", args, nargs, &r) != DPP_OK)
-        failed = die("%s", dpp_last_error(ctx));
-    double t1 = MPI_Wtime();
+    for (int k = 0; k <= sc->repeat && !failed; k++) {
+        dpp_value again = {0};
+        double t = MPI_Wtime();
+        clock_t c = clock();
+        if (dpp_run(prog, "partial", args, nargs, k ? &again : &r) != DPP_OK)
+            failed = die("%s", dpp_last_error(ctx));
+        wall[runs] = 1e3 * (MPI_Wtime() - t);
+        cpu[runs++] = 1e3 * (double)(clock() - c) / CLOCKS_PER_SEC;
+        dpp_value_free(&again);
+    }
+    /* the first alone, or the median of the repeats (the first loads the kernels) */
+    double render_ms = runs > 1 ? median_of(wall + 1, runs - 1) : wall[0];
+    double cpu_ms = runs > 1 ? median_of(cpu + 1, runs - 1) : cpu[0];
+    free(wall);
+    free(cpu);
+    double rendered = MPI_Wtime();
     dpp_stats s;
     dpp_get_stats(ctx, &s);
     if (bricks_agree(mpi.comm, failed, tool, "the render")) {
@@ -703,10 +728,11 @@ static int render_bricks(dpp_context *ctx, dpp_program *prog, const Volume *vol,
     /* per rank: render ms, waiting ms, compositing ms, the runtime's peak
      * bytes (the brick, the occupancy grid and the partial image), the
      * process's peak memory, the brick's bytes */
-    double mine[6] = {1e3 * (t1 - t0), 1e3 * (t2 - t1), 1e3 * (t3 - t2), (double)s.peak_bytes, (double)peak_rss(),
-                      (double)(vol->data.count * (int64_t)dpp_dtype_size(vol->data.dtype))};
+    enum { STATS = 7 };
+    double mine[STATS] = {render_ms, cpu_ms, 1e3 * (t2 - rendered), 1e3 * (t3 - t2), (double)s.peak_bytes,
+                          (double)peak_rss(), (double)(vol->data.count * (int64_t)dpp_dtype_size(vol->data.dtype))};
     double *all = mpi.rank == 0 ? malloc(sizeof mine * (size_t)mpi.size) : NULL;
-    MPI_Gather(mine, 6, MPI_DOUBLE, all, 6, MPI_DOUBLE, 0, mpi.comm);
+    MPI_Gather(mine, STATS, MPI_DOUBLE, all, STATS, MPI_DOUBLE, 0, mpi.comm);
     if (bricks_agree(mpi.comm, failed, tool, "compositing")) {
         free(all);
         free(img.data);
@@ -719,13 +745,14 @@ static int render_bricks(dpp_context *ctx, dpp_program *prog, const Volume *vol,
             printf("%s: %d ranks, %dx%d, %d samples a ray; the volume is %lld bytes, a partial image %lld\n", tool,
                    mpi.size, sc->w, sc->h, nsamples, (long long)whole, (long long)sc->w * sc->h * 16);
             for (int k = 0; k < mpi.size; k++) {
-                const double *q = all + 6 * k;
+                const double *q = all + STATS * k;
                 const BrickBox *bk = &mpi.tree.boxes[k];
                 printf("%s: rank %d: brick x %lld-%lld y %lld-%lld z %lld-%lld (%.0f bytes with ghosts): render "
-                       "%.2f ms, wait %.2f ms, composite %.2f ms; peak %.0f bytes in the runtime, %.0f in the "
-                       "process\n",
+                       "%.2f ms (CPU %.2f ms)%s, wait %.2f ms, composite %.2f ms; peak %.0f bytes in the runtime, "
+                       "%.0f in the process\n",
                        tool, k, (long long)bk->lo[2], (long long)bk->hi[2], (long long)bk->lo[1], (long long)bk->hi[1],
-                       (long long)bk->lo[0], (long long)bk->hi[0], q[5], q[0], q[1], q[2], q[3], q[4]);
+                       (long long)bk->lo[0], (long long)bk->hi[0], q[6], q[0], q[1],
+                       sc->repeat ? " (median of the repeats)" : "", q[2], q[3], q[4], q[5]);
             }
         }
         status = sc->allow_nonfinite ? 0 : check_finite(&img, sc);
@@ -783,6 +810,12 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     double world_up[3] = {0, 0, 0}, right[3], up[3];
     world_up[c] = 1;
     cross3(fwd, world_up, right);
+    if (fabs(right[0]) + fabs(right[1]) + fabs(right[2]) < 1e-9) {
+        /* looking straight along the up axis: the next axis is up on screen */
+        world_up[c] = 0;
+        world_up[(c + 2) % 3] = 1;
+        cross3(fwd, world_up, right);
+    }
     normalize3(right);
     cross3(right, fwd, up);
     double t = tan(sc->fov * M_PI / 360);
@@ -1033,6 +1066,7 @@ static int dpprender_main(int argc, char **argv)
     const char *methods[MAX_LIST] = {"sr"};
     int nmethods = 1, nsizes = 1, sizes[MAX_LIST][2] = {{512, 512}};
     bool method_given = false;
+    int threads = 0;
     Scene sc = {.method = "sr", .w = 512, .h = 512, .tiles = 4, .azimuth = 30, .elevation = 20, .distance = 1.6,
                 .fov = 30, .step = 0.5, .density = 1, .brick = 8,
                 .max_samples = DEFAULT_MAX_SAMPLES};
@@ -1119,6 +1153,10 @@ static int dpprender_main(int argc, char **argv)
             target = v;
         } else if (!strcmp(a, "--no-fuse")) {
             no_fuse = true;
+        } else if (!strcmp(a, "--threads")) {
+            NEED();
+            if (!parse_count(v, 1, DPP_MAX_THREADS, &threads))
+                return die("--threads needs a count from 1 to %d, not '%s'", DPP_MAX_THREADS, v);
         } else if (!strcmp(a, "--brick")) {
             NEED();
             if (!parse_count(v, 1, 1024, &sc.brick))
@@ -1197,9 +1235,9 @@ static int dpprender_main(int argc, char **argv)
         return die("--method %s: the bricks are composited with the over operator (--method over, the default: "
                    "the same image as sr, tsr and aor)", sc.method);
     sc.method = "over";
-    if (float64 || sc.preclassify || sc.scene_dir || sc.repeat)
+    if (float64 || sc.preclassify || sc.scene_dir)
         return die("--%s is for one process (dpprender)",
-                   float64 ? "f64" : sc.preclassify ? "preclassify" : sc.scene_dir ? "scene" : "repeat");
+                   float64 ? "f64" : sc.preclassify ? "preclassify" : "scene");
     mpi.all_speak = true;
     /* a GPU each by local rank, unless DPP_CUDA_DEVICE says which */
     int gpus = !target || !strcmp(target, "cuda") ? dpp_cuda_device_count() : 0;
@@ -1219,6 +1257,7 @@ static int dpprender_main(int argc, char **argv)
     o.float64 = float64;
     o.pairwise = pairwise;
     o.no_packets = no_packets;
+    o.threads = threads;
     o.count_samples = sc.count_samples;
     /* the renderers' operators are the project's own, tested once by
      * tests/compiler/check_ops.py rather than sampled at every start */

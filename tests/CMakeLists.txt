@@ -162,6 +162,11 @@ if(TARGET dpprender)
            $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/renderers/render.dpp $<TARGET_FILE:dpprender>)
   add_test(NAME renderers/golden_image COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/golden_image.py
            $<TARGET_FILE:dpprender> ${CMAKE_CURRENT_SOURCE_DIR}/renderers/golden/ch2better_96.npy)
+  # dpprender-mpi on 1 to 8 CPU ranks against dpprender, and its errors
+  if(TARGET dpprender-mpi)
+    add_test(NAME renderers/check_mpi COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/check_mpi.py
+             $<TARGET_FILE:dpprender> $<TARGET_FILE:dpprender-mpi> ${MPIEXEC_EXECUTABLE})
+  endif()
   # the hand-written ray marcher, the GPU render benchmark's baseline,
   # renders what dpp renders (on the CPU here)
   add_test(NAME renderers/marcher_baseline COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/marcher_baseline.py
@@ -230,6 +235,13 @@ add_test(NAME bench/accuracy_plot COMMAND ${DPP_PYTHON} ${PROJECT_SOURCE_DIR}/be
 get_property(dpp_all_tests DIRECTORY PROPERTY TESTS)
 set_tests_properties(${dpp_all_tests} PROPERTIES
                      ENVIRONMENT "DPP_CACHE_DIR=${CMAKE_BINARY_DIR}/kernel-cache")
+if(TEST renderers/check_mpi)
+  # under the sanitizers, memory errors are still caught in every rank, but
+  # not leaks: Open MPI's components (dlopened, closed at MPI_Finalize)
+  # leave allocations whose stacks no suppression can name; dpprender-mpi's
+  # own code is dpprender's, whose tests check leaks
+  set_property(TEST renderers/check_mpi APPEND PROPERTY ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
+endif()
 if(DPP_TEST_HOOKS)
   # a failed compilation leaves what it had allocated
   set_property(TEST unit/test_oom APPEND PROPERTY ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")

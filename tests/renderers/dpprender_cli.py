@@ -6,7 +6,6 @@ usage: dpprender_cli.py DPPRENDER
 """
 import gzip
 import os
-import struct
 import subprocess
 import sys
 import tempfile
@@ -17,28 +16,12 @@ dpprender = sys.argv[1]
 work = tempfile.mkdtemp()
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 from tally import check, finish  # noqa: E402
+from renderers.volumes import nifti  # noqa: E402
 
 
 def run(*args):
     return subprocess.run([dpprender, "--target", "cpu", "--size", "24x18", *args], capture_output=True, text=True,
                           timeout=300)
-
-
-def nifti(path, data, datatype, spacing=(1, 1, 1), slope=1.0, inter=0.0, big=False, gz=False, truncate=0):
-    e = ">" if big else "<"
-    nz, ny, nx = data.shape
-    hdr = bytearray(348)
-    struct.pack_into(e + "i", hdr, 0, 348)
-    struct.pack_into(e + "8h", hdr, 40, 3, nx, ny, nz, 1, 1, 1, 1)
-    bitpix = data.dtype.itemsize * 8
-    struct.pack_into(e + "hh", hdr, 70, datatype, bitpix)
-    struct.pack_into(e + "8f", hdr, 76, 1, *spacing, 1, 1, 1, 1)
-    struct.pack_into(e + "fff", hdr, 108, 352.0, slope, inter)
-    hdr[344:348] = b"n+1\0"
-    body = bytes(hdr) + b"\0" * 4 + data.astype(data.dtype.newbyteorder(e)).tobytes()
-    if truncate:
-        body = body[:-truncate]
-    (gzip.open if gz else open)(path, "wb").write(body)
 
 
 def image(args, name):
