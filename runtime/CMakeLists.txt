@@ -43,3 +43,11 @@ set_target_properties(dpp PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJ
                       OUTPUT_NAME dpp)
 install(TARGETS dpp EXPORT dppTargets LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(FILES include/dpp.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+# libdpp_mpi: a program's operators across MPI ranks (dpp_mpi.h), with -DDPP_MPI=ON
+if(DPP_MPI)
+  find_package(MPI REQUIRED COMPONENTS C)
+  add_library(dpp_mpi STATIC mpi.c)
+  target_include_directories(dpp_mpi PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(dpp_mpi PUBLIC dpp_runtime MPI::MPI_C)
+endif()

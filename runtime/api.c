@@ -967,6 +967,88 @@ static dpp_status run_interp(dpp_program *p, Entry *en, const dpp_value *args, i
     return st;
 }
 
+/* ---- a program's operators on host values ---- */
+
+/* v is a value of the scalar, vector or tuple type t */
+static bool operand_fits(const Type *t, const dpp_value *v)
+{
+    if (t->kind == T_TUPLE || t->kind == T_RECORD) {
+        if (v->kind != DPP_VALUE_TUPLE || v->count != t->count)
+            return false;
+        for (int i = 0; i < t->count; i++)
+            if (!operand_fits(t->fields[i], &v->items[i]))
+                return false;
+        return true;
+    }
+    dpp_dtype want;
+    return t->kind != T_ARRAY && dpp_dtype_of_kind(t->kind == T_VEC ? t->base : t->kind, &want) &&
+           v->kind == DPP_VALUE_SCALAR && v->dtype == want && v->width == (t->kind == T_VEC ? t->width : 1);
+}
+
+/* the operator called op, or NULL after saying why */
+static const Decl *find_op(dpp_program *p, const char *op)
+{
+    const Decl *d = op ? program_find(p->ast, op) : NULL;
+    if (!d || d->kind != DECL_OP) {
+        fail(p->ctx, DPP_ERROR_ARGUMENT, "the program has no operator '%s'%s", op ? op : "(null)",
+             d ? " (it names something else)" : "");
+        return NULL;
+    }
+    return d;
+}
+
+/* op(a, b), or with a NULL its neutral element, by the interpreter */
+static dpp_status apply_op(dpp_program *p, const char *op, const dpp_value *a, const dpp_value *b, dpp_value *out)
+{
+    memset(out, 0, sizeof *out);
+    dpp_context *c = p->ctx;
+    const Decl *d = find_op(p, op);
+    if (!d)
+        return DPP_ERROR_ARGUMENT;
+    dpp_value ab[2];
+    if (a) {
+        ab[0] = *a, ab[1] = *b;
+        for (int i = 0; i < 2; i++)
+            if (!operand_fits(d->param_types[i], &ab[i]))
+                return fail(c, DPP_ERROR_ARGUMENT, "operand %d of operator '%s' is not a value of its type", i + 1,
+                            op);
+    }
+    InterpOptions o = {.float64 = c->options.float64 != 0, .debug = c->options.debug != 0,
+                       .step_budget = c->options.step_budget};
+    Interp *I = interp_new(p->ast, p->source, o);
+    Value values[2] = {0}, r = {0};
+    dpp_status st = DPP_OK;
+    for (int i = 0; i < 2 && a && st == DPP_OK; i++)
+        st = to_interp(c, I, d->param_types[i], &ab[i], o.float64, &values[i]);
+    if (st == DPP_OK) {
+        if (!(a ? interp_run(I, d, values, &r) : interp_neutral(I, d, &r)))
+            st = fail(c, DPP_ERROR_RUN, "%s", interp_error(I));
+        else
+            from_interp(d->result_type, r, o.float64, out);
+        value_release(r);
+    }
+    for (int i = 0; i < 2; i++)
+        value_release(values[i]);
+    interp_free(I);
+    return st;
+}
+
+dpp_context *dpp_program_context(const dpp_program *p) { return p ? p->ctx : NULL; }
+
+dpp_status dpp_apply_op(dpp_program *p, const char *op, const dpp_value *a, const dpp_value *b, dpp_value *out)
+{
+    if (!a || !b || !out)
+        return fail(p->ctx, DPP_ERROR_ARGUMENT, "dpp_apply_op needs two operands and a result");
+    return apply_op(p, op, a, b, out);
+}
+
+dpp_status dpp_op_neutral(dpp_program *p, const char *op, dpp_value *out)
+{
+    if (!out)
+        return fail(p->ctx, DPP_ERROR_ARGUMENT, "dpp_op_neutral needs a result");
+    return apply_op(p, op, NULL, NULL, out);
+}
+
 static dpp_status run(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *given,
                       int ngiven, RunMode mode, dpp_value *result);
 

@@ -245,6 +245,15 @@ dpp_status to_interp(dpp_context *c, Interp *I, const Type *t, const dpp_value *
         out->as.array = arr;
         return DPP_OK;
     }
+    if (t->kind == T_TUPLE || t->kind == T_RECORD) { /* a value checked against t (dpp_apply_op) */
+        *out = value_tuple_new(t->count);
+        for (int i = 0; i < t->count; i++) {
+            dpp_status st = to_interp(c, I, t->fields[i], &a->items[i], float64, &out->as.tuple->items[i]);
+            if (st != DPP_OK)
+                return st;
+        }
+        return DPP_OK;
+    }
     if (t->kind == T_VEC) {
         out->kind = VAL_VEC;
         for (int k = 0; k < t->width; k++)

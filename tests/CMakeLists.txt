@@ -235,6 +235,16 @@ add_test(NAME bench/accuracy_plot COMMAND ${DPP_PYTHON} ${PROJECT_SOURCE_DIR}/be
 get_property(dpp_all_tests DIRECTORY PROPERTY TESTS)
 set_tests_properties(${dpp_all_tests} PROPERTIES
                      ENVIRONMENT "DPP_CACHE_DIR=${CMAKE_BINARY_DIR}/kernel-cache")
+# dpp_mpi's reduce and scan across ranks against the interpreter
+if(TARGET dpp_mpi)
+  add_executable(test_mpi_ops runtime/mpi_ops.c)
+  target_link_libraries(test_mpi_ops PRIVATE dpp_mpi m)
+  foreach(n 1 2 3 8)
+    add_test(NAME runtime/mpi_ops_${n} COMMAND ${MPIEXEC_EXECUTABLE} --oversubscribe -n ${n} $<TARGET_FILE:test_mpi_ops>)
+    set_property(TEST runtime/mpi_ops_${n} APPEND PROPERTY ENVIRONMENT OMPI_ALLOW_RUN_AS_ROOT=1
+                 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 "ASAN_OPTIONS=detect_leaks=0")
+  endforeach()
+endif()
 if(TEST renderers/check_mpi)
   # under the sanitizers, memory errors are still caught in every rank, but
   # not leaks: Open MPI's components (dlopened, closed at MPI_Finalize)

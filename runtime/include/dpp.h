@@ -273,6 +273,17 @@ dpp_status dpp_run_async(dpp_program *program, const char *entry, const dpp_valu
 /* Waits for the runs dpp_run_async queued on this context. */
 dpp_status dpp_sync(dpp_context *context);
 
+/* A program's operator (an `op` declaration) on host values, as the
+ * reference interpreter defines it: *out = op(a, b), a and b of its operand
+ * type (a scalar, vector or tuple value, as an entry takes them); and its
+ * neutral element.  For combining partial results outside a run: across
+ * processes (dpp_mpi.h), threads or files.  *out is the caller's to free. */
+dpp_status dpp_apply_op(dpp_program *program, const char *op, const dpp_value *a, const dpp_value *b,
+                        dpp_value *out);
+dpp_status dpp_op_neutral(dpp_program *program, const char *op, dpp_value *out);
+/* the context a program was compiled in (its errors are that context's) */
+dpp_context *dpp_program_context(const dpp_program *program);
+
 /* Totals since the context was made (or last reset). */
 typedef struct {
     int64_t runs;
