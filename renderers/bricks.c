@@ -308,6 +308,98 @@ int bricks_composite(MPI_Comm comm, const float *partial, int w, int h, const in
     return code == MPI_SUCCESS ? 0 : mpi_fail(code, "compositing", err, err_size);
 }
 
+/* the node whose ranks are [first, first + count), below node */
+static const BrickNode *group_node(const BrickTree *t, int node, int lo, int count, int first, int want)
+{
+    if (count == want)
+        return &t->nodes[node];
+    const BrickNode *d = &t->nodes[node];
+    int low = count / 2;
+    return first < lo + low ? group_node(t, d->low, lo, low, first, want)
+                            : group_node(t, d->high, lo + low, count - low, first, want);
+}
+
+/* front over back, per pixel, into front: (L, T) over (L', T') = (L + T L', T T') */
+static void over(float *front, const float *back, size_t pixels)
+{
+    for (size_t p = 0; p < pixels; p++) {
+        float *f = front + 4 * p;
+        const float *b = back + 4 * p;
+        f[0] += f[3] * b[0];
+        f[1] += f[3] * b[1];
+        f[2] += f[3] * b[2];
+        f[3] *= b[3];
+    }
+}
+
+int bricks_composite_swap(MPI_Comm comm, const BrickTree *tree, float *partial, int w, int h, const float eye[3],
+                          const float background[3], float *image, char *err, size_t err_size)
+{
+    int nranks, rank;
+    MPI_Comm_size(comm, &nranks);
+    MPI_Comm_rank(comm, &rank);
+    if (nranks & (nranks - 1)) {
+        snprintf(err, err_size, "binary swap needs a power of two of ranks, not %d", nranks);
+        return -1;
+    }
+    /* this rank's region of pixels [p0, p1), halved each round */
+    int64_t p0 = 0, p1 = (int64_t)w * h;
+    float *theirs = malloc(sizeof(float) * (size_t)(4 * ((p1 + 1) / 2) + 4));
+    int code = theirs ? MPI_SUCCESS : MPI_ERR_NO_MEM;
+    for (int g = 2; g <= nranks && code == MPI_SUCCESS; g *= 2) {
+        /* the group of g ranks holding this rank, its two halves the
+         * node's children; the partner holds the same region */
+        int base = rank - rank % g, half = g / 2;
+        bool low = rank - base < half;
+        int partner = low ? rank + half : rank - half;
+        const BrickNode *d = group_node(tree, 0, 0, nranks, base, g);
+        bool eye_high = eye[2 - d->axis] >= (float)d->plane;
+        int64_t mid = p0 + (p1 - p0) / 2;
+        int64_t keep0 = low ? p0 : mid, keep1 = low ? mid : p1, give0 = low ? mid : p0, give1 = low ? p1 : mid;
+        code = MPI_Sendrecv(partial + 4 * give0, (int)(4 * (give1 - give0)), MPI_FLOAT, partner, g,
+                            theirs, (int)(4 * (keep1 - keep0)), MPI_FLOAT, partner, g, comm, MPI_STATUS_IGNORE);
+        if (code != MPI_SUCCESS)
+            break;
+        float *mine = partial + 4 * keep0;
+        size_t n = (size_t)(keep1 - keep0);
+        if (low != eye_high) {
+            over(mine, theirs, n); /* this rank's side is in front */
+        } else {
+            over(theirs, mine, n);
+            memcpy(mine, theirs, sizeof(float) * 4 * n);
+        }
+        p0 = keep0, p1 = keep1;
+    }
+    free(theirs);
+    /* the background, and rank 0 gathers the regions */
+    size_t n = (size_t)(p1 - p0);
+    float *lit = malloc(sizeof(float) * (3 * n + 1));
+    int *counts = rank == 0 ? calloc((size_t)nranks * 2, sizeof(int)) : NULL;
+    int region[2] = {(int)p0, (int)(p1 - p0)}, *regions = rank == 0 ? malloc(sizeof(int) * 2 * (size_t)nranks) : NULL;
+    if (code == MPI_SUCCESS && (!lit || (rank == 0 && (!counts || !regions))))
+        code = MPI_ERR_NO_MEM;
+    if (code == MPI_SUCCESS) {
+        for (size_t q = 0; q < n; q++) {
+            const float *f = partial + 4 * ((size_t)p0 + q);
+            for (int c = 0; c < 3; c++)
+                lit[3 * q + c] = f[c] + background[c] * f[3];
+        }
+        code = MPI_Gather(region, 2, MPI_INT, regions, 2, MPI_INT, 0, comm);
+    }
+    if (code == MPI_SUCCESS) {
+        for (int r = 0; rank == 0 && r < nranks; r++) {
+            counts[r] = 3 * regions[2 * r + 1];
+            counts[nranks + r] = 3 * regions[2 * r];
+        }
+        code = MPI_Gatherv(lit, (int)(3 * n), MPI_FLOAT, image, counts, counts ? counts + nranks : NULL, MPI_FLOAT, 0,
+                           comm);
+    }
+    free(lit);
+    free(counts);
+    free(regions);
+    return code == MPI_SUCCESS ? 0 : mpi_fail(code, "compositing", err, err_size);
+}
+
 int bricks_agree(MPI_Comm comm, int failed, const char *tool, const char *step)
 {
     int rank, nranks;

@@ -75,6 +75,15 @@ int bricks_read(MPI_Comm comm, dpp_context *ctx, const char *renderers_dir, cons
 int bricks_composite(MPI_Comm comm, const float *partial, int w, int h, const int *order, const float background[3],
                      float *image, char *err, size_t err_size);
 
+/* The same by binary swap along the tree, for a power of two of ranks:
+ * log2(ranks) rounds, in each of which the two halves of a node's ranks
+ * pair up and swap halves of the pixels they hold, each compositing its
+ * half in the node's visibility order (the eye's side first); each rank
+ * ends with 1/ranks of the image, and rank 0 gathers them.  partial is
+ * overwritten.  0, or -1 with the reason. */
+int bricks_composite_swap(MPI_Comm comm, const BrickTree *tree, float *partial, int w, int h, const float eye[3],
+                          const float background[3], float *image, char *err, size_t err_size);
+
 /* After a step that may fail on some ranks: every rank learns whether any
  * did (each failed rank has printed its own error), and rank 0 says which
  * failed.  Returns 1 on every rank if any failed, else 0. */

@@ -97,6 +97,8 @@ static const char usage[] =
     "over MPI ranks (mpirun -n N dpprender-mpi ...): every rank is given the same\n"
     "options; each renders a brick of the volume (reading only its brick), and the\n"
     "partial images are composited in visibility order on rank 0 (--method over)\n"
+    "  --composite swap|direct binary swap along the bricks' tree (a power of two of\n"
+    "                          ranks; the default there) or direct send (any count)\n"
 #endif
     ;
 
@@ -406,6 +408,7 @@ typedef struct {
     double max_samples;    /* --max-samples: the most samples a render may take */
     const char *scene_dir; /* --scene: where the render's inputs are written */
     int repeat;            /* --repeat: renders after the first, for a median kernel time */
+    const char *composite; /* dpprender-mpi --composite: "swap" or "direct"; NULL: swap for 2^k ranks */
     bool have_eye;         /* --eye: the eye here (voxel coordinates x, y, z), looking the orbit's way */
     double eye[3];
 } Scene;
@@ -717,9 +720,12 @@ static int render_bricks(dpp_context *ctx, dpp_program *prog, const Volume *vol,
     /* compositing, timed from when every rank has rendered */
     MPI_Barrier(mpi.comm);
     double t2 = MPI_Wtime();
+    bool swap = sc->composite ? !strcmp(sc->composite, "swap") : !(mpi.size & (mpi.size - 1));
     if (!failed) {
         bricks_order(&mpi.tree, eye_voxel, order);
-        if (bricks_composite(mpi.comm, r.array.data, sc->w, sc->h, order, bg, img.data, err, sizeof err))
+        if (swap ? bricks_composite_swap(mpi.comm, &mpi.tree, r.array.data, sc->w, sc->h, eye_voxel, bg, img.data, err,
+                                         sizeof err)
+                 : bricks_composite(mpi.comm, r.array.data, sc->w, sc->h, order, bg, img.data, err, sizeof err))
             failed = die("%s", err);
     }
     double t3 = MPI_Wtime();
@@ -742,8 +748,9 @@ static int render_bricks(dpp_context *ctx, dpp_program *prog, const Volume *vol,
     if (mpi.rank == 0) {
         if (!quiet && all) {
             int64_t whole = vol->full[0] * vol->full[1] * vol->full[2] * (int64_t)dpp_dtype_size(vol->data.dtype);
-            printf("%s: %d ranks, %dx%d, %d samples a ray; the volume is %lld bytes, a partial image %lld\n", tool,
-                   mpi.size, sc->w, sc->h, nsamples, (long long)whole, (long long)sc->w * sc->h * 16);
+            printf("%s: %d ranks, %dx%d, %d samples a ray; the volume is %lld bytes, a partial image %lld; "
+                   "composited by %s\n", tool, mpi.size, sc->w, sc->h, nsamples, (long long)whole,
+                   (long long)sc->w * sc->h * 16, swap ? "binary swap" : "direct send");
             for (int k = 0; k < mpi.size; k++) {
                 const double *q = all + STATS * k;
                 const BrickBox *bk = &mpi.tree.boxes[k];
@@ -1104,6 +1111,13 @@ static int dpprender_main(int argc, char **argv)
             if (!parse_doubles(v, d, 1))
                 return die("%s needs a number, not '%s'", a, v);
             *number_option(a, &sc) = d[0];
+#ifdef DPP_MPI
+        } else if (!strcmp(a, "--composite")) {
+            NEED();
+            if (strcmp(v, "swap") && strcmp(v, "direct"))
+                return die("--composite is swap or direct, not '%s'", v);
+            sc.composite = v;
+#endif
         } else if (!strcmp(a, "--eye")) {
             NEED();
             if (!parse_doubles(v, sc.eye, 3))
@@ -1235,6 +1249,8 @@ static int dpprender_main(int argc, char **argv)
         return die("--method %s: the bricks are composited with the over operator (--method over, the default: "
                    "the same image as sr, tsr and aor)", sc.method);
     sc.method = "over";
+    if (sc.composite && !strcmp(sc.composite, "swap") && (mpi.size & (mpi.size - 1)))
+        return die("--composite swap needs a power of two of ranks, not %d (direct send takes any)", mpi.size);
     if (float64 || sc.preclassify || sc.scene_dir)
         return die("--%s is for one process (dpprender)",
                    float64 ? "f64" : sc.preclassify ? "preclassify" : "scene");

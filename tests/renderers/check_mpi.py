@@ -60,7 +60,8 @@ def samples_a_ray(out):
 def compare(name, volume, camera, ranks, size="48x40"):
     common = [*volume, "--size", size, "--target", "cpu", *camera]
     ref = os.path.join(work, "single.npy")
-    r = subprocess.run([dpprender, *common, "--method", "sr", "-o", os.path.join(work, "single.png"), "--npy", ref],
+    single = [a for i, a in enumerate(common) if a != "--composite" and (i == 0 or common[i - 1] != "--composite")]
+    r = subprocess.run([dpprender, *single, "--method", "sr", "-o", os.path.join(work, "single.png"), "--npy", ref],
                        capture_output=True, text=True, timeout=240)
     if r.returncode:
         check(f"{name}: dpprender", False, r.stderr)
@@ -95,6 +96,10 @@ for label, camera, ranks in [("orbit", [], ALL), ("along x", ["--azimuth", "90",
                              ("inside", ["--eye", "14,22,17", "--azimuth", "200", "--elevation", "-30", "--fov", "70"],
                               [2, 4, 8])]:
     compare(f"procedural 40^3, {label}", proc, camera, ranks)
+# binary swap is the default for 1, 2, 4 and 8 ranks; direct send for 3, and here for 4 and 8
+compare("procedural 40^3, orbit, direct send", proc, ["--composite", "direct"], [4, 8])
+compare("procedural 40^3, inside, direct send", proc,
+        ["--eye", "14,22,17", "--azimuth", "200", "--elevation", "-30", "--fov", "70", "--composite", "direct"], [8])
 
 if os.path.exists(HEAD):
     nii = os.path.join(work, "head.nii")
@@ -137,5 +142,7 @@ nifti(os.path.join(work, "short.nii"), vol * 0, 16, truncate=100)
 fails("a truncated file", 3, ["--volume", os.path.join(work, "short.nii"), *small], "short.nii: truncated")
 fails("more ranks than voxel planes", 3, ["--procedural", "2", *small], "3 ranks cannot share a brick 2 voxels")
 fails("a missing file", 2, ["--volume", os.path.join(work, "none.nii"), *small], "none.nii: cannot open")
+fails("binary swap on 3 ranks", 3, ["--procedural", "16", "--composite", "swap", *small],
+      "--composite swap needs a power of two of ranks, not 3")
 fails("an option for one process", 2, ["--procedural", "16", "--f64", *small], "--f64 is for one process")
 finish()
