@@ -12,7 +12,7 @@ if(ZLIB_FOUND)
                              DPP_RENDERERS_DIR="${PROJECT_SOURCE_DIR}/renderers"
                              DPP_RENDERERS_INSTALLED="${CMAKE_INSTALL_DATADIR}/dpp/renderers")
   install(TARGETS dppiso RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-  install(FILES isosurface.dpp DESTINATION ${CMAKE_INSTALL_DATADIR}/dpp/meshes)
+  install(FILES isosurface.dpp unstructured.dpp DESTINATION ${CMAKE_INSTALL_DATADIR}/dpp/meshes)
 else()
   message(STATUS "dpp: dppiso left out (needs zlib: zlib1g-dev)")
 endif()

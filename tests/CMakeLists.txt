@@ -65,6 +65,15 @@ add_test(NAME install/projects COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/check
          ${PROJECT_SOURCE_DIR} "${DPP_OUTSIDE_FLAGS}")
 # the Python binding (python/) over this build's libdpp.so, with pytest; a
 # sanitized library is loaded into Python with the sanitizers' runtimes first
+set(dpp_preload_env "")
+if(DPP_SANITIZE)
+  execute_process(COMMAND ${CMAKE_C_COMPILER} -print-file-name=libasan.so OUTPUT_VARIABLE dpp_asan
+                  OUTPUT_STRIP_TRAILING_WHITESPACE)
+  execute_process(COMMAND ${CMAKE_C_COMPILER} -print-file-name=libubsan.so OUTPUT_VARIABLE dpp_ubsan
+                  OUTPUT_STRIP_TRAILING_WHITESPACE)
+  # Python's own allocations are not dpp's leaks
+  set(dpp_preload_env "LD_PRELOAD=${dpp_asan}:${dpp_ubsan}" "ASAN_OPTIONS=detect_leaks=0")
+endif()
 execute_process(COMMAND ${DPP_PYTHON} -c "import pytest" RESULT_VARIABLE dpp_no_pytest OUTPUT_QUIET ERROR_QUIET)
 if(dpp_no_pytest)
   message(STATUS "dpp: the Python binding's tests are left out (needs pytest: python3-pytest)")
@@ -75,14 +84,7 @@ else()
   if(TARGET dpprender)
     list(APPEND dpp_python_env "DPP_DPPRENDER=$<TARGET_FILE:dpprender>")
   endif()
-  if(DPP_SANITIZE)
-    execute_process(COMMAND ${CMAKE_C_COMPILER} -print-file-name=libasan.so OUTPUT_VARIABLE dpp_asan
-                    OUTPUT_STRIP_TRAILING_WHITESPACE)
-    execute_process(COMMAND ${CMAKE_C_COMPILER} -print-file-name=libubsan.so OUTPUT_VARIABLE dpp_ubsan
-                    OUTPUT_STRIP_TRAILING_WHITESPACE)
-    # Python's own allocations are not dpp's leaks
-    list(APPEND dpp_python_env "LD_PRELOAD=${dpp_asan}:${dpp_ubsan}" "ASAN_OPTIONS=detect_leaks=0")
-  endif()
+  list(APPEND dpp_python_env ${dpp_preload_env})
 endif()
 add_test(NAME dsl/toolbox COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dsl/toolbox.py $<TARGET_FILE:dppc>)
 add_test(NAME dsl/malformed COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dsl/malformed.py
@@ -244,6 +246,14 @@ if(TARGET dpp_mpi)
     set_property(TEST runtime/mpi_ops_${n} APPEND PROPERTY ENVIRONMENT OMPI_ALLOW_RUN_AS_ROOT=1
                  OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 "ASAN_OPTIONS=detect_leaks=0")
   endforeach()
+endif()
+# the unstructured renderer and the tetrahedral split against float64 NumPy,
+# through the Python binding
+if(DPP_HAVE_CPU)
+  add_test(NAME meshes/unstructured COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/meshes/check_unstructured.py
+           $<TARGET_FILE:dpp> ${PROJECT_SOURCE_DIR}/meshes/unstructured.dpp)
+  set_property(TEST meshes/unstructured APPEND PROPERTY ENVIRONMENT "DPP_LIBRARY=$<TARGET_FILE:dpp>"
+               ${dpp_preload_env})
 endif()
 if(TEST renderers/check_mpi)
   # under the sanitizers, memory errors are still caught in every rank, but
