@@ -3,11 +3,15 @@
 find_package(ZLIB QUIET)
 find_package(PNG QUIET)
 if(ZLIB_FOUND AND PNG_FOUND)
-  add_executable(dpprender dpprender.c volume.c programs.c)
+  add_executable(dpprender dpprender.c volume.c programs.c ${PROJECT_SOURCE_DIR}/meshes/tetmesh.c)
+  target_include_directories(dpprender PRIVATE ${PROJECT_SOURCE_DIR}/meshes)
   target_link_libraries(dpprender PRIVATE dpp_runtime ZLIB::ZLIB PNG::PNG m)
-  # the renderers' programs: beside an installed dpprender, else in the source tree
+  # the renderers' programs (and the meshes' unstructured.dpp): beside an
+  # installed dpprender, else in the source tree
   target_compile_definitions(dpprender PRIVATE DPP_RENDERERS_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
-                             DPP_RENDERERS_INSTALLED="${CMAKE_INSTALL_DATADIR}/dpp/renderers")
+                             DPP_RENDERERS_INSTALLED="${CMAKE_INSTALL_DATADIR}/dpp/renderers"
+                             DPP_MESHES_DIR="${PROJECT_SOURCE_DIR}/meshes"
+                             DPP_MESHES_INSTALLED="${CMAKE_INSTALL_DATADIR}/dpp/meshes")
   install(TARGETS dpprender RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
   install(FILES render.dpp procedural.dpp DESTINATION ${CMAKE_INSTALL_DATADIR}/dpp/renderers)
   # JSON transfer functions through cJSON (libcjson-dev), where it is found

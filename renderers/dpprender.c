@@ -10,6 +10,9 @@
 #include "dpp.h"
 #include "programs.h"
 #include "volume.h"
+#ifndef DPP_MPI
+#include "tetmesh.h"
+#endif
 #ifdef DPP_MPI
 #include "bricks.h"
 
@@ -93,6 +96,17 @@ static const char usage[] =
     "  --eye X,Y,Z             the eye at this voxel position (inside the volume or\n"
     "                          out), looking the way the orbit's eye at --azimuth and\n"
     "                          --elevation looks\n"
+#ifndef DPP_MPI
+    "tetrahedral meshes (meshes/unstructured.dpp, sampled as Larsen et al. do):\n"
+    "  --mesh FILE.vtk         a VTK legacy unstructured grid of tetrahedra with point\n"
+    "                          scalars (ASCII or binary, file versions 2 to 5.1)\n"
+    "  --scalars NAME          the point scalars to render (default: the first)\n"
+    "  --tetrahedralize        the volume's cells split into six tetrahedra each,\n"
+    "                          rendered as a mesh (the volume's box and camera)\n"
+    "  --write-mesh FILE.vtk   the mesh rendered, as a binary VTK legacy file\n"
+    "  --sample-bytes N        a tile of rows' sample buffer at most N bytes (default\n"
+    "                          2^30); --step is in cells (the mean tetrahedron's size)\n"
+#endif
 #ifdef DPP_MPI
     "over MPI ranks (mpirun -n N dpprender-mpi ...): every rank is given the same\n"
     "options; each renders a brick of the volume (reading only its brick), and the\n"
@@ -638,6 +652,51 @@ static int write_scene(const char *dir, const Inputs *in)
     return 0;
 }
 
+/* The camera of an orbit around centre at --distance diagonals (diag in
+ * world units), or at --eye (voxel coordinates: times spacing) looking the
+ * orbit's way: the eye, right and up scaled by tan(fov / 2) (right by the
+ * aspect ratio too), and fwd a unit vector, as render.dpp takes them. */
+static void orbit_camera(const Scene *sc, const double *centre, double diag, const double *spacing, double azimuth,
+                         double *eye, double *right, double *up, double *fwd)
+{
+    double az = azimuth * M_PI / 180, el = sc->elevation * M_PI / 180;
+    /* the orbit in a frame whose third axis is up: (a, b) the ground plane */
+    int c = sc->up_axis, a0 = (c + 1) % 3, b0 = (c + 2) % 3;
+    double offset[3];
+    offset[a0] = cos(el) * sin(az);
+    offset[b0] = -cos(el) * cos(az);
+    offset[c] = sin(el);
+    if (c == 1) { /* y up: keep x to the right of an eye looking along +z */
+        offset[0] = cos(el) * sin(az);
+        offset[2] = -cos(el) * cos(az);
+    }
+    for (int i = 0; i < 3; i++)
+        eye[i] = sc->have_eye ? sc->eye[i] * spacing[i] : centre[i] + sc->distance * diag * offset[i];
+    /* towards the centre, or with --eye the orbit's direction there */
+    for (int i = 0; i < 3; i++)
+        fwd[i] = -offset[i];
+    if (!sc->have_eye)
+        for (int i = 0; i < 3; i++)
+            fwd[i] = centre[i] - eye[i];
+    normalize3(fwd);
+    double world_up[3] = {0, 0, 0};
+    world_up[c] = 1;
+    cross3(fwd, world_up, right);
+    if (fabs(right[0]) + fabs(right[1]) + fabs(right[2]) < 1e-9) {
+        /* looking straight along the up axis: the next axis is up on screen */
+        world_up[c] = 0;
+        world_up[(c + 2) % 3] = 1;
+        cross3(fwd, world_up, right);
+    }
+    normalize3(right);
+    cross3(right, fwd, up);
+    double t = tan(sc->fov * M_PI / 360);
+    for (int i = 0; i < 3; i++) {
+        right[i] *= t * sc->w / sc->h;
+        up[i] *= t;
+    }
+}
+
 #ifdef DPP_MPI
 /* the most memory this process has held, in bytes (Linux: ru_maxrss in KiB) */
 static int64_t peak_rss(void)
@@ -794,42 +853,8 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
         size[i] = n[i] * vol->spacing[i];
     }
     double diag = sqrt(size[0] * size[0] + size[1] * size[1] + size[2] * size[2]);
-    double az = azimuth * M_PI / 180, el = sc->elevation * M_PI / 180;
-    /* the orbit in a frame whose third axis is up: (a, b) the ground plane */
-    int c = sc->up_axis, a0 = (c + 1) % 3, b0 = (c + 2) % 3;
-    double offset[3];
-    offset[a0] = cos(el) * sin(az);
-    offset[b0] = -cos(el) * cos(az);
-    offset[c] = sin(el);
-    if (c == 1) { /* y up: keep x to the right of an eye looking along +z */
-        offset[0] = cos(el) * sin(az);
-        offset[2] = -cos(el) * cos(az);
-    }
-    double eye[3];
-    for (int i = 0; i < 3; i++)
-        eye[i] = sc->have_eye ? sc->eye[i] * vol->spacing[i] : centre[i] + sc->distance * diag * offset[i];
-    /* towards the centre, or with --eye the orbit's direction there */
-    double fwd[3] = {-offset[0], -offset[1], -offset[2]};
-    if (!sc->have_eye)
-        for (int i = 0; i < 3; i++)
-            fwd[i] = centre[i] - eye[i];
-    normalize3(fwd);
-    double world_up[3] = {0, 0, 0}, right[3], up[3];
-    world_up[c] = 1;
-    cross3(fwd, world_up, right);
-    if (fabs(right[0]) + fabs(right[1]) + fabs(right[2]) < 1e-9) {
-        /* looking straight along the up axis: the next axis is up on screen */
-        world_up[c] = 0;
-        world_up[(c + 2) % 3] = 1;
-        cross3(fwd, world_up, right);
-    }
-    normalize3(right);
-    cross3(right, fwd, up);
-    double t = tan(sc->fov * M_PI / 360);
-    for (int i = 0; i < 3; i++) {
-        right[i] *= t * sc->w / sc->h;
-        up[i] *= t;
-    }
+    double eye[3], right[3], up[3], fwd[3];
+    orbit_camera(sc, centre, diag, vol->spacing, azimuth, eye, right, up, fwd);
     double vox = fmin(vol->spacing[0], fmin(vol->spacing[1], vol->spacing[2]));
     double step = sc->step * vox, steps = ceil(diag / step);
     if (steps > MAX_SAMPLES)
@@ -1011,6 +1036,206 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
     return status;
 }
 
+#ifndef DPP_MPI
+/* ---- tetrahedral meshes (meshes/unstructured.dpp) ---- */
+
+static const char *meshes_dir(void)
+{
+    return programs_dir("DPP_MESHES", DPP_MESHES_INSTALLED, DPP_MESHES_DIR, "unstructured.dpp");
+}
+
+/* what --mesh, --tetrahedralize and their options ask */
+typedef struct {
+    const char *file;       /* --mesh FILE.vtk */
+    const char *scalars;    /* --scalars NAME */
+    bool tetrahedralize;    /* the volume's cells split into tetrahedra */
+    const char *write;      /* --write-mesh FILE.vtk */
+    double sample_bytes;    /* --sample-bytes: a tile's sample buffer at most */
+} MeshJob;
+
+/* the mesh of the volume's cells (unstructured.dpp's tetrahedralize) */
+static int tetrahedralize(dpp_context *ctx, dpp_program *prog, const Volume *vol, TetMesh *m)
+{
+    dpp_value args[2] = {dpp_array(&vol->data), vec3(vol->spacing)}, r;
+    if (dpp_run(prog, "tetrahedralize", args, 2, &r) != DPP_OK)
+        return die("tetrahedralizing the volume: %s", dpp_last_error(ctx));
+    memset(m, 0, sizeof *m);
+    m->npoints = r.items[0].array.shape[0];
+    m->ntets = r.items[2].array.shape[0];
+    m->points = r.items[0].array.data;
+    m->scalars = r.items[1].array.data;
+    m->tets = r.items[2].array.data;
+    /* the mesh takes the arrays */
+    for (int i = 0; i < 3; i++)
+        r.items[i].array.data = NULL;
+    dpp_value_free(&r);
+    char err[512];
+    return tetmesh_check("the tetrahedralized volume", m, err, sizeof err) ? die("%s", err) : 0;
+}
+
+static int render_mesh(dpp_context *ctx, const VolumeSource *src, const MeshJob *job, const char *tfname,
+                       const Scene *sc, const char *png, const char *npy)
+{
+    char err[1024];
+    TetMesh m = {0};
+    Volume vol = {0};
+    float tf[4 * TF_SIZE];
+    double vscale = 1, voff = 0, cell, box0[3], box1[3], spacing[3] = {1, 1, 1};
+    dpp_program *prog = NULL;
+    int status = tf_load(tfname ? tfname : src->procedural ? "mixing" : "gray", tf);
+    if (!status && !(prog = program_compile(ctx, meshes_dir(), "unstructured.dpp",
+                                            job->tetrahedralize ? program_voxel_type(DPP_F32) : "f32", err,
+                                            sizeof err)))
+        status = die("%s", err);
+    if (!status && job->tetrahedralize) {
+        /* the volume's field, linear in each tetrahedron; the box and
+         * the camera the volume's own, so that the renders compare */
+        if (volume_source_load(ctx, renderers_dir(), src, &vol, err, sizeof err))
+            status = die("%s", err);
+        dpp_program *typed = NULL;
+        if (!status && !(typed = program_compile(ctx, meshes_dir(), "unstructured.dpp",
+                                                 program_voxel_type(vol.data.dtype), err, sizeof err)))
+            status = die("%s", err);
+        if (!status)
+            status = tetrahedralize(ctx, typed, &vol, &m);
+        dpp_program_free(typed);
+        for (int i = 0; i < 3 && !status; i++) {
+            spacing[i] = vol.spacing[i];
+            box0[i] = -0.5 * vol.spacing[i];
+            box1[i] = ((double)vol.full[2 - i] - 0.5) * vol.spacing[i];
+        }
+        cell = fmin(vol.spacing[0], fmin(vol.spacing[1], vol.spacing[2]));
+        double lo = sc->have_range ? sc->range[0] : vol.lo, hi = sc->have_range ? sc->range[1] : vol.hi;
+        double span = hi > lo ? hi - lo : 1;
+        vscale = vol.slope / span, voff = (vol.inter - lo) / span;
+    } else if (!status) {
+        if (tetmesh_read_vtk(job->file, job->scalars, &m, err, sizeof err))
+            status = die("%s", err);
+        for (int i = 0; i < 3 && !status; i++)
+            box0[i] = m.lo[i], box1[i] = m.hi[i];
+        cell = m.edge;
+        double lo = sc->have_range ? sc->range[0] : m.smin, hi = sc->have_range ? sc->range[1] : m.smax;
+        double span = hi > lo ? hi - lo : 1;
+        vscale = 1 / span, voff = -lo / span;
+    }
+    if (!status && job->write && tetmesh_write_vtk(job->write, &m, err, sizeof err))
+        status = die("%s", err);
+    if (status) {
+        tetmesh_free(&m);
+        volume_free(&vol);
+        dpp_program_free(prog);
+        return 1;
+    }
+    double centre[3], size2 = 0;
+    for (int i = 0; i < 3; i++) {
+        centre[i] = (box0[i] + box1[i]) / 2;
+        size2 += (box1[i] - box0[i]) * (box1[i] - box0[i]);
+    }
+    double diag = sqrt(size2), eye[3], right[3], up[3], fwd[3];
+    orbit_camera(sc, centre, diag, spacing, sc->azimuth, eye, right, up, fwd);
+    double step = sc->step * cell, steps = ceil(diag / step);
+    if (!(steps <= MAX_SAMPLES))
+        status = die("--step %g gives %.0f samples a ray across this mesh, more than the %d a render takes", sc->step,
+                     steps, MAX_SAMPLES);
+    int nsamples = (int)steps;
+    float *tfk = malloc(sizeof(float) * 4 * TF_SIZE);
+    memcpy(tfk, tf, sizeof(float) * 4 * TF_SIZE);
+    for (int i = 0; i < TF_SIZE; i++)
+        tfk[4 * i + 3] = (float)(tfk[4 * i + 3] * sc->density / cell);
+    dpp_npy tfa = {.dtype = DPP_F32, .ndim = 2, .count = TF_SIZE * 4, .data = tfk};
+    tfa.shape[0] = TF_SIZE;
+    tfa.shape[1] = 4;
+    dpp_npy pa = {.dtype = DPP_F32, .ndim = 2, .count = 3 * m.npoints, .data = m.points};
+    pa.shape[0] = m.npoints, pa.shape[1] = 3;
+    dpp_npy sa = {.dtype = DPP_F32, .ndim = 1, .count = m.npoints, .data = m.scalars};
+    sa.shape[0] = m.npoints;
+    dpp_npy ta = {.dtype = DPP_I32, .ndim = 2, .count = 4 * m.ntets, .data = m.tets};
+    ta.shape[0] = m.ntets, ta.shape[1] = 4;
+    /* tiles of rows: each tile's sample buffer within --sample-bytes, and
+     * its candidates fewer than 2^31 (halved until they are) */
+    double row_bytes = 4.0 * sc->w * nsamples;
+    int rows = (int)fmax(1, fmin(sc->h, floor(job->sample_bytes / row_bytes)));
+    dpp_npy img = {.dtype = DPP_F32, .ndim = 3, .count = (int64_t)sc->w * sc->h * 3};
+    img.shape[0] = sc->h, img.shape[1] = sc->w, img.shape[2] = 3;
+    img.data = calloc((size_t)img.count, sizeof(float));
+    int tiles = 0;
+    int64_t most = 0;
+    dpp_reset_stats(ctx);
+    for (int r0 = 0; r0 < sc->h && !status; r0 += rows) {
+        for (;;) {
+            int n = rows < sc->h - r0 ? rows : sc->h - r0;
+            dpp_value cargs[14] = {dpp_array(&pa), dpp_array(&ta), vec3(eye), vec3(right), vec3(up), vec3(fwd),
+                                   dpp_int(DPP_I32, sc->w), dpp_int(DPP_I32, sc->h), dpp_float(DPP_F32, step),
+                                   dpp_int(DPP_I32, nsamples), vec3(box0), vec3(box1), dpp_int(DPP_I32, r0),
+                                   dpp_int(DPP_I32, n)};
+            dpp_value count;
+            if (dpp_run(prog, "candidates", cargs, 14, &count) != DPP_OK) {
+                status = die("%s", dpp_last_error(ctx));
+                break;
+            }
+            int64_t pairs = count.items[0].i[0], samples = count.items[1].i[0];
+            dpp_value_free(&count);
+            if (pairs < INT32_MAX && samples < INT32_MAX) {
+                most = samples > most ? samples : most;
+                break;
+            }
+            if (n == 1) {
+                status = die("one row of the image has %lld (tetrahedron, pixel) pairs and %lld candidate samples, "
+                             "more than 2^31 - 1: raise --step or lower --size", (long long)pairs, (long long)samples);
+                break;
+            }
+            rows = (n + 1) / 2;
+        }
+        if (status)
+            break;
+        int n = rows < sc->h - r0 ? rows : sc->h - r0;
+        dpp_value args[19] = {dpp_array(&pa), dpp_array(&sa), dpp_array(&ta), dpp_array(&tfa),
+                              dpp_float(DPP_F32, vscale), dpp_float(DPP_F32, voff), vec3(eye), vec3(right), vec3(up),
+                              vec3(fwd), dpp_int(DPP_I32, sc->w), dpp_int(DPP_I32, sc->h), dpp_float(DPP_F32, step),
+                              dpp_int(DPP_I32, nsamples), vec3(sc->background), vec3(box0), vec3(box1),
+                              dpp_int(DPP_I32, r0), dpp_int(DPP_I32, n)};
+        dpp_value r;
+        if (dpp_run(prog, "tile", args, 19, &r) != DPP_OK) {
+            status = die("%s", dpp_last_error(ctx));
+            break;
+        }
+        memcpy((float *)img.data + (size_t)r0 * sc->w * 3, r.array.data, sizeof(float) * (size_t)n * sc->w * 3);
+        dpp_value_free(&r);
+        tiles++;
+    }
+    dpp_stats s;
+    dpp_get_stats(ctx, &s);
+    if (!status) {
+        printf("dpprender: %s: %lld tetrahedra, %lld points, scalars %g to %g, cell size %g\n",
+               job->tetrahedralize ? "the tetrahedralized volume" : job->file, (long long)m.ntets,
+               (long long)m.npoints, m.smin, m.smax, cell);
+        printf("dpprender: unstructured on %s: %dx%d, %d samples a ray, %d tile%s of %d rows (sample buffer %.0f "
+               "bytes a tile, at most --sample-bytes %.0f; at most %lld candidates a tile), %.2f ms (kernels %.2f ms), "
+               "peak %lld bytes (mesh + image: %lld bytes)\n",
+               dpp_context_device(ctx), sc->w, sc->h, nsamples, tiles, tiles == 1 ? "" : "s", rows, row_bytes * rows,
+               job->sample_bytes, (long long)most, s.run_ms, s.kernel_ms, (long long)s.peak_bytes,
+               (long long)(m.npoints * 16 + m.ntets * 16 + (int64_t)sc->w * sc->h * 12));
+    }
+    if (!status && !sc->allow_nonfinite)
+        status = check_finite(&img, sc);
+    if (!status && png)
+        status = write_png(png, &img, sc->w, sc->h);
+    if (!status && npy) {
+        programs_make_parent(npy);
+        if (dpp_npy_write(npy, &img, err, sizeof err))
+            status = die("%s", err);
+    }
+    if (!status)
+        printf("dpprender: wrote %s%s%s\n", png, npy ? " and " : "", npy ? npy : "");
+    free(img.data);
+    free(tfk);
+    tetmesh_free(&m);
+    volume_free(&vol);
+    dpp_program_free(prog);
+    return status;
+}
+#endif
+
 /* The scene's field an option of one number sets, or NULL. */
 static double *number_option(const char *name, Scene *sc)
 {
@@ -1074,6 +1299,9 @@ static int dpprender_main(int argc, char **argv)
     int nmethods = 1, nsizes = 1, sizes[MAX_LIST][2] = {{512, 512}};
     bool method_given = false;
     int threads = 0;
+#ifndef DPP_MPI
+    MeshJob mesh = {.sample_bytes = 1 << 30};
+#endif
     Scene sc = {.method = "sr", .w = 512, .h = 512, .tiles = 4, .azimuth = 30, .elevation = 20, .distance = 1.6,
                 .fov = 30, .step = 0.5, .density = 1, .brick = 8,
                 .max_samples = DEFAULT_MAX_SAMPLES};
@@ -1117,6 +1345,24 @@ static int dpprender_main(int argc, char **argv)
             if (strcmp(v, "swap") && strcmp(v, "direct"))
                 return die("--composite is swap or direct, not '%s'", v);
             sc.composite = v;
+#endif
+#ifndef DPP_MPI
+        } else if (!strcmp(a, "--mesh")) {
+            NEED();
+            mesh.file = v;
+        } else if (!strcmp(a, "--scalars")) {
+            NEED();
+            mesh.scalars = v;
+        } else if (!strcmp(a, "--tetrahedralize")) {
+            mesh.tetrahedralize = true;
+        } else if (!strcmp(a, "--write-mesh")) {
+            NEED();
+            mesh.write = v;
+        } else if (!strcmp(a, "--sample-bytes")) {
+            NEED();
+            if (!parse_doubles(v, d, 1) || !(d[0] >= 1))
+                return die("--sample-bytes needs a number of bytes, not '%s'", v);
+            mesh.sample_bytes = d[0];
 #endif
         } else if (!strcmp(a, "--eye")) {
             NEED();
@@ -1235,7 +1481,11 @@ static int dpprender_main(int argc, char **argv)
         return die("--density must not be negative");
     if (float64 && texture)
         return die("--f64 and --texture do not go together (the texture unit filters in float)");
-    if (!src.nifti && !src.raw && !src.procedural)
+    if (!src.nifti && !src.raw && !src.procedural
+#ifndef DPP_MPI
+        && !mesh.file
+#endif
+    )
         src.procedural = 128;
     sc.w = sizes[0][0];
     sc.h = sizes[0][1];
@@ -1288,6 +1538,23 @@ static int dpprender_main(int argc, char **argv)
             status = die("%s", err);
         t = DPP_TARGET_CPU;
     }
+#ifndef DPP_MPI
+    if (mesh.file || mesh.tetrahedralize) {
+        /* a tetrahedral mesh: its own program, one image */
+        if (status || (mesh.file && (src.nifti || src.raw || src.procedural)) || (mesh.file && mesh.tetrahedralize) ||
+            frames || nmethods * nsizes > 1 || (method_given && strcmp(sc.method, "over")) || sc.preclassify ||
+            float64)
+            status = status ? 1 : die("--mesh FILE (or --tetrahedralize with a volume) renders one image by the over "
+                                      "operator: not with another volume, --frames, lists, --method other than over, "
+                                      "--preclassify or --f64");
+        else
+            status = render_mesh(ctx, &src, &mesh, tfname, &sc, png, npy);
+        dpp_context_destroy(ctx);
+        return status;
+    }
+    if (mesh.scalars || mesh.write)
+        return die("--%s goes with --mesh or --tetrahedralize", mesh.scalars ? "scalars" : "write-mesh");
+#endif
     Volume vol = {0};
 #ifdef DPP_MPI
     if (bricks_agree(mpi.comm, status, tool, "making the target's context")) {

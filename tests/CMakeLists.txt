@@ -162,6 +162,9 @@ if(TARGET dpprender)
            $<TARGET_FILE:dpprender>)
   add_test(NAME renderers/check_surface COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/check_surface.py
            $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR}/renderers/render.dpp $<TARGET_FILE:dpprender>)
+  # dpprender --mesh and --tetrahedralize: VTK's files, tiles, malformed meshes
+  add_test(NAME meshes/mesh_cli COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/meshes/check_mesh_cli.py
+           $<TARGET_FILE:dpprender>)
   add_test(NAME renderers/golden_image COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/renderers/golden_image.py
            $<TARGET_FILE:dpprender> ${CMAKE_CURRENT_SOURCE_DIR}/renderers/golden/ch2better_96.npy)
   # dpprender-mpi on 1 to 8 CPU ranks against dpprender, and its errors

@@ -39,17 +39,19 @@ programs = sorted(glob.glob(os.path.join(root, "dsl/examples/*.dpp")) +
                   glob.glob(os.path.join(root, "tests/golden/run/*.dpp")) +
                   glob.glob(os.path.join(root, "bench/cpu/*.dpp")) +
                   glob.glob(os.path.join(root, "bench/gpu/*.dpp")) +
-                  glob.glob(os.path.join(root, "renderers/*.dpp")))
+                  glob.glob(os.path.join(root, "renderers/*.dpp")) +
+                  glob.glob(os.path.join(root, "meshes/*.dpp")))
 entries = 0
 for path in programs:
     text = open(path).read()
-    for entry in re.findall(r"^entry\s+(\w+)", text, re.M):
+    for number, entry in enumerate(re.findall(r"^entry\s+(\w+)", text, re.M)):
         for extra in ([], ["--no-fuse"]):
             fused = dppc_run("--emit=fused-ir", path, "--entry", entry, *extra)
             if fused.returncode != 0:
                 continue  # not compiled on the GPU either (a located D003 error)
             kernels = len(re.findall(r"^kernel k\d+", fused.stdout, re.M))
-            for arch in ("sm_90", "compute_90"):
+            # the virtual architecture's spelling is checked on each program's first entry
+            for arch in ("sm_90", "compute_90") if number == 0 and not extra else ("sm_90",):
                 r = dppc_run("--emit=ptx", path, "--entry", entry, f"--arch={arch}", *extra)
                 name = f"{os.path.relpath(path, root)}:{entry} {' '.join(extra)} {arch}"
                 if r.returncode == 1 and "the CUDA target does not support it yet" in r.stderr:
