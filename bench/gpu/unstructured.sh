@@ -39,4 +39,5 @@ for n in (64, 128):
     except Exception as x:
         print(f"{n}^3: no comparison: {x}")
 PY
+rm -f "$out"/*_128.npy
 cat "$log"
