@@ -104,8 +104,9 @@ static const char usage[] =
     "  --tetrahedralize        the volume's cells split into six tetrahedra each,\n"
     "                          rendered as a mesh (the volume's box and camera)\n"
     "  --write-mesh FILE.vtk   the mesh rendered, as a binary VTK legacy file\n"
-    "  --sample-bytes N        a tile of rows' sample buffer at most N bytes (default\n"
-    "                          2^30); --step is in cells (the mean tetrahedron's size)\n"
+    "  --sample-bytes N        a tile of rows' sample buffer and candidate samples at\n"
+    "                          most about N bytes (default 2^30; one row at least);\n"
+    "                          --step is in cells (the mean tetrahedron's size)\n"
 #endif
 #ifdef DPP_MPI
     "over MPI ranks (mpirun -n N dpprender-mpi ...): every rank is given the same\n"
@@ -1154,14 +1155,17 @@ static int render_mesh(dpp_context *ctx, const VolumeSource *src, const MeshJob 
     /* tiles of rows: each tile's sample buffer within --sample-bytes, and
      * its candidates fewer than 2^31 (halved until they are) */
     double row_bytes = 4.0 * sc->w * nsamples;
-    int rows = (int)fmax(1, fmin(sc->h, floor(job->sample_bytes / row_bytes)));
+    int rows = (int)fmax(1, fmin(sc->h, floor(job->sample_bytes / row_bytes))), max_rows = rows;
+    bool grow = false;
     dpp_npy img = {.dtype = DPP_F32, .ndim = 3, .count = (int64_t)sc->w * sc->h * 3};
     img.shape[0] = sc->h, img.shape[1] = sc->w, img.shape[2] = 3;
     img.data = calloc((size_t)img.count, sizeof(float));
     int tiles = 0;
     int64_t most = 0;
+    double biggest = 0;
     dpp_reset_stats(ctx);
-    for (int r0 = 0; r0 < sc->h && !status; r0 += rows) {
+    int first_rows = 0;
+    for (int r0 = 0; r0 < sc->h && !status;) {
         for (;;) {
             int n = rows < sc->h - r0 ? rows : sc->h - r0;
             dpp_value cargs[14] = {dpp_array(&pa), dpp_array(&ta), vec3(eye), vec3(right), vec3(up), vec3(fwd),
@@ -1175,8 +1179,14 @@ static int render_mesh(dpp_context *ctx, const VolumeSource *src, const MeshJob 
             }
             int64_t pairs = count.items[0].i[0], samples = count.items[1].i[0];
             dpp_value_free(&count);
-            if (pairs < INT32_MAX && samples < INT32_MAX) {
+            /* the tile's memory: its sample buffer, and its pairs and
+             * candidate samples (their arrays: about 32 and 24 bytes each) */
+            double bytes = row_bytes * n + 32.0 * (double)pairs + 24.0 * (double)samples;
+            if (pairs < INT32_MAX && samples < INT32_MAX && (bytes <= job->sample_bytes || n == 1)) {
                 most = samples > most ? samples : most;
+                biggest = bytes > biggest ? bytes : biggest;
+                /* a sparse tile lets the next one grow again */
+                grow = bytes < job->sample_bytes / 4 && 2 * n <= max_rows;
                 break;
             }
             if (n == 1) {
@@ -1189,6 +1199,7 @@ static int render_mesh(dpp_context *ctx, const VolumeSource *src, const MeshJob 
         if (status)
             break;
         int n = rows < sc->h - r0 ? rows : sc->h - r0;
+        first_rows = n > first_rows ? n : first_rows;
         dpp_value args[19] = {dpp_array(&pa), dpp_array(&sa), dpp_array(&ta), dpp_array(&tfa),
                               dpp_float(DPP_F32, vscale), dpp_float(DPP_F32, voff), vec3(eye), vec3(right), vec3(up),
                               vec3(fwd), dpp_int(DPP_I32, sc->w), dpp_int(DPP_I32, sc->h), dpp_float(DPP_F32, step),
@@ -1202,6 +1213,9 @@ static int render_mesh(dpp_context *ctx, const VolumeSource *src, const MeshJob 
         memcpy((float *)img.data + (size_t)r0 * sc->w * 3, r.array.data, sizeof(float) * (size_t)n * sc->w * 3);
         dpp_value_free(&r);
         tiles++;
+        r0 += n;
+        if (grow)
+            rows *= 2;
     }
     dpp_stats s;
     dpp_get_stats(ctx, &s);
@@ -1209,10 +1223,10 @@ static int render_mesh(dpp_context *ctx, const VolumeSource *src, const MeshJob 
         printf("dpprender: %s: %lld tetrahedra, %lld points, scalars %g to %g, cell size %g\n",
                job->tetrahedralize ? "the tetrahedralized volume" : job->file, (long long)m.ntets,
                (long long)m.npoints, m.smin, m.smax, cell);
-        printf("dpprender: unstructured on %s: %dx%d, %d samples a ray, %d tile%s of %d rows (sample buffer %.0f "
-               "bytes a tile, at most --sample-bytes %.0f; at most %lld candidates a tile), %.2f ms (kernels %.2f ms), "
-               "peak %lld bytes (mesh + image: %lld bytes)\n",
-               dpp_context_device(ctx), sc->w, sc->h, nsamples, tiles, tiles == 1 ? "" : "s", rows, row_bytes * rows,
+        printf("dpprender: unstructured on %s: %dx%d, %d samples a ray, %d tile%s of up to %d rows (a tile's sample "
+               "buffer and candidates at most %.0f bytes, --sample-bytes %.0f; at most %lld candidate samples a tile), "
+               "%.2f ms (kernels %.2f ms), peak %lld bytes (mesh + image: %lld bytes)\n",
+               dpp_context_device(ctx), sc->w, sc->h, nsamples, tiles, tiles == 1 ? "" : "s", first_rows, biggest,
                job->sample_bytes, (long long)most, s.run_ms, s.kernel_ms, (long long)s.peak_bytes,
                (long long)(m.npoints * 16 + m.ntets * 16 + (int64_t)sc->w * sc->h * 12));
     }
