@@ -17,7 +17,8 @@ add at most 2P operations in compositing), gamma(m) = m u / (1 - m u), u =
 with n the samples a ray.  Then the errors: a mismatch of options between
 ranks, a NaN in one rank's brick, a truncated file, more ranks than voxel
 planes, and a missing file each stop every rank with the cause and the rank
-named, within a time limit (never a hang).
+named, within a time limit (never a hang).  Raw big-endian u16 and i16
+NIfTI volumes take the MPI-IO path's byte swapping and type choice.
 
 usage: check_mpi.py DPPRENDER DPPRENDER_MPI MPIEXEC
 """
@@ -114,6 +115,20 @@ if os.path.exists(HEAD):
     compare("MRI head (.nii.gz, inflated per rank), orbit", ["--volume", HEAD, "--step", "1", "--tf", "mri"], [], [3])
 else:
     print(f"skipped the MRI head: {HEAD} is missing (mricron-data)")
+
+
+# a raw big-endian u16 volume (MPI-IO, the bytes swapped per brick), and an
+# i16 NIfTI whose only negative voxels lie in the last bricks (the voxel type
+# is chosen for the whole volume: f32 on every rank, as in one process)
+zz, yy, xx = np.meshgrid(np.arange(16), np.arange(20), np.arange(24), indexing="ij")
+field = np.exp(-((xx - 11.5) ** 2 + (yy - 9) ** 2 + (zz - 8) ** 2) / 40.0)
+raw = os.path.join(work, "v.raw")
+(field * 60000).astype(">u2").tofile(raw)
+compare("raw u16 big-endian", ["--raw", raw, "--dims", "24,20,16", "--type", "u16", "--big-endian"], [], [2, 3])
+signed = (field * 3000).astype(np.int16)
+signed[:, :, 22:] -= 700
+nifti(os.path.join(work, "signed.nii"), signed, 4)
+compare("i16 NIfTI, negative in the last bricks only", ["--volume", os.path.join(work, "signed.nii")], [], [2, 4])
 
 
 def fails(name, n, args, *want, mpmd=None):
