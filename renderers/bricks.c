@@ -17,19 +17,26 @@ static int split(BrickTree *t, int node, int *next, const BrickBox *box, int fir
         t->boxes[first] = *box;
         return 0;
     }
+    /* a brick of at least one voxel a rank */
+    int64_t voxels = (box->hi[0] - box->lo[0]) * (box->hi[1] - box->lo[1]) * (box->hi[2] - box->lo[2]);
+    if (voxels < count) {
+        snprintf(err, err_size, "%d ranks for a brick of %lld voxels: each rank needs a voxel at least; use fewer "
+                 "ranks", count, (long long)voxels);
+        return -1;
+    }
     /* the longest axis, x first among equals (the fastest in memory) */
     int axis = 2;
     for (int a = 1; a >= 0; a--)
         if (box->hi[a] - box->lo[a] > box->hi[axis] - box->lo[axis])
             axis = a;
     int64_t extent = box->hi[axis] - box->lo[axis];
-    if (extent < count) {
-        snprintf(err, err_size, "%d ranks cannot share a brick %lld voxels across its longest axis: use fewer ranks",
-                 count, (long long)extent);
-        return -1;
-    }
+    /* the sides' voxels in proportion to their ranks, each side a plane at
+     * least, and each with a voxel for each of its ranks */
     int low = count / 2;
+    int64_t across = voxels / extent; /* voxels a plane */
     int64_t plane = box->lo[axis] + (extent * low + count / 2) / count;
+    int64_t least = box->lo[axis] + (low + across - 1) / across, most = box->hi[axis] - (count - low + across - 1) / across;
+    plane = plane < least ? least : plane > most ? most : plane;
     BrickBox a = *box, b = *box;
     a.hi[axis] = plane;
     b.lo[axis] = plane;

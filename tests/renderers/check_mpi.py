@@ -15,8 +15,8 @@ add at most 2P operations in compositing), gamma(m) = m u / (1 - m u), u =
 2^-24; the two within twice that of each other:
     |mpi - single| <= 2 gamma(2n + 2P) max(mpi, single)
 with n the samples a ray.  Then the errors: a mismatch of options between
-ranks, a NaN in one rank's brick, a truncated file, more ranks than voxel
-planes, and a missing file each stop every rank with the cause and the rank
+ranks, a NaN in one rank's brick, a truncated file, more ranks than voxels,
+and a missing file each stop every rank with the cause and the rank
 named, within a time limit (never a hang).  Raw big-endian u16 and i16
 NIfTI volumes take the MPI-IO path's byte swapping and type choice.
 
@@ -155,7 +155,8 @@ fails("a NaN in one rank's brick", 2, ["--volume", os.path.join(work, "nan.nii")
       "rank 1: error:", "voxel (x 12, y 3, z 5) is NaN", "reading the bricks failed on 1 of 2 ranks (rank 1 first")
 nifti(os.path.join(work, "short.nii"), vol * 0, 16, truncate=100)
 fails("a truncated file", 3, ["--volume", os.path.join(work, "short.nii"), *small], "short.nii: truncated")
-fails("more ranks than voxel planes", 3, ["--procedural", "2", *small], "3 ranks cannot share a brick 2 voxels")
+fails("more ranks than voxels", 9, ["--procedural", "2", *small], "9 ranks for a brick of 8 voxels")
+compare("procedural 2^3 (a voxel a rank)", ["--procedural", "2"], [], [8], size="16x16")
 fails("a missing file", 2, ["--volume", os.path.join(work, "none.nii"), *small], "none.nii: cannot open")
 fails("binary swap on 3 ranks", 3, ["--procedural", "16", "--composite", "swap", *small],
       "--composite swap needs a power of two of ranks, not 3")
