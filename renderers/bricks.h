@@ -49,7 +49,7 @@ typedef struct {
 int bricks_dims(const VolumeSource *src, int64_t full[3], char *err, size_t err_size);
 
 /* The tree for nranks over a volume of full voxels (z, y, x); 0, or -1
- * with the reason (more ranks than voxel planes to cut). */
+ * with the reason (more ranks than voxels to give them). */
 int bricks_split(const int64_t full[3], int nranks, BrickTree *tree, char *err, size_t err_size);
 void bricks_free(BrickTree *tree);
 
