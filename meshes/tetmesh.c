@@ -169,6 +169,22 @@ static int skip_attribute(Cursor *c, const char *kind, int64_t items)
     return values(c, type_named(tname), comps * items, NULL, kind);
 }
 
+/* n values of type t as the mesh's scalars */
+static int take_scalars(Cursor *c, const VtkType *t, int64_t n, const char *name, TetMesh *out)
+{
+    double *v = malloc(sizeof(double) * (size_t)(n + 1));
+    out->scalars = malloc(sizeof(float) * (size_t)(n + 1));
+    if (!v || !out->scalars) {
+        free(v);
+        return fail(c, "out of memory for %lld scalars", (long long)n);
+    }
+    int status = values(c, t, n, v, name);
+    for (int64_t i = 0; i < n && !status; i++)
+        out->scalars[i] = (float)v[i];
+    free(v);
+    return status;
+}
+
 void tetmesh_free(TetMesh *m)
 {
     free(m->points);
@@ -429,17 +445,9 @@ int tetmesh_read_vtk(const char *path, const char *scalars, TetMesh *out, char *
                 fail(&c, "SCALARS %s has %lld components; one is rendered", name, (long long)comps);
                 goto done;
             }
-            if (take) {
-                buf = realloc(buf, sizeof(double) * (size_t)(items + 1));
-                out->scalars = malloc(sizeof(float) * (size_t)(items + 1));
-                if (!buf || !out->scalars || values(&c, t, items, buf, name))
-                    goto done;
-                for (int64_t i = 0; i < items; i++)
-                    out->scalars[i] = (float)buf[i];
-                have_scalars = true;
-            } else if (values(&c, t, comps * items, NULL, name)) {
+            if (take ? take_scalars(&c, t, items, name, out) : values(&c, t, comps * items, NULL, name))
                 goto done;
-            }
+            have_scalars = have_scalars || take;
         } else if (!strcmp(w, "METADATA")) {
             /* VTK 9's information about arrays: up to an empty line */
             next_line(&c);
@@ -463,17 +471,9 @@ int tetmesh_read_vtk(const char *path, const char *scalars, TetMesh *out, char *
                 }
                 bool take = in_point_data && !have_scalars && comps == 1 && tuples == npoint_data &&
                             (!scalars || !strcmp(scalars, name));
-                if (take) {
-                    buf = realloc(buf, sizeof(double) * (size_t)(tuples + 1));
-                    out->scalars = malloc(sizeof(float) * (size_t)(tuples + 1));
-                    if (!buf || !out->scalars || values(&c, t, tuples, buf, name))
-                        goto done;
-                    for (int64_t i = 0; i < tuples; i++)
-                        out->scalars[i] = (float)buf[i];
-                    have_scalars = true;
-                } else if (values(&c, t, comps * tuples, NULL, name)) {
+                if (take ? take_scalars(&c, t, tuples, name, out) : values(&c, t, comps * tuples, NULL, name))
                     goto done;
-                }
+                have_scalars = have_scalars || take;
                 /* VTK 9 may follow an array with METADATA, up to an empty line */
                 const char *save = c.p;
                 int line = c.line;

@@ -653,6 +653,35 @@ static int write_scene(const char *dir, const Inputs *in)
     return 0;
 }
 
+/* The transfer function as the renderers take it: [TF_SIZE][4] float32,
+ * kappa times density over the length of a voxel (or cell), per world
+ * unit; *table is the caller's to free. */
+static dpp_npy tf_array(const float *tf, double density, double unit, float **table)
+{
+    float *tfk = malloc(sizeof(float) * 4 * TF_SIZE);
+    if (tfk) {
+        memcpy(tfk, tf, sizeof(float) * 4 * TF_SIZE);
+        for (int i = 0; i < TF_SIZE; i++)
+            tfk[4 * i + 3] = (float)(tfk[4 * i + 3] * density / unit);
+    }
+    dpp_npy a = {.dtype = DPP_F32, .ndim = 2, .count = TF_SIZE * 4, .data = tfk};
+    a.shape[0] = TF_SIZE;
+    a.shape[1] = 4;
+    *table = tfk;
+    return a;
+}
+
+/* vscale and voff: the transfer function's [0, 1] over --range (or lo to
+ * hi) of physical values, stored values times slope plus inter */
+static void tf_scale(const Scene *sc, double lo, double hi, double slope, double inter, double *vscale, double *voff)
+{
+    if (sc->have_range)
+        lo = sc->range[0], hi = sc->range[1];
+    double span = hi > lo ? hi - lo : 1;
+    *vscale = slope / span;
+    *voff = (inter - lo) / span;
+}
+
 /* The camera of an orbit around centre at --distance diagonals (diag in
  * world units), or at --eye (voxel coordinates: times spacing) looking the
  * orbit's way: the eye, right and up scaled by tan(fov / 2) (right by the
@@ -868,16 +897,12 @@ static int render_frame(dpp_context *ctx, dpp_program *prog, const Volume *vol, 
                    "raise --step or --max-samples",
                    sc->w, sc->h, sc->step, total, nsamples, sc->max_samples);
     /* the transfer function's [0, 1] spans the range; kappa is per voxel of the smallest spacing */
-    double lo = sc->have_range ? sc->range[0] : vol->lo, hi = sc->have_range ? sc->range[1] : vol->hi;
-    double span = hi > lo ? hi - lo : 1;
-    double vscale = vol->slope / span, voff = (vol->inter - lo) / span;
-    float *tfk = malloc(sizeof(float) * 4 * TF_SIZE);
-    memcpy(tfk, tf, sizeof(float) * 4 * TF_SIZE);
-    for (int i = 0; i < TF_SIZE; i++)
-        tfk[4 * i + 3] = (float)(tfk[4 * i + 3] * sc->density / vox);
-    dpp_npy tfa = {.dtype = DPP_F32, .ndim = 2, .count = TF_SIZE * 4, .data = tfk};
-    tfa.shape[0] = TF_SIZE;
-    tfa.shape[1] = 4;
+    double vscale, voff;
+    tf_scale(sc, vol->lo, vol->hi, vol->slope, vol->inter, &vscale, &voff);
+    float *tfk;
+    dpp_npy tfa = tf_array(tf, sc->density, vox, &tfk);
+    if (!tfk)
+        return die("out of memory for the transfer function");
     double sp[3] = {vol->spacing[0], vol->spacing[1], vol->spacing[2]};
     if (check_camera(vol, eye, right, up, step, tf, sc->density, vox)) {
         free(tfk);
@@ -1106,18 +1131,14 @@ static int render_mesh(dpp_context *ctx, const VolumeSource *src, const MeshJob 
             box1[i] = ((double)vol.full[2 - i] - 0.5) * vol.spacing[i];
         }
         cell = fmin(vol.spacing[0], fmin(vol.spacing[1], vol.spacing[2]));
-        double lo = sc->have_range ? sc->range[0] : vol.lo, hi = sc->have_range ? sc->range[1] : vol.hi;
-        double span = hi > lo ? hi - lo : 1;
-        vscale = vol.slope / span, voff = (vol.inter - lo) / span;
+        tf_scale(sc, vol.lo, vol.hi, vol.slope, vol.inter, &vscale, &voff);
     } else if (!status) {
         if (tetmesh_read_vtk(job->file, job->scalars, &m, err, sizeof err))
             status = die("%s", err);
         for (int i = 0; i < 3 && !status; i++)
             box0[i] = m.lo[i], box1[i] = m.hi[i];
         cell = m.edge;
-        double lo = sc->have_range ? sc->range[0] : m.smin, hi = sc->have_range ? sc->range[1] : m.smax;
-        double span = hi > lo ? hi - lo : 1;
-        vscale = 1 / span, voff = -lo / span;
+        tf_scale(sc, m.smin, m.smax, 1, 0, &vscale, &voff);
     }
     if (!status && job->write && tetmesh_write_vtk(job->write, &m, err, sizeof err))
         status = die("%s", err);
@@ -1139,13 +1160,10 @@ static int render_mesh(dpp_context *ctx, const VolumeSource *src, const MeshJob 
         status = die("--step %g gives %.0f samples a ray across this mesh, more than the %d a render takes", sc->step,
                      steps, MAX_SAMPLES);
     int nsamples = (int)steps;
-    float *tfk = malloc(sizeof(float) * 4 * TF_SIZE);
-    memcpy(tfk, tf, sizeof(float) * 4 * TF_SIZE);
-    for (int i = 0; i < TF_SIZE; i++)
-        tfk[4 * i + 3] = (float)(tfk[4 * i + 3] * sc->density / cell);
-    dpp_npy tfa = {.dtype = DPP_F32, .ndim = 2, .count = TF_SIZE * 4, .data = tfk};
-    tfa.shape[0] = TF_SIZE;
-    tfa.shape[1] = 4;
+    float *tfk;
+    dpp_npy tfa = tf_array(tf, sc->density, cell, &tfk);
+    if (!tfk)
+        status = die("out of memory for the transfer function");
     dpp_npy pa = {.dtype = DPP_F32, .ndim = 2, .count = 3 * m.npoints, .data = m.points};
     pa.shape[0] = m.npoints, pa.shape[1] = 3;
     dpp_npy sa = {.dtype = DPP_F32, .ndim = 1, .count = m.npoints, .data = m.scalars};
