@@ -55,8 +55,9 @@ static bool word(Cursor *c, char *out, size_t size)
     skip_space(c);
     size_t n = 0;
     while (c->p < c->end && !isspace((unsigned char)*c->p)) {
+        /* (a byte that is not printable text reads as '?': words go into messages) */
         if (n + 1 < size)
-            out[n++] = *c->p;
+            out[n++] = isprint((unsigned char)*c->p) ? *c->p : '?';
         c->p++;
     }
     out[n] = 0;
@@ -106,6 +107,17 @@ static const VtkType *type_named(const char *name)
         if (!strcmp(types[i].name, name) && types[i].bytes)
             return &types[i];
     return NULL;
+}
+
+/* the file can hold n more values (each at least a byte, or t's size in a
+ * binary file): checked before anything is allocated for them */
+static int room(Cursor *c, int64_t n, int bytes, const char *what)
+{
+    int64_t left = (int64_t)(c->end - c->p), each = c->binary ? bytes : 1;
+    if (n < 0 || n > left / each)
+        return fail(c, "%s: %lld values cannot fit in the %lld bytes left of the file (truncated, or a wrong count)",
+                    what, (long long)n, (long long)left);
+    return 0;
 }
 
 /* n values of type t as doubles into out (NULL: skipped) */
@@ -172,6 +184,9 @@ static int skip_attribute(Cursor *c, const char *kind, int64_t items)
 /* n values of type t as the mesh's scalars */
 static int take_scalars(Cursor *c, const VtkType *t, int64_t n, const char *name, TetMesh *out)
 {
+    if (room(c, n, t->bytes, name))
+        return -1;
+    free(out->scalars);
     double *v = malloc(sizeof(double) * (size_t)(n + 1));
     out->scalars = malloc(sizeof(float) * (size_t)(n + 1));
     if (!v || !out->scalars) {
@@ -313,7 +328,10 @@ int tetmesh_read_vtk(const char *path, const char *scalars, TetMesh *out, char *
                 fail(&c, "POINTS: expected a count (at most %lld) and a type", (long long)MAX_COUNT);
                 goto done;
             }
+            if (room(&c, 3 * out->npoints, t->bytes, "POINTS"))
+                goto done;
             buf = realloc(buf, sizeof(double) * (size_t)(3 * out->npoints + 1));
+            free(out->points); /* a second POINTS replaces the first */
             out->points = malloc(sizeof(float) * (size_t)(3 * out->npoints + 1));
             if (!buf || !out->points) {
                 fail(&c, "out of memory for %lld points", (long long)out->npoints);
@@ -339,17 +357,27 @@ int tetmesh_read_vtk(const char *path, const char *scalars, TetMesh *out, char *
                     fail(&c, "CELLS: expected OFFSETS and a type after it");
                     goto done;
                 }
+                if (room(&c, a, t->bytes, "OFFSETS") || room(&c, b, 1, "CONNECTIVITY"))
+                    goto done;
                 buf = realloc(buf, sizeof(double) * (size_t)(a > b ? a : b) + 8);
+                free(offsets);
                 offsets = malloc(sizeof(int64_t) * (size_t)(a + 1));
                 if (!buf || !offsets || values(&c, t, a, buf, "OFFSETS"))
                     goto done;
-                for (int64_t i = 0; i < a; i++)
+                for (int64_t i = 0; i < a; i++) {
                     offsets[i] = (int64_t)buf[i];
+                    if (offsets[i] < (i ? offsets[i - 1] : 0) || offsets[i] > b) {
+                        fail(&c, "OFFSETS: offset %lld is %lld, not between the one before and %lld", (long long)i,
+                             (long long)offsets[i], (long long)b);
+                        goto done;
+                    }
+                }
                 if (!word(&c, w, sizeof w) || strcmp(w, "CONNECTIVITY") || !word(&c, tname, sizeof tname) ||
                     !(t = type_named(tname))) {
                     fail(&c, "CELLS: expected CONNECTIVITY and a type after the offsets");
                     goto done;
                 }
+                free(conn);
                 conn = malloc(sizeof(int64_t) * (size_t)(b + 1));
                 if (!conn || values(&c, t, b, buf, "CONNECTIVITY"))
                     goto done;
@@ -358,7 +386,15 @@ int tetmesh_read_vtk(const char *path, const char *scalars, TetMesh *out, char *
             } else {
                 /* per cell: its point count, then its points (as int) */
                 ncells = a, nconn = b;
+                if (room(&c, b, 4, "CELLS"))
+                    goto done;
+                if (a > b) {
+                    fail(&c, "CELLS: %lld cells in %lld values", (long long)a, (long long)b);
+                    goto done;
+                }
                 buf = realloc(buf, sizeof(double) * (size_t)(b + 1));
+                free(conn);
+                free(offsets);
                 conn = malloc(sizeof(int64_t) * (size_t)(b + 1));
                 offsets = malloc(sizeof(int64_t) * (size_t)(a + 1));
                 if (!buf || !conn || !offsets || values(&c, type_named("int"), b, buf, "CELLS"))
@@ -388,10 +424,17 @@ int tetmesh_read_vtk(const char *path, const char *scalars, TetMesh *out, char *
                 fail(&c, "CELL_TYPES: expected the cells' count (%lld), after CELLS", (long long)ncells);
                 goto done;
             }
+            if (!offsets) {
+                fail(&c, "CELL_TYPES before CELLS");
+                goto done;
+            }
+            if (room(&c, ntypes, 4, "CELL_TYPES"))
+                goto done;
             buf = realloc(buf, sizeof(double) * (size_t)(ntypes + 1));
             if (!buf || values(&c, type_named("int"), ntypes, buf, "CELL_TYPES"))
                 goto done;
             out->ntets = ncells;
+            free(out->tets);
             out->tets = malloc(sizeof(int32_t) * (size_t)(4 * ncells + 1));
             if (!out->tets) {
                 fail(&c, "out of memory for %lld cells", (long long)ncells);

@@ -26,7 +26,7 @@ work = tempfile.mkdtemp()
 
 def run(*args):
     return subprocess.run([dpprender, "--target", "cpu", "--size", "40x32", *args], capture_output=True, text=True,
-                          timeout=300)
+                          errors="replace", timeout=300)
 
 
 def image(name, *args):
@@ -149,6 +149,27 @@ fails("not a VTK file", bad, "not a VTK legacy file")
 binary = open(os.path.join(work, "vtk_51_binary.vtk"), "rb").read()
 open(bad, "wb").write(binary[: len(binary) // 2])
 fails("a truncated binary file", bad, "bad.vtk: line", "truncated")
+# damaged files: bytes changed at random in a binary and an ASCII file, and
+# files cut at random; each renders or is an error, never a crash or a hang
+rng = np.random.default_rng(11)
+ascii51 = open(os.path.join(work, "vtk_51_ascii.vtk"), "rb").read()
+crashes = []
+for i in range(60):
+    src = binary if i % 2 else ascii51
+    data = bytearray(src)
+    if i % 3 == 0:
+        data = data[: int(rng.integers(1, len(data)))]
+    else:
+        for _ in range(int(rng.integers(1, 8))):
+            data[int(rng.integers(0, len(data)))] = int(rng.integers(0, 256))
+    open(bad, "wb").write(bytes(data))
+    try:
+        r = run("--mesh", bad, "-o", os.path.join(work, "bad.png"))
+        if r.returncode not in (0, 1) or (r.returncode == 1 and "error" not in r.stderr):
+            crashes.append(f"case {i}: exit {r.returncode}: {r.stderr[-300:]}")
+    except subprocess.TimeoutExpired:
+        crashes.append(f"case {i}: no exit within the time limit")
+check("60 damaged files: each renders or is an error", not crashes, "; ".join(crashes[:3]))
 fails("a missing file", os.path.join(work, "none.vtk"), "none.vtk")
 fails("a directory", work, "not a regular file")
 ascii_mesh(bad, P, good, S)
