@@ -230,14 +230,6 @@ int bricks_read(MPI_Comm comm, dpp_context *ctx, const char *renderers_dir, cons
     status = h.compressed ? read_inflated(path, &h, start, count, stored, err, err_size)
                           : read_mpi_io(comm, path, &h, start, count, stored, err, err_size);
     /* an i16 volume is u16 if no voxel of the whole is negative */
-    if (!status && h.swap && h.bytes == 2) {
-        for (int64_t i = 0; i < voxels; i++) {
-            unsigned char t = stored[2 * i];
-            stored[2 * i] = stored[2 * i + 1];
-            stored[2 * i + 1] = t;
-        }
-        h.swap = false;
-    }
     int negative = !status && volume_has_negative(&h, stored, voxels), any_negative = 0;
     MPI_Allreduce(&negative, &any_negative, 1, MPI_INT, MPI_LOR, comm);
     if (!status) {

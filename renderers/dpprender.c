@@ -1109,22 +1109,17 @@ static int render_mesh(dpp_context *ctx, const VolumeSource *src, const MeshJob 
     double vscale = 1, voff = 0, cell, box0[3], box1[3], spacing[3] = {1, 1, 1};
     dpp_program *prog = NULL;
     int status = tf_load(tfname ? tfname : src->procedural ? "mixing" : "gray", tf);
+    /* the volume to split first: the program's Voxel is its type */
+    if (!status && job->tetrahedralize && volume_source_load(ctx, renderers_dir(), src, &vol, err, sizeof err))
+        status = die("%s", err);
     if (!status && !(prog = program_compile(ctx, meshes_dir(), "unstructured.dpp",
-                                            job->tetrahedralize ? program_voxel_type(DPP_F32) : "f32", err,
+                                            program_voxel_type(job->tetrahedralize ? vol.data.dtype : DPP_F32), err,
                                             sizeof err)))
         status = die("%s", err);
     if (!status && job->tetrahedralize) {
         /* the volume's field, linear in each tetrahedron; the box and
          * the camera the volume's own, so that the renders compare */
-        if (volume_source_load(ctx, renderers_dir(), src, &vol, err, sizeof err))
-            status = die("%s", err);
-        dpp_program *typed = NULL;
-        if (!status && !(typed = program_compile(ctx, meshes_dir(), "unstructured.dpp",
-                                                 program_voxel_type(vol.data.dtype), err, sizeof err)))
-            status = die("%s", err);
-        if (!status)
-            status = tetrahedralize(ctx, typed, &vol, &m);
-        dpp_program_free(typed);
+        status = tetrahedralize(ctx, prog, &vol, &m);
         for (int i = 0; i < 3 && !status; i++) {
             spacing[i] = vol.spacing[i];
             box0[i] = -0.5 * vol.spacing[i];

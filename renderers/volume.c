@@ -301,12 +301,9 @@ int volume_header_raw(const char *path, const int dims[3], const char *type, boo
 bool volume_has_negative(const VolumeHeader *h, const unsigned char *src, int64_t count)
 {
     if (h->type == 4)
-        for (int64_t i = 0; i < count; i++) {
-            int16_t v;
-            memcpy(&v, src + 2 * (size_t)i, 2);
-            if (v < 0)
+        for (int64_t i = 0; i < count; i++)
+            if ((int16_t)get16(src + 2 * (size_t)i, h->swap) < 0)
                 return true;
-        }
     return false;
 }
 
@@ -400,8 +397,6 @@ int volume_read_nifti(const char *path, Volume *out, char *err, size_t err_size)
         if (volume_read_bytes(f, extra, sizeof extra, &more, path, err, err_size))
             goto done;
     unsigned char *src = data + (at - NIFTI_HEADER);
-    if (h.swap && h.bytes == 2) /* the sign test reads the voxels in order */
-        swap_bytes(src, (size_t)count, 2), h.swap = false;
     dpp_dtype dt = volume_dtype(&h, volume_has_negative(&h, src, count));
     volume_shape(out, &h, dt, nx, ny, nz);
     char why[256];

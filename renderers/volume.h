@@ -53,7 +53,8 @@ int volume_header_nifti(const char *path, VolumeHeader *h, char *err, size_t err
 int volume_header_raw(const char *path, const int dims[3], const char *type, bool big_endian, VolumeHeader *h,
                       char *err, size_t err_size);
 /* the type the renderers take stored voxels of h as (negative: whether an
- * i16 volume has a value below 0, over all of it) */
+ * i16 volume has a value below 0, over all of it; volume_has_negative reads
+ * the stored voxels in h's byte order) */
 dpp_dtype volume_dtype(const VolumeHeader *h, bool negative);
 bool volume_has_negative(const VolumeHeader *h, const unsigned char *stored, int64_t count);
 /* count stored voxels (their bytes swapped here if h says so) into
