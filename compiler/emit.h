@@ -185,6 +185,14 @@ typedef struct {
     bool odometer;
     const char *pk_pred; /* in packets: where the code being printed would run in a single element
                             (the conditions of the ifs around it), or NULL: always */
+    /* C dialect, a kernel phase: where an i32 division or remainder by an
+     * invariant of the kernel (constants and host scalars) gets its divisor
+     * made once, before the element loop (dpp_divisor_i32 in
+     * prelude/common.h), or NULL: divided where it is used; the divisors
+     * made so far, by the divisor's C text */
+    Buf *hoist;
+    int ndivisors;
+    const char *divisor_text[16];
     int npacket_loops;
     struct {
         size_t begin, end;

@@ -93,7 +93,10 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     }
     E->cur = &root->body;
     E->indent = 2;
+    E->hoist = &pre;
+    E->ndivisors = 0;
     emit_nodes(E, k, up);
+    E->hoist = NULL;
     E->cur = &post;
     E->indent = 1;
     Buf lane_in = {0}, lane_out = {0};

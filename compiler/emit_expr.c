@@ -240,10 +240,62 @@ static const char *make_vec(Emit *E, const Type *t, const char **parts)
     return temp(E, t, text);
 }
 
+/* e's value is the same for every element of the kernel: constants, host
+ * scalars and arithmetic on them */
+static bool kernel_invariant(const IrExpr *e, int depth)
+{
+    if (depth > 8)
+        return false;
+    switch (e->kind) {
+    case X_CONST: case X_HOST:
+        return true;
+    case X_UNARY:
+        return kernel_invariant(e->as.op.a, depth + 1);
+    case X_BINARY:
+        return e->as.op.op != TOK_ANDAND && e->as.op.op != TOK_OROR && kernel_invariant(e->as.op.a, depth + 1)
+               && kernel_invariant(e->as.op.b, depth + 1);
+    default:
+        return false;
+    }
+}
+
+/* The name of divisor r made before the element loop (E->hoist), one per
+ * distinct divisor, or NULL where there is no room for another. */
+static const char *hoisted_divisor(Emit *E, const IrExpr *r)
+{
+    Buf *was = E->cur;
+    int indent = E->indent;
+    E->cur = E->hoist;
+    E->indent = 1;
+    const char *text = emit_expr(E, r);
+    const char *name = NULL;
+    for (int i = 0; i < E->ndivisors && !name; i++)
+        if (!strcmp(E->divisor_text[i], text))
+            name = fmt(E, "dv%d", i);
+    if (!name && E->ndivisors < (int)(sizeof E->divisor_text / sizeof E->divisor_text[0])) {
+        name = fmt(E, "dv%d", E->ndivisors);
+        E->divisor_text[E->ndivisors++] = text;
+        line(E, "const dpp_divisor_i32 %s = dpp_divisor_make_i32(%s);", name, text);
+    }
+    E->cur = was;
+    E->indent = indent;
+    return name;
+}
+
 static const char *binary(Emit *E, const IrExpr *e)
 {
     TokenKind op = e->as.op.op;
     const IrExpr *l = e->as.op.a, *r = e->as.op.b;
+    if ((op == TOK_SLASH || op == TOK_PERCENT) && E->hoist && e->type->kind == T_I32 && r->type->kind == T_I32
+        && kernel_invariant(r, 0) && !(r->kind == X_CONST && r->as.c.i > 0 && (r->as.c.i & (r->as.c.i - 1)) == 0)) {
+        /* by an invariant: a multiply and a shift per element (a constant
+         * power of two is left to LLVM, which shifts) */
+        const char *a = emit_expr(E, l);
+        const char *dv = hoisted_divisor(E, r);
+        if (dv)
+            return fmt(E, "dpp_%sc_i32(%s, %s)", op == TOK_SLASH ? "div" : "mod", a, dv);
+        return arith(E, op, T_I32, a, emit_expr(E, r));
+    }
     if ((op == TOK_ANDAND || op == TOK_OROR) && E->packet) {
         /* in packets, no branch: the right operand is computed always (every
          * read is in bounds), what it records as an error only where the

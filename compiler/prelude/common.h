@@ -23,6 +23,44 @@ DPP_VEC(uint8_t, dpp_u8) DPP_VEC(uint16_t, dpp_u16) DPP_VEC(dpp_bool, dpp_bool)
 DPP_SIGNED(int32_t, uint32_t, i32, 32) DPP_SIGNED(int64_t, uint64_t, i64, 64)
 DPP_UNSIGNED(uint8_t, u8, 8) DPP_UNSIGNED(uint16_t, u16, 16)
 
+/* i32 division by a divisor made once per kernel (the emitter's choice
+ * for a divisor that is a constant or a host scalar): the quotient of |a|
+ * and |b| as a multiply and a shift, m = ceil(2^(31 + l) / |b|) with l =
+ * ceil(log2 |b|), exact for |a| < 2^31 (Granlund and Montgomery 1994,
+ * Theorem 4.2: the product's error stays below 1/|b|), then the sign;
+ * INT32_MIN, the one a with |a| = 2^31, takes the quotient made with the
+ * divisor.  The same results as dpp_div_i32 and dpp_mod_i32 for every a
+ * and b (b = 0 and -1 included), with no branch, so packets vectorise it
+ * (a 32 x 32 -> 64-bit multiply a lane). */
+typedef struct { int32_t b, negb, qmin; uint32_t m, shift; } dpp_divisor_i32;
+DPP_FN dpp_divisor_i32 dpp_divisor_make_i32(int32_t b)
+{
+    dpp_divisor_i32 d;
+    const uint32_t ab = b < 0 ? 0u - (uint32_t)b : (uint32_t)b;
+    uint32_t l = 0;
+    while (l < 31 && ((uint32_t)1 << l) < ab)
+        l++;
+    d.b = b;
+    d.negb = b < 0 ? -1 : 0;
+    d.qmin = dpp_div_i32(INT32_MIN, b);
+    d.m = ab == 0 ? 0u : (uint32_t)((((uint64_t)1 << (31 + l)) + ab - 1) / ab);
+    d.shift = 31 + l;
+    return d;
+}
+DPP_FN int32_t dpp_divc_i32(int32_t a, dpp_divisor_i32 d)
+{
+    const uint32_t na = a < 0 ? 0u - (uint32_t)a : (uint32_t)a;
+    const uint32_t q = (uint32_t)(((uint64_t)na * d.m) >> d.shift);
+    const uint32_t sign = (uint32_t)((a < 0 ? -1 : 0) ^ d.negb);
+    const int32_t r = (int32_t)((q ^ sign) - sign);
+    return a == INT32_MIN ? d.qmin : r;
+}
+DPP_FN int32_t dpp_modc_i32(int32_t a, dpp_divisor_i32 d)
+{
+    const int32_t r = (int32_t)((uint32_t)a - (uint32_t)dpp_divc_i32(a, d) * (uint32_t)d.b);
+    return d.b == 0 ? 0 : r;
+}
+
 /* saturating float to integer; NaN is 0 */
 DPP_FN int32_t dpp_f2i_i32(double x) { return x != x ? 0 : x <= -2147483648.0 ? INT32_MIN : x >= 2147483647.0 ? INT32_MAX : (int32_t)x; }
 DPP_FN uint8_t dpp_f2i_u8(double x) { return x != x ? 0 : x <= 0 ? 0 : x >= 255 ? 255 : (uint8_t)x; }

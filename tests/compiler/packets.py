@@ -80,6 +80,16 @@ CASES = [
      "a, iota(k))), x)", {"y": np.zeros(0, np.float32), "k": "9"}),
     ("integer division", "entry e(x: [n]i32, k: i32) -> [n]i32 = map(|a| reduce(addi, map(|j| a / (j - 2) + "
      "a % (j - 2) + (-2147483647 - 1) / (j - 1), iota(k))), x)", {"k": "6"}),
+] + [
+    # by an invariant: a divisor made once per kernel (prelude/common.h's
+    # dpp_divisor_i32), in packets and in a plain map
+    (f"integer division by {w}", "entry e(x: [n]i32, k: i32, w: i32) -> [n]i32 = map(|a| reduce(addi, map(|j| "
+     "{ let b = a * 21474837 + j * 65599; b / w + b % w + b / (w * 3 + 1) + (-2147483647 - 1 + j) / w }, "
+     "iota(k))), x)", {"k": "5", "w": str(w)})
+    for w in (0, 1, -1, 7, -7, 641, 65536, 2147483647, -2147483648)
+] + [
+    ("integer division by an invariant, no inner loop", "entry e(x: [n]i32, w: i32) -> [n]i32 = map(|a| "
+     "(a * 21474837) / w - (a * 21474837) % (w + 2), x)", {"w": "-3"}),
     ("lookups", "entry e(x: [n]f32, t0: [a0]f32, t1: [a1]f32, t2: [a2]f32, k: i32) -> [n]f32 = map(|a| "
      "reduce(add, map(|j| { let s = a * f32(j) * 0.3 - 0.2; lookup(t0, s) + lookup(t1, s) + lookup(t2, s) }, "
      "iota(k))), x)", {"t0": np.zeros(0, np.float32), "t1": np.array([-0.0], np.float32),
@@ -102,7 +112,7 @@ EXPECT = {"a loop inside the element": (False, False), "guarded": (True, True),
           "guarded, negative step": (True, True), "guarded, NaN step": (True, True),
           "guarded, the else branch reads the index": (True, False),
           "guarded, the tail turns -0 into +0": (True, True), "guarded, the tail adds NaN": (True, True),
-          "guarded and absorbing": (True, True)}
+          "guarded and absorbing": (True, True), "integer division by an invariant, no inner loop": (False, False)}
 
 
 def save(name, value):
@@ -136,6 +146,8 @@ for name, entry, extra in CASES:
     held = ("e0 += DPP_PACKET" in c, "_tail" in c)
     if held != EXPECT.get(name, (True, held[1])):
         failures.append(f"{name}: packets, guard = {held} in the C, not {EXPECT.get(name, (True, held[1]))}")
+    if name.startswith("integer division by") and "dpp_divc_i32(" not in c:
+        failures.append(f"{name}: the C divides where it runs, not by a divisor made once")
     for n in (0, 1, 7, 8, 9, 17, 64):
         x = rng.integers(-100, 100, n).astype(np.int32) if integer else rng.random(n).astype(np.float32)
         args = [save("x", x)]
