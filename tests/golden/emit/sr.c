@@ -73,6 +73,7 @@ void sr_L90_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *re
     (void)chunks;
     int64_t evaluated = 0, sampled = 0;
     (void)sampled;
+    const dpp_divisor_i32 dv0 = dpp_divisor_make_i32(h10_brick);
     for (int64_t e0 = begin; e0 < end; e0 += DPP_PACKET) {
         const int64_t pk_last = end - 1;
         int64_t pk_a8_0[DPP_PACKET];
@@ -215,21 +216,21 @@ void sr_L90_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *re
                     float t36 = v11_p.v[2];
                     float t37 = 0x0p+0f;
                     float t38 = ((float)((int32_t)((uint32_t)h0_nz - (uint32_t)((int32_t)1))));
-                    int32_t t39 = dpp_div_pk_i32(dpp_f2i_i32((double)fminf(fmaxf(t36, t37), t38)), h10_brick);
+                    int32_t t39 = dpp_divc_i32(dpp_f2i_i32((double)fminf(fmaxf(t36, t37), t38)), dv0);
                     int32_t t40 = ((int32_t)((uint32_t)h7_obz - (uint32_t)((int32_t)1)));
                     const int32_t v14_k = (t39 < t40 ? t39 : t40);
                     int64_t t41 = dpp_index_pk((int64_t)v14_k, n4, 3343, t32, &pk_w, &pk_i, &pk_n);
                     float t42 = v11_p.v[1];
                     float t43 = 0x0p+0f;
                     float t44 = ((float)((int32_t)((uint32_t)h1_ny - (uint32_t)((int32_t)1))));
-                    int32_t t45 = dpp_div_pk_i32(dpp_f2i_i32((double)fminf(fmaxf(t42, t43), t44)), h10_brick);
+                    int32_t t45 = dpp_divc_i32(dpp_f2i_i32((double)fminf(fmaxf(t42, t43), t44)), dv0);
                     int32_t t46 = ((int32_t)((uint32_t)h8_oby - (uint32_t)((int32_t)1)));
                     const int32_t v13_j = (t45 < t46 ? t45 : t46);
                     int64_t t47 = dpp_index_pk((int64_t)v13_j, n5, 3343, t32, &pk_w, &pk_i, &pk_n);
                     float t48 = v11_p.v[0];
                     float t49 = 0x0p+0f;
                     float t50 = ((float)((int32_t)((uint32_t)h2_nx - (uint32_t)((int32_t)1))));
-                    int32_t t51 = dpp_div_pk_i32(dpp_f2i_i32((double)fminf(fmaxf(t48, t49), t50)), h10_brick);
+                    int32_t t51 = dpp_divc_i32(dpp_f2i_i32((double)fminf(fmaxf(t48, t49), t50)), dv0);
                     int32_t t52 = ((int32_t)((uint32_t)h9_obx - (uint32_t)((int32_t)1)));
                     const int32_t v12_i = (t51 < t52 ? t51 : t52);
                     int64_t t53 = dpp_index_pk((int64_t)v12_i, n6, 3343, t32, &pk_w, &pk_i, &pk_n);
