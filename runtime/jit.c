@@ -49,10 +49,20 @@ static pthread_once_t llvm_once = PTHREAD_ONCE_INIT;
  * a compilation) and kernels run in parallel. */
 static pthread_mutex_t llvm_lock = PTHREAD_MUTEX_INITIALIZER;
 
+static const char *const llvm_args[] = {"dpp", "-x86-cmov-converter=false"};
+
 static void llvm_init(void)
 {
     LLVMInitializeNativeTarget();
     LLVMInitializeNativeAsmPrinter();
+    /* x86 code generation keeps the selects the kernels compute (cmov):
+     * LLVM's converter otherwise turns a select in a loop that feeds a
+     * load back into a branch, which is what a branch-free binary search
+     * (meshes/isosurface.dpp's lower_bound) avoids: every step a
+     * mispredicted branch, 1.5x the time of the isosurface's triangle
+     * kernel.  (LLVM's options are the process's: an application that
+     * links the same libLLVM and sets its own must set them first.) */
+    LLVMParseCommandLineOptions(2, llvm_args, NULL);
 }
 
 static void set_error(char *err, size_t size, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
@@ -406,6 +416,8 @@ static CacheKey cache_key(const char *source, const char *options)
     for (size_t i = 0; i < sizeof clang_flags / sizeof clang_flags[0]; i++)
         k = cache_key_add(k, clang_flags[i]);
     k = cache_key_add(k, opt_pipeline);
+    for (size_t i = 0; i < sizeof llvm_args / sizeof llvm_args[0]; i++)
+        k = cache_key_add(k, llvm_args[i]);
     if (unsafe_math_flag())
         k = cache_key_add(k, unsafe_math_flag());
     char *triple = LLVMGetDefaultTargetTriple();
