@@ -160,7 +160,9 @@ static void measure(const IrExpr *e, void *ctx)
     switch (e->kind) {
     case X_READ: { /* its indices are not counted, but what they read is */
         m->size++;
-        if (e->as.read.node->kind != N_INPUT && !e->as.read.node->inlined)
+        /* a scalar (a reduce's result) is one value for every element, in
+         * a register, not a read per element */
+        if (e->as.read.node->kind != N_INPUT && !e->as.read.node->inlined && e->as.read.node->naxes > 0)
             m->reads = true;
         Measure inner = {0, false};
         for (int i = 0; i < e->as.read.count; i++)
@@ -246,6 +248,14 @@ static void check_read(const IrExpr *r, void *ctx)
     Place *P = ctx;
     const IrNode *x = r->as.read.node;
     Fuse *F = P->F;
+    if (x->inlined && P->depth < 64) {
+        /* recomputed here: what it reads (inputs, other inlined maps, and
+         * scalars such as a reduce's result) is read here */
+        P->depth++;
+        ir_each_read(x->value, check_read, P);
+        P->depth--;
+        return;
+    }
     if (x->inlined || !in_kernel(x, P->k))
         return;
     bool identity = r->kind == X_READ && ir_is_identity_read(F->ir, r);
@@ -296,6 +306,12 @@ static void check_visible(const IrExpr *r, void *ctx)
 {
     Place *P = ctx;
     const IrNode *x = r->as.read.node;
+    if (P->ok && x->inlined && P->depth < 64) {
+        P->depth++;
+        ir_each_read(x->value, check_visible, P);
+        P->depth--;
+        return;
+    }
     if (!P->ok || x->inlined || !in_kernel(x, P->k))
         return;
     IrKernel *k = P->k;
@@ -493,6 +509,8 @@ static void mark_read(const IrExpr *r, void *ctx)
 {
     Mark *M = ctx;
     IrNode *x = r->as.read.node;
+    if (x->inlined) /* what a recomputed map reads, its reader reads */
+        ir_each_read(x->value, mark_read, M);
     if (x->kind == N_INPUT || x->inlined)
         return;
     if (x->kernel != M->consumer->kernel) {
@@ -511,6 +529,8 @@ static void max_read(const IrExpr *r, void *ctx)
 {
     MaxK *m = ctx;
     const IrNode *x = r->as.read.node;
+    if (x->inlined)
+        ir_each_read(x->value, max_read, m);
     if (x->kind != N_INPUT && !x->inlined && x->kernel > m->max)
         m->max = x->kernel;
 }

@@ -256,6 +256,8 @@ static void read_life(const IrExpr *r, void *ctx)
 {
     LifeCtx *c = ctx;
     const IrNode *x = r->as.read.node;
+    if (x->inlined) /* recomputed by its reader: its reads are the reader's */
+        ir_each_read(x->value, read_life, c);
     extend(c, x);
     int outermost = -1;
     for (int l = c->reader_loop; l >= 0 && !loop_contains(c->ir, l, x->loop); l = c->ir->loops[l]->parent)
