@@ -16,6 +16,7 @@
  */
 #include "dsl.h"
 
+#include <errno.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -132,6 +133,58 @@ static void bind_alias(Checker *c, Decl *d)
             d->type = t;
         return;
     }
+}
+
+/* A constant bound to a value for this compilation (a binding whose name is
+ * a `const` of the program, such as dpprender's SKIP=false): its body is
+ * replaced by the literal, which is then checked against the constant's
+ * type as its body would be, so the code built on it is specialised (a
+ * branch on it folds away).  The value is `true`, `false`, an integer or a
+ * finite decimal number, with an optional minus sign. */
+static void bind_const(Checker *c, Decl *d, const TypeBinding *b)
+{
+    const char *text = b->type;
+    const Range at = d->body ? d->body->range : d->name_range;
+    Expr *lit = arena_alloc(c->arena, sizeof *lit);
+    lit->range = at;
+    lit->depth = 1;
+    if (!strcmp(text, "true") || !strcmp(text, "false")) {
+        lit->kind = E_BOOL;
+        lit->as.bool_lit = text[0] == 't';
+        d->body = lit;
+        return;
+    }
+    const bool negative = text[0] == '-';
+    const char *digits = negative ? text + 1 : text;
+    char *end = NULL;
+    bool ok = digits[0] >= '0' && digits[0] <= '9';
+    if (ok && !strpbrk(digits, ".eE")) {
+        errno = 0;
+        unsigned long long v = strtoull(digits, &end, 10);
+        ok = *end == 0 && errno == 0 && v <= (unsigned long long)INT64_MAX + (negative ? 1u : 0u);
+        lit->kind = E_INT;
+        lit->as.int_lit.value = v;
+    } else if (ok) {
+        double v = strtod(digits, &end);
+        ok = *end == 0 && isfinite(v);
+        lit->kind = E_FLOAT;
+        lit->as.float_lit.value = v;
+    }
+    if (!ok) {
+        diag_error(c->diag, D_TYPE, d->name_range, "binding %s=%s: '%s' is not a value a constant can take (true, "
+                   "false, an integer or a decimal number)", b->alias, text, text);
+        return;
+    }
+    if (negative) {
+        Expr *neg = arena_alloc(c->arena, sizeof *neg);
+        neg->kind = E_UNARY;
+        neg->range = at;
+        neg->depth = 2;
+        neg->as.unary.op = TOK_MINUS;
+        neg->as.unary.operand = lit;
+        lit = neg;
+    }
+    d->body = lit;
 }
 
 Decl *program_find(const Program *program, const char *name)
@@ -1826,10 +1879,12 @@ bool check_program(Arena *arena, Program *program, Diag *diag)
     }
     for (int i = 0; i < program->type_binding_count; i++) {
         const TypeBinding *b = &program->type_bindings[i];
-        const Decl *d = program_find(program, b->alias);
-        if (!d || d->kind != DECL_TYPE)
-            diag_error(diag, D_UNKNOWN_NAME, NO_RANGE, "type binding %s=%s: the program declares no type alias '%s'",
-                       b->alias, b->type, b->alias);
+        Decl *d = program_find(program, b->alias);
+        if (d && d->kind == DECL_CONST)
+            bind_const(&c, d, b);
+        else if (!d || d->kind != DECL_TYPE)
+            diag_error(diag, D_UNKNOWN_NAME, NO_RANGE, "type binding %s=%s: the program declares no type alias or "
+                       "constant '%s'", b->alias, b->type, b->alias);
     }
     /* Every signature before any body, so calls can be checked in any order. */
     for (int i = 0; i < program->count; i++) {

@@ -396,11 +396,13 @@ static const char *renderers_dir(void)
     return programs_dir("DPP_RENDERERS", DPP_RENDERERS_INSTALLED, DPP_RENDERERS_DIR, "render.dpp");
 }
 
-/* render.dpp compiled with its Voxel alias bound to the volume's type */
-static dpp_program *compile_renderer(dpp_context *ctx, dpp_dtype voxel)
+/* render.dpp compiled with its Voxel alias bound to the volume's type, and
+ * without skipping (SKIP=false) with no brick test in its samples */
+static dpp_program *compile_renderer(dpp_context *ctx, dpp_dtype voxel, bool skip)
 {
     char err[4096];
-    dpp_program *prog = program_compile(ctx, renderers_dir(), "render.dpp", program_voxel_type(voxel), err, sizeof err);
+    const dpp_type_binding bound[2] = {{"Voxel", program_voxel_type(voxel)}, {"SKIP", skip ? "true" : "false"}};
+    dpp_program *prog = program_compile_bound(ctx, renderers_dir(), "render.dpp", bound, 2, err, sizeof err);
     if (!prog)
         die("%s%s", err, strncmp(err, "cannot read", 11) ? "" : " (set DPP_RENDERERS to the renderers folder)");
     return prog;
@@ -1618,7 +1620,7 @@ static int dpprender_main(int argc, char **argv)
     float tf[4 * TF_SIZE];
     dpp_program *prog = NULL;
     status = tf_load(tfname ? tfname : src.procedural ? "mixing" : "gray", tf) ||
-             !(prog = compile_renderer(ctx, vol.data.dtype));
+             !(prog = compile_renderer(ctx, vol.data.dtype, sc.brick != 0));
 #ifdef DPP_MPI
     status = bricks_agree(mpi.comm, status, tool, "the transfer function or the renderer's program");
 #endif
@@ -1637,7 +1639,7 @@ static int dpprender_main(int argc, char **argv)
         dpp_options go = o;
         go.no_fuse = false;
         if (dpp_context_create(t, &go, &oc.ctx, err, sizeof err) != DPP_OK ||
-            !(oc.prog = compile_renderer(oc.ctx, vol.data.dtype))) {
+            !(oc.prog = compile_renderer(oc.ctx, vol.data.dtype, true))) {
             if (oc.ctx)
                 dpp_context_destroy(oc.ctx);
             dpp_program_free(prog);

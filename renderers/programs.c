@@ -71,6 +71,13 @@ static char *read_text(const char *path, size_t *len)
 dpp_program *program_compile(dpp_context *ctx, const char *dir, const char *name, const char *voxel, char *err,
                              size_t err_size)
 {
+    const dpp_type_binding voxel_type = {"Voxel", voxel};
+    return program_compile_bound(ctx, dir, name, &voxel_type, 1, err, err_size);
+}
+
+dpp_program *program_compile_bound(dpp_context *ctx, const char *dir, const char *name, const dpp_type_binding *bound,
+                                   int nbound, char *err, size_t err_size)
+{
     char path[4096];
     snprintf(path, sizeof path, "%s/%s", dir, name);
     size_t len;
@@ -79,9 +86,8 @@ dpp_program *program_compile(dpp_context *ctx, const char *dir, const char *name
         snprintf(err, err_size, "cannot read %s", path);
         return NULL;
     }
-    dpp_type_binding voxel_type = {"Voxel", voxel};
     dpp_program *prog = NULL;
-    if (dpp_compile_typed(ctx, path, text, len, &voxel_type, 1, &prog) != DPP_OK)
+    if (dpp_compile_typed(ctx, path, text, len, bound, nbound, &prog) != DPP_OK)
         snprintf(err, err_size, "%s", dpp_last_error(ctx));
     free(text);
     return prog;

@@ -21,6 +21,10 @@ const char *programs_dir(const char *env_var, const char *installed, const char 
  * or "f32"), or NULL with the reason in err (the file named). */
 dpp_program *program_compile(dpp_context *ctx, const char *dir, const char *name, const char *voxel, char *err,
                              size_t err_size);
+/* The same with the program's aliases and constants bound as given (such
+ * as {"Voxel", "u8"} and {"SKIP", "false"}). */
+dpp_program *program_compile_bound(dpp_context *ctx, const char *dir, const char *name, const dpp_type_binding *bound,
+                                   int nbound, char *err, size_t err_size);
 
 /* The language's name of a volume's voxel type. */
 const char *program_voxel_type(dpp_dtype t);

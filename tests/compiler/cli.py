@@ -90,12 +90,31 @@ for target in targets:
     typed_checks += 1
     if r.returncode != 0 or r.stdout.split() != ["[0,", "100,", "200,", "44]"]:  # 300 wraps as a u8
         failures.append(f"--type V=u8 on {target}: {r.returncode} {r.stdout!r} {r.stderr!r}")
-for binding, says, status in (("W=u8", "declares no type alias 'W'", 1), ("V=u9", "'u9' is not a scalar", 1),
+for binding, says, status in (("W=u8", "declares no type alias or constant 'W'", 1),
+                              ("V=u9", "'u9' is not a scalar", 1),
                               ("V", "--type needs ALIAS=TYPE", 2), ("=u8", "--type needs ALIAS=TYPE", 2)):
     r = run("check", typed, "--type", binding)
     typed_checks += 1
     if r.returncode != status or says not in r.stderr:
         failures.append(f"--type {binding}: exit {r.returncode}, {r.stderr!r}")
+# --const: a constant bound to a value, on every target; wrong values are
+# located errors at the constant, a malformed option a usage error
+consts = os.path.join(hostile, "consts.dpp")
+with open(consts, "w") as f:
+    f.write("const K: i32 = 2\nconst ON: bool = true\n"
+            "entry f(n: i32) -> [n]i32 = map(|i| if ON then i * K else -i, iota(n))\n")
+for target in targets:
+    for binding, want in ((None, "[0, 2, 4]"), ("K=-5", "[0, -5, -10]"), ("ON=false", "[0, -1, -2]")):
+        r = run("run", consts, "--entry", "f", "3", f"--target={target}", *(["--const", binding] if binding else []))
+        typed_checks += 1
+        if r.returncode != 0 or " ".join(r.stdout.split()) != want:
+            failures.append(f"--const {binding} on {target}: {r.returncode} {r.stdout!r} {r.stderr!r}")
+for binding, says, status in (("K=1.5", f"{consts}:1:16: error", 1), ("ON=maybe", f"{consts}:2:7: error", 1),
+                              ("K", "--const needs NAME=VALUE", 2), ("Z=1", "no type alias or constant 'Z'", 1)):
+    r = run("check", consts, "--const", binding)
+    typed_checks += 1
+    if r.returncode != status or says not in r.stderr:
+        failures.append(f"--const {binding}: exit {r.returncode}, {r.stderr!r}")
 # operators are tested by every command: a warning by default, an error
 # with --op-checks=error, nothing with --op-checks=off
 bad = os.path.join(hostile, "bad_op.dpp")

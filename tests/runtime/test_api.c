@@ -135,10 +135,10 @@ static void test_type_bindings(void **state)
         dpp_program_free(p);
         free(f.data);
         static const struct { dpp_type_binding b; const char *says; } wrong[] = {
-            {{"Voxels", "u8"}, "declares no type alias 'Voxels'"},
+            {{"Voxels", "u8"}, "declares no type alias or constant 'Voxels'"},
             {{"Voxel", "u9"}, "'u9' is not a scalar or vector type"},
             {{"Pair", "i32"}, "'Pair' is a record"},
-            {{"scale", "i32"}, "declares no type alias 'scale'"},
+            {{"scale", "i32"}, "declares no type alias or constant 'scale'"},
         };
         for (size_t i = 0; i < sizeof wrong / sizeof wrong[0]; i++) {
             assert_int_equal(dpp_compile_typed(c, "typed.dpp", text, strlen(text), &wrong[i].b, 1, &p),
@@ -149,6 +149,54 @@ static void test_type_bindings(void **state)
         dpp_type_binding half = {"Voxel", NULL};
         assert_int_equal(dpp_compile_typed(c, "typed.dpp", text, strlen(text), &half, 1, &p), DPP_ERROR_ARGUMENT);
         assert_int_equal(dpp_compile_typed(c, "typed.dpp", text, strlen(text), NULL, 2, &p), DPP_ERROR_ARGUMENT);
+        dpp_context_destroy(c);
+    }
+}
+
+/* A constant bound at compile time (dpprender's SKIP=false): the bound
+ * value is the constant's on both targets; a value of the wrong type, or
+ * not a value, is an error at the constant. */
+static void test_const_bindings(void **state)
+{
+    (void)state;
+    static const char text[] = "const ON: bool = true\n"
+                               "const K: i32 = 3\n"
+                               "const F: f32 = 0.5\n"
+                               "entry f(x: f32) -> f32 = if ON then x * F + f32(K) else -x\n";
+    static const struct { dpp_type_binding b[3]; int nb; float want; } cases[] = {
+        {{{"K", "3"}}, 0, 2.0f * 0.5f + 3.0f},
+        {{{"ON", "false"}}, 1, -2.0f},
+        {{{"K", "-7"}, {"F", "2.5e1"}}, 2, 2.0f * 25.0f - 7.0f},
+        {{{"F", "-0.25"}, {"ON", "true"}, {"K", "0"}}, 3, -0.5f},
+    };
+    for (int t = 0; t < 2; t++) {
+        dpp_context *c = context(t ? DPP_TARGET_CPU : DPP_TARGET_INTERP, 0);
+        for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+            dpp_program *p = NULL;
+            assert_int_equal(dpp_compile_typed(c, "consts.dpp", text, strlen(text), cases[i].b, cases[i].nb, &p),
+                             DPP_OK);
+            dpp_value arg = dpp_float(DPP_F32, 2.0f), r;
+            assert_int_equal(dpp_run(p, "f", &arg, 1, &r), DPP_OK);
+            assert_true(r.f[0] == (double)cases[i].want);
+            dpp_program_free(p);
+        }
+        static const struct { dpp_type_binding b; const char *says; } wrong[] = {
+            {{"K", "1.5"}, "the constant has type f32, expected i32"},
+            {{"ON", "1"}, "expected bool"},
+            {{"ON", "yes"}, "binding ON=yes: 'yes' is not a value a constant can take"},
+            {{"F", "1e999"}, "'1e999' is not a value"},
+            {{"K", "99999999999999999999"}, "is not a value"},
+            {{"F", "-"}, "is not a value"},
+            {{"G", "1"}, "declares no type alias or constant 'G'"},
+        };
+        for (size_t i = 0; i < sizeof wrong / sizeof wrong[0]; i++) {
+            dpp_program *p = NULL;
+            assert_int_equal(dpp_compile_typed(c, "consts.dpp", text, strlen(text), &wrong[i].b, 1, &p),
+                             DPP_ERROR_PROGRAM);
+            assert_null(p);
+            if (!strstr(dpp_last_error(c), wrong[i].says))
+                fail_msg("%s=%s: %s", wrong[i].b.alias, wrong[i].b.type, dpp_last_error(c));
+        }
         dpp_context_destroy(c);
     }
 }
@@ -514,7 +562,7 @@ int main(int argc, char **argv)
     /* with --threads-only, the test ThreadSanitizer runs */
     const struct CMUnitTest all[] = {
         cmocka_unit_test(test_saxpy_interp), cmocka_unit_test(test_saxpy_cpu),
-        cmocka_unit_test(test_entry_params), cmocka_unit_test(test_type_bindings),
+        cmocka_unit_test(test_entry_params), cmocka_unit_test(test_type_bindings), cmocka_unit_test(test_const_bindings),
         cmocka_unit_test(test_small_stack), cmocka_unit_test(test_op_checks), cmocka_unit_test(test_api_misuse),
         cmocka_unit_test(test_tuple_results), cmocka_unit_test(test_float64_cpu),
         cmocka_unit_test(test_errors), cmocka_unit_test(test_two_threads),

@@ -40,6 +40,9 @@ const char dppc_usage[] =
     "  --type ALIAS=TYPE       the program's `type ALIAS = ...` stands for TYPE (a\n"
     "                          scalar or vector type such as u8 or f32x3) instead\n"
     "                          of its declared type; repeatable\n"
+    "  --const NAME=VALUE      the program's `const NAME: T = ...` is VALUE (true,\n"
+    "                          false, an integer or a decimal number) for this\n"
+    "                          compilation, and code on it is specialised; repeatable\n"
     "  --op-checks=warn|error|off\n"
     "                          each user operator is tested for associativity and\n"
     "                          its neutral element on sampled values, as --check-ops\n"
@@ -397,7 +400,8 @@ int options_parse(int argc, char **argv, Command *cmd)
         cmd->code = argv[2];
         return -1;
     }
-    /* --type NAME=TYPE, taken by every command that reads a program */
+    /* --type NAME=TYPE and --const NAME=VALUE (the same bindings: the program's
+     * declaration says which), taken by every command that reads a program */
     int kept = 2;
     cmd->types = calloc((size_t)argc, sizeof(TypeBinding));
     for (int i = 2; i < argc; i++) {
@@ -409,14 +413,16 @@ int options_parse(int argc, char **argv, Command *cmd)
                 return usage_error("--op-checks takes warn, error or off, not '%s'", v);
             continue;
         }
-        if (strcmp(argv[i], "--type") != 0) {
+        const bool is_const = !strcmp(argv[i], "--const");
+        if (strcmp(argv[i], "--type") != 0 && !is_const) {
             argv[kept++] = argv[i];
             continue;
         }
         const char *v = i + 1 < argc ? argv[++i] : NULL;
         const char *eq = v ? strchr(v, '=') : NULL;
         if (!eq || eq == v || !eq[1])
-            return usage_error("--type needs ALIAS=TYPE (such as Voxel=u8), not '%s'", v ? v : "");
+            return usage_error(is_const ? "--const needs NAME=VALUE (such as SKIP=false), not '%s'"
+                                        : "--type needs ALIAS=TYPE (such as Voxel=u8), not '%s'", v ? v : "");
         cmd->types[cmd->ntypes].alias = strndup(v, (size_t)(eq - v));
         cmd->types[cmd->ntypes++].type = eq + 1;
     }

@@ -32,9 +32,9 @@ typedef struct {
     char unused;
 } k0_chunk;
 
-int64_t sr_L90_k0_scratch(void) { return (int64_t)sizeof(k0_chunk); }
+int64_t sr_L93_k0_scratch(void) { return (int64_t)sizeof(k0_chunk); }
 
-void sr_L90_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+void sr_L93_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
 {
     const int32_t h0_nz = (int32_t)S[0].i[0];
     const int32_t h1_ny = (int32_t)S[1].i[0];
@@ -100,7 +100,7 @@ void sr_L90_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *re
             rest /= n8;
             const int64_t a7 = rest;
             (void)rest;
-            /* from renderers/render.dpp:81:38: let 'lo' */
+            /* from renderers/render.dpp:84:38: let 'lo' */
             dpp_f32x3 t0 = DPP_LIT(dpp_f32x3){{((-0x1p-1f) * h6_spacing.v[0]), ((-0x1p-1f) * h6_spacing.v[1]), ((-0x1p-1f) * h6_spacing.v[2])}};
             const dpp_f32x3 v3_lo = t0;
             /* from renderers/render.dpp:40:14: let 'u' */
@@ -120,7 +120,7 @@ void sr_L90_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *re
             dpp_f32x3 t8 = DPP_LIT(dpp_f32x3){{(v3_lo.v[0] - h11_eye.v[0]), (v3_lo.v[1] - h11_eye.v[1]), (v3_lo.v[2] - h11_eye.v[2])}};
             dpp_f32x3 t9 = DPP_LIT(dpp_f32x3){{(t8.v[0] / v2_dir.v[0]), (t8.v[1] / v2_dir.v[1]), (t8.v[2] / v2_dir.v[2])}};
             const dpp_f32x3 v5_a = t9;
-            /* from renderers/render.dpp:82:66: let 'hi' */
+            /* from renderers/render.dpp:85:66: let 'hi' */
             dpp_f32x3 t10 = DPP_LIT(dpp_f32x3){{((float)h2_nx), ((float)h1_ny), ((float)h0_nz)}};
             dpp_f32x3 t11 = DPP_LIT(dpp_f32x3){{(t10.v[0] - 0x1p-1f), (t10.v[1] - 0x1p-1f), (t10.v[2] - 0x1p-1f)}};
             dpp_f32x3 t12 = DPP_LIT(dpp_f32x3){{(t11.v[0] * h6_spacing.v[0]), (t11.v[1] * h6_spacing.v[1]), (t11.v[2] * h6_spacing.v[2])}};
@@ -206,77 +206,81 @@ void sr_L90_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *re
                 const float s5_was = s5;
                 const dpp_f32x3 r7_was = r7;
                 const float r8_was = r8;
-                /* from renderers/render.dpp:90:5: map 'smp' */
+                /* from renderers/render.dpp:93:5: map 'smp' */
                 dpp_bool t32 = ((dpp_bool)(v10_t < v9_sp.v[1]));
                 {
-                    dpp_f32x3 t33 = DPP_LIT(dpp_f32x3){{(v10_t * v2_dir.v[0]), (v10_t * v2_dir.v[1]), (v10_t * v2_dir.v[2])}};
-                    dpp_f32x3 t34 = DPP_LIT(dpp_f32x3){{(h11_eye.v[0] + t33.v[0]), (h11_eye.v[1] + t33.v[1]), (h11_eye.v[2] + t33.v[2])}};
-                    dpp_f32x3 t35 = DPP_LIT(dpp_f32x3){{(t34.v[0] / h6_spacing.v[0]), (t34.v[1] / h6_spacing.v[1]), (t34.v[2] / h6_spacing.v[2])}};
-                    const dpp_f32x3 v11_p = t35;
-                    float t36 = v11_p.v[2];
-                    float t37 = 0x0p+0f;
-                    float t38 = ((float)((int32_t)((uint32_t)h0_nz - (uint32_t)((int32_t)1))));
-                    int32_t t39 = dpp_divc_i32(dpp_f2i_i32((double)fminf(fmaxf(t36, t37), t38)), dv0);
-                    int32_t t40 = ((int32_t)((uint32_t)h7_obz - (uint32_t)((int32_t)1)));
-                    const int32_t v14_k = (t39 < t40 ? t39 : t40);
-                    int64_t t41 = dpp_index_pk((int64_t)v14_k, n4, 3343, t32, &pk_w, &pk_i, &pk_n);
-                    float t42 = v11_p.v[1];
-                    float t43 = 0x0p+0f;
-                    float t44 = ((float)((int32_t)((uint32_t)h1_ny - (uint32_t)((int32_t)1))));
-                    int32_t t45 = dpp_divc_i32(dpp_f2i_i32((double)fminf(fmaxf(t42, t43), t44)), dv0);
-                    int32_t t46 = ((int32_t)((uint32_t)h8_oby - (uint32_t)((int32_t)1)));
-                    const int32_t v13_j = (t45 < t46 ? t45 : t46);
-                    int64_t t47 = dpp_index_pk((int64_t)v13_j, n5, 3343, t32, &pk_w, &pk_i, &pk_n);
-                    float t48 = v11_p.v[0];
-                    float t49 = 0x0p+0f;
-                    float t50 = ((float)((int32_t)((uint32_t)h2_nx - (uint32_t)((int32_t)1))));
-                    int32_t t51 = dpp_divc_i32(dpp_f2i_i32((double)fminf(fmaxf(t48, t49), t50)), dv0);
-                    int32_t t52 = ((int32_t)((uint32_t)h9_obx - (uint32_t)((int32_t)1)));
-                    const int32_t v12_i = (t51 < t52 ? t51 : t52);
-                    int64_t t53 = dpp_index_pk((int64_t)v12_i, n6, 3343, t32, &pk_w, &pk_i, &pk_n);
-                    t32 = (dpp_bool)(t32 & ((dpp_bool)(b2_occ[((t41 * n5 + t47) * n6 + t53)] != 0x0p+0f)));
+                    dpp_bool t33 = ((dpp_bool)!((dpp_bool)1));
+                    {
+                        dpp_f32x3 t34 = DPP_LIT(dpp_f32x3){{(v10_t * v2_dir.v[0]), (v10_t * v2_dir.v[1]), (v10_t * v2_dir.v[2])}};
+                        dpp_f32x3 t35 = DPP_LIT(dpp_f32x3){{(h11_eye.v[0] + t34.v[0]), (h11_eye.v[1] + t34.v[1]), (h11_eye.v[2] + t34.v[2])}};
+                        dpp_f32x3 t36 = DPP_LIT(dpp_f32x3){{(t35.v[0] / h6_spacing.v[0]), (t35.v[1] / h6_spacing.v[1]), (t35.v[2] / h6_spacing.v[2])}};
+                        const dpp_f32x3 v11_p = t36;
+                        float t37 = v11_p.v[2];
+                        float t38 = 0x0p+0f;
+                        float t39 = ((float)((int32_t)((uint32_t)h0_nz - (uint32_t)((int32_t)1))));
+                        int32_t t40 = dpp_divc_i32(dpp_f2i_i32((double)fminf(fmaxf(t37, t38), t39)), dv0);
+                        int32_t t41 = ((int32_t)((uint32_t)h7_obz - (uint32_t)((int32_t)1)));
+                        const int32_t v14_k = (t40 < t41 ? t40 : t41);
+                        int64_t t42 = dpp_index_pk((int64_t)v14_k, n4, 3505, (t32 && !t33), &pk_w, &pk_i, &pk_n);
+                        float t43 = v11_p.v[1];
+                        float t44 = 0x0p+0f;
+                        float t45 = ((float)((int32_t)((uint32_t)h1_ny - (uint32_t)((int32_t)1))));
+                        int32_t t46 = dpp_divc_i32(dpp_f2i_i32((double)fminf(fmaxf(t43, t44), t45)), dv0);
+                        int32_t t47 = ((int32_t)((uint32_t)h8_oby - (uint32_t)((int32_t)1)));
+                        const int32_t v13_j = (t46 < t47 ? t46 : t47);
+                        int64_t t48 = dpp_index_pk((int64_t)v13_j, n5, 3505, (t32 && !t33), &pk_w, &pk_i, &pk_n);
+                        float t49 = v11_p.v[0];
+                        float t50 = 0x0p+0f;
+                        float t51 = ((float)((int32_t)((uint32_t)h2_nx - (uint32_t)((int32_t)1))));
+                        int32_t t52 = dpp_divc_i32(dpp_f2i_i32((double)fminf(fmaxf(t49, t50), t51)), dv0);
+                        int32_t t53 = ((int32_t)((uint32_t)h9_obx - (uint32_t)((int32_t)1)));
+                        const int32_t v12_i = (t52 < t53 ? t52 : t53);
+                        int64_t t54 = dpp_index_pk((int64_t)v12_i, n6, 3505, (t32 && !t33), &pk_w, &pk_i, &pk_n);
+                        t33 = (dpp_bool)(t33 | ((dpp_bool)(b2_occ[((t42 * n5 + t48) * n6 + t54)] != 0x0p+0f)));
+                    }
+                    t32 = (dpp_bool)(t32 & t33);
                 }
-                const dpp_bool t54 = t32;
-                dpp_t0 t55;
+                const dpp_bool t55 = t32;
+                dpp_t0 t56;
                 {
-                    dpp_f32x3 t56 = DPP_LIT(dpp_f32x3){{(v10_t * v2_dir.v[0]), (v10_t * v2_dir.v[1]), (v10_t * v2_dir.v[2])}};
-                    dpp_f32x3 t57 = DPP_LIT(dpp_f32x3){{(h11_eye.v[0] + t56.v[0]), (h11_eye.v[1] + t56.v[1]), (h11_eye.v[2] + t56.v[2])}};
-                    dpp_f32x3 t58 = DPP_LIT(dpp_f32x3){{(t57.v[0] / h6_spacing.v[0]), (t57.v[1] / h6_spacing.v[1]), (t57.v[2] / h6_spacing.v[2])}};
-                    const dpp_f32x3 v11_p = t58;
+                    dpp_f32x3 t57 = DPP_LIT(dpp_f32x3){{(v10_t * v2_dir.v[0]), (v10_t * v2_dir.v[1]), (v10_t * v2_dir.v[2])}};
+                    dpp_f32x3 t58 = DPP_LIT(dpp_f32x3){{(h11_eye.v[0] + t57.v[0]), (h11_eye.v[1] + t57.v[1]), (h11_eye.v[2] + t57.v[2])}};
+                    dpp_f32x3 t59 = DPP_LIT(dpp_f32x3){{(t58.v[0] / h6_spacing.v[0]), (t58.v[1] / h6_spacing.v[1]), (t58.v[2] / h6_spacing.v[2])}};
+                    const dpp_f32x3 v11_p = t59;
                     const float v15_s = ((dpp_sample_pk_f32((b0_vol + (0) * (((1 * n0) * n1) * n2)), n0, n1, n2, v11_p) * h4_vscale) + h5_voff);
                     const dpp_f32x4 v16_c = dpp_lookup_pk_f32x4((b1_tf + (0) * (1 * n3)), n3, v15_s);
-                    dpp_f32x3 t59 = DPP_LIT(dpp_f32x3){{v16_c.v[0], v16_c.v[1], v16_c.v[2]}};
-                    dpp_f32x3 t60 = DPP_LIT(dpp_f32x3){{(t59.v[0] * (v16_c.v[3] * h17_step)), (t59.v[1] * (v16_c.v[3] * h17_step)), (t59.v[2] * (v16_c.v[3] * h17_step))}};
-                    float t61 = ((-v16_c.v[3]) * h17_step);
-                    dpp_t0 t62 = DPP_LIT(dpp_t0){t60, (0x1p+0f - dpp_expf(t61)), (v16_c.v[3] * h17_step)};
-                    t55 = t62;
+                    dpp_f32x3 t60 = DPP_LIT(dpp_f32x3){{v16_c.v[0], v16_c.v[1], v16_c.v[2]}};
+                    dpp_f32x3 t61 = DPP_LIT(dpp_f32x3){{(t60.v[0] * (v16_c.v[3] * h17_step)), (t60.v[1] * (v16_c.v[3] * h17_step)), (t60.v[2] * (v16_c.v[3] * h17_step))}};
+                    float t62 = ((-v16_c.v[3]) * h17_step);
+                    dpp_t0 t63 = DPP_LIT(dpp_t0){t61, (0x1p+0f - dpp_expf(t62)), (v16_c.v[3] * h17_step)};
+                    t56 = t63;
                 }
                 {
-                    float t63 = 0x0p+0f;
-                    dpp_f32x3 t64 = DPP_LIT(dpp_f32x3){{t63, t63, t63}};
-                    dpp_t0 t65 = DPP_LIT(dpp_t0){t64, 0x0p+0f, 0x0p+0f};
-                    const dpp_t0 t66 = t65;
-                    t55.f0.v[0] = t54 ? t55.f0.v[0] : t66.f0.v[0];
-                    t55.f0.v[1] = t54 ? t55.f0.v[1] : t66.f0.v[1];
-                    t55.f0.v[2] = t54 ? t55.f0.v[2] : t66.f0.v[2];
-                    t55.f1 = t54 ? t55.f1 : t66.f1;
-                    t55.f2 = t54 ? t55.f2 : t66.f2;
+                    float t64 = 0x0p+0f;
+                    dpp_f32x3 t65 = DPP_LIT(dpp_f32x3){{t64, t64, t64}};
+                    dpp_t0 t66 = DPP_LIT(dpp_t0){t65, 0x0p+0f, 0x0p+0f};
+                    const dpp_t0 t67 = t66;
+                    t56.f0.v[0] = t55 ? t56.f0.v[0] : t67.f0.v[0];
+                    t56.f0.v[1] = t55 ? t56.f0.v[1] : t67.f0.v[1];
+                    t56.f0.v[2] = t55 ? t56.f0.v[2] : t67.f0.v[2];
+                    t56.f1 = t55 ? t56.f1 : t67.f1;
+                    t56.f2 = t55 ? t56.f2 : t67.f2;
                 }
-                const dpp_t0 x3 = t55;
-                /* from renderers/render.dpp:99:17: map 'clear' */
+                const dpp_t0 x3 = t56;
+                /* from renderers/render.dpp:102:17: map 'clear' */
                 const dpp_t0 v17_q = x3;
                 const float x4 = (0x1p+0f - v17_q.f1);
-                /* from renderers/render.dpp:100:17: exscan 'trans' */
+                /* from renderers/render.dpp:103:17: exscan 'trans' */
                 const float x5 = s5;
                 s5 = op0_mul(s5, x4);
-                /* from renderers/render.dpp:101:28: map */
+                /* from renderers/render.dpp:104:28: map */
                 const dpp_t0 v18_q = x3;
                 const float v19_tr = x5;
-                dpp_f32x3 t67 = DPP_LIT(dpp_f32x3){{(v18_q.f0.v[0] * v19_tr), (v18_q.f0.v[1] * v19_tr), (v18_q.f0.v[2] * v19_tr)}};
-                const dpp_f32x3 x6 = t67;
-                /* from renderers/render.dpp:101:15: reduce */
+                dpp_f32x3 t68 = DPP_LIT(dpp_f32x3){{(v18_q.f0.v[0] * v19_tr), (v18_q.f0.v[1] * v19_tr), (v18_q.f0.v[2] * v19_tr)}};
+                const dpp_f32x3 x6 = t68;
+                /* from renderers/render.dpp:104:15: reduce */
                 r7 = op1_add3(r7, x6);
-                /* from renderers/render.dpp:102:24: reduce */
+                /* from renderers/render.dpp:105:24: reduce */
                 r8 = op0_mul(r8, x4);
                 const dpp_bool g0_tail = !g0_on & g0_mono & dpp_same_f32(s5, s5_was) & dpp_same_f32(r7.v[0], r7_was.v[0]) & dpp_same_f32(r7.v[1], r7_was.v[1]) & dpp_same_f32(r7.v[2], r7_was.v[2]) & dpp_same_f32(r8, r8_was);
                 const int32_t pk_now_done = pk_was_done | (g0_tail);
@@ -311,11 +315,11 @@ void sr_L90_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *re
             r7.v[1] = pk_r7_1[pk];
             r7.v[2] = pk_r7_2[pk];
             float r8 = pk_r8_0[pk];
-            /* from renderers/render.dpp:108:5: map */
+            /* from renderers/render.dpp:111:5: map */
             const dpp_f32x3 v20_lit = r7;
-            dpp_f32x3 t68 = DPP_LIT(dpp_f32x3){{(h19_background.v[0] * r8), (h19_background.v[1] * r8), (h19_background.v[2] * r8)}};
-            dpp_f32x3 t69 = DPP_LIT(dpp_f32x3){{(v20_lit.v[0] + t68.v[0]), (v20_lit.v[1] + t68.v[1]), (v20_lit.v[2] + t68.v[2])}};
-            const dpp_f32x3 x9 = t69;
+            dpp_f32x3 t69 = DPP_LIT(dpp_f32x3){{(h19_background.v[0] * r8), (h19_background.v[1] * r8), (h19_background.v[2] * r8)}};
+            dpp_f32x3 t70 = DPP_LIT(dpp_f32x3){{(v20_lit.v[0] + t69.v[0]), (v20_lit.v[1] + t69.v[1]), (v20_lit.v[2] + t69.v[2])}};
+            const dpp_f32x3 x9 = t70;
             b9[(a7 * n8 + a8)] = x9;
             pk_r7_0[pk] = r7.v[0];
             pk_r7_1[pk] = r7.v[1];
@@ -338,7 +342,7 @@ void sr_L90_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *re
     DPP_FLUSH_COUNTS();
 }
 
-void sr_L90_k0_finish(int64_t nchunks, void *const *restrict B, char *scratch)
+void sr_L93_k0_finish(int64_t nchunks, void *const *restrict B, char *scratch)
 {
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
