@@ -76,7 +76,9 @@ static const char usage[] =
     "  --no-packets            cpu: each ray on its own, not 8 side by side in SIMD lanes\n"
     "  --f64                   the renderer compiled in float64 (every f32 a double; an\n"
     "                          f32 volume is widened): the reference for a render's error\n"
-    "  --brick N               empty-space skipping over bricks of N^3 voxels (default 8)\n"
+    "  --brick N               empty-space skipping over bricks of N^3 voxels (default 8\n"
+    "                          on a GPU; on the CPU none unless given: there the test\n"
+    "                          per sample costs more than the samples it saves)\n"
     "  --no-skip               take every sample inside the volume's box\n"
     "  --max-samples N         the most samples a render may take (default 1e11)\n"
     "  --count-samples         count the volume samples taken (the counting kernels\n"
@@ -1326,7 +1328,7 @@ static int dpprender_main(int argc, char **argv)
     enum { MAX_LIST = 16 };
     const char *methods[MAX_LIST] = {"sr"};
     int nmethods = 1, nsizes = 1, sizes[MAX_LIST][2] = {{512, 512}};
-    bool method_given = false;
+    bool method_given = false, brick_given = false;
     int threads = 0;
 #ifndef DPP_MPI
     MeshJob mesh = {.sample_bytes = 1 << 30};
@@ -1450,8 +1452,10 @@ static int dpprender_main(int argc, char **argv)
             NEED();
             if (!parse_count(v, 1, 1024, &sc.brick))
                 return die("--brick needs a size from 1 to 1024 voxels, not '%s'", v);
+            brick_given = true;
         } else if (!strcmp(a, "--no-skip")) {
             sc.brick = 0;
+            brick_given = true;
         } else if (!strcmp(a, "--max-samples")) {
             NEED();
             if (!parse_doubles(v, d, 1) || !(d[0] >= 1))
@@ -1567,6 +1571,13 @@ static int dpprender_main(int argc, char **argv)
             status = die("%s", err);
         t = DPP_TARGET_CPU;
     }
+    /* On the CPU, skipping is asked for, not the default: rays go 8 to a
+     * packet of SIMD lanes, which computes every lane's sample whatever its
+     * brick, so the test only adds work, and one ray at a time the test
+     * costs about what the samples it saves do (bench/results/
+     * cpu-2026-12-17-render.md: 1.2-1.7x the time without it) */
+    if (!brick_given && t != DPP_TARGET_CUDA)
+        sc.brick = 0;
 #ifndef DPP_MPI
     if (mesh.file || mesh.tetrahedralize) {
         /* a tetrahedral mesh: its own program, one image */

@@ -97,6 +97,11 @@ for label, camera, ranks in [("orbit", [], ALL), ("along x", ["--azimuth", "90",
                              ("inside", ["--eye", "14,22,17", "--azimuth", "200", "--elevation", "-30", "--fov", "70"],
                               [2, 4, 8])]:
     compare(f"procedural 40^3, {label}", proc, camera, ranks)
+# skipping (asked for: on the CPU the default is none), each rank's
+# occupancy grid over its own brick
+compare("procedural 40^3, orbit, skipping over bricks of 4", proc, ["--brick", "4"], [1, 2, 8])
+compare("procedural 40^3, inside, skipping over bricks of 8", proc,
+        ["--eye", "14,22,17", "--azimuth", "200", "--elevation", "-30", "--fov", "70", "--brick", "8"], [3])
 # binary swap is the default for 1, 2, 4 and 8 ranks; direct send for 3, and here for 4 and 8
 compare("procedural 40^3, orbit, direct send", proc, ["--composite", "direct"], [4, 8])
 compare("procedural 40^3, inside, direct send", proc,
@@ -112,6 +117,7 @@ if os.path.exists(HEAD):
                                  ("along z", ["--elevation", "90"], [4]),
                                  ("inside", ["--eye", "150,180,150", "--azimuth", "10", "--fov", "80"], [4])]:
         compare(f"MRI head (.nii, MPI-IO), {label}", head, camera, ranks)
+    compare("MRI head (.nii, MPI-IO), orbit, skipping over bricks of 8", head, ["--brick", "8"], [4])
     compare("MRI head (.nii.gz, inflated per rank), orbit", ["--volume", HEAD, "--step", "1", "--tf", "mri"], [], [3])
 else:
     print(f"skipped the MRI head: {HEAD} is missing (mricron-data)")

@@ -103,7 +103,10 @@ tcsv = image(["--volume", os.path.join(work, "a.nii"), "--tf", os.path.join(work
 tjson = image(["--volume", os.path.join(work, "a.nii"), "--tf", os.path.join(work, "tf.json")], "json tf")
 check("a JSON transfer function renders as its CSV", tcsv is not None and tjson is not None and np.array_equal(tcsv, tjson))
 noskip = image(["--volume", os.path.join(work, "a.nii"), "--no-skip"], "no skip")
+skip = image(["--volume", os.path.join(work, "a.nii"), "--brick", "8"], "skip")  # asked for: the CPU's default is none
 check("--no-skip renders the same image", noskip is not None and a is not None and np.array_equal(noskip, a))
+check("skipping over bricks of 8 renders the same image", noskip is not None and skip is not None and
+      np.array_equal(noskip, skip))
 r = run("--volume", os.path.join(work, "a.nii"), "--count-samples", "--brick", "2", "-o", os.path.join(work, "n.png"))
 check("--count-samples prints the samples taken", r.returncode == 0 and "samples taken:" in r.stdout, r.stdout + r.stderr)
 # --f64: the renderer compiled in float64, the same volume (the procedural one made in float32)
