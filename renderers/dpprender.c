@@ -78,7 +78,8 @@ static const char usage[] =
     "                          f32 volume is widened): the reference for a render's error\n"
     "  --brick N               empty-space skipping over bricks of N^3 voxels (default 8\n"
     "                          on a GPU; on the CPU none unless given: there the test\n"
-    "                          per sample costs more than the samples it saves)\n"
+    "                          per sample costs about as much as, or more than, the\n"
+    "                          samples it saves)\n"
     "  --no-skip               take every sample inside the volume's box\n"
     "  --max-samples N         the most samples a render may take (default 1e11)\n"
     "  --count-samples         count the volume samples taken (the counting kernels\n"
@@ -1575,7 +1576,8 @@ static int dpprender_main(int argc, char **argv)
      * packet of SIMD lanes, which computes every lane's sample whatever its
      * brick, so the test only adds work, and one ray at a time the test
      * costs about what the samples it saves do (bench/results/
-     * cpu-2026-12-17-render.md: 1.2-1.7x the time without it) */
+     * cpu-2026-12-17-render.md: sr and over 1.2-1.7x the time without it,
+     * aor 0.90-0.92x on the procedural volumes and 1.4x on the MRI head) */
     if (!brick_given && t != DPP_TARGET_CUDA)
         sc.brick = 0;
 #ifndef DPP_MPI
