@@ -212,6 +212,33 @@ const char *dpp_last_error(const dpp_context *c) { return c ? c->error : "no con
 
 const char *dpp_context_device(const dpp_context *c) { return c ? c->device : "no context"; }
 
+int dpp_context_gpu(const dpp_context *c) { return c && c->cuda ? cuda_target_ordinal(c->cuda) : -1; }
+
+dpp_status dpp_device_alloc(dpp_context *c, size_t bytes, uint64_t *ptr)
+{
+    if (!c || !ptr)
+        return c ? fail(c, DPP_ERROR_ARGUMENT, "dpp_device_alloc: ptr is NULL") : DPP_ERROR_ARGUMENT;
+    *ptr = 0;
+    if (!c->cuda)
+        return fail(c, DPP_ERROR_UNSUPPORTED, "dpp_device_alloc is available on the CUDA target");
+    char err[512];
+    dpp_status st = cuda_device_alloc(c->cuda, bytes, ptr, err, sizeof err);
+    return st == DPP_OK ? DPP_OK : fail(c, st, "%s", err);
+}
+
+dpp_status dpp_device_free(dpp_context *c, uint64_t ptr)
+{
+    if (!c)
+        return DPP_ERROR_ARGUMENT;
+    if (!c->cuda)
+        return fail(c, DPP_ERROR_UNSUPPORTED, "dpp_device_free is available on the CUDA target");
+    if (!ptr)
+        return DPP_OK;
+    char err[512];
+    dpp_status st = cuda_device_free(c->cuda, ptr, err, sizeof err);
+    return st == DPP_OK ? DPP_OK : fail(c, st, "%s", err);
+}
+
 void dpp_context_trim(dpp_context *c)
 {
     if (!c)
@@ -826,8 +853,11 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
     for (int i = 0; i < nargs; i++)
         if (args[i].kind == DPP_VALUE_ARRAY)
             inputs[i] = args[i].array.data;
-    if (given || mode == RUN_QUEUED) {
-        const char *fn = mode == RUN_QUEUED ? "dpp_run_async" : mode == RUN_DEVICE ? "dpp_run_device" : "dpp_run_into";
+    if (given || mode == RUN_QUEUED || mode == RUN_LAYOUT) {
+        const char *fn = mode == RUN_QUEUED   ? "dpp_run_async"
+                         : mode == RUN_DEVICE ? "dpp_run_device"
+                         : mode == RUN_LAYOUT ? "dpp_result_arrays"
+                                              : "dpp_run_into";
         int k = 0;
         dpp_status bad = DPP_OK;
         for (int o = 0; o < ir->noutputs && bad == DPP_OK; o++) {
@@ -850,7 +880,7 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
             bool computed = false;
             for (int d = 0; d < n->naxes; d++)
                 computed |= ir_uses_data_host(ir, ir->axes[ir_find(ir, n->axes[d])].extent, NULL);
-            if (computed && mode != RUN_DEVICE && mode != RUN_QUEUED) {
+            if (computed && mode != RUN_DEVICE && mode != RUN_QUEUED && mode != RUN_LAYOUT) {
                 bad = fail(c, DPP_ERROR_ARGUMENT, "%s: part %d of the result has a length the program computes (a "
                                                   "filter's), known only after the run; use dpp_run", fn, o + 1);
                 break;
@@ -861,6 +891,26 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
                 ir_init_data_hosts(ir, hosts);
             for (int d = 0; d < n->naxes; d++)
                 count *= ir_axis_extent(ir, n->axes[d], hosts);
+            if (mode == RUN_LAYOUT) {
+                if (!dpp_dtype_of_kind(el->kind, &want)) {
+                    bad = fail(c, DPP_ERROR_UNSUPPORTED, "%s: part %d of the result is an array of tuples, which "
+                                                         "has no dtype to be given as", fn, o + 1);
+                    break;
+                }
+                if (k < ngiven) {
+                    dpp_npy *a = &given[k].array;
+                    given[k] = (dpp_value){.kind = DPP_VALUE_ARRAY};
+                    a->dtype = want;
+                    a->ndim = n->naxes;
+                    for (int d = 0; d < n->naxes; d++)
+                        a->shape[d] = ir_axis_extent(ir, n->axes[d], hosts);
+                    if (n->elem->kind == T_VEC)
+                        a->shape[a->ndim++] = n->elem->width;
+                    a->count = count;
+                }
+                k++;
+                continue;
+            }
             if (k >= ngiven)
                 bad = fail(c, DPP_ERROR_ARGUMENT, "%s: the result has more arrays than the %d given", fn, ngiven);
             else if (!dpp_dtype_of_kind(el->kind, &want) || given[k].kind != DPP_VALUE_ARRAY || given[k].array.dtype != want ||
@@ -873,9 +923,11 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
                 k++;
             }
         }
-        if (bad == DPP_OK && k != ngiven)
+        if (bad == DPP_OK && mode == RUN_LAYOUT)
+            *result = dpp_int(DPP_I32, k);
+        if (bad == DPP_OK && k != ngiven && mode != RUN_LAYOUT)
             bad = fail(c, DPP_ERROR_ARGUMENT, "%s: %d arrays given, the result has %d", fn, ngiven, k);
-        if (bad != DPP_OK) {
+        if (bad != DPP_OK || mode == RUN_LAYOUT) { /* a layout is described: nothing runs */
             free(preset);
             free(input_bytes);
             free(hosts);
@@ -1074,6 +1126,24 @@ dpp_status dpp_run_async(dpp_program *p, const char *entry, const dpp_value *arg
     return run(p, entry, args, nargs, outputs, noutputs, RUN_QUEUED, &result);
 }
 
+int dpp_result_arrays(dpp_program *p, const char *entry, const dpp_value *args, int nargs, dpp_value *arrays, int max)
+{
+    if (!p)
+        return -1;
+    if (p->ctx->target == DPP_TARGET_INTERP) {
+        fail(p->ctx, DPP_ERROR_UNSUPPORTED, "dpp_result_arrays is available on the compiled targets");
+        return -1;
+    }
+    if (max < 0 || (max > 0 && !arrays)) {
+        fail(p->ctx, DPP_ERROR_ARGUMENT, "dpp_result_arrays: room for %d arrays at %p", max, (void *)arrays);
+        return -1;
+    }
+    dpp_value count;
+    if (run(p, entry, args, nargs, arrays, max, RUN_LAYOUT, &count) != DPP_OK)
+        return -1;
+    return (int)count.i[0];
+}
+
 dpp_status dpp_sync(dpp_context *c)
 {
     c->error[0] = 0;
@@ -1258,7 +1328,7 @@ static dpp_status run_here(dpp_program *p, const char *entry, const dpp_value *a
         if (st != DPP_OK)
             return st;
     }
-    for (int i = 0; i < ngiven; i++) {
+    for (int i = 0; i < ngiven && mode != RUN_LAYOUT; i++) {
         dpp_status st = check_value(c, &given[i], "output", i + 1, 0);
         if (st != DPP_OK)
             return st;

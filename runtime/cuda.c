@@ -30,6 +30,7 @@ typedef struct {
 struct CudaTarget {
     CUdevice device;
     CUcontext context;
+    int ordinal; /* of the GPU among the driver's */
     int sm_count, cc_major, cc_minor;
     char name[256];
     int nvrtc_major, nvrtc_minor;
@@ -141,6 +142,7 @@ CudaTarget *cuda_target_new(char *err, size_t err_size)
         snprintf(err, err_size, "%s failed: %s", what, cuda_error_text(r));                                      \
         ok = false;                                                                                              \
     }
+    t->ordinal = (int)ordinal;
     TRY(cu.DeviceGet(&t->device, (int)ordinal), "cuDeviceGet");
     TRY(cu.DeviceGetName(t->name, (int)sizeof t->name, t->device), "cuDeviceGetName");
     TRY(cu.DeviceGetAttribute(&t->sm_count, CU_ATTR_MULTIPROCESSOR_COUNT, t->device), "cuDeviceGetAttribute");
@@ -200,6 +202,39 @@ void cuda_target_describe(const CudaTarget *t, char *out, size_t size)
 {
     snprintf(out, size, "%s (sm_%d%d, %d SMs), driver %d.%d, NVRTC %d.%d", t->name, t->cc_major, t->cc_minor,
              t->sm_count, cu.version / 1000, cu.version % 1000 / 10, t->nvrtc_major, t->nvrtc_minor);
+}
+
+int cuda_target_ordinal(const CudaTarget *t) { return t->ordinal; }
+
+dpp_status cuda_device_alloc(CudaTarget *t, size_t bytes, uint64_t *ptr, char *err, size_t err_size)
+{
+    CUdeviceptr d = 0;
+    CUresult r = cu.CtxSetCurrent(t->context);
+    if (r == CUDA_SUCCESS) {
+        r = cu.MemAlloc(&d, bytes ? bytes : 1);
+        if (r == CUDA_ERROR_OUT_OF_MEMORY) { /* the runs' kept buffers may be what is missing */
+            buffer_cache_trim(t->cache);
+            r = cu.MemAlloc(&d, bytes ? bytes : 1);
+        }
+    }
+    if (r != CUDA_SUCCESS) {
+        snprintf(err, err_size, "cuMemAlloc of %zu bytes failed: %s", bytes, cuda_error_text(r));
+        return r == CUDA_ERROR_OUT_OF_MEMORY ? DPP_ERROR_MEMORY : DPP_ERROR_TARGET;
+    }
+    *ptr = (uint64_t)d;
+    return DPP_OK;
+}
+
+dpp_status cuda_device_free(CudaTarget *t, uint64_t ptr, char *err, size_t err_size)
+{
+    CUresult r = cu.CtxSetCurrent(t->context);
+    if (r == CUDA_SUCCESS)
+        r = cu.MemFree((CUdeviceptr)ptr);
+    if (r != CUDA_SUCCESS) {
+        snprintf(err, err_size, "cuMemFree of %#llx failed: %s", (unsigned long long)ptr, cuda_error_text(r));
+        return DPP_ERROR_TARGET;
+    }
+    return DPP_OK;
 }
 
 void cuda_target_trim(CudaTarget *t)

@@ -242,6 +242,11 @@ void cuda_target_free(CudaTarget *target);
 void cuda_target_describe(const CudaTarget *target, char *out, size_t size);
 /* Frees the device buffers kept for reuse. */
 void cuda_target_trim(CudaTarget *target);
+/* which of the driver's GPUs it runs on */
+int cuda_target_ordinal(const CudaTarget *target);
+/* device memory outside the runs' buffers (dpp_device_alloc) */
+dpp_status cuda_device_alloc(CudaTarget *target, size_t bytes, uint64_t *ptr, char *err, size_t err_size);
+dpp_status cuda_device_free(CudaTarget *target, uint64_t ptr, char *err, size_t err_size);
 /* Compiles an entry's kernels (or finds them in the cache) and loads them;
  * a compiler message names the program's lines (source may be NULL). */
 CudaEntry *cuda_entry_new(CudaTarget *target, IrProgram *ir, const char *code, const char *cache_dir,
@@ -255,6 +260,8 @@ typedef enum {
                  * downloaded); the call waits */
     RUN_QUEUED, /* device arrays, every output given; queued and not waited
                  * for: cuda_sync reads its status */
+    RUN_LAYOUT, /* nothing runs: the arrays RUN_DEVICE would be given are
+                 * described (dpp_result_arrays) */
 } RunMode;
 /* Uploads the inputs (host memory, input_bytes each, by parameter; -1 for
  * a scalar parameter), runs the plan and downloads each output into a

@@ -277,4 +277,13 @@ endif()
 if(DPP_HAVE_CUDA)
   set_tests_properties(runtime/null_driver PROPERTIES ENVIRONMENT
                        "DPP_CACHE_DIR=${CMAKE_BINARY_DIR}/kernel-cache;DPP_LIBCUDA=$<TARGET_FILE:null_cuda>")
+  # the binding's GPU path (arrays in place, results, misuse) through the
+  # driver that does nothing
+  if(NOT dpp_no_pytest)
+    add_test(NAME python/cuda_null_driver COMMAND ${DPP_PYTHON} -m pytest -q -p no:cacheprovider
+             ${PROJECT_SOURCE_DIR}/python/tests/test_cuda_null.py)
+    set_property(TEST python/cuda_null_driver APPEND PROPERTY ENVIRONMENT ${dpp_python_env}
+                 "DPP_NULL_DRIVER_TEST=1" "DPP_LIBCUDA=$<TARGET_FILE:null_cuda>"
+                 "DPP_CACHE_DIR=${CMAKE_BINARY_DIR}/kernel-cache")
+  endif()
 endif()

@@ -20,10 +20,12 @@ import re
 import numpy as np
 
 from ._lib import lib, Npy, Value, Options, Stats, STATUS, DTYPES, DTYPE_OF
+from . import _gpu
+from ._gpu import DeviceArray
 
 __version__ = lib.dpp_version().decode()
 __all__ = ["compile", "render", "transfer_function", "CompileError", "RuntimeError", "Program", "Error",
-           "__version__"]
+           "DeviceArray", "__version__"]
 
 _builtin_runtime_error = RuntimeError
 
@@ -141,14 +143,33 @@ class Entry:
     def __repr__(self):
         return f"<dpp entry {self.__doc__}>"
 
-    def __call__(self, *args):
+    def __call__(self, *args, out=None):
+        """Runs the entry.  On the CUDA target, GPU arrays (PyTorch and CuPy
+        tensors, anything with __dlpack__ or __cuda_array_interface__) are
+        used in place and the result's arrays are GPU arrays of the first
+        one's kind, or the arrays given as out (one, or a tuple in the
+        result's order), written in place."""
         if len(args) != len(self.params):
             raise TypeError(f"{self.name} takes {len(self.params)} arguments ({', '.join(p for p, _ in self.params)}), "
                             f"not {len(args)}")
         keep = []
+        gpus = [] if self.program.target == "cuda" else None
         values = (Value * max(1, len(args)))()
         for i, (arg, (pname, ptype)) in enumerate(zip(args, self.params)):
-            values[i] = _to_value(arg, _parse_type(ptype), f"argument {i + 1} ('{pname}')", keep)
+            values[i] = _to_value(arg, _parse_type(ptype), f"argument {i + 1} ('{pname}')", keep, gpus)
+        if gpus and len(gpus) != sum(g[0] for g in gpus) and any(g[0] for g in gpus):
+            host = [what for on_gpu, what, _, _ in gpus if not on_gpu]
+            raise TypeError(f"{self.name}: {host[0]} is a host array and others are GPU arrays; pass all of them on "
+                            f"the GPU (or all on the host)")
+        on_gpu = bool(gpus) and gpus[0][0]
+        if gpus is not None and not gpus and out is not None:
+            on_gpu = True  # no array arguments: the results go to the arrays given
+        if on_gpu:
+            for _, what, _, g in gpus:
+                _check_device(self.program, g, what)
+            return self._run_device(values, len(args), gpus, keep, out)
+        if out is not None:
+            raise TypeError(f"{self.name}: out= is for GPU arrays on the CUDA target")
         result = Value()
         prog = self.program
         st = lib.dpp_run(prog._prog, self.name.encode(), values, len(args), ctypes.byref(result))
@@ -156,6 +177,47 @@ class Entry:
             raise RuntimeError(lib.dpp_last_error(prog._ctx).decode(), STATUS.get(st))
         owner = _Owner(result)
         return _from_value(owner.value, owner)
+
+    def _run_device(self, values, nargs, gpus, keep, out):
+        prog, name = self.program, self.name.encode()
+        room = 16
+        layout = (Value * room)()
+        n = lib.dpp_result_arrays(prog._prog, name, values, nargs, layout, room)
+        if n > room:
+            layout = (Value * n)()
+            n = lib.dpp_result_arrays(prog._prog, name, values, nargs, layout, n)
+        if n < 0:
+            raise RuntimeError(lib.dpp_last_error(prog._ctx).decode(), STATUS.get(2))
+        shapes = [tuple(layout[k].array.shape[d] for d in range(layout[k].array.ndim)) for k in range(n)]
+        dtypes = [np.dtype(DTYPES[layout[k].array.dtype][0]) for k in range(n)]
+        if out is not None:
+            arrays = list(out) if isinstance(out, (tuple, list)) else [out]
+            if len(arrays) != n:
+                raise ValueError(f"{self.name}: out= gives {len(arrays)} arrays, and the result has {n}")
+            for k, a in enumerate(arrays):
+                g = _gpu.gpu_array(a, f"out[{k}]")
+                if g is None:
+                    raise TypeError(f"out[{k}] is not a GPU array")
+                if g.dtype != dtypes[k] or g.shape != shapes[k]:
+                    raise ValueError(f"out[{k}] must be {dtypes[k].name} of shape {shapes[k]}, not {g.dtype.name} "
+                                     f"of shape {g.shape}")
+                _check_device(prog, g, f"out[{k}]")
+                keep.append(g)
+                layout[k].array.data = g.ptr or None
+        else:
+            make = _gpu.allocator(prog, gpus[0][2])
+            arrays = [make(shapes[k], dtypes[k]) for k in range(n)]
+            for k, a in enumerate(arrays):
+                layout[k].array.data = _gpu.array_of(a)[0] or None
+        for k in range(n):  # an empty output still needs an address
+            if not layout[k].array.data:
+                layout[k].array.data = 1
+        result = Value()
+        st = lib.dpp_run_device(prog._prog, name, values, nargs, layout, n, ctypes.byref(result))
+        if st != 0:
+            raise RuntimeError(lib.dpp_last_error(prog._ctx).decode(), STATUS.get(st))
+        owner = _Owner(result)
+        return _from_device_value(owner.value, iter(zip(arrays, shapes)), owner)
 
 
 class _Owner:
@@ -168,13 +230,31 @@ class _Owner:
         lib.dpp_value_free(ctypes.byref(self.value))
 
 
-def _to_value(arg, kind, what, keep):
+def _check_device(prog, g, what):
+    gpu = lib.dpp_context_gpu(prog._ctx)
+    if g.device is not None and g.device != gpu:
+        raise ValueError(f"{what} is on GPU {g.device}, and the program runs on GPU {gpu} (DPP_CUDA_DEVICE)")
+
+
+def _from_device_value(v, arrays, owner):
+    """The result of a device run: its arrays are the given ones, in order
+    (cut to the run's length where the program computed it)."""
+    if v.kind == 2:
+        return tuple(_from_device_value(v.items[j], arrays, owner) for j in range(v.count))
+    if v.kind == 0:
+        return _from_value(v, owner)
+    obj, shape = next(arrays)
+    got = tuple(v.array.shape[d] for d in range(v.array.ndim)) + shape[v.array.ndim:]
+    return obj if got == shape else _gpu.view(obj, got)
+
+
+def _to_value(arg, kind, what, keep, gpus=None):
     if kind[0] == "tuple":
         if not isinstance(arg, (tuple, list)) or len(arg) != len(kind[1]):
             raise TypeError(f"{what} must be a tuple of {len(kind[1])} values")
         items = (Value * len(kind[1]))()
         for j, (a, k) in enumerate(zip(arg, kind[1])):
-            items[j] = _to_value(a, k, f"{what}.{j}", keep)
+            items[j] = _to_value(a, k, f"{what}.{j}", keep, gpus)
         keep.append(items)
         v = Value()
         v.kind, v.count, v.items = 2, len(kind[1]), ctypes.cast(items, ctypes.POINTER(Value))
@@ -202,8 +282,13 @@ def _to_value(arg, kind, what, keep):
     dtype, width = _scalar_dtype(elem)
     if dtype is None:
         raise TypeError(f"{what}: arrays of {elem} cannot be passed from Python")
-    a = _as_host_array(arg, what)
     want = np.dtype(DTYPES[dtype][0])
+    if gpus is not None:
+        g = _gpu.gpu_array(arg, what)
+        gpus.append((g is not None, what, arg, g))
+        if g is not None:
+            return _device_value(g, rank, width, dtype, want, what, keep)
+    a = _as_host_array(arg, what)
     if a.dtype != want:
         raise TypeError(f"{what} must be an array of {want.name}, not {a.dtype.name}")
     ndim = rank + (width > 1)
@@ -221,14 +306,30 @@ def _to_value(arg, kind, what, keep):
     return lib.dpp_array(ctypes.byref(n))
 
 
+def _device_value(g, rank, width, dtype, want, what, keep):
+    if g.dtype != want:
+        raise TypeError(f"{what} must be an array of {want.name}, not {g.dtype.name}")
+    ndim = rank + (width > 1)
+    if len(g.shape) != ndim or (width > 1 and g.shape[-1] != width):
+        shape = "".join("[n]" for _ in range(rank)) + (f" x {width}" if width > 1 else "")
+        raise ValueError(f"{what} must have {ndim} dimensions ({shape}), not shape {g.shape}")
+    keep.append(g)
+    n = Npy()
+    n.dtype, n.ndim, n.count = dtype, ndim, int(np.prod(g.shape, dtype=np.int64))
+    for d, e in enumerate(g.shape):
+        n.shape[d] = e
+    n.data = g.ptr if n.count else None
+    return lib.dpp_array(ctypes.byref(n))
+
+
 def _as_host_array(arg, what):
     if isinstance(arg, np.ndarray):
         return arg
     if hasattr(arg, "__dlpack_device__"):
         device, _ = arg.__dlpack_device__()
         if device != 1:  # kDLCPU
-            raise TypeError(f"{what} is on a device (DLPack device type {device}); this binding takes host "
-                            f"arrays so far: move it to the CPU first")
+            raise TypeError(f"{what} is on a device (DLPack device type {device}); a program compiled for "
+                            f"the CPU takes host arrays: move it to the CPU, or compile with target='cuda'")
         return np.from_dlpack(arg)  # no copy
     return np.asarray(arg)
 

@@ -99,5 +99,33 @@ _declare("dpp_round_to", c_double, c_int, c_double)
 _declare("dpp_array", Value, ctypes.POINTER(Npy))
 _declare("dpp_value_free", None, ctypes.POINTER(Value))
 _declare("dpp_run", c_int, c_void_p, c_char_p, ctypes.POINTER(Value), c_int, ctypes.POINTER(Value))
+_declare("dpp_run_device", c_int, c_void_p, c_char_p, ctypes.POINTER(Value), c_int, ctypes.POINTER(Value), c_int,
+         ctypes.POINTER(Value))
+_declare("dpp_result_arrays", c_int, c_void_p, c_char_p, ctypes.POINTER(Value), c_int, ctypes.POINTER(Value), c_int)
+_declare("dpp_device_alloc", c_int, c_void_p, c_size_t, ctypes.POINTER(ctypes.c_uint64))
+_declare("dpp_device_free", c_int, c_void_p, ctypes.c_uint64)
+_declare("dpp_context_gpu", c_int, c_void_p)
+_declare("dpp_cuda_device_count", c_int)
 _declare("dpp_get_stats", None, c_void_p, ctypes.POINTER(Stats))
 _declare("dpp_reset_stats", None, c_void_p)
+
+
+# DLPack (dlpack.h, version 0.8: the capsule named "dltensor")
+class DLDevice(ctypes.Structure):
+    _fields_ = [("device_type", ctypes.c_int32), ("device_id", ctypes.c_int32)]
+
+
+class DLDataType(ctypes.Structure):
+    _fields_ = [("code", ctypes.c_uint8), ("bits", ctypes.c_uint8), ("lanes", ctypes.c_uint16)]
+
+
+class DLTensor(ctypes.Structure):
+    _fields_ = [("data", c_void_p), ("device", DLDevice), ("ndim", ctypes.c_int32), ("dtype", DLDataType),
+                ("shape", ctypes.POINTER(c_int64)), ("strides", ctypes.POINTER(c_int64)),
+                ("byte_offset", ctypes.c_uint64)]
+
+
+capsule_pointer = ctypes.pythonapi.PyCapsule_GetPointer
+capsule_pointer.restype, capsule_pointer.argtypes = c_void_p, [ctypes.py_object, c_char_p]
+capsule_valid = ctypes.pythonapi.PyCapsule_IsValid
+capsule_valid.restype, capsule_valid.argtypes = c_int, [ctypes.py_object, c_char_p]

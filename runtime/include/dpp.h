@@ -270,6 +270,28 @@ dpp_status dpp_run_device(dpp_program *program, const char *entry, const dpp_val
  * returns, as its texture objects are made and freed by the run. */
 dpp_status dpp_run_async(dpp_program *program, const char *entry, const dpp_value *args, int nargs,
                          dpp_value *outputs, int noutputs);
+/* Compiled targets: the arrays of an entry's result for these arguments, as
+ * dpp_run_device and dpp_run_into take them (in order; scalar parts left
+ * out): arrays[0..max) are set to arrays with their dtype, ndim, shape and
+ * count and no data (a vector element type's width is the last extent; a
+ * part whose length the program computes is at its bound's length).
+ * Returns how many arrays the result has (more than max: only max are
+ * described), or -1 with the message in dpp_last_error (a wrong entry or
+ * argument; an array of tuples, which no dtype describes).  Compiles the
+ * entry if it has not run yet; runs nothing. */
+int dpp_result_arrays(dpp_program *program, const char *entry, const dpp_value *args, int nargs,
+                      dpp_value *arrays, int max);
+
+/* CUDA: device memory on the context's GPU (cuMemAlloc in the primary
+ * context the runs use), for callers with no allocator of their own, such
+ * as a binding's result arrays; *ptr is a CUdeviceptr, given back with
+ * dpp_device_free (before the context goes). */
+dpp_status dpp_device_alloc(dpp_context *context, size_t bytes, uint64_t *ptr);
+dpp_status dpp_device_free(dpp_context *context, uint64_t ptr);
+/* CUDA: the driver's number of the GPU the context runs on; -1 for the
+ * other targets. */
+int dpp_context_gpu(const dpp_context *context);
+
 /* Waits for the runs dpp_run_async queued on this context. */
 dpp_status dpp_sync(dpp_context *context);
 

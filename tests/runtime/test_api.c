@@ -24,7 +24,8 @@ static const char program[] =
     "entry stats(x: [n]f32) -> (f32, [n]f32) = (reduce(add, x), scan(add, x))\n"
     "entry count(x: [n]i32) -> i32 = reduce(addi, map(|v| v * v, x))\n"
     "entry pick(x: [n]f32, i: i32) -> f32 = x[i]\n"
-    "entry pairs(n: i32) -> [n](f32, i32) = map(|i| (f32(i) * 0.5, i * 2), iota(n))\n";
+    "entry pairs(n: i32) -> [n](f32, i32) = map(|i| (f32(i) * 0.5, i * 2), iota(n))\n"
+    "entry two(x: [n]f32) -> ([n]f32, [n][2]i32) = (scan(add, x), map(|v| map(|k| k, iota(2)), x))\n";
 
 static dpp_npy array_f32(int64_t n, float start)
 {
@@ -377,6 +378,59 @@ static void test_tuple_results(void **state)
     dpp_context_destroy(c);
 }
 
+/* dpp_result_arrays describes the arrays dpp_run_into and dpp_run_device
+ * take, and runs nothing; the device memory calls say which target they need */
+static void test_result_arrays(void **state)
+{
+    (void)state;
+    dpp_context *c = context(DPP_TARGET_CPU, 0);
+    dpp_program *p = compile(c);
+    dpp_npy x = array_f32(10, 1.0f);
+    dpp_value arg = dpp_array(&x), a[4];
+    memset(a, 0x5a, sizeof a);
+    assert_int_equal(dpp_result_arrays(p, "stats", &arg, 1, a, 4), 1); /* the scalar part left out */
+    assert_int_equal(a[0].kind, DPP_VALUE_ARRAY);
+    assert_int_equal(a[0].array.dtype, DPP_F32);
+    assert_int_equal(a[0].array.ndim, 1);
+    assert_int_equal(a[0].array.shape[0], 10);
+    assert_int_equal(a[0].array.count, 10);
+    assert_null(a[0].array.data);
+    dpp_value n = dpp_int(DPP_I32, 7);
+    memset(a, 0x5a, sizeof a);
+    assert_int_equal(dpp_result_arrays(p, "two", &arg, 1, a, 1), 2); /* more than max: only max described */
+    assert_int_equal(a[0].array.dtype, DPP_F32);
+    assert_int_equal(a[1].kind, 0x5a5a5a5a);
+    assert_int_equal(dpp_result_arrays(p, "two", &arg, 1, a, 4), 2);
+    assert_int_equal(a[1].array.dtype, DPP_I32);
+    assert_int_equal(a[1].array.ndim, 2);
+    assert_int_equal(a[1].array.shape[0], 10);
+    assert_int_equal(a[1].array.shape[1], 2);
+    assert_int_equal(a[1].array.count, 20);
+    /* an array of tuples has no dtype */
+    assert_int_equal(dpp_result_arrays(p, "pairs", &n, 1, a, 4), -1);
+    assert_non_null(strstr(dpp_last_error(c), "array of tuples"));
+    assert_int_equal(dpp_result_arrays(p, "count", &arg, 1, NULL, 0), -1); /* x is f32, count takes i32 */
+    assert_non_null(strstr(dpp_last_error(c), "argument 1"));
+    assert_int_equal(dpp_result_arrays(p, "saxpy", &arg, 1, a, 4), -1);
+    assert_int_equal(dpp_result_arrays(p, "nope", &arg, 1, a, 4), -1);
+    assert_non_null(strstr(dpp_last_error(c), "no entry point 'nope'"));
+    assert_int_equal(dpp_result_arrays(p, "stats", &arg, 1, NULL, 3), -1);
+    uint64_t ptr = 1;
+    assert_int_equal(dpp_device_alloc(c, 16, &ptr), DPP_ERROR_UNSUPPORTED);
+    assert_int_equal(ptr, 0);
+    assert_int_equal(dpp_device_free(c, 0), DPP_ERROR_UNSUPPORTED);
+    assert_int_equal(dpp_context_gpu(c), -1);
+    free(x.data);
+    dpp_program_free(p);
+    dpp_context_destroy(c);
+    dpp_context *ci = context(DPP_TARGET_INTERP, 0);
+    dpp_program *pi = compile(ci);
+    assert_int_equal(dpp_result_arrays(pi, "pairs", &n, 1, a, 4), -1);
+    assert_non_null(strstr(dpp_last_error(ci), "compiled targets"));
+    dpp_program_free(pi);
+    dpp_context_destroy(ci);
+}
+
 /* float64 on the CPU: the program compiled with every f32 made f64; f32
  * arguments are widened, results come back as f64, and a scan of 0.1s
  * stays within double rounding where the f32 one drifts */
@@ -564,7 +618,7 @@ int main(int argc, char **argv)
         cmocka_unit_test(test_saxpy_interp), cmocka_unit_test(test_saxpy_cpu),
         cmocka_unit_test(test_entry_params), cmocka_unit_test(test_type_bindings), cmocka_unit_test(test_const_bindings),
         cmocka_unit_test(test_small_stack), cmocka_unit_test(test_op_checks), cmocka_unit_test(test_api_misuse),
-        cmocka_unit_test(test_tuple_results), cmocka_unit_test(test_float64_cpu),
+        cmocka_unit_test(test_tuple_results), cmocka_unit_test(test_result_arrays), cmocka_unit_test(test_float64_cpu),
         cmocka_unit_test(test_errors), cmocka_unit_test(test_two_threads),
     };
     const struct CMUnitTest threads[] = {cmocka_unit_test(test_two_threads)};
