@@ -98,11 +98,59 @@ DPP_FN R name(const T *v, int64_t nz, int64_t ny, int64_t nx, P p) \
     R c0 = c00 + t[1] * (c01 - c00), c1 = c10 + t[1] * (c11 - c10); \
     return c0 + t[2] * (c1 - c0); \
 }
+/* For integer voxels, the same bits with the same corner steps in every
+ * lane: the cell's lowest corner is at most n - 2 along an axis of two or
+ * more points, so that every lane reads its eight corners at one offset
+ * plus the same four steps (1, nx, nx ny, nx ny + nx), in bounds whether
+ * or not the position is inside (the result is selected after), and the
+ * loads need no per-lane base or steps.  On the last point of an axis
+ * dpp_sample blends that point with itself, here with the point before at
+ * weight 1: along x, v0 + 1 * (v1 - v0) is v1 exactly (integers below
+ * 2^24, their difference exact); along y and z, whose operands are blends,
+ * the blend of the last point's side is selected as it is (dpp_sample's
+ * c + 0 * 0, c being at least +0). */
+#define DPP_SAMPLE_PK_INT(name, T, R, S, P) \
+DPP_FN R name(const T *v, int64_t nz, int64_t ny, int64_t nx, P p) \
+{ \
+    static const T zero_[1]; \
+    const int empty_ = nx == 0 || ny == 0 || nz == 0; \
+    const T *vv = empty_ ? zero_ : v; \
+    const int64_t n[3] = {empty_ ? 1 : nx, empty_ ? 1 : ny, empty_ ? 1 : nz}; \
+    int32_t i0[3], last[3]; \
+    R t[3]; \
+    int inside = !empty_; \
+    for (int a = 0; a < 3; a++) { \
+        R x = p.v[a]; \
+        inside &= x >= (R)-0.5 && (double)x <= (double)n[a] - 0.5; \
+        const R top = (R)(n[a] - 1); \
+        R c = fmin##S(fmax##S(x, (R)0), top); \
+        R f = fmin##S(floor##S(c), (R)(n[a] >= 2 ? n[a] - 2 : 0)); \
+        i0[a] = (int32_t)fmin##S(f, (R)2147483520.0f); \
+        last[a] = n[a] >= 2 && c == top; \
+        t[a] = c - f; \
+    } \
+    const int64_t plane = n[0] * n[1]; \
+    const int64_t dx = n[0] >= 2, dy = n[1] >= 2 ? n[0] : 0, dz = n[2] >= 2 ? plane : 0; \
+    const int64_t o = (int64_t)i0[2] * plane + (int64_t)(uint32_t)i0[1] * (int64_t)(uint32_t)n[0] + i0[0]; \
+    const T *s0 = vv + o, *s1 = s0 + dy, *s2 = s0 + dz, *s3 = s2 + dy; \
+    const R v000 = (R)DPP_RO(s0[0]), v001 = (R)DPP_RO(s0[dx]); \
+    const R v010 = (R)DPP_RO(s1[0]), v011 = (R)DPP_RO(s1[dx]); \
+    const R v100 = (R)DPP_RO(s2[0]), v101 = (R)DPP_RO(s2[dx]); \
+    const R v110 = (R)DPP_RO(s3[0]), v111 = (R)DPP_RO(s3[dx]); \
+    R c00 = v000 + t[0] * (v001 - v000), c01 = v010 + t[0] * (v011 - v010); \
+    R c10 = v100 + t[0] * (v101 - v100), c11 = v110 + t[0] * (v111 - v110); \
+    R c0 = last[1] ? c01 : c00 + t[1] * (c01 - c00), c1 = last[1] ? c11 : c10 + t[1] * (c11 - c10); \
+    const R r = last[2] ? c1 : c0 + t[2] * (c1 - c0); \
+    return inside ? r : (R)0; \
+}
 #define DPP_SAMPLES_PK(name, T, LOAD) \
     DPP_SAMPLE_PK(dpp_sample_pk_##name, T, LOAD, float, f, dpp_f32x3) \
     DPP_SAMPLE_PK(dpp_sample_pk64_##name, T, LOAD, double, , dpp_f64x3)
-DPP_SAMPLES_PK(f32, float, DPP_LOAD) DPP_SAMPLES_PK(f64, double, DPP_LOAD) DPP_SAMPLES_PK(u8, uint8_t, DPP_LOAD)
-DPP_SAMPLES_PK(u16, uint16_t, DPP_LOAD) DPP_SAMPLES_PK(f16, dpp_f16, DPP_LOAD_H)
+#define DPP_SAMPLES_PK_INT(name, T) \
+    DPP_SAMPLE_PK_INT(dpp_sample_pk_##name, T, float, f, dpp_f32x3) \
+    DPP_SAMPLE_PK_INT(dpp_sample_pk64_##name, T, double, , dpp_f64x3)
+DPP_SAMPLES_PK(f32, float, DPP_LOAD) DPP_SAMPLES_PK(f64, double, DPP_LOAD) DPP_SAMPLES_PK_INT(u8, uint8_t)
+DPP_SAMPLES_PK_INT(u16, uint16_t) DPP_SAMPLES_PK(f16, dpp_f16, DPP_LOAD_H)
 
 /* dpp_lookup_pos_* with a 32-bit index (tables have fewer than 2^31 entries) */
 #define DPP_LOOKUP_POS_PK(E, R, S) \

@@ -99,6 +99,20 @@ CASES = [
     ("samples in and outside the volume", "entry e(x: [n]f32, v: [d][d][d]f32, k: i32) -> [n]f32 = map(|a| "
      "reduce(add, map(|j| sample(v, f32x3(a * 9.0 - 2.0, f32(j) * 0.7 - 1.0, a)), iota(k))), x)",
      {"v": np.arange(125, dtype=np.float32).reshape(5, 5, 5) * 0.5, "k": "11"}),
+    # integer voxels take every lane's corners at the same steps (the last
+    # point of an axis blended with the one before): positions on the last
+    # points, between them and the box's edge, past it, and axes of 1 point
+    ("u8 samples on the last points", "entry e(x: [n]f32, v: [d][h][w]u8, k: i32) -> [n]f32 = map(|a| "
+     "reduce(add, map(|j| sample(v, f32x3(a * 4.7 - 0.6 + f32(j) * 0.37, f32(j) * 0.31 - 0.4 + a, "
+     "a * 3.3 - 0.4)), iota(k))), x)",
+     {"v": np.random.default_rng(5).integers(0, 256, (3, 2, 4)).astype(np.uint8), "k": "11"}),
+    ("u16 samples, an axis of one point", "entry e(x: [n]f32, v: [d][h][w]u16, k: i32) -> [n]f32 = map(|a| "
+     "reduce(add, map(|j| sample(v, f32x3(a * 5.3 - 0.45, f32(j) * 0.29 - 0.5, f32(j % 3) * 0.61 - 0.3 + a)), "
+     "iota(k))), x)",
+     {"v": np.random.default_rng(6).integers(0, 65536, (2, 1, 5)).astype(np.uint16), "k": "9"}),
+    ("u8 samples of one voxel", "entry e(x: [n]f32, v: [d][h][w]u8, k: i32) -> [n]f32 = map(|a| "
+     "reduce(add, map(|j| sample(v, f32x3(a - 0.5, f32(j) * 0.25 - 0.75, 0.0)), iota(k))), x)",
+     {"v": np.array([[[200]]], np.uint8), "k": "7"}),
     ("a loop inside the element", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| reduce(add, map(|j| "
      "loop (s = a) for i < 3 do s * 0.5 + f32(i), iota(k))), x)", {"k": "5"}),
     ("exp", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| reduce(add, map(|j| exp(a * f32(j) - 40.0), "
