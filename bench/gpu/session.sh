@@ -1,7 +1,7 @@
 #!/bin/bash
-# One GPU call of the open measurements, under ten minutes: the
-# isosurfaces (bench/gpu/iso.sh, which builds the CUDA configuration), the
-# Python binding against the C API (bench/gpu/python.sh), the unstructured
+# One GPU call of the open measurements, under ten minutes: the Python
+# binding against the C API (bench/gpu/python.sh, which builds the CUDA
+# configuration), the isosurfaces (bench/gpu/iso.sh), the unstructured
 # renderer (bench/gpu/unstructured.sh) and the toolbox against CUB and
 # PyTorch (bench/gpu/toolbox.sh).  Each step's logs go to a folder of its
 # own, and OUT_DIR/results.tgz is rewritten after every step (images left
@@ -20,8 +20,8 @@ step() {
   echo "$name: exit $?, $((SECONDS - t0)) s" >>"$work/steps.txt"
   bundle
 }
-step iso bash bench/gpu/iso.sh "$lexer" "$work/iso" "$nifti" 5 build-gpu
 step python bash bench/gpu/python.sh "$lexer" "$work/python" build-gpu 50
+step iso bash bench/gpu/iso.sh "$lexer" "$work/iso" "$nifti" 5 build-gpu
 step unstructured bash bench/gpu/unstructured.sh build-gpu "$work/unstructured"
 # the toolbox rewrites OUT_DIR/toolbox.tgz itself after each of its steps
 step toolbox bash bench/gpu/toolbox.sh "$lexer" "$out" 30 20,24,28
