@@ -37,5 +37,6 @@ def transfer_function(tf: Any = ...) -> np.ndarray: ...
 def render(volume: Any, method: str = ..., size: Tuple[int, int] = ..., *, spacing: Sequence[float] = ...,
            tf: Any = ..., value_range: Optional[Tuple[float, float]] = ..., azimuth: float = ...,
            elevation: float = ..., distance: float = ..., fov: float = ..., up: str = ..., step: float = ...,
-           density: float = ..., background: Sequence[float] = ..., tiles: int = ..., brick: Optional[int] = ...,
+           density: float = ..., background: Sequence[float] = ..., tiles: int = ...,
+           brick: Union[int, str, None] = ...,
            target: str = ..., float64: bool = ...) -> np.ndarray: ...

@@ -36,11 +36,14 @@ def _renderers_dir():
     raise FileNotFoundError("dpp.render: render.dpp not found; set DPP_RENDERERS to the renderers folder")
 
 
-def _program(target, voxel, float64):
-    key = (target, voxel, float64)
+def _program(target, voxel, float64, skip):
+    key = (target, voxel, float64, skip)
     if key not in _programs:
         path = os.path.join(_renderers_dir(), "render.dpp")
-        _programs[key] = _compile(path, target=target, types={"Voxel": voxel}, float64=float64, check_ops="off")
+        # without skipping, SKIP is bound to false (as dpprender --no-skip):
+        # no sample computes a brick
+        types = {"Voxel": voxel} if skip else {"Voxel": voxel, "SKIP": "false"}
+        _programs[key] = _compile(path, target=target, types=types, float64=float64, check_ops="off")
     return _programs[key]
 
 
@@ -84,7 +87,7 @@ def _cross(a, b):
 
 def render(volume, method="sr", size=(512, 512), *, spacing=(1.0, 1.0, 1.0), tf="gray", value_range=None,
            azimuth=30.0, elevation=20.0, distance=1.6, fov=30.0, up="y", step=0.5, density=1.0,
-           background=(0.0, 0.0, 0.0), tiles=4, brick=8, target="cpu", float64=False):
+           background=(0.0, 0.0, 0.0), tiles=4, brick="auto", target="cpu", float64=False):
     """Renders volume ([nz][ny][nx] of uint8, uint16, float16 or float32,
     x the fastest axis) with method "sr", "tsr", "aor" or "over" and
     returns the linear image, float32 [h][w][3] (float64 with float64=True).
@@ -95,7 +98,8 @@ def render(volume, method="sr", size=(512, 512), *, spacing=(1.0, 1.0, 1.0), tf=
     function's [0, 1] spans (default: the volume's range), the orbit angles
     in degrees, distance in volume diagonals, fov vertical, up the axis that
     is up on screen, step in voxels, brick the empty-space skipping brick
-    (None: none)."""
+    (None: none; "auto", as dpprender: 8 on the GPU, none on the CPU, where
+    the brick test costs more than the samples it saves)."""
     vol = np.asarray(volume)
     if vol.dtype not in _VOXEL:
         raise TypeError(f"the volume must be uint8, uint16, float16 or float32, not {vol.dtype}")
@@ -119,7 +123,13 @@ def render(volume, method="sr", size=(512, 512), *, spacing=(1.0, 1.0, 1.0), tf=
         raise ValueError(f"voxel (x {bad[2]}, y {bad[1]}, z {bad[0]}) is not finite; dpp renders finite volumes only")
     table = transfer_function(tf)
     lo, hi = (float(vol.min()), float(vol.max())) if value_range is None else map(float, value_range)
-    prog = _program(target, _VOXEL[vol.dtype], float64)
+    if isinstance(brick, str):
+        if brick != "auto":
+            raise ValueError(f"brick is a brick size, None or 'auto', not {brick!r}")
+        brick = 8 if target == "cuda" else None
+    elif brick is not None and not (isinstance(brick, (int, np.integer)) and brick >= 0):
+        raise ValueError(f"brick is a brick size (0: none), None or 'auto', not {brick!r}")
+    prog = _program(target, _VOXEL[vol.dtype], float64, bool(brick))
     n = [float(vol.shape[2]), float(vol.shape[1]), float(vol.shape[0])]
     centre = [(n[i] - 1) / 2 * sp[i] for i in range(3)]
     sz = [n[i] * sp[i] for i in range(3)]

@@ -68,6 +68,18 @@ def test_render_errors():
         dpp.render(np.full((6, 6, 6), 200, np.uint8), size=(8, 8), tf=hot)
 
 
+def test_brick_choices_give_the_same_image():
+    z, y, x = np.meshgrid(np.arange(14), np.arange(12), np.arange(10), indexing="ij")
+    vol = np.where((x - 5) ** 2 + (y - 6) ** 2 + (z - 7) ** 2 < 16, 220, 0).astype(np.uint8)
+    auto = dpp.render(vol, "sr", (24, 20))  # on the CPU: no skipping, SKIP bound to false
+    assert auto.max() > 0
+    for brick in (None, 0, 4, 64):
+        assert np.array_equal(dpp.render(vol, "sr", (24, 20), brick=brick), auto), brick
+    for bad in ("big", -1, 2.5):
+        with pytest.raises(ValueError, match="brick is a brick size"):
+            dpp.render(vol, "sr", (24, 20), brick=bad)
+
+
 def test_render_procedural_volume_shape():
     img = dpp.render(np.linspace(0, 1, 8 ** 3, dtype=np.float32).reshape(8, 8, 8), "sr", (16, 12), tf="mri")
     assert img.shape == (12, 16, 3) and np.isfinite(img).all() and img.max() > 0
