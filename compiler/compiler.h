@@ -352,6 +352,11 @@ typedef struct {
 /* Puts each HOST_DATA slot at its bound (evaluated from the slots before
  * it), as the runtime does before a run and the plan does for its sizes. */
 void ir_init_data_hosts(const IrProgram *ir, HostValue *hosts);
+/* Whether e's value before a run, with every HOST_DATA slot at its bound
+ * (ir_init_data_hosts), bounds its value in the run: each slot it reads has
+ * a bound made of inputs and of such slots (a filter's count does; a
+ * reduce's value has no bound). */
+bool ir_bounded_before_run(const IrProgram *ir, const IrExpr *e);
 /* Whether e's value depends on a HOST_DATA slot; *node (if given) gets the
  * node of the last such slot in order. */
 bool ir_uses_data_host(const IrProgram *ir, const IrExpr *e, const IrNode **node);

@@ -476,6 +476,41 @@ static void data_use(const IrExpr *e, void *ctx)
     ir_each_child(e, data_use, ctx);
 }
 
+typedef struct {
+    const IrProgram *ir;
+    int depth;
+    bool known;
+} BoundUse;
+
+/* every HOST_DATA slot e reads has a bound made, in turn, of the inputs and
+ * of such slots (a filter's count, bounded by its input's length); a size a
+ * reduce computes has none */
+static void bound_use(const IrExpr *e, void *ctx)
+{
+    BoundUse *u = ctx;
+    if (!u->known)
+        return;
+    if (e->kind == X_HOST && u->ir->hosts[e->as.host].kind == HOST_DATA) {
+        const IrExpr *bound = u->ir->hosts[e->as.host].bound;
+        if (!bound || u->depth > 64) {
+            u->known = false;
+            return;
+        }
+        u->depth++;
+        bound_use(bound, ctx);
+        u->depth--;
+    }
+    ir_each_child(e, bound_use, ctx);
+}
+
+bool ir_bounded_before_run(const IrProgram *ir, const IrExpr *e)
+{
+    BoundUse u = {ir, 0, true};
+    if (e)
+        bound_use(e, &u);
+    return u.known;
+}
+
 bool ir_uses_data_host(const IrProgram *ir, const IrExpr *e, const IrNode **node)
 {
     DataUse u = {ir, NULL, false};

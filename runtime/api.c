@@ -877,9 +877,18 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
                                                      "dpp_run_device", o + 1);
                 break;
             }
-            bool computed = false;
-            for (int d = 0; d < n->naxes; d++)
-                computed |= ir_uses_data_host(ir, ir->axes[ir_find(ir, n->axes[d])].extent, NULL);
+            bool computed = false, bounded = true;
+            for (int d = 0; d < n->naxes; d++) {
+                const IrExpr *extent = ir->axes[ir_find(ir, n->axes[d])].extent;
+                computed |= ir_uses_data_host(ir, extent, NULL);
+                bounded &= ir_bounded_before_run(ir, extent);
+            }
+            if (!bounded) {
+                bad = fail(c, DPP_ERROR_UNSUPPORTED, "%s: part %d of the result has a length made from a size the "
+                                                     "program computes (a reduce's), with no bound known before the "
+                                                     "run to give its array at; dpp_run returns it", fn, o + 1);
+                break;
+            }
             if (computed && mode != RUN_DEVICE && mode != RUN_QUEUED && mode != RUN_LAYOUT) {
                 bad = fail(c, DPP_ERROR_ARGUMENT, "%s: part %d of the result has a length the program computes (a "
                                                   "filter's), known only after the run; use dpp_run", fn, o + 1);

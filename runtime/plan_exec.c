@@ -236,6 +236,16 @@ static bool read_sizes(Exec *X, const IrKernel *k)
         X->computed[k->hist->count_host] = true;
     if (!changed)
         return true;
+    /* what a filter not yet run keeps is at its bound, which may be a
+     * length known only now (a filter over iota(m), m a reduce's) */
+    for (int h = 0; h < ir->nhosts; h++) {
+        const IrHost *host = &ir->hosts[h];
+        HostValue v;
+        if (host->kind != HOST_DATA || X->computed[h] || !host->bound ||
+            !ir_host_eval(ir, host->bound, X->hosts, &v))
+            continue;
+        X->hosts[h] = (HostValue){.i = {v.i[0]}, .f = {(double)v.i[0]}};
+    }
     /* the zips of lengths now known */
     if (!check_extents(X, -1))
         return false;

@@ -26,6 +26,8 @@ entry scale(v: f32x3, p: [n]f32x3) -> [n]f32x3 = map(|q| q * v, p)
 entry total(x: [n]f32) -> f32 = reduce(add, x)
 entry positive(x: [n]f32) -> [_]f32 = filter(|v| v > 0.0, x)
 entry grid(h: i32, w: i32) -> [h][w]i32 = map(|i, j| i * w + j, iota(h, w))
+entry evens(x: [n]i32) -> [_]i32 = filter(|s| s % 2 == 0, iota(reduce(addi, x)))
+entry twice(x: [n]f32) -> [_]f32 = filter(|v| v > 0.0, filter(|v| v < 5.0, x))
 """
 
 
@@ -114,6 +116,11 @@ def test_scalars_vectors_tuples_and_computed_lengths(prog):
     kept = prog.positive(Cai(f32(100)))
     assert isinstance(kept, dpp.DeviceArray) and kept.shape == (0,)
     assert prog.sums(Cai(np.zeros(0, np.int32)))[1].shape == (0,)
+    # a filter of a filter is bounded by the input's length; a filter over
+    # iota of a reduce's value has no bound before the run to give its array at
+    assert prog.twice(Cai(f32(50))).shape == (0,)
+    with pytest.raises(dpp.RuntimeError, match="no bound known before the run"):
+        prog.evens(Cai(np.ones(4, np.int32)))
 
 
 def test_misuse_is_a_clear_error(prog):

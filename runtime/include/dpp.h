@@ -251,7 +251,10 @@ dpp_status dpp_run_into(dpp_program *program, const char *entry, const dpp_value
  * for pipelines whose data stays on the GPU.  A part of the result whose
  * length the program computes (a filter's) is given at its bound's length
  * (the filter's input's) and holds the result at its start; the program
- * returns the length too (len) where the caller needs it. */
+ * returns the length too (len) where the caller needs it.  A part whose
+ * length comes from a size the program computes with no bound before the
+ * run (iota(m) with m a reduce's value) cannot be given: DPP_ERROR_UNSUPPORTED
+ * (dpp_run returns it). */
 dpp_status dpp_run_device(dpp_program *program, const char *entry, const dpp_value *args, int nargs,
                           dpp_value *outputs, int noutputs, dpp_value *result);
 
