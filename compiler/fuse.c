@@ -485,7 +485,9 @@ static IrKernel *new_kernel(Fuse *F, IrNode *n)
 typedef struct {
     Fuse *F;
     IrNode *consumer;
-    const char *reason;
+    const char *reason; /* why it is not in the kernel of `tried` */
+    int tried;          /* the kernel it tried to join (its last producer's), -1 for none */
+    bool no_fuse;
 } Mark;
 
 static void add_boundary(IrProgram *ir, IrNode *producer, IrNode *consumer, const char *reason)
@@ -515,7 +517,12 @@ static void mark_read(const IrExpr *r, void *ctx)
         return;
     if (x->kernel != M->consumer->kernel) {
         x->materialised = true;
-        add_boundary(M->F->ir, x, M->consumer, M->reason);
+        /* a producer in an earlier kernel than the one tried is in memory
+         * whatever kept the consumer out of that one */
+        const bool earlier = !M->no_fuse && M->tried >= 0 && x->kernel < M->tried;
+        add_boundary(M->F->ir, x, M->consumer,
+                     earlier ? "it is computed by an earlier kernel than the last one its reader reads from"
+                             : M->reason);
     }
 }
 
@@ -875,8 +882,9 @@ void ir_fuse(IrProgram *ir)
         IrKernel *joined = NULL;
         const char *reason = "--no-fuse materialises every operation";
         char why[300] = "";
+        int maxk = -1;
         if (!options.no_fuse) {
-            int maxk = max_producer_kernel(n->value);
+            maxk = max_producer_kernel(n->value);
             const IrNode *counted = data_producer(ir, n);
             if (counted && counted->kernel > maxk)
                 maxk = counted->kernel; /* after the kernel that counts */
@@ -899,7 +907,7 @@ void ir_fuse(IrProgram *ir)
         }
         if (!joined)
             new_kernel(F, n);
-        Mark M = {F, n, reason};
+        Mark M = {F, n, reason, maxk, options.no_fuse != 0};
         ir_each_read(n->value, mark_read, &M);
     }
     for (int i = 0; i < ir->noutputs; i++)
