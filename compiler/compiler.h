@@ -350,8 +350,10 @@ typedef struct {
 } HostValue;
 
 /* Puts each HOST_DATA slot at its bound (evaluated from the slots before
- * it), as the runtime does before a run and the plan does for its sizes. */
-void ir_init_data_hosts(const IrProgram *ir, HostValue *hosts);
+ * it), as the runtime does before a run and the plan does for its sizes;
+ * with known, only the slots not yet known (the runtime, after it has read
+ * some back: a bound may be made of them). */
+void ir_init_data_hosts(const IrProgram *ir, HostValue *hosts, const bool *known);
 /* Whether e's value before a run, with every HOST_DATA slot at its bound
  * (ir_init_data_hosts), bounds its value in the run: each slot it reads has
  * a bound made of inputs and of such slots (a filter's count does; a

@@ -444,10 +444,10 @@ void ir_print_plan(FILE *out, const IrProgram *ir, const Source *source, const H
     }
 }
 
-void ir_init_data_hosts(const IrProgram *ir, HostValue *hosts)
+void ir_init_data_hosts(const IrProgram *ir, HostValue *hosts, const bool *known)
 {
     for (int h = 0; h < ir->nhosts; h++) {
-        if (ir->hosts[h].kind != HOST_DATA)
+        if (ir->hosts[h].kind != HOST_DATA || (known && known[h]))
             continue;
         HostValue v;
         memset(&v, 0, sizeof v);

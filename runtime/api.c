@@ -897,9 +897,12 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
             /* on the device, such a part is given at its bound's length
              * (the computed sizes are at their bounds until the run) */
             if (computed)
-                ir_init_data_hosts(ir, hosts);
-            for (int d = 0; d < n->naxes; d++)
-                count *= ir_axis_extent(ir, n->axes[d], hosts);
+                ir_init_data_hosts(ir, hosts, NULL);
+            int64_t extent[IR_MAX_AXES];
+            for (int d = 0; d < n->naxes; d++) {
+                extent[d] = ir_axis_extent(ir, n->axes[d], hosts);
+                count *= extent[d];
+            }
             if (mode == RUN_LAYOUT) {
                 if (!dpp_dtype_of_kind(el->kind, &want)) {
                     bad = fail(c, DPP_ERROR_UNSUPPORTED, "%s: part %d of the result is an array of tuples, which "
@@ -912,7 +915,7 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
                     a->dtype = want;
                     a->ndim = n->naxes;
                     for (int d = 0; d < n->naxes; d++)
-                        a->shape[d] = ir_axis_extent(ir, n->axes[d], hosts);
+                        a->shape[d] = extent[d];
                     if (n->elem->kind == T_VEC)
                         a->shape[a->ndim++] = n->elem->width;
                     a->count = count;

@@ -238,14 +238,7 @@ static bool read_sizes(Exec *X, const IrKernel *k)
         return true;
     /* what a filter not yet run keeps is at its bound, which may be a
      * length known only now (a filter over iota(m), m a reduce's) */
-    for (int h = 0; h < ir->nhosts; h++) {
-        const IrHost *host = &ir->hosts[h];
-        HostValue v;
-        if (host->kind != HOST_DATA || X->computed[h] || !host->bound ||
-            !ir_host_eval(ir, host->bound, X->hosts, &v))
-            continue;
-        X->hosts[h] = (HostValue){.i = {v.i[0]}, .f = {(double)v.i[0]}};
-    }
+    ir_init_data_hosts(ir, X->hosts, X->computed);
     /* the zips of lengths now known */
     if (!check_extents(X, -1))
         return false;
@@ -479,7 +472,7 @@ dpp_status plan_execute(const IrProgram *ir, PlanOrder *order, const ExecBackend
     }
     /* sizes the program computes are at their bounds until computed: the
      * buffers they size are allocated for the most they can hold */
-    ir_init_data_hosts(ir, hosts);
+    ir_init_data_hosts(ir, hosts, NULL);
     for (int i = 0; i < nn; i++)
         X.bytes[i] = ir_buffer_bytes(ir, ir->nodes[i], hosts);
     for (int i = 0; i < nn; i++) {

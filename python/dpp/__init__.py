@@ -157,13 +157,13 @@ class Entry:
         values = (Value * max(1, len(args)))()
         for i, (arg, (pname, ptype)) in enumerate(zip(args, self.params)):
             values[i] = _to_value(arg, _parse_type(ptype), f"argument {i + 1} ('{pname}')", keep, gpus)
-        if gpus and len(gpus) != sum(g[0] for g in gpus) and any(g[0] for g in gpus):
-            host = [what for on_gpu, what, _, _ in gpus if not on_gpu]
-            raise TypeError(f"{self.name}: {host[0]} is a host array and others are GPU arrays; pass all of them on "
+        # on the GPU if an array argument is there, or if there are none and
+        # the results go to the arrays given
+        on_gpu = gpus is not None and (any(g[0] for g in gpus) or (not gpus and out is not None))
+        if on_gpu and not all(g[0] for g in gpus):
+            host = next(what for g_on, what, _, _ in gpus if not g_on)
+            raise TypeError(f"{self.name}: {host} is a host array and others are GPU arrays; pass all of them on "
                             f"the GPU (or all on the host)")
-        on_gpu = bool(gpus) and gpus[0][0]
-        if gpus is not None and not gpus and out is not None:
-            on_gpu = True  # no array arguments: the results go to the arrays given
         if on_gpu:
             for _, what, _, g in gpus:
                 _check_device(self.program, g, what)
@@ -208,7 +208,7 @@ class Entry:
             make = _gpu.allocator(prog, gpus[0][2])
             arrays = [make(shapes[k], dtypes[k]) for k in range(n)]
             for k, a in enumerate(arrays):
-                layout[k].array.data = _gpu.array_of(a)[0] or None
+                layout[k].array.data = _gpu.device_pointer(a) or None
         for k in range(n):  # an empty output still needs an address
             if not layout[k].array.data:
                 layout[k].array.data = 1
@@ -287,38 +287,35 @@ def _to_value(arg, kind, what, keep, gpus=None):
         g = _gpu.gpu_array(arg, what)
         gpus.append((g is not None, what, arg, g))
         if g is not None:
-            return _device_value(g, rank, width, dtype, want, what, keep)
+            _check_array(g.dtype, g.shape, rank, width, want, what)
+            keep.append(g)
+            return _array_value(dtype, g.shape, g.ptr)
     a = _as_host_array(arg, what)
-    if a.dtype != want:
-        raise TypeError(f"{what} must be an array of {want.name}, not {a.dtype.name}")
-    ndim = rank + (width > 1)
-    if a.ndim != ndim or (width > 1 and a.shape[-1] != width):
-        shape = "".join("[n]" for _ in range(rank)) + (f" x {width}" if width > 1 else "")
-        raise ValueError(f"{what} must have {ndim} dimensions ({shape}), not shape {a.shape}")
+    _check_array(a.dtype, a.shape, rank, width, want, what)
     if not a.flags.c_contiguous:
         raise ValueError(f"{what} is not C-contiguous (strides {a.strides}); pass numpy.ascontiguousarray(x)")
     keep.append(a)
-    n = Npy()
-    n.dtype, n.ndim, n.count = dtype, a.ndim, a.size
-    for d, s in enumerate(a.shape):
-        n.shape[d] = s
-    n.data = a.ctypes.data if a.size else None
-    return lib.dpp_array(ctypes.byref(n))
+    return _array_value(dtype, a.shape, a.ctypes.data)
 
 
-def _device_value(g, rank, width, dtype, want, what, keep):
-    if g.dtype != want:
-        raise TypeError(f"{what} must be an array of {want.name}, not {g.dtype.name}")
+def _check_array(got, shape, rank, width, want, what):
+    """An array of dtype got and this shape is one of rank dimensions of
+    elements of dtype want and width (a vector's, 1 for a scalar)."""
+    if got != want:
+        raise TypeError(f"{what} must be an array of {want.name}, not {got.name}")
     ndim = rank + (width > 1)
-    if len(g.shape) != ndim or (width > 1 and g.shape[-1] != width):
-        shape = "".join("[n]" for _ in range(rank)) + (f" x {width}" if width > 1 else "")
-        raise ValueError(f"{what} must have {ndim} dimensions ({shape}), not shape {g.shape}")
-    keep.append(g)
+    if len(shape) != ndim or (width > 1 and shape[-1] != width):
+        text = "".join("[n]" for _ in range(rank)) + (f" x {width}" if width > 1 else "")
+        raise ValueError(f"{what} must have {ndim} dimensions ({text}), not shape {tuple(shape)}")
+
+
+def _array_value(dtype, shape, ptr):
+    """The dpp_value of an array of dpp dtype and shape whose data is at ptr."""
     n = Npy()
-    n.dtype, n.ndim, n.count = dtype, ndim, int(np.prod(g.shape, dtype=np.int64))
-    for d, e in enumerate(g.shape):
+    n.dtype, n.ndim, n.count = dtype, len(shape), int(np.prod(shape, dtype=np.int64))
+    for d, e in enumerate(shape):
         n.shape[d] = e
-    n.data = g.ptr if n.count else None
+    n.data = ptr if n.count else None
     return lib.dpp_array(ctypes.byref(n))
 
 

@@ -31,7 +31,7 @@ _DL_DTYPES = {(0, 32): "int32", (0, 64): "int64", (1, 8): "uint8", (1, 16): "uin
 GpuArray = namedtuple("GpuArray", "ptr shape dtype device keep")
 
 
-def _check_compact(shape, strides, itemsize, what):
+def _check_compact(shape, strides, what):
     """strides (in elements, or None) are those of a C-contiguous array."""
     if strides is None:
         return
@@ -72,7 +72,7 @@ def _from_capsule(capsule, arg, what):
                         f"which no dpp type is")
     shape = tuple(t.shape[d] for d in range(t.ndim))
     strides = tuple(t.strides[d] for d in range(t.ndim)) if t.strides else None
-    _check_compact(shape, strides, 1, what)
+    _check_compact(shape, strides, what)
     ptr = (t.data or 0) + t.byte_offset
     # the capsule keeps the tensor: the producer's destructor frees it
     # when the capsule goes, as nothing here takes it over
@@ -91,18 +91,19 @@ def _from_interface(cai, arg, what):
         if any(s % dtype.itemsize for s in strides):
             raise ValueError(f"{what} has strides {tuple(strides)} bytes, not whole elements")
         strides = tuple(s // dtype.itemsize for s in strides)
-    _check_compact(shape, strides, dtype.itemsize, what)
+    _check_compact(shape, strides, what)
     return GpuArray(ptr, shape, dtype, None, arg)
 
 
-def array_of(obj):
-    """(device pointer, shape) of an array made by make_like's allocators."""
+def device_pointer(obj):
+    """The device address of an array made by an allocator() function."""
     if isinstance(obj, DeviceArray):
-        return obj.ptr, obj.shape
-    if type(obj).__module__.split(".")[0] == "torch":
-        return obj.data_ptr(), tuple(obj.shape)
-    if type(obj).__module__.split(".")[0] == "cupy":
-        return obj.data.ptr, obj.shape
+        return obj.ptr
+    root = type(obj).__module__.split(".")[0]
+    if root == "torch":
+        return obj.data_ptr()
+    if root == "cupy":
+        return obj.data.ptr
     raise AssertionError(type(obj))
 
 

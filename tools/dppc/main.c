@@ -110,7 +110,7 @@ static bool plan_hosts(const IrProgram *ir, const SizeOption *opts, int nopts, H
             ok = false;
         }
     }
-    ir_init_data_hosts(ir, hosts);
+    ir_init_data_hosts(ir, hosts, NULL);
     return ok;
 }
 
