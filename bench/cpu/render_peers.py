@@ -1,13 +1,17 @@
 #!/usr/bin/env python3
-"""The CPU renders against Halide, on the scenes `dpprender --scene` writes.
+"""The CPU renders against Halide and VTK, on the scenes `dpprender --scene`
+writes.
 
 For each scene (the procedural volume at 128^3 and 256^3, and a NIfTI
 volume such as the MRI head), 512x512: dpp's sr, over and aor, each with
-every sample in the box (--no-skip, the samples Halide takes) and with
-empty-space skipping, packets on and off; and Halide (Debian's
-python3-halide) rendering the same emission-absorption model from the
-same inputs, 16 rays in vector lanes, rows over the threads, every slot of
-every ray guarded by t < t_far as dpp's programs are.  Each image is
+every sample in the box (--no-skip, the samples Halide takes), with the
+CPU's default (no bricks; over stops at its absorbing element) and with
+empty-space skipping over bricks of 8^3 (skip="brick8"), packets on and
+off; Halide (Debian's python3-halide) rendering the same
+emission-absorption model from the same inputs, 16 rays in vector lanes,
+rows over the threads, every slot of every ray guarded by t < t_far as
+dpp's programs are; and VTK's fixed-point ray caster (see vtk_raycast).
+Each image is
 compared with dpp's float64 sr render of the scene (relative L2); every
 time is the median of the repeats.  One JSON object a measurement on
 stdout (bench, tool, method, fused, target, device, n, img, samples, ms,
@@ -29,6 +33,8 @@ import peers  # bench/cpu/peers.py, beside this file
 
 ap = peers.arguments("dpprender")
 ap.add_argument("--no-halide", action="store_true")
+ap.add_argument("--no-vtk", action="store_true")
+ap.add_argument("--peers-only", action="store_true", help="only the peers (and the reference render)")
 args = ap.parse_args()
 work = tempfile.mkdtemp()
 os.environ["HL_NUM_THREADS"] = str(args.threads)  # Halide's thread pool, in this process
@@ -179,6 +185,82 @@ def halide_sr(folder):
     return float(np.median(times)), img, ns * w * h
 
 
+def vtk_raycast(folder):
+    """VTK's vtkFixedPointVolumeRayCastMapper on the same scene: the same
+    camera, trilinear interpolation, samples 'step' apart, the transfer
+    function's colours and its kappa as opacity per unit distance
+    (1 - exp(-kappa) at unit distance, which VTK corrects to
+    1 - exp(-kappa step) per sample), with its own empty-space leaping
+    (a min/max grid) and early ray termination, on args.threads threads.
+    VTK composites colour times alpha, dpp colour times kappa step (equal
+    to first order), and reads its image back through an 8-bit frame
+    buffer, so its image differs from dpp's by more than rounding; the
+    error is reported as measured.  Needs an X display (run under
+    xvfb-run); the time is the mapper's own, the median of the repeats."""
+    from vtkmodules.util import numpy_support
+    from vtkmodules.vtkCommonCore import vtkFloatArray
+    from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPiecewiseFunction
+    from vtkmodules.vtkRenderingCore import (vtkColorTransferFunction, vtkRenderer, vtkRenderWindow, vtkVolume,
+                                             vtkVolumeProperty)
+    from vtkmodules.vtkRenderingVolume import vtkFixedPointVolumeRayCastMapper
+    import vtkmodules.vtkRenderingOpenGL2  # noqa: F401 (the render window's implementation)
+    import vtkmodules.vtkRenderingVolumeOpenGL2  # noqa: F401
+    s, vol, tf = read_scene(folder)
+    nz, ny, nx = vol.shape
+    w, h, step = int(s["w"]), int(s["h"]), float(s["step"])
+    image = vtkImageData()
+    image.SetDimensions(nx, ny, nz)
+    image.SetSpacing(*s["spacing"])
+    data = vol if vol.dtype in (np.uint8, np.uint16, np.float32) else vol.astype(np.float32)
+    arr = numpy_support.numpy_to_vtk(np.ascontiguousarray(data).ravel(), deep=True)
+    image.GetPointData().SetScalars(arr)
+    color, opacity = vtkColorTransferFunction(), vtkPiecewiseFunction()
+    vscale, voff = float(s["vscale"]), float(s["voff"])
+    for i, (r, g, b, kappa) in enumerate(tf.astype(np.float64)):
+        v = (i / max(len(tf) - 1, 1) - voff) / vscale  # the voxel value at which s is this entry's
+        color.AddRGBPoint(v, r, g, b)
+        opacity.AddPoint(v, 1.0 - np.exp(-kappa))
+    prop = vtkVolumeProperty()
+    prop.SetColor(color)
+    prop.SetScalarOpacity(opacity)
+    prop.SetScalarOpacityUnitDistance(1.0)
+    prop.SetInterpolationTypeToLinear()
+    prop.ShadeOff()
+    mapper = vtkFixedPointVolumeRayCastMapper()
+    mapper.SetInputData(image)
+    mapper.SetNumberOfThreads(args.threads)
+    mapper.AutoAdjustSampleDistancesOff()
+    mapper.SetSampleDistance(step)
+    mapper.SetImageSampleDistance(1.0)
+    volume = vtkVolume()
+    volume.SetMapper(mapper)
+    volume.SetProperty(prop)
+    ren = vtkRenderer()
+    ren.AddVolume(volume)
+    ren.SetBackground(*s["background"])
+    cam = ren.GetActiveCamera()
+    eye, fwd, up = (np.array(s[k], dtype=np.float64) for k in ("eye", "fwd", "up"))
+    cam.SetPosition(*eye)
+    cam.SetFocalPoint(*(eye + fwd))
+    cam.SetViewUp(*(up / np.linalg.norm(up)))
+    cam.SetViewAngle(2 * np.degrees(np.arctan(np.linalg.norm(up) / np.linalg.norm(fwd))))
+    ren.ResetCameraClippingRange()
+    win = vtkRenderWindow()
+    win.SetOffScreenRendering(1)
+    win.SetSize(w, h)
+    win.AddRenderer(ren)
+    win.Render()  # warm: the mapper's min/max grid and gradient tables
+    times = []
+    for _ in range(args.repeat):
+        volume.Modified()
+        win.Render()
+        times.append(mapper.GetTimeToDraw() * 1e3)
+    px = vtkFloatArray()
+    win.GetRGBAPixelData(0, 0, w - 1, h - 1, 0, px)
+    img = numpy_support.vtk_to_numpy(px).reshape(h, w, 4)[::-1, :, :3]  # rows from the top, as dpp's
+    return float(np.median(times)), img
+
+
 scenes = [(f"procedural {n}", ["--procedural", str(n)]) for n in map(int, args.sizes.split(","))]
 if args.nifti and os.path.exists(args.nifti):
     scenes.append(("mri head", ["--volume", args.nifti]))
@@ -186,10 +268,11 @@ for name, volume in scenes:
     folder = os.path.join(work, name.replace(" ", "_"))
     _, ref, _, _, _ = dpprender(volume, "--method", "sr", "--f64", "--scene", folder)
     ref = ref.astype(np.float64)
-    for method in ("sr", "over", "aor"):
-        for skip in (False, True):
+    for method in () if args.peers_only else ("sr", "over", "aor"):
+        for skip in (False, True, "brick8"):
             for packets in (True, False):
-                opts = ["--method", method] + ([] if skip else ["--no-skip"]) + ([] if packets else ["--no-packets"])
+                opts = ["--method", method] + {False: ["--no-skip"], True: [], "brick8": ["--brick", "8"]}[skip] + \
+                    ([] if packets else ["--no-packets"])
                 ms, img, peak, samples, _ = dpprender(volume, *opts, "--repeat", str(args.repeat))
                 emit(tool="dpp", scene=name, method=method, fused=True, skip=skip, packets=packets,
                      n=name.split()[-1], samples=samples, ms=ms, peak_bytes=peak, rel_l2=rel_l2(img, ref))
@@ -197,3 +280,7 @@ for name, volume in scenes:
         ms, img, slots = halide_sr(folder)
         emit(tool="halide", scene=name, method="sr", fused=True, skip=False, packets=None, n=name.split()[-1],
              samples=slots, ms=ms, peak_bytes=None, rel_l2=rel_l2(img, ref))
+    if not args.no_vtk:
+        ms, img = vtk_raycast(folder)
+        emit(tool="vtk", scene=name, method="vtkFixedPointVolumeRayCastMapper", fused=None, skip=True, packets=None,
+             n=name.split()[-1], samples=None, ms=ms, peak_bytes=None, rel_l2=rel_l2(img, ref))
