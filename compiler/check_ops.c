@@ -8,8 +8,9 @@
  * on edge values (0, 1, -1, 0.5, 2, large and small magnitudes, +-Inf, the
  * integer limits) and on pseudo-random ones, and warns with the operator's
  * source line at the first failure.  Floats compare within a relative
- * tolerance of 1e-5 of the operands' magnitude (rounding of f32 sums
- * reassociated is far below it; a wrong operator is far above it); NaN
+ * tolerance of 1e-5 of the operands' magnitude, or of the smaller result's
+ * where that is larger (rounding of f32 sums reassociated is far below it;
+ * a wrong operator is far above it); NaN
  * equals NaN and infinities of one sign are equal; a NaN made from an
  * infinite input (0 * Inf) is no evidence either way and that sample is
  * skipped.  Integers compare exactly.
@@ -235,6 +236,11 @@ static bool check_one(FILE *out, const Program *program, const Source *source, c
         }
         double scale = fmax(1.0, fmax(fmax(magnitude(t, v[0]), magnitude(t, v[1])), magnitude(t, v[2])));
         scale = fmax(scale, fmax(magnitude(t, ab), magnitude(t, bc)));
+        /* and the results': the last operation of each grouping rounds
+         * relative to what it makes (a product of two large operands);
+         * the smaller of the two, so that one grouping's huge result does
+         * not hide the other's being wrong */
+        scale = fmax(scale, fmin(magnitude(t, l), magnitude(t, r)));
         /* reduce_by_index combines an index's values in any order on a parallel target */
         Value ba = {0};
         bool commutes = !op->used_unordered || (apply(I, op, v[1], v[0], &ba) && equal(t, ab, ba, scale));
