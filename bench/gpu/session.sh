@@ -2,8 +2,9 @@
 # One GPU call of the open measurements, under ten minutes: the Python
 # binding against the C API (bench/gpu/python.sh, which builds the CUDA
 # configuration), the isosurfaces (bench/gpu/iso.sh), the unstructured
-# renderer (bench/gpu/unstructured.sh) and the toolbox against CUB and
-# PyTorch (bench/gpu/toolbox.sh).  Each step's logs go to a folder of its
+# renderer (bench/gpu/unstructured.sh), the toolbox against CUB and
+# PyTorch (bench/gpu/toolbox.sh) and the multi-rank renderer at one rank,
+# where the machine has an MPI (bench/gpu/mpi_one.sh).  Each step's logs go to a folder of its
 # own, and OUT_DIR/results.tgz is rewritten after every step (images left
 # out), so a call cut short keeps what was done.
 # usage: bench/gpu/session.sh LEXER_C NIFTI OUT_DIR
@@ -20,9 +21,11 @@ step() {
   echo "$name: exit $?, $((SECONDS - t0)) s" >>"$work/steps.txt"
   bundle
 }
+{ command -v mpicc mpirun || echo "no mpicc or mpirun on this machine"; } >"$work/mpi_check.txt" 2>&1
 step python bash bench/gpu/python.sh "$lexer" "$work/python" build-gpu 50
 step iso bash bench/gpu/iso.sh "$lexer" "$work/iso" "$nifti" 5 build-gpu
 step unstructured bash bench/gpu/unstructured.sh build-gpu "$work/unstructured"
 # the toolbox rewrites OUT_DIR/toolbox.tgz itself after each of its steps
 step toolbox bash bench/gpu/toolbox.sh "$lexer" "$out" 30 20,24,28
+step mpi bash bench/gpu/mpi_one.sh "$lexer" "$work/mpi" "$nifti"
 cat "$work/steps.txt"
