@@ -30,6 +30,7 @@ import time
 import numpy as np
 
 import peers  # bench/cpu/peers.py, beside this file
+from peers import read_scene, rel_l2
 
 ap = peers.arguments("dpprender")
 ap.add_argument("--no-halide", action="store_true")
@@ -63,20 +64,6 @@ def dpprender(volume, *options):
     samples = re.search(r"early termination: ([0-9]+) of", log)
     return (float(ms.group(1)) if ms else None, np.load(out), peak, int(samples.group(1)) if samples else None,
             r.stderr)
-
-
-def rel_l2(a, ref):
-    return float(np.linalg.norm(a.astype(np.float64) - ref) / np.linalg.norm(ref))
-
-
-def read_scene(folder):
-    s = {}
-    for line in open(os.path.join(folder, "scene.txt")):
-        k, *v = line.split()
-        s[k] = [float(x) for x in v] if len(v) > 1 else float(v[0])
-    vol = np.load(os.path.join(folder, "volume.npy"))
-    tf = np.load(os.path.join(folder, "tf.npy")).astype(np.float32)
-    return s, vol, tf
 
 
 def halide_sr(folder):
