@@ -261,6 +261,11 @@ typedef struct {
     /* C: every element of a map on its own, never in packets of SIMD lanes
      * (emit_packet.c), for comparison */
     bool no_packets;
+    /* C: a map that calls exp, log, pow or a trigonometric function is not
+     * recomputed where it is read but kept in memory, as any costly map: on
+     * a CPU each costs about what reading its result back does (on a GPU,
+     * far less); set by compile_entry from the dialect */
+    bool costly_math;
     /* CUDA: the kernels' shape, for tuning on a GPU */
     CudaTuning cuda;
 } CompileOptions;
@@ -332,8 +337,10 @@ void ir_each_child(const IrExpr *e, IrVisit fn, void *ctx);
 void ir_each_read(const IrExpr *e, IrVisit fn, void *ctx);
 /* The operator's index in ir->ops (and ir->opinfo), or -1. */
 int ir_op_index(const IrProgram *ir, const Decl *op);
-/* A map cheap enough to recompute wherever it is gathered. */
-bool ir_cheap_map(const IrNode *node);
+/* A map cheap enough to recompute wherever it is gathered (with
+ * ir->options.costly_math, one calling exp, log, pow or a trigonometric
+ * function is not). */
+bool ir_cheap_map(const IrProgram *ir, const IrNode *node);
 /* Whether e is the index of the given axis (or of one unified with it). */
 bool ir_is_axis(const IrProgram *ir, const IrExpr *e, int axis);
 /* A read at exactly its node's own axes (not a gather). */

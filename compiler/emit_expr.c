@@ -715,7 +715,7 @@ static const char *node_value(Emit *E, const IrExpr *r)
             return fmt(E, "x%d", n->id);
         if (n->materialised && identity)
             goto from_memory;
-        if (n->kind == N_MAP && !identity && ir_cheap_map(n)) {
+        if (n->kind == N_MAP && !identity && ir_cheap_map(E->ir, n)) {
             if (E->noverride + n->naxes > EMIT_MAX_OVERRIDES)
                 return EMIT_INTERNAL(E, "maps recomputed inside one another at other indices, %d axes deep "
                                         "(at most %d)", E->noverride + n->naxes, EMIT_MAX_OVERRIDES);

@@ -148,11 +148,25 @@ static bool whole_pool_work(const IrProgram *ir, const IrKernel *k, const IrNode
 
 /* A map whose element is a few operations on its indices and on input
  * arrays (iota, replicate, a broadcast constant): a gather from it is
- * cheaper recomputed than read back from memory. */
+ * cheaper recomputed than read back from memory.  With costly_math, a call
+ * of exp, log, pow or a trigonometric function alone is more than a few. */
 typedef struct {
     int size;
     bool reads;
+    bool costly_math;
 } Measure;
+
+static bool costly_builtin(Builtin fn)
+{
+    switch (fn) {
+    case BUILTIN_EXP: case BUILTIN_EXP2: case BUILTIN_EXPM1: case BUILTIN_LOG: case BUILTIN_LOG2:
+    case BUILTIN_LOG1P: case BUILTIN_POW: case BUILTIN_SIN: case BUILTIN_COS: case BUILTIN_TAN:
+    case BUILTIN_ASIN: case BUILTIN_ACOS: case BUILTIN_ATAN: case BUILTIN_ATAN2:
+        return true;
+    default:
+        return false;
+    }
+}
 
 static void measure(const IrExpr *e, void *ctx)
 {
@@ -164,7 +178,7 @@ static void measure(const IrExpr *e, void *ctx)
          * a register, not a read per element */
         if (e->as.read.node->kind != N_INPUT && !e->as.read.node->inlined && e->as.read.node->naxes > 0)
             m->reads = true;
-        Measure inner = {0, false};
+        Measure inner = {0, false, m->costly_math};
         for (int i = 0; i < e->as.read.count; i++)
             measure(e->as.read.idx[i], &inner);
         m->reads |= inner.reads;
@@ -174,17 +188,21 @@ static void measure(const IrExpr *e, void *ctx)
         m->size += 100;
         m->reads = true;
         return;
+    case X_MATH:
+        m->size += m->costly_math && costly_builtin(e->as.math.fn) ? 100 : 1;
+        ir_each_child(e, measure, ctx);
+        return;
     default:
         m->size++;
         ir_each_child(e, measure, ctx);
     }
 }
 
-bool ir_cheap_map(const IrNode *n)
+bool ir_cheap_map(const IrProgram *ir, const IrNode *n)
 {
     if (n->kind != N_MAP)
         return false;
-    Measure m = {0, false};
+    Measure m = {0, false, ir->options.costly_math};
     if (n->value)
         measure(n->value, &m);
     return !m.reads && m.size <= 12;
@@ -259,7 +277,7 @@ static void check_read(const IrExpr *r, void *ctx)
     if (x->inlined || !in_kernel(x, P->k))
         return;
     bool identity = r->kind == X_READ && ir_is_identity_read(F->ir, r);
-    if (!identity && r->kind == X_READ && ir_cheap_map(x)) {
+    if (!identity && r->kind == X_READ && ir_cheap_map(F->ir, x)) {
         /* recomputed at the gathered index, like an inlined function */
         P->depth++;
         ir_each_read(x->value, check_read, P);
@@ -871,7 +889,7 @@ void ir_fuse(IrProgram *ir)
                 for (int s = 0; s < ir->loops[l]->nstate; s++)
                     keep |= ir->loops[l]->init[s] == n || ir->loops[l]->result[s] == n;
             keep |= sizes_extent(ir, n);
-            if (!keep && !sampled[n->id] && ir_cheap_map(n))
+            if (!keep && !sampled[n->id] && ir_cheap_map(ir, n))
                 n->inlined = true;
         }
     }

@@ -19,6 +19,7 @@ bool compile_entry(Arena *arena, const Program *program, const Decl *entry, cons
     CompileOptions o = *options;
     if (dialect != DIALECT_CUDA)
         o.texture = false; /* the C dialect has no texture unit */
+    o.costly_math = dialect != DIALECT_CUDA;
     IrProgram *ir = ir_lower(arena, program, entry, &o, diag);
     if (!ir)
         return false;
