@@ -181,15 +181,28 @@ def run_torch(methods):
             rec.update(ms=None, rel_l2=None, error=str(e).split("\n")[0][:200])
         rec["peak_bytes"] = torch.cuda.max_memory_allocated(dev) if dev.type == "cuda" else None
         emit(**rec)
+    R.clear()
+    if dev.type == "cuda":
+        torch.cuda.empty_cache()
 
 
 # ---- JAX ----
 
 def run_jax(methods):
-    import jax
-    import jax.numpy as jnp
-    from jax.scipy.ndimage import map_coordinates
-    dev = jax.devices("gpu" if args.device == "cuda" else "cpu")[0]
+    # JAX takes 75% of the GPU up front unless told not to; PyTorch's cache
+    # was emptied after its rows
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+    try:
+        import jax
+        import jax.numpy as jnp
+        from jax.scipy.ndimage import map_coordinates
+        dev = jax.devices("gpu" if args.device == "cuda" else "cpu")[0]
+    except Exception as e:  # no JAX, or a JAX without this device
+        for m in ("jax_aor", "jax_scan"):
+            if m in methods:
+                emit(tool="jax", method="aor" if m == "jax_aor" else "over_scan", target=args.device, ms=None,
+                     rel_l2=None, peak_bytes=None, error=str(e).split("\n")[0][:200])
+        return
     with jax.default_device(dev):
         vol = jnp.asarray(VOL, dtype=jnp.float32)
         tf = jnp.asarray(TF)
