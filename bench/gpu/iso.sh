@@ -13,13 +13,9 @@ set -uo pipefail
 lexer=$(realpath "$1") out=$2 nifti=${3:-} runs=${4:-10} build=${5:-build-gpu}
 mkdir -p "$out"
 log=$out/iso.log
-{ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader 2>&1
-  echo "commit $(git rev-parse HEAD 2>/dev/null || echo unknown); $(date -u +%F)"; } >"$log"
-if [ ! -x "$build/meshes/dppiso" ]; then
-  { cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DDPP_TESTS=OFF -DCMAKE_DISABLE_FIND_PACKAGE_LLVM=ON \
-          -DDPP_LEXER_C="$lexer" && timeout 150 cmake --build "$build" -j"$(nproc)"; } >"$out/iso_build.log" 2>&1 ||
-    { echo "build failed: $(tail -5 "$out/iso_build.log")" >>"$log"; exit 1; }
-fi
+. bench/gpu/common.sh
+gpu_header "$log"
+ensure_build "$lexer" "$build" meshes/dppiso 150 "$out/iso_build.log" "$log" || exit 1
 export DPP_CACHE_DIR=$PWD/$build/kernel-cache
 iso=$build/meshes/dppiso
 for n in 512 1024; do

@@ -16,15 +16,11 @@ lexer=$(realpath "$1") out=$2 nifti=${3:-} n=${4:-1024} sizes=${5:-512x512,1024x
 build=${7:-build-gpu}
 mkdir -p "$out"
 log=$out/peers.log jsonl=$out/peers.jsonl
-{ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader 2>&1
-  echo "commit $(git rev-parse HEAD 2>/dev/null || echo unknown); $(date -u +%F)"
-  python3 -c "import torch, jax; print('torch', torch.__version__, 'jax', jax.__version__)" 2>&1 | tail -1; } >"$log"
+. bench/gpu/common.sh
+gpu_header "$log"
+python3 -c "import torch, jax; print('torch', torch.__version__, 'jax', jax.__version__)" 2>&1 | tail -1 >>"$log"
 : >"$jsonl"
-if [ ! -x "$build/renderers/dpprender" ]; then
-  { cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DDPP_TESTS=OFF -DCMAKE_DISABLE_FIND_PACKAGE_LLVM=ON \
-          -DDPP_LEXER_C="$lexer" && timeout 200 cmake --build "$build" -j"$(nproc)"; } >"$out/peers_build.log" 2>&1 ||
-    { echo "build failed: $(tail -5 "$out/peers_build.log")" >>"$log"; exit 1; }
-fi
+ensure_build "$lexer" "$build" renderers/dpprender 200 "$out/peers_build.log" "$log" || exit 1
 export DPP_CACHE_DIR=$PWD/$build/kernel-cache
 render=$build/renderers/dpprender
 target=${DEVICE:-cuda} # DEVICE=cpu: the same steps on the CPU (a check of this script)

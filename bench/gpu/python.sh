@@ -11,13 +11,9 @@ set -uo pipefail
 lexer=$(realpath "$1") out=$2 build=${3:-build-gpu} runs=${4:-50}
 mkdir -p "$out"
 log=$out/python.log
-{ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader 2>&1
-  echo "commit $(git rev-parse HEAD 2>/dev/null || echo unknown); $(date -u +%F)"; } >"$log"
-if [ ! -f "$build/runtime/libdpp.so" ]; then
-  { cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DDPP_TESTS=OFF -DCMAKE_DISABLE_FIND_PACKAGE_LLVM=ON \
-          -DDPP_LEXER_C="$lexer" && timeout 150 cmake --build "$build" -j"$(nproc)"; } >"$out/python_build.log" 2>&1 ||
-    { echo "build failed: $(tail -5 "$out/python_build.log")" >>"$log"; exit 1; }
-fi
+. bench/gpu/common.sh
+gpu_header "$log"
+ensure_build "$lexer" "$build" runtime/libdpp.so 150 "$out/python_build.log" "$log" || exit 1
 cc -O2 -std=c11 -D_POSIX_C_SOURCE=200809L -Iruntime/include bench/gpu/python_vs_c.c -o "$build/python_vs_c" \
    "$build/runtime/libdpp.so" -Wl,-rpath,"$PWD/$build/runtime" -lm >>"$log" 2>&1 || echo "python_vs_c did not build" >>"$log"
 export DPP_CACHE_DIR=$PWD/$build/kernel-cache DPP_LIBRARY=$PWD/$build/runtime/libdpp.so PYTHONPATH=$PWD/python

@@ -7,17 +7,8 @@
 # usage: bench/gpu/render_call.sh LEXER_C NIFTI OUT_DIR
 set -uo pipefail
 lexer=$(realpath "$1") nifti=$2 out=$3
-work=$(mktemp -d)/render
-mkdir -p "$work" "$out"
-bundle() { tar czf "$out/render.tgz" --exclude='*.npy' --exclude='*.png' -C "$(dirname "$work")" render; }
-step() {
-  local name=$1
-  shift
-  local t0=$SECONDS
-  "$@" >"$work/$name.stdout" 2>&1
-  echo "$name: exit $?, $((SECONDS - t0)) s" >>"$work/steps.txt"
-  bundle
-}
+. bench/gpu/common.sh
+steps_begin "$out" render
 step marcher timeout 280 bash bench/gpu/marcher.sh "$lexer" "$work/marcher" 1024 512x512,1024x1024 5
 step peers timeout 290 bash bench/gpu/peers.sh "$lexer" "$work/peers" "$nifti" 1024 512x512,1024x1024 3
 cat "$work/steps.txt"

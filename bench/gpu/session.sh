@@ -4,23 +4,14 @@
 # configuration), the isosurfaces (bench/gpu/iso.sh), the unstructured
 # renderer (bench/gpu/unstructured.sh), the toolbox against CUB and
 # PyTorch (bench/gpu/toolbox.sh) and the multi-rank renderer at one rank,
-# where the machine has an MPI (bench/gpu/mpi_one.sh).  Each step's logs go to a folder of its
-# own, and OUT_DIR/results.tgz is rewritten after every step (images left
-# out), so a call cut short keeps what was done.
+# where the machine has an MPI (bench/gpu/mpi_one.sh).  Each step's logs
+# go to a folder of its own, and OUT_DIR/results.tgz is rewritten after
+# every step (images left out), so a call cut short keeps what was done.
 # usage: bench/gpu/session.sh LEXER_C NIFTI OUT_DIR
 set -uo pipefail
 lexer=$(realpath "$1") nifti=$2 out=$3
-work=$(mktemp -d)/gpu
-mkdir -p "$work" "$out"
-bundle() { tar czf "$out/results.tgz" --exclude='*.npy' --exclude='*.png' -C "$(dirname "$work")" gpu; }
-step() {
-  local name=$1
-  shift
-  local t0=$SECONDS
-  "$@" >"$work/$name.stdout" 2>&1
-  echo "$name: exit $?, $((SECONDS - t0)) s" >>"$work/steps.txt"
-  bundle
-}
+. bench/gpu/common.sh
+steps_begin "$out" results
 { command -v mpicc mpirun || echo "no mpicc or mpirun on this machine"; } >"$work/mpi_check.txt" 2>&1
 step python bash bench/gpu/python.sh "$lexer" "$work/python" build-gpu 50
 step iso bash bench/gpu/iso.sh "$lexer" "$work/iso" "$nifti" 5 build-gpu
