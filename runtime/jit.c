@@ -294,6 +294,52 @@ static void quiet_diagnostics(LLVMDiagnosticInfoRef info, void *ctx)
  * packet's loop over its lanes (compiler/emit_packet.c) has them */
 static const char opt_pipeline[] = "cgscc(inline),function(sroa,scalarizer),default<O3>";
 
+/* A loop over a packet's lanes carries "unroll(disable)", or LLVM would
+ * unroll its 8 iterations whole before the vectoriser sees it; vectorised
+ * 8 wide, it is a loop of one iteration that keeps the pragma, and the
+ * register allocator shuffles every live vector around its back edge each
+ * time (a vector exp in a reduce: 26 register moves and 3 spills for 35
+ * operations).  Once vectorised, a loop's hints have done their work: they
+ * are dropped, and the full unrolling after it removes the one-trip loops
+ * (a loop of a count not known stays a loop). */
+static const char cleanup_pipeline[] = "function(loop(loop-unroll-full),instcombine,simplifycfg)";
+
+static bool md_string_is(LLVMValueRef node, const char *want)
+{
+    if (!node || !LLVMIsAMDNode(node) || LLVMGetMDNodeNumOperands(node) < 1)
+        return false;
+    LLVMValueRef first;
+    LLVMGetMDNodeOperands(node, &first);
+    unsigned len = 0;
+    const char *s = first && LLVMIsAMDString(first) ? LLVMGetMDString(first, &len) : NULL;
+    return s && len == strlen(want) && !memcmp(s, want, len);
+}
+
+/* drops the llvm.loop metadata of every vectorised loop; true if any */
+static bool drop_vectorised_hints(LLVMModuleRef mod, LLVMContextRef ctx)
+{
+    const unsigned kind = LLVMGetMDKindIDInContext(ctx, "llvm.loop", 9);
+    bool any = false;
+    for (LLVMValueRef f = LLVMGetFirstFunction(mod); f; f = LLVMGetNextFunction(f))
+        for (LLVMBasicBlockRef b = LLVMGetFirstBasicBlock(f); b; b = LLVMGetNextBasicBlock(b)) {
+            LLVMValueRef term = LLVMGetBasicBlockTerminator(b);
+            LLVMValueRef id = term ? LLVMGetMetadata(term, kind) : NULL;
+            unsigned n = id ? LLVMGetMDNodeNumOperands(id) : 0;
+            if (!n || n > 64)
+                continue;
+            LLVMValueRef ops[64];
+            LLVMGetMDNodeOperands(id, ops);
+            bool vectorised = false;
+            for (unsigned i = 1; i < n && !vectorised; i++)
+                vectorised = md_string_is(ops[i], "llvm.loop.isvectorized");
+            if (vectorised) {
+                LLVMSetMetadata(term, kind, NULL);
+                any = true;
+            }
+        }
+    return any;
+}
+
 /* Clang makes unoptimised IR (but without optnone, so that our O3 applies)
  * for the host CPU; floating-point contraction is off because the language
  * rounds every operation. */
@@ -380,6 +426,8 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
     LLVMPassBuilderOptionsSetLoopUnrolling(opts, 1);
     LLVMPassBuilderOptionsSetLoopInterleaving(opts, 1);
     LLVMErrorRef e = LLVMRunPasses(mod, opt_pipeline, tm, opts);
+    if (!e && drop_vectorised_hints(mod, ctx))
+        e = LLVMRunPasses(mod, cleanup_pipeline, tm, opts);
     LLVMDisposePassBuilderOptions(opts);
     stats->opt_runs++;
     if (e) {
@@ -416,6 +464,7 @@ static CacheKey cache_key(const char *source, const char *options)
     for (size_t i = 0; i < sizeof clang_flags / sizeof clang_flags[0]; i++)
         k = cache_key_add(k, clang_flags[i]);
     k = cache_key_add(k, opt_pipeline);
+    k = cache_key_add(k, cleanup_pipeline);
     for (size_t i = 0; i < sizeof llvm_args / sizeof llvm_args[0]; i++)
         k = cache_key_add(k, llvm_args[i]);
     if (unsafe_math_flag())
