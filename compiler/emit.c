@@ -148,6 +148,7 @@ void emit_close_loop(Emit *E)
     line(E, "}");
     if (packet_loop && !E->packet_bad) {
         int i = E->npacket_loops++;
+        E->packet_loops[i].buf = E->cur;
         E->packet_loops[i].begin = loop_begin;
         E->packet_loops[i].end = E->cur->len;
         E->packet_loops[i].early = b->early_reduce >= 0 || b->guarded;

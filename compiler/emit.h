@@ -195,6 +195,7 @@ typedef struct {
     const char *divisor_text[16];
     int npacket_loops;
     struct {
+        const Buf *buf; /* the text it lies in: the element's body, or it is not cut */
         size_t begin, end;
         int early;
     } packet_loops[64];

@@ -870,6 +870,96 @@ const char *emit_expr(Emit *E, const IrExpr *e)
     return text;
 }
 
+/* ---- a scalar loop's invariants ---- */
+
+typedef struct {
+    const int *vars;
+    int nvars;
+    bool varying;
+} Varying;
+
+/* whether e reads one of the variables, or reads memory or calls what a
+ * loop that never runs must not (a read, a sample, a loop, an operator) */
+static void varying_visit(const IrExpr *e, void *ctx)
+{
+    Varying *v = ctx;
+    if (v->varying)
+        return;
+    switch (e->kind) {
+    case X_VAR:
+        for (int i = 0; i < v->nvars; i++)
+            if (v->vars[i] == e->as.var)
+                v->varying = true;
+        return;
+    case X_READ: case X_SAMPLE: case X_LOOKUP: case X_LOOP: case X_OPCALL:
+        v->varying = true;
+        return;
+    default:
+        ir_each_child(e, varying_visit, ctx);
+    }
+}
+
+static void count_visit(const IrExpr *e, void *ctx)
+{
+    int *n = ctx;
+    if (++*n < 100000)
+        ir_each_child(e, count_visit, ctx);
+}
+
+/* A loop of a few constant steps over a small body, which LLVM unrolls
+ * whole and then vectorises over the elements itself, with the state in
+ * registers (Newton's 20 steps of a square root: 11 ms so, 17 ms in
+ * packets, whose lane arrays put a store and a load in every step's
+ * chain); LLVM's threshold for unrolling whole is some 300 operations. */
+static bool unrolled_whole(const IrExpr *loop)
+{
+    const IrExpr *c = loop->as.loop.count;
+    if (c->kind != X_CONST)
+        return false;
+    int size = 0;
+    count_visit(loop->as.loop.body, &size);
+    return c->as.c.i * (int64_t)size <= 300;
+}
+
+/* The lets at the top of a scalar loop's body whose values depend neither
+ * on its state nor on its index (a ray's direction and span in the array-of-
+ * rays renderer's loop over samples), computed once before the loop.  Only
+ * arithmetic is moved: computing it where the loop would not have run (a
+ * count of 0) has no effect, and the debug build, whose arithmetic can
+ * report, moves nothing. */
+#define LOOP_HOIST_MAX 64
+static void hoist_loop_invariants(Emit *E, const IrExpr *loop)
+{
+    if (E->debug)
+        return;
+    int vars[LOOP_HOIST_MAX];
+    int nvars = 0;
+    vars[nvars++] = loop->as.loop.state;
+    vars[nvars++] = loop->as.loop.index;
+    const IrExpr *outer[LOOP_HOIST_MAX];
+    int saved = 0;
+    const IrExpr *b = loop->as.loop.body;
+    for (; b->kind == X_LET && saved < LOOP_HOIST_MAX && nvars < LOOP_HOIST_MAX; b = b->as.let.body) {
+        int var = b->as.let.var;
+        outer[saved++] = E->let_value[var];
+        E->let_value[var] = b->as.let.value;
+        if (emit_var_defined(E, var))
+            continue;
+        Varying v = {vars, nvars, false};
+        varying_visit(b->as.let.value, &v);
+        if (v.varying) {
+            vars[nvars++] = var;
+            continue;
+        }
+        const char *text = emit_expr(E, b->as.let.value);
+        line(E, "const %s %s = %s;", emit_type_name(E, E->ir->vars[var].type), emit_var_name(E, var), text);
+        emit_define_var(E, var);
+    }
+    b = loop->as.loop.body;
+    for (int k = 0; k < saved; k++, b = b->as.let.body)
+        E->let_value[b->as.let.var] = outer[k];
+}
+
 static const char *expr_text(Emit *E, const IrExpr *e)
 {
     switch (e->kind) {
@@ -948,6 +1038,14 @@ static const char *expr_text(Emit *E, const IrExpr *e)
         int s = e->as.loop.state, i = e->as.loop.index;
         const char *state = emit_var_name(E, s), *index = emit_var_name(E, i);
         line(E, "%s %s = %s;", T, state, init);
+        hoist_loop_invariants(E, e);
+        /* in packets, a loop at the element level with a count the same for
+         * every lane is one of the packet's loops: its lanes side by side
+         * inside it (emit_packet.c) */
+        bool packet_loop = E->packet && !E->packet_bad && E->depth == 0 && E->indent == E->base_indent &&
+                           kernel_invariant(e->as.loop.count, 0) && !unrolled_whole(e) &&
+                           E->npacket_loops < (int)(sizeof E->packet_loops / sizeof E->packet_loops[0]);
+        size_t loop_begin = E->cur->len;
         line(E, "for (int32_t %s = 0; %s < %s; %s++) {", index, index, count, index);
         E->indent++;
         int mark = E->nscope;
@@ -958,6 +1056,13 @@ static const char *expr_text(Emit *E, const IrExpr *e)
         E->nscope = mark;
         E->indent--;
         line(E, "}");
+        if (packet_loop) {
+            int k = E->npacket_loops++;
+            E->packet_loops[k].buf = E->cur;
+            E->packet_loops[k].begin = loop_begin;
+            E->packet_loops[k].end = E->cur->len;
+            E->packet_loops[k].early = 0;
+        }
         emit_define_var(E, s);
         return temp(E, e->type, state);
     }

@@ -46,11 +46,31 @@ static const char lanes_pragma[] = "_Pragma(\"clang loop vectorize(enable) vecto
 
 /* (a kernel with a split segment, k->split, takes packets in its run phase:
  * the split's own phases are printed apart) */
+static void find_loop(const IrExpr *e, void *ctx)
+{
+    bool *found = ctx;
+    if (e->kind == X_LOOP)
+        *found = true;
+    else if (!*found)
+        ir_each_child(e, find_loop, ctx);
+}
+
+/* a node's element holds a loop over scalar state (X_LOOP), which the
+ * packets take where it lies at the element level (emit_expr.c) */
+static bool has_scalar_loop(const IrKernel *k)
+{
+    bool found = false;
+    for (int i = 0; i < k->nnodes && !found; i++)
+        if (k->nodes[i]->value)
+            find_loop(k->nodes[i]->value, &found);
+    return found;
+}
+
 bool emit_packet_eligible(Emit *E, const IrKernel *k)
 {
     /* (counted samples would count those of both sides of an if) */
     if (E->dialect != DIALECT_C || E->debug || E->ir->options.no_packets || E->ir->options.count_samples || (k->strategy != STRAT_ELEMENTS && k->strategy != STRAT_SEGMENTS) ||
-        k->npar < 1 || k->hist || k->scan || k->nloops < 1)
+        k->npar < 1 || k->hist || k->scan || (k->nloops < 1 && !has_scalar_loop(k)))
         return false;
     for (int l = 0; l < k->nloops; l++)
         if (k->loops[l].parent >= 0)
@@ -234,7 +254,7 @@ bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
     int np = 0;
     size_t at = 0;
     for (int l = 0; l < E->npacket_loops; l++) {
-        if (E->packet_loops[l].begin < at)
+        if (E->packet_loops[l].buf != body || E->packet_loops[l].begin < at)
             return false;
         pieces[np++] = (PkPiece){at, E->packet_loops[l].begin, -1};
         pieces[np++] = (PkPiece){E->packet_loops[l].begin, E->packet_loops[l].end, l};

@@ -14,7 +14,10 @@ the index, a step that is negative or NaN, signed zeros), reads that are
 errors only where the element would have made them (an empty array read in
 a branch not taken, and in one taken), integer division by 0 and -1,
 lookups in tables of 0, 1 and 2 entries holding inf, NaN and -0, samples
-outside the volume, and a loop inside the element (which packets decline).
+outside the volume, a loop inside the element's reduce (which packets
+decline), and a loop over scalar state as the element (which packets take
+when every lane runs its steps, and leave to LLVM when it has few constant
+steps).
 
 Then "check the IR, not the hope": the renderers' sr and over kernels are
 compiled as the JIT compiles them (clang, then opt with the JIT's pass
@@ -117,6 +120,26 @@ CASES = [
      "loop (s = a) for i < 3 do s * 0.5 + f32(i), iota(k))), x)", {"k": "5"}),
     ("exp", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| reduce(add, map(|j| exp(a * f32(j) - 40.0), "
      "iota(k))), x)", {"k": "90"}),
+    # a loop over scalar state as the element: its steps in packets when
+    # every lane takes as many; what its body computes from neither its
+    # state nor its index is computed once before it
+    ("a loop as the element", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| loop (s = a) for i < k do "
+     "{ let d = a * 2.0 + 1.0; let u = f32(i) / d; if s > 0.5 then s * (1.0 - s) * 3.7 + u else s + u * u }, x)",
+     {"k": "37"}),
+    ("a loop as the element, of no steps", "entry e(x: [n]f32, k: i32) -> [n]f32 = map(|a| loop (s = a) for "
+     "i < k do { let d = 7 / (k - k); s + f32(d + i) }, x)", {"k": "0"}),
+    ("a loop as the element, tuple state and integer division", "entry e(x: [n]i32, k: i32, w: i32) -> [n]i32 = "
+     "map(|a| { let r = loop ((p, q) = (a, 1)) for i < k do { let c = a * 3 + 1; (p / w + q * c % 1000, "
+     "q + p % (w + 1) + i) }; r.0 - r.1 }, x)", {"k": "23", "w": "-7"}),
+    ("a loop as the element, a count per element", "entry e(x: [n]f32) -> [n]f32 = map(|a| loop (s = 0.0) for "
+     "i < i32(a * 20.0) do s + a * f32(i), x)", {}),
+    ("a loop as the element, of few constant steps", "entry e(x: [n]f32) -> [n]f32 = map(|a| loop (s = a + 1.0) "
+     "for i < 20 do 0.5 * (s + (a + 1.0) / s), x)", {}),
+    ("a loop as the element, reading and sampling", "entry e(x: [n]f32, v: [d][d][d]f32, t: [m]f32, k: i32) -> "
+     "[n]f32 = map(|a| loop (s = a) for i < k do s * 0.9 + sample(v, f32x3(a * 4.0, f32(i) * 0.3, 1.5)) + "
+     "t[i % m] + lookup(t, a - f32(i) * 0.1), x)",
+     {"v": np.arange(125, dtype=np.float32).reshape(5, 5, 5) * 0.5, "t": np.array([1.0, -2.0, 0.5], np.float32),
+      "k": "13"}),
 ]
 
 
@@ -126,7 +149,16 @@ EXPECT = {"a loop inside the element": (False, False), "guarded": (True, True),
           "guarded, negative step": (True, True), "guarded, NaN step": (True, True),
           "guarded, the else branch reads the index": (True, False),
           "guarded, the tail turns -0 into +0": (True, True), "guarded, the tail adds NaN": (True, True),
-          "guarded and absorbing": (True, True), "integer division by an invariant, no inner loop": (False, False)}
+          "guarded and absorbing": (True, True), "integer division by an invariant, no inner loop": (False, False),
+          "a loop as the element": (True, False), "a loop as the element, of no steps": (True, False),
+          "a loop as the element, tuple state and integer division": (True, False),
+          "a loop as the element, a count per element": (False, False),
+          "a loop as the element, of few constant steps": (False, False),
+          "a loop as the element, reading and sampling": (True, False)}
+
+
+# the cases whose programs stop with an error (each other case must run)
+ERRORS = {"an empty array read where the element reads it"}
 
 
 def save(name, value):
@@ -178,6 +210,9 @@ for name, entry, extra in CASES:
         if ref[0] != packets[0]:
             failures.append(f"{where}: interpreter exit {ref[0]} ({ref[2][-300:]}), cpu {packets[0]} "
                             f"({packets[2][-300:]})")
+            continue
+        if ref[0] != 0 and name not in ERRORS:
+            failures.append(f"{where}: the interpreter stops: {ref[2][-300:]}")
             continue
         if ref[0] != 0:
             # the same located error (the first line names the program's position)
