@@ -54,7 +54,10 @@ static inline int dpp_same_f64(double a, double b) { return dpp_f64_as_u64(a) ==
  * 88.72284 and 0 below -103.97208, as expf's. */
 static inline float dpp_expf(float x)
 {
-    const float xc = fminf(fmaxf(x, -104.0f), 89.0f);
+    /* (compares, not fminf/fmaxf, whose NaN rules cost a compare and a
+     * blend each in vector code; a NaN x goes to -104, and is returned) */
+    const float xl = x > -104.0f ? x : -104.0f;
+    const float xc = xl < 89.0f ? xl : 89.0f;
     const float n = floorf(xc * 1.44269504088896341f + 0.5f);
     const float r = (xc - n * 0.693359375f) - n * -2.12194440e-4f;
     float p = 1.9875691500e-4f;
@@ -64,7 +67,9 @@ static inline float dpp_expf(float x)
     p = p * r + 1.6666665459e-1f;
     p = p * r + 5.0000001201e-1f;
     const float y = p * (r * r) + r + 1.0f;
-    const int32_t ni = (int32_t)n, n1 = ni / 2, n2 = ni - n1;
+    /* (halves by a shift: for odd negative n the halves swap, and the
+     * result is the same, y times the first one being exact) */
+    const int32_t ni = (int32_t)n, n1 = ni >> 1, n2 = ni - n1;
     const float s1 = dpp_u32_as_f32((uint32_t)(n1 + 127) << 23), s2 = dpp_u32_as_f32((uint32_t)(n2 + 127) << 23);
     const float e = y * s1 * s2;
     return x != x ? x : e;
