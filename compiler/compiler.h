@@ -333,6 +333,8 @@ int ir_find(const IrProgram *ir, int axis);
  * included), in evaluation order. */
 typedef void (*IrVisit)(const IrExpr *e, void *ctx);
 void ir_each_child(const IrExpr *e, IrVisit fn, void *ctx);
+/* exp, log, pow and the trigonometric functions: costly beside arithmetic */
+bool ir_costly_builtin(Builtin fn);
 /* Calls fn on every X_READ, X_SAMPLE and X_LOOKUP inside e, outermost first. */
 void ir_each_read(const IrExpr *e, IrVisit fn, void *ctx);
 /* The operator's index in ir->ops (and ir->opinfo), or -1. */

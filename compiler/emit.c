@@ -77,7 +77,8 @@ static void open_loop(Emit *E, int loop)
         pre = fmt(E, "%s & (%s %s 0)", pre, emit_expr(E, g.pre[i]), g.pre_strict[i] ? ">" : ">=");
     for (int i = 0; i < g.nlets; i++)
         E->let_value[g.let_vars[i]] = saved[i];
-    line(E, "const dpp_bool g%d_on = %s, g%d_mono = %s;", loop, gv, loop, pre);
+    line(E, "const dpp_bool g%d_on = %s;", loop, gv);
+    line(E, "const dpp_bool g%d_mono = %s;", loop, pre);
     const IrKernel *k = E->k;
     for (int i = 0; i < k->nnodes; i++)
         if (loop_accumulator(k, i, loop)) {

@@ -179,6 +179,9 @@ typedef struct {
      * (where its text lies in the element's body, whether a reduce may stop
      * it early), and packet_bad when the body has what packets cannot take */
     bool packet, packet_bad, packet_declined;
+    /* in packets, printing the body of a loop over scalar state that is one
+     * of the packet's loops (where an if may be skipped by the packet) */
+    bool pk_loop_body;
     /* C dialect, one element at a time over several parallel axes: the
      * element's coordinates come from an odometer the loop advances, not
      * from divisions of e (emit_decode_parallel, emit_phase) */

@@ -831,6 +831,33 @@ static void select_leaves(Emit *E, const Type *t, const char *dst, const char *c
  * in bounds), the errors each records only where the condition takes it,
  * the result chosen leaf by leaf (a select of scalars, which vectorises;
  * a struct chosen whole would be a branch again). */
+static void find_costly(const IrExpr *e, void *ctx)
+{
+    bool *found = ctx;
+    if (e->kind == X_SAMPLE || e->kind == X_LOOKUP || (e->kind == X_MATH && ir_costly_builtin(e->as.math.fn)))
+        *found = true;
+    else if (!*found)
+        ir_each_child(e, find_costly, ctx);
+}
+
+/* An if at the top of the body of a loop over scalar state that is one of
+ * the packet's loops, whose then side samples, looks up or calls exp, log,
+ * pow or trigonometry: its then side is marked, and the packet skips it in
+ * a step where no lane takes it (emit_packet.c: the array-of-rays
+ * renderer's slots outside the rays' spans); anywhere else both sides are
+ * computed in every lane.  (Not in the kernel's own loops: sr and over end
+ * them at the span by their guards, and skipping an empty brick's samples
+ * there cost more than it saved, 0.98-1.3x the time on the CPU: the body up
+ * to the if, the brick's index, is computed twice.) */
+static bool skippable_if(Emit *E, const IrExpr *e)
+{
+    if (!E->packet || !E->pk_loop_body || E->depth != 0 || E->indent != E->base_indent + 1 || E->pk_pred)
+        return false;
+    bool found = false;
+    find_costly(e->as.if_.then_, &found);
+    return found;
+}
+
 static const char *packet_if(Emit *E, const IrExpr *e)
 {
     const char *c = emit_expr(E, e->as.if_.cond);
@@ -840,7 +867,12 @@ static const char *packet_if(Emit *E, const IrExpr *e)
     const char *T = emit_type_name(E, e->type);
     line(E, "%s %s;", T, res);
     const char *outer = E->pk_pred;
+    bool skip = skippable_if(E, e);
     for (int side = 0; side < 2; side++) {
+        if (skip && side == 0)
+            line(E, "/* dpp-pk-skip %s %s */", cv, res);
+        if (skip && side == 1)
+            line(E, "/* dpp-pk-skip-end */");
         line(E, "{");
         E->indent++;
         int mark = E->nscope;
@@ -1051,7 +1083,10 @@ static const char *expr_text(Emit *E, const IrExpr *e)
         int mark = E->nscope;
         emit_define_var(E, s);
         emit_define_var(E, i);
+        bool was_body = E->pk_loop_body;
+        E->pk_loop_body = packet_loop;
         const char *next = emit_expr(E, e->as.loop.body);
+        E->pk_loop_body = was_body;
         line(E, "%s = %s;", state, next);
         E->nscope = mark;
         E->indent--;

@@ -243,6 +243,163 @@ static void indented(Buf *out, const char *text, size_t begin, size_t end, int m
     }
 }
 
+/* ---- skipping an if's then side ----
+ *
+ * emit_expr.c marks the then side of a costly if at the top of a packet
+ * loop's body ("dpp-pk-skip COND RES" before its block, "dpp-pk-skip-end"
+ * after).  Such a loop's step first runs the body up to the if in every lane
+ * for its condition alone (it stores nothing), and then, if some lane takes
+ * the then side, the whole body in every lane as any packet loop does, and
+ * otherwise the body without it, the result zeroed (every lane selects its
+ * else side, so the result is the same): an empty brick's samples and a
+ * ray's slots past its span are not computed.  The body up to the if is
+ * computed twice where some lane takes it: it is the cheap part, and what it
+ * computes does not cross between the loops. */
+typedef struct {
+    size_t mark, then_begin, then_end, rest; /* the marker, the then block, the end marker's next line */
+    const char *cond, *res;
+} PkSkip;
+
+static size_t line_end(const char *text, size_t i, size_t end)
+{
+    while (i < end && text[i] != '\n')
+        i++;
+    return i;
+}
+
+static size_t indent_of(const char *text, size_t i, size_t end)
+{
+    size_t sp = 0;
+    while (i + sp < end && text[i + sp] == ' ')
+        sp++;
+    return sp;
+}
+
+static bool find_skip(Emit *E, const char *text, size_t inner, size_t close, PkSkip *sk)
+{
+    static const char tag[] = "/* dpp-pk-skip ", end_tag[] = "/* dpp-pk-skip-end */";
+    const size_t level = PK_INDENT + 4;
+    for (size_t i = inner; i < close;) {
+        size_t j = line_end(text, i, close);
+        if (indent_of(text, i, j) == level && j - i - level > sizeof tag - 1 &&
+            !strncmp(text + i + level, tag, sizeof tag - 1)) {
+            const char *p = text + i + level + sizeof tag - 1, *stop = text + j;
+            const char *gap = memchr(p, ' ', (size_t)(stop - p));
+            const char *last = gap ? memchr(gap + 1, ' ', (size_t)(stop - gap - 1)) : NULL;
+            if (!gap || !last || gap == p || last == gap + 1)
+                return false;
+            sk->cond = arena_strndup(E->ir->arena, p, (size_t)(gap - p));
+            sk->res = arena_strndup(E->ir->arena, gap + 1, (size_t)(last - gap - 1));
+            for (size_t a = j + 1; a < close;) {
+                size_t b = line_end(text, a, close);
+                if (indent_of(text, a, b) == level && b - a - level == sizeof end_tag - 1 &&
+                    !strncmp(text + a + level, end_tag, sizeof end_tag - 1)) {
+                    *sk = (PkSkip){i, j + 1, a, b + 1, sk->cond, sk->res};
+                    return true;
+                }
+                a = b + 1;
+            }
+            return false;
+        }
+        i = j + 1;
+    }
+    return false;
+}
+
+/* the declarations at the top of the body before the marker; false if a
+ * line there is a declaration of a form the lanes cannot take, or the
+ * condition and the result are not among them */
+static bool skip_declarations(Emit *E, const char *text, size_t inner, const PkSkip *sk)
+{
+    bool cond = false, res = false;
+    for (size_t i = inner; i < sk->mark;) {
+        size_t j = line_end(text, i, sk->mark);
+        if (indent_of(text, i, j) == PK_INDENT + 4) {
+            PkVar v;
+            bool bad = false;
+            size_t at = i + PK_INDENT + 4;
+            if (declaration(E, text + at, j - at, &v, &bad)) {
+                cond |= !strcmp(v.name, sk->cond) && !strcmp(v.type, "dpp_bool");
+                res |= !strcmp(v.name, sk->res);
+            } else if (bad) {
+                return false;
+            }
+        }
+        i = j + 1;
+    }
+    return cond && res;
+}
+
+static void lane_prologue(Buf *out, const char *ind, int loop, bool early, bool errors)
+{
+    if (early)
+        bprintf(out, "%sconst int32_t pk_was_done = pk_done%d[pk];\n", ind, loop);
+    bprintf(out, "%sconst int pk_real = e0 + pk <= pk_last;\n", ind);
+    bprintf(out, "%sconst int64_t e = pk_real ? e0 + pk : pk_last;\n%s(void)e;\n", ind, ind);
+    if (errors)
+        bprintf(out, "%sint64_t pk_w = 0, pk_i = 0, pk_n = 0;\n", ind);
+}
+
+static void lane_errors(Buf *out, const char *ind)
+{
+    bprintf(out, "%s{\n%s    const int64_t ew = pk_ew[pk], ei = pk_ei[pk], en = pk_en[pk];\n"
+                 "%s    const int first = (pk_w != 0) & (ew == 0);\n"
+                 "%s    pk_ew[pk] = first ? pk_w : ew;\n%s    pk_ei[pk] = first ? pk_i : ei;\n"
+                 "%s    pk_en[pk] = first ? pk_n : en;\n%s}\n", ind, ind, ind, ind, ind, ind, ind);
+}
+
+/* a loop piece whose body has a skippable if: the loop's first line, the
+ * lanes' conditions (the body up to the if, which has no effect but its
+ * condition: nothing is stored), and the packet's choice between the lanes
+ * with the whole body and the lanes without the if's then side */
+static void print_skipping(Emit *E, Buf *out, const char *text, const PkPiece *pc, int p, int np, size_t inner,
+                           size_t close, const PkSkip *sk, const PkVar *vars, int nvars, const bool *live_in,
+                           const bool *crosses, bool errors)
+{
+    const int loop = pc->loop;
+    const bool early = E->packet_loops[loop].early;
+    const char *ind = "                ", *ind2 = "                    ";
+    bprintf(out, "%.*s", (int)(inner - pc->begin), text + pc->begin);
+    if (early)
+        bprintf(out, "            int32_t pk_live = 0;\n");
+    bprintf(out, "            int32_t pk_take[DPP_PACKET];\n");
+    bprintf(out, "            %s\n            for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
+    lane_prologue(out, ind, loop, early, errors);
+    for (int v = 0; v < nvars; v++)
+        if (live_in[v * np + p] && mentions(text, inner, sk->mark, vars[v].name))
+            pk_load(E, out, &vars[v], ind);
+    indented(out, text, inner, sk->mark, 4);
+    bprintf(out, "%spk_take[pk] = %s%s;\n", ind, sk->cond, early ? " & !pk_was_done" : "");
+    bprintf(out, "            }\n");
+    bprintf(out, "            int32_t pk_any = 0;\n            for (int pk = 0; pk < DPP_PACKET; pk++)\n"
+                 "                pk_any |= pk_take[pk];\n");
+    for (int side = 0; side < 2; side++) {
+        bprintf(out, side == 0 ? "            if (pk_any) {\n" : "            } else {\n");
+        bprintf(out, "                %s\n                for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
+        lane_prologue(out, ind2, loop, early, errors);
+        for (int v = 0; v < nvars; v++)
+            if (live_in[v * np + p])
+                pk_load(E, out, &vars[v], ind2);
+        if (side == 0) {
+            indented(out, text, inner, close, 8);
+        } else {
+            indented(out, text, inner, sk->mark, 8);
+            bprintf(out, "%s__builtin_memset(&%s, 0, sizeof %s);\n", ind2, sk->res, sk->res);
+            indented(out, text, sk->rest, close, 8);
+        }
+        for (int v = 0; v < nvars; v++)
+            if (crosses[v] && live_in[v * np + p] && !vars[v].is_const)
+                pk_store(E, out, &vars[v], ind2, early ? "pk_was_done" : NULL);
+        if (errors)
+            lane_errors(out, ind2);
+        bprintf(out, "                }\n");
+    }
+    bprintf(out, "            }\n");
+    if (early)
+        bprintf(out, "            if (!pk_live)\n                break;\n");
+    bprintf(out, "        }\n");
+}
+
 bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
 {
     if (E->packet_bad || E->npacket_loops == 0 || !body->data)
@@ -352,6 +509,11 @@ bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
             if (E->packet_loops[pc->loop].early) {
                 bprintf(out, "        int32_t pk_done%d[DPP_PACKET];\n", pc->loop);
                 bprintf(out, "        for (int pk = 0; pk < DPP_PACKET; pk++)\n            pk_done%d[pk] = 0;\n", pc->loop);
+            }
+            PkSkip sk;
+            if (find_skip(E, text, inner, close, &sk) && skip_declarations(E, text, inner, &sk)) {
+                print_skipping(E, out, text, pc, p, np, inner, close, &sk, vars, nvars, live_in, crosses, errors);
+                continue;
             }
             bprintf(out, "%.*s", (int)(inner - pc->begin), text + pc->begin);
             if (E->packet_loops[pc->loop].early)

@@ -156,7 +156,7 @@ typedef struct {
     bool costly_math;
 } Measure;
 
-static bool costly_builtin(Builtin fn)
+bool ir_costly_builtin(Builtin fn)
 {
     switch (fn) {
     case BUILTIN_EXP: case BUILTIN_EXP2: case BUILTIN_EXPM1: case BUILTIN_LOG: case BUILTIN_LOG2:
@@ -189,7 +189,7 @@ static void measure(const IrExpr *e, void *ctx)
         m->reads = true;
         return;
     case X_MATH:
-        m->size += m->costly_math && costly_builtin(e->as.math.fn) ? 100 : 1;
+        m->size += m->costly_math && ir_costly_builtin(e->as.math.fn) ? 100 : 1;
         ir_each_child(e, measure, ctx);
         return;
     default:

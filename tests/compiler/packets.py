@@ -140,6 +140,16 @@ CASES = [
      "t[i % m] + lookup(t, a - f32(i) * 0.1), x)",
      {"v": np.arange(125, dtype=np.float32).reshape(5, 5, 5) * 0.5, "t": np.array([1.0, -2.0, 0.5], np.float32),
       "k": "13"}),
+    # a costly if in such a loop: the packet skips its then side in a step
+    # where no lane takes it (some packets take it in some steps only)
+    ("a loop as the element, a costly if", "entry e(x: [n]f32, v: [d][d][d]f32, k: i32) -> [n]f32 = map(|a| "
+     "loop (s = a) for i < k do { let t = a * 30.0 - f32(i); if t > 0.0 && t < 3.0 then s * (1.0 - exp(-t)) + "
+     "sample(v, f32x3(t, a * 4.0, 2.0)) else s * 0.99 - f32(i) * 0.001 }, x)",
+     {"v": np.arange(125, dtype=np.float32).reshape(5, 5, 5) * 0.25, "k": "40"}),
+    ("a loop as the element, a costly if with a tuple result", "entry e(x: [n]f32, t: [m]f32, k: i32) -> [n]f32 "
+     "= map(|a| { let r = loop (s = (a, 0)) for i < k do { let q = if f32(i) * 0.1 > a then (lookup(t, a), 1) "
+     "else (-0.0, 0); (s.0 * 0.5 + q.0, s.1 + q.1) }; r.0 + f32(r.1) }, x)",
+     {"t": np.array([1.0, -2.0, 0.5], np.float32), "k": "15"}),
 ]
 
 
@@ -154,7 +164,9 @@ EXPECT = {"a loop inside the element": (False, False), "guarded": (True, True),
           "a loop as the element, tuple state and integer division": (True, False),
           "a loop as the element, a count per element": (False, False),
           "a loop as the element, of few constant steps": (False, False),
-          "a loop as the element, reading and sampling": (True, False)}
+          "a loop as the element, reading and sampling": (True, False),
+          "a loop as the element, a costly if": (True, False),
+          "a loop as the element, a costly if with a tuple result": (True, False)}
 
 
 # the cases whose programs stop with an error (each other case must run)
@@ -192,6 +204,8 @@ for name, entry, extra in CASES:
     held = ("e0 += DPP_PACKET" in c, "_tail" in c)
     if held != EXPECT.get(name, (True, held[1])):
         failures.append(f"{name}: packets, guard = {held} in the C, not {EXPECT.get(name, (True, held[1]))}")
+    if "costly if" in name and "pk_any" not in c:
+        failures.append(f"{name}: the packets do not skip the if's then side")
     if name.startswith("integer division by") and "dpp_divc_i32(" not in c:
         failures.append(f"{name}: the C divides where it runs, not by a divisor made once")
     for n in (0, 1, 7, 8, 9, 17, 64):

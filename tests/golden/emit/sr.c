@@ -202,7 +202,8 @@ void sr_L93_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *re
                 float r8 = pk_r8_0[pk];
                 /* the loop ends once its guard is false and an iteration changes nothing */
                 const float v10_t = (v9_sp.v[0] + ((((float)((int32_t)a9)) + 0x1p-1f) * h17_step));
-                const dpp_bool g0_on = ((dpp_bool)(v10_t < v9_sp.v[1])), g0_mono = 1 & (h17_step >= 0);
+                const dpp_bool g0_on = ((dpp_bool)(v10_t < v9_sp.v[1]));
+                const dpp_bool g0_mono = 1 & (h17_step >= 0);
                 const float s5_was = s5;
                 const dpp_f32x3 r7_was = r7;
                 const float r8_was = r8;
