@@ -17,7 +17,7 @@ time is the median of the repeats.  One JSON object a measurement on
 stdout (bench, tool, method, fused, target, device, n, img, samples, ms,
 peak_bytes, rel_l2, date, commit, and the options).
 
-usage: render_peers.py DPPRENDER [--threads N] [--repeat N] [--nifti FILE] [--sizes 128,256]
+usage: render_peers.py DPPRENDER [--threads N] [--repeat N] [--nifti FILE] [--sizes 128,256] [--methods sr,over,aor]
 """
 import json
 import os
@@ -36,6 +36,7 @@ ap = peers.arguments("dpprender")
 ap.add_argument("--no-halide", action="store_true")
 ap.add_argument("--no-vtk", action="store_true")
 ap.add_argument("--peers-only", action="store_true", help="only the peers (and the reference render)")
+ap.add_argument("--methods", default="sr,over,aor", help="dpp's renderers to run (comma-separated)")
 args = ap.parse_args()
 work = tempfile.mkdtemp()
 os.environ["HL_NUM_THREADS"] = str(args.threads)  # Halide's thread pool, in this process
@@ -255,7 +256,7 @@ for name, volume in scenes:
     folder = os.path.join(work, name.replace(" ", "_"))
     _, ref, _, _, _ = dpprender(volume, "--method", "sr", "--f64", "--scene", folder)
     ref = ref.astype(np.float64)
-    for method in () if args.peers_only else ("sr", "over", "aor"):
+    for method in () if args.peers_only else args.methods.split(","):
         for skip in (False, True, "brick8"):
             for packets in (True, False):
                 opts = ["--method", method] + {False: ["--no-skip"], True: [], "brick8": ["--brick", "8"]}[skip] + \
