@@ -241,33 +241,45 @@ static const char *make_vec(Emit *E, const Type *t, const char **parts)
 }
 
 /* e's value is the same for every element of the kernel: constants, host
- * scalars and arithmetic on them */
-static bool kernel_invariant(const IrExpr *e, int depth)
+ * scalars and arithmetic on them, and (with lets) variables whose let in
+ * scope binds such a value */
+static bool kernel_invariant_in(Emit *E, const IrExpr *e, int depth, bool lets)
 {
     if (depth > 8)
         return false;
     switch (e->kind) {
     case X_CONST: case X_HOST:
         return true;
+    case X_VAR:
+        return lets && E->let_value[e->as.var] && kernel_invariant_in(E, E->let_value[e->as.var], depth + 1, lets);
     case X_UNARY:
-        return kernel_invariant(e->as.op.a, depth + 1);
+        return kernel_invariant_in(E, e->as.op.a, depth + 1, lets);
     case X_BINARY:
-        return e->as.op.op != TOK_ANDAND && e->as.op.op != TOK_OROR && kernel_invariant(e->as.op.a, depth + 1)
-               && kernel_invariant(e->as.op.b, depth + 1);
+        return e->as.op.op != TOK_ANDAND && e->as.op.op != TOK_OROR && kernel_invariant_in(E, e->as.op.a, depth + 1, lets)
+               && kernel_invariant_in(E, e->as.op.b, depth + 1, lets);
     default:
         return false;
     }
 }
 
+/* the same, its text the expression's own (no variable in it) */
+static bool kernel_invariant(const IrExpr *e, int depth) { return kernel_invariant_in(NULL, e, depth, false); }
+
 /* The name of divisor r made before the element loop (E->hoist), one per
- * distinct divisor, or NULL where there is no room for another. */
+ * distinct divisor, or NULL where there is no room for another.  It is
+ * computed in a block of its own, where the lets it reads (`let m = brick +
+ * 1` in `q / (m * m)`) are declared again. */
 static const char *hoisted_divisor(Emit *E, const IrExpr *r)
 {
     Buf *was = E->cur;
-    int indent = E->indent;
-    E->cur = E->hoist;
-    E->indent = 1;
+    int indent = E->indent, mark = E->nscope, floor = E->scope_floor;
+    Buf block = {0};
+    E->cur = &block;
+    E->indent = 2;
+    E->scope_floor = E->nscope; /* nothing printed in the element's code is visible here */
     const char *text = emit_expr(E, r);
+    E->nscope = mark;
+    E->scope_floor = floor;
     const char *name = NULL;
     for (int i = 0; i < E->ndivisors && !name; i++)
         if (!strcmp(E->divisor_text[i], text))
@@ -275,8 +287,19 @@ static const char *hoisted_divisor(Emit *E, const IrExpr *r)
     if (!name && E->ndivisors < (int)(sizeof E->divisor_text / sizeof E->divisor_text[0])) {
         name = fmt(E, "dv%d", E->ndivisors);
         E->divisor_text[E->ndivisors++] = text;
-        line(E, "const dpp_divisor_i32 %s = dpp_divisor_make_i32(%s);", name, text);
+        E->cur = E->hoist;
+        E->indent = 1;
+        if (block.len == 0) {
+            line(E, "const dpp_divisor_i32 %s = dpp_divisor_make_i32(%s);", name, text);
+        } else {
+            line(E, "dpp_divisor_i32 %s;", name);
+            line(E, "{");
+            bappend(E->hoist, &block);
+            line(E, "    %s = dpp_divisor_make_i32(%s);", name, text);
+            line(E, "}");
+        }
     }
+    bfree(&block);
     E->cur = was;
     E->indent = indent;
     return name;
@@ -287,7 +310,7 @@ static const char *binary(Emit *E, const IrExpr *e)
     TokenKind op = e->as.op.op;
     const IrExpr *l = e->as.op.a, *r = e->as.op.b;
     if ((op == TOK_SLASH || op == TOK_PERCENT) && E->hoist && e->type->kind == T_I32 && r->type->kind == T_I32
-        && kernel_invariant(r, 0) && !(r->kind == X_CONST && r->as.c.i > 0 && (r->as.c.i & (r->as.c.i - 1)) == 0)) {
+        && kernel_invariant_in(E, r, 0, true) && !(r->kind == X_CONST && r->as.c.i > 0 && (r->as.c.i & (r->as.c.i - 1)) == 0)) {
         /* by an invariant: a multiply and a shift per element (a constant
          * power of two is left to LLVM, which shifts) */
         const char *a = emit_expr(E, l);

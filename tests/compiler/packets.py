@@ -91,6 +91,9 @@ CASES = [
      "iota(k))), x)", {"k": "5", "w": str(w)})
     for w in (0, 1, -1, 7, -7, 641, 65536, 2147483647, -2147483648)
 ] + [
+    ("integer division by a let of invariants", "entry e(x: [n]i32, k: i32, w: i32) -> [n]i32 = map(|a| { "
+     "let m = w + 1; reduce(addi, map(|q| q / (m * m) + (q / m) % m + q % m + a / m, iota(k))) }, x)",
+     {"k": "30", "w": "2"}),
     ("integer division by an invariant, no inner loop", "entry e(x: [n]i32, w: i32) -> [n]i32 = map(|a| "
      "(a * 21474837) / w - (a * 21474837) % (w + 2), x)", {"w": "-3"}),
     ("lookups", "entry e(x: [n]f32, t0: [a0]f32, t1: [a1]f32, t2: [a2]f32, k: i32) -> [n]f32 = map(|a| "
