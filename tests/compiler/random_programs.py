@@ -167,7 +167,7 @@ class Gen:
     def step(self):
         r, T = self.rng, self.ty
         choice = r.choice(["map1", "map2", "gather", "scan", "exscan", "reduce", "tuple_reduce", "rows_reduce",
-                           "rows_scan", "rows_map", "loop_elementwise", "loop_stencil", "scalar_loop", "replicate",
+                           "rows_scan", "rows_map", "loop_elementwise", "loop_stencil", "scalar_loop", "scalar_loop_long", "replicate",
                            "ordered", "reduce_of_scan", "normalize", "hist", "scatter", "filter", "sort", "sort_by_key", "rows_sort",
                            "computed_size"])
         if choice == "rows_sort" and on_cuda:
@@ -253,6 +253,17 @@ class Gen:
         if choice == "scalar_loop":
             body = self.elem(["acc", "e"])
             return self.add("array", "n", f"map(|e| loop (acc = e) for j < 3 do {body}, {a})", [a], "scalar_loop")
+        if choice == "scalar_loop_long":
+            # a count from the sizes (the C dialect's packets take its steps)
+            # and an if in its body (whose then side the packets skip where
+            # it is costly and no lane takes it)
+            body, other = self.elem(["acc", "e"]), self.elem(["acc", "e"])
+            if T == "f32":
+                cond, then = "f32(j) * 0.15 < abs(e) * 3.0", f"0.5 * acc + exp(-abs({body}))"
+            else:
+                cond, then = "(j ^ e) % 3 == 0", body
+            return self.add("array", "n", f"map(|e| loop (acc = e) for j < n % 23 + 9 do if {cond} then {then} "
+                                          f"else {other}, {a})", [a], "scalar_loop_long")
         return self.add("array", "n", f"replicate(n, {self.elem([r.choice(self.scalars())])})", [], "replicate")
 
 
