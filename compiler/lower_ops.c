@@ -57,13 +57,24 @@ static bool swapped_equal(const IrExpr *x, const IrExpr *y, int a, int b)
         return swapped_equal(x->as.if_.cond, y->as.if_.cond, a, b) &&
                swapped_equal(x->as.if_.then_, y->as.if_.then_, a, b) &&
                swapped_equal(x->as.if_.else_, y->as.if_.else_, a, b);
-    case X_MATH: case X_CONVERT:
+    case X_MATH: case X_CONVERT: {
         if (x->as.math.fn != y->as.math.fn || x->as.math.count != y->as.math.count)
             return false;
-        for (int i = 0; i < x->as.math.count; i++)
-            if (!swapped_equal(x->as.math.args[i], y->as.math.args[i], a, b))
-                return false;
-        return true;
+        bool in_order = true;
+        for (int i = 0; i < x->as.math.count && in_order; i++)
+            in_order = swapped_equal(x->as.math.args[i], y->as.math.args[i], a, b);
+        if (in_order)
+            return true;
+        /* min and max of integers commute (of floats they do not, bit for
+         * bit: a NaN or a zero's sign picks a side) */
+        const Type *ty = x->type;
+        TypeKind k = ty->kind == T_VEC ? ty->base : ty->kind;
+        bool integer = k == T_I32 || k == T_I64 || k == T_U8 || k == T_U16;
+        return x->kind == X_MATH && integer && x->as.math.count == 2 &&
+               (x->as.math.fn == BUILTIN_MIN || x->as.math.fn == BUILTIN_MAX) &&
+               swapped_equal(x->as.math.args[0], y->as.math.args[1], a, b) &&
+               swapped_equal(x->as.math.args[1], y->as.math.args[0], a, b);
+    }
     case X_MAKE:
         if (x->as.make.count != y->as.make.count)
             return false;
