@@ -269,7 +269,7 @@ static bool kernel_invariant(const IrExpr *e, int depth) { return kernel_invaria
  * distinct divisor, or NULL where there is no room for another.  It is
  * computed in a block of its own, where the lets it reads (`let m = brick +
  * 1` in `q / (m * m)`) are declared again. */
-static const char *hoisted_divisor(Emit *E, const IrExpr *r)
+static __attribute__((noinline)) const char *hoisted_divisor(Emit *E, const IrExpr *r)
 {
     Buf *was = E->cur;
     int indent = E->indent, mark = E->nscope, floor = E->scope_floor;
@@ -983,7 +983,7 @@ static bool unrolled_whole(const IrExpr *loop)
  * count of 0) has no effect, and the debug build, whose arithmetic can
  * report, moves nothing. */
 #define LOOP_HOIST_MAX 64
-static void hoist_loop_invariants(Emit *E, const IrExpr *loop)
+static __attribute__((noinline)) void hoist_loop_invariants(Emit *E, const IrExpr *loop)
 {
     if (E->debug)
         return;
@@ -1013,6 +1013,48 @@ static void hoist_loop_invariants(Emit *E, const IrExpr *loop)
     b = loop->as.loop.body;
     for (int k = 0; k < saved; k++, b = b->as.let.body)
         E->let_value[b->as.let.var] = outer[k];
+}
+
+/* A loop over scalar state, printed where its value is needed (out of
+ * expr_text's frame, which every level of a deep expression repeats) */
+static __attribute__((noinline)) const char *scalar_loop(Emit *E, const IrExpr *e)
+{
+    const char *init = emit_expr(E, e->as.loop.init);
+    const char *count = emit_expr(E, e->as.loop.count);
+    const char *T = emit_type_name(E, e->type);
+    int s = e->as.loop.state, i = e->as.loop.index;
+    const char *state = emit_var_name(E, s), *index = emit_var_name(E, i);
+    line(E, "%s %s = %s;", T, state, init);
+    hoist_loop_invariants(E, e);
+    /* in packets, a loop at the element level with a count the same for
+     * every lane is one of the packet's loops: its lanes side by side
+     * inside it (emit_packet.c) */
+    bool packet_loop = E->packet && !E->packet_bad && E->depth == 0 && E->indent == E->base_indent &&
+                       kernel_invariant(e->as.loop.count, 0) && !unrolled_whole(e) &&
+                       E->npacket_loops < (int)(sizeof E->packet_loops / sizeof E->packet_loops[0]);
+    size_t loop_begin = E->cur->len;
+    line(E, "for (int32_t %s = 0; %s < %s; %s++) {", index, index, count, index);
+    E->indent++;
+    int mark = E->nscope;
+    emit_define_var(E, s);
+    emit_define_var(E, i);
+    bool was_body = E->pk_loop_body;
+    E->pk_loop_body = packet_loop;
+    const char *next = emit_expr(E, e->as.loop.body);
+    E->pk_loop_body = was_body;
+    line(E, "%s = %s;", state, next);
+    E->nscope = mark;
+    E->indent--;
+    line(E, "}");
+    if (packet_loop) {
+        int k = E->npacket_loops++;
+        E->packet_loops[k].buf = E->cur;
+        E->packet_loops[k].begin = loop_begin;
+        E->packet_loops[k].end = E->cur->len;
+        E->packet_loops[k].early = 0;
+    }
+    emit_define_var(E, s);
+    return temp(E, e->type, state);
 }
 
 static const char *expr_text(Emit *E, const IrExpr *e)
@@ -1086,44 +1128,7 @@ static const char *expr_text(Emit *E, const IrExpr *e)
     }
     case X_READ: return node_value(E, e);
     case X_SAMPLE: case X_LOOKUP: return sample(E, e);
-    case X_LOOP: {
-        const char *init = emit_expr(E, e->as.loop.init);
-        const char *count = emit_expr(E, e->as.loop.count);
-        const char *T = emit_type_name(E, e->type);
-        int s = e->as.loop.state, i = e->as.loop.index;
-        const char *state = emit_var_name(E, s), *index = emit_var_name(E, i);
-        line(E, "%s %s = %s;", T, state, init);
-        hoist_loop_invariants(E, e);
-        /* in packets, a loop at the element level with a count the same for
-         * every lane is one of the packet's loops: its lanes side by side
-         * inside it (emit_packet.c) */
-        bool packet_loop = E->packet && !E->packet_bad && E->depth == 0 && E->indent == E->base_indent &&
-                           kernel_invariant(e->as.loop.count, 0) && !unrolled_whole(e) &&
-                           E->npacket_loops < (int)(sizeof E->packet_loops / sizeof E->packet_loops[0]);
-        size_t loop_begin = E->cur->len;
-        line(E, "for (int32_t %s = 0; %s < %s; %s++) {", index, index, count, index);
-        E->indent++;
-        int mark = E->nscope;
-        emit_define_var(E, s);
-        emit_define_var(E, i);
-        bool was_body = E->pk_loop_body;
-        E->pk_loop_body = packet_loop;
-        const char *next = emit_expr(E, e->as.loop.body);
-        E->pk_loop_body = was_body;
-        line(E, "%s = %s;", state, next);
-        E->nscope = mark;
-        E->indent--;
-        line(E, "}");
-        if (packet_loop) {
-            int k = E->npacket_loops++;
-            E->packet_loops[k].buf = E->cur;
-            E->packet_loops[k].begin = loop_begin;
-            E->packet_loops[k].end = E->cur->len;
-            E->packet_loops[k].early = 0;
-        }
-        emit_define_var(E, s);
-        return temp(E, e->type, state);
-    }
+    case X_LOOP: return scalar_loop(E, e);
     case X_OPCALL: {
         const char *a = emit_expr(E, e->as.opcall.a);
         const char *b = emit_expr(E, e->as.opcall.b);
