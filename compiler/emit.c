@@ -147,13 +147,8 @@ void emit_close_loop(Emit *E)
         line(E, "for (int64_t %s = 0; %s < %s; %s++) {", a, a, n, a);
     bappend(E->cur, &b->body);
     line(E, "}");
-    if (packet_loop && !E->packet_bad) {
-        int i = E->npacket_loops++;
-        E->packet_loops[i].buf = E->cur;
-        E->packet_loops[i].begin = loop_begin;
-        E->packet_loops[i].end = E->cur->len;
-        E->packet_loops[i].early = b->early_reduce >= 0 || b->guarded;
-    }
+    if (packet_loop && !E->packet_bad)
+        emit_record_packet_loop(E, loop_begin, b->early_reduce >= 0 || b->guarded);
     bappend(E->cur, &b->post);
     bfree(&b->decls);
     bfree(&b->body);

@@ -204,6 +204,17 @@ typedef struct {
     } packet_loops[64];
 } Emit;
 
+/* records the loop whose text lies in E->cur from begin to its end as one
+ * of the packet's loops (emit_packet.c cuts the element's body there) */
+static inline void emit_record_packet_loop(Emit *E, size_t begin, bool early)
+{
+    int i = E->npacket_loops++;
+    E->packet_loops[i].buf = E->cur;
+    E->packet_loops[i].begin = begin;
+    E->packet_loops[i].end = E->cur->len;
+    E->packet_loops[i].early = early;
+}
+
 static inline const char *fmt(Emit *E, const char *f, ...) __attribute__((format(printf, 2, 3)));
 static inline const char *fmt(Emit *E, const char *f, ...)
 {

@@ -1046,13 +1046,8 @@ static __attribute__((noinline)) const char *scalar_loop(Emit *E, const IrExpr *
     E->nscope = mark;
     E->indent--;
     line(E, "}");
-    if (packet_loop) {
-        int k = E->npacket_loops++;
-        E->packet_loops[k].buf = E->cur;
-        E->packet_loops[k].begin = loop_begin;
-        E->packet_loops[k].end = E->cur->len;
-        E->packet_loops[k].early = 0;
-    }
+    if (packet_loop)
+        emit_record_packet_loop(E, loop_begin, false);
     emit_define_var(E, s);
     return temp(E, e->type, state);
 }

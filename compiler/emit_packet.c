@@ -251,8 +251,8 @@ static void indented(Buf *out, const char *text, size_t begin, size_t end, int m
  * for its condition alone (it stores nothing), and then, if some lane takes
  * the then side, the whole body in every lane as any packet loop does, and
  * otherwise the body without it, the result zeroed (every lane selects its
- * else side, so the result is the same): an empty brick's samples and a
- * ray's slots past its span are not computed.  The body up to the if is
+ * else side, so the result is the same): aor's slots outside its rays'
+ * spans are not computed.  The body up to the if is
  * computed twice where some lane takes it: it is the cheap part, and what it
  * computes does not cross between the loops. */
 typedef struct {
@@ -330,6 +330,9 @@ static bool skip_declarations(Emit *E, const char *text, size_t inner, const PkS
     return cond && res;
 }
 
+/* a lane's first lines: its flag where its loop may end it early, pk_real
+ * (not a repeat of the last element: what counters count), its element,
+ * and where it keeps its first error */
 static void lane_prologue(Buf *out, const char *ind, int loop, bool early, bool errors)
 {
     if (early)
@@ -340,6 +343,7 @@ static void lane_prologue(Buf *out, const char *ind, int loop, bool early, bool 
         bprintf(out, "%sint64_t pk_w = 0, pk_i = 0, pk_n = 0;\n", ind);
 }
 
+/* the lane's first error into the packet's, with no branch */
 static void lane_errors(Buf *out, const char *ind)
 {
     bprintf(out, "%s{\n%s    const int64_t ew = pk_ew[pk], ei = pk_ei[pk], en = pk_en[pk];\n"
@@ -519,18 +523,12 @@ bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
             if (E->packet_loops[pc->loop].early)
                 bprintf(out, "            int32_t pk_live = 0;\n");
             bprintf(out, "            %s\n            for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
-            if (E->packet_loops[pc->loop].early)
-                bprintf(out, "%sconst int32_t pk_was_done = pk_done%d[pk];\n", ind, pc->loop);
         } else {
             if (pc->end == pc->begin)
                 continue;
             bprintf(out, "        %s\n        for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
         }
-        /* pk_real: not a repeat of the last element (what counters count) */
-        bprintf(out, "%sconst int pk_real = e0 + pk <= pk_last;\n", ind);
-        bprintf(out, "%sconst int64_t e = pk_real ? e0 + pk : pk_last;\n%s(void)e;\n", ind, ind);
-        if (errors)
-            bprintf(out, "%sint64_t pk_w = 0, pk_i = 0, pk_n = 0;\n", ind);
+        lane_prologue(out, ind, pc->loop, pc->loop >= 0 && E->packet_loops[pc->loop].early, errors);
         for (int v = 0; v < nvars; v++)
             if (live_in[v * np + p])
                 pk_load(E, out, &vars[v], ind);
@@ -540,11 +538,8 @@ bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
             if (crosses[v] && (vars[v].piece == p || (live_in[v * np + p] && !vars[v].is_const)))
                 pk_store(E, out, &vars[v], ind,
                          pc->loop >= 0 && E->packet_loops[pc->loop].early ? "pk_was_done" : NULL);
-        if (errors) /* the lane's first error, with no branch (as above) */
-            bprintf(out, "%s{\n%s    const int64_t ew = pk_ew[pk], ei = pk_ei[pk], en = pk_en[pk];\n"
-                         "%s    const int first = (pk_w != 0) & (ew == 0);\n"
-                         "%s    pk_ew[pk] = first ? pk_w : ew;\n%s    pk_ei[pk] = first ? pk_i : ei;\n"
-                         "%s    pk_en[pk] = first ? pk_n : en;\n%s}\n", ind, ind, ind, ind, ind, ind, ind);
+        if (errors)
+            lane_errors(out, ind);
         if (pc->loop >= 0) {
             bprintf(out, "            }\n");
             if (E->packet_loops[pc->loop].early)

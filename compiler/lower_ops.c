@@ -25,6 +25,13 @@ static double const_value(const IrExpr *e)
 /* Whether x is y with the variables a and b exchanged, taking the operands
  * of commutative arithmetic in either order.  Conservative: reads, samples,
  * loops and operator calls never match. */
+/* an integer scalar, or a vector of integers */
+static bool integer_type(const Type *ty)
+{
+    TypeKind k = ty->kind == T_VEC ? ty->base : ty->kind;
+    return k == T_I32 || k == T_I64 || k == T_U8 || k == T_U16;
+}
+
 static bool swapped_equal(const IrExpr *x, const IrExpr *y, int a, int b)
 {
     if (x->kind != y->kind || !type_equal(x->type, y->type))
@@ -47,10 +54,8 @@ static bool swapped_equal(const IrExpr *x, const IrExpr *y, int a, int b)
         if (swapped_equal(x->as.op.a, y->as.op.a, a, b) && swapped_equal(x->as.op.b, y->as.op.b, a, b))
             return true;
         TokenKind t = x->as.op.op;
-        const Type *ty = x->as.op.a->type;
-        TypeKind k = ty->kind == T_VEC ? ty->base : ty->kind;
-        bool integer = k == T_I32 || k == T_I64 || k == T_U8 || k == T_U16;
-        bool commutes = t == TOK_PLUS || t == TOK_STAR || (integer && (t == TOK_AMP || t == TOK_PIPE || t == TOK_CARET));
+        bool commutes = t == TOK_PLUS || t == TOK_STAR ||
+                        (integer_type(x->as.op.a->type) && (t == TOK_AMP || t == TOK_PIPE || t == TOK_CARET));
         return commutes && swapped_equal(x->as.op.a, y->as.op.b, a, b) && swapped_equal(x->as.op.b, y->as.op.a, a, b);
     }
     case X_IF:
@@ -67,10 +72,7 @@ static bool swapped_equal(const IrExpr *x, const IrExpr *y, int a, int b)
             return true;
         /* min and max of integers commute (of floats they do not, bit for
          * bit: a NaN or a zero's sign picks a side) */
-        const Type *ty = x->type;
-        TypeKind k = ty->kind == T_VEC ? ty->base : ty->kind;
-        bool integer = k == T_I32 || k == T_I64 || k == T_U8 || k == T_U16;
-        return x->kind == X_MATH && integer && x->as.math.count == 2 &&
+        return x->kind == X_MATH && integer_type(x->type) && x->as.math.count == 2 &&
                (x->as.math.fn == BUILTIN_MIN || x->as.math.fn == BUILTIN_MAX) &&
                swapped_equal(x->as.math.args[0], y->as.math.args[1], a, b) &&
                swapped_equal(x->as.math.args[1], y->as.math.args[0], a, b);
