@@ -680,7 +680,7 @@ void emit_prologue(Emit *E, Buf *out)
     }
     bappend(out, &extents);
     bfree(&extents);
-    for (int i = 0; i < ir->nnodes; i++)
+    for (int i = 0; i < ir->nnodes && !E->buffers_as_params; i++)
         if (E->uses_buffer[i])
             bprintf(out, "    %s *%s%s = (%s *)%s[%d];\n", emit_type_name(E, ir->nodes[i]->elem),
                     emit_updated_in_place(ir, ir->nodes[i]) ? "" : "restrict ", emit_buffer_name(E, ir->nodes[i]),
@@ -732,6 +732,7 @@ Block *emit_begin_body(Emit *E, bool up, int indent)
     E->depth = 0;
     E->nscope = 0;
     E->tmp = 0;
+    E->nix = 0;
     Block *root = &E->blocks[0];
     *root = (Block){.loop = -1, .early_reduce = -1};
     E->cur = &root->body;

@@ -179,6 +179,11 @@ typedef struct {
      * (where its text lies in the element's body, whether a reduce may stop
      * it early), and packet_bad when the body has what packets cannot take */
     bool packet, packet_bad, packet_declined;
+    bool buffers_as_params; /* C: emit_prologue leaves the buffers to the function's parameters */
+    /* C, outside debug mode: the places of the function's reads that
+     * record an empty array in a bit of ix_w (dpp_index_c), in bit order */
+    int64_t ix_where[64];
+    int nix;
     /* in packets, printing the body of a loop over scalar state that is one
      * of the packet's loops (where an if may be skipped by the packet) */
     bool pk_loop_body;
@@ -287,6 +292,9 @@ void emit_mark_up_expr(const IrExpr *e, UpCtx *c);
 
 /* host scalars, extents and buffer pointers the body uses */
 void emit_prologue(Emit *E, Buf *out);
+/* C: the line that ends a kernel function's body: its counters and its
+ * first read of an empty array (ix_w), if any; forgets the reads */
+void emit_c_flush(Emit *E);
 /* forgets what the last kernel used, before printing the next */
 void emit_reset_uses(Emit *E);
 void emit_decode_parallel(Emit *E, const IrKernel *k);

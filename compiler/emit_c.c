@@ -7,6 +7,9 @@
  */
 #include "emit.h"
 
+#include <ctype.h>
+#include <string.h>
+
 static const char *kernel_params =
     "(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, "
     "char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)";
@@ -21,6 +24,47 @@ static void lane_body(Buf *out, const Buf *in, const Buf *body, const Buf *lane_
     bprintf(out, "            }\n");
     bappend(out, lane_out);
     bprintf(out, "        }\n    }\n");
+}
+
+/* A kernel function's opening and prologue.  Clang gives noalias to
+ * restrict parameters only, never to restrict locals, and without it LLVM
+ * cannot vectorise a loop that gathers from one buffer and stores into
+ * another (it cannot bound a gather for a run-time overlap check).  So the
+ * body is NAME_b, whose parameters are also the buffers the body uses
+ * (restrict unless a loop updates one in place), and NAME itself, with
+ * the runtime's signature PARAMS, passes them from B; *wrapper gets NAME's
+ * text, printed after the body's closing brace.  NAME_b is not inlined:
+ * the JIT's first inlining runs before mem2reg (runtime/jit.c), where the
+ * parameters' noalias, turned into scopes, would not reach their loads. */
+static void open_function(Emit *E, Buf *out, Buf *wrapper, const char *name, const char *params)
+{
+    const IrProgram *ir = E->ir;
+    size_t plen = strlen(params);
+    Buf args = {0};
+    /* PARAMS' names: the identifier before each ',' and the final ')' */
+    for (size_t i = 1; i < plen; i++) {
+        if (params[i] != ',' && params[i] != ')')
+            continue;
+        size_t end = i, begin = i;
+        while (begin > 0 && (isalnum((unsigned char)params[begin - 1]) || params[begin - 1] == '_'))
+            begin--;
+        bprintf(&args, "%s%.*s", args.len ? ", " : "", (int)(end - begin), params + begin);
+    }
+    bprintf(out, "static __attribute__((noinline)) void %s_b%.*s", name, (int)(plen - 1), params);
+    for (int i = 0; i < ir->nnodes; i++) {
+        if (!E->uses_buffer[i])
+            continue;
+        const char *T = emit_type_name(E, ir->nodes[i]->elem);
+        bprintf(out, ", %s *%s%s", T, emit_updated_in_place(ir, ir->nodes[i]) ? "" : "restrict ",
+                emit_buffer_name(E, ir->nodes[i]));
+        bprintf(&args, ", (%s *)B[%d]", T, i);
+    }
+    bprintf(out, ")\n{\n");
+    E->buffers_as_params = true;
+    emit_prologue(E, out);
+    E->buffers_as_params = false;
+    bprintf(wrapper, "void %s%s\n{\n    %s_b(%s);\n}\n\n", name, params, name, args.data ? args.data : "");
+    bfree(&args);
 }
 
 static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char *chunk_type, const char *name)
@@ -40,8 +84,8 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     E->cur = &pre;
     line(E, "%s *chunks = (%s *)scratch;", chunk_type, chunk_type);
     line(E, "(void)chunks;");
-    line(E, "int64_t evaluated = 0, sampled = 0;");
-    line(E, "(void)sampled;");
+    line(E, "int64_t evaluated = 0, sampled = 0, ix_w = 0;");
+    line(E, "(void)sampled, (void)ix_w;");
     /* Accumulating over the whole range (a reduce, a scan's totals), the
      * chunk is cut into LANES contiguous pieces walked side by side: as
      * many independent chains of the operator, combined in order at the
@@ -128,7 +172,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         line(E, "chunks[chunk].kept = kept;");
     if (k->strategy == STRAT_FILTER && !up) /* for the runtime's compaction of a one-pass filter */
         line(E, "chunks[chunk].kept = off_kept - chunks[chunk].offset;");
-    line(E, "DPP_FLUSH_COUNTS();");
+    emit_c_flush(E);
     Buf packets = {0};
     if (packet && !emit_packet_loop(E, &packets, &root->body)) {
         /* declined: the phase again, one element at a time */
@@ -145,8 +189,8 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         return;
     }
     E->packet = false;
-    bprintf(out, "void %s_%s%s\n{\n", emit_kernel_name(E, k), name, kernel_params);
-    emit_prologue(E, out);
+    Buf wrapper = {0};
+    open_function(E, out, &wrapper, fmt(E, "%s_%s", emit_kernel_name(E, k), name), kernel_params);
     bappend(out, &pre);
     if (interleaved) {
         /* whole groups of DPP_LANES (8) elements, a vector each; then the
@@ -218,6 +262,8 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     bfree(&lane_out);
     bappend(out, &post);
     bprintf(out, "}\n\n");
+    bappend(out, &wrapper);
+    bfree(&wrapper);
     bfree(&pre);
     bfree(&post);
     bfree(&root->body);
@@ -235,8 +281,8 @@ void emit_split(Emit *E, Buf *out, const IrKernel *k, int mode, const char *chun
     emit_reset_uses(E);
     line(E, "%s *chunks = (%s *)scratch;", chunk_type, chunk_type);
     line(E, "(void)chunks;");
-    line(E, "int64_t evaluated = 0, sampled = 0;");
-    line(E, "(void)sampled;");
+    line(E, "int64_t evaluated = 0, sampled = 0%s;", E->dialect == DIALECT_C ? ", ix_w = 0" : "");
+    line(E, "(void)sampled%s;", E->dialect == DIALECT_C ? ", (void)ix_w" : "");
     line(E, "const int64_t e = row;");
     emit_decode_parallel(E, k);
     if (mode == 2) {
@@ -252,24 +298,29 @@ void emit_split(Emit *E, Buf *out, const IrKernel *k, int mode, const char *chun
         emit_close_loop(E);
     E->cur = &root->body;
     E->indent = 1;
-    line(E, "DPP_FLUSH_COUNTS();");
+    emit_c_flush(E);
     if (E->dialect == DIALECT_CUDA && mode == 1)
         bprintf(out, "DPP_FN void k%d_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_args &A, "
                      "char *scratch, long long *status, long long *counts)\n{\n", k->id);
     else if (E->dialect == DIALECT_CUDA)
         bprintf(out, "DPP_FN void k%d_join(int64_t row, int64_t nchunks, const dpp_args &A, char *scratch, "
                      "long long *status, long long *counts)\n{\n", k->id);
-    else if (mode == 1)
-        bprintf(out, "void %s_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, "
-                     "void *const *restrict B, char *restrict scratch, int64_t *restrict status, "
-                     "int64_t *restrict counts)\n{\n", emit_kernel_name(E, k));
+    Buf wrapper = {0};
+    if (E->dialect == DIALECT_C && mode == 1)
+        open_function(E, out, &wrapper, fmt(E, "%s_part", emit_kernel_name(E, k)),
+                      "(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, "
+                      "void *const *restrict B, char *restrict scratch, int64_t *restrict status, "
+                      "int64_t *restrict counts)");
+    else if (E->dialect == DIALECT_C)
+        open_function(E, out, &wrapper, fmt(E, "%s_join", emit_kernel_name(E, k)),
+                      "(int64_t row, int64_t nchunks, const dpp_host *restrict S, void *const *restrict B, "
+                      "char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)");
     else
-        bprintf(out, "void %s_join(int64_t row, int64_t nchunks, const dpp_host *restrict S, void *const *restrict B, "
-                     "char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)\n{\n",
-                emit_kernel_name(E, k));
-    emit_prologue(E, out);
+        emit_prologue(E, out);
     bappend(out, &root->body);
     bprintf(out, "}\n\n");
+    bappend(out, &wrapper);
+    bfree(&wrapper);
     bfree(&root->body);
     E->mode = 0;
 }
@@ -297,14 +348,22 @@ static void emit_bins_phase(Emit *E, Buf *out, const IrKernel *k, bool merge)
     } else {
         line(E, "%s[e] = %s;", res, start);
     }
-    bprintf(out, "void %s_%s%s\n{\n", emit_kernel_name(E, k), merge ? "merge" : "init", kernel_params);
-    emit_prologue(E, out);
-    bprintf(out, "    int64_t evaluated = 0, sampled = 0;\n    (void)sampled;\n");
+    Buf wrapper = {0};
+    open_function(E, out, &wrapper, fmt(E, "%s_%s", emit_kernel_name(E, k), merge ? "merge" : "init"), kernel_params);
+    bprintf(out, "    int64_t evaluated = 0, sampled = 0, ix_w = 0;\n    (void)sampled, (void)ix_w;\n");
     if (merge)
         bprintf(out, "    const %s *parts = (const %s *)scratch;\n", T, T);
     bprintf(out, "    for (int64_t e = begin; e < end; e++) {\n");
     bappend(out, &root->body);
-    bprintf(out, "    }\n    DPP_FLUSH_COUNTS();\n}\n\n");
+    bprintf(out, "    }\n");
+    Buf *body = E->cur;
+    E->cur = out;
+    E->indent = 1;
+    emit_c_flush(E);
+    E->cur = body;
+    bprintf(out, "}\n\n");
+    bappend(out, &wrapper);
+    bfree(&wrapper);
     bfree(&root->body);
 }
 

@@ -577,6 +577,33 @@ const char *emit_buffer(Emit *E, const IrNode *n)
     return emit_buffer_name(E, n);
 }
 
+/* the bit of ix_w for the read at `where` (the same for every read
+ * there), -1 once the function's 64 bits are taken */
+static int ix_slot(Emit *E, int64_t where)
+{
+    for (int s = 0; s < E->nix; s++)
+        if (E->ix_where[s] == where)
+            return s;
+    if (E->nix == 64)
+        return -1;
+    E->ix_where[E->nix] = where;
+    return E->nix++;
+}
+
+void emit_c_flush(Emit *E)
+{
+    line(E, "DPP_FLUSH_COUNTS();");
+    if (E->nix == 0)
+        return;
+    Buf t = {0};
+    for (int s = 0; s < E->nix; s++)
+        bprintf(&t, "%s%lld", s ? ", " : "", (long long)E->ix_where[s]);
+    line(E, "if (ix_w)");
+    line(E, "    dpp_claim_site(status, ix_w, (const int64_t[]){%s});", t.data);
+    bfree(&t);
+    E->nix = 0;
+}
+
 static const char *index_exprs(Emit *E, const IrExpr *r, const char **idx, bool identity)
 {
     const IrNode *n = r->as.read.node;
@@ -593,6 +620,10 @@ static const char *index_exprs(Emit *E, const IrExpr *r, const char **idx, bool 
             idx[d] = temp(E, type_scalar(T_I64),
                           fmt(E, "dpp_index_pk((int64_t)%s, %s, %d, %s, &pk_w, &pk_i, &pk_n)", i,
                               emit_extent_var(E, n->axes[d]), where, E->pk_pred ? E->pk_pred : "1"));
+        else if (E->dialect == DIALECT_C && !E->debug && ix_slot(E, where) >= 0) /* branch-free: a bit of ix_w */
+            idx[d] = temp(E, type_scalar(T_I64),
+                          fmt(E, "dpp_index_c((int64_t)%s, %s, INT64_C(1) << %d, &ix_w)", i,
+                              emit_extent_var(E, n->axes[d]), ix_slot(E, where)));
         else
             idx[d] = temp(E, type_scalar(T_I64),
                           fmt(E, "dpp_index((int64_t)%s, %s, status, %d, %d)", i, emit_extent_var(E, n->axes[d]),

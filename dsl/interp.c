@@ -1332,7 +1332,12 @@ static Value eval_index(Interp *I, const Expr *e)
     Array *a = base.as.array;
     int64_t n = a->shape[0], i = idx.as.i;
     if (i < 0 || i >= n) {
-        if (I->options.debug || n == 0) {
+        if (n == 0) { /* every index is out of range (and the compiled targets do not keep which) */
+            fail(I, e->as.index.index->range, "index into an empty array (extent 0)");
+            value_release(base);
+            return NONE;
+        }
+        if (I->options.debug) {
             fail(I, e->as.index.index->range, "index %lld is out of range for extent %lld", (long long)i,
                  (long long)n);
             value_release(base);

@@ -127,8 +127,12 @@ void index_error_text(const Source *source, const int64_t *status, char *out, si
     int32_t line = 0, col = 0;
     if (source && status[0] - 1 < source->length)
         source_position(source, (int32_t)(status[0] - 1), &line, &col);
-    snprintf(out, size, "%s:%d:%d: runtime error: index %lld is out of range for extent %lld",
-             source ? source->path : "program", line, col, (long long)status[1], (long long)status[2]);
+    if (status[2] == 0) /* an empty array: every index is out of range, and which one is not kept */
+        snprintf(out, size, "%s:%d:%d: runtime error: index into an empty array (extent 0)",
+                 source ? source->path : "program", line, col);
+    else
+        snprintf(out, size, "%s:%d:%d: runtime error: index %lld is out of range for extent %lld",
+                 source ? source->path : "program", line, col, (long long)status[1], (long long)status[2]);
 }
 
 static bool check_status(Exec *X, const int64_t *status)

@@ -17,14 +17,34 @@
 #define DPP_ISINF(x) __builtin_isinf(x)
 #define DPP_ISFINITE(x) __builtin_isfinite(x)
 #define DPP_COUNT(p, n) __atomic_fetch_add(p, n, __ATOMIC_RELAXED)
+/* true for the first caller only: records where an error happened */
+#define DPP_CLAIM(p, v) __extension__({ int64_t none_ = 0; \
+    __atomic_compare_exchange_n(p, &none_, v, 0, __ATOMIC_RELAXED, __ATOMIC_RELAXED); })
 /* a kernel's counters, added to the run's: elements evaluated by reductions
  * that may stop early, and volume samples taken (when counted) */
 #define DPP_FLUSH_COUNTS() do { \
     if (evaluated) DPP_COUNT(counts, evaluated); \
     if (sampled) DPP_COUNT(counts + 1, sampled); } while (0)
-/* true for the first caller only: records where an error happened */
-#define DPP_CLAIM(p, v) __extension__({ int64_t none_ = 0; \
-    __atomic_compare_exchange_n(p, &none_, v, 0, __ATOMIC_RELAXED, __ATOMIC_RELAXED); })
+/* An index outside debug mode: clamped into the extent; a read of an empty
+ * array (where every index is out of range) sets the read's bit in the
+ * kernel's *w, and after its loop dpp_claim_site reports the first such
+ * read.  An or and a select, with no branch and no store to memory, so the
+ * element loop around stays vectorisable (a claim, an atomic store under a
+ * branch, keeps LLVM from vectorising it); the read itself goes to element
+ * 0, which an empty buffer has (plan_exec.c). */
+static inline int64_t dpp_index_c(int64_t i, int64_t n, int64_t bit, int64_t *w)
+{
+    *w |= n == 0 ? bit : 0;
+    return i < 0 ? 0 : i >= n ? (n > 0 ? n - 1 : 0) : i;
+}
+/* the place of the read of w's lowest bit, from the kernel's table */
+static inline void dpp_claim_site(int64_t *status, int64_t w, const int64_t *where)
+{
+    if (DPP_CLAIM(&status[0], where[__builtin_ctzll((unsigned long long)w)])) {
+        status[1] = 0;
+        status[2] = 0;
+    }
+}
 /* reduce_by_index with atomic updates: *p = op(*p, v), retried while
  * another thread changed *p in between (elements of 1, 2, 4 or 8 bytes) */
 #define DPP_ATOMIC_COMBINE(T, p, v, op) do { T *p_ = (p); T v_ = (v), o_, n_; \

@@ -22,7 +22,9 @@ steps).
 Then "check the IR, not the hope": the renderers' sr and over kernels are
 compiled as the JIT compiles them (clang, then opt with the JIT's pass
 pipeline, read from runtime/jit.c) and LLVM's remarks must say that the loop
-over each packet's lanes inside the sample loop was vectorised, 8 wide.
+over each packet's lanes inside the sample loop was vectorised, 8 wide; and
+that the element loops of plain maps that gather (a gather, a stencil, a
+3-D Laplacian) were vectorised.
 
 usage: packets.py DPPC SOURCE_DIR [CLANG OPT]
 """
@@ -81,6 +83,18 @@ CASES = [
     ("an empty array read where the element reads it",
      "entry e(x: [n]f32, y: [m]f32, k: i32) -> [n]f32 = map(|a| reduce(add, map(|j| if a > 0.5 then y[j] else "
      "a, iota(k))), x)", {"y": np.zeros(0, np.float32), "k": "9"}),
+    # plain maps (no packets): a read records an empty array in a bit of
+    # the kernel (no branch, so LLVM vectorises the loop), reported at the
+    # first read that made it
+    ("an empty array read in a plain map, among other reads",
+     "entry e(x: [n]f32, y: [m]f32, z: [q]f32) -> [n]f32 = map(|a| z[i32(a * 3.0)] + y[i32(a)] + y[1] + "
+     "z[2], x)", {"y": np.zeros(0, np.float32), "z": np.array([1.0, 2.0, 4.0], np.float32)}),
+    ("an empty array read in a plain map where the element does not read it",
+     "entry e(x: [n]f32, y: [m]f32, z: [q]f32) -> [n]f32 = map(|a| if a > 2.0 then y[i32(a)] else "
+     "z[i32(a * 7.0) - 2], x)", {"y": np.zeros(0, np.float32), "z": np.array([1.0, 2.0, 4.0], np.float32)}),
+    ("gathers and a stencil in a plain map", "entry e(x: [n]f32, z: [q]f32) -> [n]f32 = map(|i| "
+     "x[max(i - 1, 0)] + 2.0 * x[i] - x[min(i + 1, n - 1)] + z[i32(x[i] * 9.0) - 3], iota(n))",
+     {"z": np.array([1.0, 2.0, 4.0, -8.0], np.float32)}),
     ("integer division", "entry e(x: [n]i32, k: i32) -> [n]i32 = map(|a| reduce(addi, map(|j| a / (j - 2) + "
      "a % (j - 2) + (-2147483647 - 1) / (j - 1), iota(k))), x)", {"k": "6"}),
 ] + [
@@ -169,11 +183,14 @@ EXPECT = {"a loop inside the element": (False, False), "guarded": (True, True),
           "a loop as the element, of few constant steps": (False, False),
           "a loop as the element, reading and sampling": (True, False),
           "a loop as the element, a costly if": (True, False),
-          "a loop as the element, a costly if with a tuple result": (True, False)}
+          "a loop as the element, a costly if with a tuple result": (True, False),
+          "an empty array read in a plain map, among other reads": (False, False),
+          "an empty array read in a plain map where the element does not read it": (False, False),
+          "gathers and a stencil in a plain map": (False, False)}
 
 
 # the cases whose programs stop with an error (each other case must run)
-ERRORS = {"an empty array read where the element reads it"}
+ERRORS = {"an empty array read where the element reads it", "an empty array read in a plain map, among other reads"}
 
 
 def save(name, value):
@@ -284,6 +301,39 @@ if clang and opt:
             said = [m for m in r.stderr.splitlines() if f"{entry}.c:{line - 1}:" in m or f"{entry}.c:{line}:" in m]
             if not any("vectorized loop (vectorization width: 8" in m for m in said):
                 failures.append(f"{entry}: the lanes' loop at line {line} is not vectorised: {said}")
+    # plain maps that gather, one element at a time: their element loop is
+    # vectorised (the buffers are restrict parameters of the kernel's body,
+    # and an index records an empty array without a branch)
+    PLAIN = [("gather", "entry e(x: [n]f32, idx: [m]i32) -> [m]f32 = map(|i| x[i], idx)"),
+             ("stencil", "entry e(x: [n]f32) -> [n]f32 = map(|i| x[max(i - 1, 0)] + x[i] + x[min(i + 1, n - 1)], "
+              "iota(n))"),
+             ("laplace", "entry e(v: [d][h][w]f32) -> [d][h][w]f32 = map(|k| map(|i| map(|j| "
+              "v[max(k - 1, 0)][i][j] + v[min(k + 1, d - 1)][i][j] + v[k][max(i - 1, 0)][j] + "
+              "v[k][min(i + 1, h - 1)][j] + v[k][i][max(j - 1, 0)] + v[k][i][min(j + 1, w - 1)] - "
+              "6.0 * v[k][i][j], iota(w)), iota(h)), iota(d))")]
+    for name, entry in PLAIN:
+        checks += 1
+        cpath, ll = os.path.join(work, name + ".c"), os.path.join(work, name + ".ll")
+        src = os.path.join(work, name + ".dpp")
+        with open(src, "w") as f:
+            f.write(entry + "\n")
+        c = subprocess.run([dppc, "--emit=c", src], capture_output=True, text=True, timeout=120)
+        with open(cpath, "w") as f:
+            f.write(c.stdout)
+        r = subprocess.run([clang, "-x", "c", *cflags, "-Xclang", "-disable-llvm-passes", "-gline-tables-only",
+                            "-S", "-emit-llvm", cpath, "-o", ll], capture_output=True, text=True, timeout=300)
+        if r.returncode != 0:
+            failures.append(f"{name}: clang: {r.stderr[-500:]}")
+            continue
+        r = subprocess.run([opt, f"-passes={pipeline}", "-pass-remarks=loop-vectorize", ll, "-o", os.devnull],
+                           capture_output=True, text=True, timeout=300)
+        lines = c.stdout.splitlines()
+        body = [i + 1 for i, text in enumerate(lines) if "_run_b(" in text and text.startswith("static")]
+        end = [i + 1 for i, text in enumerate(lines) if body and i + 1 > body[0] and text == "}"]
+        said = [int(m.group(1)) for m in re.finditer(rf"{name}\.c:(\d+):\d+: vectorized loop", r.stderr)]
+        if not body or not end or not any(body[0] < line < end[0] for line in said):
+            failures.append(f"{name}: its element loop is not vectorised (remarks at lines {said}, body at "
+                            f"{body[:1]}-{end[:1]})")
 else:
     print("packets: no clang or opt to read LLVM's remarks with; the IR check is skipped")
 

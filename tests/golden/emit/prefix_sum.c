@@ -21,13 +21,12 @@ typedef struct {
 
 int64_t inclusive_L4_k0_scratch(void) { return (int64_t)sizeof(k0_chunk); }
 
-void inclusive_L4_k0_up(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+static __attribute__((noinline)) void inclusive_L4_k0_up_b(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, int32_t *restrict b0_x)
 {
-    int32_t *restrict b0_x = (int32_t *)B[0];
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
-    int64_t evaluated = 0, sampled = 0;
-    (void)sampled;
+    int64_t evaluated = 0, sampled = 0, ix_w = 0;
+    (void)sampled, (void)ix_w;
     int32_t s1_l[DPP_LANES];
     for (int j = 0; j < DPP_LANES; j++)
         s1_l[j] = op0_add_neutral();
@@ -55,6 +54,11 @@ void inclusive_L4_k0_up(int64_t begin, int64_t end, int64_t chunk, const dpp_hos
     DPP_FLUSH_COUNTS();
 }
 
+void inclusive_L4_k0_up(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+{
+    inclusive_L4_k0_up_b(begin, end, chunk, S, B, scratch, status, counts, (int32_t *)B[0]);
+}
+
 void inclusive_L4_k0_mid(int64_t first, int64_t count, char *scratch)
 {
     k0_chunk *chunks = (k0_chunk *)scratch;
@@ -65,14 +69,12 @@ void inclusive_L4_k0_mid(int64_t first, int64_t count, char *scratch)
     }
 }
 
-void inclusive_L4_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+static __attribute__((noinline)) void inclusive_L4_k0_run_b(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, int32_t *restrict b0_x, int32_t *restrict b1)
 {
-    int32_t *restrict b0_x = (int32_t *)B[0];
-    int32_t *restrict b1 = (int32_t *)B[1];
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
-    int64_t evaluated = 0, sampled = 0;
-    (void)sampled;
+    int64_t evaluated = 0, sampled = 0, ix_w = 0;
+    (void)sampled, (void)ix_w;
     int32_t s1 = chunks[chunk].carry;
     for (int64_t e = begin; e < end; e++) {
         int64_t rest = e;
@@ -84,6 +86,11 @@ void inclusive_L4_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_ho
         b1[a0] = x1;
     }
     DPP_FLUSH_COUNTS();
+}
+
+void inclusive_L4_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+{
+    inclusive_L4_k0_run_b(begin, end, chunk, S, B, scratch, status, counts, (int32_t *)B[0], (int32_t *)B[1]);
 }
 
 void inclusive_L4_k0_finish(int64_t nchunks, void *const *restrict B, char *scratch)
@@ -115,13 +122,12 @@ typedef struct {
 
 int64_t exclusive_L5_k0_scratch(void) { return (int64_t)sizeof(k0_chunk); }
 
-void exclusive_L5_k0_up(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+static __attribute__((noinline)) void exclusive_L5_k0_up_b(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, int32_t *restrict b0_x)
 {
-    int32_t *restrict b0_x = (int32_t *)B[0];
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
-    int64_t evaluated = 0, sampled = 0;
-    (void)sampled;
+    int64_t evaluated = 0, sampled = 0, ix_w = 0;
+    (void)sampled, (void)ix_w;
     int32_t s1_l[DPP_LANES];
     for (int j = 0; j < DPP_LANES; j++)
         s1_l[j] = op0_add_neutral();
@@ -149,6 +155,11 @@ void exclusive_L5_k0_up(int64_t begin, int64_t end, int64_t chunk, const dpp_hos
     DPP_FLUSH_COUNTS();
 }
 
+void exclusive_L5_k0_up(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+{
+    exclusive_L5_k0_up_b(begin, end, chunk, S, B, scratch, status, counts, (int32_t *)B[0]);
+}
+
 void exclusive_L5_k0_mid(int64_t first, int64_t count, char *scratch)
 {
     k0_chunk *chunks = (k0_chunk *)scratch;
@@ -159,14 +170,12 @@ void exclusive_L5_k0_mid(int64_t first, int64_t count, char *scratch)
     }
 }
 
-void exclusive_L5_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+static __attribute__((noinline)) void exclusive_L5_k0_run_b(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, int32_t *restrict b0_x, int32_t *restrict b1)
 {
-    int32_t *restrict b0_x = (int32_t *)B[0];
-    int32_t *restrict b1 = (int32_t *)B[1];
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
-    int64_t evaluated = 0, sampled = 0;
-    (void)sampled;
+    int64_t evaluated = 0, sampled = 0, ix_w = 0;
+    (void)sampled, (void)ix_w;
     int32_t s1 = chunks[chunk].carry;
     for (int64_t e = begin; e < end; e++) {
         int64_t rest = e;
@@ -178,6 +187,11 @@ void exclusive_L5_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_ho
         b1[a0] = x1;
     }
     DPP_FLUSH_COUNTS();
+}
+
+void exclusive_L5_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+{
+    exclusive_L5_k0_run_b(begin, end, chunk, S, B, scratch, status, counts, (int32_t *)B[0], (int32_t *)B[1]);
 }
 
 void exclusive_L5_k0_finish(int64_t nchunks, void *const *restrict B, char *scratch)

@@ -10,16 +10,13 @@ typedef struct {
 
 int64_t saxpy_L3_k0_scratch(void) { return (int64_t)sizeof(k0_chunk); }
 
-void saxpy_L3_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+static __attribute__((noinline)) void saxpy_L3_k0_run_b(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_x, float *restrict b1_y, float *restrict b2)
 {
     const float h0_a = (float)S[0].f[0];
-    float *restrict b0_x = (float *)B[0];
-    float *restrict b1_y = (float *)B[1];
-    float *restrict b2 = (float *)B[2];
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
-    int64_t evaluated = 0, sampled = 0;
-    (void)sampled;
+    int64_t evaluated = 0, sampled = 0, ix_w = 0;
+    (void)sampled, (void)ix_w;
     for (int64_t e = begin; e < end; e++) {
         int64_t rest = e;
         const int64_t a0 = rest;
@@ -31,6 +28,11 @@ void saxpy_L3_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *
         b2[a0] = x2;
     }
     DPP_FLUSH_COUNTS();
+}
+
+void saxpy_L3_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+{
+    saxpy_L3_k0_run_b(begin, end, chunk, S, B, scratch, status, counts, (float *)B[0], (float *)B[1], (float *)B[2]);
 }
 
 void saxpy_L3_k0_finish(int64_t nchunks, void *const *restrict B, char *scratch)

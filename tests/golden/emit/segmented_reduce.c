@@ -21,16 +21,14 @@ typedef struct {
 
 int64_t row_sums_L5_k0_scratch(void) { return (int64_t)sizeof(k0_chunk); }
 
-void row_sums_L5_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+static __attribute__((noinline)) void row_sums_L5_k0_run_b(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_m, float *restrict b1)
 {
     const int32_t h1_cols = (int32_t)S[1].i[0];
     const int64_t n1 = (int64_t)(h1_cols) < 0 ? 0 : (int64_t)(h1_cols);
-    float *restrict b0_m = (float *)B[0];
-    float *restrict b1 = (float *)B[1];
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
-    int64_t evaluated = 0, sampled = 0;
-    (void)sampled;
+    int64_t evaluated = 0, sampled = 0, ix_w = 0;
+    (void)sampled, (void)ix_w;
     for (int64_t e0 = begin; e0 < end; e0 += DPP_PACKET) {
         const int64_t pk_last = end - 1;
         int64_t pk_a0_0[DPP_PACKET];
@@ -74,15 +72,19 @@ void row_sums_L5_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_hos
     DPP_FLUSH_COUNTS();
 }
 
-void row_sums_L5_k0_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+void row_sums_L5_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+{
+    row_sums_L5_k0_run_b(begin, end, chunk, S, B, scratch, status, counts, (float *)B[0], (float *)B[1]);
+}
+
+static __attribute__((noinline)) void row_sums_L5_k0_part_b(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_m)
 {
     const int32_t h1_cols = (int32_t)S[1].i[0];
     const int64_t n1 = (int64_t)(h1_cols) < 0 ? 0 : (int64_t)(h1_cols);
-    float *restrict b0_m = (float *)B[0];
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
-    int64_t evaluated = 0, sampled = 0;
-    (void)sampled;
+    int64_t evaluated = 0, sampled = 0, ix_w = 0;
+    (void)sampled, (void)ix_w;
     const int64_t e = row;
     int64_t rest = e;
     const int64_t a0 = rest;
@@ -96,13 +98,17 @@ void row_sums_L5_k0_part(int64_t row, int64_t begin, int64_t end, int64_t chunk,
     DPP_FLUSH_COUNTS();
 }
 
-void row_sums_L5_k0_join(int64_t row, int64_t nchunks, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+void row_sums_L5_k0_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
 {
-    float *restrict b1 = (float *)B[1];
+    row_sums_L5_k0_part_b(row, begin, end, chunk, S, B, scratch, status, counts, (float *)B[0]);
+}
+
+static __attribute__((noinline)) void row_sums_L5_k0_join_b(int64_t row, int64_t nchunks, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b1)
+{
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
-    int64_t evaluated = 0, sampled = 0;
-    (void)sampled;
+    int64_t evaluated = 0, sampled = 0, ix_w = 0;
+    (void)sampled, (void)ix_w;
     const int64_t e = row;
     int64_t rest = e;
     const int64_t a0 = rest;
@@ -112,6 +118,11 @@ void row_sums_L5_k0_join(int64_t row, int64_t nchunks, const dpp_host *restrict 
         r1 = op0_add(r1, chunks[c].p1);
     b1[a0] = r1;
     DPP_FLUSH_COUNTS();
+}
+
+void row_sums_L5_k0_join(int64_t row, int64_t nchunks, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+{
+    row_sums_L5_k0_join_b(row, nchunks, S, B, scratch, status, counts, (float *)B[1]);
 }
 
 void row_sums_L5_k0_finish(int64_t nchunks, void *const *restrict B, char *scratch)
@@ -145,16 +156,14 @@ typedef struct {
 
 int64_t row_max_L6_k0_scratch(void) { return (int64_t)sizeof(k0_chunk); }
 
-void row_max_L6_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+static __attribute__((noinline)) void row_max_L6_k0_run_b(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_m, float *restrict b1)
 {
     const int32_t h1_cols = (int32_t)S[1].i[0];
     const int64_t n1 = (int64_t)(h1_cols) < 0 ? 0 : (int64_t)(h1_cols);
-    float *restrict b0_m = (float *)B[0];
-    float *restrict b1 = (float *)B[1];
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
-    int64_t evaluated = 0, sampled = 0;
-    (void)sampled;
+    int64_t evaluated = 0, sampled = 0, ix_w = 0;
+    (void)sampled, (void)ix_w;
     for (int64_t e0 = begin; e0 < end; e0 += DPP_PACKET) {
         const int64_t pk_last = end - 1;
         int64_t pk_a0_0[DPP_PACKET];
@@ -198,15 +207,19 @@ void row_max_L6_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host
     DPP_FLUSH_COUNTS();
 }
 
-void row_max_L6_k0_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+void row_max_L6_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+{
+    row_max_L6_k0_run_b(begin, end, chunk, S, B, scratch, status, counts, (float *)B[0], (float *)B[1]);
+}
+
+static __attribute__((noinline)) void row_max_L6_k0_part_b(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_m)
 {
     const int32_t h1_cols = (int32_t)S[1].i[0];
     const int64_t n1 = (int64_t)(h1_cols) < 0 ? 0 : (int64_t)(h1_cols);
-    float *restrict b0_m = (float *)B[0];
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
-    int64_t evaluated = 0, sampled = 0;
-    (void)sampled;
+    int64_t evaluated = 0, sampled = 0, ix_w = 0;
+    (void)sampled, (void)ix_w;
     const int64_t e = row;
     int64_t rest = e;
     const int64_t a0 = rest;
@@ -220,13 +233,17 @@ void row_max_L6_k0_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, 
     DPP_FLUSH_COUNTS();
 }
 
-void row_max_L6_k0_join(int64_t row, int64_t nchunks, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+void row_max_L6_k0_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
 {
-    float *restrict b1 = (float *)B[1];
+    row_max_L6_k0_part_b(row, begin, end, chunk, S, B, scratch, status, counts, (float *)B[0]);
+}
+
+static __attribute__((noinline)) void row_max_L6_k0_join_b(int64_t row, int64_t nchunks, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b1)
+{
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
-    int64_t evaluated = 0, sampled = 0;
-    (void)sampled;
+    int64_t evaluated = 0, sampled = 0, ix_w = 0;
+    (void)sampled, (void)ix_w;
     const int64_t e = row;
     int64_t rest = e;
     const int64_t a0 = rest;
@@ -236,6 +253,11 @@ void row_max_L6_k0_join(int64_t row, int64_t nchunks, const dpp_host *restrict S
         r1 = op0_maximum(r1, chunks[c].p1);
     b1[a0] = r1;
     DPP_FLUSH_COUNTS();
+}
+
+void row_max_L6_k0_join(int64_t row, int64_t nchunks, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+{
+    row_max_L6_k0_join_b(row, nchunks, S, B, scratch, status, counts, (float *)B[1]);
 }
 
 void row_max_L6_k0_finish(int64_t nchunks, void *const *restrict B, char *scratch)

@@ -34,7 +34,7 @@ typedef struct {
 
 int64_t sr_L93_k0_scratch(void) { return (int64_t)sizeof(k0_chunk); }
 
-void sr_L93_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+static __attribute__((noinline)) void sr_L93_k0_run_b(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_vol, dpp_f32x4 *restrict b1_tf, float *restrict b2_occ, dpp_f32x3 *restrict b9)
 {
     const int32_t h0_nz = (int32_t)S[0].i[0];
     const int32_t h1_ny = (int32_t)S[1].i[0];
@@ -65,14 +65,10 @@ void sr_L93_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *re
     const int64_t n6 = (int64_t)(h9_obx) < 0 ? 0 : (int64_t)(h9_obx);
     const int64_t n8 = (int64_t)(h15_w) < 0 ? 0 : (int64_t)(h15_w);
     const int64_t n9 = (int64_t)(h18_nsamples) < 0 ? 0 : (int64_t)(h18_nsamples);
-    float *restrict b0_vol = (float *)B[0];
-    dpp_f32x4 *restrict b1_tf = (dpp_f32x4 *)B[1];
-    float *restrict b2_occ = (float *)B[2];
-    dpp_f32x3 *restrict b9 = (dpp_f32x3 *)B[9];
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
-    int64_t evaluated = 0, sampled = 0;
-    (void)sampled;
+    int64_t evaluated = 0, sampled = 0, ix_w = 0;
+    (void)sampled, (void)ix_w;
     const dpp_divisor_i32 dv0 = dpp_divisor_make_i32(h10_brick);
     for (int64_t e0 = begin; e0 < end; e0 += DPP_PACKET) {
         const int64_t pk_last = end - 1;
@@ -341,6 +337,11 @@ void sr_L93_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *re
             }
     }
     DPP_FLUSH_COUNTS();
+}
+
+void sr_L93_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
+{
+    sr_L93_k0_run_b(begin, end, chunk, S, B, scratch, status, counts, (float *)B[0], (dpp_f32x4 *)B[1], (float *)B[2], (dpp_f32x3 *)B[9]);
 }
 
 void sr_L93_k0_finish(int64_t nchunks, void *const *restrict B, char *scratch)
