@@ -1,0 +1,129 @@
+"""CPU benchmark of plain maps that read their inputs at other indices than
+their own (bench/cpu/gathers.dpp): a random gather, a 1-D three-point
+stencil and a 3-D seven-point Laplacian, through `dppc run --repeat` of one
+or more dppc binaries (for example a build before and after a compiler
+change), their runs interleaved round by round so that a shared machine's
+drift falls on each alike.
+
+Each result is checked against NumPy in float64 (rel_l2) before its time
+is taken; the time is dppc's median kernel time of REPEAT runs after one,
+and the table gives the median and the fastest of the rounds' medians.
+
+usage: python3 bench/cpu/gathers.py DPPC [DPPC ...] [--rounds 3] [--repeat 11] [--threads 2] \
+           [--log2 24] [--side 256] [--jsonl FILE]
+"""
+import argparse
+import json
+import os
+import platform
+import re
+import statistics
+import subprocess
+import tempfile
+import time
+
+import numpy as np
+
+ap = argparse.ArgumentParser()
+ap.add_argument("dppc", nargs="+")
+ap.add_argument("--rounds", type=int, default=3)
+ap.add_argument("--repeat", type=int, default=11)
+ap.add_argument("--threads", type=int, default=2)
+ap.add_argument("--log2", type=int, default=24)
+ap.add_argument("--side", type=int, default=256)
+ap.add_argument("--jsonl")
+a = ap.parse_args()
+
+here = os.path.dirname(os.path.abspath(__file__))
+program = os.path.join(here, "gathers.dpp")
+work = tempfile.mkdtemp()
+rng = np.random.default_rng(2026)
+n = 1 << a.log2
+x = rng.random(n, dtype=np.float32)
+idx = rng.integers(0, n, n, dtype=np.int32)
+v = rng.random((a.side,) * 3, dtype=np.float32)
+for name, arr in (("x", x), ("idx", idx), ("v", v)):
+    np.save(os.path.join(work, name + ".npy"), arr)
+
+
+def laplace64(v):
+    w = v.astype(np.float64)
+    p = np.pad(w, 1, mode="edge")
+    c = p[1:-1, 1:-1, 1:-1]
+    return (p[:-2, 1:-1, 1:-1] + p[2:, 1:-1, 1:-1] + p[1:-1, :-2, 1:-1] + p[1:-1, 2:, 1:-1] +
+            p[1:-1, 1:-1, :-2] + p[1:-1, 1:-1, 2:] - 6.0 * c)
+
+
+x64 = x.astype(np.float64)
+CASES = [("gather", ["x", "idx"], lambda: x64[idx]),
+         ("stencil", ["x"], lambda: np.concatenate(([x64[0]], x64[:-1])) + x64 +
+          np.concatenate((x64[1:], [x64[-1]]))),
+         ("laplace", ["v"], lambda: laplace64(v))]
+refs = {name: ref() for name, _, ref in CASES}
+
+
+def run(dppc, name, args):
+    out = os.path.join(work, "out.npy")
+    r = subprocess.run([dppc, "run", program, "--entry", name, *[os.path.join(work, s + ".npy") for s in args],
+                        "--threads", str(a.threads), "--repeat", str(a.repeat), "-o", out],
+                       capture_output=True, text=True, timeout=600)
+    if r.returncode != 0:
+        raise SystemExit(f"{dppc} {name}: {r.stderr.strip()}")
+    ms = float(re.search(r"kernels ([0-9.]+) ms\)", r.stderr).group(1))
+    got = np.load(out).astype(np.float64)
+    ref = refs[name]
+    return ms, float(np.linalg.norm(got - ref) / np.linalg.norm(ref))
+
+
+def laplace32(v):
+    p = np.pad(v, 1, mode="edge")
+    return (p[:-2, 1:-1, 1:-1] + p[2:, 1:-1, 1:-1] + p[1:-1, :-2, 1:-1] + p[1:-1, 2:, 1:-1] +
+            p[1:-1, 1:-1, :-2] + p[1:-1, 1:-1, 2:] - np.float32(6.0) * v)
+
+
+# NumPy on the same float32 inputs, one thread, for scale
+NUMPY = {"gather": lambda: x[idx],
+         "stencil": lambda: np.concatenate((x[:1], x[:-1])) + x + np.concatenate((x[1:], x[-1:])),
+         "laplace": lambda: laplace32(v)}
+
+
+def numpy_ms(name):
+    NUMPY[name]()
+    ts = []
+    for _ in range(a.repeat):
+        t = time.perf_counter()
+        NUMPY[name]()
+        ts.append((time.perf_counter() - t) * 1e3)
+    return statistics.median(ts)
+
+
+times = {(d, c[0]): [] for d in a.dppc + ["numpy"] for c in CASES}
+errors = {}
+for _ in range(a.rounds):
+    for name, args, _ref in CASES:
+        for d in a.dppc:
+            ms, err = run(d, name, args)
+            times[(d, name)].append(ms)
+            errors[(d, name)] = err
+        times[("numpy", name)].append(numpy_ms(name))
+        got = NUMPY[name]().astype(np.float64)
+        errors[("numpy", name)] = float(np.linalg.norm(got - refs[name]) / np.linalg.norm(refs[name]))
+
+print(f"# gathering maps, {platform.processor() or platform.machine()}, {a.threads} threads, "
+      f"{time.strftime('%Y-%m-%d')}")
+print(f"gather and stencil: 2^{a.log2} f32; laplace: {a.side}^3 f32; each cell: median (fastest) of "
+      f"{a.rounds} rounds' median kernel times of {a.repeat} runs, ms; rel_l2 against NumPy float64\n")
+tools = a.dppc + ["numpy"]
+print("| map | " + " | ".join(tools[:-1]) + " | NumPy (float32, 1 thread) |")
+print("|---" * (len(tools) + 1) + "|")
+for name, _, _ in CASES:
+    cells = [f"{statistics.median(times[(d, name)]):.1f} ({min(times[(d, name)]):.1f}), rel_l2 "
+             f"{errors[(d, name)]:.1e}" for d in tools]
+    print(f"| {name} | " + " | ".join(cells) + " |")
+if a.jsonl:
+    with open(a.jsonl, "w") as f:
+        for (d, name), ts in times.items():
+            f.write(json.dumps({"bench": "gathers", "tool": "numpy" if d == "numpy" else "dpp", "dppc": d, "map": name, "target": "cpu",
+                                "threads": a.threads, "n": n if name != "laplace" else a.side ** 3,
+                                "ms": statistics.median(ts), "ms_rounds": ts, "rel_l2": errors[(d, name)],
+                                "date": time.strftime("%Y-%m-%d")}) + "\n")
