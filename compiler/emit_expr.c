@@ -604,12 +604,60 @@ void emit_c_flush(Emit *E)
     E->nix = 0;
 }
 
+/* whether two extents are the same expression (so the same value) */
+static bool same_extent(const IrExpr *a, const IrExpr *b)
+{
+    if (a == b)
+        return true;
+    if (!a || !b || a->kind != b->kind || !type_equal(a->type, b->type))
+        return false;
+    switch (a->kind) {
+    case X_CONST:
+        return a->as.c.i == b->as.c.i && a->as.c.f == b->as.c.f;
+    case X_HOST:
+        return a->as.host == b->as.host;
+    case X_BINARY:
+        return a->as.op.op == b->as.op.op && same_extent(a->as.op.a, b->as.op.a) &&
+               same_extent(a->as.op.b, b->as.op.b);
+    case X_CONVERT:
+        return a->as.math.count == 1 && b->as.math.count == 1 && same_extent(a->as.math.args[0], b->as.math.args[0]);
+    default:
+        return false;
+    }
+}
+
+/* The iteration axis whose index ix is, where that index is certainly in
+ * [0, extent of the array's axis `of`): the axis is the array's own, or
+ * its extent is the same i32 expression (at most 2^31 - 1, so the index's
+ * i32 is the loop's value), and no override stands in for it; else -1.
+ * Such an index needs no clamp, and as the loop's own variable it keeps
+ * the read affine, a contiguous vector load once LLVM vectorises. */
+static int index_axis_in_range(Emit *E, const IrExpr *ix, int of)
+{
+    if (ix->kind != X_AXIS)
+        return -1;
+    const IrProgram *ir = E->ir;
+    int a = ir_find(ir, ix->as.axis), b = ir_find(ir, of);
+    for (int i = 0; i < E->noverride; i++)
+        if (E->override_axis[i] == a)
+            return -1;
+    if (a == b)
+        return a;
+    const IrExpr *ea = ir->axes[a].extent, *eb = ir->axes[b].extent;
+    return ea && ea->type && ea->type->kind == T_I32 && same_extent(ea, eb) ? a : -1;
+}
+
 static const char *index_exprs(Emit *E, const IrExpr *r, const char **idx, bool identity)
 {
     const IrNode *n = r->as.read.node;
     for (int d = 0; d < r->as.read.count; d++) {
         if (identity) {
             idx[d] = emit_axis_var(E, n->axes[d]);
+            continue;
+        }
+        int own = index_axis_in_range(E, r->as.read.idx[d], n->axes[d]);
+        if (own >= 0) {
+            idx[d] = emit_axis_var(E, own);
             continue;
         }
         const char *i = emit_expr(E, r->as.read.idx[d]);

@@ -75,7 +75,14 @@ bool emit_packet_eligible(Emit *E, const IrKernel *k)
     for (int l = 0; l < k->nloops; l++)
         if (k->loops[l].parent >= 0)
             return false; /* the lanes' loop would not be innermost */
-    return true;
+    /* A nest of maps alone (a 2-D map's rows): nothing carries from one
+     * step of the inner loop to the next, and LLVM vectorises that loop
+     * itself, over neighbouring elements of a row (contiguous loads),
+     * where packets would put rows side by side (a gather a lane) */
+    bool carried = has_scalar_loop(k);
+    for (int i = 0; i < k->nnodes && !carried; i++)
+        carried = k->nodes[i]->kind != N_MAP;
+    return carried;
 }
 
 /* ---- the element body's text ---- */

@@ -1,6 +1,7 @@
 """CPU benchmark of plain maps that read their inputs at other indices than
 their own (bench/cpu/gathers.dpp): a random gather, a 1-D three-point
-stencil and a 3-D seven-point Laplacian, through `dppc run --repeat` of one
+stencil, a 3-D seven-point Laplacian and a three-point stencil along a 2-D
+array's rows, through `dppc run --repeat` of one
 or more dppc binaries (for example a build before and after a compiler
 change), their runs interleaved round by round so that a shared machine's
 drift falls on each alike.
@@ -42,7 +43,8 @@ n = 1 << a.log2
 x = rng.random(n, dtype=np.float32)
 idx = rng.integers(0, n, n, dtype=np.int32)
 v = rng.random((a.side,) * 3, dtype=np.float32)
-for name, arr in (("x", x), ("idx", idx), ("v", v)):
+m = x.reshape(1 << (a.log2 // 2), -1)
+for name, arr in (("x", x), ("idx", idx), ("v", v), ("m", m)):
     np.save(os.path.join(work, name + ".npy"), arr)
 
 
@@ -54,11 +56,18 @@ def laplace64(v):
             p[1:-1, 1:-1, :-2] + p[1:-1, 1:-1, 2:] - 6.0 * c)
 
 
+def rows64(m):
+    w = m.astype(np.float64)
+    p = np.pad(w, ((0, 0), (1, 1)), mode="edge")
+    return p[:, :-2] + p[:, 1:-1] + p[:, 2:]
+
+
 x64 = x.astype(np.float64)
 CASES = [("gather", ["x", "idx"], lambda: x64[idx]),
          ("stencil", ["x"], lambda: np.concatenate(([x64[0]], x64[:-1])) + x64 +
           np.concatenate((x64[1:], [x64[-1]]))),
-         ("laplace", ["v"], lambda: laplace64(v))]
+         ("laplace", ["v"], lambda: laplace64(v)),
+         ("rows", ["m"], lambda: rows64(m))]
 refs = {name: ref() for name, _, ref in CASES}
 
 
@@ -81,10 +90,16 @@ def laplace32(v):
             p[1:-1, 1:-1, :-2] + p[1:-1, 1:-1, 2:] - np.float32(6.0) * v)
 
 
+def rows32(m):
+    p = np.pad(m, ((0, 0), (1, 1)), mode="edge")
+    return p[:, :-2] + p[:, 1:-1] + p[:, 2:]
+
+
 # NumPy on the same float32 inputs, one thread, for scale
 NUMPY = {"gather": lambda: x[idx],
          "stencil": lambda: np.concatenate((x[:1], x[:-1])) + x + np.concatenate((x[1:], x[-1:])),
-         "laplace": lambda: laplace32(v)}
+         "laplace": lambda: laplace32(v),
+         "rows": lambda: rows32(m)}
 
 
 def numpy_ms(name):
@@ -111,7 +126,7 @@ for _ in range(a.rounds):
 
 print(f"# gathering maps, {platform.processor() or platform.machine()}, {a.threads} threads, "
       f"{time.strftime('%Y-%m-%d')}")
-print(f"gather and stencil: 2^{a.log2} f32; laplace: {a.side}^3 f32; each cell: median (fastest) of "
+print(f"gather and stencil: 2^{a.log2} f32; laplace: {a.side}^3 f32; rows: {m.shape[0]} x {m.shape[1]} f32; each cell: median (fastest) of "
       f"{a.rounds} rounds' median kernel times of {a.repeat} runs, ms; rel_l2 against NumPy float64\n")
 tools = a.dppc + ["numpy"]
 print("| map | " + " | ".join(tools[:-1]) + " | NumPy (float32, 1 thread) |")
@@ -124,6 +139,6 @@ if a.jsonl:
     with open(a.jsonl, "w") as f:
         for (d, name), ts in times.items():
             f.write(json.dumps({"bench": "gathers", "tool": "numpy" if d == "numpy" else "dpp", "dppc": d, "map": name, "target": "cpu",
-                                "threads": a.threads, "n": n if name != "laplace" else a.side ** 3,
+                                "threads": a.threads, "n": a.side ** 3 if name == "laplace" else n,
                                 "ms": statistics.median(ts), "ms_rounds": ts, "rel_l2": errors[(d, name)],
                                 "date": time.strftime("%Y-%m-%d")}) + "\n")

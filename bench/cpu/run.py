@@ -68,7 +68,7 @@ print(f"best of {a.rounds} alternating processes of the median of {a.runs} warm 
       f"error is max |got - f64| / max |f64|.\n")
 print("| n | pipeline | variant | ms | GB/s | peak MiB | error vs f64 | kernels | vs hand-written |")
 print("|---|---|---|---|---|---|---|---|---|")
-traffic = {"saxpy": 12, "sum": 4, "prefix_sum": 8, "map_scan_map": 8}
+traffic = {"saxpy": 12, "sum": 4, "prefix_sum": 8, "map_scan_map": 8, "softmax": 8}
 summary = []
 for n in dict.fromkeys(r["n"] for r in rows):
     for p in traffic:

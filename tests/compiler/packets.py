@@ -24,7 +24,7 @@ compiled as the JIT compiles them (clang, then opt with the JIT's pass
 pipeline, read from runtime/jit.c) and LLVM's remarks must say that the loop
 over each packet's lanes inside the sample loop was vectorised, 8 wide; and
 that the element loops of plain maps that gather (a gather, a stencil, a
-3-D Laplacian) were vectorised.
+3-D Laplacian, a stencil along a 2-D array's rows) were vectorised.
 
 usage: packets.py DPPC SOURCE_DIR [CLANG OPT]
 """
@@ -95,6 +95,10 @@ CASES = [
     ("gathers and a stencil in a plain map", "entry e(x: [n]f32, z: [q]f32) -> [n]f32 = map(|i| "
      "x[max(i - 1, 0)] + 2.0 * x[i] - x[min(i + 1, n - 1)] + z[i32(x[i] * 9.0) - 3], iota(n))",
      {"z": np.array([1.0, 2.0, 4.0, -8.0], np.float32)}),
+    # a nest of maps alone: no packets (LLVM vectorises the inner loop over
+    # a row's neighbours); its reads at the loops' own indices unclamped
+    ("a nest of maps", "entry e(x: [n]f32, k: i32) -> [n][k]f32 = map(|a| map(|j| a * f32(j) + "
+     "x[min(j, n - 1)] - x[max(n - 1 - j, 0)], iota(k)), x)", {"k": "13"}),
     ("integer division", "entry e(x: [n]i32, k: i32) -> [n]i32 = map(|a| reduce(addi, map(|j| a / (j - 2) + "
      "a % (j - 2) + (-2147483647 - 1) / (j - 1), iota(k))), x)", {"k": "6"}),
 ] + [
@@ -186,7 +190,7 @@ EXPECT = {"a loop inside the element": (False, False), "guarded": (True, True),
           "a loop as the element, a costly if with a tuple result": (True, False),
           "an empty array read in a plain map, among other reads": (False, False),
           "an empty array read in a plain map where the element does not read it": (False, False),
-          "gathers and a stencil in a plain map": (False, False)}
+          "gathers and a stencil in a plain map": (False, False), "a nest of maps": (False, False)}
 
 
 # the cases whose programs stop with an error (each other case must run)
@@ -310,7 +314,9 @@ if clang and opt:
              ("laplace", "entry e(v: [d][h][w]f32) -> [d][h][w]f32 = map(|k| map(|i| map(|j| "
               "v[max(k - 1, 0)][i][j] + v[min(k + 1, d - 1)][i][j] + v[k][max(i - 1, 0)][j] + "
               "v[k][min(i + 1, h - 1)][j] + v[k][i][max(j - 1, 0)] + v[k][i][min(j + 1, w - 1)] - "
-              "6.0 * v[k][i][j], iota(w)), iota(h)), iota(d))")]
+              "6.0 * v[k][i][j], iota(w)), iota(h)), iota(d))"),
+             ("rows", "entry e(m: [h][w]f32) -> [h][w]f32 = map(|i| map(|j| m[i][max(j - 1, 0)] + m[i][j] + "
+              "m[i][min(j + 1, w - 1)], iota(w)), iota(h))")]
     for name, entry in PLAIN:
         checks += 1
         cpath, ll = os.path.join(work, name + ".c"), os.path.join(work, name + ".ll")
