@@ -1131,6 +1131,90 @@ static __attribute__((noinline)) const char *scalar_loop(Emit *E, const IrExpr *
     return temp(E, e->type, state);
 }
 
+/* The variables not yet defined that an expression reads, directly or
+ * through the values of others (at most 32), looking at no more than
+ * `budget` of its nodes; `complete` false where it ran out. */
+typedef struct {
+    Emit *E;
+    int vars[32];
+    int count, budget;
+    bool complete;
+} VarUses;
+
+static void var_uses_visit(const IrExpr *e, void *ctx)
+{
+    VarUses *u = ctx;
+    if (!u->complete)
+        return;
+    if (--u->budget < 0) {
+        u->complete = false;
+        return;
+    }
+    if (e->kind == X_VAR && u->E->let_value[e->as.var] && !emit_var_defined(u->E, e->as.var)) {
+        bool seen = false;
+        for (int i = 0; i < u->count && !seen; i++)
+            seen = u->vars[i] == e->as.var;
+        if (!seen && u->count < 32) {
+            u->vars[u->count++] = e->as.var;
+            var_uses_visit(u->E->let_value[e->as.var], ctx); /* and what its value reads */
+        }
+        return;
+    }
+    ir_each_child(e, var_uses_visit, ctx);
+}
+
+/* Before an if's branches (one element at a time): the variables both
+ * branches read are defined here, once, rather than in each branch (where
+ * the scalar emitter's first-use placement put them): every path computes
+ * them anyway (the language's lets are evaluated where they are bound),
+ * and a read copied into both branches is what turns a chain of ifs into
+ * a switch that LLVM will not vectorise. */
+static __attribute__((noinline)) void define_shared_vars(Emit *E, const IrExpr *e)
+{
+    VarUses a = {E, {0}, 0, 4096, true}, b = {E, {0}, 0, 4096, true};
+    var_uses_visit(e->as.if_.then_, &a);
+    if (!a.complete || a.count == 0)
+        return;
+    var_uses_visit(e->as.if_.else_, &b);
+    if (!b.complete)
+        return;
+    for (int i = 0; i < a.count; i++)
+        for (int j = 0; j < b.count; j++)
+            if (a.vars[i] == b.vars[j] && !emit_var_defined(E, a.vars[i])) {
+                IrExpr use = {.kind = X_VAR, .type = E->ir->vars[a.vars[i]].type, .range = e->range};
+                use.as.var = a.vars[i];
+                emit_expr(E, &use);
+            }
+}
+
+/* An if's side that is worth computing whether or not it is taken: a few
+ * operations on values (defined, or defined by as few), with no read,
+ * call, division or branch of its own (so nothing in it can fail or cost) */
+static bool cheap_side(Emit *E, const IrExpr *e, int *budget)
+{
+    if (--*budget < 0)
+        return false;
+    switch (e->kind) {
+    case X_CONST: case X_HOST: case X_AXIS:
+        return true;
+    case X_VAR: /* defined, or its value is cheap too (and is defined here) */
+        return !E->let_value[e->as.var] || emit_var_defined(E, e->as.var) ||
+               cheap_side(E, E->let_value[e->as.var], budget);
+    case X_UNARY:
+        return cheap_side(E, e->as.op.a, budget);
+    case X_BINARY:
+        return e->as.op.op != TOK_SLASH && e->as.op.op != TOK_PERCENT && e->as.op.op != TOK_ANDAND &&
+               e->as.op.op != TOK_OROR && cheap_side(E, e->as.op.a, budget) && cheap_side(E, e->as.op.b, budget);
+    case X_CONVERT:
+        return e->as.math.count == 1 && (type_is_int(e->type) || type_is_float(e->type)) && cheap_side(E, e->as.math.args[0], budget);
+    case X_IF: /* itself selected */
+        return (type_is_int(e->type) || type_is_float(e->type)) && cheap_side(E, e->as.if_.cond, budget) &&
+               cheap_side(E, e->as.if_.then_, budget) && cheap_side(E, e->as.if_.else_, budget);
+    default:
+        return false;
+    }
+}
+
 static const char *expr_text(Emit *E, const IrExpr *e)
 {
     switch (e->kind) {
@@ -1161,6 +1245,17 @@ static const char *expr_text(Emit *E, const IrExpr *e)
         if (E->packet)
             return packet_if(E, e);
         const char *c = emit_expr(E, e->as.if_.cond);
+        define_shared_vars(E, e);
+        int budget = 16;
+        if ((type_is_int(e->type) || type_is_float(e->type)) && cheap_side(E, e->as.if_.then_, &budget) &&
+            cheap_side(E, e->as.if_.else_, &budget)) {
+            /* both sides computed and one selected: no branch, so a chain
+             * of such ifs (`if axis == 0 then ... else if axis == 1 ...`)
+             * stays selects, where LLVM would make a switch of the
+             * branches that its vectoriser does not take */
+            const char *a = emit_expr(E, e->as.if_.then_), *b = emit_expr(E, e->as.if_.else_);
+            return temp(E, e->type, fmt(E, "(%s ? %s : %s)", c, a, b));
+        }
         const char *res = fmt(E, "t%d", E->tmp++);
         line(E, "%s %s;", emit_type_name(E, e->type), res);
         line(E, "if (%s) {", c);

@@ -9,6 +9,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include "dpp.h"
 
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -54,8 +55,10 @@ int main(int argc, char **argv)
     }
     fprintf(stderr, "host_overhead: %s\n", dpp_context_device(c));
     const int64_t n = (int64_t)1 << 24;
-    /* the null driver never reads these: they stand for device arrays */
-    static char in[64], in2[64], out[64];
+    /* the null driver never reads these: they stand for device arrays,
+     * apart as real ones would be (the API refuses an output that
+     * overlaps an argument) */
+    char *in = (char *)((uintptr_t)1 << 40), *in2 = in + ((uintptr_t)1 << 34), *out = in2 + ((uintptr_t)1 << 34);
     struct {
         const char *entry;
         int nargs, nouts;

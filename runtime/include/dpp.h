@@ -240,7 +240,10 @@ dpp_status dpp_run(dpp_program *program, const char *entry, const dpp_value *arg
  * order the result lists them (a tuple's arrays from left to right), whose
  * data is written in place; scalar parts of the result go to *result as
  * dpp_run gives them.  For repeated runs over large arrays (no allocation,
- * no page faults on fresh memory). */
+ * no page faults on fresh memory).  An output may not share memory with an
+ * array argument or another output (DPP_ERROR_ARGUMENT): the kernels
+ * assume their buffers apart.  The same holds for dpp_run_device and
+ * dpp_run_async. */
 dpp_status dpp_run_into(dpp_program *program, const char *entry, const dpp_value *args, int nargs,
                         dpp_value *outputs, int noutputs, dpp_value *result);
 

@@ -24,7 +24,8 @@ compiled as the JIT compiles them (clang, then opt with the JIT's pass
 pipeline, read from runtime/jit.c) and LLVM's remarks must say that the loop
 over each packet's lanes inside the sample loop was vectorised, 8 wide; and
 that the element loops of plain maps that gather (a gather, a stencil, a
-3-D Laplacian, a stencil along a 2-D array's rows) were vectorised.
+3-D Laplacian, a stencil along a 2-D array's rows, a chain of ifs) were
+vectorised.
 
 usage: packets.py DPPC SOURCE_DIR [CLANG OPT]
 """
@@ -97,6 +98,10 @@ CASES = [
      {"z": np.array([1.0, 2.0, 4.0, -8.0], np.float32)}),
     # a nest of maps alone: no packets (LLVM vectorises the inner loop over
     # a row's neighbours); its reads at the loops' own indices unclamped
+    ("cheap ifs and a read both branches use", "entry e(x: [n]i32, y: [m]f32) -> [n]f32 = map(|a| { "
+     "let axis = a & 3; let dx = if axis == 0 then 0 else a & 1; let dy = if axis == 0 then a & 1 else if "
+     "axis == 1 then 0 else a >> 1 & 1; let v = y[a % m]; let u = if a > 7 then v * 2.0 else v - 1.0; "
+     "f32(dx + 2 * dy) + (if axis == 2 then u / f32(a) else -u) }, x)", {"y": np.array([1.5, -0.0, 3.0], np.float32)}),
     ("a nest of maps", "entry e(x: [n]f32, k: i32) -> [n][k]f32 = map(|a| map(|j| a * f32(j) + "
      "x[min(j, n - 1)] - x[max(n - 1 - j, 0)], iota(k)), x)", {"k": "13"}),
     ("integer division", "entry e(x: [n]i32, k: i32) -> [n]i32 = map(|a| reduce(addi, map(|j| a / (j - 2) + "
@@ -190,7 +195,8 @@ EXPECT = {"a loop inside the element": (False, False), "guarded": (True, True),
           "a loop as the element, a costly if with a tuple result": (True, False),
           "an empty array read in a plain map, among other reads": (False, False),
           "an empty array read in a plain map where the element does not read it": (False, False),
-          "gathers and a stencil in a plain map": (False, False), "a nest of maps": (False, False)}
+          "gathers and a stencil in a plain map": (False, False), "a nest of maps": (False, False),
+          "cheap ifs and a read both branches use": (False, False)}
 
 
 # the cases whose programs stop with an error (each other case must run)
@@ -316,7 +322,12 @@ if clang and opt:
               "v[k][min(i + 1, h - 1)][j] + v[k][i][max(j - 1, 0)] + v[k][i][min(j + 1, w - 1)] - "
               "6.0 * v[k][i][j], iota(w)), iota(h)), iota(d))"),
              ("rows", "entry e(m: [h][w]f32) -> [h][w]f32 = map(|i| map(|j| m[i][max(j - 1, 0)] + m[i][j] + "
-              "m[i][min(j + 1, w - 1)], iota(w)), iota(h))")]
+              "m[i][min(j + 1, w - 1)], iota(w)), iota(h))"),
+             # a chain of ifs with cheap sides (selects, not a switch), and
+             # a read both branches use (read once, before the if)
+             ("ifs", "entry e(x: [n]i32, y: [m]f32) -> [n]f32 = map(|a| { let axis = a & 3; "
+              "let dx = if axis == 0 then 0 else a & 1; let dy = if axis == 0 then a & 1 else if axis == 1 then 0 "
+              "else a >> 1 & 1; let v = y[a % m]; f32(dx + 2 * dy) + (if a > 7 then v * 2.0 else v - 1.0) }, x)")]
     for name, entry in PLAIN:
         checks += 1
         cpath, ll = os.path.join(work, name + ".c"), os.path.join(work, name + ".ll")

@@ -330,6 +330,28 @@ static void test_api_misuse(void **state)
         args[0].width = 0;
         assert_int_equal(dpp_run(p, "saxpy", args, 3, &r), DPP_ERROR_ARGUMENT);
         args[0].width = 1;
+        if (t) {
+            /* an output over an argument's memory, whole or in part, is
+             * refused (the kernels take their buffers as restrict); one
+             * beside it runs */
+            dpp_npy over = x;
+            dpp_value out = dpp_array(&over);
+            assert_int_equal(dpp_run_into(p, "saxpy", args, 3, &out, 1, &r), DPP_ERROR_ARGUMENT);
+            assert_non_null(strstr(dpp_last_error(c), "output 0 shares memory with argument 2 ('x')"));
+            dpp_npy big = array_f32(16, 0.0f), tail = big, mid = big;
+            tail.data = (float *)big.data + 8; /* elements 8..15 */
+            tail.count = tail.shape[0] = 8;
+            mid.data = (float *)big.data + 4; /* elements 4..11 */
+            mid.count = mid.shape[0] = 8;
+            dpp_value apart[3] = {args[0], dpp_array(&x), dpp_array(&y)};
+            out = dpp_array(&tail);
+            assert_int_equal(dpp_run_into(p, "saxpy", apart, 3, &out, 1, &r), DPP_OK);
+            assert_true(((float *)big.data)[8 + 7] == 8.0f + 9.0f);
+            apart[2] = dpp_array(&mid);
+            assert_int_equal(dpp_run_into(p, "saxpy", apart, 3, &out, 1, &r), DPP_ERROR_ARGUMENT);
+            assert_non_null(strstr(dpp_last_error(c), "output 0 shares memory with argument 3 ('y')"));
+            free(big.data);
+        }
         assert_int_equal(dpp_run(NULL, "saxpy", args, 3, &r), DPP_ERROR_ARGUMENT);
         assert_int_equal(dpp_run(p, NULL, args, 3, &r), DPP_ERROR_ARGUMENT);
         assert_int_equal(dpp_run(p, "saxpy", NULL, 3, &r), DPP_ERROR_ARGUMENT);
