@@ -292,9 +292,9 @@ void emit_mark_up_expr(const IrExpr *e, UpCtx *c);
 
 /* host scalars, extents and buffer pointers the body uses */
 void emit_prologue(Emit *E, Buf *out);
-/* C: the line that ends a kernel function's body: its counters and its
- * first read of an empty array (ix_w), if any; forgets the reads */
-void emit_c_flush(Emit *E);
+/* the lines that end a kernel function's body, to out: its counters and,
+ * in C, its first read of an empty array (ix_w), if any */
+void emit_c_flush(Emit *E, Buf *out);
 /* forgets what the last kernel used, before printing the next */
 void emit_reset_uses(Emit *E);
 void emit_decode_parallel(Emit *E, const IrKernel *k);

@@ -172,7 +172,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         line(E, "chunks[chunk].kept = kept;");
     if (k->strategy == STRAT_FILTER && !up) /* for the runtime's compaction of a one-pass filter */
         line(E, "chunks[chunk].kept = off_kept - chunks[chunk].offset;");
-    emit_c_flush(E);
+    emit_c_flush(E, E->cur);
     Buf packets = {0};
     if (packet && !emit_packet_loop(E, &packets, &root->body)) {
         /* declined: the phase again, one element at a time */
@@ -298,7 +298,7 @@ void emit_split(Emit *E, Buf *out, const IrKernel *k, int mode, const char *chun
         emit_close_loop(E);
     E->cur = &root->body;
     E->indent = 1;
-    emit_c_flush(E);
+    emit_c_flush(E, E->cur);
     if (E->dialect == DIALECT_CUDA && mode == 1)
         bprintf(out, "DPP_FN void k%d_part(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_args &A, "
                      "char *scratch, long long *status, long long *counts)\n{\n", k->id);
@@ -356,11 +356,7 @@ static void emit_bins_phase(Emit *E, Buf *out, const IrKernel *k, bool merge)
     bprintf(out, "    for (int64_t e = begin; e < end; e++) {\n");
     bappend(out, &root->body);
     bprintf(out, "    }\n");
-    Buf *body = E->cur;
-    E->cur = out;
-    E->indent = 1;
-    emit_c_flush(E);
-    E->cur = body;
+    emit_c_flush(E, out);
     bprintf(out, "}\n\n");
     bappend(out, &wrapper);
     bfree(&wrapper);

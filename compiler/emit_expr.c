@@ -590,18 +590,15 @@ static int ix_slot(Emit *E, int64_t where)
     return E->nix++;
 }
 
-void emit_c_flush(Emit *E)
+void emit_c_flush(Emit *E, Buf *out)
 {
-    line(E, "DPP_FLUSH_COUNTS();");
+    bprintf(out, "    DPP_FLUSH_COUNTS();\n");
     if (E->nix == 0)
         return;
-    Buf t = {0};
+    bprintf(out, "    if (ix_w)\n        dpp_claim_site(status, ix_w, (const int64_t[]){");
     for (int s = 0; s < E->nix; s++)
-        bprintf(&t, "%s%lld", s ? ", " : "", (long long)E->ix_where[s]);
-    line(E, "if (ix_w)");
-    line(E, "    dpp_claim_site(status, ix_w, (const int64_t[]){%s});", t.data);
-    bfree(&t);
-    E->nix = 0;
+        bprintf(out, "%s%lld", s ? ", " : "", (long long)E->ix_where[s]);
+    bprintf(out, "});\n");
 }
 
 /* whether two extents are the same expression (so the same value) */
@@ -664,14 +661,15 @@ static const char *index_exprs(Emit *E, const IrExpr *r, const char **idx, bool 
         const IrExpr *ix = r->as.read.idx[d];
         Range at = ix->range.begin >= 0 ? ix->range : r->range;
         int32_t where = at.begin >= 0 ? at.begin + 1 : 1;
+        int bit;
         if (E->packet) /* branch-free; the lane's first error is kept in pk_w, pk_i, pk_n */
             idx[d] = temp(E, type_scalar(T_I64),
                           fmt(E, "dpp_index_pk((int64_t)%s, %s, %d, %s, &pk_w, &pk_i, &pk_n)", i,
                               emit_extent_var(E, n->axes[d]), where, E->pk_pred ? E->pk_pred : "1"));
-        else if (E->dialect == DIALECT_C && !E->debug && ix_slot(E, where) >= 0) /* branch-free: a bit of ix_w */
+        else if (E->dialect == DIALECT_C && !E->debug && (bit = ix_slot(E, where)) >= 0) /* branch-free: a bit of ix_w */
             idx[d] = temp(E, type_scalar(T_I64),
                           fmt(E, "dpp_index_c((int64_t)%s, %s, INT64_C(1) << %d, &ix_w)", i,
-                              emit_extent_var(E, n->axes[d]), ix_slot(E, where)));
+                              emit_extent_var(E, n->axes[d]), bit));
         else
             idx[d] = temp(E, type_scalar(T_I64),
                           fmt(E, "dpp_index((int64_t)%s, %s, status, %d, %d)", i, emit_extent_var(E, n->axes[d]),
@@ -1187,6 +1185,9 @@ static __attribute__((noinline)) void define_shared_vars(Emit *E, const IrExpr *
             }
 }
 
+/* a scalar number, which a C select (?:) can give */
+static bool selectable(const Type *t) { return type_is_int(t) || type_is_float(t); }
+
 /* An if's side that is worth computing whether or not it is taken: a few
  * operations on values (defined, or defined by as few), with no read,
  * call, division or branch of its own (so nothing in it can fail or cost) */
@@ -1206,9 +1207,9 @@ static bool cheap_side(Emit *E, const IrExpr *e, int *budget)
         return e->as.op.op != TOK_SLASH && e->as.op.op != TOK_PERCENT && e->as.op.op != TOK_ANDAND &&
                e->as.op.op != TOK_OROR && cheap_side(E, e->as.op.a, budget) && cheap_side(E, e->as.op.b, budget);
     case X_CONVERT:
-        return e->as.math.count == 1 && (type_is_int(e->type) || type_is_float(e->type)) && cheap_side(E, e->as.math.args[0], budget);
+        return e->as.math.count == 1 && selectable(e->type) && cheap_side(E, e->as.math.args[0], budget);
     case X_IF: /* itself selected */
-        return (type_is_int(e->type) || type_is_float(e->type)) && cheap_side(E, e->as.if_.cond, budget) &&
+        return selectable(e->type) && cheap_side(E, e->as.if_.cond, budget) &&
                cheap_side(E, e->as.if_.then_, budget) && cheap_side(E, e->as.if_.else_, budget);
     default:
         return false;
@@ -1247,7 +1248,7 @@ static const char *expr_text(Emit *E, const IrExpr *e)
         const char *c = emit_expr(E, e->as.if_.cond);
         define_shared_vars(E, e);
         int budget = 16;
-        if ((type_is_int(e->type) || type_is_float(e->type)) && cheap_side(E, e->as.if_.then_, &budget) &&
+        if (selectable(e->type) && cheap_side(E, e->as.if_.then_, &budget) &&
             cheap_side(E, e->as.if_.else_, &budget)) {
             /* both sides computed and one selected: no branch, so a chain
              * of such ifs (`if axis == 0 then ... else if axis == 1 ...`)

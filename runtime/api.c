@@ -805,6 +805,16 @@ static void prepare_job(void *arg)
     j->status = prepare_compiled(j->p, j->en);
 }
 
+/* whether two arrays' elements share memory (an empty array has none) */
+static bool overlap(const dpp_npy *a, const dpp_npy *b)
+{
+    if (a->count == 0 || b->count == 0 || !a->data || !b->data)
+        return false;
+    const char *alo = a->data, *blo = b->data;
+    return alo < blo + b->count * (int64_t)dpp_dtype_size(b->dtype) &&
+           blo < alo + a->count * (int64_t)dpp_dtype_size(a->dtype);
+}
+
 static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args, int nargs, dpp_value *given,
                           int ngiven, RunMode mode, dpp_value *result)
 {
@@ -943,27 +953,13 @@ static dpp_status run_compiled(dpp_program *p, Entry *en, const dpp_value *args,
          * memory with no argument and no other output (written in place, a
          * gather of the input would read what the run already overwrote) */
         for (int o = 0; bad == DPP_OK && mode != RUN_LAYOUT && o < ngiven; o++) {
-            const dpp_npy *out = &given[o].array;
-            if (out->count == 0)
-                continue;
-            const char *lo = out->data, *hi = lo + out->count * (int64_t)dpp_dtype_size(out->dtype);
-            for (int i = 0; bad == DPP_OK && i < nargs; i++) {
-                if (args[i].kind != DPP_VALUE_ARRAY || !args[i].array.data || args[i].array.count == 0)
-                    continue;
-                const char *alo = args[i].array.data;
-                const char *ahi = alo + args[i].array.count * (int64_t)dpp_dtype_size(args[i].array.dtype);
-                if (lo < ahi && alo < hi)
+            for (int i = 0; bad == DPP_OK && i < nargs; i++)
+                if (args[i].kind == DPP_VALUE_ARRAY && overlap(&given[o].array, &args[i].array))
                     bad = fail(c, DPP_ERROR_ARGUMENT, "%s: output %d shares memory with argument %d ('%s'); "
                                "outputs must not overlap the arguments", fn, o, i + 1, en->decl->params[i].name);
-            }
-            for (int q = 0; bad == DPP_OK && q < o; q++) {
-                if (given[q].array.count == 0)
-                    continue;
-                const char *qlo = given[q].array.data;
-                const char *qhi = qlo + given[q].array.count * (int64_t)dpp_dtype_size(given[q].array.dtype);
-                if (lo < qhi && qlo < hi)
+            for (int q = 0; bad == DPP_OK && q < o; q++)
+                if (overlap(&given[o].array, &given[q].array))
                     bad = fail(c, DPP_ERROR_ARGUMENT, "%s: outputs %d and %d share memory", fn, q, o);
-            }
         }
         if (bad != DPP_OK || mode == RUN_LAYOUT) { /* a layout is described: nothing runs */
             free(preset);

@@ -48,27 +48,33 @@ for name, arr in (("x", x), ("idx", idx), ("v", v), ("m", m)):
     np.save(os.path.join(work, name + ".npy"), arr)
 
 
-def laplace64(v):
-    w = v.astype(np.float64)
-    p = np.pad(w, 1, mode="edge")
-    c = p[1:-1, 1:-1, 1:-1]
+
+# each map in NumPy: in float64 the reference, in float32 a peer
+def stencil(x):
+    return np.concatenate((x[:1], x[:-1])) + x + np.concatenate((x[1:], x[-1:]))
+
+
+def laplace(v):
+    p = np.pad(v, 1, mode="edge")
     return (p[:-2, 1:-1, 1:-1] + p[2:, 1:-1, 1:-1] + p[1:-1, :-2, 1:-1] + p[1:-1, 2:, 1:-1] +
-            p[1:-1, 1:-1, :-2] + p[1:-1, 1:-1, 2:] - 6.0 * c)
+            p[1:-1, 1:-1, :-2] + p[1:-1, 1:-1, 2:] - v.dtype.type(6.0) * v)
 
 
-def rows64(m):
-    w = m.astype(np.float64)
-    p = np.pad(w, ((0, 0), (1, 1)), mode="edge")
+def rows(m):
+    p = np.pad(m, ((0, 0), (1, 1)), mode="edge")
     return p[:, :-2] + p[:, 1:-1] + p[:, 2:]
 
 
-x64 = x.astype(np.float64)
-CASES = [("gather", ["x", "idx"], lambda: x64[idx]),
-         ("stencil", ["x"], lambda: np.concatenate(([x64[0]], x64[:-1])) + x64 +
-          np.concatenate((x64[1:], [x64[-1]]))),
-         ("laplace", ["v"], lambda: laplace64(v)),
-         ("rows", ["m"], lambda: rows64(m))]
-refs = {name: ref() for name, _, ref in CASES}
+INPUTS = {"x": x, "idx": idx, "v": v, "m": m}
+MAPS = {"gather": lambda x, idx: x[idx], "stencil": stencil, "laplace": laplace, "rows": rows}
+CASES = [("gather", ["x", "idx"]), ("stencil", ["x"]), ("laplace", ["v"]), ("rows", ["m"])]
+
+
+def numpy_args(args, dtype):
+    return [INPUTS[s] if INPUTS[s].dtype.kind == "i" else INPUTS[s].astype(dtype) for s in args]
+
+
+refs = {name: MAPS[name](*numpy_args(args, np.float64)) for name, args in CASES}
 
 
 def run(dppc, name, args):
@@ -79,50 +85,38 @@ def run(dppc, name, args):
     if r.returncode != 0:
         raise SystemExit(f"{dppc} {name}: {r.stderr.strip()}")
     ms = float(re.search(r"kernels ([0-9.]+) ms\)", r.stderr).group(1))
-    got = np.load(out).astype(np.float64)
+    return ms, rel_l2(np.load(out), name)
+
+
+def rel_l2(got, name):
     ref = refs[name]
-    return ms, float(np.linalg.norm(got - ref) / np.linalg.norm(ref))
+    return float(np.linalg.norm(got.astype(np.float64) - ref) / np.linalg.norm(ref))
 
 
-def laplace32(v):
-    p = np.pad(v, 1, mode="edge")
-    return (p[:-2, 1:-1, 1:-1] + p[2:, 1:-1, 1:-1] + p[1:-1, :-2, 1:-1] + p[1:-1, 2:, 1:-1] +
-            p[1:-1, 1:-1, :-2] + p[1:-1, 1:-1, 2:] - np.float32(6.0) * v)
-
-
-def rows32(m):
-    p = np.pad(m, ((0, 0), (1, 1)), mode="edge")
-    return p[:, :-2] + p[:, 1:-1] + p[:, 2:]
-
-
-# NumPy on the same float32 inputs, one thread, for scale
-NUMPY = {"gather": lambda: x[idx],
-         "stencil": lambda: np.concatenate((x[:1], x[:-1])) + x + np.concatenate((x[1:], x[-1:])),
-         "laplace": lambda: laplace32(v),
-         "rows": lambda: rows32(m)}
-
-
-def numpy_ms(name):
-    NUMPY[name]()
+def numpy_ms(name, args):
+    """NumPy on the same float32 inputs, one thread, for scale: its median
+    time and its result"""
+    inputs = numpy_args(args, np.float32)
+    got = MAPS[name](*inputs)
     ts = []
     for _ in range(a.repeat):
         t = time.perf_counter()
-        NUMPY[name]()
+        MAPS[name](*inputs)
         ts.append((time.perf_counter() - t) * 1e3)
-    return statistics.median(ts)
+    return statistics.median(ts), got
 
 
-times = {(d, c[0]): [] for d in a.dppc + ["numpy"] for c in CASES}
+times = {(d, name): [] for d in a.dppc + ["numpy"] for name, _ in CASES}
 errors = {}
 for _ in range(a.rounds):
-    for name, args, _ref in CASES:
+    for name, args in CASES:
         for d in a.dppc:
             ms, err = run(d, name, args)
             times[(d, name)].append(ms)
             errors[(d, name)] = err
-        times[("numpy", name)].append(numpy_ms(name))
-        got = NUMPY[name]().astype(np.float64)
-        errors[("numpy", name)] = float(np.linalg.norm(got - refs[name]) / np.linalg.norm(refs[name]))
+        ms, got = numpy_ms(name, args)
+        times[("numpy", name)].append(ms)
+        errors[("numpy", name)] = rel_l2(got, name)
 
 print(f"# gathering maps, {platform.processor() or platform.machine()}, {a.threads} threads, "
       f"{time.strftime('%Y-%m-%d')}")
@@ -131,7 +125,7 @@ print(f"gather and stencil: 2^{a.log2} f32; laplace: {a.side}^3 f32; rows: {m.sh
 tools = a.dppc + ["numpy"]
 print("| map | " + " | ".join(tools[:-1]) + " | NumPy (float32, 1 thread) |")
 print("|---" * (len(tools) + 1) + "|")
-for name, _, _ in CASES:
+for name, _ in CASES:
     cells = [f"{statistics.median(times[(d, name)]):.1f} ({min(times[(d, name)]):.1f}), rel_l2 "
              f"{errors[(d, name)]:.1e}" for d in tools]
     print(f"| {name} | " + " | ".join(cells) + " |")
