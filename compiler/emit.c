@@ -55,6 +55,7 @@ static bool loop_accumulator(const IrKernel *k, int i, int loop)
 
 static void open_loop(Emit *E, int loop)
 {
+    emit_hoist_loop_lets(E, loop);
     E->depth++;
     Block *b = top(E);
     *b = (Block){.loop = loop, .scope_mark = E->nscope, .early_reduce = -1};

@@ -263,6 +263,9 @@ const char *emit_atomic_update(Emit *E, const IrNode *n, const char *at, const c
 const char *emit_scalar_name(TypeKind k);
 const char *emit_type_name(Emit *E, const Type *t);
 const char *emit_buffer_name(Emit *E, const IrNode *n);
+/* emit_expr.c: before kernel loop `loop` opens, the lets its maps bind
+ * that do not vary in it, defined once */
+void emit_hoist_loop_lets(Emit *E, int loop);
 const char *emit_axis_var(Emit *E, int axis);
 const char *emit_extent_var(Emit *E, int axis);
 const char *emit_linear(Emit *E, const IrNode *n, const char **idx, int count);

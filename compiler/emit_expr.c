@@ -662,7 +662,11 @@ static const char *index_exprs(Emit *E, const IrExpr *r, const char **idx, bool 
         Range at = ix->range.begin >= 0 ? ix->range : r->range;
         int32_t where = at.begin >= 0 ? at.begin + 1 : 1;
         int bit;
-        if (E->packet) /* branch-free; the lane's first error is kept in pk_w, pk_i, pk_n */
+        if (E->packet && (bit = ix_slot(E, where)) >= 0) /* branch-free: a bit of the lane's pk_b */
+            idx[d] = temp(E, type_scalar(T_I64),
+                          fmt(E, "dpp_index_pkb((int64_t)%s, %s, INT64_C(1) << %d, %s, &pk_b)", i,
+                              emit_extent_var(E, n->axes[d]), bit, E->pk_pred ? E->pk_pred : "1"));
+        else if (E->packet) /* branch-free; the lane's first error is kept in pk_w, pk_i, pk_n */
             idx[d] = temp(E, type_scalar(T_I64),
                           fmt(E, "dpp_index_pk((int64_t)%s, %s, %d, %s, &pk_w, &pk_i, &pk_n)", i,
                               emit_extent_var(E, n->axes[d]), where, E->pk_pred ? E->pk_pred : "1"));
@@ -839,7 +843,17 @@ from_memory:;
     E->vec_gathers = true;
     const char *idx[IR_MAX_AXES] = {0};
     index_exprs(E, r, idx, identity);
-    return fmt(E, "%s[%s]", emit_buffer(E, n), emit_linear(E, n, idx, r->as.read.count));
+    const char *at = emit_linear(E, n, idx, r->as.read.count);
+    if (E->packet && n->elem->kind == T_VEC) {
+        /* a component at a time: LLVM's vectoriser does not take the
+         * load of a whole struct (a lane's f32x2) */
+        at = temp(E, type_scalar(T_I64), at);
+        const char *b = emit_buffer(E, n), *items = "";
+        for (int c = 0; c < n->elem->width; c++)
+            items = fmt(E, "%s%s%s[%s].v[%d]", items, c ? ", " : "", b, at, c);
+        return fmt(E, "DPP_LIT(%s){{%s}}", emit_type_name(E, n->elem), items);
+    }
+    return fmt(E, "%s[%s]", emit_buffer(E, n), at);
 }
 
 static const char *sample_call(Emit *E, const IrExpr *r, const IrNode *n, const char *base, const char *at, int count,
@@ -1183,6 +1197,136 @@ static __attribute__((noinline)) void define_shared_vars(Emit *E, const IrExpr *
                 use.as.var = a.vars[i];
                 emit_expr(E, &use);
             }
+}
+
+/* ---- lets that a kernel loop's maps bind but do not vary in it ----
+ *
+ * A map computed in a kernel loop (a reduce's elements along an inner axis)
+ * binds its element's lets afresh at each step, and the scalar printer
+ * defines each where it is first read, inside the loop.  One that depends
+ * on nothing the loop varies (a brick's value range, read against each
+ * knot of a transfer function) is defined before the loop opens instead.
+ * LLVM would hoist it out of a plain loop itself, but not out of a packet's
+ * loop, whose lanes are a loop inside it.  Only what cannot fail is moved
+ * (arithmetic and selects on values, values already in registers: no read
+ * of memory, sample, lookup or loop), since the loop may run no step; the
+ * debug build, whose arithmetic can report, moves nothing. */
+typedef struct {
+    Emit *E;
+    int loop_axis;     /* the axis of the loop being opened */
+    const int *moved;  /* the chain's lets already found invariant */
+    int nmoved;
+    const int *local;  /* lets bound inside the expression being tested */
+    int nlocal;
+    int budget;
+    bool ok;
+} Invariant;
+
+static bool axis_open(Emit *E, int axis)
+{
+    const IrKernel *k = E->k;
+    int rep = ir_find(E->ir, axis);
+    for (int d = 0; d < k->npar; d++)
+        if (ir_find(E->ir, k->par[d]) == rep)
+            return true;
+    for (int d = 1; d <= E->depth; d++)
+        if (ir_find(E->ir, k->loops[E->blocks[d].loop].axis) == rep)
+            return true;
+    return false;
+}
+
+static void invariant_visit(const IrExpr *e, void *ctx)
+{
+    Invariant *v = ctx;
+    if (!v->ok)
+        return;
+    if (--v->budget < 0) {
+        v->ok = false;
+        return;
+    }
+    switch (e->kind) {
+    case X_AXIS:
+        v->ok = ir_find(v->E->ir, e->as.axis) != ir_find(v->E->ir, v->loop_axis) && axis_open(v->E, e->as.axis);
+        return;
+    case X_VAR: {
+        int var = e->as.var;
+        bool known = emit_var_defined(v->E, var) && v->E->let_value[var];
+        for (int i = 0; i < v->nmoved && !known; i++)
+            known = v->moved[i] == var;
+        for (int i = 0; i < v->nlocal && !known; i++)
+            known = v->local[i] == var;
+        v->ok = known;
+        return;
+    }
+    case X_LET: {
+        invariant_visit(e->as.let.value, ctx);
+        if (v->nlocal >= 32) {
+            v->ok = false;
+            return;
+        }
+        int local[33];
+        memcpy(local, v->local, sizeof(int) * (size_t)v->nlocal);
+        local[v->nlocal] = e->as.let.var;
+        Invariant inner = *v;
+        inner.local = local;
+        inner.nlocal = v->nlocal + 1;
+        invariant_visit(e->as.let.body, &inner);
+        v->ok = inner.ok;
+        v->budget = inner.budget;
+        return;
+    }
+    case X_READ: {
+        /* a reduce's result, or a map's element, already in a register */
+        const IrNode *n = e->as.read.node;
+        Emit *E = v->E;
+        int pos = n->kernel == E->k->id && n->kind != N_INPUT ? emit_node_pos(E->k, n) : -1;
+        v->ok = pos >= 0 && !n->inlined && E->emitted[n->id] && ir_is_identity_read(E->ir, e) &&
+                (n->kind == N_REDUCE || (n->kind == N_MAP && loop_open(E, E->k->place[pos])));
+        return;
+    }
+    case X_SAMPLE: case X_LOOKUP: case X_LOOP: case X_OPCALL:
+        v->ok = false;
+        return;
+    default:
+        ir_each_child(e, invariant_visit, ctx);
+    }
+}
+
+void emit_hoist_loop_lets(Emit *E, int loop)
+{
+    if (E->debug || E->mode != 0 || E->up || E->noverride)
+        return;
+    const IrKernel *k = E->k;
+    int moved[LOOP_HOIST_MAX];
+    int nmoved = 0;
+    for (int i = 0; i < k->nnodes; i++) {
+        const IrNode *n = k->nodes[i];
+        if (k->place[i] != loop || n->kind != N_MAP || n->inlined || E->emitted[n->id] || !n->value)
+            continue;
+        const IrExpr *chain[LOOP_HOIST_MAX], *outer[LOOP_HOIST_MAX];
+        int nchain = 0;
+        for (const IrExpr *b = n->value; b->kind == X_LET && nchain < LOOP_HOIST_MAX; b = b->as.let.body) {
+            chain[nchain] = b;
+            outer[nchain] = E->let_value[b->as.let.var];
+            E->let_value[b->as.let.var] = b->as.let.value;
+            nchain++;
+        }
+        for (int c = 0; c < nchain && nmoved < LOOP_HOIST_MAX; c++) {
+            int var = chain[c]->as.let.var;
+            if (emit_var_defined(E, var))
+                continue;
+            Invariant v = {E, k->loops[loop].axis, moved, nmoved, NULL, 0, 4096, true};
+            invariant_visit(chain[c]->as.let.value, &v);
+            if (!v.ok)
+                continue;
+            IrExpr use = {.kind = X_VAR, .type = E->ir->vars[var].type, .range = chain[c]->range};
+            use.as.var = var;
+            emit_expr(E, &use);
+            moved[nmoved++] = var;
+        }
+        for (int c = nchain - 1; c >= 0; c--)
+            E->let_value[chain[c]->as.let.var] = outer[c];
+    }
 }
 
 /* a scalar number, which a C select (?:) can give */

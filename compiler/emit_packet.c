@@ -202,8 +202,37 @@ static bool declaration(Emit *E, const char *s, size_t len, PkVar *v, bool *bad)
 
 /* ---- printing ---- */
 
-static void pk_load(Emit *E, Buf *out, const PkVar *v, const char *indent)
+/* A packet whose lanes lie in one row of the kernel's last parallel axis
+ * (PkRow): the element's coordinates are the row's, the same in every lane,
+ * and the first lane's last coordinate plus the lane, so that LLVM sees a
+ * read along the row as one contiguous vector load and a read at the outer
+ * coordinates alone as one load for every lane (in lane arrays they would be
+ * gathers, of values it cannot know are consecutive or equal). */
+typedef struct {
+    int naxes;
+    const char *vars[IR_MAX_AXES]; /* the axes' variables, the last one's last */
+} PkRow;
+
+/* the coordinate a row packet gives v, if v is one of the axes' variables */
+static bool pk_row_load(const PkRow *row, Buf *out, const PkVar *v, const char *indent)
 {
+    if (!row || !v->is_const || strcmp(v->type, "int64_t"))
+        return false;
+    for (int d = 0; d < row->naxes; d++)
+        if (!strcmp(v->name, row->vars[d])) {
+            if (d == row->naxes - 1)
+                bprintf(out, "%sconst int64_t %s = pk_row_x + pk;\n", indent, v->name);
+            else
+                bprintf(out, "%sconst int64_t %s = pk_row_%d;\n", indent, v->name, d);
+            return true;
+        }
+    return false;
+}
+
+static void pk_load(Emit *E, Buf *out, const PkVar *v, const char *indent, const PkRow *row)
+{
+    if (pk_row_load(row, out, v, indent))
+        return;
     const char *paths[PK_MAX_LEAVES], *types[PK_MAX_LEAVES];
     int count = 0;
     leaves(E, v->type, "", paths, types, &count);
@@ -340,20 +369,31 @@ static bool skip_declarations(Emit *E, const char *text, size_t inner, const PkS
 /* a lane's first lines: its flag where its loop may end it early, pk_real
  * (not a repeat of the last element: what counters count), its element,
  * and where it keeps its first error */
-static void lane_prologue(Buf *out, const char *ind, int loop, bool early, bool errors)
+/* what a packet keeps of its lanes' errors (an index into an empty array):
+ * PK_BITS, the reads' bits of the function's ix_w (dpp_index_pkb), ORed
+ * over the lanes; PK_FIRST, past the function's 64 bits, each lane's
+ * first such read, its index and extent (dpp_index_pk) */
+enum { PK_FIRST = 1, PK_BITS = 2 };
+
+static void lane_prologue(Buf *out, const char *ind, int loop, bool early, int errors)
 {
     if (early)
         bprintf(out, "%sconst int32_t pk_was_done = pk_done%d[pk];\n", ind, loop);
     bprintf(out, "%sconst int pk_real = e0 + pk <= pk_last;\n", ind);
     bprintf(out, "%sconst int64_t e = pk_real ? e0 + pk : pk_last;\n%s(void)e;\n", ind, ind);
-    if (errors)
+    if (errors & PK_FIRST)
         bprintf(out, "%sint64_t pk_w = 0, pk_i = 0, pk_n = 0;\n", ind);
+    if (errors & PK_BITS)
+        bprintf(out, "%sint64_t pk_b = 0;\n", ind);
 }
 
 /* the lane's first error into the packet's, with no branch */
-static void lane_errors(Buf *out, const char *ind)
+static void lane_errors(Buf *out, const char *ind, int errors)
 {
-    bprintf(out, "%s{\n%s    const int64_t ew = pk_ew[pk], ei = pk_ei[pk], en = pk_en[pk];\n"
+    if (errors & PK_BITS)
+        bprintf(out, "%spk_bw[pk] |= pk_b;\n", ind);
+    if (errors & PK_FIRST)
+        bprintf(out, "%s{\n%s    const int64_t ew = pk_ew[pk], ei = pk_ei[pk], en = pk_en[pk];\n"
                  "%s    const int first = (pk_w != 0) & (ew == 0);\n"
                  "%s    pk_ew[pk] = first ? pk_w : ew;\n%s    pk_ei[pk] = first ? pk_i : ei;\n"
                  "%s    pk_en[pk] = first ? pk_n : en;\n%s}\n", ind, ind, ind, ind, ind, ind, ind);
@@ -365,7 +405,7 @@ static void lane_errors(Buf *out, const char *ind)
  * with the whole body and the lanes without the if's then side */
 static void print_skipping(Emit *E, Buf *out, const char *text, const PkPiece *pc, int p, int np, size_t inner,
                            size_t close, const PkSkip *sk, const PkVar *vars, int nvars, const bool *live_in,
-                           const bool *crosses, bool errors)
+                           const bool *crosses, int errors, const PkRow *row)
 {
     const int loop = pc->loop;
     const bool early = E->packet_loops[loop].early;
@@ -378,7 +418,7 @@ static void print_skipping(Emit *E, Buf *out, const char *text, const PkPiece *p
     lane_prologue(out, ind, loop, early, errors);
     for (int v = 0; v < nvars; v++)
         if (live_in[v * np + p] && mentions(text, inner, sk->mark, vars[v].name))
-            pk_load(E, out, &vars[v], ind);
+            pk_load(E, out, &vars[v], ind, row);
     indented(out, text, inner, sk->mark, 4);
     bprintf(out, "%spk_take[pk] = %s%s;\n", ind, sk->cond, early ? " & !pk_was_done" : "");
     bprintf(out, "            }\n");
@@ -390,7 +430,7 @@ static void print_skipping(Emit *E, Buf *out, const char *text, const PkPiece *p
         lane_prologue(out, ind2, loop, early, errors);
         for (int v = 0; v < nvars; v++)
             if (live_in[v * np + p])
-                pk_load(E, out, &vars[v], ind2);
+                pk_load(E, out, &vars[v], ind2, row);
         if (side == 0) {
             indented(out, text, inner, close, 8);
         } else {
@@ -402,13 +442,72 @@ static void print_skipping(Emit *E, Buf *out, const char *text, const PkPiece *p
             if (crosses[v] && live_in[v * np + p] && !vars[v].is_const)
                 pk_store(E, out, &vars[v], ind2, early ? "pk_was_done" : NULL);
         if (errors)
-            lane_errors(out, ind2);
+            lane_errors(out, ind2, errors);
         bprintf(out, "                }\n");
     }
     bprintf(out, "            }\n");
     if (early)
         bprintf(out, "            if (!pk_live)\n                break;\n");
     bprintf(out, "        }\n");
+}
+
+/* the packet's pieces, each a loop over the lanes (in a row packet, the
+ * elements' coordinates from row) */
+static void print_pieces(Emit *E, Buf *out, const char *text, const PkPiece *pieces, int np, const PkVar *vars,
+                         int nvars, const bool *live_in, const bool *crosses, int errors, const PkRow *row)
+{
+    for (int p = 0; p < np; p++) {
+        const PkPiece *pc = &pieces[p];
+        const char *ind = pc->loop >= 0 ? "                " : "            ";
+        size_t inner = pc->begin, close = pc->end;
+        if (pc->loop >= 0) {
+            /* the loop's first line, then the lanes inside it */
+            while (inner < pc->end && text[inner] != '\n')
+                inner++;
+            inner++;
+            /* its last line is the closing brace */
+            close = pc->end - 1;
+            while (close > inner && text[close - 1] != '\n')
+                close--;
+            if (E->packet_loops[pc->loop].early) {
+                bprintf(out, "        int32_t pk_done%d[DPP_PACKET];\n", pc->loop);
+                bprintf(out, "        for (int pk = 0; pk < DPP_PACKET; pk++)\n            pk_done%d[pk] = 0;\n", pc->loop);
+            }
+            PkSkip sk;
+            if (find_skip(E, text, inner, close, &sk) && skip_declarations(E, text, inner, &sk)) {
+                print_skipping(E, out, text, pc, p, np, inner, close, &sk, vars, nvars, live_in, crosses, errors, row);
+                continue;
+            }
+            bprintf(out, "%.*s", (int)(inner - pc->begin), text + pc->begin);
+            if (E->packet_loops[pc->loop].early)
+                bprintf(out, "            int32_t pk_live = 0;\n");
+            bprintf(out, "            %s\n            for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
+        } else {
+            if (pc->end == pc->begin)
+                continue;
+            bprintf(out, "        %s\n        for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
+        }
+        lane_prologue(out, ind, pc->loop, pc->loop >= 0 && E->packet_loops[pc->loop].early, errors);
+        for (int v = 0; v < nvars; v++)
+            if (live_in[v * np + p])
+                pk_load(E, out, &vars[v], ind, row);
+        indented(out, text, inner, close, 4);
+        /* what later pieces read: declared here, or updated here */
+        for (int v = 0; v < nvars; v++)
+            if (crosses[v] && (vars[v].piece == p || (live_in[v * np + p] && !vars[v].is_const)))
+                pk_store(E, out, &vars[v], ind,
+                         pc->loop >= 0 && E->packet_loops[pc->loop].early ? "pk_was_done" : NULL);
+        if (errors)
+            lane_errors(out, ind, errors);
+        if (pc->loop >= 0) {
+            bprintf(out, "            }\n");
+            if (E->packet_loops[pc->loop].early)
+                bprintf(out, "            if (!pk_live)\n                break;\n");
+            bprintf(out, "        }\n");
+        } else {
+            bprintf(out, "        }\n");
+        }
+    }
 }
 
 bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
@@ -489,8 +588,10 @@ bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
         for (int p = vars[v].piece + 1; p < np; p++)
             if (mentions(text, pieces[p].begin, pieces[p].end, vars[v].name))
                 live_in[v * np + p] = crosses[v] = true;
-    bool errors = strstr(text, "dpp_index_pk(") != NULL;
+    int errors = (strstr(text, "dpp_index_pk(") ? PK_FIRST : 0) | (strstr(text, "dpp_index_pkb(") ? PK_BITS : 0);
 
+    if (errors & PK_BITS)
+        bprintf(out, "    int64_t pk_bw[DPP_PACKET] = {0};\n");
     bprintf(out, "    for (int64_t e0 = begin; e0 < end; e0 += DPP_PACKET) {\n");
     bprintf(out, "        const int64_t pk_last = end - 1;\n");
     for (int v = 0; v < nvars; v++) {
@@ -502,65 +603,57 @@ bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
         for (int i = 0; i < count; i++)
             bprintf(out, "        %s pk_%s_%d[DPP_PACKET];\n", types[i], vars[v].name, i);
     }
-    if (errors)
+    if (errors & PK_FIRST)
         bprintf(out, "        int64_t pk_ew[DPP_PACKET] = {0}, pk_ei[DPP_PACKET] = {0}, pk_en[DPP_PACKET] = {0};\n");
-    for (int p = 0; p < np; p++) {
-        const PkPiece *pc = &pieces[p];
-        const char *ind = pc->loop >= 0 ? "                " : "            ";
-        size_t inner = pc->begin, close = pc->end;
-        if (pc->loop >= 0) {
-            /* the loop's first line, then the lanes inside it */
-            while (inner < pc->end && text[inner] != '\n')
-                inner++;
-            inner++;
-            /* its last line is the closing brace */
-            close = pc->end - 1;
-            while (close > inner && text[close - 1] != '\n')
-                close--;
-            if (E->packet_loops[pc->loop].early) {
-                bprintf(out, "        int32_t pk_done%d[DPP_PACKET];\n", pc->loop);
-                bprintf(out, "        for (int pk = 0; pk < DPP_PACKET; pk++)\n            pk_done%d[pk] = 0;\n", pc->loop);
-            }
-            PkSkip sk;
-            if (find_skip(E, text, inner, close, &sk) && skip_declarations(E, text, inner, &sk)) {
-                print_skipping(E, out, text, pc, p, np, inner, close, &sk, vars, nvars, live_in, crosses, errors);
-                continue;
-            }
-            bprintf(out, "%.*s", (int)(inner - pc->begin), text + pc->begin);
-            if (E->packet_loops[pc->loop].early)
-                bprintf(out, "            int32_t pk_live = 0;\n");
-            bprintf(out, "            %s\n            for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
-        } else {
-            if (pc->end == pc->begin)
-                continue;
-            bprintf(out, "        %s\n        for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
-        }
-        lane_prologue(out, ind, pc->loop, pc->loop >= 0 && E->packet_loops[pc->loop].early, errors);
-        for (int v = 0; v < nvars; v++)
-            if (live_in[v * np + p])
-                pk_load(E, out, &vars[v], ind);
-        indented(out, text, inner, close, 4);
-        /* what later pieces read: declared here, or updated here */
-        for (int v = 0; v < nvars; v++)
-            if (crosses[v] && (vars[v].piece == p || (live_in[v * np + p] && !vars[v].is_const)))
-                pk_store(E, out, &vars[v], ind,
-                         pc->loop >= 0 && E->packet_loops[pc->loop].early ? "pk_was_done" : NULL);
-        if (errors)
-            lane_errors(out, ind);
-        if (pc->loop >= 0) {
-            bprintf(out, "            }\n");
-            if (E->packet_loops[pc->loop].early)
-                bprintf(out, "            if (!pk_live)\n                break;\n");
-            bprintf(out, "        }\n");
-        } else {
-            bprintf(out, "        }\n");
-        }
+    /* Row packets where a loop reads at the last axis's coordinate (a
+     * column's reduce, reading along rows): a packet inside one row takes
+     * the row's coordinates (PkRow); one across rows or the range's end,
+     * the lanes' own.  (Not where only the set-up reads it, as a ray's
+     * pixel: the lanes' loops gain nothing, and the code would double.) */
+    const IrKernel *k = E->k;
+    PkRow row = {0};
+    bool rows = k && k->npar >= 1 && k->npar <= IR_MAX_AXES;
+    if (rows) {
+        row.naxes = k->npar;
+        for (int d = 0; d < k->npar; d++)
+            row.vars[d] = emit_axis_var(E, k->par[d]);
+        rows = false;
+        for (int v = 0; v < nvars && !rows; v++)
+            if (!strcmp(vars[v].name, row.vars[k->npar - 1]) && vars[v].is_const && !strcmp(vars[v].type, "int64_t"))
+                for (int p = 0; p < np && !rows; p++)
+                    rows = pieces[p].loop >= 0 && live_in[v * np + p];
     }
-    if (errors) {
+    if (rows) {
+        bprintf(out, "        int64_t pk_row_rest = e0;\n");
+        for (int d = k->npar - 1; d >= 0; d--) {
+            const char *n = emit_extent_var(E, k->par[d]);
+            char name[32];
+            if (d == k->npar - 1)
+                snprintf(name, sizeof name, "pk_row_x");
+            else
+                snprintf(name, sizeof name, "pk_row_%d", d);
+            if (d == 0)
+                bprintf(out, "        const int64_t %s = pk_row_rest;\n", name);
+            else
+                bprintf(out, "        const int64_t %s = pk_row_rest %% %s;\n        pk_row_rest /= %s;\n", name, n, n);
+        }
+        bprintf(out, "        (void)pk_row_rest;\n");
+        bprintf(out, "        if (e0 + DPP_PACKET <= end && pk_row_x + DPP_PACKET <= %s) {\n",
+                emit_extent_var(E, k->par[k->npar - 1]));
+        print_pieces(E, out, text, pieces, np, vars, nvars, live_in, crosses, errors, &row);
+        bprintf(out, "        } else {\n");
+        print_pieces(E, out, text, pieces, np, vars, nvars, live_in, crosses, errors, NULL);
+        bprintf(out, "        }\n");
+    } else {
+        print_pieces(E, out, text, pieces, np, vars, nvars, live_in, crosses, errors, NULL);
+    }
+    if (errors & PK_FIRST) {
         bprintf(out, "        for (int pk = 0; pk < DPP_PACKET; pk++)\n");
         bprintf(out, "            if (pk_ew[pk] && DPP_CLAIM(&status[0], pk_ew[pk])) {\n");
         bprintf(out, "                status[1] = pk_ei[pk];\n                status[2] = pk_en[pk];\n            }\n");
     }
     bprintf(out, "    }\n");
+    if (errors & PK_BITS) /* for the function's dpp_claim_site */
+        bprintf(out, "    for (int pk = 0; pk < DPP_PACKET; pk++)\n        ix_w |= pk_bw[pk];\n");
     return true;
 }

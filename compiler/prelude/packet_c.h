@@ -21,6 +21,15 @@ DPP_FN int64_t dpp_index_pk(int64_t i, int64_t n, int64_t where, int taken, int6
     *wn = first ? n : *wn;
     return i < 0 ? 0 : i >= n ? (n > 0 ? n - 1 : 0) : i;
 }
+/* the same, the read's error a bit (`bit`) ORed into *b, as dpp_index_c
+ * does: the packet ORs its lanes' bits into the function's ix_w, whose
+ * dpp_claim_site reports the first read (for a function's first 64 reads;
+ * later ones take dpp_index_pk) */
+DPP_FN int64_t dpp_index_pkb(int64_t i, int64_t n, int64_t bit, int taken, int64_t *b)
+{
+    *b |= n == 0 && taken ? bit : 0;
+    return i < 0 ? 0 : i >= n ? (n > 0 ? n - 1 : 0) : i;
+}
 
 /* integer division and remainder by a divisor that may be 0 or -1, with
  * no branch: 32-bit and smaller operands are divided in double, whose

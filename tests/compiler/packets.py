@@ -25,7 +25,8 @@ pipeline, read from runtime/jit.c) and LLVM's remarks must say that the loop
 over each packet's lanes inside the sample loop was vectorised, 8 wide; and
 that the element loops of plain maps that gather (a gather, a stencil, a
 3-D Laplacian, a stencil along a 2-D array's rows, a chain of ifs) were
-vectorised.
+vectorised; and that the lanes' loops of row packets (a packet inside one row
+of a map over several axes: a column's reduce) were.
 
 usage: packets.py DPPC SOURCE_DIR [CLANG OPT]
 """
@@ -176,6 +177,21 @@ CASES = [
      "= map(|a| { let r = loop (s = (a, 0)) for i < k do { let q = if f32(i) * 0.1 > a then (lookup(t, a), 1) "
      "else (-0.0, 0); (s.0 * 0.5 + q.0, s.1 + q.1) }; r.0 + f32(r.1) }, x)",
      {"t": np.array([1.0, -2.0, 0.5], np.float32), "k": "15"}),
+    # row packets: over two axes, a packet inside one row takes the row's
+    # coordinates (its reads along the row contiguous), one across rows or
+    # at the end the lanes' own (rows of n: 0, 1, 7, 8, 9, 17, 64 wide)
+    ("row packets, columns of a volume", "entry e(x: [n]f32, v: [d][h][w]f32, k: i32) -> [3][n]f32 = "
+     "map(|c, j| reduce(add, map(|q| v[min(c * 2 + q / 2, d - 1)][min(q % 2, h - 1)][min(j, w - 1)] * x[j], "
+     "iota(k))), iota(3, n))",
+     {"v": np.random.default_rng(7).random((5, 2, 40)).astype(np.float32), "k": "6"}),
+    ("row packets, an empty array read", "entry e(x: [n]f32, t: [m]f32, k: i32) -> [2][n]f32 = map(|c, j| "
+     "reduce(add, map(|q| t[q] * x[j] + f32(c), iota(k))), iota(2, n))", {"t": np.zeros(0, np.float32), "k": "3"}),
+    # lets of the reduce's elements that its loop does not vary, defined
+    # once before it (the packet carries them into the loop)
+    ("row packets, lets the loop does not vary", "entry e(x: [n]f32, t: [m]f32) -> [2][n]f32 = map(|c, j| { "
+     "let lo = f32(j) * 0.05 - f32(c) * 0.5; let hi = lo + 0.3; reduce(add, map(|i| { let s = f32(i) / f32(m); "
+     "if s >= lo && s <= hi then t[i] * x[j] else 0.0 }, iota(m))) }, iota(2, n))",
+     {"t": np.random.default_rng(8).random(50).astype(np.float32)}),
 ]
 
 
@@ -200,7 +216,8 @@ EXPECT = {"a loop inside the element": (False, False), "guarded": (True, True),
 
 
 # the cases whose programs stop with an error (each other case must run)
-ERRORS = {"an empty array read where the element reads it", "an empty array read in a plain map, among other reads"}
+ERRORS = {"an empty array read where the element reads it", "an empty array read in a plain map, among other reads",
+          "row packets, an empty array read"}
 
 
 def save(name, value):
@@ -236,6 +253,10 @@ for name, entry, extra in CASES:
         failures.append(f"{name}: packets, guard = {held} in the C, not {EXPECT.get(name, (True, held[1]))}")
     if "costly if" in name and "pk_any" not in c:
         failures.append(f"{name}: the packets do not skip the if's then side")
+    if name.startswith("row packets") and "pk_row_x + pk" not in c:
+        failures.append(f"{name}: no row packets in the C")
+    if "does not vary" in name and not re.search(r"pk_v\d+_lo_0\[pk\]", c):
+        failures.append(f"{name}: the let `lo` is not defined before the reduce's loop")
     if name.startswith("integer division by") and "dpp_divc_i32(" not in c:
         failures.append(f"{name}: the C divides where it runs, not by a divisor made once")
     for n in (0, 1, 7, 8, 9, 17, 64):
@@ -311,6 +332,33 @@ if clang and opt:
             said = [m for m in r.stderr.splitlines() if f"{entry}.c:{line - 1}:" in m or f"{entry}.c:{line}:" in m]
             if not any("vectorized loop (vectorization width: 8" in m for m in said):
                 failures.append(f"{entry}: the lanes' loop at line {line} is not vectorised: {said}")
+    # row packets: every lanes' loop of the variant for a packet inside one
+    # row is vectorised (a column's reduce, whose reads along the row are
+    # then contiguous loads)
+    checks += 1
+    src, cpath, ll = (os.path.join(work, "columns" + e) for e in (".dpp", ".c", ".ll"))
+    with open(src, "w") as f:
+        f.write("op span(a: f32x2, b: f32x2) -> f32x2 neutral f32x2(1.0 / 0.0, -1.0 / 0.0) = "
+                "f32x2(min(a.x, b.x), max(a.y, b.y))\n"
+                "entry e(v: [d][h][w]u8, b: i32) -> [d][h][w]f32x2 = map(|c, y, x| reduce(span, map(|q| { "
+                "let s = f32(v[min(c * b + q / b, d - 1)][min(y * b + q % b, h - 1)][x]); f32x2(s, s) }, "
+                "iota(b * b))), iota(d, h, w))\n")
+    c = subprocess.run([dppc, "--emit=c", src], capture_output=True, text=True, timeout=120).stdout
+    with open(cpath, "w") as f:
+        f.write(c)
+    r = subprocess.run([clang, "-x", "c", *cflags, "-Xclang", "-disable-llvm-passes", "-gline-tables-only",
+                        "-S", "-emit-llvm", cpath, "-o", ll], capture_output=True, text=True, timeout=300)
+    r = subprocess.run([opt, f"-passes={pipeline}", "-pass-remarks=loop-vectorize", ll, "-o", os.devnull],
+                       capture_output=True, text=True, timeout=300)
+    lines = c.splitlines()
+    first = [i for i, text in enumerate(lines) if "pk_row_x + DPP_PACKET <=" in text]
+    last = [i for i, text in enumerate(lines) if first and i > first[0] and text == "        } else {"]
+    lanes = [i + 1 for i, text in enumerate(lines) if first and last and first[0] < i < last[0] and
+             "for (int pk = 0; pk < DPP_PACKET; pk++)" in text and lines[i - 1].strip().startswith("_Pragma")]
+    said = [int(m.group(1)) for m in re.finditer(r"columns\.c:(\d+):\d+: vectorized loop \(vectorization width: 8",
+                                                 r.stderr)]
+    if not lanes or any(line not in said and line - 1 not in said for line in lanes):
+        failures.append(f"row packets: lanes' loops at lines {lanes}, vectorised at {said}")
     # plain maps that gather, one element at a time: their element loop is
     # vectorised (the buffers are restrict parameters of the kernel's body,
     # and an index records an empty array without a branch)

@@ -23,7 +23,9 @@ int64_t row_sums_L5_k0_scratch(void) { return (int64_t)sizeof(k0_chunk); }
 
 static __attribute__((noinline)) void row_sums_L5_k0_run_b(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_m, float *restrict b1)
 {
+    const int32_t h0_rows = (int32_t)S[0].i[0];
     const int32_t h1_cols = (int32_t)S[1].i[0];
+    const int64_t n0 = (int64_t)(h0_rows) < 0 ? 0 : (int64_t)(h0_rows);
     const int64_t n1 = (int64_t)(h1_cols) < 0 ? 0 : (int64_t)(h1_cols);
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
@@ -33,6 +35,46 @@ static __attribute__((noinline)) void row_sums_L5_k0_run_b(int64_t begin, int64_
         const int64_t pk_last = end - 1;
         int64_t pk_a0_0[DPP_PACKET];
         float pk_r1_0[DPP_PACKET];
+        int64_t pk_row_rest = e0;
+        const int64_t pk_row_x = pk_row_rest;
+        (void)pk_row_rest;
+        if (e0 + DPP_PACKET <= end && pk_row_x + DPP_PACKET <= n0) {
+        _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
+        for (int pk = 0; pk < DPP_PACKET; pk++) {
+            const int pk_real = e0 + pk <= pk_last;
+            const int64_t e = pk_real ? e0 + pk : pk_last;
+            (void)e;
+            int64_t rest = e;
+            const int64_t a0 = rest;
+            (void)rest;
+            float r1 = op0_add_neutral();
+            pk_a0_0[pk] = a0;
+            pk_r1_0[pk] = r1;
+        }
+        for (int64_t a1 = 0; a1 < n1; a1++) {
+            _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
+            for (int pk = 0; pk < DPP_PACKET; pk++) {
+                const int pk_real = e0 + pk <= pk_last;
+                const int64_t e = pk_real ? e0 + pk : pk_last;
+                (void)e;
+                const int64_t a0 = pk_row_x + pk;
+                float r1 = pk_r1_0[pk];
+                /* from dsl/examples/segmented_reduce.dpp:5:61: reduce */
+                r1 = op0_add(r1, b0_m[(a0 * n1 + a1)]);
+                pk_r1_0[pk] = r1;
+            }
+        }
+        _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
+        for (int pk = 0; pk < DPP_PACKET; pk++) {
+            const int pk_real = e0 + pk <= pk_last;
+            const int64_t e = pk_real ? e0 + pk : pk_last;
+            (void)e;
+            const int64_t a0 = pk_row_x + pk;
+            float r1 = pk_r1_0[pk];
+            b1[a0] = r1;
+            pk_r1_0[pk] = r1;
+        }
+        } else {
         _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
         for (int pk = 0; pk < DPP_PACKET; pk++) {
             const int pk_real = e0 + pk <= pk_last;
@@ -67,6 +109,7 @@ static __attribute__((noinline)) void row_sums_L5_k0_run_b(int64_t begin, int64_
             float r1 = pk_r1_0[pk];
             b1[a0] = r1;
             pk_r1_0[pk] = r1;
+        }
         }
     }
     DPP_FLUSH_COUNTS();
@@ -158,7 +201,9 @@ int64_t row_max_L6_k0_scratch(void) { return (int64_t)sizeof(k0_chunk); }
 
 static __attribute__((noinline)) void row_max_L6_k0_run_b(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_m, float *restrict b1)
 {
+    const int32_t h0_rows = (int32_t)S[0].i[0];
     const int32_t h1_cols = (int32_t)S[1].i[0];
+    const int64_t n0 = (int64_t)(h0_rows) < 0 ? 0 : (int64_t)(h0_rows);
     const int64_t n1 = (int64_t)(h1_cols) < 0 ? 0 : (int64_t)(h1_cols);
     k0_chunk *chunks = (k0_chunk *)scratch;
     (void)chunks;
@@ -168,6 +213,46 @@ static __attribute__((noinline)) void row_max_L6_k0_run_b(int64_t begin, int64_t
         const int64_t pk_last = end - 1;
         int64_t pk_a0_0[DPP_PACKET];
         float pk_r1_0[DPP_PACKET];
+        int64_t pk_row_rest = e0;
+        const int64_t pk_row_x = pk_row_rest;
+        (void)pk_row_rest;
+        if (e0 + DPP_PACKET <= end && pk_row_x + DPP_PACKET <= n0) {
+        _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
+        for (int pk = 0; pk < DPP_PACKET; pk++) {
+            const int pk_real = e0 + pk <= pk_last;
+            const int64_t e = pk_real ? e0 + pk : pk_last;
+            (void)e;
+            int64_t rest = e;
+            const int64_t a0 = rest;
+            (void)rest;
+            float r1 = op0_maximum_neutral();
+            pk_a0_0[pk] = a0;
+            pk_r1_0[pk] = r1;
+        }
+        for (int64_t a1 = 0; a1 < n1; a1++) {
+            _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
+            for (int pk = 0; pk < DPP_PACKET; pk++) {
+                const int pk_real = e0 + pk <= pk_last;
+                const int64_t e = pk_real ? e0 + pk : pk_last;
+                (void)e;
+                const int64_t a0 = pk_row_x + pk;
+                float r1 = pk_r1_0[pk];
+                /* from dsl/examples/segmented_reduce.dpp:6:60: reduce */
+                r1 = op0_maximum(r1, b0_m[(a0 * n1 + a1)]);
+                pk_r1_0[pk] = r1;
+            }
+        }
+        _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
+        for (int pk = 0; pk < DPP_PACKET; pk++) {
+            const int pk_real = e0 + pk <= pk_last;
+            const int64_t e = pk_real ? e0 + pk : pk_last;
+            (void)e;
+            const int64_t a0 = pk_row_x + pk;
+            float r1 = pk_r1_0[pk];
+            b1[a0] = r1;
+            pk_r1_0[pk] = r1;
+        }
+        } else {
         _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
         for (int pk = 0; pk < DPP_PACKET; pk++) {
             const int pk_real = e0 + pk <= pk_last;
@@ -202,6 +287,7 @@ static __attribute__((noinline)) void row_max_L6_k0_run_b(int64_t begin, int64_t
             float r1 = pk_r1_0[pk];
             b1[a0] = r1;
             pk_r1_0[pk] = r1;
+        }
         }
     }
     DPP_FLUSH_COUNTS();

@@ -70,6 +70,7 @@ static __attribute__((noinline)) void sr_L93_k0_run_b(int64_t begin, int64_t end
     int64_t evaluated = 0, sampled = 0, ix_w = 0;
     (void)sampled, (void)ix_w;
     const dpp_divisor_i32 dv0 = dpp_divisor_make_i32(h10_brick);
+    int64_t pk_bw[DPP_PACKET] = {0};
     for (int64_t e0 = begin; e0 < end; e0 += DPP_PACKET) {
         const int64_t pk_last = end - 1;
         int64_t pk_a8_0[DPP_PACKET];
@@ -84,13 +85,12 @@ static __attribute__((noinline)) void sr_L93_k0_run_b(int64_t begin, int64_t end
         float pk_r7_1[DPP_PACKET];
         float pk_r7_2[DPP_PACKET];
         float pk_r8_0[DPP_PACKET];
-        int64_t pk_ew[DPP_PACKET] = {0}, pk_ei[DPP_PACKET] = {0}, pk_en[DPP_PACKET] = {0};
         _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
         for (int pk = 0; pk < DPP_PACKET; pk++) {
             const int pk_real = e0 + pk <= pk_last;
             const int64_t e = pk_real ? e0 + pk : pk_last;
             (void)e;
-            int64_t pk_w = 0, pk_i = 0, pk_n = 0;
+            int64_t pk_b = 0;
             int64_t rest = e;
             const int64_t a8 = rest % n8;
             rest /= n8;
@@ -163,13 +163,7 @@ static __attribute__((noinline)) void sr_L93_k0_run_b(int64_t begin, int64_t end
             pk_r7_1[pk] = r7.v[1];
             pk_r7_2[pk] = r7.v[2];
             pk_r8_0[pk] = r8;
-            {
-                const int64_t ew = pk_ew[pk], ei = pk_ei[pk], en = pk_en[pk];
-                const int first = (pk_w != 0) & (ew == 0);
-                pk_ew[pk] = first ? pk_w : ew;
-                pk_ei[pk] = first ? pk_i : ei;
-                pk_en[pk] = first ? pk_n : en;
-            }
+            pk_bw[pk] |= pk_b;
         }
         int32_t pk_done0[DPP_PACKET];
         for (int pk = 0; pk < DPP_PACKET; pk++)
@@ -182,7 +176,7 @@ static __attribute__((noinline)) void sr_L93_k0_run_b(int64_t begin, int64_t end
                 const int pk_real = e0 + pk <= pk_last;
                 const int64_t e = pk_real ? e0 + pk : pk_last;
                 (void)e;
-                int64_t pk_w = 0, pk_i = 0, pk_n = 0;
+                int64_t pk_b = 0;
                 dpp_f32x3 v2_dir;
                 v2_dir.v[0] = pk_v2_dir_0[pk];
                 v2_dir.v[1] = pk_v2_dir_1[pk];
@@ -218,21 +212,21 @@ static __attribute__((noinline)) void sr_L93_k0_run_b(int64_t begin, int64_t end
                         int32_t t40 = dpp_divc_i32(dpp_f2i_i32((double)fminf(fmaxf(t37, t38), t39)), dv0);
                         int32_t t41 = ((int32_t)((uint32_t)h7_obz - (uint32_t)((int32_t)1)));
                         const int32_t v14_k = (t40 < t41 ? t40 : t41);
-                        int64_t t42 = dpp_index_pk((int64_t)v14_k, n4, 3505, (t32 && !t33), &pk_w, &pk_i, &pk_n);
+                        int64_t t42 = dpp_index_pkb((int64_t)v14_k, n4, INT64_C(1) << 0, (t32 && !t33), &pk_b);
                         float t43 = v11_p.v[1];
                         float t44 = 0x0p+0f;
                         float t45 = ((float)((int32_t)((uint32_t)h1_ny - (uint32_t)((int32_t)1))));
                         int32_t t46 = dpp_divc_i32(dpp_f2i_i32((double)fminf(fmaxf(t43, t44), t45)), dv0);
                         int32_t t47 = ((int32_t)((uint32_t)h8_oby - (uint32_t)((int32_t)1)));
                         const int32_t v13_j = (t46 < t47 ? t46 : t47);
-                        int64_t t48 = dpp_index_pk((int64_t)v13_j, n5, 3505, (t32 && !t33), &pk_w, &pk_i, &pk_n);
+                        int64_t t48 = dpp_index_pkb((int64_t)v13_j, n5, INT64_C(1) << 0, (t32 && !t33), &pk_b);
                         float t49 = v11_p.v[0];
                         float t50 = 0x0p+0f;
                         float t51 = ((float)((int32_t)((uint32_t)h2_nx - (uint32_t)((int32_t)1))));
                         int32_t t52 = dpp_divc_i32(dpp_f2i_i32((double)fminf(fmaxf(t49, t50), t51)), dv0);
                         int32_t t53 = ((int32_t)((uint32_t)h9_obx - (uint32_t)((int32_t)1)));
                         const int32_t v12_i = (t52 < t53 ? t52 : t53);
-                        int64_t t54 = dpp_index_pk((int64_t)v12_i, n6, 3505, (t32 && !t33), &pk_w, &pk_i, &pk_n);
+                        int64_t t54 = dpp_index_pkb((int64_t)v12_i, n6, INT64_C(1) << 0, (t32 && !t33), &pk_b);
                         t33 = (dpp_bool)(t33 | ((dpp_bool)(b2_occ[((t42 * n5 + t48) * n6 + t54)] != 0x0p+0f)));
                     }
                     t32 = (dpp_bool)(t32 & t33);
@@ -288,13 +282,7 @@ static __attribute__((noinline)) void sr_L93_k0_run_b(int64_t begin, int64_t end
                 { const float pk_old = pk_r7_1[pk]; pk_r7_1[pk] = pk_was_done ? pk_old : r7.v[1]; }
                 { const float pk_old = pk_r7_2[pk]; pk_r7_2[pk] = pk_was_done ? pk_old : r7.v[2]; }
                 { const float pk_old = pk_r8_0[pk]; pk_r8_0[pk] = pk_was_done ? pk_old : r8; }
-                {
-                    const int64_t ew = pk_ew[pk], ei = pk_ei[pk], en = pk_en[pk];
-                    const int first = (pk_w != 0) & (ew == 0);
-                    pk_ew[pk] = first ? pk_w : ew;
-                    pk_ei[pk] = first ? pk_i : ei;
-                    pk_en[pk] = first ? pk_n : en;
-                }
+                pk_bw[pk] |= pk_b;
             }
             if (!pk_live)
                 break;
@@ -304,7 +292,7 @@ static __attribute__((noinline)) void sr_L93_k0_run_b(int64_t begin, int64_t end
             const int pk_real = e0 + pk <= pk_last;
             const int64_t e = pk_real ? e0 + pk : pk_last;
             (void)e;
-            int64_t pk_w = 0, pk_i = 0, pk_n = 0;
+            int64_t pk_b = 0;
             int64_t a8 = pk_a8_0[pk];
             int64_t a7 = pk_a7_0[pk];
             dpp_f32x3 r7;
@@ -322,21 +310,14 @@ static __attribute__((noinline)) void sr_L93_k0_run_b(int64_t begin, int64_t end
             pk_r7_1[pk] = r7.v[1];
             pk_r7_2[pk] = r7.v[2];
             pk_r8_0[pk] = r8;
-            {
-                const int64_t ew = pk_ew[pk], ei = pk_ei[pk], en = pk_en[pk];
-                const int first = (pk_w != 0) & (ew == 0);
-                pk_ew[pk] = first ? pk_w : ew;
-                pk_ei[pk] = first ? pk_i : ei;
-                pk_en[pk] = first ? pk_n : en;
-            }
+            pk_bw[pk] |= pk_b;
         }
-        for (int pk = 0; pk < DPP_PACKET; pk++)
-            if (pk_ew[pk] && DPP_CLAIM(&status[0], pk_ew[pk])) {
-                status[1] = pk_ei[pk];
-                status[2] = pk_en[pk];
-            }
     }
+    for (int pk = 0; pk < DPP_PACKET; pk++)
+        ix_w |= pk_bw[pk];
     DPP_FLUSH_COUNTS();
+    if (ix_w)
+        dpp_claim_site(status, ix_w, (const int64_t[]){3505});
 }
 
 void sr_L93_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
