@@ -194,7 +194,13 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     bappend(out, &pre);
     if (interleaved) {
         /* whole groups of DPP_LANES (8) elements, a vector each; then the
-         * rest, one element a lane */
+         * rest, one element a lane.  (Not unroll(disable), as packets'
+         * lanes are: a short body's lane loop LLVM unrolls and then
+         * vectorises the loop over the groups, with the accumulators in
+         * registers, a sum of floats twice as fast, an integer max 2.2x;
+         * a long one's lanes it vectorises as before, and the vector loop
+         * of one step it may then unroll, where the pragma would keep it a
+         * loop whose accumulators go through memory at every step) */
         bprintf(out, "    const int64_t full = begin + (end - begin) / DPP_LANES * DPP_LANES;\n");
         for (int rest = 0; rest < 2; rest++) {
             if (rest)
@@ -202,7 +208,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
                              "        for (int j = 0; j < (int)(end - e0); j++) {\n");
             else
                 bprintf(out, "    for (int64_t e0 = begin; e0 < full; e0 += DPP_LANES) {\n"
-                             "        _Pragma(\"clang loop vectorize(enable) vectorize_width(8) unroll(disable)\")\n"
+                             "        _Pragma(\"clang loop vectorize(enable) vectorize_width(8)\")\n"
                              "        for (int j = 0; j < DPP_LANES; j++) {\n");
             bprintf(out, "            const int64_t e = e0 + j;\n");
             lane_body(out, &lane_in, &root->body, &lane_out);
