@@ -25,8 +25,9 @@ pipeline, read from runtime/jit.c) and LLVM's remarks must say that the loop
 over each packet's lanes inside the sample loop was vectorised, 8 wide; and
 that the element loops of plain maps that gather (a gather, a stencil, a
 3-D Laplacian, a stencil along a 2-D array's rows, a chain of ifs) were
-vectorised; and that the lanes' loops of row packets (a packet inside one row
-of a map over several axes: a column's reduce) were.
+vectorised; that the lanes' loops of row packets (a packet inside one row
+of a map over several axes: a column's reduce) were; and that a sum's lanes
+keep their accumulators in a vector register.
 
 usage: packets.py DPPC SOURCE_DIR [CLANG OPT]
 """
@@ -359,6 +360,21 @@ if clang and opt:
                                                  r.stderr)]
     if not lanes or any(line not in said and line - 1 not in said for line in lanes):
         failures.append(f"row packets: lanes' loops at lines {lanes}, vectorised at {said}")
+    # a reduce over consecutive groups of lanes: its lanes' accumulators are
+    # one vector in a register across the loop (a phi of <8 x float>), not
+    # stored and loaded again at every group
+    checks += 1
+    src, cpath, ll = (os.path.join(work, "sum" + e) for e in (".dpp", ".c", ".ll"))
+    with open(src, "w") as f:
+        f.write("op add(a: f32, b: f32) -> f32 neutral 0.0 = a + b\nentry e(v: [n]f32) -> f32 = reduce(add, v)\n")
+    c = subprocess.run([dppc, "--emit=c", src], capture_output=True, text=True, timeout=120).stdout
+    with open(cpath, "w") as f:
+        f.write(c)
+    subprocess.run([clang, "-x", "c", *cflags, "-Xclang", "-disable-llvm-passes", "-S", "-emit-llvm", cpath, "-o", ll],
+                   capture_output=True, text=True, timeout=300)
+    r = subprocess.run([opt, f"-passes={pipeline}", "-S", ll, "-o", "-"], capture_output=True, text=True, timeout=300)
+    if "phi <8 x float>" not in r.stdout:
+        failures.append("sum: the lanes' accumulators are not a vector in a register across the loop")
     # plain maps that gather, one element at a time: their element loop is
     # vectorised (the buffers are restrict parameters of the kernel's body,
     # and an index records an empty array without a branch)
