@@ -10,6 +10,35 @@
  * prelude/, embedded at build time (preludes.h).
  */
 #include "emit.h"
+
+int emit_leaves(const Type *t, const char *prefix, const char **paths, const Type **types, int max, Emit *E)
+{
+    if (t->kind == T_TUPLE || t->kind == T_RECORD) {
+        int count = 0;
+        for (int f = 0; f < t->count; f++) {
+            int c = emit_leaves(t->fields[f], fmt(E, "%s.f%d", prefix, f), paths + count, types + count,
+                                max - count, E);
+            if (c < 0)
+                return -1;
+            count += c;
+        }
+        return count;
+    }
+    if (t->kind == T_VEC) {
+        if (max < t->width)
+            return -1;
+        for (int c = 0; c < t->width; c++) {
+            paths[c] = fmt(E, "%s.v[%d]", prefix, c);
+            types[c] = type_scalar(t->base);
+        }
+        return t->width;
+    }
+    if (max < 1)
+        return -1;
+    paths[0] = prefix;
+    types[0] = t;
+    return 1;
+}
 #include "preludes.h"
 
 /* ---- kernels ---- */
@@ -504,6 +533,16 @@ void emit_node(Emit *E, const IrNode *n)
         }
         const char *v = emit_expr(E, it[1]);
         line(E, "const %s x%d = %s;", T, n->id, v);
+        if (E->filter_block) {
+            (void)emit_buffer(E, n); /* the second loop's (emit_c.c), a parameter of the function */
+            line(E, "fb_keep[e - fb_begin] = k%d;", n->id);
+            const char *paths[EMIT_MAX_LEAVES];
+            const Type *types[EMIT_MAX_LEAVES];
+            int count = emit_leaves(n->elem, "", paths, types, EMIT_MAX_LEAVES, E);
+            for (int i = 0; i < count; i++)
+                line(E, "fb_val%d[e - fb_begin] = x%d%s;", i, n->id, paths[i]);
+            break;
+        }
         const char *out = emit_buffer(E, n);
         /* one store at a chosen place and no branch: a predicate that keeps
          * half at random would mispredict every other element */

@@ -173,6 +173,13 @@ typedef struct {
     /* CUDA: a filter's keep and value go into its tile's stage
      * (keep_f<id>[slot], stage_f<id>[slot]) */
     bool filter_stage;
+    /* C: a filter's run phase in blocks (emit_c.c): the element loop
+     * computes each element's keep and value into the block's arrays
+     * (fb_keep, fb_val), a loop with no dependence from one element to
+     * the next, which LLVM can vectorise; a second loop writes the kept
+     * ones at the chunk's offset */
+    bool filter_block;
+
     /* C: printing a run phase whose elements go in packets of DPP_PACKET
      * SIMD lanes (emit_packet.c): gathers, samples and lookups in their
      * branch-free forms; each loop closed at the element level is recorded
@@ -266,6 +273,11 @@ const char *emit_buffer_name(Emit *E, const IrNode *n);
 /* emit_expr.c: before kernel loop `loop` opens, the lets its maps bind
  * that do not vary in it, defined once */
 void emit_hoist_loop_lets(Emit *E, int loop);
+/* emit.c: the scalar leaves of a value of type t (a tuple's fields, a
+ * vector's components, in order): their paths from the value (".f0.v[1]")
+ * and types, at most max (-1 where there are more) */
+#define EMIT_MAX_LEAVES 64
+int emit_leaves(const Type *t, const char *prefix, const char **paths, const Type **types, int max, Emit *E);
 const char *emit_axis_var(Emit *E, int axis);
 const char *emit_extent_var(Emit *E, int axis);
 const char *emit_linear(Emit *E, const IrNode *n, const char **idx, int count);

@@ -7,6 +7,9 @@
  */
 #include "emit.h"
 
+/* the elements of a filter's block (E->filter_block) */
+#define FILTER_BLOCK 256
+
 #include <ctype.h>
 #include <string.h>
 
@@ -75,6 +78,12 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     bool packet = !up && E->mode == 0 && !E->packet_declined && emit_packet_eligible(E, k);
     E->packet = packet;
     bool lanes = (up || k->strategy == STRAT_REDUCE) && k->strategy != STRAT_HIST;
+    /* a filter writing what it keeps, one element at a time over one axis:
+     * in blocks, the elements computed apart from the writing */
+    E->filter_block = !up && !packet && E->mode == 0 && k->strategy == STRAT_FILTER && k->npar == 1 &&
+                      k->hist->materialised && !k->hist->partition &&
+                      emit_leaves(k->hist->elem, "", (const char *[EMIT_MAX_LEAVES]){0},
+                                  (const Type *[EMIT_MAX_LEAVES]){0}, EMIT_MAX_LEAVES, E) > 0;
     E->odometer = !lanes && !packet && k->npar > 1;
     E->packet_bad = false;
     E->npacket_loops = 0;
@@ -257,12 +266,39 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         bappend(out, &carry);
         bfree(&carry);
         bprintf(out, "    }\n");
+    } else if (E->filter_block) {
+        /* blocks of FILTER_BLOCK elements: their keeps and values computed
+         * into the block's arrays (no dependence between elements: LLVM
+         * may vectorise the loop), then the kept ones written at the
+         * chunk's offset, each a store at a chosen place and no branch (a
+         * predicate that keeps half at random would mispredict every other
+         * element) */
+        const IrNode *f = k->hist;
+        const char *T = emit_type_name(E, f->elem);
+        const char *paths[EMIT_MAX_LEAVES];
+        const Type *types[EMIT_MAX_LEAVES];
+        int count = emit_leaves(f->elem, "", paths, types, EMIT_MAX_LEAVES, E);
+        bprintf(out, "    dpp_bool fb_keep[%d];\n    %s fb_sink;\n", FILTER_BLOCK, T);
+        for (int i = 0; i < count; i++) /* a value's leaves apart: LLVM does not vectorise a struct's store */
+            bprintf(out, "    %s fb_val%d[%d];\n", emit_type_name(E, types[i]), i, FILTER_BLOCK);
+        bprintf(out, "    for (int64_t fb_begin = begin; fb_begin < end; fb_begin += %d) {\n", FILTER_BLOCK);
+        bprintf(out, "        const int64_t fb_end = end - fb_begin < %d ? end : fb_begin + %d;\n", FILTER_BLOCK,
+                FILTER_BLOCK);
+        bprintf(out, "    _Pragma(\"clang loop vectorize(enable)\")\n    for (int64_t e = fb_begin; e < fb_end; e++) {\n");
+        bappend(out, &root->body);
+        bprintf(out, "    }\n");
+        bprintf(out, "        for (int64_t q = 0; q < fb_end - fb_begin; q++) {\n"
+                     "            %s *const fb_at = fb_keep[q] ? &%s[off_kept] : &fb_sink;\n", T, emit_buffer(E, f));
+        for (int i = 0; i < count; i++)
+            bprintf(out, "            (*fb_at)%s = fb_val%d[q];\n", paths[i], i);
+        bprintf(out, "            off_kept += fb_keep[q];\n        }\n    }\n");
     } else {
         bprintf(out, "    for (int64_t e = begin; e < end; e++) {\n");
         bappend(out, &root->body);
         bprintf(out, "    }\n");
     }
     E->odometer = false;
+    E->filter_block = false;
     bfree(&packets);
     bfree(&lane_in);
     bfree(&lane_out);

@@ -31,6 +31,10 @@ entry pairs(i: [n]i32, v: [n]f32, m: i32) -> [m]i32 =
 entry keep(x: [n]i32) -> [_]i32 = filter(|v| v > 2, x)
 entry none(x: [n]i32) -> [_]i32 = filter(|v| false, x)
 entry split(x: [n]i32) -> ([n]i32, i32) = partition(|v| v > 2, x)
+entry mapped(x: [n]i32) -> ([_]i32, [_]f32) {
+    let k = filter(|t| t.0 % 3 != 0, map(|v| (v * 7, f32x2(f32(v), 0.5 * f32(v) - 1.0)), x));
+    (map(|t| t.0, k), map(|t| t.1.y, k))
+}
 entry by_key(k: [n]f32, v: [n](i32, f32)) -> ([n]f32, [n](i32, f32)) = sort_by_key(k, v)
 entry total(x: [n]i32) -> i32 { let m = reduce(addi, x); reduce(addi, map(|j| j, iota(m))) }
 entry sized(x: [n]i32) -> [_]i32 { let m = reduce(addi, x); map(|j| j * 2, iota(m)) }
@@ -142,6 +146,16 @@ for n in [4095, 4096, 4097, 1 << 20 | 3]:
         got = run("split", save("x", x), outputs=1, target="cpu")
         want = np.concatenate([x[x > 2], x[x <= 2]])
         check(f"partition n={n} keep={keep} [cpu]", isinstance(got, list) and np.array_equal(got[0], want), got)
+# a map feeding a filter, computed in its kernel (on the CPU in blocks of 256
+# elements, whose tuple and vector leaves are stored apart): block, chunk and
+# range ends
+for n in [0, 1, 255, 256, 257, 4097, 1 << 20 | 3]:
+    x = rng.integers(-1000, 1000, n).astype(np.int32)
+    kept = x[(x * 7) % 3 != 0] if n else x
+    for tg in ["interp", "cpu"] if n <= 4097 else ["cpu"]:
+        got = run("mapped", save("x", x), outputs=2, target=tg)
+        check(f"a map feeding a filter n={n} [{tg}]", isinstance(got, list) and np.array_equal(got[0], kept * 7) and
+              np.array_equal(got[1], 0.5 * kept.astype(np.float32) - np.float32(1.0)), got)
 k = np.array([2, np.nan, 1, -0.0, 0.0, 1, np.nan, -np.inf], np.float32)
 v = np.arange(8)
 got = run("by_key", save("k", k), outputs=1)
