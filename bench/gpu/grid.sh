@@ -4,14 +4,13 @@
 # procedural volume at each size and prints its time; PyTorch, where it is
 # installed, times one read of a u8 volume of the same size (torch.amax,
 # the median of 5 after one untimed) on the same GPU.  Builds the CUDA
-# configuration (bench/gpu/build.sh) if needed.
+# configuration (common.sh's ensure_build) if needed.
 # usage: bench/gpu/grid.sh LEXER_C OUT_DIR [SIZES]
 set -uo pipefail
-lexer=$1 out=$2 sizes=${3:-1024,2048}
+lexer=$(realpath "$1") out=$2 sizes=${3:-1024,2048}
 mkdir -p "$out"
 . bench/gpu/common.sh
-[ -x build-gpu/renderers/dpprender ] || bench/gpu/build.sh "$lexer" build-gpu >"$out/build.log" 2>&1 ||
-  { cat "$out/build.log"; exit 1; }
+ensure_build "$lexer" build-gpu renderers/dpprender 240 "$out/build.log" "$out/grid.log" || exit 1
 export DPP_CACHE_DIR=$PWD/build-gpu/kernel-cache
 gpu_header "$out/grid.log"
 for n in ${sizes//,/ }; do
