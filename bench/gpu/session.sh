@@ -15,7 +15,7 @@ lexer=$(realpath "$1") nifti=$2 out=$3
 steps_begin "$out" results
 { command -v mpicc mpirun || echo "no mpicc or mpirun on this machine"; } >"$work/mpi_check.txt" 2>&1
 # first the shortest: the occupancy grid against a read of the volume
-step grid timeout 150 bash bench/gpu/grid.sh "$lexer" "$work/grid" 1024,2048
+step grid timeout 240 bash bench/gpu/grid.sh "$lexer" "$work/grid" 1024,2048
 step python bash bench/gpu/python.sh "$lexer" "$work/python" build-gpu 50
 step iso bash bench/gpu/iso.sh "$lexer" "$work/iso" "$nifti" 5 build-gpu
 step unstructured bash bench/gpu/unstructured.sh build-gpu "$work/unstructured"
