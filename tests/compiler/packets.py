@@ -26,8 +26,9 @@ over each packet's lanes inside the sample loop was vectorised, 8 wide; and
 that the element loops of plain maps that gather (a gather, a stencil, a
 3-D Laplacian, a stencil along a 2-D array's rows, a chain of ifs) were
 vectorised; that the lanes' loops of row packets (a packet inside one row
-of a map over several axes: a column's reduce) were; and that a sum's lanes
-keep their accumulators in a vector register.
+of a map over several axes: a column's reduce) were; that a sum's lanes
+keep their accumulators in a vector register; and that a filter's loop over
+a block of its map's elements is vectorised.
 
 usage: packets.py DPPC SOURCE_DIR [CLANG OPT]
 """
@@ -375,6 +376,25 @@ if clang and opt:
     r = subprocess.run([opt, f"-passes={pipeline}", "-S", ll, "-o", "-"], capture_output=True, text=True, timeout=300)
     if "phi <8 x float>" not in r.stdout:
         failures.append("sum: the lanes' accumulators are not a vector in a register across the loop")
+    # a filter fed by a map that gathers: its run phase's loop over a block
+    # (the map's values and keeps, apart from the writing) is vectorised
+    checks += 1
+    src, cpath, ll = (os.path.join(work, "blocks" + e) for e in (".dpp", ".c", ".ll"))
+    with open(src, "w") as f:
+        f.write("entry e(x: [n]i32, t: [m]f32) -> [_](i32, f32) = filter(|p| p.1 > 0.5, "
+                "map(|v| (v, t[v % m] * 2.0), x))\n")
+    c = subprocess.run([dppc, "--emit=c", src], capture_output=True, text=True, timeout=120).stdout
+    with open(cpath, "w") as f:
+        f.write(c)
+    subprocess.run([clang, "-x", "c", *cflags, "-Xclang", "-disable-llvm-passes", "-gline-tables-only", "-S",
+                    "-emit-llvm", cpath, "-o", ll], capture_output=True, text=True, timeout=300)
+    r = subprocess.run([opt, f"-passes={pipeline}", "-pass-remarks=loop-vectorize", ll, "-o", os.devnull],
+                       capture_output=True, text=True, timeout=300)
+    lines = c.splitlines()
+    block = [i + 1 for i, text in enumerate(lines) if "for (int64_t e = fb_begin; e < fb_end; e++)" in text]
+    said = [int(m.group(1)) for m in re.finditer(r"blocks\.c:(\d+):\d+: vectorized loop", r.stderr)]
+    if not block or block[0] not in said:
+        failures.append(f"a filter's block: its loop at lines {block} is not vectorised (remarks at {said})")
     # plain maps that gather, one element at a time: their element loop is
     # vectorised (the buffers are restrict parameters of the kernel's body,
     # and an index records an empty array without a branch)
