@@ -868,6 +868,26 @@ static void mark_in_place(IrProgram *ir)
     }
 }
 
+static void any_read(const IrExpr *r, void *ctx)
+{
+    (void)r;
+    *(bool *)ctx = true;
+}
+
+/* a map at the top level whose elements read no array: its kernel may run
+ * before any other */
+static bool reads_nothing(const IrProgram *ir, const IrNode *n)
+{
+    bool reads = false;
+    if (n->kind != N_MAP || n->loop >= 0 || !n->value || data_producer(ir, n))
+        return false;
+    ir_each_read(n->value, any_read, &reads);
+    /* nor do its extents (a size the program computes, iota(m)) */
+    for (int d = 0; d < n->naxes && !reads; d++)
+        ir_each_read(ir->axes[ir_find(ir, n->axes[d])].extent, any_read, &reads);
+    return !reads;
+}
+
 void ir_fuse(IrProgram *ir)
 {
     const CompileOptions options = ir->options;
@@ -893,9 +913,17 @@ void ir_fuse(IrProgram *ir)
                 n->inlined = true;
         }
     }
+    /* Maps that read nothing (a const table, lowered where it is first
+     * used) first, in kernels of their own: a node joins the kernel of its
+     * latest producer, and a table read by a filter's predicate after the
+     * map feeding the filter would otherwise be that producer, keeping the
+     * map out of the filter's kernel. */
+    for (int pass = 0; pass < 2; pass++)
     for (int i = 0; i < ir->nnodes; i++) {
         IrNode *n = ir->nodes[i];
         if (n->kind == N_INPUT || n->kind == N_DEAD || n->inlined)
+            continue;
+        if (reads_nothing(ir, n) != (pass == 0))
             continue;
         IrKernel *joined = NULL;
         const char *reason = "--no-fuse materialises every operation";
