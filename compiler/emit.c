@@ -11,6 +11,8 @@
  */
 #include "emit.h"
 
+#include "preludes.h"
+
 int emit_leaves(const Type *t, const char *prefix, const char **paths, const Type **types, int max, Emit *E)
 {
     if (t->kind == T_TUPLE || t->kind == T_RECORD) {
@@ -39,7 +41,6 @@ int emit_leaves(const Type *t, const char *prefix, const char **paths, const Typ
     types[0] = t;
     return 1;
 }
-#include "preludes.h"
 
 /* ---- kernels ---- */
 

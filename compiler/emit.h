@@ -179,7 +179,6 @@ typedef struct {
      * the next, which LLVM can vectorise; a second loop writes the kept
      * ones at the chunk's offset */
     bool filter_block;
-
     /* C: printing a run phase whose elements go in packets of DPP_PACKET
      * SIMD lanes (emit_packet.c): gathers, samples and lookups in their
      * branch-free forms; each loop closed at the element level is recorded

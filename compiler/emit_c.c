@@ -7,11 +7,11 @@
  */
 #include "emit.h"
 
-/* the elements of a filter's block (E->filter_block) */
-#define FILTER_BLOCK 256
-
 #include <ctype.h>
 #include <string.h>
+
+/* the elements of a filter's block (E->filter_block) */
+#define FILTER_BLOCK 256
 
 static const char *kernel_params =
     "(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, "

@@ -1175,6 +1175,15 @@ static void var_uses_visit(const IrExpr *e, void *ctx)
     ir_each_child(e, var_uses_visit, ctx);
 }
 
+/* let-bound variable var (its let_value set, not yet defined) defined
+ * here, as its first read would define it (expr_text's X_VAR) */
+static void define_now(Emit *E, int var, Range at)
+{
+    IrExpr use = {.kind = X_VAR, .type = E->ir->vars[var].type, .range = at};
+    use.as.var = var;
+    emit_expr(E, &use);
+}
+
 /* Before an if's branches (one element at a time): the variables both
  * branches read are defined here, once, rather than in each branch (where
  * the scalar emitter's first-use placement put them): every path computes
@@ -1192,11 +1201,8 @@ static __attribute__((noinline)) void define_shared_vars(Emit *E, const IrExpr *
         return;
     for (int i = 0; i < a.count; i++)
         for (int j = 0; j < b.count; j++)
-            if (a.vars[i] == b.vars[j] && !emit_var_defined(E, a.vars[i])) {
-                IrExpr use = {.kind = X_VAR, .type = E->ir->vars[a.vars[i]].type, .range = e->range};
-                use.as.var = a.vars[i];
-                emit_expr(E, &use);
-            }
+            if (a.vars[i] == b.vars[j] && !emit_var_defined(E, a.vars[i]))
+                define_now(E, a.vars[i], e->range);
 }
 
 /* ---- lets that a kernel loop's maps bind but do not vary in it ----
@@ -1319,9 +1325,7 @@ void emit_hoist_loop_lets(Emit *E, int loop)
             invariant_visit(chain[c]->as.let.value, &v);
             if (!v.ok)
                 continue;
-            IrExpr use = {.kind = X_VAR, .type = E->ir->vars[var].type, .range = chain[c]->range};
-            use.as.var = var;
-            emit_expr(E, &use);
+            define_now(E, var, chain[c]->range);
             moved[nmoved++] = var;
         }
         for (int c = nchain - 1; c >= 0; c--)
