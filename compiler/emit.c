@@ -732,9 +732,10 @@ void emit_decode_parallel(Emit *E, const IrKernel *k)
 {
     if (k->npar == 0)
         return;
-    if (E->odometer) {
-        for (int d = 0; d < k->npar; d++)
+    if (E->odometer) { /* the outer coordinates are the row's; the last, the element's place in it */
+        for (int d = 0; d + 1 < k->npar; d++)
             line(E, "const int64_t %s = o_%s;", emit_axis_var(E, k->par[d]), emit_axis_var(E, k->par[d]));
+        line(E, "const int64_t %s = row_first + (e - e_row);", emit_axis_var(E, k->par[k->npar - 1]));
         return;
     }
     line(E, "int64_t rest = e;");

@@ -240,29 +240,39 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         bappend(out, &root->body);
         bprintf(out, "    } while (0);\n");
     } else if (E->odometer) {
-        /* the coordinates of begin, then advanced one element at a time (a
-         * carry from the last axis up): no division per element */
+        /* the coordinates of begin, then a row at a time: an inner loop over
+         * the last axis (from begin's coordinate in the first row), the
+         * outer coordinates advanced by a carry after each row.  No
+         * division per element, and the row's loop is a counted loop over
+         * neighbouring elements, which LLVM may vectorise (contiguous loads
+         * and stores along the row) */
+        const int last = k->npar - 1;
+        const char *la = emit_axis_var(E, k->par[last]), *ln = emit_extent_var(E, k->par[last]);
         for (int d = 0; d < k->npar; d++)
             bprintf(out, "    int64_t o_%s = 0;\n", emit_axis_var(E, k->par[d]));
         bprintf(out, "    if (begin < end) {\n        int64_t rest = begin;\n");
-        for (int d = k->npar - 1; d >= 0; d--) {
+        for (int d = last; d >= 0; d--) {
             const char *a = emit_axis_var(E, k->par[d]), *n = emit_extent_var(E, k->par[d]);
             if (d == 0)
                 bprintf(out, "        o_%s = rest;\n", a);
             else
                 bprintf(out, "        o_%s = rest %% %s;\n        rest /= %s;\n", a, n, n);
         }
-        bprintf(out, "    }\n    for (int64_t e = begin; e < end; e++) {\n");
+        bprintf(out, "    }\n    for (int64_t e_row = begin; e_row < end;) {\n");
+        bprintf(out, "        const int64_t e_stop = end - e_row < %s - o_%s ? end : e_row + (%s - o_%s);\n", ln, la, ln, la);
+        bprintf(out, "        const int64_t row_first = o_%s;\n", la);
+        bprintf(out, "        for (int64_t e = e_row; e < e_stop; e++) {\n");
         bappend(out, &root->body);
+        bprintf(out, "        }\n        e_row = e_stop;\n        o_%s = 0;\n", la);
         Buf carry = {0};
-        for (int d = k->npar - 1; d >= 1; d--) {
+        for (int d = last - 1; d >= 1; d--) {
             const char *a = emit_axis_var(E, k->par[d]);
-            bprintf(&carry, "%*sif (++o_%s == %s) {\n%*so_%s = 0;\n", 8 + 4 * (k->npar - 1 - d), "", a,
-                    emit_extent_var(E, k->par[d]), 12 + 4 * (k->npar - 1 - d), "", a);
+            bprintf(&carry, "%*sif (++o_%s == %s) {\n%*so_%s = 0;\n", 8 + 4 * (last - 1 - d), "", a,
+                    emit_extent_var(E, k->par[d]), 12 + 4 * (last - 1 - d), "", a);
         }
-        bprintf(&carry, "%*s++o_%s;\n", 8 + 4 * (k->npar - 1), "", emit_axis_var(E, k->par[0]));
-        for (int d = 1; d < k->npar; d++)
-            bprintf(&carry, "%*s}\n", 8 + 4 * (k->npar - 1 - d), "");
+        bprintf(&carry, "%*s++o_%s;\n", 8 + 4 * (last - 1), "", emit_axis_var(E, k->par[0]));
+        for (int d = 1; d < last; d++)
+            bprintf(&carry, "%*s}\n", 8 + 4 * (last - 1 - d), "");
         bappend(out, &carry);
         bfree(&carry);
         bprintf(out, "    }\n");

@@ -300,6 +300,30 @@ for name, entry, extra in CASES:
         if not ok:
             failures.append(f"{where}: the interpreter's {a[:8]} and the cpu's {b[:8]}")
 
+# maps over several axes, one element at a time, walk their index space a
+# row at a time (an inner loop over the last axis): chunks that begin and
+# end inside a row (4096 elements a chunk at least, which no row length here
+# divides), rows of one element, and a last row cut short give the
+# interpreter's bits
+ROWS = [("cells", "entry e(v: [d][h][w]f32) -> [d][h][w]i32 = map(|k, i, j| "
+         "(if v[k][i][j] > 0.5 then 1 else 0) | (if v[k][i][min(j + 1, w - 1)] > 0.5 then 2 else 0) | "
+         "(if v[min(k + 1, d - 1)][i][j] > 0.5 then 4 else 0) | (k * h + i) * 8 + j * 65536, iota(d, h, w))",
+         [(37, 41, 43), (3, 2500, 1), (1, 1, 9000), (2, 3, 5)]),
+        ("matrix", "entry e(v: [d][h][w]f32) -> [h][w]f32 = map(|i| map(|j| v[0][i][j] * 2.0 + "
+         "v[d - 1][i][max(j - 1, 0)], iota(w)), iota(h))", [(2, 97, 131), (1, 8191, 1), (1, 1, 1)])]
+for name, entry, shapes in ROWS:
+    path = os.path.join(work, name + ".dpp")
+    with open(path, "w") as f:
+        f.write(entry + "\n")
+    for shape in shapes:
+        checks += 1
+        args = [save("v", rng.random(shape).astype(np.float32))]
+        ref = run(path, args, "--target=interp")
+        cpu = run(path, args, "--target=cpu", "--threads", "2")
+        if ref[0] != 0 or not same_bits(ref[1], cpu[1]):
+            failures.append(f"{name} {shape}: the interpreter ({ref[0]}: {ref[2][-200:]}) and the cpu "
+                            f"({cpu[0]}: {cpu[2][-200:]}) differ")
+
 # the IR: the lane loops of the renderers' sample loops are vectorised
 if clang and opt:
     jit = open(os.path.join(source, "runtime", "jit.c")).read()
@@ -405,6 +429,9 @@ if clang and opt:
               "v[max(k - 1, 0)][i][j] + v[min(k + 1, d - 1)][i][j] + v[k][max(i - 1, 0)][j] + "
               "v[k][min(i + 1, h - 1)][j] + v[k][i][max(j - 1, 0)] + v[k][i][min(j + 1, w - 1)] - "
               "6.0 * v[k][i][j], iota(w)), iota(h)), iota(d))"),
+             ("cells", "entry e(v: [d][h][w]u8, t: f64) -> [d][h][w]u8 = map(|k, i, j| "
+              "u8((if f64(v[k][i][j]) >= t then 1 else 0) | (if f64(v[k][min(i + 1, h - 1)][j]) >= t then 2 else 0) "
+              "| (if f64(v[min(k + 1, d - 1)][i][j]) >= t then 4 else 0)), iota(d, h, w))"),
              ("rows", "entry e(m: [h][w]f32) -> [h][w]f32 = map(|i| map(|j| m[i][max(j - 1, 0)] + m[i][j] + "
               "m[i][min(j + 1, w - 1)], iota(w)), iota(h))"),
              # a chain of ifs with cheap sides (selects, not a switch), and
@@ -435,6 +462,9 @@ if clang and opt:
         if not body or not end or not any(body[0] < line < end[0] for line in said):
             failures.append(f"{name}: its element loop is not vectorised (remarks at lines {said}, body at "
                             f"{body[:1]}-{end[:1]})")
+        rows = [i + 1 for i, text in enumerate(lines) if "for (int64_t e = e_row; e < e_stop; e++)" in text]
+        if name == "cells" and (not rows or not any(line in said for line in rows)):
+            failures.append(f"{name}: its loop along a row (lines {rows}) is not vectorised (remarks at {said})")
 else:
     print("packets: no clang or opt to read LLVM's remarks with; the IR check is skipped")
 
