@@ -197,6 +197,16 @@ typedef struct {
      * element's coordinates come from an odometer the loop advances, not
      * from divisions of e (emit_decode_parallel, emit_phase) */
     bool odometer;
+    /* and, a map's elements (no order between them), the row's loop in two
+     * versions (emit_c.c): an interior, where every read whose index is the
+     * row's coordinate plus a constant (through lets and clamps against the
+     * row's extent: j + 1, min(j + 1, w - 1), max(j - 1, 0)) is certainly in
+     * range, reads at that index unchecked (`row_in` is 1: an affine address,
+     * a contiguous vector load once LLVM vectorises), and the rest of the
+     * row, checked as everywhere.  The interior is [row_lo, extent - row_hi)
+     * along the row; row_used once a read took the form. */
+    bool row_split, row_used;
+    int64_t row_lo, row_hi;
     const char *pk_pred; /* in packets: where the code being printed would run in a single element
                             (the conditions of the ifs around it), or NULL: always */
     /* C dialect, a kernel phase: where an i32 division or remainder by an

@@ -85,6 +85,9 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
                       emit_leaves(k->hist->elem, "", (const char *[EMIT_MAX_LEAVES]){0},
                                   (const Type *[EMIT_MAX_LEAVES]){0}, EMIT_MAX_LEAVES, E) > 0;
     E->odometer = !lanes && !packet && k->npar > 1;
+    E->row_split = E->odometer && !E->debug && (k->strategy == STRAT_ELEMENTS || k->strategy == STRAT_SEGMENTS);
+    E->row_used = false;
+    E->row_lo = E->row_hi = 0;
     E->packet_bad = false;
     E->npacket_loops = 0;
     Block *root = emit_begin_body(E, up, 1);
@@ -261,9 +264,28 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         bprintf(out, "    }\n    for (int64_t e_row = begin; e_row < end;) {\n");
         bprintf(out, "        const int64_t e_stop = end - e_row < %s - o_%s ? end : e_row + (%s - o_%s);\n", ln, la, ln, la);
         bprintf(out, "        const int64_t row_first = o_%s;\n", la);
-        bprintf(out, "        for (int64_t e = e_row; e < e_stop; e++) {\n");
-        bappend(out, &root->body);
-        bprintf(out, "        }\n        e_row = e_stop;\n        o_%s = 0;\n", la);
+        if (E->row_used && !strstr(root->body.data, "break;")) {
+            /* the interior of the row, [row_lo, extent - row_hi), where its
+             * reads along the row are unchecked (row_in), and the rest
+             * (elements in any order: a map's) */
+            bprintf(out, "        const int64_t in_lo = row_first >= %lld ? e_row : e_row + (%lld - row_first);\n",
+                    (long long)E->row_lo, (long long)E->row_lo);
+            bprintf(out, "        const int64_t in_hi = e_row + (%s - %lld - row_first);\n", ln, (long long)E->row_hi);
+            bprintf(out, "        const int64_t i0 = in_lo < e_stop ? in_lo : e_stop;\n");
+            bprintf(out, "        const int64_t i1 = in_hi < i0 ? i0 : in_hi > e_stop ? e_stop : in_hi;\n");
+            bprintf(out, "        for (int64_t e = i0; e < i1; e++) {\n        const int row_in = 1;\n");
+            bappend(out, &root->body);
+            bprintf(out, "        }\n        for (int part = 0; part < 2; part++) {\n");
+            bprintf(out, "        const int64_t p0 = part ? i1 : e_row, p1 = part ? e_stop : i0;\n");
+            bprintf(out, "        for (int64_t e = p0; e < p1; e++) {\n        const int row_in = 0;\n");
+            bappend(out, &root->body);
+            bprintf(out, "        }\n        }\n");
+        } else {
+            bprintf(out, "        for (int64_t e = e_row; e < e_stop; e++) {\n");
+            bappend(out, &root->body);
+            bprintf(out, "        }\n");
+        }
+        bprintf(out, "        e_row = e_stop;\n        o_%s = 0;\n", la);
         Buf carry = {0};
         for (int d = last - 1; d >= 1; d--) {
             const char *a = emit_axis_var(E, k->par[d]);
@@ -308,6 +330,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         bprintf(out, "    }\n");
     }
     E->odometer = false;
+    E->row_split = false;
     E->filter_block = false;
     bfree(&packets);
     bfree(&lane_in);

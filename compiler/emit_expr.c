@@ -644,6 +644,144 @@ static int index_axis_in_range(Emit *E, const IrExpr *ix, int of)
     return ea && ea->type && ea->type->kind == T_I32 && same_extent(ea, eb) ? a : -1;
 }
 
+/* ---- reads along the row of a split row loop (E->row_split) ---- */
+
+#define ROW_MAX_OFFSET 65536 /* constants past this are left to the checked read */
+
+/* x is the row's extent plus k (k <= 0: w, w - 1; never wrapping) */
+static bool row_extent_plus(const IrExpr *x, const IrExpr *extent, int64_t *k)
+{
+    if (same_extent(x, extent)) {
+        *k = 0;
+        return true;
+    }
+    if (x->kind == X_BINARY && x->as.op.op == TOK_MINUS && x->as.op.b->kind == X_CONST &&
+        same_extent(x->as.op.a, extent) && x->as.op.b->as.c.i >= 0 && x->as.op.b->as.c.i <= ROW_MAX_OFFSET) {
+        *k = -x->as.op.b->as.c.i;
+        return true;
+    }
+    return false;
+}
+
+static void row_need(int64_t *lo, int64_t *hi, int64_t c)
+{
+    /* 0 <= a + c < extent: a >= -c, a < extent - c */
+    if (-c > *lo)
+        *lo = -c;
+    if (c > *hi)
+        *hi = c;
+}
+
+/* Whether x, an i32, is the row's coordinate `last` plus a constant *c
+ * wherever the coordinate a lies in [*lo, extent - *hi) (each bound raised
+ * to what x needs), every value on the way in [0, extent), so that no i32
+ * operation wraps and a min or max against the extent or a constant
+ * picks the row's side. */
+static bool row_affine(Emit *E, const IrExpr *x, int last, const IrExpr *extent, int64_t *c, int64_t *lo,
+                       int64_t *hi, int depth)
+{
+    const IrProgram *ir = E->ir;
+    if (depth > 16 || !x->type || x->type->kind != T_I32)
+        return false;
+    switch (x->kind) {
+    case X_AXIS:
+        if (ir_find(ir, x->as.axis) != last)
+            return false;
+        *c = 0;
+        return true;
+    case X_VAR: {
+        const IrExpr *def = ir->vars[x->as.var].def;
+        return def && row_affine(E, def, last, extent, c, lo, hi, depth + 1);
+    }
+    case X_BINARY: {
+        const IrExpr *a = x->as.op.a, *b = x->as.op.b;
+        if (x->as.op.op != TOK_PLUS && x->as.op.op != TOK_MINUS)
+            return false;
+        if (x->as.op.op == TOK_PLUS && a->kind == X_CONST) {
+            const IrExpr *t = a;
+            a = b, b = t;
+        }
+        if (b->kind != X_CONST || b->as.c.i < -ROW_MAX_OFFSET || b->as.c.i > ROW_MAX_OFFSET ||
+            !row_affine(E, a, last, extent, c, lo, hi, depth + 1))
+            return false;
+        *c += x->as.op.op == TOK_PLUS ? b->as.c.i : -b->as.c.i;
+        if (*c < -ROW_MAX_OFFSET || *c > ROW_MAX_OFFSET)
+            return false;
+        row_need(lo, hi, *c);
+        return true;
+    }
+    case X_MATH: {
+        Builtin fn = x->as.math.fn;
+        const IrExpr *const *args = (const IrExpr *const *)x->as.math.args;
+        int64_t k;
+        if ((fn == BUILTIN_MIN || fn == BUILTIN_MAX) && x->as.math.count == 2) {
+            for (int side = 0; side < 2; side++) {
+                const IrExpr *row = args[side], *other = args[1 - side];
+                int64_t c1 = 0, lo1 = *lo, hi1 = *hi;
+                if (fn == BUILTIN_MIN && row_extent_plus(other, extent, &k) &&
+                    row_affine(E, row, last, extent, &c1, &lo1, &hi1, depth + 1)) {
+                    /* a + c1 <= extent + k: a < extent - (c1 - k - 1) */
+                    if (c1 - k - 1 > hi1)
+                        hi1 = c1 - k - 1;
+                } else if (fn == BUILTIN_MAX && other->kind == X_CONST && other->as.c.i >= -ROW_MAX_OFFSET &&
+                           other->as.c.i <= ROW_MAX_OFFSET && row_affine(E, row, last, extent, &c1, &lo1, &hi1, depth + 1)) {
+                    /* a + c1 >= k0: a >= k0 - c1 */
+                    if (other->as.c.i - c1 > lo1)
+                        lo1 = other->as.c.i - c1;
+                } else {
+                    continue;
+                }
+                row_need(&lo1, &hi1, c1);
+                *c = c1, *lo = lo1, *hi = hi1;
+                return true;
+            }
+            return false;
+        }
+        if (fn == BUILTIN_CLAMP && x->as.math.count == 3 && args[1]->kind == X_CONST &&
+            args[1]->as.c.i >= -ROW_MAX_OFFSET && args[1]->as.c.i <= ROW_MAX_OFFSET &&
+            row_extent_plus(args[2], extent, &k) && row_affine(E, args[0], last, extent, c, lo, hi, depth + 1)) {
+            if (args[1]->as.c.i - *c > *lo)
+                *lo = args[1]->as.c.i - *c;
+            if (*c - k - 1 > *hi)
+                *hi = *c - k - 1;
+            row_need(lo, hi, *c);
+            return true;
+        }
+        return false;
+    }
+    default:
+        return false;
+    }
+}
+
+/* In a split row loop: the C of read index ix into an axis of extent
+ * `of`'s when it is the row's coordinate plus a constant (the interior's
+ * bounds raised to what it needs), else NULL */
+static const char *row_index(Emit *E, const IrExpr *ix, int of)
+{
+    const IrProgram *ir = E->ir;
+    const IrKernel *k = E->k;
+    if (!E->row_split || !k || k->npar < 2)
+        return NULL;
+    int last = ir_find(ir, k->par[k->npar - 1]);
+    for (int i = 0; i < E->noverride; i++)
+        if (E->override_axis[i] == last)
+            return NULL;
+    const IrExpr *extent = ir->axes[last].extent, *eof = ir->axes[ir_find(ir, of)].extent;
+    if (!extent || !extent->type || extent->type->kind != T_I32 || (ir_find(ir, of) != last && !same_extent(extent, eof)))
+        return NULL;
+    int64_t c = 0, lo = 0, hi = 0;
+    if (!row_affine(E, ix, last, extent, &c, &lo, &hi, 0))
+        return NULL;
+    row_need(&lo, &hi, c);
+    if (lo > E->row_lo)
+        E->row_lo = lo;
+    if (hi > E->row_hi)
+        E->row_hi = hi;
+    E->row_used = true;
+    return fmt(E, "%s + %lld", emit_axis_var(E, last), (long long)c);
+}
+
 static const char *index_exprs(Emit *E, const IrExpr *r, const char **idx, bool identity)
 {
     const IrNode *n = r->as.read.node;
@@ -670,10 +808,12 @@ static const char *index_exprs(Emit *E, const IrExpr *r, const char **idx, bool 
             idx[d] = temp(E, type_scalar(T_I64),
                           fmt(E, "dpp_index_pk((int64_t)%s, %s, %d, %s, &pk_w, &pk_i, &pk_n)", i,
                               emit_extent_var(E, n->axes[d]), where, E->pk_pred ? E->pk_pred : "1"));
-        else if (E->dialect == DIALECT_C && !E->debug && (bit = ix_slot(E, where)) >= 0) /* branch-free: a bit of ix_w */
-            idx[d] = temp(E, type_scalar(T_I64),
-                          fmt(E, "dpp_index_c((int64_t)%s, %s, INT64_C(1) << %d, &ix_w)", i,
-                              emit_extent_var(E, n->axes[d]), bit));
+        else if (E->dialect == DIALECT_C && !E->debug && (bit = ix_slot(E, where)) >= 0) { /* branch-free: a bit of ix_w */
+            const char *row = row_index(E, ix, n->axes[d]);
+            const char *checked = fmt(E, "dpp_index_c((int64_t)%s, %s, INT64_C(1) << %d, &ix_w)", i,
+                                      emit_extent_var(E, n->axes[d]), bit);
+            idx[d] = temp(E, type_scalar(T_I64), row ? fmt(E, "row_in ? %s : %s", row, checked) : checked);
+        }
         else
             idx[d] = temp(E, type_scalar(T_I64),
                           fmt(E, "dpp_index((int64_t)%s, %s, status, %d, %d)", i, emit_extent_var(E, n->axes[d]),

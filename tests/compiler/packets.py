@@ -310,7 +310,15 @@ ROWS = [("cells", "entry e(v: [d][h][w]f32) -> [d][h][w]i32 = map(|k, i, j| "
          "(if v[min(k + 1, d - 1)][i][j] > 0.5 then 4 else 0) | (k * h + i) * 8 + j * 65536, iota(d, h, w))",
          [(37, 41, 43), (3, 2500, 1), (1, 1, 9000), (2, 3, 5)]),
         ("matrix", "entry e(v: [d][h][w]f32) -> [h][w]f32 = map(|i| map(|j| v[0][i][j] * 2.0 + "
-         "v[d - 1][i][max(j - 1, 0)], iota(w)), iota(h))", [(2, 97, 131), (1, 8191, 1), (1, 1, 1)])]
+         "v[d - 1][i][max(j - 1, 0)], iota(w)), iota(h))", [(2, 97, 131), (1, 8191, 1), (1, 1, 1)]),
+        # reads along the row: clamps the other way round, clamp(), an
+        # index past the row that the default indexing clamps, a read of a
+        # row-long array of its own, and one of an array of another extent
+        # (never unchecked), where the row's interior is empty or not
+        ("along the row", "entry e(v: [d][h][w]f32, r: [w]f32, q: [n]f32) -> [d][h][w]f32 = map(|k, i, j| "
+         "v[k][i][min(w - 1, j + 1)] + 2.0 * v[k][i][clamp(j + 2, 0, w - 1)] - v[k][i][j - 3] + r[j + 1] * "
+         "q[j + 1] + v[k][min(i + 1, h - 1)][max(0, j - 1) + 1] + f32(min(j + 5, w - 1) - max(j - 2, 0)), "
+         "iota(d, h, w))", [(3, 5, 7), (2, 3, 300), (1, 2, 2), (1, 1, 1), (5, 70, 33), (1, 3, 4100)])]
 for name, entry, shapes in ROWS:
     path = os.path.join(work, name + ".dpp")
     with open(path, "w") as f:
@@ -318,6 +326,8 @@ for name, entry, shapes in ROWS:
     for shape in shapes:
         checks += 1
         args = [save("v", rng.random(shape).astype(np.float32))]
+        if "r: [w]f32" in entry:
+            args += [save("r", rng.random(shape[2]).astype(np.float32)), save("q", rng.random(7).astype(np.float32))]
         ref = run(path, args, "--target=interp")
         cpu = run(path, args, "--target=cpu", "--threads", "2")
         if ref[0] != 0 or not same_bits(ref[1], cpu[1]):
