@@ -217,6 +217,8 @@ typedef struct {
     Buf *hoist;
     int ndivisors;
     const char *divisor_text[16];
+    int nthresholds; /* the same for comparisons' integer thresholds (dpp_threshold_*) */
+    const char *threshold_text[16];
     int npacket_loops;
     struct {
         const Buf *buf; /* the text it lies in: the element's body, or it is not cut */

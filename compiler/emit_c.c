@@ -151,6 +151,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     E->indent = 2;
     E->hoist = &pre;
     E->ndivisors = 0;
+    E->nthresholds = 0;
     emit_nodes(E, k, up);
     E->hoist = NULL;
     E->cur = &post;

@@ -305,6 +305,78 @@ static __attribute__((noinline)) const char *hoisted_divisor(Emit *E, const IrEx
     return name;
 }
 
+/* The name of a comparison's threshold made before the element loop
+ * (E->hoist): fn (dpp_threshold_ceil or _floor1) of invariant t for an
+ * integer in [lo, hi], nan for a NaN t; NULL where there is no room */
+static __attribute__((noinline)) const char *hoisted_threshold(Emit *E, const IrExpr *t, const char *fn, int lo,
+                                                               int hi, int nan)
+{
+    Buf *was = E->cur;
+    int indent = E->indent, mark = E->nscope, floor = E->scope_floor;
+    Buf block = {0};
+    E->cur = &block;
+    E->indent = 2;
+    E->scope_floor = E->nscope;
+    const char *value = emit_expr(E, t);
+    E->nscope = mark;
+    E->scope_floor = floor;
+    const char *text = fmt(E, "%s((double)(%s), %d, %d, %d)", fn, value, lo, hi, nan);
+    const char *name = NULL;
+    for (int i = 0; i < E->nthresholds && !name; i++)
+        if (!strcmp(E->threshold_text[i], text))
+            name = fmt(E, "th%d", i);
+    if (!name && E->nthresholds < (int)(sizeof E->threshold_text / sizeof E->threshold_text[0])) {
+        name = fmt(E, "th%d", E->nthresholds);
+        E->threshold_text[E->nthresholds++] = text;
+        E->cur = E->hoist;
+        E->indent = 1;
+        if (block.len == 0) {
+            line(E, "const int32_t %s = %s;", name, text);
+        } else {
+            line(E, "int32_t %s;", name);
+            line(E, "{");
+            bappend(E->hoist, &block);
+            line(E, "    %s = %s;", name, text);
+            line(E, "}");
+        }
+    }
+    bfree(&block);
+    E->cur = was;
+    E->indent = indent;
+    return name;
+}
+
+/* A comparison of a u8 or u16 made a float with a float the kernel does not
+ * vary (`f64(vol[k][i][j]) >= value`), in integers against a threshold made
+ * once (no conversion of x, and a vector of 8 or 16 lanes where LLVM
+ * vectorises, not of 4 doubles); NULL where it does not apply */
+static const char *integer_comparison(Emit *E, TokenKind op, const IrExpr *l, const IrExpr *r)
+{
+    if (!E->hoist || (op != TOK_LT && op != TOK_LE && op != TOK_GT && op != TOK_GE))
+        return NULL;
+    const IrExpr *x = l, *t = r;
+    if (!(l->kind == X_CONVERT && l->as.math.count == 1)) {
+        /* t op x is x op' t */
+        x = r, t = l;
+        op = op == TOK_LT ? TOK_GT : op == TOK_LE ? TOK_GE : op == TOK_GT ? TOK_LT : TOK_LE;
+    }
+    if (x->kind != X_CONVERT || x->as.math.count != 1 || !x->type ||
+        (x->type->kind != T_F32 && x->type->kind != T_F64) || !t->type || t->type->kind != x->type->kind)
+        return NULL;
+    const IrExpr *v = x->as.math.args[0];
+    if (!v->type || (v->type->kind != T_U8 && v->type->kind != T_U16) || !kernel_invariant_in(E, t, 0, true))
+        return NULL;
+    int hi = v->type->kind == T_U8 ? 255 : 65535;
+    bool ceil_ = op == TOK_GE || op == TOK_LT;
+    bool low = op == TOK_LT || op == TOK_LE; /* x < threshold */
+    const char *th = hoisted_threshold(E, t, ceil_ ? "dpp_threshold_ceil" : "dpp_threshold_floor1", 0, hi,
+                                       low ? 0 : hi + 1);
+    if (!th)
+        return NULL;
+    const char *a = emit_expr(E, v);
+    return fmt(E, "((dpp_bool)((int32_t)%s %s %s))", a, low ? "<" : ">=", th);
+}
+
 static const char *binary(Emit *E, const IrExpr *e)
 {
     TokenKind op = e->as.op.op;
@@ -355,6 +427,9 @@ static const char *binary(Emit *E, const IrExpr *e)
         line(E, "}");
         return res;
     }
+    const char *cmp = integer_comparison(E, op, l, r);
+    if (cmp)
+        return cmp;
     const char *a = emit_expr(E, l);
     const char *b = emit_expr(E, r);
     switch (op) {

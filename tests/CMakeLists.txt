@@ -217,6 +217,13 @@ find_program(DPP_OPT_EXECUTABLE NAMES opt-14 opt HINTS ${LLVM_TOOLS_BINARY_DIR})
 add_test(NAME compiler/packets COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/packets.py
          $<TARGET_FILE:dppc> ${PROJECT_SOURCE_DIR} ${DPP_CLANG_EXECUTABLE} ${DPP_OPT_EXECUTABLE})
 
+# Comparisons of a u8 or u16 made a float with an invariant float, which the
+# CPU dialect makes in integers against a threshold made once: every
+# operator both ways round against NumPy and the interpreter, NaN and
+# infinite thresholds and those past the type's range included
+add_test(NAME compiler/comparisons COMMAND ${DPP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/compiler/comparisons.py
+         $<TARGET_FILE:dppc>)
+
 # A program at each of the compiler's fixed capacities and one past it
 # (tests/limits/make.py wrote them): a located error past a limit, the
 # right value at it, on every target.

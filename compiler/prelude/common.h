@@ -23,6 +23,20 @@ DPP_VEC(uint8_t, dpp_u8) DPP_VEC(uint16_t, dpp_u16) DPP_VEC(dpp_bool, dpp_bool)
 DPP_SIGNED(int32_t, uint32_t, i32, 32) DPP_SIGNED(int64_t, uint64_t, i64, 64)
 DPP_UNSIGNED(uint8_t, u8, 8) DPP_UNSIGNED(uint16_t, u16, 16)
 
+/* An integer x in [lo, hi] (a u8 or u16 made a float) compared with a
+ * float t that the kernel does not vary: the comparison in integers
+ * against a threshold made once.  x >= t is x >= ceil(t), x < t is
+ * x < ceil(t), x > t is x >= floor(t) + 1, x <= t is x < floor(t) + 1, each
+ * threshold clamped to [lo, hi + 1]; a NaN t gives `nan` (hi + 1 for >= and
+ * >, lo for < and <=: false for every x).  Exact: every such x is a float. */
+DPP_FN int32_t dpp_threshold_ceil(double t, int32_t lo, int32_t hi, int32_t nan)
+{
+    return t != t ? nan : t <= (double)lo ? lo : t > (double)hi ? hi + 1 : (int32_t)ceil(t);
+}
+DPP_FN int32_t dpp_threshold_floor1(double t, int32_t lo, int32_t hi, int32_t nan)
+{
+    return t != t ? nan : t < (double)lo ? lo : t >= (double)hi ? hi + 1 : (int32_t)floor(t) + 1;
+}
 /* i32 division by a divisor made once per kernel (the emitter's choice
  * for a divisor that is a constant or a host scalar): the quotient of |a|
  * and |b| as a multiply and a shift, m = ceil(2^(31 + l) / |b|) with l =
