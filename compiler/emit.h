@@ -185,6 +185,7 @@ typedef struct {
      * (where its text lies in the element's body, whether a reduce may stop
      * it early), and packet_bad when the body has what packets cannot take */
     bool packet, packet_bad, packet_declined;
+    bool packet_body; /* the function being opened holds packets: named NAME_p, not NAME_b (runtime/jit.c) */
     bool buffers_as_params; /* C: emit_prologue leaves the buffers to the function's parameters */
     /* C, outside debug mode: the places of the function's reads that
      * record an empty array in a bit of ix_w (dpp_index_c), in bit order */

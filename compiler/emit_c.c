@@ -53,7 +53,10 @@ static void open_function(Emit *E, Buf *out, Buf *wrapper, const char *name, con
             begin--;
         bprintf(&args, "%s%.*s", args.len ? ", " : "", (int)(end - begin), params + begin);
     }
-    bprintf(out, "static __attribute__((noinline)) void %s_b%.*s", name, (int)(plen - 1), params);
+    /* a body with packets is NAME_p, any other NAME_b: the JIT gives only
+     * the first its early inlining and scalar replacement (runtime/jit.c) */
+    const char *suffix = E->packet_body ? "p" : "b";
+    bprintf(out, "static __attribute__((noinline)) void %s_%s%.*s", name, suffix, (int)(plen - 1), params);
     for (int i = 0; i < ir->nnodes; i++) {
         if (!E->uses_buffer[i])
             continue;
@@ -66,7 +69,7 @@ static void open_function(Emit *E, Buf *out, Buf *wrapper, const char *name, con
     E->buffers_as_params = true;
     emit_prologue(E, out);
     E->buffers_as_params = false;
-    bprintf(wrapper, "void %s%s\n{\n    %s_b(%s);\n}\n\n", name, params, name, args.data ? args.data : "");
+    bprintf(wrapper, "void %s%s\n{\n    %s_%s(%s);\n}\n\n", name, params, name, suffix, args.data ? args.data : "");
     bfree(&args);
 }
 
@@ -203,7 +206,9 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     }
     E->packet = false;
     Buf wrapper = {0};
+    E->packet_body = packet;
     open_function(E, out, &wrapper, fmt(E, "%s_%s", emit_kernel_name(E, k), name), kernel_params);
+    E->packet_body = false;
     bappend(out, &pre);
     if (interleaved) {
         /* whole groups of DPP_LANES (8) elements, a vector each; then the

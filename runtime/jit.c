@@ -291,8 +291,31 @@ static void quiet_diagnostics(LLVMDiagnosticInfoRef info, void *ctx)
  * vectors (a struct of floats copied whole becomes <2 x float> pieces, a
  * phi of them where branches assign it) are split into scalars again: the
  * loop vectoriser gives up on a loop with vector-typed values, and a
- * packet's loop over its lanes (compiler/emit_packet.c) has them */
-static const char opt_pipeline[] = "cgscc(inline),function(sroa,scalarizer),default<O3>";
+ * packet's loop over its lanes (compiler/emit_packet.c) has them.  The
+ * first passes are for bodies with packets alone (named NAME_p by
+ * compiler/emit_c.c; the other bodies, NAME_b, are optnone while they run):
+ * before O3's own, that early inlining costs other loops (a 3-D map's row,
+ * bench/cpu/maps3d.dpp's cells: 1.8x the time, its lanes' addresses computed
+ * apart instead of one contiguous load) */
+static const char early_pipeline[] = "cgscc(inline),function(sroa,scalarizer)";
+static const char opt_pipeline[] = "default<O3>";
+
+/* optnone on (or off) every kernel body without packets, NAME_b (they are
+ * noinline already, which optnone needs) */
+static void mark_plain_bodies(LLVMModuleRef mod, LLVMContextRef ctx, bool on)
+{
+    const unsigned kind = LLVMGetEnumAttributeKindForName("optnone", 7);
+    for (LLVMValueRef f = LLVMGetFirstFunction(mod); f; f = LLVMGetNextFunction(f)) {
+        size_t len = 0;
+        const char *name = LLVMGetValueName2(f, &len);
+        if (LLVMIsDeclaration(f) || len < 2 || strcmp(name + len - 2, "_b") != 0)
+            continue;
+        if (on)
+            LLVMAddAttributeAtIndex(f, LLVMAttributeFunctionIndex, LLVMCreateEnumAttribute(ctx, kind, 0));
+        else
+            LLVMRemoveEnumAttributeAtIndex(f, LLVMAttributeFunctionIndex, kind);
+    }
+}
 
 /* A loop over a packet's lanes carries "unroll(disable)", or LLVM would
  * unroll its 8 iterations whole before the vectoriser sees it; vectorised
@@ -425,7 +448,11 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
     LLVMPassBuilderOptionsSetSLPVectorization(opts, 1);
     LLVMPassBuilderOptionsSetLoopUnrolling(opts, 1);
     LLVMPassBuilderOptionsSetLoopInterleaving(opts, 1);
-    LLVMErrorRef e = LLVMRunPasses(mod, opt_pipeline, tm, opts);
+    mark_plain_bodies(mod, ctx, true);
+    LLVMErrorRef e = LLVMRunPasses(mod, early_pipeline, tm, opts);
+    mark_plain_bodies(mod, ctx, false);
+    if (!e)
+        e = LLVMRunPasses(mod, opt_pipeline, tm, opts);
     if (!e && drop_vectorised_hints(mod, ctx))
         e = LLVMRunPasses(mod, cleanup_pipeline, tm, opts);
     LLVMDisposePassBuilderOptions(opts);
@@ -463,6 +490,7 @@ static CacheKey cache_key(const char *source, const char *options)
     k = cache_key_add(k, options);
     for (size_t i = 0; i < sizeof clang_flags / sizeof clang_flags[0]; i++)
         k = cache_key_add(k, clang_flags[i]);
+    k = cache_key_add(k, early_pipeline);
     k = cache_key_add(k, opt_pipeline);
     k = cache_key_add(k, cleanup_pipeline);
     for (size_t i = 0; i < sizeof llvm_args / sizeof llvm_args[0]; i++)

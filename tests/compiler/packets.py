@@ -337,7 +337,10 @@ for name, entry, shapes in ROWS:
 # the IR: the lane loops of the renderers' sample loops are vectorised
 if clang and opt:
     jit = open(os.path.join(source, "runtime", "jit.c")).read()
+    # the JIT's early passes run on bodies with packets alone (NAME_p; the
+    # others are optnone meanwhile), then O3 on everything
     pipeline = re.search(r'opt_pipeline\[\] = "([^"]+)"', jit).group(1)
+    pipeline_packets = re.search(r'early_pipeline\[\] = "([^"]+)"', jit).group(1) + "," + pipeline
     flags = re.search(r"clang_flags\[\] = \{(.*?)\};", jit, re.S).group(1)
     cflags = [f for f in re.findall(r'"([^"]+)"', flags)
               if f not in ("-x", "c", "-Xclang", "-disable-llvm-passes", "-emit-llvm", "-c", "-o", "-")]
@@ -354,7 +357,9 @@ if clang and opt:
         if r.returncode != 0:
             failures.append(f"{entry}: clang: {r.stderr[-500:]}")
             continue
-        r = subprocess.run([opt, f"-passes={pipeline}", "-pass-remarks=loop-vectorize",
+        if not re.search(r"static __attribute__\(\(noinline\)\) void \w+_run_p\(", c.stdout):
+            failures.append(f"{entry}: its body with packets is not named NAME_p (the JIT's early passes)")
+        r = subprocess.run([opt, f"-passes={pipeline_packets}", "-pass-remarks=loop-vectorize",
                             "-pass-remarks-missed=loop-vectorize", ll, "-o", os.devnull],
                            capture_output=True, text=True, timeout=300)
         lines = c.stdout.splitlines()
@@ -384,7 +389,7 @@ if clang and opt:
         f.write(c)
     r = subprocess.run([clang, "-x", "c", *cflags, "-Xclang", "-disable-llvm-passes", "-gline-tables-only",
                         "-S", "-emit-llvm", cpath, "-o", ll], capture_output=True, text=True, timeout=300)
-    r = subprocess.run([opt, f"-passes={pipeline}", "-pass-remarks=loop-vectorize", ll, "-o", os.devnull],
+    r = subprocess.run([opt, f"-passes={pipeline_packets}", "-pass-remarks=loop-vectorize", ll, "-o", os.devnull],
                        capture_output=True, text=True, timeout=300)
     lines = c.splitlines()
     first = [i for i, text in enumerate(lines) if "pk_row_x + DPP_PACKET <=" in text]

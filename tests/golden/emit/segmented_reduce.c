@@ -21,7 +21,7 @@ typedef struct {
 
 int64_t row_sums_L5_k0_scratch(void) { return (int64_t)sizeof(k0_chunk); }
 
-static __attribute__((noinline)) void row_sums_L5_k0_run_b(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_m, float *restrict b1)
+static __attribute__((noinline)) void row_sums_L5_k0_run_p(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_m, float *restrict b1)
 {
     const int32_t h0_rows = (int32_t)S[0].i[0];
     const int32_t h1_cols = (int32_t)S[1].i[0];
@@ -117,7 +117,7 @@ static __attribute__((noinline)) void row_sums_L5_k0_run_b(int64_t begin, int64_
 
 void row_sums_L5_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
 {
-    row_sums_L5_k0_run_b(begin, end, chunk, S, B, scratch, status, counts, (float *)B[0], (float *)B[1]);
+    row_sums_L5_k0_run_p(begin, end, chunk, S, B, scratch, status, counts, (float *)B[0], (float *)B[1]);
 }
 
 static __attribute__((noinline)) void row_sums_L5_k0_part_b(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_m)
@@ -199,7 +199,7 @@ typedef struct {
 
 int64_t row_max_L6_k0_scratch(void) { return (int64_t)sizeof(k0_chunk); }
 
-static __attribute__((noinline)) void row_max_L6_k0_run_b(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_m, float *restrict b1)
+static __attribute__((noinline)) void row_max_L6_k0_run_p(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_m, float *restrict b1)
 {
     const int32_t h0_rows = (int32_t)S[0].i[0];
     const int32_t h1_cols = (int32_t)S[1].i[0];
@@ -295,7 +295,7 @@ static __attribute__((noinline)) void row_max_L6_k0_run_b(int64_t begin, int64_t
 
 void row_max_L6_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
 {
-    row_max_L6_k0_run_b(begin, end, chunk, S, B, scratch, status, counts, (float *)B[0], (float *)B[1]);
+    row_max_L6_k0_run_p(begin, end, chunk, S, B, scratch, status, counts, (float *)B[0], (float *)B[1]);
 }
 
 static __attribute__((noinline)) void row_max_L6_k0_part_b(int64_t row, int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_m)

@@ -34,7 +34,7 @@ typedef struct {
 
 int64_t sr_L93_k0_scratch(void) { return (int64_t)sizeof(k0_chunk); }
 
-static __attribute__((noinline)) void sr_L93_k0_run_b(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_vol, dpp_f32x4 *restrict b1_tf, float *restrict b2_occ, dpp_f32x3 *restrict b9)
+static __attribute__((noinline)) void sr_L93_k0_run_p(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts, float *restrict b0_vol, dpp_f32x4 *restrict b1_tf, float *restrict b2_occ, dpp_f32x3 *restrict b9)
 {
     const int32_t h0_nz = (int32_t)S[0].i[0];
     const int32_t h1_ny = (int32_t)S[1].i[0];
@@ -322,7 +322,7 @@ static __attribute__((noinline)) void sr_L93_k0_run_b(int64_t begin, int64_t end
 
 void sr_L93_k0_run(int64_t begin, int64_t end, int64_t chunk, const dpp_host *restrict S, void *const *restrict B, char *restrict scratch, int64_t *restrict status, int64_t *restrict counts)
 {
-    sr_L93_k0_run_b(begin, end, chunk, S, B, scratch, status, counts, (float *)B[0], (dpp_f32x4 *)B[1], (float *)B[2], (dpp_f32x3 *)B[9]);
+    sr_L93_k0_run_p(begin, end, chunk, S, B, scratch, status, counts, (float *)B[0], (dpp_f32x4 *)B[1], (float *)B[2], (dpp_f32x3 *)B[9]);
 }
 
 void sr_L93_k0_finish(int64_t nchunks, void *const *restrict B, char *scratch)
