@@ -265,11 +265,13 @@ static bool kernel_invariant_in(Emit *E, const IrExpr *e, int depth, bool lets)
 /* the same, its text the expression's own (no variable in it) */
 static bool kernel_invariant(const IrExpr *e, int depth) { return kernel_invariant_in(NULL, e, depth, false); }
 
-/* The name of divisor r made before the element loop (E->hoist), one per
- * distinct divisor, or NULL where there is no room for another.  It is
- * computed in a block of its own, where the lets it reads (`let m = brick +
- * 1` in `q / (m * m)`) are declared again. */
-static __attribute__((noinline)) const char *hoisted_divisor(Emit *E, const IrExpr *r)
+/* The name of a value made once before the element loop (E->hoist): `make`
+ * (a format with one %s) of invariant r, a C `type` named PREFIX<i>, one per
+ * distinct text in the cache `texts` (of `cap`), or NULL where there is no
+ * room for another.  r is computed in a block of its own, where the lets it
+ * reads (`let m = brick + 1` in `q / (m * m)`) are declared again. */
+static __attribute__((noinline)) const char *hoisted(Emit *E, const IrExpr *r, const char *type, const char *make,
+                                                     const char *prefix, const char **texts, int *count, int cap)
 {
     Buf *was = E->cur;
     int indent = E->indent, mark = E->nscope, floor = E->scope_floor;
@@ -277,63 +279,22 @@ static __attribute__((noinline)) const char *hoisted_divisor(Emit *E, const IrEx
     E->cur = &block;
     E->indent = 2;
     E->scope_floor = E->nscope; /* nothing printed in the element's code is visible here */
-    const char *text = emit_expr(E, r);
+    const char *text = fmt(E, make, emit_expr(E, r));
     E->nscope = mark;
     E->scope_floor = floor;
     const char *name = NULL;
-    for (int i = 0; i < E->ndivisors && !name; i++)
-        if (!strcmp(E->divisor_text[i], text))
-            name = fmt(E, "dv%d", i);
-    if (!name && E->ndivisors < (int)(sizeof E->divisor_text / sizeof E->divisor_text[0])) {
-        name = fmt(E, "dv%d", E->ndivisors);
-        E->divisor_text[E->ndivisors++] = text;
+    for (int i = 0; i < *count && !name; i++)
+        if (!strcmp(texts[i], text))
+            name = fmt(E, "%s%d", prefix, i);
+    if (!name && *count < cap) {
+        name = fmt(E, "%s%d", prefix, *count);
+        texts[(*count)++] = text;
         E->cur = E->hoist;
         E->indent = 1;
         if (block.len == 0) {
-            line(E, "const dpp_divisor_i32 %s = dpp_divisor_make_i32(%s);", name, text);
+            line(E, "const %s %s = %s;", type, name, text);
         } else {
-            line(E, "dpp_divisor_i32 %s;", name);
-            line(E, "{");
-            bappend(E->hoist, &block);
-            line(E, "    %s = dpp_divisor_make_i32(%s);", name, text);
-            line(E, "}");
-        }
-    }
-    bfree(&block);
-    E->cur = was;
-    E->indent = indent;
-    return name;
-}
-
-/* The name of a comparison's threshold made before the element loop
- * (E->hoist): fn (dpp_threshold_ceil or _floor1) of invariant t for an
- * integer in [lo, hi], nan for a NaN t; NULL where there is no room */
-static __attribute__((noinline)) const char *hoisted_threshold(Emit *E, const IrExpr *t, const char *fn, int lo,
-                                                               int hi, int nan)
-{
-    Buf *was = E->cur;
-    int indent = E->indent, mark = E->nscope, floor = E->scope_floor;
-    Buf block = {0};
-    E->cur = &block;
-    E->indent = 2;
-    E->scope_floor = E->nscope;
-    const char *value = emit_expr(E, t);
-    E->nscope = mark;
-    E->scope_floor = floor;
-    const char *text = fmt(E, "%s((double)(%s), %d, %d, %d)", fn, value, lo, hi, nan);
-    const char *name = NULL;
-    for (int i = 0; i < E->nthresholds && !name; i++)
-        if (!strcmp(E->threshold_text[i], text))
-            name = fmt(E, "th%d", i);
-    if (!name && E->nthresholds < (int)(sizeof E->threshold_text / sizeof E->threshold_text[0])) {
-        name = fmt(E, "th%d", E->nthresholds);
-        E->threshold_text[E->nthresholds++] = text;
-        E->cur = E->hoist;
-        E->indent = 1;
-        if (block.len == 0) {
-            line(E, "const int32_t %s = %s;", name, text);
-        } else {
-            line(E, "int32_t %s;", name);
+            line(E, "%s %s;", type, name);
             line(E, "{");
             bappend(E->hoist, &block);
             line(E, "    %s = %s;", name, text);
@@ -344,6 +305,21 @@ static __attribute__((noinline)) const char *hoisted_threshold(Emit *E, const Ir
     E->cur = was;
     E->indent = indent;
     return name;
+}
+
+/* the divisor r, made once (dpp_divisor_make_i32) */
+static const char *hoisted_divisor(Emit *E, const IrExpr *r)
+{
+    return hoisted(E, r, "dpp_divisor_i32", "dpp_divisor_make_i32(%s)", "dv", E->divisor_text, &E->ndivisors,
+                   (int)(sizeof E->divisor_text / sizeof E->divisor_text[0]));
+}
+
+/* a comparison's threshold, made once: fn (dpp_threshold_ceil or _floor1)
+ * of invariant t for an integer in [lo, hi], nan for a NaN t */
+static const char *hoisted_threshold(Emit *E, const IrExpr *t, const char *fn, int lo, int hi, int nan)
+{
+    return hoisted(E, t, "int32_t", fmt(E, "%s((double)(%%s), %d, %d, %d)", fn, lo, hi, nan), "th", E->threshold_text,
+                   &E->nthresholds, (int)(sizeof E->threshold_text / sizeof E->threshold_text[0]));
 }
 
 /* A comparison of a u8 or u16 made a float with a float the kernel does not
