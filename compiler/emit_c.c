@@ -88,7 +88,11 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
                       emit_leaves(k->hist->elem, "", (const char *[EMIT_MAX_LEAVES]){0},
                                   (const Type *[EMIT_MAX_LEAVES]){0}, EMIT_MAX_LEAVES, E) > 0;
     E->odometer = !lanes && !packet && k->npar > 1;
-    E->row_split = E->odometer && !E->debug && (k->strategy == STRAT_ELEMENTS || k->strategy == STRAT_SEGMENTS);
+    /* (not where the kernel loops inside its elements: there a read at the
+     * row's coordinate is invariant in the loops, and the copy only costs) */
+    E->row_split = !E->debug && !lanes && !packet && k->nloops == 0 &&
+                   (k->strategy == STRAT_ELEMENTS || k->strategy == STRAT_SEGMENTS) &&
+                   (E->odometer || (k->npar == 1 && !E->filter_block));
     E->row_used = false;
     E->row_lo = E->row_hi = 0;
     E->packet_bad = false;
@@ -206,6 +210,8 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
     }
     E->packet = false;
     Buf wrapper = {0};
+    if (E->row_split && E->row_used && k->npar == 1)
+        (void)emit_extent_var(E, k->par[0]); /* the interior's bound: declared in the prologue */
     E->packet_body = packet;
     open_function(E, out, &wrapper, fmt(E, "%s_%s", emit_kernel_name(E, k), name), kernel_params);
     E->packet_body = false;
@@ -330,6 +336,23 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         for (int i = 0; i < count; i++)
             bprintf(out, "            (*fb_at)%s = fb_val%d[q];\n", paths[i], i);
         bprintf(out, "            off_kept += fb_keep[q];\n        }\n    }\n");
+    } else if (E->row_used && k->npar == 1 && !strstr(root->body.data, "break;")) {
+        /* one axis, its element's index e: its interior [row_lo, extent -
+         * row_hi), where the reads at e plus a constant are unchecked, and
+         * the rest, as a row loop's (the odometer's, above) */
+        const char *n = emit_extent_var(E, k->par[0]);
+        bprintf(out, "    const int64_t in_lo = begin >= %lld ? begin : %lld;\n", (long long)E->row_lo,
+                (long long)E->row_lo);
+        bprintf(out, "    const int64_t in_hi = %s - %lld;\n", n, (long long)E->row_hi);
+        bprintf(out, "    const int64_t i0 = in_lo < end ? in_lo : end;\n");
+        bprintf(out, "    const int64_t i1 = in_hi < i0 ? i0 : in_hi > end ? end : in_hi;\n");
+        bprintf(out, "    for (int64_t e = i0; e < i1; e++) {\n        const int row_in = 1;\n");
+        bappend(out, &root->body);
+        bprintf(out, "    }\n    for (int part = 0; part < 2; part++) {\n");
+        bprintf(out, "    const int64_t p0 = part ? i1 : begin, p1 = part ? end : i0;\n");
+        bprintf(out, "    for (int64_t e = p0; e < p1; e++) {\n        const int row_in = 0;\n");
+        bappend(out, &root->body);
+        bprintf(out, "    }\n    }\n");
     } else {
         bprintf(out, "    for (int64_t e = begin; e < end; e++) {\n");
         bappend(out, &root->body);

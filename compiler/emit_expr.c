@@ -812,7 +812,7 @@ static const char *row_index(Emit *E, const IrExpr *ix, int of)
 {
     const IrProgram *ir = E->ir;
     const IrKernel *k = E->k;
-    if (!E->row_split || !k || k->npar < 2)
+    if (!E->row_split || !k || k->npar < 1)
         return NULL;
     int last = ir_find(ir, k->par[k->npar - 1]);
     for (int i = 0; i < E->noverride; i++)

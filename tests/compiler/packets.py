@@ -318,7 +318,11 @@ ROWS = [("cells", "entry e(v: [d][h][w]f32) -> [d][h][w]i32 = map(|k, i, j| "
         ("along the row", "entry e(v: [d][h][w]f32, r: [w]f32, q: [n]f32) -> [d][h][w]f32 = map(|k, i, j| "
          "v[k][i][min(w - 1, j + 1)] + 2.0 * v[k][i][clamp(j + 2, 0, w - 1)] - v[k][i][j - 3] + r[j + 1] * "
          "q[j + 1] + v[k][min(i + 1, h - 1)][max(0, j - 1) + 1] + f32(min(j + 5, w - 1) - max(j - 2, 0)), "
-         "iota(d, h, w))", [(3, 5, 7), (2, 3, 300), (1, 2, 2), (1, 1, 1), (5, 70, 33), (1, 3, 4100)])]
+         "iota(d, h, w))", [(3, 5, 7), (2, 3, 300), (1, 2, 2), (1, 1, 1), (5, 70, 33), (1, 3, 4100)]),
+        # one axis: the range's interior and its ends, in chunks of 4096
+        ("along a line", "entry e(v: [d][h][w]f32) -> [w]f32 = map(|j| v[0][0][max(j - 1, 0)] + "
+         "v[d - 1][h - 1][min(j + 2, w - 1)] * 3.0 - v[0][0][j - 5] + v[0][h - 1][clamp(j + 9, 0, w - 1)], iota(w))",
+         [(1, 1, 1), (1, 1, 3), (2, 2, 5000), (1, 1, 9000), (1, 2, 12)])]
 for name, entry, shapes in ROWS:
     path = os.path.join(work, name + ".dpp")
     with open(path, "w") as f:
