@@ -73,6 +73,31 @@ static void open_function(Emit *E, Buf *out, Buf *wrapper, const char *name, con
     bfree(&args);
 }
 
+/* The element loop over [start, stop), element e at first + (e - start)
+ * along the row of extent `extent`, printed as the row's interior
+ * [row_lo, extent - row_hi), where the reads along the row are unchecked
+ * (row_in = 1), and the rest (row_in = 0), elements in any order (a map's);
+ * false, printing nothing, where no read took that form */
+static bool print_row_split(Emit *E, Buf *out, const Buf *body, const char *ind, const char *start, const char *stop,
+                            const char *first, const char *extent)
+{
+    if (!E->row_used || !body->data || strstr(body->data, "break;"))
+        return false;
+    bprintf(out, "%sconst int64_t in_lo = %s >= %lld ? %s : %s + (%lld - %s);\n", ind, first, (long long)E->row_lo,
+            start, start, (long long)E->row_lo, first);
+    bprintf(out, "%sconst int64_t in_hi = %s + (%s - %lld - %s);\n", ind, start, extent, (long long)E->row_hi, first);
+    bprintf(out, "%sconst int64_t i0 = in_lo < %s ? in_lo : %s;\n", ind, stop, stop);
+    bprintf(out, "%sconst int64_t i1 = in_hi < i0 ? i0 : in_hi > %s ? %s : in_hi;\n", ind, stop, stop);
+    bprintf(out, "%sfor (int64_t e = i0; e < i1; e++) {\n%s    const int row_in = 1;\n", ind, ind);
+    bappend(out, body);
+    bprintf(out, "%s}\n%sfor (int part = 0; part < 2; part++) {\n", ind, ind);
+    bprintf(out, "%sconst int64_t p0 = part ? i1 : %s, p1 = part ? %s : i0;\n", ind, start, stop);
+    bprintf(out, "%sfor (int64_t e = p0; e < p1; e++) {\n%s    const int row_in = 0;\n", ind, ind);
+    bappend(out, body);
+    bprintf(out, "%s}\n%s}\n", ind, ind);
+    return true;
+}
+
 static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char *chunk_type, const char *name)
 {
     const IrProgram *ir = E->ir;
@@ -276,23 +301,7 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         bprintf(out, "    }\n    for (int64_t e_row = begin; e_row < end;) {\n");
         bprintf(out, "        const int64_t e_stop = end - e_row < %s - o_%s ? end : e_row + (%s - o_%s);\n", ln, la, ln, la);
         bprintf(out, "        const int64_t row_first = o_%s;\n", la);
-        if (E->row_used && !strstr(root->body.data, "break;")) {
-            /* the interior of the row, [row_lo, extent - row_hi), where its
-             * reads along the row are unchecked (row_in), and the rest
-             * (elements in any order: a map's) */
-            bprintf(out, "        const int64_t in_lo = row_first >= %lld ? e_row : e_row + (%lld - row_first);\n",
-                    (long long)E->row_lo, (long long)E->row_lo);
-            bprintf(out, "        const int64_t in_hi = e_row + (%s - %lld - row_first);\n", ln, (long long)E->row_hi);
-            bprintf(out, "        const int64_t i0 = in_lo < e_stop ? in_lo : e_stop;\n");
-            bprintf(out, "        const int64_t i1 = in_hi < i0 ? i0 : in_hi > e_stop ? e_stop : in_hi;\n");
-            bprintf(out, "        for (int64_t e = i0; e < i1; e++) {\n        const int row_in = 1;\n");
-            bappend(out, &root->body);
-            bprintf(out, "        }\n        for (int part = 0; part < 2; part++) {\n");
-            bprintf(out, "        const int64_t p0 = part ? i1 : e_row, p1 = part ? e_stop : i0;\n");
-            bprintf(out, "        for (int64_t e = p0; e < p1; e++) {\n        const int row_in = 0;\n");
-            bappend(out, &root->body);
-            bprintf(out, "        }\n        }\n");
-        } else {
+        if (!print_row_split(E, out, &root->body, "        ", "e_row", "e_stop", "row_first", ln)) {
             bprintf(out, "        for (int64_t e = e_row; e < e_stop; e++) {\n");
             bappend(out, &root->body);
             bprintf(out, "        }\n");
@@ -336,23 +345,9 @@ static void emit_phase(Emit *E, Buf *out, const IrKernel *k, bool up, const char
         for (int i = 0; i < count; i++)
             bprintf(out, "            (*fb_at)%s = fb_val%d[q];\n", paths[i], i);
         bprintf(out, "            off_kept += fb_keep[q];\n        }\n    }\n");
-    } else if (E->row_used && k->npar == 1 && !strstr(root->body.data, "break;")) {
-        /* one axis, its element's index e: its interior [row_lo, extent -
-         * row_hi), where the reads at e plus a constant are unchecked, and
-         * the rest, as a row loop's (the odometer's, above) */
-        const char *n = emit_extent_var(E, k->par[0]);
-        bprintf(out, "    const int64_t in_lo = begin >= %lld ? begin : %lld;\n", (long long)E->row_lo,
-                (long long)E->row_lo);
-        bprintf(out, "    const int64_t in_hi = %s - %lld;\n", n, (long long)E->row_hi);
-        bprintf(out, "    const int64_t i0 = in_lo < end ? in_lo : end;\n");
-        bprintf(out, "    const int64_t i1 = in_hi < i0 ? i0 : in_hi > end ? end : in_hi;\n");
-        bprintf(out, "    for (int64_t e = i0; e < i1; e++) {\n        const int row_in = 1;\n");
-        bappend(out, &root->body);
-        bprintf(out, "    }\n    for (int part = 0; part < 2; part++) {\n");
-        bprintf(out, "    const int64_t p0 = part ? i1 : begin, p1 = part ? end : i0;\n");
-        bprintf(out, "    for (int64_t e = p0; e < p1; e++) {\n        const int row_in = 0;\n");
-        bappend(out, &root->body);
-        bprintf(out, "    }\n    }\n");
+    } else if (k->npar == 1 && E->row_split &&
+               print_row_split(E, out, &root->body, "    ", "begin", "end", "begin", emit_extent_var(E, k->par[0]))) {
+        /* one axis: the element's index e is its coordinate */
     } else {
         bprintf(out, "    for (int64_t e = begin; e < end; e++) {\n");
         bappend(out, &root->body);
