@@ -322,10 +322,16 @@ static void mark_plain_bodies(LLVMModuleRef mod, LLVMContextRef ctx, bool on)
  * 8 wide, it is a loop of one iteration that keeps the pragma, and the
  * register allocator shuffles every live vector around its back edge each
  * time (a vector exp in a reduce: 26 register moves and 3 spills for 35
- * operations).  Once vectorised, a loop's hints have done their work: they
- * are dropped, and the full unrolling after it removes the one-trip loops
- * (a loop of a count not known stays a loop). */
-static const char cleanup_pipeline[] = "function(loop(loop-unroll-full),instcombine,simplifycfg)";
+ * operations).  Once O3 has run, a loop's hints have done their work: those
+ * of every vectorised loop and of every lane loop (the ones that did not
+ * vectorise, a struct's fields stored apart, say) are dropped, and the full
+ * unrolling after it removes the one-trip loops and unrolls short lane
+ * loops (a loop of a count not known stays a loop).  Then the lanes' arrays
+ * that live across a packet's steps (a reduce's accumulators) are indexed
+ * by constants only, and scalar replacement keeps them in vector registers
+ * instead of storing and loading them at every step (the occupancy grid's
+ * pass over columns: bench/results/cpu-2026-12-18-grid-registers.md). */
+static const char cleanup_pipeline[] = "function(loop(loop-unroll-full),sroa,instcombine,simplifycfg)";
 
 static bool md_string_is(LLVMValueRef node, const char *want)
 {
@@ -338,8 +344,9 @@ static bool md_string_is(LLVMValueRef node, const char *want)
     return s && len == strlen(want) && !memcmp(s, want, len);
 }
 
-/* drops the llvm.loop metadata of every vectorised loop; true if any */
-static bool drop_vectorised_hints(LLVMModuleRef mod, LLVMContextRef ctx)
+/* drops the llvm.loop metadata of every vectorised loop and of every loop
+ * with unroll(disable), which only packets' lane loops carry; true if any */
+static bool drop_packet_hints(LLVMModuleRef mod, LLVMContextRef ctx)
 {
     const unsigned kind = LLVMGetMDKindIDInContext(ctx, "llvm.loop", 9);
     bool any = false;
@@ -352,10 +359,10 @@ static bool drop_vectorised_hints(LLVMModuleRef mod, LLVMContextRef ctx)
                 continue;
             LLVMValueRef ops[64];
             LLVMGetMDNodeOperands(id, ops);
-            bool vectorised = false;
-            for (unsigned i = 1; i < n && !vectorised; i++)
-                vectorised = md_string_is(ops[i], "llvm.loop.isvectorized");
-            if (vectorised) {
+            bool done = false;
+            for (unsigned i = 1; i < n && !done; i++)
+                done = md_string_is(ops[i], "llvm.loop.isvectorized") || md_string_is(ops[i], "llvm.loop.unroll.disable");
+            if (done) {
                 LLVMSetMetadata(term, kind, NULL);
                 any = true;
             }
@@ -453,7 +460,7 @@ static char *compile_object(const char *source, size_t *size, JitStats *stats, c
     mark_plain_bodies(mod, ctx, false);
     if (!e)
         e = LLVMRunPasses(mod, opt_pipeline, tm, opts);
-    if (!e && drop_vectorised_hints(mod, ctx))
+    if (!e && drop_packet_hints(mod, ctx))
         e = LLVMRunPasses(mod, cleanup_pipeline, tm, opts);
     LLVMDisposePassBuilderOptions(opts);
     stats->opt_runs++;
