@@ -200,6 +200,18 @@ static bool declaration(Emit *E, const char *s, size_t len, PkVar *v, bool *bad)
     return true;
 }
 
+/* the bytes of a scalar leaf's C type */
+static int leaf_bytes(const char *type)
+{
+    static const struct { const char *name; int bytes; } sizes[] = {
+        {"float", 4}, {"double", 8}, {"int32_t", 4}, {"int64_t", 8}, {"uint8_t", 1},
+        {"uint16_t", 2}, {"uint32_t", 4}, {"dpp_bool", 1}, {"dpp_f16", 2}};
+    for (size_t i = 0; i < sizeof sizes / sizeof sizes[0]; i++)
+        if (!strcmp(type, sizes[i].name))
+            return sizes[i].bytes;
+    return 8;
+}
+
 /* ---- printing ---- */
 
 /* A packet whose lanes lie in one row of the kernel's last parallel axis
@@ -211,7 +223,26 @@ static bool declaration(Emit *E, const char *s, size_t len, PkVar *v, bool *bad)
 typedef struct {
     int naxes;
     const char *vars[IR_MAX_AXES]; /* the axes' variables, the last one's last */
+    int tile;                      /* the most lanes a row tile takes */
 } PkRow;
+
+/* A row packet is a tile: as many lanes as the row, the range and its lane
+ * arrays allow (up to row->tile), its count pk_count, so
+ * that each step of its loops reads a stretch of each row it reads, and a
+ * loop's step is printed once for all of them (the occupancy grid's pass
+ * over columns reads 81 rows a step; eight lanes wide it took 8 bytes of
+ * each, and it waited on memory: bench/results/cpu-2026-12-18-grid-tiles.md).
+ * Each lane still does its element's operations in their order.  Its
+ * loops over the lanes are vectorised 8 wide with no interleaving (a tile
+ * of 8 to 15 lanes is not left to the scalar remainder whole), and the
+ * lanes past a multiple of 8 go one at a time, still with the row's
+ * coordinates: eight lanes across two rows, a gather and the index's
+ * arithmetic a lane, took half the grid's time for 3% of its elements. */
+static const char tile_pragma[] = "_Pragma(\"clang loop vectorize(enable) vectorize_width(8) interleave_count(1)\")";
+
+/* the lanes' loop bound and pragma, and the lane arrays' size */
+static const char *lane_count(const PkRow *row) { return row ? "pk_count" : "DPP_PACKET"; }
+static const char *lane_pragma(const PkRow *row) { return row ? tile_pragma : lanes_pragma; }
 
 /* the coordinate a row packet gives v, if v is one of the axes' variables */
 static bool pk_row_load(const PkRow *row, Buf *out, const PkVar *v, const char *indent)
@@ -388,10 +419,12 @@ static void lane_prologue(Buf *out, const char *ind, int loop, bool early, int e
 }
 
 /* the lane's first error into the packet's, with no branch */
-static void lane_errors(Buf *out, const char *ind, int errors)
+static void lane_errors(Buf *out, const char *ind, int errors, const PkRow *row)
 {
+    /* (a tile's lanes OR theirs into the function's: a reduction LLVM
+     * vectorises, not an array loaded and stored at every step) */
     if (errors & PK_BITS)
-        bprintf(out, "%spk_bw[pk] |= pk_b;\n", ind);
+        bprintf(out, row ? "%six_w |= pk_b;\n" : "%spk_bw[pk] |= pk_b;\n", ind);
     if (errors & PK_FIRST)
         bprintf(out, "%s{\n%s    const int64_t ew = pk_ew[pk], ei = pk_ei[pk], en = pk_en[pk];\n"
                  "%s    const int first = (pk_w != 0) & (ew == 0);\n"
@@ -413,8 +446,8 @@ static void print_skipping(Emit *E, Buf *out, const char *text, const PkPiece *p
     bprintf(out, "%.*s", (int)(inner - pc->begin), text + pc->begin);
     if (early)
         bprintf(out, "            int32_t pk_live = 0;\n");
-    bprintf(out, "            int32_t pk_take[DPP_PACKET];\n");
-    bprintf(out, "            %s\n            for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
+    bprintf(out, "            int32_t pk_take[%d];\n", row ? row->tile : 8);
+    bprintf(out, "            %s\n            for (int pk = 0; pk < %s; pk++) {\n", lane_pragma(row), lane_count(row));
     lane_prologue(out, ind, loop, early, errors);
     for (int v = 0; v < nvars; v++)
         if (live_in[v * np + p] && mentions(text, inner, sk->mark, vars[v].name))
@@ -422,11 +455,11 @@ static void print_skipping(Emit *E, Buf *out, const char *text, const PkPiece *p
     indented(out, text, inner, sk->mark, 4);
     bprintf(out, "%spk_take[pk] = %s%s;\n", ind, sk->cond, early ? " & !pk_was_done" : "");
     bprintf(out, "            }\n");
-    bprintf(out, "            int32_t pk_any = 0;\n            for (int pk = 0; pk < DPP_PACKET; pk++)\n"
-                 "                pk_any |= pk_take[pk];\n");
+    bprintf(out, "            int32_t pk_any = 0;\n            for (int pk = 0; pk < %s; pk++)\n"
+                 "                pk_any |= pk_take[pk];\n", lane_count(row));
     for (int side = 0; side < 2; side++) {
         bprintf(out, side == 0 ? "            if (pk_any) {\n" : "            } else {\n");
-        bprintf(out, "                %s\n                for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
+        bprintf(out, "                %s\n                for (int pk = 0; pk < %s; pk++) {\n", lane_pragma(row), lane_count(row));
         lane_prologue(out, ind2, loop, early, errors);
         for (int v = 0; v < nvars; v++)
             if (live_in[v * np + p])
@@ -442,7 +475,7 @@ static void print_skipping(Emit *E, Buf *out, const char *text, const PkPiece *p
             if (crosses[v] && live_in[v * np + p] && !vars[v].is_const)
                 pk_store(E, out, &vars[v], ind2, early ? "pk_was_done" : NULL);
         if (errors)
-            lane_errors(out, ind2, errors);
+            lane_errors(out, ind2, errors, row);
         bprintf(out, "                }\n");
     }
     bprintf(out, "            }\n");
@@ -470,8 +503,8 @@ static void print_pieces(Emit *E, Buf *out, const char *text, const PkPiece *pie
             while (close > inner && text[close - 1] != '\n')
                 close--;
             if (E->packet_loops[pc->loop].early) {
-                bprintf(out, "        int32_t pk_done%d[DPP_PACKET];\n", pc->loop);
-                bprintf(out, "        for (int pk = 0; pk < DPP_PACKET; pk++)\n            pk_done%d[pk] = 0;\n", pc->loop);
+                bprintf(out, "        int32_t pk_done%d[%d];\n", pc->loop, row ? row->tile : 8);
+                bprintf(out, "        for (int pk = 0; pk < %s; pk++)\n            pk_done%d[pk] = 0;\n", lane_count(row), pc->loop);
             }
             PkSkip sk;
             if (find_skip(E, text, inner, close, &sk) && skip_declarations(E, text, inner, &sk)) {
@@ -481,11 +514,11 @@ static void print_pieces(Emit *E, Buf *out, const char *text, const PkPiece *pie
             bprintf(out, "%.*s", (int)(inner - pc->begin), text + pc->begin);
             if (E->packet_loops[pc->loop].early)
                 bprintf(out, "            int32_t pk_live = 0;\n");
-            bprintf(out, "            %s\n            for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
+            bprintf(out, "            %s\n            for (int pk = 0; pk < %s; pk++) {\n", lane_pragma(row), lane_count(row));
         } else {
             if (pc->end == pc->begin)
                 continue;
-            bprintf(out, "        %s\n        for (int pk = 0; pk < DPP_PACKET; pk++) {\n", lanes_pragma);
+            bprintf(out, "        %s\n        for (int pk = 0; pk < %s; pk++) {\n", lane_pragma(row), lane_count(row));
         }
         lane_prologue(out, ind, pc->loop, pc->loop >= 0 && E->packet_loops[pc->loop].early, errors);
         for (int v = 0; v < nvars; v++)
@@ -498,7 +531,7 @@ static void print_pieces(Emit *E, Buf *out, const char *text, const PkPiece *pie
                 pk_store(E, out, &vars[v], ind,
                          pc->loop >= 0 && E->packet_loops[pc->loop].early ? "pk_was_done" : NULL);
         if (errors)
-            lane_errors(out, ind, errors);
+            lane_errors(out, ind, errors, row);
         if (pc->loop >= 0) {
             bprintf(out, "            }\n");
             if (E->packet_loops[pc->loop].early)
@@ -590,24 +623,9 @@ bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
                 live_in[v * np + p] = crosses[v] = true;
     int errors = (strstr(text, "dpp_index_pk(") ? PK_FIRST : 0) | (strstr(text, "dpp_index_pkb(") ? PK_BITS : 0);
 
-    if (errors & PK_BITS)
-        bprintf(out, "    int64_t pk_bw[DPP_PACKET] = {0};\n");
-    bprintf(out, "    for (int64_t e0 = begin; e0 < end; e0 += DPP_PACKET) {\n");
-    bprintf(out, "        const int64_t pk_last = end - 1;\n");
-    for (int v = 0; v < nvars; v++) {
-        if (!crosses[v])
-            continue;
-        const char *paths[PK_MAX_LEAVES], *types[PK_MAX_LEAVES];
-        int count = 0;
-        leaves(E, vars[v].type, "", paths, types, &count);
-        for (int i = 0; i < count; i++)
-            bprintf(out, "        %s pk_%s_%d[DPP_PACKET];\n", types[i], vars[v].name, i);
-    }
-    if (errors & PK_FIRST)
-        bprintf(out, "        int64_t pk_ew[DPP_PACKET] = {0}, pk_ei[DPP_PACKET] = {0}, pk_en[DPP_PACKET] = {0};\n");
-    /* Row packets where a loop reads at the last axis's coordinate (a
-     * column's reduce, reading along rows): a packet inside one row takes
-     * the row's coordinates (PkRow); one across rows or the range's end,
+    /* Row tiles where a loop reads at the last axis's coordinate (a
+     * column's reduce, reading along rows): a tile inside one row takes the
+     * row's coordinates (PkRow); a packet across rows or the range's end,
      * the lanes' own.  (Not where only the set-up reads it, as a ray's
      * pixel: the lanes' loops gain nothing, and the code would double.) */
     const IrKernel *k = E->k;
@@ -623,6 +641,39 @@ bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
                 for (int p = 0; p < np && !rows; p++)
                     rows = pieces[p].loop >= 0 && live_in[v * np + p];
     }
+    /* a tile's lane arrays within 8 KiB (a core's first-level cache holds
+     * them while each step walks them) */
+    int per_lane = (errors & PK_FIRST ? 24 : 0) + 4 * (E->npacket_loops + 1), size = 8;
+    for (int v = 0; v < nvars; v++) {
+        if (!crosses[v])
+            continue;
+        const char *paths[PK_MAX_LEAVES], *types[PK_MAX_LEAVES];
+        int count = 0;
+        leaves(E, vars[v].type, "", paths, types, &count);
+        for (int i = 0; i < count; i++)
+            per_lane += leaf_bytes(types[i]);
+    }
+    row.tile = 8192 / per_lane / 8 * 8;
+    row.tile = row.tile > 256 ? 256 : row.tile;
+    row.tile = row.tile < 8 ? 8 : row.tile;
+    if (rows)
+        size = row.tile;
+
+    if (errors & PK_BITS)
+        bprintf(out, "    int64_t pk_bw[DPP_PACKET] = {0};\n");
+    bprintf(out, "    for (int64_t e0 = begin, pk_step = DPP_PACKET; e0 < end; e0 += pk_step) {\n");
+    bprintf(out, "        const int64_t pk_last = end - 1;\n");
+    for (int v = 0; v < nvars; v++) {
+        if (!crosses[v])
+            continue;
+        const char *paths[PK_MAX_LEAVES], *types[PK_MAX_LEAVES];
+        int count = 0;
+        leaves(E, vars[v].type, "", paths, types, &count);
+        for (int i = 0; i < count; i++)
+            bprintf(out, "        %s pk_%s_%d[%d];\n", types[i], vars[v].name, i, size);
+    }
+    if (errors & PK_FIRST)
+        bprintf(out, "        int64_t pk_ew[%d] = {0}, pk_ei[%d] = {0}, pk_en[%d] = {0};\n", size, size, size);
     if (rows) {
         bprintf(out, "        int64_t pk_row_rest = e0;\n");
         for (int d = k->npar - 1; d >= 0; d--) {
@@ -638,17 +689,29 @@ bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
                 bprintf(out, "        const int64_t %s = pk_row_rest %% %s;\n        pk_row_rest /= %s;\n", name, n, n);
         }
         bprintf(out, "        (void)pk_row_rest;\n");
-        bprintf(out, "        if (e0 + DPP_PACKET <= end && pk_row_x + DPP_PACKET <= %s) {\n",
-                emit_extent_var(E, k->par[k->npar - 1]));
+        /* the tile: what is left of the row and of the range, at most
+         * row.tile (LLVM's scalar remainder takes its last lanes past a
+         * multiple of 8).  Fewer than 16 lanes that do not reach the row's
+         * end (a chunk's last, or each of a 1-D map's chunks of 8 long
+         * segments) take a packet of 8 instead, whose lanes' state stays in
+         * registers (a tile's is in its arrays, a store and a load at each
+         * step: a 2500-step segment's sum took 1.2x the time); so do rows
+         * shorter than a packet */
+        const char *extent = emit_extent_var(E, k->par[k->npar - 1]);
+        bprintf(out, "        int64_t pk_count = %s - pk_row_x < end - e0 ? %s - pk_row_x : end - e0;\n", extent, extent);
+        bprintf(out, "        pk_count = pk_count < %d ? pk_count : %d;\n", row.tile, row.tile);
+        bprintf(out, "        if (%s >= DPP_PACKET && (pk_count >= 16 || pk_count == %s - pk_row_x)) {\n", extent, extent);
+        bprintf(out, "            pk_step = pk_count;\n");
         print_pieces(E, out, text, pieces, np, vars, nvars, live_in, crosses, errors, &row);
         bprintf(out, "        } else {\n");
+        bprintf(out, "            pk_step = DPP_PACKET;\n");
         print_pieces(E, out, text, pieces, np, vars, nvars, live_in, crosses, errors, NULL);
         bprintf(out, "        }\n");
     } else {
         print_pieces(E, out, text, pieces, np, vars, nvars, live_in, crosses, errors, NULL);
     }
     if (errors & PK_FIRST) {
-        bprintf(out, "        for (int pk = 0; pk < DPP_PACKET; pk++)\n");
+        bprintf(out, "        for (int pk = 0; pk < pk_step; pk++)\n");
         bprintf(out, "            if (pk_ew[pk] && DPP_CLAIM(&status[0], pk_ew[pk])) {\n");
         bprintf(out, "                status[1] = pk_ei[pk];\n                status[2] = pk_en[pk];\n            }\n");
     }

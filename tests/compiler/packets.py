@@ -179,13 +179,19 @@ CASES = [
      "= map(|a| { let r = loop (s = (a, 0)) for i < k do { let q = if f32(i) * 0.1 > a then (lookup(t, a), 1) "
      "else (-0.0, 0); (s.0 * 0.5 + q.0, s.1 + q.1) }; r.0 + f32(r.1) }, x)",
      {"t": np.array([1.0, -2.0, 0.5], np.float32), "k": "15"}),
-    # row packets: over two axes, a packet inside one row takes the row's
-    # coordinates (its reads along the row contiguous), one across rows or
-    # at the end the lanes' own (rows of n: 0, 1, 7, 8, 9, 17, 64 wide)
+    # row packets: over two axes, a tile inside one row takes the row's
+    # coordinates (its reads along the row contiguous; rows of n: 0, 1, 7,
+    # 8, 9, 17, 64, 300 and 700 wide, the last two in several tiles with a
+    # remainder), a packet across rows shorter than 8 the lanes' own
     ("row packets, columns of a volume", "entry e(x: [n]f32, v: [d][h][w]f32, k: i32) -> [3][n]f32 = "
      "map(|c, j| reduce(add, map(|q| v[min(c * 2 + q / 2, d - 1)][min(q % 2, h - 1)][min(j, w - 1)] * x[j], "
      "iota(k))), iota(3, n))",
      {"v": np.random.default_rng(7).random((5, 2, 40)).astype(np.float32), "k": "6"}),
+    # a reduce of 600 steps: the runtime's chunks of 109 elements start and
+    # end inside rows, so tiles are cut by the chunk as well as the row
+    ("row packets, chunks inside rows", "entry e(x: [n]f32, t: [m]f32) -> [3][n]f32 = map(|c, j| "
+     "reduce(add, map(|q| t[q] * x[j] + f32(c), iota(m))), iota(3, n))",
+     {"t": np.random.default_rng(9).random(600).astype(np.float32)}),
     ("row packets, an empty array read", "entry e(x: [n]f32, t: [m]f32, k: i32) -> [2][n]f32 = map(|c, j| "
      "reduce(add, map(|q| t[q] * x[j] + f32(c), iota(k))), iota(2, n))", {"t": np.zeros(0, np.float32), "k": "3"}),
     # lets of the reduce's elements that its loop does not vary, defined
@@ -250,7 +256,7 @@ for name, entry, extra in CASES:
         f.write(OPS + entry + "\n")
     integer = "[n]i32" in entry
     c = subprocess.run([dppc, "--emit=c", path], capture_output=True, text=True, timeout=120).stdout
-    held = ("e0 += DPP_PACKET" in c, "_tail" in c)
+    held = ("e0 += pk_step" in c, "_tail" in c)
     if held != EXPECT.get(name, (True, held[1])):
         failures.append(f"{name}: packets, guard = {held} in the C, not {EXPECT.get(name, (True, held[1]))}")
     if "costly if" in name and "pk_any" not in c:
@@ -261,7 +267,8 @@ for name, entry, extra in CASES:
         failures.append(f"{name}: the let `lo` is not defined before the reduce's loop")
     if name.startswith("integer division by") and "dpp_divc_i32(" not in c:
         failures.append(f"{name}: the C divides where it runs, not by a divisor made once")
-    for n in (0, 1, 7, 8, 9, 17, 64):
+    # (rows past a tile's lanes, several tiles and a remainder a row)
+    for n in (0, 1, 7, 8, 9, 17, 64) + ((300, 700) if name.startswith("row packets") else ()):
         x = rng.integers(-100, 100, n).astype(np.int32) if integer else rng.random(n).astype(np.float32)
         args = [save("x", x)]
         for key, value in extra.items():
@@ -377,9 +384,9 @@ if clang and opt:
             said = [m for m in r.stderr.splitlines() if f"{entry}.c:{line - 1}:" in m or f"{entry}.c:{line}:" in m]
             if not any("vectorized loop (vectorization width: 8" in m for m in said):
                 failures.append(f"{entry}: the lanes' loop at line {line} is not vectorised: {said}")
-    # row packets: every lanes' loop of the variant for a packet inside one
-    # row is vectorised (a column's reduce, whose reads along the row are
-    # then contiguous loads)
+    # row tiles: every lanes' loop of the variant for a tile inside one row
+    # is vectorised (a column's reduce, whose reads along the row are then
+    # contiguous loads)
     checks += 1
     src, cpath, ll = (os.path.join(work, "columns" + e) for e in (".dpp", ".c", ".ll"))
     with open(src, "w") as f:
@@ -396,14 +403,14 @@ if clang and opt:
     r = subprocess.run([opt, f"-passes={pipeline_packets}", "-pass-remarks=loop-vectorize", ll, "-o", os.devnull],
                        capture_output=True, text=True, timeout=300)
     lines = c.splitlines()
-    first = [i for i, text in enumerate(lines) if "pk_row_x + DPP_PACKET <=" in text]
+    first = [i for i, text in enumerate(lines) if text.strip() == "pk_step = pk_count;"]
     last = [i for i, text in enumerate(lines) if first and i > first[0] and text == "        } else {"]
     lanes = [i + 1 for i, text in enumerate(lines) if first and last and first[0] < i < last[0] and
-             "for (int pk = 0; pk < DPP_PACKET; pk++)" in text and lines[i - 1].strip().startswith("_Pragma")]
+             "for (int pk = 0; pk < pk_count; pk++)" in text and lines[i - 1].strip().startswith("_Pragma")]
     said = [int(m.group(1)) for m in re.finditer(r"columns\.c:(\d+):\d+: vectorized loop \(vectorization width: 8",
                                                  r.stderr)]
     if not lanes or any(line not in said and line - 1 not in said for line in lanes):
-        failures.append(f"row packets: lanes' loops at lines {lanes}, vectorised at {said}")
+        failures.append(f"row tiles: lanes' loops at lines {lanes}, vectorised at {said}")
     # a reduce over consecutive groups of lanes: its lanes' accumulators are
     # one vector in a register across the loop (a phi of <8 x float>), not
     # stored and loaded again at every group

@@ -31,16 +31,19 @@ static __attribute__((noinline)) void row_sums_L5_k0_run_p(int64_t begin, int64_
     (void)chunks;
     int64_t evaluated = 0, sampled = 0, ix_w = 0;
     (void)sampled, (void)ix_w;
-    for (int64_t e0 = begin; e0 < end; e0 += DPP_PACKET) {
+    for (int64_t e0 = begin, pk_step = DPP_PACKET; e0 < end; e0 += pk_step) {
         const int64_t pk_last = end - 1;
-        int64_t pk_a0_0[DPP_PACKET];
-        float pk_r1_0[DPP_PACKET];
+        int64_t pk_a0_0[256];
+        float pk_r1_0[256];
         int64_t pk_row_rest = e0;
         const int64_t pk_row_x = pk_row_rest;
         (void)pk_row_rest;
-        if (e0 + DPP_PACKET <= end && pk_row_x + DPP_PACKET <= n0) {
-        _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
-        for (int pk = 0; pk < DPP_PACKET; pk++) {
+        int64_t pk_count = n0 - pk_row_x < end - e0 ? n0 - pk_row_x : end - e0;
+        pk_count = pk_count < 256 ? pk_count : 256;
+        if (n0 >= DPP_PACKET && (pk_count >= 16 || pk_count == n0 - pk_row_x)) {
+            pk_step = pk_count;
+        _Pragma("clang loop vectorize(enable) vectorize_width(8) interleave_count(1)")
+        for (int pk = 0; pk < pk_count; pk++) {
             const int pk_real = e0 + pk <= pk_last;
             const int64_t e = pk_real ? e0 + pk : pk_last;
             (void)e;
@@ -52,8 +55,8 @@ static __attribute__((noinline)) void row_sums_L5_k0_run_p(int64_t begin, int64_
             pk_r1_0[pk] = r1;
         }
         for (int64_t a1 = 0; a1 < n1; a1++) {
-            _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
-            for (int pk = 0; pk < DPP_PACKET; pk++) {
+            _Pragma("clang loop vectorize(enable) vectorize_width(8) interleave_count(1)")
+            for (int pk = 0; pk < pk_count; pk++) {
                 const int pk_real = e0 + pk <= pk_last;
                 const int64_t e = pk_real ? e0 + pk : pk_last;
                 (void)e;
@@ -64,8 +67,8 @@ static __attribute__((noinline)) void row_sums_L5_k0_run_p(int64_t begin, int64_
                 pk_r1_0[pk] = r1;
             }
         }
-        _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
-        for (int pk = 0; pk < DPP_PACKET; pk++) {
+        _Pragma("clang loop vectorize(enable) vectorize_width(8) interleave_count(1)")
+        for (int pk = 0; pk < pk_count; pk++) {
             const int pk_real = e0 + pk <= pk_last;
             const int64_t e = pk_real ? e0 + pk : pk_last;
             (void)e;
@@ -75,6 +78,7 @@ static __attribute__((noinline)) void row_sums_L5_k0_run_p(int64_t begin, int64_
             pk_r1_0[pk] = r1;
         }
         } else {
+            pk_step = DPP_PACKET;
         _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
         for (int pk = 0; pk < DPP_PACKET; pk++) {
             const int pk_real = e0 + pk <= pk_last;
@@ -209,16 +213,19 @@ static __attribute__((noinline)) void row_max_L6_k0_run_p(int64_t begin, int64_t
     (void)chunks;
     int64_t evaluated = 0, sampled = 0, ix_w = 0;
     (void)sampled, (void)ix_w;
-    for (int64_t e0 = begin; e0 < end; e0 += DPP_PACKET) {
+    for (int64_t e0 = begin, pk_step = DPP_PACKET; e0 < end; e0 += pk_step) {
         const int64_t pk_last = end - 1;
-        int64_t pk_a0_0[DPP_PACKET];
-        float pk_r1_0[DPP_PACKET];
+        int64_t pk_a0_0[256];
+        float pk_r1_0[256];
         int64_t pk_row_rest = e0;
         const int64_t pk_row_x = pk_row_rest;
         (void)pk_row_rest;
-        if (e0 + DPP_PACKET <= end && pk_row_x + DPP_PACKET <= n0) {
-        _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
-        for (int pk = 0; pk < DPP_PACKET; pk++) {
+        int64_t pk_count = n0 - pk_row_x < end - e0 ? n0 - pk_row_x : end - e0;
+        pk_count = pk_count < 256 ? pk_count : 256;
+        if (n0 >= DPP_PACKET && (pk_count >= 16 || pk_count == n0 - pk_row_x)) {
+            pk_step = pk_count;
+        _Pragma("clang loop vectorize(enable) vectorize_width(8) interleave_count(1)")
+        for (int pk = 0; pk < pk_count; pk++) {
             const int pk_real = e0 + pk <= pk_last;
             const int64_t e = pk_real ? e0 + pk : pk_last;
             (void)e;
@@ -230,8 +237,8 @@ static __attribute__((noinline)) void row_max_L6_k0_run_p(int64_t begin, int64_t
             pk_r1_0[pk] = r1;
         }
         for (int64_t a1 = 0; a1 < n1; a1++) {
-            _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
-            for (int pk = 0; pk < DPP_PACKET; pk++) {
+            _Pragma("clang loop vectorize(enable) vectorize_width(8) interleave_count(1)")
+            for (int pk = 0; pk < pk_count; pk++) {
                 const int pk_real = e0 + pk <= pk_last;
                 const int64_t e = pk_real ? e0 + pk : pk_last;
                 (void)e;
@@ -242,8 +249,8 @@ static __attribute__((noinline)) void row_max_L6_k0_run_p(int64_t begin, int64_t
                 pk_r1_0[pk] = r1;
             }
         }
-        _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
-        for (int pk = 0; pk < DPP_PACKET; pk++) {
+        _Pragma("clang loop vectorize(enable) vectorize_width(8) interleave_count(1)")
+        for (int pk = 0; pk < pk_count; pk++) {
             const int pk_real = e0 + pk <= pk_last;
             const int64_t e = pk_real ? e0 + pk : pk_last;
             (void)e;
@@ -253,6 +260,7 @@ static __attribute__((noinline)) void row_max_L6_k0_run_p(int64_t begin, int64_t
             pk_r1_0[pk] = r1;
         }
         } else {
+            pk_step = DPP_PACKET;
         _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
         for (int pk = 0; pk < DPP_PACKET; pk++) {
             const int pk_real = e0 + pk <= pk_last;

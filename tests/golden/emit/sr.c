@@ -71,20 +71,20 @@ static __attribute__((noinline)) void sr_L93_k0_run_p(int64_t begin, int64_t end
     (void)sampled, (void)ix_w;
     const dpp_divisor_i32 dv0 = dpp_divisor_make_i32(h10_brick);
     int64_t pk_bw[DPP_PACKET] = {0};
-    for (int64_t e0 = begin; e0 < end; e0 += DPP_PACKET) {
+    for (int64_t e0 = begin, pk_step = DPP_PACKET; e0 < end; e0 += pk_step) {
         const int64_t pk_last = end - 1;
-        int64_t pk_a8_0[DPP_PACKET];
-        int64_t pk_a7_0[DPP_PACKET];
-        float pk_v2_dir_0[DPP_PACKET];
-        float pk_v2_dir_1[DPP_PACKET];
-        float pk_v2_dir_2[DPP_PACKET];
-        float pk_v9_sp_0[DPP_PACKET];
-        float pk_v9_sp_1[DPP_PACKET];
-        float pk_s5_0[DPP_PACKET];
-        float pk_r7_0[DPP_PACKET];
-        float pk_r7_1[DPP_PACKET];
-        float pk_r7_2[DPP_PACKET];
-        float pk_r8_0[DPP_PACKET];
+        int64_t pk_a8_0[8];
+        int64_t pk_a7_0[8];
+        float pk_v2_dir_0[8];
+        float pk_v2_dir_1[8];
+        float pk_v2_dir_2[8];
+        float pk_v9_sp_0[8];
+        float pk_v9_sp_1[8];
+        float pk_s5_0[8];
+        float pk_r7_0[8];
+        float pk_r7_1[8];
+        float pk_r7_2[8];
+        float pk_r8_0[8];
         _Pragma("clang loop vectorize(enable) vectorize_width(8) unroll(disable)")
         for (int pk = 0; pk < DPP_PACKET; pk++) {
             const int pk_real = e0 + pk <= pk_last;
@@ -165,7 +165,7 @@ static __attribute__((noinline)) void sr_L93_k0_run_p(int64_t begin, int64_t end
             pk_r8_0[pk] = r8;
             pk_bw[pk] |= pk_b;
         }
-        int32_t pk_done0[DPP_PACKET];
+        int32_t pk_done0[8];
         for (int pk = 0; pk < DPP_PACKET; pk++)
             pk_done0[pk] = 0;
         for (int64_t a9 = 0; a9 < n9; a9++) {
