@@ -330,7 +330,7 @@ static void mark_plain_bodies(LLVMModuleRef mod, LLVMContextRef ctx, bool on)
  * that live across a packet's steps (a reduce's accumulators) are indexed
  * by constants only, and scalar replacement keeps them in vector registers
  * instead of storing and loading them at every step (the occupancy grid's
- * pass over columns: bench/results/cpu-2026-12-18-grid-registers.md). */
+ * pass over columns: bench/results/cpu-2026-12-18-grid-tiles.md). */
 static const char cleanup_pipeline[] = "function(loop(loop-unroll-full),sroa,instcombine,simplifycfg)";
 
 static bool md_string_is(LLVMValueRef node, const char *want)
