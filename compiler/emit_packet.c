@@ -310,6 +310,40 @@ static void indented(Buf *out, const char *text, size_t begin, size_t end, int m
     }
 }
 
+/* the same, in a row tile: the element's coordinates, which its body
+ * decodes from its index (a division and a remainder an axis, a lane), are
+ * the row's instead (pk_row_load), and the decoding's divisions are left
+ * unused for LLVM to drop (in a tile of 200 lanes, 400 divisions) */
+static void indented_row(Buf *out, const char *text, size_t begin, size_t end, int more, const PkRow *row)
+{
+    static const char decl[] = "const int64_t ";
+    size_t i = begin;
+    while (i < end) {
+        size_t j = i;
+        while (j < end && text[j] != '\n')
+            j++;
+        size_t sp = 0;
+        while (i + sp < j && text[i + sp] == ' ')
+            sp++;
+        bool done = false;
+        if (row && j - i - sp > sizeof decl - 1 && !strncmp(text + i + sp, decl, sizeof decl - 1)) {
+            const char *name = text + i + sp + sizeof decl - 1;
+            for (int d = 0; d < row->naxes && !done; d++) {
+                size_t n = strlen(row->vars[d]);
+                if (!strncmp(name, row->vars[d], n) && !strncmp(name + n, " = ", 3)) {
+                    PkVar v = {.name = row->vars[d], .type = "int64_t", .is_const = true};
+                    char indent[64];
+                    snprintf(indent, sizeof indent, "%*s", (int)(more + sp < 60 ? more + sp : 60), "");
+                    done = pk_row_load(row, out, &v, indent);
+                }
+            }
+        }
+        if (!done)
+            indented(out, text, i, j, more);
+        i = j + 1;
+    }
+}
+
 /* ---- skipping an if's then side ----
  *
  * emit_expr.c marks the then side of a costly if at the top of a packet
@@ -524,7 +558,7 @@ static void print_pieces(Emit *E, Buf *out, const char *text, const PkPiece *pie
         for (int v = 0; v < nvars; v++)
             if (live_in[v * np + p])
                 pk_load(E, out, &vars[v], ind, row);
-        indented(out, text, inner, close, 4);
+        indented_row(out, text, inner, close, 4, row);
         /* what later pieces read: declared here, or updated here */
         for (int v = 0; v < nvars; v++)
             if (crosses[v] && (vars[v].piece == p || (live_in[v * np + p] && !vars[v].is_const)))

@@ -48,7 +48,7 @@ static __attribute__((noinline)) void row_sums_L5_k0_run_p(int64_t begin, int64_
             const int64_t e = pk_real ? e0 + pk : pk_last;
             (void)e;
             int64_t rest = e;
-            const int64_t a0 = rest;
+            const int64_t a0 = pk_row_x + pk;
             (void)rest;
             float r1 = op0_add_neutral();
             pk_a0_0[pk] = a0;
@@ -230,7 +230,7 @@ static __attribute__((noinline)) void row_max_L6_k0_run_p(int64_t begin, int64_t
             const int64_t e = pk_real ? e0 + pk : pk_last;
             (void)e;
             int64_t rest = e;
-            const int64_t a0 = rest;
+            const int64_t a0 = pk_row_x + pk;
             (void)rest;
             float r1 = op0_maximum_neutral();
             pk_a0_0[pk] = a0;
