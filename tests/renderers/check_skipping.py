@@ -99,6 +99,63 @@ check("the blob's grid has empty and occupied bricks", 0.2 < empty < 0.9, f"{emp
 np.save(path("grid.npy"), grid)
 np.save(path("no_apron.npy"), occupancy_numpy(blob, tf, 1.0, 0.0, brick, apron=False))
 
+# ---- the knots inside each brick's range, at their edges: tables of 1 to
+# 1000 entries whose extinction has isolated spikes (a knot one place off
+# changes a brick's value by its spike), voxels at the knots' own positions
+# and a bias that puts a brick's lo or hi within rounding of a knot; the
+# knots part computed in f32 as the program does (which knots are inside is
+# then exact), the table at lo and hi in float64 (within 1e-4: its slopes
+# at the spikes are steep; a spike's knot left out or taken in is 100x)
+def occupancy_f32_knots(vol, tf, vscale, voff, brick):
+    f = np.float32
+    nb = [(n + brick - 1) // brick for n in vol.shape]
+    ntf = len(tf)
+    knots = np.arange(ntf, dtype=np.float32) / f(max(ntf - 1, 1))
+    kappa = np.abs(tf[:, 3]).astype(np.float32)
+    wd = tf[:, 3].astype(np.float64)  # the table is read at lo and hi, then the |kappa| taken
+    grid = np.zeros(nb, np.float32)
+    for c in range(nb[0]):
+        for b in range(nb[1]):
+            for a in range(nb[2]):
+                block = vol[c * brick:c * brick + brick + 1, b * brick:b * brick + brick + 1,
+                            a * brick:a * brick + brick + 1]
+                lo, hi = f(block.min()), f(block.max())
+                if 0 in (a, b, c) or a == nb[2] - 1 or b == nb[1] - 1 or c == nb[0] - 1:
+                    lo, hi = min(lo, f(0)), max(hi, f(0))
+                s0, s1 = f(f(lo * f(vscale)) + f(voff)), f(f(hi * f(vscale)) + f(voff))
+                lo, hi = f(min(s0, s1) - f(1e-4)), f(max(s0, s1) + f(1e-4))
+                inside = kappa[(knots >= lo) & (knots <= hi)]
+                ends = np.interp(np.clip([float(lo), float(hi)], 0, 1), knots.astype(np.float64), wd) if ntf > 1 \
+                    else [wd[0], wd[0]]
+                grid[c, b, a] = max(float(inside.max()) if inside.size else 0.0, *np.abs(ends))
+    return grid
+
+
+rng = np.random.default_rng(11)
+for ntf in (1, 2, 3, 5, 32, 255, 256, 1000):
+    tfk = np.zeros((ntf, 4), np.float32)
+    tfk[:, :3] = 0.5
+    tfk[:, 3] = rng.random(ntf).astype(np.float32) * 0.01
+    spikes = rng.choice(ntf, size=max(1, ntf // 7), replace=False)
+    tfk[spikes, 3] = rng.choice([-1.0, 1.0], spikes.size) * (1.0 + rng.random(spikes.size) * 9.0)
+    np.save(path("tfk.npy"), tfk)
+    # each brick's voxels a few knots apart (so its range holds few knots),
+    # some between knots
+    zk, yk, xk = np.meshgrid(np.arange(9), np.arange(11), np.arange(13), indexing="ij")
+    index = (rng.integers(0, ntf, 1)[0] + (zk + 2 * yk + 3 * xk) // 4 + rng.integers(0, 2, zk.shape)) % ntf
+    volk = (index / max(ntf - 1, 1)).astype(np.float32)
+    between = rng.random(volk.shape) < 0.1
+    volk[between] += (rng.random(int(between.sum())) / max(ntf - 1, 1)).astype(np.float32)
+    np.save(path("volk.npy"), volk)
+    for vscale, voff in ((1.0, 0.0), (1.0, 1e-4), (1.0, -1e-4), (-1.25, 0.9)):
+        nbk = [(n + brick - 1) // brick for n in volk.shape]
+        gk, _ = run("occupancy", [path("volk.npy"), path("tfk.npy"), repr(vscale), repr(voff), str(brick),
+                                  *map(str, nbk)], TARGET, count=False)
+        wk = occupancy_f32_knots(volk, tfk, vscale, voff, brick)
+        bad = ~np.isclose(gk, wk, rtol=1e-4, atol=1e-6)
+        check(f"occupancy grid, {ntf} knots, scale {vscale} offset {voff}: the knots inside each range",
+              not bad.any(), f"{int(bad.sum())} bricks differ, the first {gk[bad][:3]} vs {wk[bad][:3]}")
+
 camera = [vec([10.5, 8.5, -30]), vec([0.32, 0, 0]), vec([0, 0.3, 0]), vec([0, 0, 1]), "40", "36", "0.5", "80",
           vec([0.1, 0.1, 0.2])]
 for target in ["--target=interp", TARGET]:
