@@ -67,7 +67,13 @@ static int64_t grain_for(const IrProgram *ir, const IrKernel *k, int64_t n, cons
         return g < 8192 ? 8192 : g > 65536 ? 65536 : g;
     case STRAT_SEGMENTS: {
         int64_t inner = ir_axis_extent(ir, k->inner_axis, hosts);
-        int64_t per = inner > 0 ? 65536 / inner : 65536; /* about 64K inner iterations per task */
+        /* at most about 1M inner iterations a task (and at least 512
+         * tasks where there are that many elements): a chunk of many whole
+         * rows lets a packet kernel's row tiles be full (the occupancy
+         * grid's pass over columns, 81 steps an element, on a 512^3 volume:
+         * 32 -> 24 ms on 2 threads from chunks of 64K iterations;
+         * render.dpp's sr 0.9x the time) */
+        int64_t per = inner > 0 ? 1048576 / inner : 1048576;
         g = (n + 511) / 512;
         if (g > per)
             g = per;
