@@ -77,6 +77,11 @@ static int64_t grain_for(const IrProgram *ir, const IrKernel *k, int64_t n, cons
         g = (n + 511) / 512;
         if (g > per)
             g = per;
+        /* whole rows of a map over several axes where a task holds one or
+         * more: no task cuts a row tile (emit_packet.c) */
+        int64_t row = k->npar >= 2 ? ir_axis_extent(ir, k->par[k->npar - 1], hosts) : 0;
+        if (row > 0 && g >= row)
+            g = g / row * row;
         return g < 1 ? 1 : g;
     }
     default:
