@@ -187,8 +187,10 @@ CASES = [
      "map(|c, j| reduce(add, map(|q| v[min(c * 2 + q / 2, d - 1)][min(q % 2, h - 1)][min(j, w - 1)] * x[j], "
      "iota(k))), iota(3, n))",
      {"v": np.random.default_rng(7).random((5, 2, 40)).astype(np.float32), "k": "6"}),
-    # a reduce of 600 steps: the runtime's chunks of 109 elements start and
-    # end inside rows, so tiles are cut by the chunk as well as the row
+    # a reduce of 600 steps: with rows of 5000 (15000 elements), the
+    # runtime's tasks of 30 elements start and end inside rows, so tiles are
+    # cut by the task as well as the row (and a row's last lanes repeat
+    # only lanes of their own task)
     ("row packets, chunks inside rows", "entry e(x: [n]f32, t: [m]f32) -> [3][n]f32 = map(|c, j| "
      "reduce(add, map(|q| t[q] * x[j] + f32(c), iota(m))), iota(3, n))",
      {"t": np.random.default_rng(9).random(600).astype(np.float32)}),
@@ -268,7 +270,8 @@ for name, entry, extra in CASES:
     if name.startswith("integer division by") and "dpp_divc_i32(" not in c:
         failures.append(f"{name}: the C divides where it runs, not by a divisor made once")
     # (rows past a tile's lanes, several tiles and a remainder a row)
-    for n in (0, 1, 7, 8, 9, 17, 64) + ((300, 700) if name.startswith("row packets") else ()):
+    for n in (0, 1, 7, 8, 9, 17, 64) + ((300, 700) if name.startswith("row packets") else ()) + \
+            ((5000,) if "chunks inside rows" in name else ()):
         x = rng.integers(-100, 100, n).astype(np.int32) if integer else rng.random(n).astype(np.float32)
         args = [save("x", x)]
         for key, value in extra.items():
