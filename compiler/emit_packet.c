@@ -675,17 +675,22 @@ bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
                 for (int p = 0; p < np && !rows; p++)
                     rows = pieces[p].loop >= 0 && live_in[v * np + p];
     }
-    /* a tile's lane arrays within 8 KiB (a core's first-level cache holds
-     * them while each step walks them) */
-    int per_lane = (errors & PK_FIRST ? 24 : 0) + 4 * (E->npacket_loops + 1), size = 8;
+    /* the lane arrays: one a scalar leaf of each variable that crosses
+     * between pieces; a tile's within 8 KiB (a core's first-level cache
+     * holds them while each step walks them) */
+    typedef struct { const char *type; int var, leaf; } PkArray;
+    PkArray *arrays = arena_alloc(E->ir->arena, sizeof(PkArray) * (size_t)(nvars ? nvars : 1) * PK_MAX_LEAVES);
+    int narrays = 0, per_lane = (errors & PK_FIRST ? 24 : 0) + 4 * (E->npacket_loops + 1), size = 8;
     for (int v = 0; v < nvars; v++) {
         if (!crosses[v])
             continue;
         const char *paths[PK_MAX_LEAVES], *types[PK_MAX_LEAVES];
         int count = 0;
         leaves(E, vars[v].type, "", paths, types, &count);
-        for (int i = 0; i < count; i++)
+        for (int i = 0; i < count; i++) {
+            arrays[narrays++] = (PkArray){types[i], v, i};
             per_lane += leaf_bytes(types[i]);
+        }
     }
     row.tile = 8192 / per_lane / 8 * 8;
     row.tile = row.tile > 256 ? 256 : row.tile;
@@ -697,15 +702,8 @@ bool emit_packet_loop(Emit *E, Buf *out, const Buf *body)
         bprintf(out, "    int64_t pk_bw[DPP_PACKET] = {0};\n");
     bprintf(out, "    for (int64_t e0 = begin, pk_step = DPP_PACKET; e0 < end; e0 += pk_step) {\n");
     bprintf(out, "        const int64_t pk_last = end - 1;\n");
-    for (int v = 0; v < nvars; v++) {
-        if (!crosses[v])
-            continue;
-        const char *paths[PK_MAX_LEAVES], *types[PK_MAX_LEAVES];
-        int count = 0;
-        leaves(E, vars[v].type, "", paths, types, &count);
-        for (int i = 0; i < count; i++)
-            bprintf(out, "        %s pk_%s_%d[%d];\n", types[i], vars[v].name, i, size);
-    }
+    for (int a = 0; a < narrays; a++)
+        bprintf(out, "        %s pk_%s_%d[%d];\n", arrays[a].type, vars[arrays[a].var].name, arrays[a].leaf, size);
     if (errors & PK_FIRST)
         bprintf(out, "        int64_t pk_ew[%d] = {0}, pk_ei[%d] = {0}, pk_en[%d] = {0};\n", size, size, size);
     if (rows) {
